@@ -1,0 +1,1 @@
+"""Thin rclpy adapters over lirl_ros.core."""
