@@ -1,0 +1,1 @@
+"""Subcommands of the `lirl` command, one module each."""

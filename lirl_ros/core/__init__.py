@@ -1,0 +1,42 @@
+"""Pure numpy/scipy core of lirl_ros: MDP engine, objectworld, demonstrations, EVD, algorithms.
+
+Nothing here imports rclpy; ``from lirl_ros.core import ...`` works in any Python.
+"""
+
+from .algorithms import ALGORITHMS, FitResult, LinearRewardModel, fit, get_algorithm
+from .demos import (
+    Demonstration,
+    DemonstrationCounts,
+    pack_demonstrations,
+    proficiency_reward_scale,
+    sample_demonstrations,
+    unpack_demonstrations,
+    validate_demonstration,
+)
+from .evd import EVDResult, evd, expected_value_difference
+from .likelihood import soft_log_likelihood
+from .mdp import MDP, HardSolution, SoftSolution
+from .objectworld import ObjectWorld
+
+__all__ = [
+    "ALGORITHMS",
+    "MDP",
+    "Demonstration",
+    "DemonstrationCounts",
+    "EVDResult",
+    "FitResult",
+    "HardSolution",
+    "LinearRewardModel",
+    "ObjectWorld",
+    "SoftSolution",
+    "evd",
+    "expected_value_difference",
+    "fit",
+    "get_algorithm",
+    "pack_demonstrations",
+    "proficiency_reward_scale",
+    "sample_demonstrations",
+    "soft_log_likelihood",
+    "unpack_demonstrations",
+    "validate_demonstration",
+]

@@ -1,0 +1,108 @@
+"""The algorithm registry and the result every IRL algorithm returns.
+
+Every algorithm is a module exposing ``fit(mdp, features, counts, *, seed=0, init=None,
+**options) -> FitResult``; this registry maps user-facing names (``lirl fit --algorithm``, the
+learner's ``algorithm`` parameter, ``lirl bench table2``) to them, imported lazily.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from .demos import DemonstrationCounts
+from .mdp import MDP
+
+__all__ = ["FitResult", "RewardModel", "ALGORITHMS", "get_algorithm", "fit"]
+
+
+class RewardModel(Protocol):
+    """Anything that maps a feature matrix (S x F) to a reward (S,)."""
+
+    def predict(self, features: np.ndarray) -> np.ndarray: ...
+
+
+@dataclass
+class LinearRewardModel:
+    """r = features @ weights + bias: the model of every linear baseline."""
+
+    weights: np.ndarray
+    bias: float = 0.0
+
+    def predict(self, features: np.ndarray) -> np.ndarray:
+        return np.asarray(features, dtype=np.float64) @ self.weights + self.bias
+
+
+@dataclass
+class FitResult:
+    """A learned reward over the training MDP's states, and how the fit went."""
+
+    reward: np.ndarray
+    algorithm: str
+    seconds: float = 0.0
+    iterations: int = 0
+    objective: float = float("nan")
+    converged: bool = True
+    model: Any = None
+    variance: np.ndarray | None = None
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def predict(self, features: np.ndarray) -> np.ndarray:
+        """Reward for another feature matrix (transfer to a new world)."""
+        if self.model is None:
+            raise ValueError(f"{self.algorithm} learned a per-state reward; it cannot transfer")
+        return self.model.predict(features)
+
+
+FitFunction = Callable[..., FitResult]
+
+#: name -> (module, function). GPIRL is LIRL restricted to positive demonstrations.
+ALGORITHMS: dict[str, tuple[str, str]] = {
+    "lirl": ("lirl_ros.core.lirl", "fit"),
+    "gpirl": ("lirl_ros.core.lirl", "fit_gpirl"),
+    "maxent": ("lirl_ros.core.maxent", "fit"),
+    "al": ("lirl_ros.core.al", "fit"),
+    "sal": ("lirl_ros.core.al", "fit_supervised"),
+    "mmp": ("lirl_ros.core.mmp", "fit"),
+    "smmp": ("lirl_ros.core.mmp", "fit_supervised"),
+    "birl": ("lirl_ros.core.birl", "fit"),
+    "bnpfirl": ("lirl_ros.core.bnpfirl", "fit"),
+}
+
+
+def available_algorithms() -> list[str]:
+    """Names whose module exists in this installation."""
+    names = []
+    for name, (module, function) in ALGORITHMS.items():
+        try:
+            if hasattr(importlib.import_module(module), function):
+                names.append(name)
+        except ImportError:
+            continue
+    return names
+
+
+def get_algorithm(name: str) -> FitFunction:
+    """The fit function of an algorithm by name, with a clear error for unknown names."""
+    if name not in ALGORITHMS:
+        raise ValueError(f"unknown algorithm {name!r}; choose from {', '.join(ALGORITHMS)}")
+    module, function = ALGORITHMS[name]
+    try:
+        return getattr(importlib.import_module(module), function)
+    except (ImportError, AttributeError) as error:
+        raise ValueError(f"algorithm {name!r} is not available: {error}") from error
+
+
+def fit(
+    name: str,
+    mdp: MDP,
+    features: np.ndarray,
+    counts: DemonstrationCounts,
+    **options: Any,
+) -> FitResult:
+    """Fit the named algorithm; every entry point (CLI, learner, bench) goes through here."""
+    return get_algorithm(name)(mdp, features, counts, **options)

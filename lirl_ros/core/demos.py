@@ -1,0 +1,231 @@
+"""Demonstrations with proficiency, the proficiency-l sampler, and aggregation into counts.
+
+A demonstrator of proficiency l in [-1, 1] follows the soft policy of sin(pi l / 2) * r, so l = 1 is
+the expert, l = -1 optimises the inverted reward and l = 0 acts uniformly at random (the
+leveraged-GP demonstrator model of the LIRL paper). Every algorithm sees demonstrations only
+through per-proficiency aggregates, so the cost of a fit does not grow with their number.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .mdp import MDP
+
+__all__ = [
+    "Demonstration",
+    "DemonstrationCounts",
+    "sample_demonstrations",
+    "proficiency_reward_scale",
+    "validate_demonstration",
+    "pack_demonstrations",
+    "unpack_demonstrations",
+]
+
+#: Proficiencies closer than this are one group (one soft-Bellman solve per group).
+PROFICIENCY_RESOLUTION = 1e-6
+
+
+@dataclass(frozen=True)
+class Demonstration:
+    """A trajectory of states and the actions taken in them, with its demonstrator's proficiency."""
+
+    states: np.ndarray
+    actions: np.ndarray
+    proficiency: float = 1.0
+
+    def __post_init__(self) -> None:
+        states = np.asarray(self.states, dtype=np.int64).ravel()
+        actions = np.asarray(self.actions, dtype=np.int64).ravel()
+        if states.shape != actions.shape:
+            raise ValueError(f"states ({len(states)}) and actions ({len(actions)}) differ in length")
+        if not np.isfinite(self.proficiency) or not -1.0 <= self.proficiency <= 1.0:
+            raise ValueError(f"proficiency must be a finite number in [-1, 1], got {self.proficiency}")
+        object.__setattr__(self, "states", states)
+        object.__setattr__(self, "actions", actions)
+        object.__setattr__(self, "proficiency", float(self.proficiency))
+
+    def __len__(self) -> int:
+        return len(self.states)
+
+
+def validate_demonstration(demo: Demonstration, n_states: int, n_actions: int) -> str | None:
+    """Why a demonstration does not fit an MDP of this size, or None if it does."""
+    if len(demo) == 0:
+        return "empty demonstration"
+    if demo.states.min() < 0 or demo.states.max() >= n_states:
+        return f"state index out of range [0, {n_states})"
+    if demo.actions.min() < 0 or demo.actions.max() >= n_actions:
+        return f"action index out of range [0, {n_actions})"
+    return None
+
+
+def proficiency_reward_scale(proficiency: float | np.ndarray) -> float | np.ndarray:
+    """sin(pi l / 2): the factor a proficiency-l demonstrator applies to the expert's reward."""
+    return np.sin(0.5 * np.pi * np.asarray(proficiency, dtype=np.float64))
+
+
+def sample_demonstrations(
+    mdp: MDP,
+    reward: np.ndarray,
+    count: int,
+    length: int = 8,
+    proficiency: float = 1.0,
+    rng: np.random.Generator | int | None = None,
+    start: np.ndarray | None = None,
+    tol: float = 1e-8,
+) -> list[Demonstration]:
+    """Sample `count` demonstrations of a proficiency-l demonstrator, all in one vectorised pass.
+
+    Start states are uniform (or drawn from `start`); actions follow the soft policy of
+    sin(pi l / 2) * reward; successors follow the MDP's transitions.
+    """
+    rng = np.random.default_rng(rng)
+    if count <= 0:
+        return []
+    policy = mdp.solve_soft(proficiency_reward_scale(proficiency) * reward, tol=tol).policy
+    cumulative_policy = np.cumsum(policy, axis=1)
+    states = np.empty((count, length), dtype=np.int64)
+    actions = np.empty((count, length), dtype=np.int64)
+    if start is None:
+        current = rng.integers(0, mdp.n_states, size=count)
+    else:
+        current = rng.choice(mdp.n_states, size=count, p=start)
+    for t in range(length):
+        draws = rng.random(count)[:, None] * cumulative_policy[current, -1:]
+        chosen = np.minimum((draws >= cumulative_policy[current]).sum(axis=1), mdp.n_actions - 1)
+        states[:, t], actions[:, t] = current, chosen
+        current = mdp.sample_successors(current, chosen, rng)
+    return [Demonstration(states[i], actions[i], proficiency) for i in range(count)]
+
+
+class DemonstrationCounts:
+    """Per-proficiency aggregates of demonstrations: everything the algorithms need.
+
+    For each proficiency level: (state, action) counts, discounted state visits
+    sum_t gamma^t [s_t = s] (for feature expectations) and start-state counts. Adding a
+    demonstration costs O(length); memory is O(levels x S x A) whatever the number of demos.
+    """
+
+    def __init__(self, n_states: int, n_actions: int, discount: float) -> None:
+        self.n_states = n_states
+        self.n_actions = n_actions
+        self.discount = discount
+        self._levels: list[float] = []
+        self._state_action: list[np.ndarray] = []
+        self._discounted: list[np.ndarray] = []
+        self._starts: list[np.ndarray] = []
+        self._n_demos: list[int] = []
+
+    @classmethod
+    def from_demonstrations(
+        cls, demos: Iterable[Demonstration], n_states: int, n_actions: int, discount: float
+    ) -> DemonstrationCounts:
+        counts = cls(n_states, n_actions, discount)
+        for demo in demos:
+            counts.add(demo)
+        return counts
+
+    def _level_index(self, proficiency: float) -> int:
+        for i, level in enumerate(self._levels):
+            if abs(level - proficiency) < PROFICIENCY_RESOLUTION:
+                return i
+        self._levels.append(float(proficiency))
+        self._state_action.append(np.zeros((self.n_states, self.n_actions)))
+        self._discounted.append(np.zeros(self.n_states))
+        self._starts.append(np.zeros(self.n_states))
+        self._n_demos.append(0)
+        return len(self._levels) - 1
+
+    def add(self, demo: Demonstration) -> None:
+        """Fold one demonstration into its proficiency group (validated against the sizes)."""
+        problem = validate_demonstration(demo, self.n_states, self.n_actions)
+        if problem is not None:
+            raise ValueError(problem)
+        i = self._level_index(demo.proficiency)
+        np.add.at(self._state_action[i], (demo.states, demo.actions), 1.0)
+        np.add.at(self._discounted[i], demo.states, self.discount ** np.arange(len(demo)))
+        self._starts[i][demo.states[0]] += 1.0
+        self._n_demos[i] += 1
+
+    def copy(self) -> DemonstrationCounts:
+        other = DemonstrationCounts(self.n_states, self.n_actions, self.discount)
+        other._levels = list(self._levels)
+        other._state_action = [a.copy() for a in self._state_action]
+        other._discounted = [a.copy() for a in self._discounted]
+        other._starts = [a.copy() for a in self._starts]
+        other._n_demos = list(self._n_demos)
+        return other
+
+    def subset(self, keep: callable) -> DemonstrationCounts:
+        """Only the proficiency groups for which keep(proficiency) is true."""
+        other = DemonstrationCounts(self.n_states, self.n_actions, self.discount)
+        for i, level in enumerate(self._levels):
+            if keep(level):
+                other._levels.append(level)
+                other._state_action.append(self._state_action[i].copy())
+                other._discounted.append(self._discounted[i].copy())
+                other._starts.append(self._starts[i].copy())
+                other._n_demos.append(self._n_demos[i])
+        return other
+
+    @property
+    def proficiencies(self) -> np.ndarray:
+        return np.array(self._levels, dtype=np.float64)
+
+    @property
+    def state_action(self) -> np.ndarray:
+        """(levels, S, A) counts of (state, action) pairs."""
+        return np.array(self._state_action).reshape(-1, self.n_states, self.n_actions)
+
+    @property
+    def discounted_visits(self) -> np.ndarray:
+        """(levels, S) sums over demonstrations of gamma^t [s_t = s]."""
+        return np.array(self._discounted).reshape(-1, self.n_states)
+
+    @property
+    def start_counts(self) -> np.ndarray:
+        return np.array(self._starts).reshape(-1, self.n_states)
+
+    @property
+    def n_demonstrations(self) -> np.ndarray:
+        return np.array(self._n_demos, dtype=np.int64)
+
+    @property
+    def total(self) -> int:
+        return int(sum(self._n_demos))
+
+    def visited_states(self) -> np.ndarray:
+        """States any demonstration visited, sorted."""
+        if not self._levels:
+            return np.zeros(0, dtype=np.int64)
+        return np.flatnonzero(self.state_action.sum(axis=(0, 2)) > 0)
+
+    def feature_expectations(self, features: np.ndarray) -> np.ndarray:
+        """(levels, F) mean discounted feature counts per demonstration of each group."""
+        per_demo = self.discounted_visits / np.maximum(self.n_demonstrations, 1)[:, None]
+        return per_demo @ features
+
+
+def pack_demonstrations(demos: list[Demonstration]) -> dict[str, np.ndarray]:
+    """The DEMOS.npz layout: concatenated states/actions, lengths and proficiency per demo."""
+    return {
+        "states": np.concatenate([d.states for d in demos]) if demos else np.zeros(0, np.int64),
+        "actions": np.concatenate([d.actions for d in demos]) if demos else np.zeros(0, np.int64),
+        "lengths": np.array([len(d) for d in demos], dtype=np.int64),
+        "proficiency": np.array([d.proficiency for d in demos], dtype=np.float64),
+    }
+
+
+def unpack_demonstrations(
+    states: np.ndarray, actions: np.ndarray, lengths: np.ndarray, proficiency: np.ndarray
+) -> list[Demonstration]:
+    """Inverse of pack_demonstrations (inputs assumed validated)."""
+    bounds = np.concatenate([[0], np.cumsum(lengths)])
+    return [
+        Demonstration(states[bounds[i] : bounds[i + 1]], actions[bounds[i] : bounds[i + 1]], p)
+        for i, p in enumerate(proficiency)
+    ]

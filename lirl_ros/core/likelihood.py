@@ -1,0 +1,44 @@
+"""The MaxEnt (soft-Bellman) demonstration log-likelihood and its gradient in the reward.
+
+log P(D | r) = sum_{s,a} c(s,a) [Q(s,a) - V(s)]. Its gradient is the empirical state counts minus
+the discounted visitation of the soft policy started from the demonstrations' pseudo initial
+distribution (state counts minus gamma times expected successor counts), one exact sparse solve.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .mdp import MDP, SoftSolution
+
+__all__ = ["SoftLikelihood", "soft_log_likelihood"]
+
+
+@dataclass(frozen=True)
+class SoftLikelihood:
+    value: float
+    gradient: np.ndarray
+    solution: SoftSolution
+
+
+def soft_log_likelihood(
+    mdp: MDP,
+    reward: np.ndarray,
+    state_action_counts: np.ndarray,
+    tol: float = 1e-8,
+    v_init: np.ndarray | None = None,
+    with_gradient: bool = True,
+) -> SoftLikelihood:
+    """Log-likelihood of (state, action) counts under the soft policy of `reward`, and d/dr."""
+    solution = mdp.solve_soft(reward, tol=tol, v_init=v_init)
+    log_policy = solution.q - solution.v[:, None]
+    value = float(np.sum(state_action_counts * log_policy))
+    if not with_gradient:
+        return SoftLikelihood(value, np.zeros(0), solution)
+    state_counts = state_action_counts.sum(axis=1)
+    successor_counts = mdp.transition.T @ state_action_counts.ravel()
+    pseudo_start = state_counts - mdp.discount * successor_counts
+    visitation = mdp.occupancy(solution.policy, pseudo_start)
+    return SoftLikelihood(value, state_counts - visitation, solution)

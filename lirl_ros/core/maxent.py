@@ -1,0 +1,85 @@
+"""MaxEnt IRL (Ziebart et al. 2008): a linear reward w . phi(s) + b fitted by L-BFGS.
+
+Maximises the soft-Bellman log-likelihood of the positive demonstrations (proficiency > 0), the
+analytic gradient being features^T (empirical counts - expected visitation). A small L2 penalty
+(``l2``, default 0) is available; the toolkit's MaxEnt uses none.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy.optimize import minimize
+
+from .algorithms import FitResult, LinearRewardModel
+from .demos import DemonstrationCounts
+from .likelihood import soft_log_likelihood
+from .mdp import MDP
+
+__all__ = ["fit", "objective"]
+
+
+def _design(features: np.ndarray) -> np.ndarray:
+    return np.column_stack([features, np.ones(len(features))])
+
+
+def objective(
+    params: np.ndarray,
+    mdp: MDP,
+    design: np.ndarray,
+    state_action: np.ndarray,
+    l2: float = 0.0,
+    tol: float = 1e-8,
+) -> tuple[float, np.ndarray]:
+    """Negative log-likelihood (plus l2 |w|^2 / 2) of the counts and its gradient in (w, b)."""
+    reward = design @ params
+    lik = soft_log_likelihood(mdp, reward, state_action, tol=tol)
+    penalty = 0.5 * l2 * float(params[:-1] @ params[:-1])
+    grad = -(design.T @ lik.gradient)
+    grad[:-1] += l2 * params[:-1]
+    return -lik.value + penalty, grad
+
+
+def fit(
+    mdp: MDP,
+    features: np.ndarray,
+    counts: DemonstrationCounts,
+    *,
+    seed: int = 0,
+    init: FitResult | None = None,
+    l2: float = 0.0,
+    max_iterations: int = 200,
+    tol: float = 1e-8,
+    **_: object,
+) -> FitResult:
+    """MaxEnt over the positive demonstrations; init warm-starts from a previous linear fit."""
+    started = time.perf_counter()
+    positive = counts.subset(lambda level: level > 0)
+    if positive.total == 0:
+        raise ValueError("MaxEnt needs at least one demonstration with proficiency > 0")
+    state_action = positive.state_action.sum(axis=0)
+    design = _design(np.asarray(features, dtype=np.float64))
+    x0 = np.zeros(design.shape[1])
+    if init is not None and isinstance(init.model, LinearRewardModel):
+        if init.model.weights.shape[0] == design.shape[1] - 1:
+            x0 = np.append(init.model.weights, init.model.bias)
+    result = minimize(
+        objective,
+        x0,
+        args=(mdp, design, state_action, l2, tol),
+        jac=True,
+        method="L-BFGS-B",
+        options={"maxiter": max_iterations},
+    )
+    model = LinearRewardModel(result.x[:-1].copy(), float(result.x[-1]))
+    return FitResult(
+        reward=model.predict(features),
+        algorithm="maxent",
+        seconds=time.perf_counter() - started,
+        iterations=int(result.nit),
+        objective=float(-result.fun),
+        converged=bool(result.success),
+        model=model,
+        info={"demonstrations_used": positive.total},
+    )

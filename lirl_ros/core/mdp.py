@@ -1,0 +1,194 @@
+"""Tabular MDP with sparse successors: the one engine every algorithm shares.
+
+Transitions are stored as S x A x K arrays of successor indices and probabilities (K = the most
+successors any (state, action) has), and once as a sparse (S*A) x S matrix so that the backup
+``E[V(s') | s, a]`` is a single sparse mat-vec. Rewards are state-only, r(s), as in objectworld.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+__all__ = ["MDP", "SoftSolution", "HardSolution", "logsumexp_rows"]
+
+#: SuperLU column ordering: minimum degree on A^T + A gives the least fill on grid-like MDPs.
+_ORDERING = "MMD_AT_PLUS_A"
+
+
+def logsumexp_rows(q: np.ndarray) -> np.ndarray:
+    """log sum_a exp q[s, a], stabilised; several times faster than scipy's general version."""
+    peak = q.max(axis=1)
+    return peak + np.log(np.exp(q - peak[:, None]).sum(axis=1))
+
+
+@dataclass(frozen=True)
+class SoftSolution:
+    """Soft (MaxEnt) Bellman solution: Q(s,a), V(s) = log sum_a exp Q(s,a), pi = exp(Q - V)."""
+
+    q: np.ndarray
+    v: np.ndarray
+    policy: np.ndarray
+    iterations: int
+
+
+@dataclass(frozen=True)
+class HardSolution:
+    """Optimal deterministic policy of ordinary value iteration (ties go to the lowest action)."""
+
+    q: np.ndarray
+    v: np.ndarray
+    actions: np.ndarray
+    iterations: int
+
+    @property
+    def policy(self) -> np.ndarray:
+        """The deterministic policy as an S x A one-hot matrix."""
+        pi = np.zeros_like(self.q)
+        pi[np.arange(self.q.shape[0]), self.actions] = 1.0
+        return pi
+
+
+@dataclass(frozen=True, eq=False)
+class MDP:
+    """A finite MDP with state rewards; built once, shared by every solver and algorithm."""
+
+    successors: np.ndarray
+    probabilities: np.ndarray
+    discount: float
+    _transition: sp.csr_matrix = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        succ = np.ascontiguousarray(self.successors, dtype=np.int64)
+        prob = np.ascontiguousarray(self.probabilities, dtype=np.float64)
+        if succ.ndim != 3 or succ.shape != prob.shape:
+            raise ValueError(
+                f"successors {succ.shape} and probabilities {prob.shape} must be equal S x A x K"
+            )
+        n_states = succ.shape[0]
+        if succ.size and (succ.min() < 0 or succ.max() >= n_states):
+            raise ValueError(f"successor indices must lie in [0, {n_states})")
+        if not np.all(np.isfinite(prob)) or prob.min(initial=0.0) < 0:
+            raise ValueError("probabilities must be finite and non-negative")
+        if not np.allclose(prob.sum(axis=2), 1.0, atol=1e-6):
+            raise ValueError("probabilities must sum to 1 over successors for every (s, a)")
+        if not 0.0 <= self.discount < 1.0:
+            raise ValueError(f"discount must lie in [0, 1), got {self.discount}")
+        object.__setattr__(self, "successors", succ)
+        object.__setattr__(self, "probabilities", prob)
+        n_actions, k = succ.shape[1], succ.shape[2]
+        rows = np.repeat(np.arange(n_states * n_actions), k)
+        transition = sp.csr_matrix(
+            (prob.ravel(), (rows, succ.ravel())), shape=(n_states * n_actions, n_states)
+        )
+        transition.sum_duplicates()
+        object.__setattr__(self, "_transition", transition)
+
+    @property
+    def n_states(self) -> int:
+        return int(self.successors.shape[0])
+
+    @property
+    def n_actions(self) -> int:
+        return int(self.successors.shape[1])
+
+    @property
+    def transition(self) -> sp.csr_matrix:
+        """T as a sparse (S*A) x S matrix: row s*A + a holds T(. | s, a)."""
+        return self._transition
+
+    def expected_next(self, values: np.ndarray) -> np.ndarray:
+        """E[values(s') | s, a] as an S x A array (values may be S or S x B)."""
+        out = self._transition @ values
+        return out.reshape((self.n_states, self.n_actions) + values.shape[1:])
+
+    # ------------------------------------------------------------------ solvers
+    def soft_q(self, reward: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return reward[:, None] + self.discount * self.expected_next(v)
+
+    def solve_soft(
+        self,
+        reward: np.ndarray,
+        tol: float = 1e-8,
+        max_iterations: int = 10_000,
+        v_init: np.ndarray | None = None,
+    ) -> SoftSolution:
+        """Soft value iteration to max |dV| < tol; v_init warm-starts it (e.g. the last solve)."""
+        reward = np.asarray(reward, dtype=np.float64)
+        v = np.zeros(self.n_states) if v_init is None else np.array(v_init, dtype=np.float64)
+        for iteration in range(1, max_iterations + 1):
+            q = self.soft_q(reward, v)
+            v_new = logsumexp_rows(q)
+            delta = np.max(np.abs(v_new - v))
+            v = v_new
+            if delta < tol:
+                break
+        q = self.soft_q(reward, v)
+        v = logsumexp_rows(q)
+        return SoftSolution(q=q, v=v, policy=np.exp(q - v[:, None]), iterations=iteration)
+
+    def solve_hard(
+        self, reward: np.ndarray, tol: float = 1e-10, max_iterations: int = 10_000
+    ) -> HardSolution:
+        """Value iteration; the greedy policy of the converged Q (first action on ties)."""
+        reward = np.asarray(reward, dtype=np.float64)
+        v = np.zeros(self.n_states)
+        for iteration in range(1, max_iterations + 1):
+            q = self.soft_q(reward, v)
+            v_new = q.max(axis=1)
+            delta = np.max(np.abs(v_new - v))
+            v = v_new
+            if delta < tol:
+                break
+        q = self.soft_q(reward, v)
+        # Round so that actions equal up to solver noise tie, and ties break deterministically.
+        scale = max(1.0, float(np.max(np.abs(q))))
+        q_rounded = np.round(q / (scale * tol * 100.0)) if tol > 0 else q
+        return HardSolution(
+            q=q, v=q.max(axis=1), actions=np.argmax(q_rounded, axis=1), iterations=iteration
+        )
+
+    # -------------------------------------------------------------- occupancy
+    def policy_matrix(self, policy: np.ndarray) -> sp.csr_matrix:
+        """P_pi as a sparse S x S matrix: P_pi[s, s'] = sum_a pi(a|s) T(s'|s,a)."""
+        weights = sp.csr_matrix(
+            (
+                np.asarray(policy, dtype=np.float64).ravel(),
+                np.arange(self.n_states * self.n_actions),
+                np.arange(0, self.n_states * self.n_actions + 1, self.n_actions),
+            ),
+            shape=(self.n_states, self.n_states * self.n_actions),
+        )
+        return (weights @ self._transition).tocsr()
+
+    def occupancy(self, policy: np.ndarray, start: np.ndarray) -> np.ndarray:
+        """Discounted state occupancy x solving (I - gamma P_pi^T) x = start, exactly (sparse LU).
+
+        start may be S or S x B (several right-hand sides share one factorisation).
+        """
+        return self.occupancy_solver(policy).solve(np.asarray(start, dtype=np.float64))
+
+    def occupancy_solver(self, policy: np.ndarray) -> spla.SuperLU:
+        """Sparse LU of (I - gamma P_pi^T); solve(b) gives occupancies, solve(b, 'T') values."""
+        system = sp.identity(self.n_states, format="csc") - self.discount * (
+            self.policy_matrix(policy).T.tocsc()
+        )
+        return spla.splu(system.tocsc(), permc_spec=_ORDERING)
+
+    def value(self, policy: np.ndarray, reward: np.ndarray, start: np.ndarray | None = None) -> float:
+        """Expected discounted return of a policy from a start distribution (uniform default)."""
+        if start is None:
+            start = np.full(self.n_states, 1.0 / self.n_states)
+        return float(self.occupancy(policy, start) @ reward)
+
+    # --------------------------------------------------------------- sampling
+    def sample_successors(self, states: np.ndarray, actions: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """One successor per (state, action) pair, drawn from T(. | s, a)."""
+        probs = self.probabilities[states, actions]
+        cumulative = np.cumsum(probs, axis=1)
+        draws = rng.random(len(states))[:, None] * cumulative[:, -1:]
+        index = np.minimum((draws >= cumulative).sum(axis=1), probs.shape[1] - 1)
+        return self.successors[states, actions, index]
