@@ -1,0 +1,37 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>lirl_ros</name>
+  <version>0.1.0</version>
+  <description>
+    Online inverse reinforcement learning with leveraged Gaussian processes (LIRL) on ROS 2:
+    an objectworld simulator, demonstrators of any proficiency in [-1, 1], an online learner
+    publishing the learned reward and its EVD, MCAP recording and replay.
+  </description>
+  <maintainer email="lirl_ros@example.com">lirl_ros maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <!-- ROS packages -->
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>lirl_interfaces</exec_depend>
+
+  <!-- Python libraries (rosdep keys) -->
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <!-- rosbags (>= 0.11.9), mcap and mcap-ros2-support are needed for bags and come from pip
+       (requirements.lock); they are not declared here because they have no rosdep keys that
+       every distribution can resolve. -->
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
