@@ -1,0 +1,145 @@
+"""Kernels as objects that return their value and their hyperparameter gradients.
+
+SE-ARD is Levine's GPIRL kernel: k(x, x') = beta * exp(-1/2 sum_k lambda_k (x_k - x'_k)^2), with
+the toolkit's "noise on positions": every entry of a cross-covariance K(X, Y), and every
+off-diagonal entry of K(X, X), is multiplied by exp(-1/2 * position_noise * sum_k lambda_k)
+(position_noise = 2 sigma^2 = 1e-2). Hyperparameters live in log space, theta = (log beta,
+log lambda_1..F), as in scikit-learn's kernels.
+
+The leveraged kernel of the LIRL paper multiplies any such kernel by cos(pi/2 |l - l'|) of the
+two inputs' leverages (proficiencies). It has no hyperparameters of its own.
+
+Gradients come two ways: dense d K / d theta (``eval_gradient=True``, for tests and small
+problems) and ``contract_gradient(W)`` = sum_ij W_ij dK_ij / d theta computed with matrix
+products, which is what the optimiser uses: O(n m F) flops and no n x m x F array.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["SquaredExponentialARD", "LeveragedKernel", "leverage_correlation"]
+
+POSITION_NOISE = 1e-2
+
+
+@dataclass
+class SquaredExponentialARD:
+    """beta * exp(-1/2 sum_k lambda_k d_k^2) with the toolkit's fixed noise on positions."""
+
+    beta: float
+    lambdas: np.ndarray
+    position_noise: float = POSITION_NOISE
+
+    def __post_init__(self) -> None:
+        self.lambdas = np.asarray(self.lambdas, dtype=np.float64).ravel()
+
+    @classmethod
+    def from_theta(cls, theta: np.ndarray, position_noise: float = POSITION_NOISE) -> SquaredExponentialARD:
+        theta = np.asarray(theta, dtype=np.float64)
+        return cls(float(np.exp(theta[0])), np.exp(theta[1:]), position_noise)
+
+    @property
+    def theta(self) -> np.ndarray:
+        """Log hyperparameters (log beta, log lambda_1..F)."""
+        return np.concatenate([[np.log(self.beta)], np.log(self.lambdas)])
+
+    @property
+    def n_hyperparameters(self) -> int:
+        return 1 + len(self.lambdas)
+
+    def noise_factor(self) -> float:
+        return float(np.exp(-0.5 * self.position_noise * self.lambdas.sum()))
+
+    def __call__(
+        self, x: np.ndarray, y: np.ndarray | None = None, eval_gradient: bool = False
+    ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        """K(x, y) (or K(x, x) with an un-noised diagonal); with eval_gradient, also dK/dtheta."""
+        symmetric = y is None
+        y = x if symmetric else y
+        weighted_x = x * np.sqrt(self.lambdas)
+        weighted_y = y * np.sqrt(self.lambdas)
+        sq = (
+            (weighted_x**2).sum(axis=1)[:, None]
+            + (weighted_y**2).sum(axis=1)[None, :]
+            - 2.0 * weighted_x @ weighted_y.T
+        )
+        np.maximum(sq, 0.0, out=sq)
+        kernel = self.beta * np.exp(-0.5 * sq) * self.noise_factor()
+        if symmetric:
+            np.fill_diagonal(kernel, self.beta)
+        if not eval_gradient:
+            return kernel
+        diff2 = (x[:, None, :] - y[None, :, :]) ** 2
+        noise = np.full(kernel.shape, self.position_noise)
+        if symmetric:
+            np.fill_diagonal(noise, 0.0)
+        d_lambda = kernel[:, :, None] * (-0.5 * (diff2 + noise[:, :, None])) * self.lambdas
+        return kernel, np.concatenate([kernel[:, :, None], d_lambda], axis=2)
+
+    def contract_gradient(
+        self,
+        weights: np.ndarray,
+        kernel: np.ndarray,
+        x: np.ndarray,
+        y: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """sum_ij weights_ij dK_ij/dtheta for every theta, given K = self(x, y) already computed.
+
+        Uses sum_ij W_ij (x_ik - y_jk)^2 = (W 1) . x_k^2 + (W^T 1) . y_k^2 - 2 x_k . (W y)_k.
+        """
+        symmetric = y is None
+        y = x if symmetric else y
+        wk = weights * kernel
+        d_log_beta = wk.sum()
+        distance_term = (
+            wk.sum(axis=1) @ (x**2) + wk.sum(axis=0) @ (y**2) - 2.0 * np.einsum("ik,ik->k", x, wk @ y)
+        )
+        noise_total = d_log_beta - (np.trace(wk) if symmetric else 0.0)
+        d_lambda = -0.5 * (distance_term + self.position_noise * noise_total)
+        return np.concatenate([[d_log_beta], d_lambda * self.lambdas])
+
+
+def leverage_correlation(leverage_x: np.ndarray, leverage_y: np.ndarray) -> np.ndarray:
+    """cos(pi/2 |l - l'|): how the reward of a proficiency-l demonstrator relates to l'."""
+    lx = np.asarray(leverage_x, dtype=np.float64).ravel()
+    ly = np.asarray(leverage_y, dtype=np.float64).ravel()
+    return np.cos(0.5 * np.pi * np.abs(lx[:, None] - ly[None, :]))
+
+
+@dataclass
+class LeveragedKernel:
+    """cos(pi/2 |l - l'|) * base(x, x'): the leveraged GP kernel (PSD for any leverages)."""
+
+    base: SquaredExponentialARD
+
+    @property
+    def theta(self) -> np.ndarray:
+        return self.base.theta
+
+    def __call__(
+        self,
+        x: np.ndarray,
+        leverage_x: np.ndarray,
+        y: np.ndarray | None = None,
+        leverage_y: np.ndarray | None = None,
+        eval_gradient: bool = False,
+    ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        correlation = leverage_correlation(leverage_x, leverage_x if y is None else leverage_y)
+        if not eval_gradient:
+            return correlation * self.base(x, y)
+        kernel, gradient = self.base(x, y, eval_gradient=True)
+        return correlation * kernel, correlation[:, :, None] * gradient
+
+    def contract_gradient(
+        self,
+        weights: np.ndarray,
+        base_kernel: np.ndarray,
+        correlation: np.ndarray,
+        x: np.ndarray,
+        y: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """sum_ij W_ij dK_ij/dtheta, K = correlation * base_kernel (both given)."""
+        return self.base.contract_gradient(weights * correlation, base_kernel, x, y)

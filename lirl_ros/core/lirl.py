@@ -1,0 +1,368 @@
+"""LIRL: inverse reinforcement learning with leveraged Gaussian processes (Lee, Choi, Oh).
+
+The reward of a demonstrator with proficiency l is r_l = K_F(l),u K_uu^-1 u, where u are reward
+values at inducing states carrying a leverage (the expert's +1 by default) and K is the
+leveraged SE-ARD kernel. LIRL maximises objective (6) of the paper over u, beta and lambda:
+
+    sum_groups log P(counts_i | r_i)                          (soft-Bellman IRL likelihood)
+    - 1/2 u^T K_uu^-1 u - 1/2 log|K_uu| - m/2 log 2 pi        (GP marginal likelihood of u)
+    - 1/2 tr(K_uu^-2) - sum_k log(lambda_k + 1)               (hyperparameter priors)
+
+with analytic gradients and L-BFGS, restarts as Levine's toolkit does them. Demonstrations enter
+only as per-proficiency (state, action) counts: one soft-Bellman solve and one sparse occupancy
+solve per proficiency group per evaluation, whatever the number of demonstrations.
+
+GPIRL (Levine et al. 2011) is exactly this objective given only the proficiency-1 groups
+(``fit_gpirl``): with inducing leverage +1, K_F(1),u = K_ru and the leveraged kernel reduces to
+SE-ARD.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+import scipy.linalg as sla
+from scipy.optimize import minimize
+
+from .algorithms import FitResult
+from .demos import DemonstrationCounts
+from .kernels import POSITION_NOISE, SquaredExponentialARD, leverage_correlation
+from .likelihood import soft_log_likelihood
+from .mdp import MDP
+
+__all__ = [
+    "LIRLModel",
+    "LIRLObjective",
+    "fit",
+    "fit_gpirl",
+    "robust_cholesky",
+    "select_inducing_states",
+]
+
+DEFAULT_INDUCING = 64
+INITIAL_BETA = 5.0
+INITIAL_LAMBDA = 1.0
+#: Bounds on log hyperparameters: far outside anything a fit reaches, they only stop overflow.
+LOG_BETA_BOUNDS = (-12.0, 12.0)
+LOG_LAMBDA_BOUNDS = (-15.0, 8.0)
+RestartScheme = Literal["toolkit", "single"]
+
+
+def robust_cholesky(matrix: np.ndarray, max_tries: int = 12) -> tuple[np.ndarray, float]:
+    """Lower Cholesky factor, adding jitter (1e-10 x mean diagonal, x10 per try) if needed."""
+    try:
+        return np.linalg.cholesky(matrix), 0.0
+    except np.linalg.LinAlgError:
+        pass
+    scale = max(float(np.mean(np.diag(matrix))), 1e-300)
+    jitter = 1e-10 * scale
+    for _ in range(max_tries):
+        try:
+            return np.linalg.cholesky(matrix + jitter * np.eye(len(matrix))), jitter
+        except np.linalg.LinAlgError:
+            jitter *= 10.0
+    raise np.linalg.LinAlgError("kernel matrix is not positive definite even with jitter")
+
+
+def select_inducing_states(
+    counts: DemonstrationCounts,
+    features: np.ndarray,
+    rng: np.random.Generator,
+    target: int = DEFAULT_INDUCING,
+    max_inducing: int | None = None,
+) -> np.ndarray:
+    """The toolkit's inducing set: every visited state, plus random unvisited ones up to `target`.
+
+    With max_inducing, a larger visited set is cut to that many: distinct feature vectors first
+    (a duplicate input adds almost nothing to the GP), most visited first.
+    """
+    n_states = len(features)
+    visits = counts.state_action.sum(axis=(0, 2)) if counts.total else np.zeros(n_states)
+    visited = np.flatnonzero(visits > 0)
+    if max_inducing is not None and len(visited) > max_inducing:
+        by_visits = visited[np.argsort(-visits[visited], kind="stable")]
+        _, first = np.unique(features[by_visits], axis=0, return_index=True)
+        distinct = by_visits[np.sort(first)]
+        rest = np.setdiff1d(by_visits, distinct, assume_unique=True)
+        rest = rest[np.argsort(-visits[rest], kind="stable")]
+        visited = np.sort(np.concatenate([distinct, rest])[:max_inducing])
+    if len(visited) >= min(target, n_states):
+        return visited
+    unvisited = np.setdiff1d(np.arange(n_states), visited)
+    extra = rng.choice(unvisited, size=min(target, n_states) - len(visited), replace=False)
+    return np.sort(np.concatenate([visited, extra]))
+
+
+@dataclass
+class LIRLModel:
+    """A fitted leveraged GP reward: inducing inputs and outputs, and kernel hyperparameters."""
+
+    inducing_states: np.ndarray
+    inducing_features: np.ndarray
+    inducing_leverage: np.ndarray
+    u: np.ndarray
+    theta: np.ndarray
+    position_noise: float = POSITION_NOISE
+    _cholesky: np.ndarray = field(init=False, repr=False)
+    _alpha: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        k_uu = self._kernel_uu()
+        self._cholesky, _ = robust_cholesky(k_uu)
+        self._alpha = sla.cho_solve((self._cholesky, True), self.u)
+
+    @property
+    def kernel(self) -> SquaredExponentialARD:
+        return SquaredExponentialARD.from_theta(self.theta, self.position_noise)
+
+    def _kernel_uu(self) -> np.ndarray:
+        correlation = leverage_correlation(self.inducing_leverage, self.inducing_leverage)
+        return correlation * self.kernel(self.inducing_features)
+
+    def _cross(self, features: np.ndarray, proficiency: float) -> np.ndarray:
+        correlation = leverage_correlation([proficiency], self.inducing_leverage)
+        return correlation * self.kernel(np.asarray(features, dtype=np.float64), self.inducing_features)
+
+    def predict(self, features: np.ndarray, proficiency: float = 1.0) -> np.ndarray:
+        """Reward of a proficiency-l demonstrator (the expert's by default) at any features."""
+        return self._cross(features, proficiency) @ self._alpha
+
+    def variance(self, features: np.ndarray, proficiency: float = 1.0) -> np.ndarray:
+        """GP predictive variance k(x, x) - k_xu K_uu^-1 k_ux per row of features."""
+        cross = self._cross(features, proficiency)
+        half = sla.solve_triangular(self._cholesky, cross.T, lower=True)
+        return np.maximum(self.kernel.beta - (half**2).sum(axis=0), 0.0)
+
+    @property
+    def beta(self) -> float:
+        return float(np.exp(self.theta[0]))
+
+    @property
+    def lambdas(self) -> np.ndarray:
+        return np.exp(self.theta[1:])
+
+
+class LIRLObjective:
+    """Negative objective (6) and its gradient in (u, log beta, log lambda); minimised by L-BFGS.
+
+    Keeps each group's last soft value function to warm-start the next solve.
+    """
+
+    def __init__(
+        self,
+        mdp: MDP,
+        features: np.ndarray,
+        counts: DemonstrationCounts,
+        inducing_states: np.ndarray,
+        inducing_leverage: np.ndarray | float = 1.0,
+        solver_tol: float = 1e-6,
+        position_noise: float = POSITION_NOISE,
+    ) -> None:
+        self.mdp = mdp
+        self.features = np.asarray(features, dtype=np.float64)
+        self.inducing_states = np.asarray(inducing_states, dtype=np.int64)
+        self.inducing_features = self.features[self.inducing_states]
+        m = len(self.inducing_states)
+        self.inducing_leverage = np.broadcast_to(
+            np.asarray(inducing_leverage, dtype=np.float64), (m,)
+        ).copy()
+        keep = counts.n_demonstrations > 0
+        self.proficiencies = counts.proficiencies[keep]
+        self.state_action = counts.state_action[keep]
+        # d_i: correlation of group i's reward with each inducing output.
+        self.group_correlation = leverage_correlation(self.proficiencies, self.inducing_leverage)
+        self.uu_correlation = leverage_correlation(self.inducing_leverage, self.inducing_leverage)
+        self.solver_tol = solver_tol
+        self.position_noise = position_noise
+        self._values: list[np.ndarray | None] = [None] * len(self.proficiencies)
+        self.evaluations = 0
+
+    @property
+    def n_inducing(self) -> int:
+        return len(self.inducing_states)
+
+    def split(self, params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return params[: self.n_inducing], params[self.n_inducing :]
+
+    def bounds(self) -> list[tuple[float | None, float | None]]:
+        n_lambda = self.features.shape[1]
+        return [(None, None)] * self.n_inducing + [LOG_BETA_BOUNDS] + [LOG_LAMBDA_BOUNDS] * n_lambda
+
+    def evaluate(self, params: np.ndarray) -> tuple[float, np.ndarray, dict[str, float]]:
+        """(objective (6), its gradient, the parts) at params; maximise this."""
+        self.evaluations += 1
+        u, theta = self.split(params)
+        kernel = SquaredExponentialARD.from_theta(theta, self.position_noise)
+        base_uu = kernel(self.inducing_features)
+        k_uu = self.uu_correlation * base_uu
+        base_ru = kernel(self.features, self.inducing_features)
+        chol, _ = robust_cholesky(k_uu)
+        k_inv = sla.cho_solve((chol, True), np.eye(self.n_inducing))
+        alpha = k_inv @ u
+
+        # IRL likelihood of every proficiency group, r_i = K_ru diag(d_i) alpha.
+        scaled_alpha = self.group_correlation * alpha  # (groups, m)
+        rewards = base_ru @ scaled_alpha.T  # (S, groups)
+        likelihood = 0.0
+        reward_gradients = np.empty_like(rewards)
+        for i in range(len(self.proficiencies)):
+            lik = soft_log_likelihood(
+                self.mdp, rewards[:, i], self.state_action[i], self.solver_tol, self._values[i]
+            )
+            self._values[i] = lik.solution.v
+            likelihood += lik.value
+            reward_gradients[:, i] = lik.gradient
+        d_alpha = ((base_ru.T @ reward_gradients) * self.group_correlation.T).sum(axis=1)
+        grad_ru = reward_gradients @ scaled_alpha  # dJ/d base K_ru
+
+        log_det = 2.0 * np.log(np.diag(chol)).sum()
+        gp = -0.5 * u @ alpha - 0.5 * log_det - 0.5 * self.n_inducing * np.log(2.0 * np.pi)
+        lambdas = np.exp(theta[1:])
+        prior = -0.5 * float(np.sum(k_inv**2)) - float(np.log(lambdas + 1.0).sum())
+        objective = likelihood + gp + prior
+
+        b = k_inv @ d_alpha
+        grad_u = b - alpha
+        grad_uu = (
+            -np.outer(b, alpha)
+            + 0.5 * np.outer(alpha, alpha)
+            - 0.5 * k_inv
+            + k_inv @ k_inv @ k_inv
+        )
+        grad_theta = kernel.contract_gradient(grad_uu * self.uu_correlation, base_uu, self.inducing_features)
+        grad_theta += kernel.contract_gradient(grad_ru, base_ru, self.features, self.inducing_features)
+        grad_theta[1:] -= lambdas / (lambdas + 1.0)
+        parts = {"likelihood": likelihood, "gp": float(gp), "prior": prior}
+        return float(objective), np.concatenate([grad_u, grad_theta]), parts
+
+    def __call__(self, params: np.ndarray) -> tuple[float, np.ndarray]:
+        """Negated for minimisation; non-finite values become a large finite penalty."""
+        try:
+            value, gradient, _ = self.evaluate(params)
+        except (np.linalg.LinAlgError, FloatingPointError):
+            return 1e30, np.zeros_like(params)
+        if not np.isfinite(value) or not np.all(np.isfinite(gradient)):
+            return 1e30, np.zeros_like(params)
+        return -value, -gradient
+
+    def initial_params(self, u: np.ndarray, beta: float = INITIAL_BETA, lam: float = INITIAL_LAMBDA) -> np.ndarray:
+        n_lambda = self.features.shape[1]
+        return np.concatenate([u, [np.log(beta)], np.full(n_lambda, np.log(lam))])
+
+
+def _minimize(
+    objective: LIRLObjective, x0: np.ndarray, max_iterations: int, ftol: float, gtol: float
+):
+    return minimize(
+        objective,
+        x0,
+        jac=True,
+        method="L-BFGS-B",
+        bounds=objective.bounds(),
+        options={"maxiter": max_iterations, "ftol": ftol, "gtol": gtol, "maxcor": 20},
+    )
+
+
+def fit(
+    mdp: MDP,
+    features: np.ndarray,
+    counts: DemonstrationCounts,
+    *,
+    seed: int = 0,
+    init: FitResult | None = None,
+    restarts: int = 5,
+    scheme: RestartScheme = "toolkit",
+    inducing_leverage: float = 1.0,
+    n_inducing: int = DEFAULT_INDUCING,
+    max_inducing: int | None = None,
+    solver_tol: float = 1e-6,
+    restart_iterations: int = 25,
+    max_iterations: int = 500,
+    tight_ftol: float = 1e-9,
+    algorithm_name: str = "lirl",
+    **_: object,
+) -> FitResult:
+    """Fit LIRL to all proficiency groups.
+
+    scheme "toolkit": `restarts` random starts u ~ U(0, 1) run loosely, a restart from the best,
+    then a tight final run. scheme "single": one tight run from u = 0. With init (an earlier
+    LIRLModel result) the fit continues from it: the old inducing states are kept, new visited
+    states join, u starts at the old model's prediction and one tight run follows.
+    """
+    started = time.perf_counter()
+    if counts.total == 0:
+        raise ValueError(f"{algorithm_name} needs at least one demonstration")
+    features = np.asarray(features, dtype=np.float64)
+    rng = np.random.default_rng(seed)
+    previous = init.model if init is not None and isinstance(init.model, LIRLModel) else None
+    if previous is not None and previous.inducing_features.shape[1] != features.shape[1]:
+        previous = None
+    if previous is not None:
+        visited = select_inducing_states(counts, features, rng, 0, max_inducing)
+        inducing = np.union1d(previous.inducing_states, visited)
+        if max_inducing is not None and len(inducing) > max(max_inducing, n_inducing):
+            inducing = select_inducing_states(counts, features, rng, n_inducing, max_inducing)
+    else:
+        inducing = select_inducing_states(counts, features, rng, n_inducing, max_inducing)
+    objective = LIRLObjective(mdp, features, counts, inducing, inducing_leverage, solver_tol)
+
+    if previous is not None:
+        u0 = previous.predict(features[inducing], float(inducing_leverage))
+        x0 = np.concatenate([u0, previous.theta])
+        runs = [x0]
+    elif scheme == "single" or restarts <= 0:
+        runs = [objective.initial_params(np.zeros(len(inducing)))]
+    else:
+        runs = [objective.initial_params(rng.uniform(0.0, 1.0, len(inducing))) for _ in range(restarts)]
+
+    iterations = 0
+    if len(runs) > 1:
+        loose = [_minimize(objective, x0, restart_iterations, 1e-5, 1e-4) for x0 in runs]
+        iterations += sum(int(r.nit) for r in loose)
+        best = min(loose, key=lambda r: r.fun)
+        again = _minimize(objective, best.x, restart_iterations, 1e-5, 1e-4)
+        iterations += int(again.nit)
+        start = again.x if again.fun <= best.fun else best.x
+    else:
+        start = runs[0]
+    final = _minimize(objective, start, max_iterations, tight_ftol, 1e-6)
+    iterations += int(final.nit)
+
+    u, theta = objective.split(final.x)
+    model = LIRLModel(inducing, features[inducing], objective.inducing_leverage, u, theta)
+    reward = model.predict(features)
+    if not np.all(np.isfinite(reward)):
+        raise FloatingPointError(f"{algorithm_name} produced a non-finite reward")
+    return FitResult(
+        reward=reward,
+        algorithm=algorithm_name,
+        seconds=time.perf_counter() - started,
+        iterations=iterations,
+        objective=float(-final.fun),
+        converged=bool(final.success),
+        model=model,
+        variance=model.variance(features),
+        info={
+            "inducing_points": len(inducing),
+            "evaluations": objective.evaluations,
+            "demonstrations_used": counts.total,
+            "proficiency_groups": len(objective.proficiencies),
+            "warm_start": previous is not None,
+            "message": str(final.message),
+        },
+    )
+
+
+def fit_gpirl(
+    mdp: MDP, features: np.ndarray, counts: DemonstrationCounts, **options: object
+) -> FitResult:
+    """GPIRL: LIRL on the proficiency-1 demonstrations only (the same code path)."""
+    experts = counts.subset(lambda level: abs(level - 1.0) < 1e-9)
+    if experts.total == 0:
+        raise ValueError("GPIRL needs at least one demonstration with proficiency 1")
+    options.pop("algorithm_name", None)
+    options.pop("inducing_leverage", None)
+    return fit(mdp, features, experts, algorithm_name="gpirl", inducing_leverage=1.0, **options)
