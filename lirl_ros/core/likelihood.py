@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .mdp import MDP, SoftSolution
+from .mdp import MDP, SoftSolution, WarmSoftSolver
 
 __all__ = ["SoftLikelihood", "soft_log_likelihood"]
 
@@ -30,9 +30,16 @@ def soft_log_likelihood(
     tol: float = 1e-8,
     v_init: np.ndarray | None = None,
     with_gradient: bool = True,
+    solver: WarmSoftSolver | None = None,
 ) -> SoftLikelihood:
-    """Log-likelihood of (state, action) counts under the soft policy of `reward`, and d/dr."""
-    solution = mdp.solve_soft(reward, tol=tol, v_init=v_init)
+    """Log-likelihood of (state, action) counts under the soft policy of `reward`, and d/dr.
+
+    A WarmSoftSolver (one per proficiency group in an optimiser) makes repeated calls cheap.
+    """
+    if solver is not None:
+        solution = solver.solve(reward)
+    else:
+        solution = mdp.solve_soft(reward, tol=tol, v_init=v_init)
     log_policy = solution.q - solution.v[:, None]
     value = float(np.sum(state_action_counts * log_policy))
     if not with_gradient:
@@ -40,5 +47,8 @@ def soft_log_likelihood(
     state_counts = state_action_counts.sum(axis=1)
     successor_counts = mdp.transition.T @ state_action_counts.ravel()
     pseudo_start = state_counts - mdp.discount * successor_counts
-    visitation = mdp.occupancy(solution.policy, pseudo_start)
+    if solver is not None:
+        visitation = solver.occupancy(solution.policy, pseudo_start)
+    else:
+        visitation = mdp.occupancy(solution.policy, pseudo_start)
     return SoftLikelihood(value, state_counts - visitation, solution)

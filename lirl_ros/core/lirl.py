@@ -31,7 +31,7 @@ from .algorithms import FitResult
 from .demos import DemonstrationCounts
 from .kernels import POSITION_NOISE, SquaredExponentialARD, leverage_correlation
 from .likelihood import soft_log_likelihood
-from .mdp import MDP
+from .mdp import MDP, WarmSoftSolver
 
 __all__ = [
     "LIRLModel",
@@ -177,7 +177,7 @@ class LIRLObjective:
         self.uu_correlation = leverage_correlation(self.inducing_leverage, self.inducing_leverage)
         self.solver_tol = solver_tol
         self.position_noise = position_noise
-        self._values: list[np.ndarray | None] = [None] * len(self.proficiencies)
+        self.solvers = [WarmSoftSolver(mdp, solver_tol) for _ in self.proficiencies]
         self.evaluations = 0
 
     @property
@@ -210,9 +210,8 @@ class LIRLObjective:
         reward_gradients = np.empty_like(rewards)
         for i in range(len(self.proficiencies)):
             lik = soft_log_likelihood(
-                self.mdp, rewards[:, i], self.state_action[i], self.solver_tol, self._values[i]
+                self.mdp, rewards[:, i], self.state_action[i], solver=self.solvers[i]
             )
-            self._values[i] = lik.solution.v
             likelihood += lik.value
             reward_gradients[:, i] = lik.gradient
         d_alpha = ((base_ru.T @ reward_gradients) * self.group_correlation.T).sum(axis=1)

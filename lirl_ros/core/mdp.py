@@ -13,7 +13,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-__all__ = ["MDP", "SoftSolution", "HardSolution", "logsumexp_rows"]
+__all__ = ["MDP", "HardSolution", "SoftSolution", "WarmSoftSolver", "logsumexp_rows"]
 
 #: SuperLU column ordering: minimum degree on A^T + A gives the least fill on grid-like MDPs.
 _ORDERING = "MMD_AT_PLUS_A"
@@ -60,6 +60,7 @@ class MDP:
     probabilities: np.ndarray
     discount: float
     _transition: sp.csr_matrix = field(init=False, repr=False)
+    _system: _SystemStructure = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         succ = np.ascontiguousarray(self.successors, dtype=np.int64)
@@ -86,6 +87,7 @@ class MDP:
         )
         transition.sum_duplicates()
         object.__setattr__(self, "_transition", transition)
+        object.__setattr__(self, "_system", _SystemStructure.build(succ))
 
     @property
     def n_states(self) -> int:
@@ -115,8 +117,19 @@ class MDP:
         tol: float = 1e-8,
         max_iterations: int = 10_000,
         v_init: np.ndarray | None = None,
+        method: str = "newton",
     ) -> SoftSolution:
-        """Soft value iteration to max |dV| < tol; v_init warm-starts it (e.g. the last solve)."""
+        """Soft Bellman solution to a residual max |B(V) - V| < tol.
+
+        method "newton" is soft policy iteration (Newton's method on V = B(V)): each step one
+        sparse solve, monotone from any start and quadratic near the fixed point, so a warm
+        start (v_init, e.g. the previous solve in an optimiser) costs one or two solves.
+        method "iterate" is plain soft value iteration, the reference implementation.
+        """
+        if method == "newton":
+            return self._solve_soft_newton(reward, tol, max_iterations, v_init)
+        if method != "iterate":
+            raise ValueError(f"method must be 'newton' or 'iterate', got {method!r}")
         reward = np.asarray(reward, dtype=np.float64)
         v = np.zeros(self.n_states) if v_init is None else np.array(v_init, dtype=np.float64)
         for iteration in range(1, max_iterations + 1):
@@ -126,6 +139,24 @@ class MDP:
             v = v_new
             if delta < tol:
                 break
+        q = self.soft_q(reward, v)
+        v = logsumexp_rows(q)
+        return SoftSolution(q=q, v=v, policy=np.exp(q - v[:, None]), iterations=iteration)
+
+    def _solve_soft_newton(
+        self, reward: np.ndarray, tol: float, max_iterations: int, v_init: np.ndarray | None
+    ) -> SoftSolution:
+        reward = np.asarray(reward, dtype=np.float64)
+        v = np.zeros(self.n_states) if v_init is None else np.array(v_init, dtype=np.float64)
+        for iteration in range(1, max_iterations + 1):
+            q = self.soft_q(reward, v)
+            v_backup = logsumexp_rows(q)
+            if np.max(np.abs(v_backup - v)) < tol:
+                break
+            policy = np.exp(q - v_backup[:, None])
+            # (I - gamma P_pi) V_next = B(V) - gamma P_pi V: the system's transpose.
+            rhs = v_backup - self.discount * (self.expected_next(v) * policy).sum(axis=1)
+            v = self.occupancy_solver(policy).solve(rhs, trans="T")
         q = self.soft_q(reward, v)
         v = logsumexp_rows(q)
         return SoftSolution(q=q, v=v, policy=np.exp(q - v[:, None]), iterations=iteration)
@@ -152,6 +183,10 @@ class MDP:
         )
 
     # -------------------------------------------------------------- occupancy
+    def system_matrix(self, policy: np.ndarray) -> sp.csc_matrix:
+        """I - gamma P_pi^T in CSC, assembled into a structure fixed at construction."""
+        return self._system.assemble(np.asarray(policy, dtype=np.float64), self.probabilities, self.discount)
+
     def policy_matrix(self, policy: np.ndarray) -> sp.csr_matrix:
         """P_pi as a sparse S x S matrix: P_pi[s, s'] = sum_a pi(a|s) T(s'|s,a)."""
         weights = sp.csr_matrix(
@@ -173,10 +208,7 @@ class MDP:
 
     def occupancy_solver(self, policy: np.ndarray) -> spla.SuperLU:
         """Sparse LU of (I - gamma P_pi^T); solve(b) gives occupancies, solve(b, 'T') values."""
-        system = sp.identity(self.n_states, format="csc") - self.discount * (
-            self.policy_matrix(policy).T.tocsc()
-        )
-        return spla.splu(system.tocsc(), permc_spec=_ORDERING)
+        return spla.splu(self.system_matrix(policy), permc_spec=_ORDERING)
 
     def value(self, policy: np.ndarray, reward: np.ndarray, start: np.ndarray | None = None) -> float:
         """Expected discounted return of a policy from a start distribution (uniform default)."""
@@ -192,3 +224,112 @@ class MDP:
         draws = rng.random(len(states))[:, None] * cumulative[:, -1:]
         index = np.minimum((draws >= cumulative).sum(axis=1), probs.shape[1] - 1)
         return self.successors[states, actions, index]
+
+
+@dataclass(frozen=True)
+class _SystemStructure:
+    """Sparsity of I - gamma P_pi^T, which no policy changes: built once, refilled per policy.
+
+    Column j of I - gamma P_pi^T is row j of I - gamma P_pi, so the CSR layout of the (s, s')
+    pairs (diagonal included) read as CSC is the system matrix.
+    """
+
+    indptr: np.ndarray
+    indices: np.ndarray
+    slot: np.ndarray  # (S*A*K,) position in data of each (s, a, k) successor entry
+    diagonal: np.ndarray  # position in data of each (s, s)
+    n_states: int
+
+    @classmethod
+    def build(cls, successors: np.ndarray) -> _SystemStructure:
+        n_states, n_actions, k = successors.shape
+        rows = np.repeat(np.arange(n_states), n_actions * k)
+        pairs = rows * n_states + successors.ravel()
+        diagonal_pairs = np.arange(n_states) * (n_states + 1)
+        unique, inverse = np.unique(np.concatenate([pairs, diagonal_pairs]), return_inverse=True)
+        indptr = np.searchsorted(unique // n_states, np.arange(n_states + 1))
+        return cls(
+            indptr=indptr.astype(np.int32),
+            indices=(unique % n_states).astype(np.int32),
+            slot=inverse[: len(pairs)],
+            diagonal=inverse[len(pairs) :],
+            n_states=n_states,
+        )
+
+    def assemble(self, policy: np.ndarray, probabilities: np.ndarray, discount: float) -> sp.csc_matrix:
+        weights = (policy[:, :, None] * probabilities).ravel()
+        data = -discount * np.bincount(self.slot, weights=weights, minlength=len(self.indices))
+        data[self.diagonal] += 1.0
+        return sp.csc_matrix((data, self.indices, self.indptr), shape=(self.n_states, self.n_states))
+
+
+class WarmSoftSolver:
+    """Soft-Bellman solves for a sequence of nearby rewards (an optimiser's iterates).
+
+    Keeps the last value function and one sparse LU of I - gamma P_pi^T. A solve runs
+    chord-Newton steps with that factor (one triangular solve each); only when they contract
+    too slowly is the system refactorised at the current policy (a true Newton step). The
+    gradient's occupancy solve is refined to `tol` with the same factor as preconditioner. For
+    small changes in the reward a solve costs a few triangular solves instead of a
+    factorisation; the results match MDP.solve_soft / MDP.occupancy to the tolerance.
+    """
+
+    def __init__(self, mdp: MDP, tol: float = 1e-8, max_iterations: int = 200) -> None:
+        self.mdp = mdp
+        self.tol = tol
+        self.max_iterations = max_iterations
+        self.v: np.ndarray | None = None
+        self._factor: spla.SuperLU | None = None
+        self.factorisations = 0
+
+    def _refactor(self, policy: np.ndarray) -> spla.SuperLU:
+        self._factor = self.mdp.occupancy_solver(policy)
+        self.factorisations += 1
+        return self._factor
+
+    def solve(self, reward: np.ndarray) -> SoftSolution:
+        mdp = self.mdp
+        reward = np.asarray(reward, dtype=np.float64)
+        v = np.zeros(mdp.n_states) if self.v is None else self.v
+        previous_residual = np.inf
+        fresh = False
+        for iteration in range(1, self.max_iterations + 1):
+            q = mdp.soft_q(reward, v)
+            v_backup = logsumexp_rows(q)
+            difference = v_backup - v
+            residual = float(np.max(np.abs(difference)))
+            if residual < self.tol:
+                break
+            policy = np.exp(q - v_backup[:, None])
+            if self._factor is None or (residual > 0.25 * previous_residual and not fresh):
+                self._refactor(policy)
+                fresh = True
+            else:
+                fresh = False
+            # Newton step with the (possibly stale) Jacobian: J^T dv = B(V) - V.
+            v = v + self._factor.solve(difference, trans="T")
+            previous_residual = residual
+        self.v = v_backup
+        v = v_backup
+        q = mdp.soft_q(reward, v)
+        v = logsumexp_rows(q)
+        return SoftSolution(q=q, v=v, policy=np.exp(q - v[:, None]), iterations=iteration)
+
+    def occupancy(self, policy: np.ndarray, start: np.ndarray) -> np.ndarray:
+        """(I - gamma P_pi^T) x = start, by iterative refinement with the cached factor."""
+        if self._factor is None:
+            return self._refactor(policy).solve(start)
+        system = self.mdp.system_matrix(policy)
+        x = self._factor.solve(start)
+        scale = max(float(np.max(np.abs(start))), 1e-300)
+        previous = np.inf
+        for _ in range(self.max_iterations):
+            residual = start - system @ x
+            size = float(np.max(np.abs(residual)))
+            if size <= 1e-12 * scale:
+                return x
+            if size > 0.25 * previous:
+                return self._refactor(policy).solve(start)
+            x = x + self._factor.solve(residual)
+            previous = size
+        return self._refactor(policy).solve(start)

@@ -1,0 +1,214 @@
+"""Apprenticeship learning (Abbeel & Ng 2004) and its supervised variant SAL.
+
+``fit`` is the projection method of Abbeel & Ng over the feature expectations of the positive
+demonstrations (proficiency > 0). Feature expectations mu(pi) are discounted feature counts
+over the same horizon and from the same empirical start states as the demonstrations (the
+toolkit compares 8-step demonstration counts with infinite-horizon occupancies; we do not).
+Each iteration plans the optimal deterministic policy of w . phi exactly (policy iteration,
+warm-started), computes its mu, and projects: mu_bar <- mu_bar + proj(mu - mu_bar) toward mu_E,
+w = mu_E - mu_bar, t = |w|. It stops when t < epsilon, |t - t_prev| < tol (the toolkit's test)
+or after ``max_iterations``.
+
+Abbeel & Ng return a mixture of the generated policies, not one reward. Which w we report is
+the option ``select``: ``"max_weight"`` (default, as Levine's toolkit does: the w whose policy
+gets the largest weight in the mixture min |sum_i lambda_i mu_i - mu_E| over the simplex),
+``"last"`` (the last projection's w) or ``"closest"`` (the w whose own mu is nearest mu_E).
+The initial policy is optimal for w_0 ~ U(0, 1)^F drawn from ``seed``, as in the toolkit.
+
+``fit_supervised`` is SAL, the LIRL paper's fully labelled reading of SSAL (Valko et al. 2012):
+the max-margin form of apprenticeship learning,
+
+    max_{|w|_2 <= 1} t   s.t.   w . (mu_E - mu_i) >= t      for every generated policy i,
+                                w . (mu_E - mu_g) >= kappa t  for every negative group g,
+
+where mu_g are the negative demonstrations' empirical feature expectations: the reward must
+rank the positives above the negatives by a margin as well as above every policy generated so
+far. The solution is the min-norm point of conv{mu_E - mu_i, (mu_E - mu_g) / kappa} (a
+simplex least-squares problem); each iteration adds the optimal policy of the current w and
+stops when that policy violates no constraint (margin within ``tol``) or t stops changing. With
+no negative demonstrations SAL is max-margin AL. The reported reward is the final w . phi.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .algorithms import FitResult, LinearRewardModel
+from .demos import DemonstrationCounts
+from .mdp import MDP
+from .planning import (
+    PolicySolution,
+    demonstration_statistics,
+    policy_iteration,
+    policy_visits,
+    simplex_least_squares,
+)
+
+__all__ = ["fit", "fit_supervised"]
+
+
+class _FeatureExpectations:
+    """mu(pi) of the optimal policy of a linear reward, matched to the positive demos."""
+
+    def __init__(self, mdp: MDP, features: np.ndarray, counts: DemonstrationCounts) -> None:
+        positive = counts.subset(lambda level: level > 0)
+        if positive.total == 0:
+            raise ValueError("apprenticeship learning needs demonstrations with proficiency > 0")
+        self.mdp = mdp
+        self.features = features
+        self.stats = demonstration_statistics(positive)
+        self.expert = features.T @ self.stats.visits
+        self.transition_t = mdp.transition.T.tocsr()
+        self._last: PolicySolution | None = None
+
+    def of_weights(self, w: np.ndarray) -> np.ndarray:
+        self._last = policy_iteration(self.mdp, self.features @ w, self._last)
+        visits, _ = policy_visits(
+            self.transition_t, self._last.policy, self.stats.start, self.stats.weights
+        )
+        return self.features.T @ visits
+
+
+def _initial_weights(
+    n_features: int, seed: int, init: FitResult | None
+) -> np.ndarray:
+    if init is not None and isinstance(init.model, LinearRewardModel):
+        if init.model.weights.shape == (n_features,):
+            return np.array(init.model.weights, dtype=np.float64)
+    return np.random.default_rng(seed).random(n_features)
+
+
+def _result(
+    name: str, features: np.ndarray, w: np.ndarray, started: float, **fields: object
+) -> FitResult:
+    model = LinearRewardModel(np.array(w, dtype=np.float64), 0.0)
+    return FitResult(
+        reward=model.predict(features),
+        algorithm=name,
+        seconds=time.perf_counter() - started,
+        model=model,
+        **fields,
+    )
+
+
+def fit(
+    mdp: MDP,
+    features: np.ndarray,
+    counts: DemonstrationCounts,
+    *,
+    seed: int = 0,
+    init: FitResult | None = None,
+    max_iterations: int = 100,
+    epsilon: float = 1e-3,
+    tol: float = 1e-4,
+    select: str = "max_weight",
+    **_: object,
+) -> FitResult:
+    """Abbeel & Ng's projection method on the positive demonstrations."""
+    if select not in ("max_weight", "last", "closest"):
+        raise ValueError(f"select must be 'max_weight', 'last' or 'closest', got {select!r}")
+    started = time.perf_counter()
+    features = np.asarray(features, dtype=np.float64)
+    fe = _FeatureExpectations(mdp, features, counts)
+    mu_e = fe.expert
+    weights = [_initial_weights(features.shape[1], seed, init)]
+    mus = [fe.of_weights(weights[0])]
+    mu_bar = mus[0]
+    margin, converged = np.inf, False
+    for iteration in range(1, max_iterations + 1):
+        if iteration > 1:
+            step = mus[-1] - mu_bar
+            denom = float(step @ step)
+            if denom > 0:
+                mu_bar = mu_bar + (float(step @ (mu_e - mu_bar)) / denom) * step
+        w = mu_e - mu_bar
+        previous, margin = margin, float(np.linalg.norm(w))
+        if margin <= epsilon or abs(previous - margin) <= tol:
+            converged = True
+            break
+        weights.append(w)
+        mus.append(fe.of_weights(w))
+    points = np.column_stack(mus)
+    mixture = simplex_least_squares(points, mu_e)
+    if select == "last":
+        chosen = len(weights) - 1
+    elif select == "closest":
+        chosen = int(np.argmin(np.linalg.norm(points - mu_e[:, None], axis=0)))
+    else:
+        chosen = int(np.argmax(mixture))
+    return _result(
+        "al",
+        features,
+        weights[chosen],
+        started,
+        iterations=len(weights) - 1,
+        objective=margin,
+        converged=converged,
+        info={
+            "demonstrations_used": fe.stats.n_demonstrations,
+            "select": select,
+            "chosen": chosen,
+            "mixture": mixture,
+            "margin": margin,
+        },
+    )
+
+
+def fit_supervised(
+    mdp: MDP,
+    features: np.ndarray,
+    counts: DemonstrationCounts,
+    *,
+    seed: int = 0,
+    init: FitResult | None = None,
+    max_iterations: int = 100,
+    tol: float = 1e-4,
+    negative_margin: float = 1.0,
+    **_: object,
+) -> FitResult:
+    """SAL: max-margin AL with the negative groups' feature expectations as extra constraints."""
+    if negative_margin <= 0:
+        raise ValueError(f"negative_margin must be positive, got {negative_margin}")
+    started = time.perf_counter()
+    features = np.asarray(features, dtype=np.float64)
+    fe = _FeatureExpectations(mdp, features, counts)
+    mu_e = fe.expert
+    negative = counts.subset(lambda level: level < 0)
+    mu_neg = negative.feature_expectations(features)  # (groups, F)
+    columns = [(mu_e - mu) / negative_margin for mu in mu_neg]
+    columns.append(mu_e - fe.of_weights(_initial_weights(features.shape[1], seed, init)))
+    w = np.zeros(features.shape[1])
+    margin, converged, iteration = 0.0, False, 0
+    for iteration in range(1, max_iterations + 1):
+        diffs = np.column_stack(columns)
+        point = diffs @ simplex_least_squares(diffs, np.zeros(len(mu_e)))
+        previous, margin = margin, float(np.linalg.norm(point))
+        if margin <= 1e-12:  # mu_E lies inside the hull: no separating direction is left
+            converged = True
+            break
+        w = point / margin
+        if iteration > 1 and abs(previous - margin) <= tol:
+            converged = True
+            break
+        generated = mu_e - fe.of_weights(w)
+        if float(w @ generated) >= margin - tol:  # the best response violates nothing
+            converged = True
+            break
+        columns.append(generated)
+    return _result(
+        "sal",
+        features,
+        w,
+        started,
+        iterations=iteration,
+        objective=margin,
+        converged=converged,
+        info={
+            "demonstrations_used": fe.stats.n_demonstrations,
+            "negative_demonstrations_used": negative.total,
+            "margin": margin,
+            "negative_margins": [float(w @ (mu_e - mu)) for mu in mu_neg],
+        },
+    )
