@@ -8,15 +8,16 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 
+from lirl_ros.commands import CommandError
+
+__all__ = ["CommandError", "build_parser", "main"]
+
 #: Modules under lirl_ros.commands that contribute subcommands, in help order.
 COMMAND_MODULES = ["files"]
-
-
-class CommandError(Exception):
-    """A user-facing failure: printed as 'lirl: error: ...' with exit status 2, no traceback."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -31,6 +32,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    # Small dense algebra on a 2-core machine: BLAS threads only contend (4x slower measured).
+    for variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(variable, "1")
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

@@ -80,6 +80,24 @@ def _initial_weights(
     return np.random.default_rng(seed).random(n_features)
 
 
+def _check_select(select: str) -> None:
+    if select not in ("max_weight", "last", "closest"):
+        raise ValueError(f"select must be 'max_weight', 'last' or 'closest', got {select!r}")
+
+
+def _select(
+    select: str, weights: list[np.ndarray], mus: list[np.ndarray], mu_e: np.ndarray
+) -> tuple[int, np.ndarray]:
+    """Index of the reported w among the generated ones, and the policies' mixture weights."""
+    points = np.column_stack(mus)
+    mixture = simplex_least_squares(points, mu_e)
+    if select == "last":
+        return len(weights) - 1, mixture
+    if select == "closest":
+        return int(np.argmin(np.linalg.norm(points - mu_e[:, None], axis=0))), mixture
+    return int(np.argmax(mixture)), mixture
+
+
 def _result(
     name: str, features: np.ndarray, w: np.ndarray, started: float, **fields: object
 ) -> FitResult:
@@ -107,8 +125,7 @@ def fit(
     **_: object,
 ) -> FitResult:
     """Abbeel & Ng's projection method on the positive demonstrations."""
-    if select not in ("max_weight", "last", "closest"):
-        raise ValueError(f"select must be 'max_weight', 'last' or 'closest', got {select!r}")
+    _check_select(select)
     started = time.perf_counter()
     features = np.asarray(features, dtype=np.float64)
     fe = _FeatureExpectations(mdp, features, counts)
@@ -130,14 +147,7 @@ def fit(
             break
         weights.append(w)
         mus.append(fe.of_weights(w))
-    points = np.column_stack(mus)
-    mixture = simplex_least_squares(points, mu_e)
-    if select == "last":
-        chosen = len(weights) - 1
-    elif select == "closest":
-        chosen = int(np.argmin(np.linalg.norm(points - mu_e[:, None], axis=0)))
-    else:
-        chosen = int(np.argmax(mixture))
+    chosen, mixture = _select(select, weights, mus, mu_e)
     return _result(
         "al",
         features,
@@ -166,9 +176,11 @@ def fit_supervised(
     max_iterations: int = 100,
     tol: float = 1e-4,
     negative_margin: float = 1.0,
+    select: str = "max_weight",
     **_: object,
 ) -> FitResult:
     """SAL: max-margin AL with the negative groups' feature expectations as extra constraints."""
+    _check_select(select)
     if negative_margin <= 0:
         raise ValueError(f"negative_margin must be positive, got {negative_margin}")
     started = time.perf_counter()
@@ -177,12 +189,12 @@ def fit_supervised(
     mu_e = fe.expert
     negative = counts.subset(lambda level: level < 0)
     mu_neg = negative.feature_expectations(features)  # (groups, F)
-    columns = [(mu_e - mu) / negative_margin for mu in mu_neg]
-    columns.append(mu_e - fe.of_weights(_initial_weights(features.shape[1], seed, init)))
-    w = np.zeros(features.shape[1])
+    weights = [_initial_weights(features.shape[1], seed, init)]
+    mus = [fe.of_weights(weights[0])]
+    negative_columns = [(mu_e - mu) / negative_margin for mu in mu_neg]
     margin, converged, iteration = 0.0, False, 0
     for iteration in range(1, max_iterations + 1):
-        diffs = np.column_stack(columns)
+        diffs = np.column_stack(negative_columns + [mu_e - mu for mu in mus])
         point = diffs @ simplex_least_squares(diffs, np.zeros(len(mu_e)))
         previous, margin = margin, float(np.linalg.norm(point))
         if margin <= 1e-12:  # mu_E lies inside the hull: no separating direction is left
@@ -192,15 +204,16 @@ def fit_supervised(
         if iteration > 1 and abs(previous - margin) <= tol:
             converged = True
             break
-        generated = mu_e - fe.of_weights(w)
-        if float(w @ generated) >= margin - tol:  # the best response violates nothing
+        weights.append(w)
+        mus.append(fe.of_weights(w))
+        if float(w @ (mu_e - mus[-1])) >= margin - tol:  # the best response violates nothing
             converged = True
             break
-        columns.append(generated)
+    chosen, mixture = _select(select, weights, mus, mu_e)
     return _result(
         "sal",
         features,
-        w,
+        weights[chosen],
         started,
         iterations=iteration,
         objective=margin,
@@ -209,6 +222,9 @@ def fit_supervised(
             "demonstrations_used": fe.stats.n_demonstrations,
             "negative_demonstrations_used": negative.total,
             "margin": margin,
-            "negative_margins": [float(w @ (mu_e - mu)) for mu in mu_neg],
+            "select": select,
+            "chosen": chosen,
+            "mixture": mixture,
+            "negative_margins": [float(weights[chosen] @ (mu_e - mu)) for mu in mu_neg],
         },
     )

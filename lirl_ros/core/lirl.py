@@ -25,6 +25,7 @@ from typing import Literal
 
 import numpy as np
 import scipy.linalg as sla
+import scipy.sparse as sp
 from scipy.optimize import minimize
 
 from .algorithms import FitResult
@@ -165,6 +166,16 @@ class LIRLObjective:
         self.features = np.asarray(features, dtype=np.float64)
         self.inducing_states = np.asarray(inducing_states, dtype=np.int64)
         self.inducing_features = self.features[self.inducing_states]
+        # States sharing a feature vector share every kernel row: work on the distinct rows.
+        self.distinct_features, self.feature_group = np.unique(
+            self.features, axis=0, return_inverse=True
+        )
+        self.feature_group = self.feature_group.ravel()
+        n_distinct = len(self.distinct_features)
+        self._group_sum = sp.csr_matrix(
+            (np.ones(len(self.features)), (self.feature_group, np.arange(len(self.features)))),
+            shape=(n_distinct, len(self.features)),
+        )
         m = len(self.inducing_states)
         self.inducing_leverage = np.broadcast_to(
             np.asarray(inducing_leverage, dtype=np.float64), (m,)
@@ -198,14 +209,15 @@ class LIRLObjective:
         kernel = SquaredExponentialARD.from_theta(theta, self.position_noise)
         base_uu = kernel(self.inducing_features)
         k_uu = self.uu_correlation * base_uu
-        base_ru = kernel(self.features, self.inducing_features)
+        base_ru = kernel(self.distinct_features, self.inducing_features)  # distinct rows only
         chol, _ = robust_cholesky(k_uu)
         k_inv = sla.cho_solve((chol, True), np.eye(self.n_inducing))
+        k_inv_sq = k_inv @ k_inv
         alpha = k_inv @ u
 
         # IRL likelihood of every proficiency group, r_i = K_ru diag(d_i) alpha.
         scaled_alpha = self.group_correlation * alpha  # (groups, m)
-        rewards = base_ru @ scaled_alpha.T  # (S, groups)
+        rewards = (base_ru @ scaled_alpha.T)[self.feature_group]  # (S, groups)
         likelihood = 0.0
         reward_gradients = np.empty_like(rewards)
         for i in range(len(self.proficiencies)):
@@ -214,13 +226,14 @@ class LIRLObjective:
             )
             likelihood += lik.value
             reward_gradients[:, i] = lik.gradient
-        d_alpha = ((base_ru.T @ reward_gradients) * self.group_correlation.T).sum(axis=1)
-        grad_ru = reward_gradients @ scaled_alpha  # dJ/d base K_ru
+        distinct_gradients = self._group_sum @ reward_gradients  # (distinct rows, groups)
+        d_alpha = ((base_ru.T @ distinct_gradients) * self.group_correlation.T).sum(axis=1)
+        grad_ru = distinct_gradients @ scaled_alpha  # dJ/d base K over distinct rows
 
         log_det = 2.0 * np.log(np.diag(chol)).sum()
         gp = -0.5 * u @ alpha - 0.5 * log_det - 0.5 * self.n_inducing * np.log(2.0 * np.pi)
         lambdas = np.exp(theta[1:])
-        prior = -0.5 * float(np.sum(k_inv**2)) - float(np.log(lambdas + 1.0).sum())
+        prior = -0.5 * float(np.trace(k_inv_sq)) - float(np.log(lambdas + 1.0).sum())
         objective = likelihood + gp + prior
 
         b = k_inv @ d_alpha
@@ -229,10 +242,12 @@ class LIRLObjective:
             -np.outer(b, alpha)
             + 0.5 * np.outer(alpha, alpha)
             - 0.5 * k_inv
-            + k_inv @ k_inv @ k_inv
+            + k_inv_sq @ k_inv
         )
         grad_theta = kernel.contract_gradient(grad_uu * self.uu_correlation, base_uu, self.inducing_features)
-        grad_theta += kernel.contract_gradient(grad_ru, base_ru, self.features, self.inducing_features)
+        grad_theta += kernel.contract_gradient(
+            grad_ru, base_ru, self.distinct_features, self.inducing_features
+        )
         grad_theta[1:] -= lambdas / (lambdas + 1.0)
         parts = {"likelihood": likelihood, "gp": float(gp), "prior": prior}
         return float(objective), np.concatenate([grad_u, grad_theta]), parts

@@ -1,0 +1,187 @@
+"""Maximum margin planning (Ratliff, Bagnell & Zinkevich 2006) and its supervised variant SMMP.
+
+``fit`` minimises, over linear rewards r = Phi w of the positive demonstrations (proficiency > 0)
+pooled into one example (the counts are aggregated, so one loss-augmented plan per fit step),
+
+    f(w) = lambda/2 |w|^2 + max_pi [ w . mu(pi) + l . nu(pi) ] - w . mu_E,
+
+by the subgradient method: g = lambda w + mu(pi*) - mu_E, where pi* is the optimal policy of
+the loss-augmented reward w . phi(s) + l(s, a) (exact policy iteration, warm-started from the
+previous step's policy). mu and nu are a policy's discounted state-feature and state-action
+visits over the demonstrations' horizon from their empirical start states.
+
+Choices the paper leaves open:
+
+* loss ``loss="action"`` (default, the toolkit's): l(s, a) = 1 - c(s, a) / c(s) at states the
+  experts visited (the fraction of expert visits to s that took another action), 0 elsewhere;
+  ``loss="state"``: l(s, a) = 1 at states no expert visited (Ratliff et al.'s state Hamming
+  loss), 0 at visited ones.
+* L2 weight ``l2`` = lambda, default 0.1; step size eta_t = ``step_size`` / sqrt(t), default 1
+  (Ratliff et al.'s diminishing rule for the non-smooth objective), ``max_iterations`` 200.
+* the returned w is the iterate with the lowest objective (f is evaluated exactly at every
+  iterate from the same loss-augmented plan the subgradient uses); w_0 = 0 or ``init``.
+
+``fit_supervised`` is SMMP (the LIRL paper's supervised MMP): the same objective plus a hinge
+penalty that asks the learned value of every negative group g's feature expectations to lie
+below the positives' by a margin,
+
+    + C * sum_g (n_g / n_neg) * max(0, m_g + w . mu_g - w . mu_E),
+
+with m_g = ``negative_margin`` (default 1) times the negatives' discounted steps per
+demonstration: a negative demonstration counts as wrong at every step, the largest Hamming loss
+MMP's margin can take. C = ``negative_weight`` (default 1). Its subgradient C (mu_g - mu_E) is
+added while the hinge is active.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .algorithms import FitResult, LinearRewardModel
+from .demos import DemonstrationCounts
+from .mdp import MDP
+from .planning import (
+    PolicySolution,
+    demonstration_statistics,
+    policy_iteration,
+    policy_visits,
+)
+
+__all__ = ["fit", "fit_supervised", "loss_matrix"]
+
+
+def loss_matrix(state_action: np.ndarray, kind: str = "action") -> np.ndarray:
+    """The (S, A) loss l(s, a) of a policy against the demonstrations' (state, action) counts."""
+    visits = state_action.sum(axis=1)
+    visited = visits > 0
+    if kind == "action":
+        loss = np.zeros_like(state_action)
+        loss[visited] = 1.0 - state_action[visited] / visits[visited, None]
+        return loss
+    if kind == "state":
+        return np.repeat((~visited)[:, None].astype(np.float64), state_action.shape[1], axis=1)
+    raise ValueError(f"loss must be 'action' or 'state', got {kind!r}")
+
+
+def _subgradient(
+    mdp: MDP,
+    features: np.ndarray,
+    counts: DemonstrationCounts,
+    *,
+    init: FitResult | None,
+    l2: float,
+    step_size: float,
+    max_iterations: int,
+    loss: str,
+    negatives: list[tuple[float, np.ndarray, float]],
+) -> tuple[np.ndarray, float, int, dict[str, object]]:
+    """Shared subgradient loop; negatives are (weight, mu_g, margin_g) hinge terms."""
+    positive = counts.subset(lambda level: level > 0)
+    if positive.total == 0:
+        raise ValueError("MMP needs demonstrations with proficiency > 0")
+    stats = demonstration_statistics(positive)
+    mu_e = features.T @ stats.visits
+    losses = loss_matrix(stats.state_action, loss)
+    transition_t = mdp.transition.T.tocsr()
+    w = np.zeros(features.shape[1])
+    if init is not None and isinstance(init.model, LinearRewardModel):
+        if init.model.weights.shape == w.shape:
+            w = np.array(init.model.weights, dtype=np.float64)
+    best_w, best_f = w.copy(), np.inf
+    plan: PolicySolution | None = None
+    history = []
+    for iteration in range(1, max_iterations + 1):
+        reward = features @ w
+        plan = policy_iteration(mdp, reward[:, None] + losses, plan)
+        visits, sa_visits = policy_visits(transition_t, plan.policy, stats.start, stats.weights)
+        mu = features.T @ visits
+        objective = 0.5 * l2 * float(w @ w) + float(w @ (mu - mu_e)) + float(
+            np.sum(losses * sa_visits)
+        )
+        gradient = l2 * w + mu - mu_e
+        for weight, mu_g, margin in negatives:
+            hinge = margin + float(w @ (mu_g - mu_e))
+            if hinge > 0:
+                objective += weight * hinge
+                gradient = gradient + weight * (mu_g - mu_e)
+        history.append(objective)
+        if objective < best_f:
+            best_w, best_f = w.copy(), objective
+        w = w - (step_size / np.sqrt(iteration)) * gradient
+    info = {"demonstrations_used": positive.total, "loss": loss, "objective_history": history}
+    return best_w, best_f, max_iterations, info
+
+
+def _result(name: str, features: np.ndarray, w: np.ndarray, f: float, iterations: int,
+            started: float, info: dict[str, object]) -> FitResult:
+    model = LinearRewardModel(w, 0.0)
+    return FitResult(
+        reward=model.predict(features),
+        algorithm=name,
+        seconds=time.perf_counter() - started,
+        iterations=iterations,
+        objective=f,
+        converged=True,
+        model=model,
+        info=info,
+    )
+
+
+def fit(
+    mdp: MDP,
+    features: np.ndarray,
+    counts: DemonstrationCounts,
+    *,
+    seed: int = 0,
+    init: FitResult | None = None,
+    l2: float = 0.1,
+    step_size: float = 1.0,
+    max_iterations: int = 200,
+    loss: str = "action",
+    **_: object,
+) -> FitResult:
+    """MMP on the positive demonstrations (deterministic: ``seed`` is unused)."""
+    started = time.perf_counter()
+    features = np.asarray(features, dtype=np.float64)
+    w, f, iterations, info = _subgradient(
+        mdp, features, counts, init=init, l2=l2, step_size=step_size,
+        max_iterations=max_iterations, loss=loss, negatives=[],
+    )
+    return _result("mmp", features, w, f, iterations, started, info)
+
+
+def fit_supervised(
+    mdp: MDP,
+    features: np.ndarray,
+    counts: DemonstrationCounts,
+    *,
+    seed: int = 0,
+    init: FitResult | None = None,
+    l2: float = 0.1,
+    step_size: float = 1.0,
+    max_iterations: int = 200,
+    loss: str = "action",
+    negative_weight: float = 1.0,
+    negative_margin: float = 1.0,
+    **_: object,
+) -> FitResult:
+    """SMMP: MMP plus a hinge keeping the negatives' learned value below the positives'."""
+    started = time.perf_counter()
+    features = np.asarray(features, dtype=np.float64)
+    negative = counts.subset(lambda level: level < 0)
+    n_neg = max(negative.total, 1)
+    mass = negative.discounted_visits.sum(axis=1) / np.maximum(negative.n_demonstrations, 1)
+    negatives = [
+        (negative_weight * n / n_neg, mu_g, negative_margin * float(m))
+        for n, mu_g, m in zip(
+            negative.n_demonstrations, negative.feature_expectations(features), mass
+        )
+    ]
+    w, f, iterations, info = _subgradient(
+        mdp, features, counts, init=init, l2=l2, step_size=step_size,
+        max_iterations=max_iterations, loss=loss, negatives=negatives,
+    )
+    info["negative_demonstrations_used"] = negative.total
+    return _result("smmp", features, w, f, iterations, started, info)
