@@ -1,0 +1,193 @@
+"""The installed layout is what `ros2 run` and the ament index expect.
+
+`ros2 run PKG EXE` finds PKG's prefix through the ament index on AMENT_PREFIX_PATH
+(share/ament_index/resource_index/packages/PKG) and runs <prefix>/lib/PKG/EXE. In the venv
+the prefix is sys.prefix; these tests look things up exactly that way. They check files, not
+imports, so they pass before every entry point's module exists.
+"""
+
+from __future__ import annotations
+
+import ast
+import importlib.metadata
+import importlib.util
+import os
+import subprocess
+import sys
+from pathlib import Path
+from xml.etree import ElementTree
+
+import pytest
+
+ament_index_python = pytest.importorskip(
+    "ament_index_python", reason="needs the ROS 2 wheels (scripts/bootstrap.sh)"
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = "lirl_ros"
+
+
+def declared_executables() -> dict[str, str]:
+    """setup.py's EXECUTABLES (name -> "module:function"), read without running setup()."""
+    tree = ast.parse((ROOT / "setup.py").read_text())
+    for node in tree.body:
+        targets = node.targets if isinstance(node, ast.Assign) else []
+        if any(isinstance(t, ast.Name) and t.id == "EXECUTABLES" for t in targets):
+            return ast.literal_eval(node.value)
+    raise AssertionError("setup.py defines no EXECUTABLES dict")
+
+
+EXECUTABLES = declared_executables()
+
+
+@pytest.fixture
+def venv_ament_prefix(monkeypatch: pytest.MonkeyPatch) -> Path:
+    """AMENT_PREFIX_PATH set to the venv prefix, as a sourced ROS workspace would set it."""
+    monkeypatch.setenv("AMENT_PREFIX_PATH", sys.prefix)
+    return Path(sys.prefix)
+
+
+def test_entry_points_are_the_expected_set():
+    assert EXECUTABLES == {
+        "lirl": "lirl_ros.cli:main",
+        "objectworld_sim": "lirl_ros.nodes.objectworld_sim:main",
+        "demonstrator": "lirl_ros.nodes.demonstrator:main",
+        "expert_demonstrator": "lirl_ros.nodes.demonstrator:main_expert",
+        "inverted_demonstrator": "lirl_ros.nodes.demonstrator:main_inverted",
+        "learner": "lirl_ros.nodes.learner:main",
+        "recorder": "lirl_ros.nodes.recorder:main",
+        "replay": "lirl_ros.nodes.replay:main",
+    }
+
+
+def test_package_prefix_is_the_venv(venv_ament_prefix):
+    prefix = ament_index_python.get_package_prefix(PACKAGE)
+    assert Path(prefix).resolve() == venv_ament_prefix.resolve()
+
+
+@pytest.mark.parametrize("exe", sorted(EXECUTABLES))
+def test_ros2_run_executable(venv_ament_prefix, exe):
+    """<prefix>/lib/lirl_ros/<exe> exists, is executable, and runs the declared entry point."""
+    prefix = Path(ament_index_python.get_package_prefix(PACKAGE))
+    path = prefix / "lib" / PACKAGE / exe
+    assert path.is_file(), f"{path} missing: run scripts/bootstrap.sh"
+    assert os.access(path, os.X_OK), f"{path} is not executable"
+    text = path.read_text()
+    module, _, func = EXECUTABLES[exe].partition(":")
+    assert f"from {module} import {func}" in text, f"{path} is stale: run scripts/bootstrap.sh"
+    first = text.splitlines()[0]
+    assert first.startswith("#!")
+    interpreter = first[2:].strip()
+    if interpreter != "/bin/sh":  # the /bin/sh trampoline names the interpreter on line 2
+        assert os.access(interpreter, os.X_OK), f"{path}: no interpreter {interpreter}"
+        assert Path(interpreter).resolve() == Path(sys.executable).resolve()
+
+
+def test_console_scripts_match(venv_ament_prefix):
+    dist = importlib.metadata.distribution(PACKAGE)
+    scripts = {ep.name: ep.value for ep in dist.entry_points if ep.group == "console_scripts"}
+    assert scripts == EXECUTABLES
+    bindir = Path(sys.executable).parent
+    for name in EXECUTABLES:
+        assert os.access(bindir / name, os.X_OK), f"console script {name} missing in {bindir}"
+
+
+def test_share_package_xml(venv_ament_prefix):
+    share = Path(ament_index_python.get_package_share_directory(PACKAGE))
+    installed = share / "package.xml"
+    assert installed.is_file()
+    assert installed.read_text() == (ROOT / "package.xml").read_text(), (
+        "installed package.xml is stale: run scripts/bootstrap.sh"
+    )
+
+
+def test_versions_agree():
+    root = ElementTree.parse(ROOT / "package.xml").getroot()
+    version = root.findtext("version").strip()
+    assert importlib.metadata.version(PACKAGE) == version
+    init = (ROOT / PACKAGE / "__init__.py").read_text()
+    assert f'__version__ = "{version}"' in init
+
+
+def test_package_xml_dependencies():
+    root = ElementTree.parse(ROOT / "package.xml").getroot()
+    assert root.get("format") == "3"
+    assert root.findtext("name") == PACKAGE
+    assert root.findtext("export/build_type") == "ament_python"
+    run = {e.text for tag in ("depend", "exec_depend") for e in root.iter(tag)}
+    for dep in (
+        "rclpy",
+        "std_msgs",
+        "geometry_msgs",
+        "nav_msgs",
+        "builtin_interfaces",
+        "lirl_interfaces",
+        "python3-numpy",
+        "python3-scipy",
+        "python3-matplotlib",
+    ):
+        assert dep in run, f"package.xml lacks exec_depend {dep}"
+    assert "python3-pytest" in {e.text for e in root.iter("test_depend")}
+
+
+def test_interfaces_in_ament_index(venv_ament_prefix):
+    packages = ament_index_python.get_packages_with_prefixes()
+    assert "lirl_interfaces" in packages
+    assert Path(packages["lirl_interfaces"]).resolve() == venv_ament_prefix.resolve()
+    content, _ = ament_index_python.get_resource("rosidl_interfaces", "lirl_interfaces")
+    interfaces = set(content.split())
+    for name in ("ObjectPlacement", "ObjectWorld", "Demonstration", "RewardGrid", "LearnerStatus"):
+        assert f"msg/{name}.msg" in interfaces
+    share = Path(ament_index_python.get_package_share_directory("lirl_interfaces"))
+    assert (share / "package.xml").is_file()
+
+
+def test_interface_definitions_installed_match_sources(venv_ament_prefix):
+    share = Path(ament_index_python.get_package_share_directory("lirl_interfaces"))
+    for source in sorted((ROOT / "msg_defs" / "msg").glob("*.msg")):
+        installed = share / "msg" / source.name
+        assert installed.is_file(), f"{installed} missing"
+        assert installed.read_text() == source.read_text(), (
+            f"{source.name} changed since lirl_interfaces was built: run scripts/bootstrap.sh"
+        )
+
+
+def _fake_package(root: Path) -> None:
+    """A stand-in lirl_ros whose entry points report who ran them and exit with 3."""
+    for target in EXECUTABLES.values():
+        module, _, func = target.partition(":")
+        parts = module.split(".")
+        for depth in range(1, len(parts)):
+            init = root.joinpath(*parts[:depth], "__init__.py")
+            init.parent.mkdir(parents=True, exist_ok=True)
+            init.touch()
+        path = root.joinpath(*parts[:-1], parts[-1] + ".py")
+        body = path.read_text() if path.exists() else "import os\nimport sys\n"
+        body += (
+            f"\ndef {func}():\n"
+            f"    print('{target}', sys.executable,"
+            " os.environ.get('_ROS_WHEELS_BOOTSTRAP_COMPLETE'))\n"
+            "    return 3\n"
+        )
+        path.write_text(body)
+
+
+def test_wrappers_run_their_entry_points(venv_ament_prefix, tmp_path):
+    """Each lib/ wrapper starts the venv's Python and calls its function (exit code kept).
+
+    A stand-in lirl_ros on PYTHONPATH (ahead of the installed one) keeps this independent of
+    the real modules' state.
+    """
+    _fake_package(tmp_path)
+    env = dict(os.environ, PYTHONPATH=str(tmp_path))
+    lib = Path(ament_index_python.get_package_prefix(PACKAGE)) / "lib" / PACKAGE
+    for exe, target in sorted(EXECUTABLES.items()):
+        result = subprocess.run(
+            [str(lib / exe)], capture_output=True, text=True, timeout=60, cwd="/", env=env
+        )
+        assert result.returncode == 3, (exe, result.stdout, result.stderr)
+        name, interpreter, bootstrapped = result.stdout.split()
+        assert name == target
+        assert Path(interpreter).parent.resolve() == Path(sys.executable).parent.resolve()
+        if importlib.util.find_spec("ros_wheels_bootstrapper") is not None:
+            assert bootstrapped == "1", "the ROS wheels' library path re-exec did not happen"
