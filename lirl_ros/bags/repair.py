@@ -13,6 +13,7 @@ In place, the originals are never deleted: they move to ``<bag>/unrepaired-<UTC 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
@@ -405,6 +406,11 @@ class _Rewriter:
                 "bag, dropped"
             )
             return None
+        if rec.message_encoding != "cdr":  # rosbag2 readers refuse the whole bag otherwise
+            self.report.warnings.append(
+                f"{rec.topic}: message encoding {rec.message_encoding!r} is not CDR, dropped"
+            )
+            return None
         msgdef, digest = schema.data, self.hints.get(rec.topic, {}).get("type_description_hash")
         if not digest or self.hints.get(rec.topic, {}).get("type") != schema.name:
             digest = self._hash(schema)
@@ -515,7 +521,8 @@ def repair_bag(
         report.metadata = "present but stale"
     if not report.needed:
         for entry in (metadata or {}).get("topics_with_message_count") or []:
-            report.messages[entry["topic_metadata"]["name"]] = int(entry["message_count"])
+            with contextlib.suppress(KeyError, TypeError, ValueError):
+                report.messages[entry["topic_metadata"]["name"]] = int(entry["message_count"])
         return report
     if (pid := live_recorder(bag)) is not None:
         raise BagInUseError(bag, f"still being recorded by process {pid}; stop it first")
