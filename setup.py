@@ -18,7 +18,11 @@ from pathlib import Path
 from xml.etree import ElementTree
 
 from setuptools import find_packages, setup
-from setuptools.command.editable_wheel import editable_wheel
+
+try:  # setuptools >= 64 (PEP 660); older ones (e.g. Ubuntu 22.04's) only build for colcon
+    from setuptools.command.editable_wheel import editable_wheel
+except ImportError:  # pragma: no cover
+    editable_wheel = None
 
 PACKAGE = "lirl_ros"
 HERE = Path(__file__).resolve().parent
@@ -59,7 +63,7 @@ def shebang(interpreter: str) -> str:
     """
     if len(interpreter) < 120 and " " not in interpreter:
         return f"#!{interpreter}\n"
-    quoted = interpreter.replace('"', '\\"')
+    quoted = "".join("\\" + c if c in '\\"$`' else c for c in interpreter)
     return f"#!/bin/sh\n'''exec' \"{quoted}\" \"$0\" \"$@\"\n' '''\n"
 
 
@@ -88,7 +92,7 @@ def write_wrappers(interpreter: str) -> list[str]:
     return paths
 
 
-class editable_wheel_with_data(editable_wheel):
+class editable_wheel_with_data(editable_wheel or object):
     """``pip install -e .`` that installs data_files (ament marker, package.xml, lib/ wrappers).
 
     setuptools' editable wheels mean to install data files like a normal wheel, but ask the
@@ -123,7 +127,7 @@ setup(
     install_requires=["numpy", "scipy", "matplotlib", "tqdm", "rosbags>=0.11.9"],
     extras_require={"test": ["pytest", "mcap", "mcap-ros2-support"]},
     zip_safe=False,
-    cmdclass={"editable_wheel": editable_wheel_with_data},
+    cmdclass={"editable_wheel": editable_wheel_with_data} if editable_wheel else {},
     entry_points={
         "console_scripts": [f"{name} = {target}" for name, target in EXECUTABLES.items()],
     },
