@@ -8,8 +8,9 @@
 # Each step is skipped when a stamp in .venv/.lirl-bootstrap/ matches the hash of its inputs,
 # so a second run takes about a second. Progress goes to stderr.
 #
-# Usage: scripts/bootstrap.sh [--force] [--relock]
-#   --force   redo every step
+# Usage: scripts/bootstrap.sh [--force] [--fresh] [--relock]
+#   --force   redo every step in the existing venv
+#   --fresh   delete .venv and start over (drops packages no longer in requirements.lock)
 #   --relock  re-resolve the top-level requirements below in a scratch venv and rewrite
 #             requirements.lock with every resolved version (then installs as usual)
 # Environment: PYTHON (interpreter that creates the venv, default python3).
@@ -42,12 +43,14 @@ log() { printf '[bootstrap] %s\n' "$*" >&2; }
 die() { log "error: $*"; exit 1; }
 
 force=0
+fresh=0
 relock=0
 for arg in "$@"; do
   case "$arg" in
     --force) force=1 ;;
+    --fresh) fresh=1 ;;
     --relock) relock=1 ;;
-    -h|--help) sed -n '2,16p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,18p' "${BASH_SOURCE[0]}" | grep '^#' | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) die "unknown argument: $arg" ;;
   esac
 done
@@ -119,6 +122,10 @@ PY
 [[ -f "$LOCK" ]] || die "missing $LOCK"
 
 # 1. the venv -------------------------------------------------------------------------------
+if [[ $fresh -eq 1 && -d "$VENV" ]]; then
+  log "--fresh: removing $VENV"
+  rm -rf "$VENV"
+fi
 if [[ -f "$STAMPS/venv" && "$(cat "$STAMPS/venv")" != "$VENV" ]]; then
   log "the checkout moved (venv was made for $(cat "$STAMPS/venv")): recreating .venv"
   rm -rf "$VENV"

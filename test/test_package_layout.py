@@ -12,6 +12,7 @@ import ast
 import importlib.metadata
 import importlib.util
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -106,7 +107,8 @@ def test_versions_agree():
     version = root.findtext("version").strip()
     assert importlib.metadata.version(PACKAGE) == version
     init = (ROOT / PACKAGE / "__init__.py").read_text()
-    assert f'__version__ = "{version}"' in init
+    found = re.search(r"^__version__\s*=\s*[\"']([^\"']+)[\"']", init, re.MULTILINE)
+    assert found and found.group(1) == version, "lirl_ros.__version__ differs from package.xml"
 
 
 def test_package_xml_dependencies():
