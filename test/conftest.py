@@ -42,6 +42,8 @@ from pathlib import Path
 
 import pytest
 
+import lirl_ros  # noqa: F401  (first: limits BLAS threads before numpy loads)
+
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 # Domain ids handed out. 0 (the default) is left to everything else; above 101, the DDS ports

@@ -41,9 +41,13 @@ class Demonstration:
         states = np.asarray(self.states, dtype=np.int64).ravel()
         actions = np.asarray(self.actions, dtype=np.int64).ravel()
         if states.shape != actions.shape:
-            raise ValueError(f"states ({len(states)}) and actions ({len(actions)}) differ in length")
+            raise ValueError(
+                f"states ({len(states)}) and actions ({len(actions)}) differ in length"
+            )
         if not np.isfinite(self.proficiency) or not -1.0 <= self.proficiency <= 1.0:
-            raise ValueError(f"proficiency must be a finite number in [-1, 1], got {self.proficiency}")
+            raise ValueError(
+                f"proficiency must be a finite number in [-1, 1], got {self.proficiency}"
+            )
         object.__setattr__(self, "states", states)
         object.__setattr__(self, "actions", actions)
         object.__setattr__(self, "proficiency", float(self.proficiency))

@@ -70,9 +70,15 @@ def _require(arrays: dict[str, np.ndarray], names: tuple[str, ...], path: Path) 
 
 def _integer(path: Path, name: str, array: np.ndarray, ndim: int) -> np.ndarray:
     if array.ndim != ndim:
-        raise FileFormatError(f"{path}: {name} must have {ndim} dimension(s), has shape {array.shape}")
+        raise FileFormatError(
+            f"{path}: {name} must have {ndim} dimension(s), has shape {array.shape}"
+        )
     if array.dtype.kind not in "iu":
-        if array.dtype.kind == "f" and np.all(np.isfinite(array)) and np.all(array == np.round(array)):
+        if (
+            array.dtype.kind == "f"
+            and np.all(np.isfinite(array))
+            and np.all(array == np.round(array))
+        ):
             return array.astype(np.int64)
         raise FileFormatError(f"{path}: {name} must hold integers, has dtype {array.dtype}")
     return array.astype(np.int64)
@@ -103,9 +109,7 @@ def load_world(path: str | Path, need_true_reward: bool = False) -> TabularProbl
     if n_states == 0 or successors.shape[1] == 0:
         raise FileFormatError(f"{path}: transition_successors has no states or no actions")
     if successors.min() < 0 or successors.max() >= n_states:
-        raise FileFormatError(
-            f"{path}: transition_successors has indices outside [0, {n_states})"
-        )
+        raise FileFormatError(f"{path}: transition_successors has indices outside [0, {n_states})")
     if probabilities.min() < 0:
         raise FileFormatError(f"{path}: transition_probabilities has negative entries")
     sums = probabilities.sum(axis=2)

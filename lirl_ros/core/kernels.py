@@ -37,7 +37,9 @@ class SquaredExponentialARD:
         self.lambdas = np.asarray(self.lambdas, dtype=np.float64).ravel()
 
     @classmethod
-    def from_theta(cls, theta: np.ndarray, position_noise: float = POSITION_NOISE) -> SquaredExponentialARD:
+    def from_theta(
+        cls, theta: np.ndarray, position_noise: float = POSITION_NOISE
+    ) -> SquaredExponentialARD:
         theta = np.asarray(theta, dtype=np.float64)
         return cls(float(np.exp(theta[0])), np.exp(theta[1:]), position_noise)
 
@@ -95,7 +97,9 @@ class SquaredExponentialARD:
         wk = weights * kernel
         d_log_beta = wk.sum()
         distance_term = (
-            wk.sum(axis=1) @ (x**2) + wk.sum(axis=0) @ (y**2) - 2.0 * np.einsum("ik,ik->k", x, wk @ y)
+            wk.sum(axis=1) @ (x**2)
+            + wk.sum(axis=0) @ (y**2)
+            - 2.0 * np.einsum("ik,ik->k", x, wk @ y)
         )
         noise_total = d_log_beta - (np.trace(wk) if symmetric else 0.0)
         d_lambda = -0.5 * (distance_term + self.position_noise * noise_total)

@@ -125,7 +125,9 @@ class LIRLModel:
 
     def _cross(self, features: np.ndarray, proficiency: float) -> np.ndarray:
         correlation = leverage_correlation([proficiency], self.inducing_leverage)
-        return correlation * self.kernel(np.asarray(features, dtype=np.float64), self.inducing_features)
+        return correlation * self.kernel(
+            np.asarray(features, dtype=np.float64), self.inducing_features
+        )
 
     def predict(self, features: np.ndarray, proficiency: float = 1.0) -> np.ndarray:
         """Reward of a proficiency-l demonstrator (the expert's by default) at any features."""
@@ -239,12 +241,11 @@ class LIRLObjective:
         b = k_inv @ d_alpha
         grad_u = b - alpha
         grad_uu = (
-            -np.outer(b, alpha)
-            + 0.5 * np.outer(alpha, alpha)
-            - 0.5 * k_inv
-            + k_inv_sq @ k_inv
+            -np.outer(b, alpha) + 0.5 * np.outer(alpha, alpha) - 0.5 * k_inv + k_inv_sq @ k_inv
         )
-        grad_theta = kernel.contract_gradient(grad_uu * self.uu_correlation, base_uu, self.inducing_features)
+        grad_theta = kernel.contract_gradient(
+            grad_uu * self.uu_correlation, base_uu, self.inducing_features
+        )
         grad_theta += kernel.contract_gradient(
             grad_ru, base_ru, self.distinct_features, self.inducing_features
         )
@@ -262,7 +263,9 @@ class LIRLObjective:
             return 1e30, np.zeros_like(params)
         return -value, -gradient
 
-    def initial_params(self, u: np.ndarray, beta: float = INITIAL_BETA, lam: float = INITIAL_LAMBDA) -> np.ndarray:
+    def initial_params(
+        self, u: np.ndarray, beta: float = INITIAL_BETA, lam: float = INITIAL_LAMBDA
+    ) -> np.ndarray:
         n_lambda = self.features.shape[1]
         return np.concatenate([u, [np.log(beta)], np.full(n_lambda, np.log(lam))])
 
@@ -330,7 +333,9 @@ def fit(
     elif scheme == "single" or restarts <= 0:
         runs = [objective.initial_params(np.zeros(len(inducing)))]
     else:
-        runs = [objective.initial_params(rng.uniform(0.0, 1.0, len(inducing))) for _ in range(restarts)]
+        runs = [
+            objective.initial_params(rng.uniform(0.0, 1.0, len(inducing))) for _ in range(restarts)
+        ]
 
     iterations = 0
     if len(runs) > 1:

@@ -61,9 +61,9 @@ def fit(
     state_action = positive.state_action.sum(axis=0)
     design = _design(np.asarray(features, dtype=np.float64))
     x0 = np.zeros(design.shape[1])
-    if init is not None and isinstance(init.model, LinearRewardModel):
-        if init.model.weights.shape[0] == design.shape[1] - 1:
-            x0 = np.append(init.model.weights, init.model.bias)
+    warm = init is not None and isinstance(init.model, LinearRewardModel)
+    if warm and init.model.weights.shape[0] == design.shape[1] - 1:
+        x0 = np.append(init.model.weights, init.model.bias)
     result = minimize(
         objective,
         x0,

@@ -132,7 +132,7 @@ class MDP:
             raise ValueError(f"method must be 'newton' or 'iterate', got {method!r}")
         reward = np.asarray(reward, dtype=np.float64)
         v = np.zeros(self.n_states) if v_init is None else np.array(v_init, dtype=np.float64)
-        for iteration in range(1, max_iterations + 1):
+        for iteration in range(1, max_iterations + 1):  # noqa: B007 (used after the loop)
             q = self.soft_q(reward, v)
             v_new = logsumexp_rows(q)
             delta = np.max(np.abs(v_new - v))
@@ -148,7 +148,7 @@ class MDP:
     ) -> SoftSolution:
         reward = np.asarray(reward, dtype=np.float64)
         v = np.zeros(self.n_states) if v_init is None else np.array(v_init, dtype=np.float64)
-        for iteration in range(1, max_iterations + 1):
+        for iteration in range(1, max_iterations + 1):  # noqa: B007 (used after the loop)
             q = self.soft_q(reward, v)
             v_backup = logsumexp_rows(q)
             if np.max(np.abs(v_backup - v)) < tol:
@@ -167,7 +167,7 @@ class MDP:
         """Value iteration; the greedy policy of the converged Q (first action on ties)."""
         reward = np.asarray(reward, dtype=np.float64)
         v = np.zeros(self.n_states)
-        for iteration in range(1, max_iterations + 1):
+        for iteration in range(1, max_iterations + 1):  # noqa: B007 (used after the loop)
             q = self.soft_q(reward, v)
             v_new = q.max(axis=1)
             delta = np.max(np.abs(v_new - v))
@@ -185,7 +185,9 @@ class MDP:
     # -------------------------------------------------------------- occupancy
     def system_matrix(self, policy: np.ndarray) -> sp.csc_matrix:
         """I - gamma P_pi^T in CSC, assembled into a structure fixed at construction."""
-        return self._system.assemble(np.asarray(policy, dtype=np.float64), self.probabilities, self.discount)
+        return self._system.assemble(
+            np.asarray(policy, dtype=np.float64), self.probabilities, self.discount
+        )
 
     def policy_matrix(self, policy: np.ndarray) -> sp.csr_matrix:
         """P_pi as a sparse S x S matrix: P_pi[s, s'] = sum_a pi(a|s) T(s'|s,a)."""
@@ -210,14 +212,18 @@ class MDP:
         """Sparse LU of (I - gamma P_pi^T); solve(b) gives occupancies, solve(b, 'T') values."""
         return spla.splu(self.system_matrix(policy), permc_spec=_ORDERING)
 
-    def value(self, policy: np.ndarray, reward: np.ndarray, start: np.ndarray | None = None) -> float:
+    def value(
+        self, policy: np.ndarray, reward: np.ndarray, start: np.ndarray | None = None
+    ) -> float:
         """Expected discounted return of a policy from a start distribution (uniform default)."""
         if start is None:
             start = np.full(self.n_states, 1.0 / self.n_states)
         return float(self.occupancy(policy, start) @ reward)
 
     # --------------------------------------------------------------- sampling
-    def sample_successors(self, states: np.ndarray, actions: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    def sample_successors(
+        self, states: np.ndarray, actions: np.ndarray, rng: np.random.Generator
+    ) -> np.ndarray:
         """One successor per (state, action) pair, drawn from T(. | s, a)."""
         probs = self.probabilities[states, actions]
         cumulative = np.cumsum(probs, axis=1)
@@ -256,11 +262,15 @@ class _SystemStructure:
             n_states=n_states,
         )
 
-    def assemble(self, policy: np.ndarray, probabilities: np.ndarray, discount: float) -> sp.csc_matrix:
+    def assemble(
+        self, policy: np.ndarray, probabilities: np.ndarray, discount: float
+    ) -> sp.csc_matrix:
         weights = (policy[:, :, None] * probabilities).ravel()
         data = -discount * np.bincount(self.slot, weights=weights, minlength=len(self.indices))
         data[self.diagonal] += 1.0
-        return sp.csc_matrix((data, self.indices, self.indptr), shape=(self.n_states, self.n_states))
+        return sp.csc_matrix(
+            (data, self.indices, self.indptr), shape=(self.n_states, self.n_states)
+        )
 
 
 class WarmSoftSolver:
@@ -293,7 +303,7 @@ class WarmSoftSolver:
         v = np.zeros(mdp.n_states) if self.v is None else self.v
         previous_residual = np.inf
         fresh = False
-        for iteration in range(1, self.max_iterations + 1):
+        for iteration in range(1, self.max_iterations + 1):  # noqa: B007 (used after the loop)
             q = mdp.soft_q(reward, v)
             v_backup = logsumexp_rows(q)
             difference = v_backup - v

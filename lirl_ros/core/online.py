@@ -123,7 +123,9 @@ class OnlineLearner:
             except (TypeError, ValueError):
                 return self._reject(f"bad proficiency: {proficiency!r} is not a number")
             if not math.isfinite(proficiency) or not -1.0 <= proficiency <= 1.0:
-                return self._reject(f"bad proficiency: {proficiency} is not a finite value in [-1, 1]")
+                return self._reject(
+                    f"bad proficiency: {proficiency} is not a finite value in [-1, 1]"
+                )
             states = np.asarray(states)
             actions = np.asarray(actions)
             if states.ndim != 1 or actions.ndim != 1 or len(states) != len(actions):
@@ -154,7 +156,9 @@ class OnlineLearner:
         return self.counts.proficiencies, self.counts.n_demonstrations
 
     # ------------------------------------------------------------------ refit
-    def snapshot(self) -> tuple[ObjectWorld, np.ndarray, DemonstrationCounts, FitResult | None, str]:
+    def snapshot(
+        self,
+    ) -> tuple[ObjectWorld, np.ndarray, DemonstrationCounts, FitResult | None, str]:
         """A consistent copy of what a refit needs, so fitting runs outside the lock."""
         with self._lock:
             if self.world is None or self.counts is None or self.features is None:
@@ -192,18 +196,26 @@ class OnlineLearner:
             result = fit(self.algorithm, world.mdp, features, counts, seed=self.seed, **options)
         except (ValueError, FloatingPointError, np.linalg.LinAlgError, ArithmeticError) as error:
             return RefitReport(
-                False, f"fit failed, kept the last reward: {error}", counts.total,
+                False,
+                f"fit failed, kept the last reward: {error}",
+                counts.total,
                 time.perf_counter() - started,
             )
         if not np.all(np.isfinite(result.reward)):
             return RefitReport(
-                False, "fit gave a non-finite reward, kept the last one", counts.total,
+                False,
+                "fit gave a non-finite reward, kept the last one",
+                counts.total,
                 time.perf_counter() - started,
             )
         with self._lock:
             if world_id != self.world_id:
-                return RefitReport(False, "world changed during the fit; result dropped", counts.total,
-                                   time.perf_counter() - started)
+                return RefitReport(
+                    False,
+                    "world changed during the fit; result dropped",
+                    counts.total,
+                    time.perf_counter() - started,
+                )
             self.last_fit = result
             self.reward = result.reward
             self.variance = result.variance

@@ -1,0 +1,98 @@
+"""The MDP engine against a plain dense reference implementation on small random MDPs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lirl_ros.core.mdp import MDP, WarmSoftSolver
+
+
+def random_mdp(seed: int, n_states: int = 12, n_actions: int = 3, k: int = 4) -> MDP:
+    rng = np.random.default_rng(seed)
+    successors = rng.integers(0, n_states, size=(n_states, n_actions, k))
+    probabilities = rng.dirichlet(np.ones(k), size=(n_states, n_actions))
+    return MDP(successors, probabilities, 0.85)
+
+
+def dense_transitions(mdp: MDP) -> np.ndarray:
+    """T[s, a, s'] by explicit loops: the reference everything else is checked against."""
+    dense = np.zeros((mdp.n_states, mdp.n_actions, mdp.n_states))
+    for s in range(mdp.n_states):
+        for a in range(mdp.n_actions):
+            for k in range(mdp.successors.shape[2]):
+                dense[s, a, mdp.successors[s, a, k]] += mdp.probabilities[s, a, k]
+    return dense
+
+
+def reference_soft(mdp: MDP, reward: np.ndarray, sweeps: int = 3000) -> np.ndarray:
+    dense = dense_transitions(mdp)
+    v = np.zeros(mdp.n_states)
+    for _ in range(sweeps):
+        q = reward[:, None] + mdp.discount * np.einsum("sat,t->sa", dense, v)
+        v = np.log(np.exp(q).sum(axis=1))
+    return v
+
+
+def reference_hard(mdp: MDP, reward: np.ndarray, sweeps: int = 3000) -> np.ndarray:
+    dense = dense_transitions(mdp)
+    v = np.zeros(mdp.n_states)
+    for _ in range(sweeps):
+        v = (reward[:, None] + mdp.discount * np.einsum("sat,t->sa", dense, v)).max(axis=1)
+    return v
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_soft_solvers_match_dense_reference(seed: int) -> None:
+    mdp = random_mdp(seed)
+    reward = np.random.default_rng(100 + seed).normal(size=mdp.n_states)
+    expected = reference_soft(mdp, reward)
+    for method in ("iterate", "newton"):
+        solution = mdp.solve_soft(reward, tol=1e-12, method=method)
+        np.testing.assert_allclose(solution.v, expected, atol=1e-9)
+        np.testing.assert_allclose(solution.policy.sum(axis=1), 1.0, atol=1e-12)
+    warm = WarmSoftSolver(mdp, tol=1e-12)
+    for scale in (1.0, 1.1, 0.7):  # a sequence of nearby rewards, like an optimiser's iterates
+        np.testing.assert_allclose(
+            warm.solve(scale * reward).v, reference_soft(mdp, scale * reward), atol=1e-9
+        )
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_hard_solver_matches_dense_reference(seed: int) -> None:
+    mdp = random_mdp(seed)
+    reward = np.random.default_rng(200 + seed).normal(size=mdp.n_states)
+    solution = mdp.solve_hard(reward)
+    np.testing.assert_allclose(solution.v, reference_hard(mdp, reward), atol=1e-9)
+    greedy = np.argmax(solution.q, axis=1)
+    np.testing.assert_array_equal(solution.actions, greedy)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_occupancy_is_the_exact_linear_solve(seed: int) -> None:
+    mdp = random_mdp(seed)
+    rng = np.random.default_rng(300 + seed)
+    policy = rng.dirichlet(np.ones(mdp.n_actions), size=mdp.n_states)
+    start = rng.random(mdp.n_states)
+    p_pi = np.einsum("sa,sat->st", policy, dense_transitions(mdp))
+    expected = np.linalg.solve(np.eye(mdp.n_states) - mdp.discount * p_pi.T, start)
+    np.testing.assert_allclose(mdp.occupancy(policy, start), expected, atol=1e-12)
+    warm = WarmSoftSolver(mdp)
+    warm.solve(rng.normal(size=mdp.n_states))  # leaves a factor of another policy cached
+    np.testing.assert_allclose(warm.occupancy(policy, start), expected, atol=1e-10)
+    # The value of a policy is the occupancy-weighted reward.
+    reward = rng.normal(size=mdp.n_states)
+    values = np.linalg.solve(np.eye(mdp.n_states) - mdp.discount * p_pi, reward)
+    np.testing.assert_allclose(
+        mdp.value(policy, reward, start / start.sum()), values @ (start / start.sum())
+    )
+
+
+def test_bad_transitions_are_rejected() -> None:
+    good = random_mdp(0)
+    with pytest.raises(ValueError, match="sum to 1"):
+        MDP(good.successors, good.probabilities * 0.5, 0.9)
+    with pytest.raises(ValueError, match="indices"):
+        MDP(good.successors + 100, good.probabilities, 0.9)
+    with pytest.raises(ValueError, match="discount"):
+        MDP(good.successors, good.probabilities, 1.0)

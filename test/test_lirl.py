@@ -1,0 +1,135 @@
+"""LIRL: objective gradient, equivalence with GPIRL, and the paper's claims on small worlds."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lirl_ros.core import DemonstrationCounts, ObjectWorld, fit, sample_demonstrations
+from lirl_ros.core.evd import evd
+from lirl_ros.core.lirl import LIRLObjective, robust_cholesky, select_inducing_states
+
+
+def counts_for(world, positive: int, negative: int, seed: int, extra=()):
+    demos = sample_demonstrations(world.mdp, world.true_reward, positive, 8, 1.0, rng=seed)
+    demos += sample_demonstrations(world.mdp, world.true_reward, negative, 8, -1.0, rng=seed + 1)
+    for i, (count, proficiency) in enumerate(extra):
+        demos += sample_demonstrations(
+            world.mdp, world.true_reward, count, 8, proficiency, rng=seed + 2 + i
+        )
+    return DemonstrationCounts.from_demonstrations(demos, world.n_states, 5, world.mdp.discount)
+
+
+def test_full_objective_gradient_matches_finite_differences() -> None:
+    world = ObjectWorld.generate(8, 2, 3)
+    features = world.features("binary")
+    counts = counts_for(world, 6, 4, 1, extra=[(3, 0.4), (2, -0.3)])
+    rng = np.random.default_rng(0)
+    inducing = select_inducing_states(counts, features, rng, 20)
+    leverage = np.where(np.arange(len(inducing)) % 3 == 0, 0.5, 1.0)  # mixed inducing leverages
+    objective = LIRLObjective(world.mdp, features, counts, inducing, leverage, solver_tol=1e-12)
+    params = np.concatenate(
+        [rng.normal(size=len(inducing)), [np.log(2.0)], rng.normal(-1.0, 0.5, features.shape[1])]
+    )
+    _, gradient, _ = objective.evaluate(params)
+    numeric = np.zeros_like(params)
+    for i in range(len(params)):
+        step = np.zeros_like(params)
+        step[i] = 1e-6
+        numeric[i] = (
+            objective.evaluate(params + step)[0] - objective.evaluate(params - step)[0]
+        ) / 2e-6
+    m = len(inducing)
+    for block in (slice(0, m), slice(m, m + 1), slice(m + 1, None)):  # u, beta, every lambda
+        np.testing.assert_allclose(gradient[block], numeric[block], rtol=1e-5, atol=1e-5)
+
+
+def test_lirl_with_only_experts_equals_gpirl_exactly() -> None:
+    world = ObjectWorld.generate(8, 2, 4)
+    counts = counts_for(world, 12, 0, 2)
+    options = dict(scheme="single", seed=3)
+    lirl = fit("lirl", world.mdp, world.features(), counts, **options)
+    gpirl = fit("gpirl", world.mdp, world.features(), counts, **options)
+    np.testing.assert_array_equal(lirl.reward, gpirl.reward)
+
+
+def test_gpirl_ignores_non_expert_demonstrations() -> None:
+    world = ObjectWorld.generate(8, 2, 4)
+    with_negatives = counts_for(world, 12, 6, 2)
+    experts_only = counts_for(world, 12, 0, 2)
+    a = fit("gpirl", world.mdp, world.features(), with_negatives, scheme="single")
+    b = fit("gpirl", world.mdp, world.features(), experts_only, scheme="single")
+    np.testing.assert_array_equal(a.reward, b.reward)
+    assert a.info["demonstrations_used"] == 12
+
+
+def test_robust_cholesky_survives_a_singular_matrix() -> None:
+    x = np.ones((5, 3))  # identical inputs: a rank-one kernel matrix
+    chol, jitter = robust_cholesky(np.full((5, 5), 2.0))
+    assert jitter > 0 and np.all(np.isfinite(chol))
+    assert x.shape == (5, 3)
+
+
+def test_warm_start_refit_continues_from_the_previous_model() -> None:
+    world = ObjectWorld.generate(12, 2, 5)
+    features = world.features()
+    first = counts_for(world, 16, 6, 7)
+    result = fit("lirl", world.mdp, features, first, scheme="single")
+    more = first.copy()
+    for demo in sample_demonstrations(world.mdp, world.true_reward, 8, 8, 1.0, rng=99):
+        more.add(demo)
+    warm = fit("lirl", world.mdp, features, more, init=result)
+    assert warm.info["warm_start"]
+    assert set(result.model.inducing_states) <= set(warm.model.inducing_states)
+    cold = fit("lirl", world.mdp, features, more, scheme="single")
+    assert warm.objective >= cold.objective - 1.0  # as good an optimum (up to a local one)
+    assert np.all(np.isfinite(warm.reward))
+
+
+def test_model_transfers_and_reports_variance() -> None:
+    world = ObjectWorld.generate(12, 2, 6)
+    result = fit("lirl", world.mdp, world.features(), counts_for(world, 20, 8, 3), scheme="single")
+    np.testing.assert_allclose(result.predict(world.features()), result.reward)
+    other = ObjectWorld.generate(12, 2, 60)
+    transferred = result.predict(other.features())
+    assert transferred.shape == (other.n_states,) and np.all(np.isfinite(transferred))
+    assert result.variance.shape == (world.n_states,) and np.all(result.variance >= 0)
+    inducing = result.model.inducing_states
+    others = np.setdiff1d(np.arange(world.n_states), inducing)
+    assert result.variance[inducing].mean() < result.variance[others].mean()
+
+
+@pytest.mark.slow
+def test_negative_demonstrations_help_on_16x16() -> None:
+    """The paper's claim: LIRL with 30% negatives beats GPIRL with the same number of positives."""
+    lirl_evd, gpirl_evd, negative_only, zero = [], [], [], []
+    for seed in range(4):
+        world = ObjectWorld.generate(16, 2, seed)
+        features = world.features()
+        mixed = counts_for(world, 14, 6, 10 * seed)
+        positive = counts_for(world, 20, 0, 10 * seed)
+        lirl_evd.append(
+            evd(
+                world.mdp,
+                world.true_reward,
+                fit("lirl", world.mdp, features, mixed, scheme="single").reward,
+            )
+        )
+        gpirl_evd.append(
+            evd(
+                world.mdp,
+                world.true_reward,
+                fit("gpirl", world.mdp, features, positive, scheme="single").reward,
+            )
+        )
+        negatives = counts_for(world, 0, 30, 10 * seed + 5)
+        negative_only.append(
+            evd(
+                world.mdp,
+                world.true_reward,
+                fit("lirl", world.mdp, features, negatives, scheme="single").reward,
+            )
+        )
+        zero.append(evd(world.mdp, world.true_reward, np.zeros(world.n_states)))
+    assert np.mean(lirl_evd) < np.mean(gpirl_evd), (lirl_evd, gpirl_evd)
+    assert np.mean(negative_only) < np.mean(zero), (negative_only, zero)
