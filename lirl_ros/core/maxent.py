@@ -15,7 +15,7 @@ from scipy.optimize import minimize
 from .algorithms import FitResult, LinearRewardModel
 from .demos import DemonstrationCounts
 from .likelihood import soft_log_likelihood
-from .mdp import MDP
+from .mdp import MDP, WarmSoftSolver
 
 __all__ = ["fit", "objective"]
 
@@ -30,11 +30,11 @@ def objective(
     design: np.ndarray,
     state_action: np.ndarray,
     l2: float = 0.0,
-    tol: float = 1e-8,
+    solver: WarmSoftSolver | None = None,
 ) -> tuple[float, np.ndarray]:
     """Negative log-likelihood (plus l2 |w|^2 / 2) of the counts and its gradient in (w, b)."""
     reward = design @ params
-    lik = soft_log_likelihood(mdp, reward, state_action, tol=tol)
+    lik = soft_log_likelihood(mdp, reward, state_action, solver=solver)
     penalty = 0.5 * l2 * float(params[:-1] @ params[:-1])
     grad = -(design.T @ lik.gradient)
     grad[:-1] += l2 * params[:-1]
@@ -67,7 +67,7 @@ def fit(
     result = minimize(
         objective,
         x0,
-        args=(mdp, design, state_action, l2, tol),
+        args=(mdp, design, state_action, l2, WarmSoftSolver(mdp, tol)),
         jac=True,
         method="L-BFGS-B",
         options={"maxiter": max_iterations},
