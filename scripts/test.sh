@@ -10,7 +10,6 @@ cd "$ROOT"
 
 # ROS traffic stays on loopback; every test picks its own ROS_DOMAIN_ID (test/conftest.py).
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
-export PYTHONDONTWRITEBYTECODE=1
 
 bash "$ROOT/scripts/bootstrap.sh"
 
