@@ -1,0 +1,107 @@
+"""`lirl bench table2`: the paper's Table II sweep with progress, resumable, with table and plot."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+from pathlib import Path
+
+from lirl_ros.commands import CommandError
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    bench = subparsers.add_parser("bench", help="reproduce the paper's experiments")
+    kinds = bench.add_subparsers(dest="bench", required=True, metavar="BENCH")
+    table = kinds.add_parser(
+        "table2",
+        help="Table II: EVD against sample size on 32x32 objectworlds",
+        description=(
+            "Runs every (row, sample size, world) not already in OUT/table2.csv, then writes "
+            "OUT/table2.md (means beside the paper's) and OUT/figure3.png."
+        ),
+    )
+    table.add_argument(
+        "--rows",
+        default="lirl:0.1,lirl:0.3,lirl:0.5,gpirl,maxent",
+        help="comma-separated rows, e.g. lirl:0.3,gpirl,maxent,sal:0.5 or 'all'",
+    )
+    table.add_argument("--sizes", default="10,20,40,80,160,320,640")
+    table.add_argument("--runs", type=int, default=8, help="worlds per cell (seeds 0..runs-1)")
+    table.add_argument("--workers", type=int, default=2, help="processes (default: both cores)")
+    table.add_argument("--out", type=Path, default=Path("docs/results"))
+    table.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="ALGORITHM.KEY=VALUE",
+        help="algorithm option, e.g. lirl.max_inducing=256 (repeatable)",
+    )
+    table.add_argument("--fresh", action="store_true", help="ignore finished runs in the CSV")
+    table.set_defaults(handler=cmd_table2)
+
+
+def _options(pairs: list[str]) -> dict[str, dict]:
+    options: dict[str, dict] = {}
+    for pair in pairs:
+        key, sep, text = pair.partition("=")
+        algorithm, dot, name = key.partition(".")
+        if not sep or not dot or not name:
+            raise CommandError(f"--option expects ALGORITHM.KEY=VALUE, got {pair!r}")
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        options.setdefault(algorithm, {})[name] = value
+    return options
+
+
+def cmd_table2(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from lirl_ros import table2
+    from lirl_ros.core.algorithms import ALGORITHMS
+
+    specs = table2.DEFAULT_ROWS if args.rows == "all" else args.rows.split(",")
+    try:
+        rows = table2.parse_rows(specs)
+        sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
+    except ValueError as error:
+        raise CommandError(str(error)) from error
+    unknown = sorted({row.algorithm for row in rows} - set(ALGORITHMS))
+    if unknown:
+        raise CommandError(f"unknown algorithm(s) {', '.join(unknown)}")
+    if any(size <= 0 for size in sizes) or args.runs <= 0:
+        raise CommandError("--sizes and --runs must be positive")
+    csv_path = args.out / "table2.csv"
+    if args.fresh and csv_path.exists():
+        csv_path.unlink()
+    bar: list = []
+
+    def progress(step: int) -> None:
+        if not bar:
+            bar.append(tqdm(total=step, unit="fit", desc="table2", file=sys.stderr, smoothing=0.05))
+        else:
+            bar[0].update(1)
+
+    table2.run_sweep(
+        rows, sizes, range(args.runs), csv_path, args.workers, _options(args.option), progress
+    )
+    if bar:
+        bar[0].close()
+    wanted = {row.key for row in rows}
+    records = [
+        r for r in table2.read_results(csv_path)
+        if r["row"] in wanted and int(r["sample_size"]) in sizes and int(r["seed"]) < args.runs
+    ]  # fmt: skip
+    all_records = table2.read_results(csv_path)
+    command = "lirl bench table2 " + " ".join(shlex.quote(a) for a in sys.argv[3:])
+    text = table2.write_markdown(all_records, args.out / "table2.md", command.strip())
+    table2.plot_figure3(all_records, args.out / "figure3.png")
+    print(text)
+    print(
+        f"{len(records)} runs for these rows; wrote {csv_path}, {args.out / 'table2.md'}, "
+        f"{args.out / 'figure3.png'}"
+    )
+    return 0
