@@ -1,0 +1,63 @@
+"""The one main() every lirl_ros node shares: init, spin, and a clean exit however it ends.
+
+A node process can end four ways: Ctrl-C (SIGINT) or SIGTERM, which rclpy's signal handlers
+turn into a context shutdown (and, for SIGINT, a KeyboardInterrupt); rclpy.shutdown() from
+elsewhere (ExternalShutdownException out of spin); or the executor being shut down (spin
+returns). All of them exit 0 after the nodes are destroyed, so a node's destroy_node() is the
+one place that stops its threads.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+from collections.abc import Callable, Sequence
+
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import (
+    Executor,
+    ExternalShutdownException,
+    MultiThreadedExecutor,
+    SingleThreadedExecutor,
+)
+from rclpy.node import Node
+
+__all__ = ["run_node", "spin_until_shutdown"]
+
+
+def spin_until_shutdown(executor: Executor) -> None:
+    """Spin until the context or the executor shuts down; shutdown is not an error here."""
+    with contextlib.suppress(ExternalShutdownException):
+        executor.spin()
+
+
+def run_node(
+    factory: Callable[[], Node], args: Sequence[str] | None = None, multithreaded: bool = False
+) -> int:
+    """Run one node until shutdown; the exit status (0, or 2 for bad parameters).
+
+    ``args`` are the process arguments (sys.argv when None): ``--ros-args -p name:=value``
+    reaches the node's parameters as usual.
+    """
+    # Small dense algebra on few cores: BLAS threads only contend with the executor's.
+    for variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(variable, "1")
+    try:
+        with rclpy.init(args=list(args) if args is not None else None):
+            try:
+                node = factory()
+            except (ParameterException, ValueError) as error:
+                print(f"error: {error}", file=sys.stderr)
+                return 2
+            executor = MultiThreadedExecutor() if multithreaded else SingleThreadedExecutor()
+            executor.add_node(node)
+            try:
+                spin_until_shutdown(executor)
+            finally:
+                executor.shutdown()
+                node.destroy_node()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    return 0
