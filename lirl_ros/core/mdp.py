@@ -310,9 +310,8 @@ class WarmSoftSolver:
             residual = float(np.max(np.abs(difference)))
             if residual < self.tol:
                 break
-            policy = np.exp(q - v_backup[:, None])
             if self._factor is None or (residual > 0.25 * previous_residual and not fresh):
-                self._refactor(policy)
+                self._refactor(np.exp(q - v_backup[:, None]))
                 fresh = True
             else:
                 fresh = False
