@@ -296,16 +296,19 @@ def fit(
     n_inducing: int = DEFAULT_INDUCING,
     max_inducing: int | None = None,
     solver_tol: float = 1e-6,
-    restart_iterations: int = 25,
+    restart_iterations: int = 10,
     max_iterations: int = 500,
-    tight_ftol: float = 1e-9,
+    tight_ftol: float = 1e-7,
     algorithm_name: str = "lirl",
     **_: object,
 ) -> FitResult:
     """Fit LIRL to all proficiency groups.
 
-    scheme "toolkit": `restarts` random starts u ~ U(0, 1) run loosely, a restart from the best,
-    then a tight final run. scheme "single": one tight run from u = 0. With init (an earlier
+    scheme "toolkit": `restarts` random starts u ~ U(0, 1) run loosely (restart_iterations
+    L-BFGS iterations each), a restart from the best, then a tight final run (ftol
+    tight_ftol). The defaults (10 iterations, 1e-7) were measured on 32x32 worlds, seeds 0..3:
+    the same mean EVD as 25 iterations and 1e-9 at 16 and 64 demonstrations, with 40-60% fewer
+    objective evaluations. scheme "single": one tight run from u = 0. With init (an earlier
     LIRLModel result) the fit continues from it: the old inducing states are kept, new visited
     states join, u starts at the old model's prediction and one tight run follows.
     """
