@@ -2,8 +2,11 @@
 
 ``fit`` is the projection method of Abbeel & Ng over the feature expectations of the positive
 demonstrations (proficiency > 0). Feature expectations mu(pi) are discounted feature counts
-over the same horizon and from the same empirical start states as the demonstrations (the
-toolkit compares 8-step demonstration counts with infinite-horizon occupancies; we do not).
+over the same horizon and from the same empirical start states as the demonstrations
+(``horizon="matched"``, default). ``horizon="toolkit"`` reproduces Levine's toolkit instead,
+which compares the demonstrations' 8-step counts with a policy's infinite-horizon occupancy
+from a uniform start: measured on 32x32 worlds 0-4 with 64 demonstrations that mismatch alone
+moves AL's EVD from ~14 to ~30 and MMP's from ~11 to ~31, the LIRL paper's level.
 Each iteration plans the optimal deterministic policy of w . phi exactly (policy iteration,
 warm-started), computes its mu, and projects: mu_bar <- mu_bar + proj(mu - mu_bar) toward mu_E,
 w = mu_E - mu_bar, t = |w|. It stops when t < epsilon, |t - t_prev| < tol (the toolkit's test)
@@ -52,13 +55,15 @@ __all__ = ["fit", "fit_supervised"]
 class _FeatureExpectations:
     """mu(pi) of the optimal policy of a linear reward, matched to the positive demos."""
 
-    def __init__(self, mdp: MDP, features: np.ndarray, counts: DemonstrationCounts) -> None:
+    def __init__(
+        self, mdp: MDP, features: np.ndarray, counts: DemonstrationCounts, horizon: str
+    ) -> None:
         positive = counts.subset(lambda level: level > 0)
         if positive.total == 0:
             raise ValueError("apprenticeship learning needs demonstrations with proficiency > 0")
         self.mdp = mdp
         self.features = features
-        self.stats = demonstration_statistics(positive)
+        self.stats = demonstration_statistics(positive, horizon)
         self.expert = features.T @ self.stats.visits
         self.transition_t = mdp.transition.T.tocsr()
         self._last: PolicySolution | None = None
@@ -71,12 +76,10 @@ class _FeatureExpectations:
         return self.features.T @ visits
 
 
-def _initial_weights(
-    n_features: int, seed: int, init: FitResult | None
-) -> np.ndarray:
-    if init is not None and isinstance(init.model, LinearRewardModel):
-        if init.model.weights.shape == (n_features,):
-            return np.array(init.model.weights, dtype=np.float64)
+def _initial_weights(n_features: int, seed: int, init: FitResult | None) -> np.ndarray:
+    model = None if init is None else init.model
+    if isinstance(model, LinearRewardModel) and model.weights.shape == (n_features,):
+        return np.array(model.weights, dtype=np.float64)
     return np.random.default_rng(seed).random(n_features)
 
 
@@ -122,13 +125,14 @@ def fit(
     epsilon: float = 1e-3,
     tol: float = 1e-4,
     select: str = "max_weight",
+    horizon: str = "matched",
     **_: object,
 ) -> FitResult:
     """Abbeel & Ng's projection method on the positive demonstrations."""
     _check_select(select)
     started = time.perf_counter()
     features = np.asarray(features, dtype=np.float64)
-    fe = _FeatureExpectations(mdp, features, counts)
+    fe = _FeatureExpectations(mdp, features, counts, horizon)
     mu_e = fe.expert
     weights = [_initial_weights(features.shape[1], seed, init)]
     mus = [fe.of_weights(weights[0])]
@@ -177,6 +181,7 @@ def fit_supervised(
     tol: float = 1e-4,
     negative_margin: float = 1.0,
     select: str = "max_weight",
+    horizon: str = "matched",
     **_: object,
 ) -> FitResult:
     """SAL: max-margin AL with the negative groups' feature expectations as extra constraints."""
@@ -185,7 +190,7 @@ def fit_supervised(
         raise ValueError(f"negative_margin must be positive, got {negative_margin}")
     started = time.perf_counter()
     features = np.asarray(features, dtype=np.float64)
-    fe = _FeatureExpectations(mdp, features, counts)
+    fe = _FeatureExpectations(mdp, features, counts, horizon)
     mu_e = fe.expert
     negative = counts.subset(lambda level: level < 0)
     mu_neg = negative.feature_expectations(features)  # (groups, F)

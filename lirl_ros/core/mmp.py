@@ -8,16 +8,18 @@ pooled into one example (the counts are aggregated, so one loss-augmented plan p
 by the subgradient method: g = lambda w + mu(pi*) - mu_E, where pi* is the optimal policy of
 the loss-augmented reward w . phi(s) + l(s, a) (exact policy iteration, warm-started from the
 previous step's policy). mu and nu are a policy's discounted state-feature and state-action
-visits over the demonstrations' horizon from their empirical start states.
+visits over the demonstrations' horizon from their empirical start states (``horizon=
+"matched"``; ``"toolkit"`` uses the toolkit's infinite-horizon, uniform-start occupancy, see
+``al``).
 
 Choices the paper leaves open:
 
 * loss ``loss="action"`` (default, the toolkit's): l(s, a) = 1 - c(s, a) / c(s) at states the
   experts visited (the fraction of expert visits to s that took another action), 0 elsewhere;
-  ``loss="state"``: l(s, a) = 1 at states no expert visited (Ratliff et al.'s state Hamming
-  loss), 0 at visited ones.
+  ``loss="state"``: l(s, a) = 1 at states no expert visited (a state-visitation Hamming
+  loss), 0 at visited ones. Measured on 32x32 worlds 1-6 the two are even (EVD 11.5 / 11.8).
 * L2 weight ``l2`` = lambda, default 0.1; step size eta_t = ``step_size`` / sqrt(t), default 1
-  (Ratliff et al.'s diminishing rule for the non-smooth objective), ``max_iterations`` 200.
+  (a standard diminishing rule for a non-smooth objective), ``max_iterations`` 200.
 * the returned w is the iterate with the lowest objective (f is evaluated exactly at every
   iterate from the same loss-augmented plan the subgradient uses); w_0 = 0 or ``init``.
 
@@ -76,19 +78,20 @@ def _subgradient(
     max_iterations: int,
     loss: str,
     negatives: list[tuple[float, np.ndarray, float]],
+    horizon: str,
 ) -> tuple[np.ndarray, float, int, dict[str, object]]:
     """Shared subgradient loop; negatives are (weight, mu_g, margin_g) hinge terms."""
     positive = counts.subset(lambda level: level > 0)
     if positive.total == 0:
         raise ValueError("MMP needs demonstrations with proficiency > 0")
-    stats = demonstration_statistics(positive)
+    stats = demonstration_statistics(positive, horizon)
     mu_e = features.T @ stats.visits
     losses = loss_matrix(stats.state_action, loss)
     transition_t = mdp.transition.T.tocsr()
     w = np.zeros(features.shape[1])
-    if init is not None and isinstance(init.model, LinearRewardModel):
-        if init.model.weights.shape == w.shape:
-            w = np.array(init.model.weights, dtype=np.float64)
+    model = None if init is None else init.model
+    if isinstance(model, LinearRewardModel) and model.weights.shape == w.shape:
+        w = np.array(model.weights, dtype=np.float64)
     best_w, best_f = w.copy(), np.inf
     plan: PolicySolution | None = None
     history = []
@@ -97,8 +100,8 @@ def _subgradient(
         plan = policy_iteration(mdp, reward[:, None] + losses, plan)
         visits, sa_visits = policy_visits(transition_t, plan.policy, stats.start, stats.weights)
         mu = features.T @ visits
-        objective = 0.5 * l2 * float(w @ w) + float(w @ (mu - mu_e)) + float(
-            np.sum(losses * sa_visits)
+        objective = (
+            0.5 * l2 * float(w @ w) + float(w @ (mu - mu_e)) + float(np.sum(losses * sa_visits))
         )
         gradient = l2 * w + mu - mu_e
         for weight, mu_g, margin in negatives:
@@ -110,12 +113,23 @@ def _subgradient(
         if objective < best_f:
             best_w, best_f = w.copy(), objective
         w = w - (step_size / np.sqrt(iteration)) * gradient
-    info = {"demonstrations_used": positive.total, "loss": loss, "objective_history": history}
+    info = {
+        "demonstrations_used": positive.total,
+        "loss": loss,
+        "objective_history": np.array(history),
+    }
     return best_w, best_f, max_iterations, info
 
 
-def _result(name: str, features: np.ndarray, w: np.ndarray, f: float, iterations: int,
-            started: float, info: dict[str, object]) -> FitResult:
+def _result(
+    name: str,
+    features: np.ndarray,
+    w: np.ndarray,
+    f: float,
+    iterations: int,
+    started: float,
+    info: dict[str, object],
+) -> FitResult:
     model = LinearRewardModel(w, 0.0)
     return FitResult(
         reward=model.predict(features),
@@ -140,14 +154,23 @@ def fit(
     step_size: float = 1.0,
     max_iterations: int = 200,
     loss: str = "action",
+    horizon: str = "matched",
     **_: object,
 ) -> FitResult:
     """MMP on the positive demonstrations (deterministic: ``seed`` is unused)."""
     started = time.perf_counter()
     features = np.asarray(features, dtype=np.float64)
     w, f, iterations, info = _subgradient(
-        mdp, features, counts, init=init, l2=l2, step_size=step_size,
-        max_iterations=max_iterations, loss=loss, negatives=[],
+        mdp,
+        features,
+        counts,
+        init=init,
+        l2=l2,
+        step_size=step_size,
+        max_iterations=max_iterations,
+        loss=loss,
+        horizon=horizon,
+        negatives=[],
     )
     return _result("mmp", features, w, f, iterations, started, info)
 
@@ -163,6 +186,7 @@ def fit_supervised(
     step_size: float = 1.0,
     max_iterations: int = 200,
     loss: str = "action",
+    horizon: str = "matched",
     negative_weight: float = 1.0,
     negative_margin: float = 1.0,
     **_: object,
@@ -180,8 +204,16 @@ def fit_supervised(
         )
     ]
     w, f, iterations, info = _subgradient(
-        mdp, features, counts, init=init, l2=l2, step_size=step_size,
-        max_iterations=max_iterations, loss=loss, negatives=negatives,
+        mdp,
+        features,
+        counts,
+        init=init,
+        l2=l2,
+        step_size=step_size,
+        max_iterations=max_iterations,
+        loss=loss,
+        horizon=horizon,
+        negatives=negatives,
     )
     info["negative_demonstrations_used"] = negative.total
     return _result("smmp", features, w, f, iterations, started, info)

@@ -19,7 +19,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 from scipy.optimize import nnls
 
 from .demos import DemonstrationCounts
@@ -32,6 +31,7 @@ __all__ = [
     "horizon_weights",
     "DemonstrationStatistics",
     "demonstration_statistics",
+    "HORIZONS",
     "policy_visits",
     "boltzmann_log_likelihood",
     "simplex_least_squares",
@@ -42,15 +42,69 @@ __all__ = [
 _SWITCH_TOLERANCE = 1e-10
 
 
+class _Factor:
+    """LU of I - gamma P^T for a base policy, evaluating nearby policies by Woodbury.
+
+    A policy that differs from the base at the states C has I - gamma P = (I - gamma P_base)
+    - E_C D with D = gamma (P - P_base)[C], so its values are y + Z (I - D Z)^-1 D y with
+    y = A_base^-1 r and Z = A_base^-1 E_C: |C| cached columns and a |C| x |C| solve, exact,
+    instead of a new factorisation. Columns are solved once per base and kept.
+    """
+
+    def __init__(self, mdp: MDP, actions: np.ndarray, capacity: int) -> None:
+        self.mdp = mdp
+        self.actions = actions.copy()
+        self.solver = mdp.occupancy_solver(one_hot(actions, mdp.n_actions))
+        self._slot = np.full(mdp.n_states, -1, dtype=np.int64)
+        self._columns = np.empty((mdp.n_states, capacity))
+        self._used = 0
+
+    def room_for(self, changed: np.ndarray) -> bool:
+        return self._used + int(np.count_nonzero(self._slot[changed] < 0)) <= self._columns.shape[1]
+
+    def _columns_of(self, states: np.ndarray) -> np.ndarray:
+        missing = states[self._slot[states] < 0]
+        if missing.size:
+            unit = np.zeros((self.mdp.n_states, missing.size))
+            unit[missing, np.arange(missing.size)] = 1.0
+            block = slice(self._used, self._used + missing.size)
+            self._columns[:, block] = self.solver.solve(unit, "T")
+            self._slot[missing] = np.arange(block.start, block.stop)
+            self._used = block.stop
+        return self._columns[:, self._slot[states]]
+
+    def values(self, actions: np.ndarray, r_pi: np.ndarray) -> np.ndarray:
+        """V of the deterministic policy ``actions`` for per-state rewards r_pi."""
+        y = self.solver.solve(r_pi, "T")
+        changed = np.flatnonzero(actions != self.actions)
+        if changed.size == 0:
+            return y
+        mdp = self.mdp
+        z = self._columns_of(changed)
+        new_s, new_p = (
+            mdp.successors[changed, actions[changed]],
+            mdp.probabilities[changed, actions[changed]],
+        )
+        old_a = self.actions[changed]
+        old_s, old_p = mdp.successors[changed, old_a], mdp.probabilities[changed, old_a]
+
+        def apply_d(x: np.ndarray) -> np.ndarray:
+            new = np.einsum("nk,nk...->n...", new_p, x[new_s])
+            return mdp.discount * (new - np.einsum("nk,nk...->n...", old_p, x[old_s]))
+
+        small = np.eye(changed.size) - apply_d(z)
+        return y + z @ np.linalg.solve(small, apply_d(y))
+
+
 @dataclass(frozen=True)
 class PolicySolution:
-    """An optimal deterministic policy, its values, Q* and the LU of (I - gamma P_pi^T)."""
+    """An optimal deterministic policy, its values and Q*, and the factor to warm-start from."""
 
     actions: np.ndarray
     v: np.ndarray
     q: np.ndarray
-    solver: spla.SuperLU
     iterations: int
+    factor: _Factor
 
     @property
     def policy(self) -> np.ndarray:
@@ -70,11 +124,18 @@ def policy_iteration(
     reward: np.ndarray,
     start: PolicySolution | None = None,
     max_iterations: int = 500,
+    max_changes: int = 32,
+    tolerance: float = _SWITCH_TOLERANCE,
+    factor_hint: _Factor | None = None,
 ) -> PolicySolution:
     """Exact Q* of a state (S,) or state-action (S, A) reward by Howard's policy iteration.
 
-    Warm-started from ``start`` (a previous solution), the old factorisation is reused for the
-    first evaluation, so a reward change that keeps the policy greedy costs one solve.
+    Warm-started from ``start`` (a previous solution), it reuses that solution's factorisation:
+    policies within ``max_changes`` changed states of the factored one are evaluated by a
+    low-rank (Woodbury) correction, so a reward change that moves the policy a little costs a
+    triangular solve and a small dense solve, not a new sparse LU. ``factor_hint`` (e.g. the
+    factor of a rejected MCMC proposal) is tried before ``start``'s own: any factored policy
+    close enough to the evaluated one will do.
     """
     reward = np.asarray(reward, dtype=np.float64)
     states = np.arange(mdp.n_states)
@@ -83,24 +144,32 @@ def policy_iteration(
         # One-step lookahead on the reward: a cheap start that is usually a few switches away.
         r_state = reward if reward.ndim == 1 else reward.max(axis=1)
         actions = np.argmax(state_action + mdp.discount * mdp.expected_next(r_state), axis=1)
-        solver = None
+        factor = None
     else:
-        actions, solver = start.actions.copy(), start.solver
+        actions, factor = start.actions.copy(), start.factor
     for iteration in range(1, max_iterations + 1):
-        if solver is None:
-            solver = mdp.occupancy_solver(one_hot(actions, mdp.n_actions))
-        r_pi = np.broadcast_to(state_action, (mdp.n_states, mdp.n_actions))[states, actions]
-        v = solver.solve(np.ascontiguousarray(r_pi), "T")
+        candidates = (factor_hint, factor) if iteration == 1 else (factor,)
+        factor = next(
+            (
+                f
+                for f in candidates
+                if f is not None and f.room_for(np.flatnonzero(actions != f.actions))
+            ),
+            None,
+        )
+        if factor is None:
+            factor = _Factor(mdp, actions, max_changes)
+        r_pi = reward if reward.ndim == 1 else reward[states, actions]
+        v = factor.values(actions, r_pi)
         q = state_action + mdp.discount * mdp.expected_next(v)
         best = np.argmax(q, axis=1)
-        gain = q[states, best] - q[states, actions]
-        switch = gain > _SWITCH_TOLERANCE * max(1.0, float(np.abs(q).max()))
+        q_best, q_current = q[states, best], q[states, actions]
+        scale = max(1.0, float(np.abs(q_best).max()))
+        switch = q_best - q_current > tolerance * scale
         if not switch.any() or iteration == max_iterations:
             break
         actions = np.where(switch, best, actions)
-        solver = None
-    return PolicySolution(actions=actions, v=q[states, actions], q=q, solver=solver,
-                          iterations=iteration)
+    return PolicySolution(actions=actions, v=q_current, q=q, iterations=iteration, factor=factor)
 
 
 def horizon_weights(mass: float, discount: float) -> np.ndarray:
@@ -136,17 +205,34 @@ class DemonstrationStatistics:
     n_demonstrations: int
 
 
-def demonstration_statistics(counts: DemonstrationCounts) -> DemonstrationStatistics:
-    """Pool every group of ``counts`` (callers subset by proficiency first)."""
+HORIZONS = ("matched", "toolkit")
+
+
+def demonstration_statistics(
+    counts: DemonstrationCounts, horizon: str = "matched"
+) -> DemonstrationStatistics:
+    """Pool every group of ``counts`` (callers subset by proficiency first).
+
+    ``horizon="matched"``: policies are compared over the demonstrations' own horizon from
+    their empirical start states. ``"toolkit"`` reproduces Levine's toolkit, which compares the
+    demonstrations' finite discounted counts with a policy's infinite-horizon occupancy from a
+    uniform start (a mismatch in total mass that the LIRL paper's AL and MMP numbers carry).
+    """
+    if horizon not in HORIZONS:
+        raise ValueError(f"horizon must be one of {HORIZONS}, got {horizon!r}")
     n = int(counts.n_demonstrations.sum())
     if n == 0:
         raise ValueError("no demonstrations")
     visits = counts.discounted_visits.sum(axis=0) / n
     start = counts.start_counts.sum(axis=0) / n
+    mass = float(visits.sum())
+    if horizon == "toolkit":
+        start = np.full(counts.n_states, 1.0 / counts.n_states)
+        mass = np.inf
     return DemonstrationStatistics(
         visits=visits,
         start=start,
-        weights=horizon_weights(float(visits.sum()), counts.discount),
+        weights=horizon_weights(mass, counts.discount),
         state_action=counts.state_action.sum(axis=0),
         n_demonstrations=n,
     )
