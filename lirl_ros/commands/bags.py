@@ -1,0 +1,215 @@
+"""`lirl bag info|repair` and `lirl replay`: recorded sessions, over DDS or offline.
+
+Bags that cannot be used at all (missing, not a bag, still being recorded, no world for an
+offline replay) are a CommandError: one line on stderr, exit status 2. Damage inside a bag is
+not: an unfinished recording is read from a repaired temporary copy (the bag itself is left as
+it is), undecodable topics and messages are skipped and counted, and demonstrations the learner
+rejects are counted by reason, while the rest is replayed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from lirl_ros.commands import CommandError
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    bag = subparsers.add_parser("bag", help="inspect or repair a recorded bag")
+    actions = bag.add_subparsers(dest="bag_command", required=True, metavar="ACTION")
+    info = actions.add_parser("info", help="topics, types, counts, QoS and time range of a bag")
+    info.add_argument("bag", type=Path, metavar="DIR")
+    info.add_argument("--json", action="store_true", help="machine-readable output")
+    info.set_defaults(handler=cmd_info)
+    repair = actions.add_parser(
+        "repair",
+        help="recover an unfinished recording (recorder killed) into a finished bag",
+        description=(
+            "Keeps every complete MCAP chunk and rewrites the bag with summary, footer and "
+            "metadata.yaml. In place by default (the originals move to DIR/unrepaired-<time>/); "
+            "--output writes the repaired bag elsewhere and leaves DIR untouched."
+        ),
+    )
+    repair.add_argument("bag", type=Path, metavar="DIR")
+    repair.add_argument("--output", type=Path, default=None, metavar="OUT",
+                        help="write the repaired bag here (must not exist)")
+    repair.add_argument("--force", action="store_true", help="rewrite even a finished bag")
+    repair.set_defaults(handler=cmd_repair)
+
+    from lirl_ros.core.algorithms import ALGORITHMS
+
+    replay = subparsers.add_parser(
+        "replay",
+        help="publish a bag over DDS, or feed it straight into the learner (--offline)",
+        description=(
+            "Over DDS (default): publishes the recorded topics in recorded order with their "
+            "recorded QoS (latched topics latched), at --rate. --offline: no DDS; feeds the "
+            "bag's world and demonstrations into the learner core deterministically, refitting "
+            "every --refit-every demonstrations and at the end, and writes evd.csv, evd.png "
+            "and reward.npy into --out."
+        ),
+    )
+    from lirl_ros.bags.playback import add_replay_arguments
+
+    add_replay_arguments(replay)
+    offline = replay.add_argument_group("offline replay (--offline)")
+    offline.add_argument("--offline", action="store_true",
+                         help="no DDS: straight into the learner core, deterministic")
+    offline.add_argument("--algorithm", choices=list(ALGORITHMS), default="lirl")
+    offline.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
+                         help="algorithm option, e.g. scheme=single (repeatable)")
+    offline.add_argument("--seed", type=int, default=0, help="seed of the fits (default 0)")
+    offline.add_argument("--refit-every", type=int, default=16, metavar="N",
+                         help="refit after N accepted demonstrations (default 16; 0 = only at "
+                         "the end)")
+    offline.add_argument("--no-refit", action="store_true",
+                         help="no fits at all: validate and count only (ingestion speed)")
+    offline.add_argument("--no-warm-start", action="store_true",
+                         help="fit every refit from scratch")
+    offline.add_argument("--out", type=Path, default=None,
+                         help="where evd.csv, evd.png and reward.npy go "
+                         "(default out/replay-<bag name>)")
+    offline.add_argument("--no-plot", action="store_true", help="skip evd.png")
+    replay.set_defaults(handler=cmd_replay)
+
+
+# ------------------------------------------------------------------------------ bag info/repair
+def cmd_info(args: argparse.Namespace) -> int:
+    from lirl_ros.bags import BagError, bag_info
+
+    try:
+        info = bag_info(args.bag, auto_repair=False)
+    except BagError as error:
+        raise CommandError(str(error)) from error
+    if args.json:
+        print(json.dumps(_info_json(info), indent=2))
+    else:
+        print(info)
+    return 0
+
+
+def _info_json(info: Any) -> dict[str, Any]:
+    return {
+        "path": str(info.path),
+        "files": info.files,
+        "size_bytes": info.size_bytes,
+        "storage": info.storage,
+        "message_count": info.message_count,
+        "start_ns": info.start_ns,
+        "end_ns": info.end_ns,
+        "duration_ns": info.duration_ns,
+        "topics": {
+            name: {
+                "type": t.msgtype,
+                "count": t.count,
+                "serialization_format": t.serialization_format,
+                "qos": [q.__dict__ for q in t.qos],
+                "problem": t.problem,
+            }
+            for name, t in info.topics.items()
+        },
+    }
+
+
+def cmd_repair(args: argparse.Namespace) -> int:
+    from lirl_ros.bags import BagError, repair_bag
+
+    try:
+        report = repair_bag(args.bag, output=args.output, force=args.force)
+    except BagError as error:
+        raise CommandError(str(error)) from error
+    print(report)
+    return 0
+
+
+# ---------------------------------------------------------------------------------- replay
+def cmd_replay(args: argparse.Namespace) -> int:
+    if args.offline:
+        return _replay_offline(args)
+    return _replay_dds(args)
+
+
+def _replay_dds(args: argparse.Namespace) -> int:
+    import rclpy
+
+    from lirl_ros.bags import BagError
+    from lirl_ros.nodes.replay import player_from_args
+
+    try:
+        player = player_from_args(args)
+    except ValueError as error:
+        raise CommandError(str(error)) from error
+    try:
+        with rclpy.init():
+            report = player.play()
+    except BagError as error:
+        raise CommandError(str(error)) from error
+    if report.note:
+        print(report.note, file=sys.stderr)
+    print(report)
+    return 130 if report.interrupted and not args.keep_alive else 0
+
+
+def _replay_offline(args: argparse.Namespace) -> int:
+    from lirl_ros.bags import BagError
+    from lirl_ros.commands.files import _parse_options
+    from lirl_ros.replay_offline import (
+        EvdRow,
+        OfflineOptions,
+        OfflineReplayError,
+        replay_offline,
+        write_csv,
+        write_plot,
+    )
+
+    if args.clock or args.keep_alive:
+        raise CommandError("--clock and --keep-alive apply to DDS replay, not --offline")
+    options = OfflineOptions(
+        algorithm=args.algorithm, options=_parse_options(args.option), seed=args.seed,
+        warm_start=not args.no_warm_start, topics=args.topics,
+        refit_every=0 if args.no_refit else args.refit_every, final_refit=not args.no_refit,
+    )
+    progress = args.progress is not False
+
+    def on_refit(row: EvdRow) -> None:
+        line = (f"  {row.demonstrations:5d} demos  EVD {row.evd:.4g} (soft {row.evd_soft:.4g})  "
+                f"fit {row.fit_seconds:.2f} s" if row.ok else
+                f"  {row.demonstrations:5d} demos  refit failed: {row.message}")
+        if progress:
+            from tqdm import tqdm
+
+            tqdm.write(line, file=sys.stdout)
+        else:
+            print(line, flush=True)
+
+    try:
+        result = replay_offline(args.bag, options, on_refit=on_refit, progress=progress)
+    except (BagError, OfflineReplayError) as error:
+        raise CommandError(str(error)) from error
+    if result.note:
+        print(result.note, file=sys.stderr)
+    bag_name = Path(args.bag).resolve().name
+    if bag_name.endswith(".mcap"):
+        bag_name = Path(args.bag).resolve().parent.name
+    out = args.out or Path("out") / f"replay-{bag_name}"
+    out.mkdir(parents=True, exist_ok=True)
+    written = [write_csv(result.rows, out / "evd.csv")]
+    if result.reward is not None:
+        import numpy as np
+
+        np.save(out / "reward.npy", result.reward)
+        written.append(out / "reward.npy")
+    if not args.no_plot and any(r.ok for r in result.rows):
+        written.append(write_plot(
+            result.rows, out / "evd.png", label=args.algorithm,
+            title=f"offline replay of {bag_name}: EVD against demonstrations",
+            zero_reward_evd=result.zero_reward_evd,
+        ))
+    print(result.summary())
+    for path in written:
+        print(f"wrote {path}")
+    return 0
