@@ -134,24 +134,21 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def _replay_dds(args: argparse.Namespace) -> int:
-    import rclpy
-
     from lirl_ros.bags import BagError
-    from lirl_ros.nodes.replay import player_from_args
+    from lirl_ros.nodes.replay import play_with_rclpy, player_from_args
 
     try:
         player = player_from_args(args)
     except ValueError as error:
         raise CommandError(str(error)) from error
     try:
-        with rclpy.init():
-            report = player.play()
+        report = play_with_rclpy(player)
     except BagError as error:
         raise CommandError(str(error)) from error
     if report.note:
         print(report.note, file=sys.stderr)
     print(report)
-    return 130 if report.interrupted and not args.keep_alive else 0
+    return 130 if report.interrupted else 0
 
 
 def _replay_offline(args: argparse.Namespace) -> int:

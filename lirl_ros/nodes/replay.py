@@ -18,10 +18,12 @@ from __future__ import annotations
 
 import argparse
 import logging
+import signal
 import sys
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -32,6 +34,7 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from lirl_ros.bags import OBJECT_WORLD, BagError, TopicQos
 from lirl_ros.bags.playback import OpenedBag, Pacer, add_replay_arguments, open_for_replay
@@ -288,8 +291,7 @@ class BagPlayer:
                 while not self.stop_event.wait(0.2):
                     pass
         except KeyboardInterrupt:
-            if not self.keep_alive:  # Ctrl-C is how a keep-alive replay normally ends
-                report.interrupted = True
+            pass  # Ctrl-C is how a keep-alive replay normally ends
 
 
 def _clock_msg(stamp_ns: int) -> Any:
@@ -339,26 +341,48 @@ def parse_remaps(pairs: Sequence[str] | None) -> dict[str, str]:
     return remap
 
 
+@contextmanager
+def stop_on_signals(player: BagPlayer) -> Iterator[None]:
+    """SIGINT/SIGTERM ask the player to stop (then it ends cleanly), instead of rclpy's
+    handlers, which would shut the context down under the publishers mid-publish."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def request_stop(signum: int, frame: object) -> None:
+        player.stop()
+
+    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def play_with_rclpy(player: BagPlayer, ros_args: Sequence[str] | None = None) -> ReplayReport:
+    """rclpy.init (without its signal handlers), play, shut down; BagError for bad bags."""
+    with rclpy.init(args=["replay", *(ros_args or [])],
+                    signal_handler_options=SignalHandlerOptions.NO), stop_on_signals(player):
+        return player.play()
+
+
 def run_replay(args: argparse.Namespace, ros_args: Sequence[str] | None = None) -> int:
-    """Init rclpy, play the bag, print the report; 2 for unusable bags or options."""
+    """Play the bag, print the report; 2 for unusable bags or options, 130 if interrupted."""
     try:
         player = player_from_args(args)
     except ValueError as error:
         print(f"replay: error: {error}", file=sys.stderr)
         return 2
     try:
-        with rclpy.init(args=["replay", *(ros_args or [])]):
-            try:
-                report = player.play()
-            except BagError as error:
-                print(f"replay: error: {error}", file=sys.stderr)
-                return 2
-    except KeyboardInterrupt:
-        return 130
+        report = play_with_rclpy(player, ros_args)
+    except BagError as error:
+        print(f"replay: error: {error}", file=sys.stderr)
+        return 2
     if report.note:
         print(report.note, file=sys.stderr)
     print(report)
-    return 130 if report.interrupted and not args.keep_alive else 0
+    return 130 if report.interrupted else 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
