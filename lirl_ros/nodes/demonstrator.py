@@ -1,0 +1,184 @@
+"""demonstrator: streams demonstrations of a proficiency-l demonstrator in the received world.
+
+Parameters:
+  proficiency (double, 1.0, in [-1, 1]): 1 expert, -1 optimises the inverted reward, 0 random.
+  rate (double, 5.0 Hz), length (int, 8 steps), count (int, 0 = unlimited, per world),
+  seed (int, 0), id (string, "" = the node's name).
+Subscribes /objectworld/world (latched). Publishes /demonstrations (lirl_interfaces/
+Demonstration, RELIABLE KeepLast(1000)) and /demonstrations/path (nav_msgs/Path).
+
+Sampling is the core's sample_demonstrations on the received world's true reward, in blocks
+(one soft-Bellman solve per block, not per demonstration). A new world, or a new seed,
+restarts the sequence: the same world and seed always give the same demonstrations.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Any
+
+import numpy as np
+from lirl_interfaces.msg import Demonstration as DemonstrationMsg
+from lirl_interfaces.msg import ObjectWorld as ObjectWorldMsg
+from nav_msgs.msg import Path
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+)
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.timer import Timer
+
+from lirl_ros.core import Demonstration, ObjectWorld, sample_demonstrations
+from lirl_ros.nodes import convert, qos
+from lirl_ros.nodes.runner import run_node
+
+__all__ = ["Demonstrator", "main", "main_expert", "main_inverted"]
+
+#: Demonstrations sampled per soft-Bellman solve.
+BLOCK = 32
+MIN_RATE, MAX_RATE = 0.001, 10000.0
+
+
+class Demonstrator(Node):
+    """Publishes `rate` demonstrations a second until `count` (per world) are out."""
+
+    def __init__(
+        self, node_name: str = "demonstrator", default_proficiency: float = 1.0, **kwargs: Any
+    ) -> None:
+        super().__init__(node_name, **kwargs)
+        self.declare_parameter("proficiency", float(default_proficiency), ParameterDescriptor(
+            description="demonstrator proficiency: 1 expert, -1 inverted reward, 0 random",
+            floating_point_range=[FloatingPointRange(from_value=-1.0, to_value=1.0, step=0.0)]))
+        self.declare_parameter("rate", 5.0, ParameterDescriptor(
+            description="demonstrations per second",
+            floating_point_range=[FloatingPointRange(from_value=MIN_RATE, to_value=MAX_RATE, step=0.0)]))
+        self.declare_parameter("length", 8, ParameterDescriptor(
+            description="steps per demonstration",
+            integer_range=[IntegerRange(from_value=1, to_value=10000, step=1)]))
+        self.declare_parameter("count", 0, ParameterDescriptor(
+            description="demonstrations per world, then stop (0 = unlimited)",
+            integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1, step=1)]))
+        self.declare_parameter("seed", 0, ParameterDescriptor(
+            description="random seed (>= 0); the sequence restarts from it in every new world",
+            integer_range=[IntegerRange(from_value=0, to_value=2**63 - 1, step=1)]))
+        self.declare_parameter("id", "", ParameterDescriptor(
+            description="demonstrator_id in the messages ('' = node name)"))
+
+        self.world: ObjectWorld | None = None
+        self.world_id = ""
+        self.frame_id = "map"
+        self.published = 0  # in the current world
+        self._rng = np.random.default_rng(0)
+        self._buffer: deque[Demonstration] = deque()
+        self._stopped = False
+        self._demo_pub = self.create_publisher(
+            DemonstrationMsg, qos.DEMONSTRATIONS_TOPIC, qos.DEMONSTRATIONS_PUBLISHER
+        )
+        self._path_pub = self.create_publisher(Path, qos.PATH_TOPIC, qos.VIEWER)
+        self.create_subscription(ObjectWorldMsg, qos.WORLD_TOPIC, self._on_world, qos.LATCHED)
+        self._timer: Timer | None = None
+        self._make_timer()
+        self.add_post_set_parameters_callback(self._apply)
+
+    # ------------------------------------------------------------------ parameters
+    def _param(self, name: str) -> Any:
+        return self.get_parameter(name).value
+
+    @property
+    def demonstrator_id(self) -> str:
+        return str(self._param("id")) or self.get_name()
+
+    @property
+    def finished(self) -> bool:
+        """True once `count` demonstrations went out in the current world (never if 0)."""
+        count = int(self._param("count"))
+        return count > 0 and self.published >= count
+
+    def _apply(self, parameters: list[Parameter]) -> None:
+        names = {p.name for p in parameters}
+        if "rate" in names:
+            self._make_timer()
+        if "seed" in names:
+            self._restart()
+        elif names & {"proficiency", "length"}:
+            self._buffer.clear()  # already sampled with the old values
+
+    def _make_timer(self) -> None:
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+            self._timer = None
+        if not self._stopped:
+            self._timer = self.create_timer(1.0 / float(self._param("rate")), self._tick)
+
+    def stop(self) -> None:
+        """Publish no more until start(); the node stays up (a session's start and end)."""
+        self._stopped = True
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+            self._timer = None
+
+    def start(self) -> None:
+        """Resume publishing after stop()."""
+        self._stopped = False
+        self._make_timer()
+
+    # --------------------------------------------------------------------- sampling
+    def _restart(self) -> None:
+        self._rng = np.random.default_rng(int(self._param("seed")))
+        self._buffer.clear()
+        self.published = 0
+
+    def _on_world(self, msg: ObjectWorldMsg) -> None:
+        if msg.world_id == self.world_id and self.world is not None:
+            return
+        try:
+            world, _, world_id = convert.world_from_msg(msg)
+        except ValueError as error:
+            self.get_logger().error(f"ignoring unusable world {msg.world_id!r}: {error}")
+            return
+        self.world, self.world_id = world, world_id
+        self.frame_id = msg.header.frame_id or "map"
+        self._restart()
+        self.get_logger().info(
+            f"world {world_id}: sampling at proficiency {float(self._param('proficiency')):g}"
+        )
+
+    def _next(self) -> Demonstration:
+        if not self._buffer:
+            count = int(self._param("count"))
+            block = BLOCK if count == 0 else max(1, min(BLOCK, count - self.published))
+            self._buffer.extend(sample_demonstrations(
+                self.world.mdp, self.world.true_reward, block, int(self._param("length")),
+                float(self._param("proficiency")), self._rng,
+            ))
+        return self._buffer.popleft()
+
+    def _tick(self) -> None:
+        if self.world is None or self.finished:
+            return
+        demo = self._next()
+        stamp = self.get_clock().now().to_msg()
+        self._demo_pub.publish(convert.demonstration_to_msg(
+            demo.states, demo.actions, demo.proficiency, self.world_id, self.demonstrator_id,
+            self.published, stamp, self.frame_id,
+        ))
+        self._path_pub.publish(convert.path_msg(demo.states, self.world.size, stamp, self.frame_id))
+        self.published += 1
+        if self.finished:
+            self.get_logger().info(f"published all {self.published} demonstrations")
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(Demonstrator, args)
+
+
+def main_expert(args: list[str] | None = None) -> int:
+    """The expert preset: proficiency 1.0 unless overridden."""
+    return run_node(lambda: Demonstrator("expert_demonstrator", 1.0), args)
+
+
+def main_inverted(args: list[str] | None = None) -> int:
+    """The inverted preset: proficiency -1.0 (optimises -r) unless overridden."""
+    return run_node(lambda: Demonstrator("inverted_demonstrator", -1.0), args)

@@ -1,0 +1,429 @@
+"""learner: online reward learning from streamed demonstrations; a thin adapter over OnlineLearner.
+
+Parameters:
+  algorithm (string, "lirl"; any name in lirl_ros.core.ALGORITHMS), read-only.
+  options (string, ""): algorithm options as KEY=VALUE pairs separated by spaces or commas,
+      values parsed as JSON when they parse ("scheme=single restarts=3"), read-only.
+  seed (int, 0), warm_start (bool, true): read-only.
+  refit_period (double, 2.0 s): refit when this long has passed since the last fit and new
+      demonstrations arrived; 0 disables.
+  refit_every_n (int, 16): refit as soon as this many new demonstrations arrived; 0 disables.
+      With both 0 the learner only counts (ingest tests, benches).
+  cold_refit_growth (double, 0.0): also refit cold (no warm start) whenever the demonstrations
+      grew by this factor since the last cold fit; 0 = always warm after the first fit.
+  min_demonstrations (int, 1): no fit before this many accepted demonstrations.
+  status_period (double, 1.0 s): how often /lirl/status is published besides after each fit.
+  shutdown_timeout (double, 10.0 s): how long destroy_node waits for a running fit.
+Subscribes /objectworld/world and /objectworld/true_reward (latched), /demonstrations
+(RELIABLE, KEEP_ALL). Publishes /lirl/reward (RewardGrid) and /lirl/reward_map
+(nav_msgs/OccupancyGrid, 0..99), both latched, and /lirl/status (LearnerStatus).
+
+Validation, aggregation, warm starts and the keep-the-last-good-reward rule live in the core;
+this node adds a worker thread so that fits never run in a callback (callbacks only fold a
+demonstration into counts, O(length)), and so that demonstrations keep being counted while a
+fit runs.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import threading
+import time
+from typing import Any
+
+import numpy as np
+from lirl_interfaces.msg import Demonstration as DemonstrationMsg
+from lirl_interfaces.msg import LearnerStatus, RewardGrid
+from lirl_interfaces.msg import ObjectWorld as ObjectWorldMsg
+from nav_msgs.msg import OccupancyGrid
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from lirl_ros.core import get_algorithm
+from lirl_ros.core.online import OnlineLearner, RefitReport
+from lirl_ros.nodes import convert, qos
+from lirl_ros.nodes.runner import run_node
+
+__all__ = ["Learner", "main", "parse_options"]
+
+#: How often the worker looks at the clock when nothing wakes it.
+WORKER_POLL = 0.1
+#: Minimum seconds between two log lines about rejected input.
+LOG_THROTTLE = 5.0
+
+
+def parse_options(text: str) -> dict[str, Any]:
+    """'KEY=VALUE KEY=VALUE' (or comma-separated) to a dict; values JSON-decoded when possible."""
+    options: dict[str, Any] = {}
+    for pair in re.split(r"[\s,]+", text.strip()):
+        if not pair:
+            continue
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            raise ValueError(f"options expects KEY=VALUE pairs, got {pair!r}")
+        try:
+            options[key] = json.loads(value)
+        except json.JSONDecodeError:
+            options[key] = value
+    return options
+
+
+def _read_only(description: str) -> ParameterDescriptor:
+    return ParameterDescriptor(description=description, read_only=True)
+
+
+class Learner(Node):
+    """Feeds an OnlineLearner from topics and publishes what its refits learn."""
+
+    def __init__(self, node_name: str = "learner", **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        self.declare_parameter("algorithm", "lirl", _read_only("IRL algorithm (registry name)"))
+        self.declare_parameter("options", "", _read_only(
+            "algorithm options, KEY=VALUE pairs, e.g. 'scheme=single max_inducing=256'"))
+        self.declare_parameter("seed", 0, _read_only("random seed of the fits"))
+        self.declare_parameter("warm_start", True, _read_only("start each refit from the last"))
+        self.declare_parameter("refit_period", 2.0, ParameterDescriptor(
+            description="seconds between refits while new demonstrations arrive (0 = off)",
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e6, step=0.0)]))
+        self.declare_parameter("refit_every_n", 16, ParameterDescriptor(
+            description="refit after this many new demonstrations (0 = off)",
+            integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1, step=1)]))
+        self.declare_parameter("cold_refit_growth", 0.0, ParameterDescriptor(
+            description="refit cold (the first fit's restarts, no warm start) whenever the "
+                        "demonstrations grew by this factor since the last cold fit (0 = never)",
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e6, step=0.0)]))
+        self.declare_parameter("min_demonstrations", 1, ParameterDescriptor(
+            description="no fit before this many accepted demonstrations",
+            integer_range=[IntegerRange(from_value=1, to_value=2**31 - 1, step=1)]))
+        self.declare_parameter("status_period", 1.0, ParameterDescriptor(
+            description="seconds between periodic /lirl/status messages",
+            floating_point_range=[FloatingPointRange(from_value=0.01, to_value=3600.0, step=0.0)]))
+        self.declare_parameter("shutdown_timeout", 10.0, ParameterDescriptor(
+            description="seconds destroy_node waits for a running fit to finish",
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0, step=0.0)]))
+
+        algorithm = str(self._param("algorithm"))
+        get_algorithm(algorithm)  # ValueError for an unknown or unavailable name
+        self.core = OnlineLearner(
+            algorithm=algorithm,
+            seed=int(self._param("seed")),
+            options=parse_options(str(self._param("options"))),
+            warm_start=bool(self._param("warm_start")),
+        )
+        self._read_parameters()
+
+        self.frame_id = "map"
+        self.last_report: RefitReport | None = None
+        self.last_good: RefitReport | None = None
+        self.input_errors = 0  # exceptions converting a message (the core rejects the rest)
+        self.refits = 0  # successful refits published (consistent with last_good in status)
+        self._truth_world_id = ""
+        self._pending_truth: tuple[str, np.ndarray] | None = None
+
+        # Worker state. _requested/_completed number explicit refit requests (request_refit).
+        self._stop = threading.Event()
+        self._wake = threading.Event()
+        self._done = threading.Condition()
+        self._requested = 0
+        self._completed = 0
+        self._fitting = False
+        self._last_fit_end = time.monotonic()
+        self._last_cold_n = 0
+        self._publish_lock = threading.Lock()
+        self._destroyed = False
+
+        self._reward_pub = self.create_publisher(RewardGrid, qos.REWARD_TOPIC, qos.LATCHED)
+        self._map_pub = self.create_publisher(OccupancyGrid, qos.REWARD_MAP_TOPIC, qos.LATCHED)
+        self._status_pub = self.create_publisher(LearnerStatus, qos.STATUS_TOPIC, qos.STATUS)
+        self.create_subscription(ObjectWorldMsg, qos.WORLD_TOPIC, self._on_world, qos.LATCHED)
+        self.create_subscription(RewardGrid, qos.TRUE_REWARD_TOPIC, self._on_truth, qos.LATCHED)
+        self.create_subscription(
+            DemonstrationMsg, qos.DEMONSTRATIONS_TOPIC, self._on_demonstration,
+            qos.DEMONSTRATIONS_SUBSCRIBER,
+        )
+        self._status_timer = self.create_timer(self._status_period, self.publish_status)
+        self.add_post_set_parameters_callback(self._on_parameters)
+
+        self._worker = threading.Thread(target=self._work, name=f"{node_name}-refit", daemon=True)
+        self._worker.start()
+        # rclpy 9's Context shutdown destroys only every other node it tracks (it untracks
+        # while iterating), so destroy_node alone cannot be relied on to stop the worker.
+        self.context.on_shutdown(self._on_context_shutdown)
+        self.get_logger().info(
+            f"learner ready: {algorithm}, options {self.core.options or '{}'}, refit every "
+            f"{self._refit_every_n or '-'} demos / {self._refit_period or '-'} s"
+        )
+
+    # ------------------------------------------------------------------ parameters
+    def _param(self, name: str) -> Any:
+        return self.get_parameter(name).value
+
+    def _read_parameters(self) -> None:
+        """Cache tunables in plain attributes: the worker thread reads them without rclpy."""
+        self._refit_period = float(self._param("refit_period"))
+        self._refit_every_n = int(self._param("refit_every_n"))
+        self._min_demonstrations = int(self._param("min_demonstrations"))
+        self._cold_refit_growth = float(self._param("cold_refit_growth"))
+        self._status_period = float(self._param("status_period"))
+        self._shutdown_timeout = float(self._param("shutdown_timeout"))
+
+    def _on_parameters(self, parameters: list[Parameter]) -> None:
+        self._read_parameters()
+        if any(p.name == "status_period" for p in parameters):
+            self.destroy_timer(self._status_timer)
+            self._status_timer = self.create_timer(self._status_period, self.publish_status)
+        self._wake.set()
+
+    # ---------------------------------------------------------------------- inputs
+    def _on_world(self, msg: ObjectWorldMsg) -> None:
+        try:
+            world, feature_kind, world_id = convert.world_from_msg(msg)
+        except ValueError as error:
+            self.get_logger().error(f"ignoring unusable world {msg.world_id!r}: {error}")
+            return
+        self.core.feature_kind = feature_kind  # read by set_world when it builds the features
+        if not self.core.set_world(world, world_id):
+            return
+        self.frame_id = msg.header.frame_id or "map"
+        self.last_report = self.last_good = None
+        self._truth_world_id = ""
+        if self._pending_truth is not None and self._pending_truth[0] == world_id:
+            self._apply_truth(*self._pending_truth)
+        self.get_logger().info(
+            f"world {world_id}: {world.size}x{world.size}, learning with {self.core.algorithm}"
+        )
+        self.publish_status()
+
+    def _on_truth(self, msg: RewardGrid) -> None:
+        try:
+            reward = convert.reward_from_msg(msg)
+        except ValueError as error:
+            self.get_logger().warning(f"ignoring true reward: {error}")
+            return
+        if msg.world_id == self.core.world_id:
+            self._apply_truth(msg.world_id, reward)
+        else:  # the world has not arrived yet (topics are not ordered with each other)
+            self._pending_truth = (msg.world_id, reward)
+
+    def _apply_truth(self, world_id: str, reward: np.ndarray) -> None:
+        problem = self.core.set_true_reward(reward, world_id)
+        if problem is None:
+            self._truth_world_id = world_id
+            self._pending_truth = None
+        else:
+            self.get_logger().warning(f"ignoring true reward: {problem}")
+
+    def _on_demonstration(self, msg: DemonstrationMsg) -> None:
+        try:
+            states, actions, proficiency, world_id = convert.demonstration_from_msg(msg)
+            rejection = self.core.add(states, actions, proficiency, world_id)
+        except Exception as error:  # noqa: BLE001 - input must never take the node down
+            self.input_errors += 1
+            self.get_logger().error(
+                f"demonstration raised {type(error).__name__}: {error}",
+                throttle_duration_sec=LOG_THROTTLE,
+            )
+            return
+        if rejection is not None:
+            self.get_logger().warning(
+                f"rejected demonstration {msg.demonstrator_id}#{msg.sequence}: "
+                f"{rejection.reason} ({self.core.rejected_total} rejected so far)",
+                throttle_duration_sec=LOG_THROTTLE,
+            )
+        elif 0 < self._refit_every_n <= self.core.accepted_since_fit:
+            self._wake.set()
+
+    # ---------------------------------------------------------------------- refits
+    @property
+    def fitting(self) -> bool:
+        return self._fitting
+
+    @property
+    def reports(self) -> list[RefitReport]:
+        """Every refit of the current world, oldest first (the core's history)."""
+        return list(self.core.history)
+
+    def request_refit(self) -> int:
+        """Ask for a refit on everything received so far; returns a ticket for wait_for_refit."""
+        with self._done:
+            self._requested += 1
+            ticket = self._requested
+        self._wake.set()
+        return ticket
+
+    def wait_for_refit(self, ticket: int, timeout: float | None = None) -> bool:
+        """Wait until the refit asked for with `ticket` (or a later one) has finished."""
+        with self._done:
+            return self._done.wait_for(lambda: self._completed >= ticket, timeout)
+
+    def _can_fit(self) -> bool:
+        return self.core.world is not None and (
+            self.core.n_demonstrations >= self._min_demonstrations
+        )
+
+    def _due(self, requested: bool) -> bool:
+        """Whether to refit now: a request with anything new, or a count or period trigger."""
+        if not self._can_fit():
+            return False
+        new = self.core.accepted_since_fit
+        if requested:
+            return new > 0 or self.last_report is None
+        if new == 0:
+            return False
+        if 0 < self._refit_every_n <= new:
+            return True
+        return self._refit_period > 0 and time.monotonic() - self._last_fit_end >= self._refit_period
+
+    def _work(self) -> None:
+        while not self._stop.is_set():
+            self._wake.wait(WORKER_POLL)
+            self._wake.clear()
+            if self._stop.is_set():
+                break
+            with self._done:
+                ticket = self._requested
+            if self._due(requested=ticket > self._completed):
+                self._refit_once()
+            # Served: a fit covered everything up to the ticket, or there is nothing to fit.
+            if ticket > self._completed:
+                with self._done:
+                    self._completed = max(self._completed, ticket)
+                    self._done.notify_all()
+
+    def _cold_due(self) -> bool:
+        """A warm start from a fit on very few demonstrations can trap LIRL in a poor local
+        optimum for good; a cold refit each time the data grew by a factor gets it out."""
+        growth = self._cold_refit_growth
+        return (growth > 0 and self.last_good is not None
+                and self.core.n_demonstrations >= growth * max(self._last_cold_n, 1))
+
+    def _refit_once(self) -> None:
+        world_id = self.core.world_id
+        cold = self._cold_due() or self.last_good is None
+        warm_start = self.core.warm_start
+        self._fitting = True
+        try:
+            if cold:
+                self.core.warm_start = False  # only this thread fits, so only it reads this
+            report = self.core.refit()
+        except Exception as error:  # noqa: BLE001 - a broken option must not kill the worker
+            report = RefitReport(False, f"fit raised {type(error).__name__}: {error}",
+                                 self.core.n_demonstrations, 0.0)
+        finally:
+            self.core.warm_start = warm_start
+            self._fitting = False
+            self._last_fit_end = time.monotonic()
+        if cold and report.ok:
+            self._last_cold_n = report.n_demonstrations
+        if self.core.world_id != world_id:
+            return  # the world changed meanwhile: nothing here belongs to the new one
+        self.last_report = report
+        if report.ok:
+            self.last_good = report
+            self.refits += 1
+            self._publish_reward(report)
+        else:
+            self.get_logger().warning(f"refit failed: {report.message}",
+                                      throttle_duration_sec=LOG_THROTTLE)
+        self.publish_status()
+
+    # --------------------------------------------------------------------- outputs
+    def _publish_reward(self, report: RefitReport) -> None:
+        world, world_id, reward = self.core.world, self.core.world_id, self.core.reward
+        if world is None or reward is None or not np.all(np.isfinite(reward)):
+            return  # never publish a non-finite reward (the core keeps none, this is a guard)
+        variance = self.core.variance
+        if variance is not None and not np.all(np.isfinite(variance)):
+            variance = None
+        stamp = self.get_clock().now().to_msg()
+        grid = convert.reward_to_msg(
+            reward, world.size, world_id, self.core.algorithm, variance,
+            report.n_demonstrations, stamp, self.frame_id,
+        )
+        occupancy = convert.occupancy_grid(reward, world.size, stamp, self.frame_id)
+        self._publish(self._reward_pub, grid)
+        self._publish(self._map_pub, occupancy)
+
+    def _publish(self, publisher: Any, msg: Any) -> None:
+        """Publish unless the node is being destroyed (the worker may outlive a fit)."""
+        with self._publish_lock:
+            if self._destroyed:
+                return
+            try:
+                publisher.publish(msg)
+            except Exception as error:  # noqa: BLE001 - shutdown races are not errors
+                self.get_logger().debug(f"publish failed during shutdown: {error}")
+
+    def status(self) -> LearnerStatus:
+        """The current LearnerStatus (also what /lirl/status carries)."""
+        core = self.core
+        proficiencies, counts = core.demonstrations_by_proficiency()
+        n = min(len(proficiencies), len(counts))  # read without the core's lock: be defensive
+        good, last = self.last_good, self.last_report
+        if core.world is None:
+            message = "waiting for a world"
+        elif last is None:
+            message = f"waiting for demonstrations ({core.n_demonstrations} so far)"
+            if self._fitting:
+                message = "fitting"
+        else:
+            message = last.message
+        evd = good.evd if good is not None else math.nan
+        has_evd = good is not None and math.isfinite(evd) and self._truth_world_id == core.world_id
+        msg = LearnerStatus(
+            header=convert.header(self.get_clock().now().to_msg(), self.frame_id),
+            world_id=core.world_id,
+            algorithm=core.algorithm,
+            demonstrations_total=core.n_demonstrations,
+            proficiencies=[float(p) for p in proficiencies[:n]],
+            demonstrations_per_proficiency=[int(c) for c in counts[:n]],
+            rejected_total=core.rejected_total,
+            last_rejection=core.last_rejection,
+            refits=self.refits,
+            has_evd=bool(has_evd),
+            evd=float(evd) if has_evd else math.nan,
+            evd_soft=float(good.evd_soft) if has_evd else math.nan,
+            fit_seconds=float(good.seconds) if good is not None else math.nan,
+            iterations=int(good.iterations) if good is not None else 0,
+            objective=float(good.objective) if good is not None else math.nan,
+            converged=bool(good.converged) if good is not None else False,
+            message=message,
+        )
+        return msg
+
+    def publish_status(self) -> None:
+        self._publish(self._status_pub, self.status())
+
+    # -------------------------------------------------------------------- shutdown
+    def stop_worker(self) -> bool:
+        """Stop the refit thread; False if a fit was still running after shutdown_timeout."""
+        self._stop.set()
+        self._wake.set()
+        with self._done:
+            self._done.notify_all()
+        if self._worker.is_alive() and self._worker is not threading.current_thread():
+            self._worker.join(self._shutdown_timeout)
+        return not self._worker.is_alive()
+
+    def _on_context_shutdown(self) -> None:
+        if not self.stop_worker():
+            self.get_logger().warning("context shut down while a fit was still running")
+
+    def destroy_node(self) -> None:
+        """Stop the worker first, so it never publishes through a destroyed publisher."""
+        if not self.stop_worker():
+            self.get_logger().warning(
+                f"a fit was still running after {self._shutdown_timeout:g} s; leaving it behind"
+            )
+        with self._publish_lock:
+            already = self._destroyed
+            self._destroyed = True
+        if not already:
+            super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(Learner, args)
