@@ -1,0 +1,217 @@
+"""`lirl session`: simulator, demonstrators and learner in one process over loopback DDS.
+
+Live status on stderr (a tqdm line on a terminal, plain periodic lines otherwise); figures and
+a JSON summary in --out. To hang another node on a session from an option (a recorder's
+``--record DIR``), add the argument in ``register`` and create the node in
+``attach_extra_nodes``: it receives the built Session before anything spins.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import signal
+import sys
+import threading
+import time
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+from lirl_ros.commands import CommandError
+
+DEFAULT_DEMOS = 80
+
+
+def _default_domain() -> int:
+    try:
+        return int(os.environ.get("ROS_DOMAIN_ID", "0"))
+    except ValueError:
+        return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    from lirl_ros.core.algorithms import ALGORITHMS
+
+    p = subparsers.add_parser(
+        "session",
+        help="simulator, expert and inverted demonstrators and the learner in one process",
+        description=(
+            "Runs objectworld_sim, an expert (proficiency 1) and an inverted (-1) demonstrator "
+            "and the learner on one executor over DDS on loopback, until --demos "
+            f"demonstrations (default {DEFAULT_DEMOS} when no --duration is given) or "
+            "--duration seconds, then refits once more and writes reward.png, evd.png and "
+            "summary.json into --out."
+        ),
+    )
+    p.add_argument("--duration", type=float, default=None, metavar="SECONDS",
+                   help="stop after this long (alone: no demonstration limit)")
+    p.add_argument("--demos", type=int, default=None, metavar="N",
+                   help=f"stop after N demonstrations (default {DEFAULT_DEMOS} without --duration)")
+    p.add_argument("--size", type=int, default=16, help="grid side (default 16)")
+    p.add_argument("--colors", type=int, default=2)
+    p.add_argument("--seed", type=int, default=0, help="world seed (demonstrators: seed+1, +2)")
+    p.add_argument("--negative-fraction", type=float, default=0.25,
+                   help="share of demonstrations from the inverted demonstrator (default 0.25)")
+    p.add_argument("--rate", type=float, default=8.0,
+                   help="demonstrations per second, both demonstrators together (default 8)")
+    p.add_argument("--expert-rate", type=float, default=None, help="overrides the expert's rate")
+    p.add_argument("--inverted-rate", type=float, default=None,
+                   help="overrides the inverted demonstrator's rate")
+    p.add_argument("--length", type=int, default=8, help="steps per demonstration")
+    p.add_argument("--algorithm", choices=list(ALGORITHMS), default="lirl")
+    p.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
+                   help="algorithm option, e.g. scheme=single (repeatable)")
+    p.add_argument("--refit-every", type=int, default=8, metavar="N",
+                   help="refit after N new demonstrations (default 8; 0 = off)")
+    p.add_argument("--refit-period", type=float, default=2.0, metavar="SECONDS",
+                   help="refit at least this often while demonstrations arrive (0 = off)")
+    p.add_argument("--features", choices=["binary", "continuous"], default="binary")
+    p.add_argument("--domain-id", type=int, default=_default_domain(),
+                   help="ROS domain id (default $ROS_DOMAIN_ID or 0); discovery is localhost only")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output directory (default out/session-<timestamp>)")
+    p.add_argument("--verbose", action="store_true", help="show the nodes' INFO logs")
+    p.set_defaults(handler=cmd_session)
+
+
+def attach_extra_nodes(session: Any, args: argparse.Namespace) -> None:
+    """Add optional nodes to a built session (``session.add_node(node)``, context
+    ``session.context``, topics ``session.topics()``). None yet."""
+
+
+def _config(args: argparse.Namespace) -> Any:
+    from lirl_ros.session import SessionConfig
+
+    for pair in args.option:
+        key, sep, _ = pair.partition("=")
+        if not sep or not key or " " in pair:
+            raise CommandError(f"--option expects KEY=VALUE without spaces, got {pair!r}")
+    demos = args.demos if args.demos is not None else (
+        None if args.duration is not None else DEFAULT_DEMOS)
+    config = SessionConfig(
+        demos=demos, duration=args.duration, size=args.size, colors=args.colors,
+        seed=args.seed, negative_fraction=args.negative_fraction, rate=args.rate,
+        expert_rate=args.expert_rate, inverted_rate=args.inverted_rate, length=args.length,
+        algorithm=args.algorithm, options=" ".join(args.option),
+        refit_every_n=args.refit_every, refit_period=args.refit_period,
+        feature_kind=args.features, domain_id=args.domain_id, quiet_nodes=not args.verbose,
+    )
+    try:
+        config.validate()
+    except ValueError as error:
+        raise CommandError(str(error)) from error
+    return config
+
+
+def _fmt(value: float, spec: str = ".3g") -> str:
+    return "-" if value is None or not math.isfinite(value) else format(value, spec)
+
+
+def status_line(status: Any, phase: str, elapsed: float) -> str:
+    """One line: demonstrations by proficiency, refits, last EVD, fit time, phase."""
+    if status is None:
+        return f"[{elapsed:6.1f} s] waiting for the learner | {phase}"
+    groups = " ".join(
+        f"{p:+g}:{n}" for p, n in zip(status.proficiencies, status.demonstrations_per_proficiency)
+    )
+    evd = status.evd if status.has_evd else float("nan")
+    rejected = f" | rejected {status.rejected_total}" if status.rejected_total else ""
+    return (
+        f"[{elapsed:6.1f} s] demos {status.demonstrations_total} ({groups or 'none'}) | "
+        f"refits {status.refits} | EVD {_fmt(evd)} | fit {_fmt(status.fit_seconds, '.2f')} s"
+        f"{rejected} | {phase}"
+    )
+
+
+class Progress:
+    """A tqdm line on a terminal; elsewhere a plain line every `every` seconds or on change."""
+
+    def __init__(self, total: int | None, stream: Any = None, every: float = 5.0) -> None:
+        self.stream = stream if stream is not None else sys.stderr
+        self.started = time.monotonic()
+        self.every = every
+        self._last_print = -math.inf
+        self._last_phase = ""
+        self._last_refits: int | None = None
+        self.bar = None
+        if getattr(self.stream, "isatty", lambda: False)():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, unit="demo", file=self.stream, dynamic_ncols=True,
+                            bar_format="{l_bar}{bar:20}| {n_fmt}/{total_fmt} [{elapsed}] {postfix}"
+                            if total else "{n_fmt} demos [{elapsed}] {postfix}")
+
+    def __call__(self, session: Any, status: Any, phase: str) -> None:
+        elapsed = time.monotonic() - self.started
+        if self.bar is not None:
+            if status is not None:
+                self.bar.n = int(status.demonstrations_total)
+            line = status_line(status, phase, elapsed)
+            self.bar.set_postfix_str(line.split("] ", 1)[1], refresh=True)
+            return
+        refits = None if status is None else int(status.refits)
+        if (phase != self._last_phase or refits != self._last_refits
+                or elapsed - self._last_print >= self.every):
+            print(status_line(status, phase, elapsed), file=self.stream, flush=True)
+            self._last_print = elapsed
+        self._last_phase, self._last_refits = phase, refits
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
+def _interrupt_on_signals() -> dict[int, Any]:
+    """SIGINT and SIGTERM end the session cleanly (figures of what was learned, exit 130).
+
+    Installed explicitly: a shell starts background jobs with SIGINT ignored, and Python then
+    never raises KeyboardInterrupt.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    return {signum: signal.signal(signum, _interrupt) for signum in (signal.SIGINT, signal.SIGTERM)}
+
+
+def cmd_session(args: argparse.Namespace) -> int:
+    config = _config(args)
+    out = args.out or Path("out") / f"session-{datetime.now():%Y%m%d-%H%M%S}"
+    from lirl_ros.session import Session, write_outputs
+
+    try:
+        session = Session(config)
+    except (ValueError, RuntimeError) as error:  # bad parameters, rclpy init failures
+        raise CommandError(str(error)) from error
+    try:
+        attach_extra_nodes(session, args)
+    except BaseException:
+        session.close()
+        raise
+    progress = Progress(config.demos)
+    previous = _interrupt_on_signals()
+    try:
+        result = session.run(progress)
+    finally:
+        progress.close()
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+    written = write_outputs(result, out)
+    final = result.final
+    groups = ", ".join(f"{n} at {p:+g}" for p, n in sorted(result.by_proficiency.items(),
+                                                           reverse=True))
+    print(
+        f"session: {result.n_demonstrations} demonstrations ({groups or 'none'}), "
+        f"{sum(r.ok for r in result.reports)} refits in {result.seconds:.1f} s"
+        + ("" if final is None else
+           f"; final EVD {final.evd:.4g} from {final.n_demonstrations} demonstrations "
+           f"(zero reward: {result.zero_reward_evd:.4g})")
+        + (" [interrupted]" if result.interrupted else "")
+    )
+    for path in written.values():
+        print(f"wrote {path}")
+    return 130 if result.interrupted else 0

@@ -1,0 +1,166 @@
+"""Figures: a learned reward beside the true one, and EVD against demonstrations. No ROS.
+
+Plain matplotlib Figure objects on an Agg canvas: no pyplot, so no global backend switch, no
+display, safe in worker threads and headless CI. Inputs are numpy arrays, an ObjectWorld and lists of
+(states, proficiency) pairs, so the session, the bench and replay tools can all use them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+
+from lirl_ros.core import ObjectWorld
+
+__all__ = ["demonstration_color", "plot_evd_curve", "plot_reward_comparison", "save"]
+
+#: Object colours 1..C (the toolkit's objectworld figures use distinct hues per colour).
+OBJECT_PALETTE = ["#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf",
+                  "#bcbd22", "#7f7f7f"]
+POSITIVE, NEGATIVE, NEUTRAL = "#1f4fff", "#e0201b", "#777777"
+DemonstrationList = Sequence[tuple[np.ndarray, float]]
+
+
+def demonstration_color(proficiency: float) -> str:
+    """Blue for positive proficiency, red for negative, grey for random (0)."""
+    if proficiency > 0:
+        return POSITIVE
+    if proficiency < 0:
+        return NEGATIVE
+    return NEUTRAL
+
+
+def _object_color(colour: int) -> str:
+    return OBJECT_PALETTE[(int(colour) - 1) % len(OBJECT_PALETTE)]
+
+
+def _draw_grid(ax: Axes, reward: np.ndarray, size: int, title: str) -> object:
+    image = ax.imshow(
+        np.asarray(reward, dtype=np.float64).reshape(size, size),  # row y, column x
+        origin="lower", cmap="gray", interpolation="nearest",
+        extent=(-0.5, size - 0.5, -0.5, size - 0.5),
+    )
+    ax.set_title(title)
+    ax.set_xlim(-0.5, size - 0.5)
+    ax.set_ylim(-0.5, size - 0.5)
+    ax.set_xticks([])
+    ax.set_yticks([])
+    return image
+
+
+def _draw_objects(ax: Axes, world: ObjectWorld) -> None:
+    """Each object as a disc: fill = inner colour, thick ring = outer colour."""
+    for x, y, inner, outer in world.objects:
+        ax.scatter([x], [y], s=90, c=_object_color(inner), edgecolors=_object_color(outer),
+                   linewidths=2.5, zorder=4)
+
+
+def _draw_demonstrations(
+    ax: Axes, size: int, demonstrations: DemonstrationList, limit: int, alpha: float
+) -> None:
+    """Paths through cell centres with an arrow on each move; stays appear as dots."""
+    rng = np.random.default_rng(0)  # small fixed jitter so overlapping paths stay visible
+    for states, proficiency in list(demonstrations)[-limit:]:
+        states = np.asarray(states, dtype=np.int64)
+        if states.size == 0:
+            continue
+        color = demonstration_color(float(proficiency))
+        jitter = rng.uniform(-0.18, 0.18, size=2)
+        x = states % size + jitter[0]
+        y = states // size + jitter[1]
+        ax.plot(x, y, color=color, alpha=alpha, linewidth=1.2, zorder=3)
+        ax.plot(x[:1], y[:1], marker="o", markersize=3, color=color, alpha=alpha, zorder=3)
+        for t in range(len(states) - 1):
+            if states[t] != states[t + 1]:
+                ax.annotate(
+                    "", xy=(x[t + 1], y[t + 1]), xytext=(x[t], y[t]), zorder=3,
+                    arrowprops={"arrowstyle": "->", "color": color, "alpha": alpha, "lw": 1.0},
+                )
+
+
+def plot_reward_comparison(
+    learned: np.ndarray,
+    true_reward: np.ndarray,
+    world: ObjectWorld,
+    demonstrations: DemonstrationList = (),
+    title: str | None = None,
+    learned_title: str = "learned reward",
+    max_demonstrations: int = 120,
+    alpha: float = 0.55,
+) -> Figure:
+    """Two panels, learned | true, objects on both, demonstrations on the learned one.
+
+    demonstrations: (states, proficiency) pairs; the last `max_demonstrations` are drawn.
+    """
+    size = world.size
+    figure = Figure(figsize=(11, 5.4), layout="constrained")
+    FigureCanvasAgg(figure)
+    left, right = figure.subplots(1, 2)
+    learned_image = _draw_grid(left, learned, size, learned_title)
+    true_image = _draw_grid(right, true_reward, size, "true reward")
+    figure.colorbar(learned_image, ax=left, shrink=0.8)
+    figure.colorbar(true_image, ax=right, shrink=0.8)
+    for ax in (left, right):
+        _draw_objects(ax, world)
+    _draw_demonstrations(left, size, demonstrations, max_demonstrations, alpha)
+    handles = [
+        Line2D([], [], color=POSITIVE, label="positive demonstration"),
+        Line2D([], [], color=NEGATIVE, label="negative demonstration"),
+    ] + [
+        Line2D([], [], marker="o", linestyle="", markerfacecolor="white", markersize=8,
+               markeredgewidth=2.5, markeredgecolor=_object_color(c), label=f"outer colour {c}")
+        for c in range(1, world.n_colors + 1)
+    ]
+    figure.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=8)
+    if title:
+        figure.suptitle(title)
+    return figure
+
+
+def plot_evd_curve(
+    n_demonstrations: Sequence[int] | np.ndarray,
+    evd: Sequence[float] | np.ndarray,
+    zero_reward_evd: float | None = None,
+    label: str = "learned reward",
+    title: str = "EVD against demonstrations",
+    series: dict[str, tuple[Sequence[int], Sequence[float]]] | None = None,
+) -> Figure:
+    """EVD (log scale when positive) against the number of demonstrations fitted.
+
+    series: more named curves to draw alongside (e.g. other algorithms).
+    """
+    figure = Figure(figsize=(6.4, 4.2), layout="constrained")
+    FigureCanvasAgg(figure)
+    ax = figure.subplots()
+    curves = {label: (n_demonstrations, evd), **(series or {})}
+    positive = []
+    for name, (xs, ys) in curves.items():
+        xs, ys = np.asarray(xs, dtype=np.float64), np.asarray(ys, dtype=np.float64)
+        keep = np.isfinite(ys)
+        ax.plot(xs[keep], ys[keep], marker="o", markersize=4, label=name)
+        positive.extend(ys[keep & (ys > 0)])
+    if zero_reward_evd is not None and np.isfinite(zero_reward_evd):
+        ax.axhline(zero_reward_evd, color=NEUTRAL, linestyle="--", label="zero reward")
+        positive.append(zero_reward_evd)
+    if positive:
+        ax.set_yscale("symlog", linthresh=max(min(positive), 1e-3))
+    ax.set_xlabel("demonstrations")
+    ax.set_ylabel("expected value difference")
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    return figure
+
+
+def save(figure: Figure, path: str | Path, dpi: int = 110) -> Path:
+    """Write a figure (format from the suffix) and return the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=dpi)
+    return path

@@ -1,0 +1,435 @@
+"""The embedded session: simulator, expert and inverted demonstrators and the learner in one
+process, on one MultiThreadedExecutor, talking over real DDS on loopback.
+
+    with Session(SessionConfig(demos=80)) as session:
+        session.add_node(MyRecorder(context=session.context))   # optional extra nodes
+        result = session.run(progress)
+    write_outputs(result, out_dir)
+
+Extra nodes (a recorder, a viewer bridge) must be created with ``session.context`` and added
+before ``run()``; the session spins them with its own nodes and destroys them at the end.
+``Session.topics()`` lists the topics the session's nodes use, for a recorder to subscribe.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rclpy
+import rclpy.logging
+from lirl_interfaces.msg import Demonstration as DemonstrationMsg
+from lirl_interfaces.msg import LearnerStatus
+from rclpy.context import Context
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.logging import LoggingSeverity
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+
+from lirl_ros.core import ObjectWorld, evd
+from lirl_ros.core.online import RefitReport
+from lirl_ros.nodes import convert, qos
+from lirl_ros.nodes.demonstrator import Demonstrator
+from lirl_ros.nodes.learner import Learner
+from lirl_ros.nodes.objectworld_sim import ObjectWorldSim
+from lirl_ros.nodes.runner import spin_until_shutdown
+
+__all__ = [
+    "Session",
+    "SessionConfig",
+    "SessionMonitor",
+    "SessionResult",
+    "write_outputs",
+]
+
+NODE_NAMES = ("objectworld_sim", "expert_demonstrator", "inverted_demonstrator", "learner",
+              "session_monitor")
+#: Seconds the learner may take to receive the world over DDS.
+WORLD_TIMEOUT = 30.0
+#: Demonstrations kept for drawing (a long --duration session keeps the latest ones).
+MAX_DRAWN = 2000
+
+
+@dataclass
+class SessionConfig:
+    """What a session runs; the defaults finish in well under a minute on two cores."""
+
+    demos: int | None = 80  # stop after this many accepted demonstrations (None: no limit)
+    duration: float | None = None  # stop after this many seconds (None: no limit)
+    size: int = 16
+    colors: int = 2
+    seed: int = 0
+    negative_fraction: float = 0.25
+    rate: float = 8.0  # demonstrations per second, both demonstrators together
+    expert_rate: float | None = None  # overrides rate * (1 - negative_fraction)
+    inverted_rate: float | None = None  # overrides rate * negative_fraction
+    length: int = 8
+    algorithm: str = "lirl"
+    options: str = ""
+    refit_every_n: int = 8
+    refit_period: float = 2.0
+    feature_kind: str = "binary"
+    domain_id: int = 0
+    final_refit_timeout: float = 300.0
+    quiet_nodes: bool = True  # node logs at WARN, so they do not break the status line
+
+    def validate(self) -> None:
+        """ValueError with the reason when the configuration cannot run."""
+        if self.demos is None and self.duration is None:
+            raise ValueError("give a demonstration count or a duration (or both)")
+        if self.demos is not None and self.demos <= 0:
+            raise ValueError(f"--demos must be positive, got {self.demos}")
+        if self.duration is not None and not self.duration > 0:
+            raise ValueError(f"--duration must be positive, got {self.duration}")
+        if not 0.0 <= self.negative_fraction <= 1.0:
+            raise ValueError(f"--negative-fraction must lie in [0, 1], got {self.negative_fraction}")
+        for name in ("rate", "expert_rate", "inverted_rate"):
+            value = getattr(self, name)
+            if value is not None and not value >= 0:
+                raise ValueError(f"--{name.replace('_', '-')} must not be negative, got {value}")
+        if self.expert_count_rate()[1] + self.inverted_count_rate()[1] <= 0:
+            raise ValueError("no demonstrator has a positive rate")
+        if not 2 <= self.size <= 128:
+            raise ValueError(f"--size must lie in 2..128, got {self.size}")
+        if not 0 <= self.seed < 2**31 - 2:
+            raise ValueError(f"--seed must lie in 0..{2**31 - 3}, got {self.seed}")
+        if self.length <= 0 or self.colors < 2:
+            raise ValueError("--length must be positive and --colors at least 2")
+        if self.refit_every_n < 0 or self.refit_period < 0:
+            raise ValueError("--refit-every and --refit-period must not be negative")
+        if not 0 <= self.domain_id <= 232:
+            raise ValueError(f"--domain-id must lie in 0..232, got {self.domain_id}")
+
+    def _split(self) -> tuple[int, int]:
+        if self.demos is None:
+            return 0, 0
+        negatives = int(round(self.negative_fraction * self.demos))
+        return self.demos - negatives, negatives
+
+    def expert_count_rate(self) -> tuple[int, float]:
+        """(count, rate) of the expert; count 0 means unlimited."""
+        rate = self.expert_rate if self.expert_rate is not None else (
+            self.rate * (1.0 - self.negative_fraction))
+        count = self._split()[0]
+        return count, 0.0 if self.demos is not None and count == 0 else rate
+
+    def inverted_count_rate(self) -> tuple[int, float]:
+        rate = self.inverted_rate if self.inverted_rate is not None else (
+            self.rate * self.negative_fraction)
+        count = self._split()[1]
+        return count, 0.0 if self.demos is not None and count == 0 else rate
+
+
+@dataclass
+class SessionResult:
+    """Everything a session learned, for plots and the summary."""
+
+    config: SessionConfig
+    world: ObjectWorld
+    world_id: str
+    true_reward: np.ndarray
+    reward: np.ndarray | None
+    reports: list[RefitReport]
+    demonstrations: list[tuple[np.ndarray, float]]
+    by_proficiency: dict[float, int]
+    rejected: int
+    zero_reward_evd: float
+    seconds: float
+    interrupted: bool = False
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def final(self) -> RefitReport | None:
+        good = [r for r in self.reports if r.ok]
+        return good[-1] if good else None
+
+    @property
+    def n_demonstrations(self) -> int:
+        return int(sum(self.by_proficiency.values()))
+
+
+class SessionMonitor(Node):
+    """Watches the session over DDS like any outside tool: status and demonstrations."""
+
+    def __init__(self, node_name: str = "session_monitor", **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        self.status: LearnerStatus | None = None
+        self.demonstrations: deque[tuple[np.ndarray, float, str]] = deque(maxlen=MAX_DRAWN)
+        self._lock = threading.Lock()
+        self.create_subscription(LearnerStatus, qos.STATUS_TOPIC, self._on_status, qos.STATUS)
+        self.create_subscription(
+            DemonstrationMsg, qos.DEMONSTRATIONS_TOPIC, self._on_demonstration,
+            qos.DEMONSTRATIONS_SUBSCRIBER,
+        )
+
+    def _on_status(self, msg: LearnerStatus) -> None:
+        self.status = msg
+
+    def _on_demonstration(self, msg: DemonstrationMsg) -> None:
+        states, _, proficiency, world_id = convert.demonstration_from_msg(msg)
+        with self._lock:
+            self.demonstrations.append((states.astype(np.int64), proficiency, world_id))
+
+    def drawn(self, world_id: str) -> list[tuple[np.ndarray, float]]:
+        with self._lock:
+            return [(s, p) for s, p, w in self.demonstrations if w == world_id]
+
+
+ProgressCallback = Callable[["Session", LearnerStatus | None, str], None]
+
+
+class Session:
+    """Builds the nodes in a context of its own; run() spins them until the stop condition."""
+
+    def __init__(self, config: SessionConfig) -> None:
+        config.validate()
+        self.config = config
+        # Discovery must stay on this machine; rcl reads this at init, so set it first.
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        for variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+            os.environ.setdefault(variable, "1")
+        self.context = Context()
+        # Our own SIGINT handling: Ctrl-C is a KeyboardInterrupt in run(), which ends cleanly.
+        rclpy.init(context=self.context, domain_id=config.domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self._closed = False
+        self.extra_nodes: list[Node] = []
+        try:
+            self._build_nodes()
+        except BaseException:
+            self.close()
+            raise
+
+    def _build_nodes(self) -> None:
+        c = self.config
+        ctx = self.context
+        if c.quiet_nodes:  # before construction: the nodes log as they start
+            for name in NODE_NAMES:
+                rclpy.logging.set_logger_level(name, LoggingSeverity.WARN)
+        self.sim = ObjectWorldSim(context=ctx, parameter_overrides=[
+            Parameter("size", value=c.size), Parameter("colors", value=c.colors),
+            Parameter("seed", value=c.seed), Parameter("feature_kind", value=c.feature_kind),
+        ])
+        self.demonstrators: list[Demonstrator] = []
+        for name, proficiency, (count, rate), seed in (
+            ("expert_demonstrator", 1.0, c.expert_count_rate(), c.seed + 1),
+            ("inverted_demonstrator", -1.0, c.inverted_count_rate(), c.seed + 2),
+        ):
+            if rate > 0:
+                demonstrator = Demonstrator(name, proficiency, context=ctx, parameter_overrides=[
+                    Parameter("rate", value=float(rate)), Parameter("count", value=count),
+                    Parameter("length", value=c.length), Parameter("seed", value=seed),
+                ])
+                demonstrator.stop()  # run() starts them once the learner has the world
+                self.demonstrators.append(demonstrator)
+        self.learner = Learner(context=ctx, parameter_overrides=[
+            Parameter("algorithm", value=c.algorithm), Parameter("options", value=c.options),
+            Parameter("seed", value=c.seed), Parameter("refit_every_n", value=c.refit_every_n),
+            Parameter("refit_period", value=float(c.refit_period)),
+        ])
+        self.monitor = SessionMonitor(context=ctx)
+
+    @property
+    def nodes(self) -> list[Node]:
+        """The session's own nodes, then the extra ones."""
+        return [self.sim, *self.demonstrators, self.learner, self.monitor, *self.extra_nodes]
+
+    def add_node(self, node: Node) -> Node:
+        """Spin another node (made with ``context=session.context``) with the session's."""
+        if node.context is not self.context:
+            raise ValueError("extra nodes must be created with context=session.context")
+        self.extra_nodes.append(node)
+        return node
+
+    @staticmethod
+    def topics() -> list[str]:
+        """Every topic the session's nodes publish."""
+        return [qos.WORLD_TOPIC, qos.TRUE_REWARD_TOPIC, qos.DEMONSTRATIONS_TOPIC, qos.PATH_TOPIC,
+                qos.REWARD_TOPIC, qos.REWARD_MAP_TOPIC, qos.STATUS_TOPIC]
+
+    # ------------------------------------------------------------------------ running
+    def _should_stop(self, started: float) -> tuple[bool, str]:
+        c = self.config
+        if c.duration is not None and time.monotonic() - started >= c.duration:
+            return True, f"{c.duration:g} s elapsed"
+        if c.demos is not None:
+            if self.learner.core.n_demonstrations >= c.demos:
+                return True, f"{c.demos} demonstrations received"
+            if all(d.finished for d in self.demonstrators):
+                # Every demonstration is out; allow delivery, then stop (reliable QoS: no loss).
+                if self._all_sent_at is None:
+                    self._all_sent_at = time.monotonic()
+                elif time.monotonic() - self._all_sent_at > 5.0:
+                    return True, "demonstrators finished"
+        return False, ""
+
+    def run(self, progress: ProgressCallback | None = None, tick: float = 0.25) -> SessionResult:
+        """Spin until --demos or --duration, refit once more on everything, collect results."""
+        if self._closed:
+            raise RuntimeError("session already closed")
+        report = progress or (lambda session, status, phase: None)
+        executor = MultiThreadedExecutor(context=self.context)
+        for node in self.nodes:
+            executor.add_node(node)
+        spinner = threading.Thread(target=spin_until_shutdown, args=(executor,),
+                                   name="session-executor", daemon=True)
+        started = time.monotonic()
+        self._all_sent_at: float | None = None
+        interrupted = False
+        spinner.start()
+        try:
+            try:
+                # Demonstrations sent before the learner has the world would only be rejected.
+                while self.learner.core.world_id != self.sim.world_id:
+                    if time.monotonic() - started > WORLD_TIMEOUT:
+                        raise RuntimeError("the learner never received the world")
+                    report(self, self.monitor.status, "waiting for the world")
+                    time.sleep(min(tick, 0.05))
+                for demonstrator in self.demonstrators:
+                    demonstrator.start()
+                started = time.monotonic()
+                while True:
+                    stop, why = self._should_stop(started)
+                    if stop:
+                        break
+                    report(self, self.monitor.status, "streaming")
+                    time.sleep(tick)
+                for demonstrator in self.demonstrators:
+                    demonstrator.stop()
+                report(self, self.monitor.status, f"stopping ({why}); final refit")
+                ticket = self.learner.request_refit()
+                deadline = time.monotonic() + self.config.final_refit_timeout
+                while not self.learner.wait_for_refit(ticket, tick):
+                    if time.monotonic() > deadline:
+                        break
+                    report(self, self.monitor.status, "final refit")
+                # The final status reaches the monitor over DDS shortly after the fit.
+                time.sleep(min(tick, 0.2))
+                report(self, self.learner.status(), "done")
+            except KeyboardInterrupt:
+                interrupted = True
+                for demonstrator in self.demonstrators:
+                    demonstrator.stop()
+            return self._result(time.monotonic() - started, interrupted)
+        finally:
+            executor.shutdown()
+            spinner.join(5.0)
+            self.close()
+
+    def _result(self, seconds: float, interrupted: bool) -> SessionResult:
+        core = self.learner.core
+        world = core.world if core.world is not None else self.sim.world
+        world_id = core.world_id or self.sim.world_id
+        proficiencies, counts = core.demonstrations_by_proficiency()
+        truth = world.true_reward if core.true_reward is None else core.true_reward
+        return SessionResult(
+            config=self.config,
+            world=world,
+            world_id=world_id,
+            true_reward=np.asarray(truth, dtype=np.float64),
+            reward=None if core.reward is None else np.asarray(core.reward, dtype=np.float64),
+            reports=self.learner.reports,
+            demonstrations=self.monitor.drawn(world_id),
+            by_proficiency={float(p): int(n) for p, n in zip(proficiencies, counts)},
+            rejected=core.rejected_total,
+            zero_reward_evd=float(evd(world.mdp, truth, np.zeros(world.n_states))),
+            seconds=seconds,
+            interrupted=interrupted,
+        )
+
+    def close(self) -> None:
+        """Destroy every node (the learner's worker stops) and shut the context down."""
+        if self._closed:
+            return
+        self._closed = True
+        nodes = [*self.extra_nodes]  # then ours; some are missing if __init__ failed half-way
+        for attribute in ("monitor", "learner", "sim"):
+            node = getattr(self, attribute, None)
+            if node is not None:
+                nodes.append(node)
+        nodes.extend(getattr(self, "demonstrators", []))
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+    def __enter__(self) -> Session:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+# ------------------------------------------------------------------------------ outputs
+def summary(result: SessionResult) -> dict[str, Any]:
+    """A JSON-ready summary of a session."""
+    final = result.final
+    return {
+        "world_id": result.world_id,
+        "size": result.world.size,
+        "objects": int(len(result.world.objects)),
+        "demonstrations": result.n_demonstrations,
+        "demonstrations_by_proficiency": {f"{p:g}": n for p, n in result.by_proficiency.items()},
+        "rejected": result.rejected,
+        "refits": sum(1 for r in result.reports if r.ok),
+        "final_evd": None if final is None else final.evd,
+        "final_evd_soft": None if final is None else final.evd_soft,
+        "final_fit_demonstrations": None if final is None else final.n_demonstrations,
+        "final_fit_seconds": None if final is None else final.seconds,
+        "zero_reward_evd": result.zero_reward_evd,
+        "wall_seconds": result.seconds,
+        "interrupted": result.interrupted,
+        "history": [
+            {"demonstrations": r.n_demonstrations, "evd": r.evd, "seconds": r.seconds,
+             "iterations": r.iterations, "ok": r.ok, "message": r.message}
+            for r in result.reports
+        ],
+        "config": asdict(result.config),
+    }
+
+
+def _finite_or_none(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite_or_none(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_finite_or_none(v) for v in value]
+    return value
+
+
+def write_outputs(result: SessionResult, out_dir: Path) -> dict[str, Path]:
+    """reward.png (learned beside true, with objects and demonstrations), evd.png, summary.json."""
+    from lirl_ros import plots  # matplotlib loads only when a session writes its figures
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written: dict[str, Path] = {}
+    final = result.final
+    learned = result.reward if result.reward is not None else np.zeros(result.world.n_states)
+    evd_text = "no fit" if final is None else f"EVD {final.evd:.3g} after {final.n_demonstrations} demos"
+    figure = plots.plot_reward_comparison(
+        learned, result.true_reward, result.world, result.demonstrations,
+        title=f"{result.config.algorithm} on {result.world_id}: {evd_text}",
+        learned_title=f"learned reward ({result.config.algorithm})",
+    )
+    written["reward"] = plots.save(figure, out_dir / "reward.png")
+    good = [r for r in result.reports if r.ok]
+    figure = plots.plot_evd_curve(
+        [r.n_demonstrations for r in good], [r.evd for r in good], result.zero_reward_evd,
+        label=result.config.algorithm,
+        title=f"EVD against demonstrations ({result.world.size}x{result.world.size} objectworld)",
+    )
+    written["evd"] = plots.save(figure, out_dir / "evd.png")
+    path = out_dir / "summary.json"
+    path.write_text(json.dumps(_finite_or_none(summary(result)), indent=2) + "\n")
+    written["summary"] = path
+    return written
