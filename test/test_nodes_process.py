@@ -1,0 +1,146 @@
+"""Nodes as console scripts in their own processes, talking DDS to a test node in this one.
+
+Each process runs .venv/bin/<script> with this test's ROS_DOMAIN_ID and localhost-only
+discovery, and must exit 0 on SIGINT (Ctrl-C) or SIGTERM.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy", reason="needs the ROS 2 wheels (scripts/bootstrap.sh)")
+
+from lirl_interfaces.msg import Demonstration as DemonstrationMsg  # noqa: E402
+from lirl_interfaces.msg import LearnerStatus, RewardGrid  # noqa: E402
+from lirl_interfaces.msg import ObjectWorld as ObjectWorldMsg  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
+from test_nodes_helpers import Collector, Spinner, wait_for  # noqa: E402
+
+from lirl_ros.core import ObjectWorld, sample_demonstrations  # noqa: E402
+from lirl_ros.nodes import convert, qos  # noqa: E402
+
+BIN = Path(sys.prefix) / "bin"
+
+
+def _start(script: str, ros_domain_id: int, *parameters: str) -> subprocess.Popen:
+    exe = BIN / script
+    if not exe.exists():
+        pytest.skip(f"{exe} is not installed (scripts/bootstrap.sh)")
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id),
+               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+    args = [str(exe)]
+    if parameters:
+        args += ["--ros-args"] + [item for p in parameters for item in ("-p", p)]
+    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+
+
+def _stop(proc: subprocess.Popen, sig: int = signal.SIGINT, timeout: float = 20.0) -> tuple[int, str]:
+    """Send `sig`, wait for the exit; kill (and fail) if it hangs. (returncode, output)."""
+    try:
+        if proc.poll() is None:
+            proc.send_signal(sig)
+        output, _ = proc.communicate(timeout=timeout)
+        return proc.returncode, output
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        output, _ = proc.communicate()
+        pytest.fail(f"process did not exit within {timeout} s of signal {sig}:\n{output}")
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_objectworld_sim_process_publishes_and_exits_cleanly_on_sigint(
+    rclpy_context, ros_domain_id
+):
+    proc = _start("objectworld_sim", ros_domain_id, "size:=8", "seed:=6")
+    try:
+        probe = rclpy.create_node("probe", context=rclpy_context)
+        worlds = Collector(probe, ObjectWorldMsg, qos.WORLD_TOPIC, qos.LATCHED)
+        client = AsyncParameterClient(probe, "objectworld_sim")
+        with Spinner(rclpy_context, probe):
+            msg = worlds.wait(20.0)
+            assert msg is not None, "no world from the objectworld_sim process"
+            assert msg.world_id == convert.core_world_id(ObjectWorld.generate(8, 2, 6), "binary")
+            assert client.wait_for_services(10.0)
+            future = client.set_parameters([Parameter("seed", value=7)])
+            assert wait_for(future.done, 10.0) and future.result().results[0].successful
+            second = worlds.wait(10.0, lambda m: m.seed == 7)
+            assert second is not None
+            assert second.world_id == convert.core_world_id(ObjectWorld.generate(8, 2, 7), "binary")
+    finally:
+        returncode, output = _stop(proc, signal.SIGINT)
+    assert returncode == 0, output
+    assert "Traceback" not in output, output
+
+
+def test_learner_process_learns_from_this_process_and_exits_cleanly_on_sigint(
+    rclpy_context, ros_domain_id
+):
+    world = ObjectWorld.generate(8, 2, 1)
+    world_msg = convert.world_to_msg(world)
+    proc = _start("learner", ros_domain_id, "refit_every_n:=8", "refit_period:=0.5",
+                  "status_period:=0.2", "options:=scheme=single")
+    try:
+        probe = rclpy.create_node("probe", context=rclpy_context)
+        world_pub = probe.create_publisher(ObjectWorldMsg, qos.WORLD_TOPIC, qos.LATCHED)
+        demo_pub = probe.create_publisher(DemonstrationMsg, qos.DEMONSTRATIONS_TOPIC,
+                                          qos.DEMONSTRATIONS_PUBLISHER)
+        statuses = Collector(probe, LearnerStatus, qos.STATUS_TOPIC, qos.STATUS)
+        rewards = Collector(probe, RewardGrid, qos.REWARD_TOPIC, qos.LATCHED)
+        world_pub.publish(world_msg)
+        with Spinner(rclpy_context, probe):
+            assert statuses.wait(20.0, lambda s: s.world_id == world_msg.world_id) is not None, (
+                "the learner process never reported the world")
+            demos = sample_demonstrations(world.mdp, world.true_reward, 16, 8, 1.0,
+                                          np.random.default_rng(0))
+            for i, demo in enumerate(demos):
+                demo_pub.publish(convert.demonstration_to_msg(
+                    demo.states, demo.actions, 1.0, world_msg.world_id, "probe", i))
+            reward = rewards.wait(30.0, lambda r: r.n_demonstrations == 16)
+            assert reward is not None, statuses.last
+            assert np.all(np.isfinite(np.array(reward.data)))
+            status = statuses.wait(5.0, lambda s: s.demonstrations_total == 16 and s.refits >= 1)
+            assert status is not None and status.message == "ok"
+            # More data, so that a fit is likely running when Ctrl-C arrives.
+            for i, demo in enumerate(demos):
+                demo_pub.publish(convert.demonstration_to_msg(
+                    demo.states, demo.actions, 1.0, world_msg.world_id, "probe", 16 + i))
+            assert statuses.wait(10.0, lambda s: s.demonstrations_total == 32) is not None
+    finally:
+        returncode, output = _stop(proc, signal.SIGINT)
+    assert returncode == 0, output
+    assert "Traceback" not in output, output
+
+
+def test_demonstrator_process_streams_for_this_world_and_exits_cleanly_on_sigterm(
+    rclpy_context, ros_domain_id
+):
+    world_msg = convert.world_to_msg(ObjectWorld.generate(8, 2, 3))
+    proc = _start("inverted_demonstrator", ros_domain_id, "rate:=50.0")
+    try:
+        probe = rclpy.create_node("probe", context=rclpy_context)
+        world_pub = probe.create_publisher(ObjectWorldMsg, qos.WORLD_TOPIC, qos.LATCHED)
+        demos = Collector(probe, DemonstrationMsg, qos.DEMONSTRATIONS_TOPIC,
+                          qos.DEMONSTRATIONS_SUBSCRIBER)
+        world_pub.publish(world_msg)
+        with Spinner(rclpy_context, probe):
+            received = demos.wait_count(10, 20.0)
+            assert len(received) >= 10
+            assert {m.world_id for m in received} == {world_msg.world_id}
+            assert {m.proficiency for m in received} == {-1.0}
+            assert {m.demonstrator_id for m in received} == {"inverted_demonstrator"}
+    finally:
+        returncode, output = _stop(proc, signal.SIGTERM)
+    assert returncode == 0, output
+    assert "Traceback" not in output, output
