@@ -73,12 +73,37 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=None,
                    help="output directory (default out/session-<timestamp>)")
     p.add_argument("--verbose", action="store_true", help="show the nodes' INFO logs")
+    record = p.add_mutually_exclusive_group()
+    record.add_argument("--record", type=Path, default=None, metavar="DIR",
+                        help="record the session into this bag directory (default: on, into "
+                        "OUT/bag; see docs/bags.md)")
+    record.add_argument("--no-record", action="store_true", help="do not record the session")
     p.set_defaults(handler=cmd_session)
 
 
 def attach_extra_nodes(session: Any, args: argparse.Namespace) -> None:
     """Add optional nodes to a built session (``session.add_node(node)``, context
-    ``session.context``, topics ``session.topics()``). None yet."""
+    ``session.context``, topics ``session.topics()``): the recorder unless --no-record."""
+    if getattr(args, "no_record", False):
+        return
+    import rclpy.logging
+    from rclpy.logging import LoggingSeverity
+    from rclpy.parameter import Parameter
+
+    from lirl_ros.nodes.recorder import Recorder
+
+    out = args.record or Path(args.out) / "bag"
+    if args.record is None and out.exists():  # a re-run into the same --out: keep both
+        out = out.with_name(time.strftime("bag-%Y%m%d-%H%M%S", time.gmtime()))
+    if session.config.quiet_nodes:  # before construction: it logs as it starts
+        rclpy.logging.set_logger_level("recorder", LoggingSeverity.WARN)
+    try:
+        recorder = Recorder(context=session.context,
+                            parameter_overrides=[Parameter("output", value=str(out))])
+    except ValueError as error:  # the directory exists already
+        raise CommandError(f"--record: {error}") from error
+    session.add_node(recorder)
+    print(f"recording to {out} (replay: lirl replay {out} [--offline])", file=sys.stderr)
 
 
 def _config(args: argparse.Namespace) -> Any:
@@ -180,7 +205,7 @@ def _interrupt_on_signals() -> dict[int, Any]:
 
 def cmd_session(args: argparse.Namespace) -> int:
     config = _config(args)
-    out = args.out or Path("out") / f"session-{datetime.now():%Y%m%d-%H%M%S}"
+    out = args.out = args.out or Path("out") / f"session-{datetime.now():%Y%m%d-%H%M%S}"
     from lirl_ros.session import Session, write_outputs
 
     try:

@@ -141,6 +141,8 @@ class Recorder(Node):
 
     def __init__(self, node_name: str = "recorder", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
+        self._closed = True  # until the bag is open: destroy_node must not touch it
+        self._raw_subs: dict[str, Subscription] = {}
         self.declare_parameter("topics", list(DEFAULT_TOPICS), ParameterDescriptor(
             description="topics to record", read_only=True))
         self.declare_parameter("output", "", ParameterDescriptor(
@@ -169,7 +171,6 @@ class Recorder(Node):
 
         self._lock = threading.Lock()
         self._added: set[str] = set()
-        self._raw_subs: dict[str, Subscription] = {}
         self._types: dict[str, str] = {}
         self._last_flush: FlushInfo | None = None
         self._last_stamp = 0
