@@ -275,11 +275,13 @@ def write_markdown(records: list[dict], path: Path, command: str = "") -> str:
     summary = summarise(records)
     sizes = sorted({int(r["sample_size"]) for r in records})
     rows = _row_order(summary)
+    expected_runs = len({int(r["seed"]) for r in records})
     lines = [
         "# Table II: mean EVD on the 32x32 objectworld (C = 2, binary features)",
         "",
         "Each cell: our mean EVD over the worlds run (paper's value in parentheses). "
-        "Hard-policy EVD on the toolkit's x5 reward scale.",
+        "Hard-policy EVD on the toolkit's x5 reward scale. A cell marked [n runs] has fewer "
+        "worlds than the others (an unfinished sweep; rerunning the command completes it).",
         "",
     ]
     if command:
@@ -301,7 +303,8 @@ def write_markdown(records: list[dict], path: Path, command: str = "") -> str:
             reference = ""
             if paper is not None and size in SAMPLE_SIZES:
                 reference = f" ({paper[SAMPLE_SIZES.index(size)]:g})"
-            cells.append(f"{stats['evd']:.3g}{reference}")
+            partial = f" [{int(stats['runs'])} runs]" if stats["runs"] < expected_runs else ""
+            cells.append(f"{stats['evd']:.3g}{reference}{partial}")
         mean_seconds = f"{np.mean(seconds):.2f}" if seconds else ""
         lines.append(f"| {row.label} | " + " | ".join(cells) + f" | {runs} | {mean_seconds} |")
     text = "\n".join(lines) + "\n"
