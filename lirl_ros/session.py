@@ -56,6 +56,8 @@ NODE_NAMES = ("objectworld_sim", "expert_demonstrator", "inverted_demonstrator",
               "session_monitor")
 #: Seconds the learner may take to receive the world over DDS.
 WORLD_TIMEOUT = 30.0
+#: Seconds to wait for demonstrations already published when the session stops.
+IN_FLIGHT_TIMEOUT = 5.0
 #: Demonstrations kept for drawing (a long --duration session keeps the latest ones).
 MAX_DRAWN = 2000
 
@@ -306,6 +308,12 @@ class Session:
                     time.sleep(tick)
                 for demonstrator in self.demonstrators:
                     demonstrator.stop()
+                # Let what is already published arrive (reliable: it does), then fit on it all.
+                sent = sum(d.published for d in self.demonstrators)
+                deadline = time.monotonic() + IN_FLIGHT_TIMEOUT
+                while (self.learner.core.n_demonstrations + self.learner.core.rejected_total
+                       < sent and time.monotonic() < deadline):
+                    time.sleep(0.01)
                 report(self, self.monitor.status, f"stopping ({why}); final refit")
                 ticket = self.learner.request_refit()
                 deadline = time.monotonic() + self.config.final_refit_timeout

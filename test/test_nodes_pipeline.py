@@ -43,10 +43,17 @@ def test_pipeline_evd_falls_as_demonstrations_arrive(rclpy_context):
             status_period=0.5)),
     ]
     learner = nodes[-1]
+    demonstrators = nodes[1:3]
+    for demonstrator in demonstrators:
+        demonstrator.stop()  # started once the learner has the world, or it rejects the first
     probe = rclpy.create_node("probe", context=ctx)
     statuses = Collector(probe, LearnerStatus, qos.STATUS_TOPIC, qos.STATUS)
     with Spinner(ctx, *nodes, probe, threads=2):
-        assert wait_for(lambda: learner.core.n_demonstrations == EXPERT + INVERTED, 30.0)
+        assert wait_for(lambda: learner.core.world_id == nodes[0].world_id != "", 10.0)
+        for demonstrator in demonstrators:
+            demonstrator.start()
+        assert wait_for(lambda: learner.core.n_demonstrations == EXPERT + INVERTED, 30.0), (
+            learner.core.n_demonstrations, learner.core.rejected)
         assert learner.wait_for_refit(learner.request_refit(), 30.0)
         final = statuses.wait(
             5.0, lambda s: s.refits == learner.refits and s.demonstrations_total == 48)

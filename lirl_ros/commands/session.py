@@ -150,6 +150,16 @@ def status_line(status: Any, phase: str, elapsed: float) -> str:
     )
 
 
+def _terminal_columns(stream: Any) -> int:
+    """Columns of the terminal `stream` writes to; 0 when it is not a terminal."""
+    try:
+        if not stream.isatty():
+            return 0
+        return os.get_terminal_size(stream.fileno()).columns
+    except (AttributeError, OSError, ValueError):
+        return 0
+
+
 class Progress:
     """A tqdm line on a terminal; elsewhere a plain line every `every` seconds or on change."""
 
@@ -161,12 +171,12 @@ class Progress:
         self._last_phase = ""
         self._last_refits: int | None = None
         self.bar = None
-        if getattr(self.stream, "isatty", lambda: False)():
+        if _terminal_columns(self.stream) > 0:  # a zero-width pseudo-terminal shows no bar
             from tqdm import tqdm
 
             self.bar = tqdm(total=total, unit="demo", file=self.stream, dynamic_ncols=True,
-                            bar_format="{l_bar}{bar:20}| {n_fmt}/{total_fmt} [{elapsed}] {postfix}"
-                            if total else "{n_fmt} demos [{elapsed}] {postfix}")
+                            bar_format="{percentage:3.0f}%|{bar:16}| {n_fmt}/{total_fmt} "
+                            "[{elapsed}] {desc}" if total else "[{elapsed}] {desc}")
 
     def __call__(self, session: Any, status: Any, phase: str) -> None:
         elapsed = time.monotonic() - self.started
@@ -174,7 +184,7 @@ class Progress:
             if status is not None:
                 self.bar.n = int(status.demonstrations_total)
             line = status_line(status, phase, elapsed)
-            self.bar.set_postfix_str(line.split("] ", 1)[1], refresh=True)
+            self.bar.set_description_str(line.split("] ", 1)[1], refresh=True)
             return
         refits = None if status is None else int(status.refits)
         if (phase != self._last_phase or refits != self._last_refits

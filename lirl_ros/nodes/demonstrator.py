@@ -14,6 +14,7 @@ restarts the sequence: the same world and seed always give the same demonstratio
 
 from __future__ import annotations
 
+import threading
 from collections import deque
 from typing import Any
 
@@ -73,6 +74,7 @@ class Demonstrator(Node):
         self._rng = np.random.default_rng(0)
         self._buffer: deque[Demonstration] = deque()
         self._stopped = False
+        self._tick_lock = threading.Lock()
         self._demo_pub = self.create_publisher(
             DemonstrationMsg, qos.DEMONSTRATIONS_TOPIC, qos.DEMONSTRATIONS_PUBLISHER
         )
@@ -113,8 +115,12 @@ class Demonstrator(Node):
             self._timer = self.create_timer(1.0 / float(self._param("rate")), self._tick)
 
     def stop(self) -> None:
-        """Publish no more until start(); the node stays up (a session's start and end)."""
-        self._stopped = True
+        """Publish no more until start(); the node stays up (a session's start and end).
+
+        Safe from another thread: once it returns no tick publishes, so `published` is final.
+        """
+        with self._tick_lock:
+            self._stopped = True
         if self._timer is not None:
             self.destroy_timer(self._timer)
             self._timer = None
@@ -156,6 +162,11 @@ class Demonstrator(Node):
         return self._buffer.popleft()
 
     def _tick(self) -> None:
+        with self._tick_lock:
+            if not self._stopped:
+                self._publish_next()
+
+    def _publish_next(self) -> None:
         if self.world is None or self.finished:
             return
         demo = self._next()
