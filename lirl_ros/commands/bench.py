@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import shlex
 import sys
 from pathlib import Path
@@ -43,17 +42,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _options(pairs: list[str]) -> dict[str, dict]:
+    """ALGORITHM.KEY=VALUE pairs to {algorithm: {key: value}}."""
+    from lirl_ros.core.algorithms import parse_options
+
     options: dict[str, dict] = {}
     for pair in pairs:
-        key, sep, text = pair.partition("=")
-        algorithm, dot, name = key.partition(".")
-        if not sep or not dot or not name:
+        algorithm, dot, rest = pair.partition(".")
+        if not dot or not rest:
             raise CommandError(f"--option expects ALGORITHM.KEY=VALUE, got {pair!r}")
         try:
-            value = json.loads(text)
-        except json.JSONDecodeError:
-            value = text
-        options.setdefault(algorithm, {})[name] = value
+            options.setdefault(algorithm, {}).update(parse_options([rest]))
+        except ValueError as error:
+            raise CommandError(f"--option: {error}") from error
     return options
 
 

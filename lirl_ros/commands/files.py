@@ -20,6 +20,7 @@ from lirl_ros.core import (
     sample_demonstrations,
 )
 from lirl_ros.core import io as lio
+from lirl_ros.core.algorithms import parse_options
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -76,16 +77,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _parse_options(pairs: list[str]) -> dict[str, Any]:
-    options: dict[str, Any] = {}
-    for pair in pairs:
-        key, sep, text = pair.partition("=")
-        if not sep or not key:
-            raise CommandError(f"--option expects KEY=VALUE, got {pair!r}")
-        try:
-            options[key] = json.loads(text)
-        except json.JSONDecodeError:
-            options[key] = text
-    return options
+    try:
+        return parse_options(pairs)
+    except ValueError as error:
+        raise CommandError(f"--option: {error}") from error
 
 
 def cmd_world(args: argparse.Namespace) -> int:

@@ -107,12 +107,15 @@ def attach_extra_nodes(session: Any, args: argparse.Namespace) -> None:
 
 
 def _config(args: argparse.Namespace) -> Any:
+    from lirl_ros.core.algorithms import parse_options
     from lirl_ros.session import SessionConfig
 
-    for pair in args.option:
-        key, sep, _ = pair.partition("=")
-        if not sep or not key or " " in pair:
-            raise CommandError(f"--option expects KEY=VALUE without spaces, got {pair!r}")
+    if any(" " in pair or "," in pair for pair in args.option):
+        raise CommandError("--option expects KEY=VALUE without spaces or commas")
+    try:
+        parse_options(args.option)  # the learner parses the joined string the same way
+    except ValueError as error:
+        raise CommandError(f"--option: {error}") from error
     demos = args.demos if args.demos is not None else (
         None if args.duration is not None else DEFAULT_DEMOS)
     config = SessionConfig(

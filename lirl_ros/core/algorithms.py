@@ -8,7 +8,8 @@ learner's ``algorithm`` parameter, ``lirl bench table2``) to them, imported lazi
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable
+import json
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -17,7 +18,7 @@ import numpy as np
 from .demos import DemonstrationCounts
 from .mdp import MDP
 
-__all__ = ["FitResult", "RewardModel", "ALGORITHMS", "get_algorithm", "fit"]
+__all__ = ["FitResult", "RewardModel", "ALGORITHMS", "get_algorithm", "fit", "parse_options"]
 
 
 class RewardModel(Protocol):
@@ -106,3 +107,24 @@ def fit(
 ) -> FitResult:
     """Fit the named algorithm; every entry point (CLI, learner, bench) goes through here."""
     return get_algorithm(name)(mdp, features, counts, **options)
+
+
+def parse_options(pairs: str | Iterable[str]) -> dict[str, Any]:
+    """KEY=VALUE pairs (a list, or one string split on spaces and commas) to fit options.
+
+    Values are JSON where they parse (3, 1e-6, true, "single") and strings otherwise, so
+    ``scheme=single restarts=3`` gives {"scheme": "single", "restarts": 3}. Every user-facing
+    entry point (``lirl fit --option``, the learner's ``options`` parameter, ``lirl replay``,
+    ``lirl bench table2``) reads options through here.
+    """
+    items = pairs.replace(",", " ").split() if isinstance(pairs, str) else list(pairs)
+    options: dict[str, Any] = {}
+    for pair in items:
+        key, sep, text = pair.partition("=")
+        if not sep or not key:
+            raise ValueError(f"options are KEY=VALUE pairs, got {pair!r}")
+        try:
+            options[key] = json.loads(text)
+        except json.JSONDecodeError:
+            options[key] = text
+    return options

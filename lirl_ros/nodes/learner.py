@@ -26,9 +26,7 @@ fit runs.
 
 from __future__ import annotations
 
-import json
 import math
-import re
 import threading
 import time
 from typing import Any
@@ -43,6 +41,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from lirl_ros.core import get_algorithm
+from lirl_ros.core.algorithms import parse_options
 from lirl_ros.core.online import OnlineLearner, RefitReport
 from lirl_ros.nodes import convert, qos
 from lirl_ros.nodes.runner import run_node
@@ -55,22 +54,6 @@ WORKER_POLL = 0.1
 LOG_THROTTLE = 5.0
 
 
-def parse_options(text: str) -> dict[str, Any]:
-    """'KEY=VALUE KEY=VALUE' (or comma-separated) to a dict; values JSON-decoded when possible."""
-    options: dict[str, Any] = {}
-    for pair in re.split(r"[\s,]+", text.strip()):
-        if not pair:
-            continue
-        key, sep, value = pair.partition("=")
-        if not sep or not key:
-            raise ValueError(f"options expects KEY=VALUE pairs, got {pair!r}")
-        try:
-            options[key] = json.loads(value)
-        except json.JSONDecodeError:
-            options[key] = value
-    return options
-
-
 def _read_only(description: str) -> ParameterDescriptor:
     return ParameterDescriptor(description=description, read_only=True)
 
@@ -81,29 +64,66 @@ class Learner(Node):
     def __init__(self, node_name: str = "learner", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         self.declare_parameter("algorithm", "lirl", _read_only("IRL algorithm (registry name)"))
-        self.declare_parameter("options", "", _read_only(
-            "algorithm options, KEY=VALUE pairs, e.g. 'scheme=single max_inducing=256'"))
+        self.declare_parameter(
+            "options",
+            "",
+            _read_only("algorithm options, KEY=VALUE pairs, e.g. 'scheme=single max_inducing=256'"),
+        )
         self.declare_parameter("seed", 0, _read_only("random seed of the fits"))
         self.declare_parameter("warm_start", True, _read_only("start each refit from the last"))
-        self.declare_parameter("refit_period", 2.0, ParameterDescriptor(
-            description="seconds between refits while new demonstrations arrive (0 = off)",
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e6, step=0.0)]))
-        self.declare_parameter("refit_every_n", 16, ParameterDescriptor(
-            description="refit after this many new demonstrations (0 = off)",
-            integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1, step=1)]))
-        self.declare_parameter("cold_refit_growth", 0.0, ParameterDescriptor(
-            description="refit cold (the first fit's restarts, no warm start) whenever the "
-                        "demonstrations grew by this factor since the last cold fit (0 = never)",
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e6, step=0.0)]))
-        self.declare_parameter("min_demonstrations", 1, ParameterDescriptor(
-            description="no fit before this many accepted demonstrations",
-            integer_range=[IntegerRange(from_value=1, to_value=2**31 - 1, step=1)]))
-        self.declare_parameter("status_period", 1.0, ParameterDescriptor(
-            description="seconds between periodic /lirl/status messages",
-            floating_point_range=[FloatingPointRange(from_value=0.01, to_value=3600.0, step=0.0)]))
-        self.declare_parameter("shutdown_timeout", 10.0, ParameterDescriptor(
-            description="seconds destroy_node waits for a running fit to finish",
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0, step=0.0)]))
+        self.declare_parameter(
+            "refit_period",
+            2.0,
+            ParameterDescriptor(
+                description="seconds between refits while new demonstrations arrive (0 = off)",
+                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e6, step=0.0)],
+            ),
+        )
+        self.declare_parameter(
+            "refit_every_n",
+            16,
+            ParameterDescriptor(
+                description="refit after this many new demonstrations (0 = off)",
+                integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1, step=1)],
+            ),
+        )
+        self.declare_parameter(
+            "cold_refit_growth",
+            0.0,
+            ParameterDescriptor(
+                description="refit cold (the first fit's restarts, no warm start) whenever the "
+                "demonstrations grew by this factor since the last cold fit (0 = never)",
+                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e6, step=0.0)],
+            ),
+        )
+        self.declare_parameter(
+            "min_demonstrations",
+            1,
+            ParameterDescriptor(
+                description="no fit before this many accepted demonstrations",
+                integer_range=[IntegerRange(from_value=1, to_value=2**31 - 1, step=1)],
+            ),
+        )
+        self.declare_parameter(
+            "status_period",
+            1.0,
+            ParameterDescriptor(
+                description="seconds between periodic /lirl/status messages",
+                floating_point_range=[
+                    FloatingPointRange(from_value=0.01, to_value=3600.0, step=0.0)
+                ],
+            ),
+        )
+        self.declare_parameter(
+            "shutdown_timeout",
+            10.0,
+            ParameterDescriptor(
+                description="seconds destroy_node waits for a running fit to finish",
+                floating_point_range=[
+                    FloatingPointRange(from_value=0.0, to_value=3600.0, step=0.0)
+                ],
+            ),
+        )
 
         algorithm = str(self._param("algorithm"))
         get_algorithm(algorithm)  # ValueError for an unknown or unavailable name
@@ -141,7 +161,9 @@ class Learner(Node):
         self.create_subscription(ObjectWorldMsg, qos.WORLD_TOPIC, self._on_world, qos.LATCHED)
         self.create_subscription(RewardGrid, qos.TRUE_REWARD_TOPIC, self._on_truth, qos.LATCHED)
         self.create_subscription(
-            DemonstrationMsg, qos.DEMONSTRATIONS_TOPIC, self._on_demonstration,
+            DemonstrationMsg,
+            qos.DEMONSTRATIONS_TOPIC,
+            self._on_demonstration,
             qos.DEMONSTRATIONS_SUBSCRIBER,
         )
         self._status_timer = self.create_timer(self._status_period, self.publish_status)
@@ -275,7 +297,9 @@ class Learner(Node):
             return False
         if 0 < self._refit_every_n <= new:
             return True
-        return self._refit_period > 0 and time.monotonic() - self._last_fit_end >= self._refit_period
+        return (
+            self._refit_period > 0 and time.monotonic() - self._last_fit_end >= self._refit_period
+        )
 
     def _work(self) -> None:
         while not self._stop.is_set():
@@ -297,8 +321,11 @@ class Learner(Node):
         """A warm start from a fit on very few demonstrations can trap LIRL in a poor local
         optimum for good; a cold refit each time the data grew by a factor gets it out."""
         growth = self._cold_refit_growth
-        return (growth > 0 and self.last_good is not None
-                and self.core.n_demonstrations >= growth * max(self._last_cold_n, 1))
+        return (
+            growth > 0
+            and self.last_good is not None
+            and self.core.n_demonstrations >= growth * max(self._last_cold_n, 1)
+        )
 
     def _refit_once(self) -> None:
         world_id = self.core.world_id
@@ -310,8 +337,12 @@ class Learner(Node):
                 self.core.warm_start = False  # only this thread fits, so only it reads this
             report = self.core.refit()
         except Exception as error:  # noqa: BLE001 - a broken option must not kill the worker
-            report = RefitReport(False, f"fit raised {type(error).__name__}: {error}",
-                                 self.core.n_demonstrations, 0.0)
+            report = RefitReport(
+                False,
+                f"fit raised {type(error).__name__}: {error}",
+                self.core.n_demonstrations,
+                0.0,
+            )
         finally:
             self.core.warm_start = warm_start
             self._fitting = False
@@ -326,8 +357,9 @@ class Learner(Node):
             self.refits += 1
             self._publish_reward(report)
         else:
-            self.get_logger().warning(f"refit failed: {report.message}",
-                                      throttle_duration_sec=LOG_THROTTLE)
+            self.get_logger().warning(
+                f"refit failed: {report.message}", throttle_duration_sec=LOG_THROTTLE
+            )
         self.publish_status()
 
     # --------------------------------------------------------------------- outputs
@@ -340,8 +372,14 @@ class Learner(Node):
             variance = None
         stamp = self.get_clock().now().to_msg()
         grid = convert.reward_to_msg(
-            reward, world.size, world_id, self.core.algorithm, variance,
-            report.n_demonstrations, stamp, self.frame_id,
+            reward,
+            world.size,
+            world_id,
+            self.core.algorithm,
+            variance,
+            report.n_demonstrations,
+            stamp,
+            self.frame_id,
         )
         occupancy = convert.occupancy_grid(reward, world.size, stamp, self.frame_id)
         self._publish(self._reward_pub, grid)
