@@ -314,7 +314,8 @@ def write_markdown(records: list[dict], path: Path, command: str = "") -> str:
 
 
 def plot_figure3(records: list[dict], path: Path) -> None:
-    """EVD against sample size (log x): (a) LIRL 30% and GPIRL, (b) SMMP, SAL, MMP, AL."""
+    """EVD against sample size (log x): the paper's (a) LIRL 30% and GPIRL, (b) SMMP, SAL, MMP,
+    AL, then panels for the other rows, each with the paper's values dashed."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -324,6 +325,9 @@ def plot_figure3(records: list[dict], path: Path) -> None:
     panels = [
         ("(a) LIRL (30%) and GPIRL", ["lirl:0.3", "gpirl"]),
         ("(b) SMMP, SAL, MMP and AL", ["smmp:0.3", "sal:0.3", "mmp", "al"]),
+        ("LIRL at 10%, 30%, 50% negatives", ["lirl:0.1", "lirl:0.3", "lirl:0.5"]),
+        ("SAL and SMMP at 10% and 50%", ["sal:0.1", "sal:0.5", "smmp:0.1", "smmp:0.5"]),
+        ("BIRL, BNP-FIRL and MaxEnt", ["birl", "bnpfirl", "maxent"]),
     ]
     present = [(title, [k for k in keys if k in summary]) for title, keys in panels]
     present = [(title, keys) for title, keys in present if keys]
@@ -332,8 +336,12 @@ def plot_figure3(records: list[dict], path: Path) -> None:
         present.append(("other rows", others))
     if not present:
         return
-    figure, axes = plt.subplots(1, len(present), figsize=(5.5 * len(present), 4.2), squeeze=False)
-    for axis, (title, keys) in zip(axes[0], present):
+    columns = min(3, len(present))
+    lines = (len(present) + columns - 1) // columns
+    figure, axes = plt.subplots(lines, columns, figsize=(5.5 * columns, 4.2 * lines), squeeze=False)
+    for axis in axes.ravel()[len(present) :]:
+        axis.set_visible(False)
+    for axis, (title, keys) in zip(axes.ravel(), present):
         for key in keys:
             row = parse_rows([key])[0]
             sizes = sorted(summary[key])
