@@ -64,10 +64,14 @@ def test_gpirl_ignores_non_expert_demonstrations() -> None:
 
 
 def test_robust_cholesky_survives_a_singular_matrix() -> None:
-    x = np.ones((5, 3))  # identical inputs: a rank-one kernel matrix
-    chol, jitter = robust_cholesky(np.full((5, 5), 2.0))
+    singular = np.full((5, 5), 2.0)  # identical inputs: a rank-one kernel matrix
+    with pytest.raises(np.linalg.LinAlgError):
+        np.linalg.cholesky(singular)
+    chol, jitter = robust_cholesky(singular)
     assert jitter > 0 and np.all(np.isfinite(chol))
-    assert x.shape == (5, 3)
+    np.testing.assert_allclose(chol @ chol.T, singular + jitter * np.eye(5), atol=1e-12)
+    exact, none = robust_cholesky(np.eye(3) * 4.0)
+    assert none == 0.0 and np.allclose(exact, 2.0 * np.eye(3))
 
 
 def test_warm_start_refit_continues_from_the_previous_model() -> None:
