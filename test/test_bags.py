@@ -630,7 +630,7 @@ def test_type_hashes_match_rosidl() -> None:
     share = Path(sys.prefix) / "share" / "lirl_interfaces" / "msg"
     hashes = sorted(share.glob("*.json"))
     if not hashes:
-        pytest.skip("lirl_interfaces is not installed in this environment")
+        pytest.fail("lirl_interfaces is not installed in this environment (scripts/bootstrap.sh)")
 
     store = get_lirl_typestore()
     for path in hashes:

@@ -33,7 +33,7 @@ BIN = Path(sys.prefix) / "bin"
 def _start(script: str, ros_domain_id: int, *parameters: str) -> subprocess.Popen:
     exe = BIN / script
     if not exe.exists():
-        pytest.skip(f"{exe} is not installed (scripts/bootstrap.sh)")
+        pytest.fail(f"{exe} is not installed (scripts/bootstrap.sh)")
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id),
                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
     args = [str(exe)]

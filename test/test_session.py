@@ -134,7 +134,7 @@ def test_session_command_end_to_end(ros_domain_id, tmp_path, capsys):
 def test_session_process_ends_cleanly_on_sigint(ros_domain_id, tmp_path):
     exe = Path(sys.prefix) / "bin" / "lirl"
     if not exe.exists():
-        pytest.skip("lirl is not installed (scripts/bootstrap.sh)")
+        pytest.fail("lirl is not installed (scripts/bootstrap.sh)")
     out = tmp_path / "interrupted"
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     proc = subprocess.Popen(
