@@ -1,0 +1,20 @@
+"""The test environment itself: what scripts/bootstrap.sh installs must be importable.
+
+Several test modules skip (importorskip) without rclpy so that the pure core can be tested in
+any Python; this test makes a venv without the ROS wheels or the message package fail loudly
+instead of passing with those modules skipped.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+
+def test_ros_wheels_and_interfaces_are_installed() -> None:
+    for module in ("rclpy", "rclpy.serialization", "nav_msgs.msg", "lirl_interfaces.msg"):
+        importlib.import_module(module)
+    from lirl_interfaces.msg import Demonstration, LearnerStatus, ObjectWorld, RewardGrid
+
+    message = Demonstration(proficiency=-1.0, states=[1, 2], actions=[0, 3])
+    assert list(message.states) == [1, 2] and message.proficiency == -1.0
+    assert {ObjectWorld, RewardGrid, LearnerStatus}
