@@ -13,8 +13,8 @@ import importlib
 def test_ros_wheels_and_interfaces_are_installed() -> None:
     for module in ("rclpy", "rclpy.serialization", "nav_msgs.msg", "lirl_interfaces.msg"):
         importlib.import_module(module)
-    from lirl_interfaces.msg import Demonstration, LearnerStatus, ObjectWorld, RewardGrid
-
-    message = Demonstration(proficiency=-1.0, states=[1, 2], actions=[0, 3])
+    messages = importlib.import_module("lirl_interfaces.msg")
+    for name in ("ObjectWorld", "ObjectPlacement", "RewardGrid", "LearnerStatus"):
+        assert hasattr(messages, name), name
+    message = messages.Demonstration(proficiency=-1.0, states=[1, 2], actions=[0, 3])
     assert list(message.states) == [1, 2] and message.proficiency == -1.0
-    assert {ObjectWorld, RewardGrid, LearnerStatus}
