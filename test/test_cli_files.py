@@ -223,6 +223,12 @@ def test_bad_reward_and_unreadable_files(world_file: Path, tmp_path: Path) -> No
     garbage.write_bytes(b"this is not a zip archive")
     result = run("evd", "--world", garbage, "--reward", wrong)
     assert result.returncode == 2 and "cannot read as .npz" in result.stderr
+    single_array = tmp_path / "single.npz"
+    with single_array.open("wb") as handle:
+        np.save(handle, np.zeros(3))  # an .npy payload under an .npz name
+    result = run("evd", "--world", single_array, "--reward", wrong)
+    assert result.returncode == 2 and "not an .npz archive" in result.stderr, result.stderr
+    assert "Traceback" not in result.stderr
     missing = run("evd", "--world", tmp_path / "nope.npz", "--reward", wrong)
     assert missing.returncode == 2 and "no such file" in missing.stderr
     no_truth = corrupt_world(world_file, tmp_path / "no_truth.npz", true_reward=None)

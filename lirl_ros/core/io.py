@@ -52,12 +52,14 @@ def _open_npz(path: Path) -> dict[str, np.ndarray]:
     if not path.exists():
         raise FileFormatError(f"{path}: no such file")
     try:
-        with np.load(path, allow_pickle=False) as data:
-            if not isinstance(data, np.lib.npyio.NpzFile):
-                raise FileFormatError(f"{path}: not an .npz archive")
+        data = np.load(path, allow_pickle=False)
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as error:
+        raise FileFormatError(f"{path}: cannot read as .npz ({error})") from error
+    if not isinstance(data, np.lib.npyio.NpzFile):
+        raise FileFormatError(f"{path}: not an .npz archive (a single .npy array?)")
+    try:
+        with data:
             return {name: data[name] for name in data.files}
-    except FileFormatError:
-        raise
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as error:
         raise FileFormatError(f"{path}: cannot read as .npz ({error})") from error
 
