@@ -153,7 +153,7 @@ def _replay_dds(args: argparse.Namespace) -> int:
 
 def _replay_offline(args: argparse.Namespace) -> int:
     from lirl_ros.bags import BagError
-    from lirl_ros.commands.files import _parse_options
+    from lirl_ros.core.algorithms import parse_options
     from lirl_ros.replay_offline import (
         EvdRow,
         OfflineOptions,
@@ -165,8 +165,12 @@ def _replay_offline(args: argparse.Namespace) -> int:
 
     if args.clock or args.keep_alive:
         raise CommandError("--clock and --keep-alive apply to DDS replay, not --offline")
+    try:
+        fit_options = parse_options(args.option)
+    except ValueError as error:
+        raise CommandError(f"--option: {error}") from error
     options = OfflineOptions(
-        algorithm=args.algorithm, options=_parse_options(args.option), seed=args.seed,
+        algorithm=args.algorithm, options=fit_options, seed=args.seed,
         warm_start=not args.no_warm_start, topics=args.topics,
         refit_every=0 if args.no_refit else args.refit_every, final_refit=not args.no_refit,
     )
