@@ -8,7 +8,7 @@ through per-proficiency aggregates, so the cost of a fit does not grow with thei
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -164,7 +164,7 @@ class DemonstrationCounts:
         other._n_demos = list(self._n_demos)
         return other
 
-    def subset(self, keep: callable) -> DemonstrationCounts:
+    def subset(self, keep: Callable[[float], bool]) -> DemonstrationCounts:
         """Only the proficiency groups for which keep(proficiency) is true."""
         other = DemonstrationCounts(self.n_states, self.n_actions, self.discount)
         for i, level in enumerate(self._levels):

@@ -30,7 +30,12 @@ from scipy.optimize import minimize
 
 from .algorithms import FitResult
 from .demos import DemonstrationCounts
-from .kernels import POSITION_NOISE, SquaredExponentialARD, leverage_correlation
+from .kernels import (
+    POSITION_NOISE,
+    LeveragedKernel,
+    SquaredExponentialARD,
+    leverage_correlation,
+)
 from .likelihood import soft_log_likelihood
 from .mdp import MDP, WarmSoftSolver
 
@@ -243,8 +248,8 @@ class LIRLObjective:
         grad_uu = (
             -np.outer(b, alpha) + 0.5 * np.outer(alpha, alpha) - 0.5 * k_inv + k_inv_sq @ k_inv
         )
-        grad_theta = kernel.contract_gradient(
-            grad_uu * self.uu_correlation, base_uu, self.inducing_features
+        grad_theta = LeveragedKernel(kernel).contract_gradient(
+            grad_uu, base_uu, self.uu_correlation, self.inducing_features
         )
         grad_theta += kernel.contract_gradient(
             grad_ru, base_ru, self.distinct_features, self.inducing_features

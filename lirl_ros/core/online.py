@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from .algorithms import FitResult, fit
-from .demos import Demonstration, DemonstrationCounts, validate_demonstration
+from .demos import Demonstration, DemonstrationCounts
 from .evd import expected_value_difference
 from .objectworld import ObjectWorld
 
@@ -134,11 +134,10 @@ class OnlineLearner:
                 )
             if states.dtype.kind not in "iu" or actions.dtype.kind not in "iu":
                 return self._reject("bad indices: states and actions must be integers")
-            demo = Demonstration(states, actions, proficiency)
-            problem = validate_demonstration(demo, self.counts.n_states, self.counts.n_actions)
-            if problem is not None:
-                return self._reject(f"bad indices: {problem}")
-            self.counts.add(demo)
+            try:  # DemonstrationCounts.add validates against the MDP before it changes anything
+                self.counts.add(Demonstration(states, actions, proficiency))
+            except ValueError as error:
+                return self._reject(f"bad indices: {error}")
             self.accepted_since_fit += 1
             return None
 
