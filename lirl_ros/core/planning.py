@@ -22,7 +22,7 @@ import scipy.sparse as sp
 from scipy.optimize import nnls
 
 from .demos import DemonstrationCounts
-from .mdp import MDP
+from .mdp import MDP, logsumexp_rows
 
 __all__ = [
     "PolicySolution",
@@ -261,9 +261,7 @@ def boltzmann_log_likelihood(
     if rows is not None:
         q, state_action = q[rows], state_action[rows]
     scaled = confidence * q
-    peak = scaled.max(axis=1, keepdims=True)
-    log_z = peak[:, 0] + np.log(np.exp(scaled - peak).sum(axis=1))
-    return float(np.sum(state_action * scaled) - state_action.sum(axis=1) @ log_z)
+    return float(np.sum(state_action * scaled) - state_action.sum(axis=1) @ logsumexp_rows(scaled))
 
 
 def simplex_least_squares(points: np.ndarray, target: np.ndarray) -> np.ndarray:
