@@ -172,7 +172,6 @@ class Recorder(Node):
         self._lock = threading.Lock()
         self._added: set[str] = set()
         self._types: dict[str, str] = {}
-        self._last_flush: FlushInfo | None = None
         self._last_stamp = 0
         self.bag = BagWriter(
             self.output,
@@ -268,7 +267,6 @@ class Recorder(Node):
 
     def _on_flush(self, info: FlushInfo) -> None:
         """Runs in the bag's flush thread; the debug line lets tests see what is durable."""
-        self._last_flush = info
         self.get_logger().debug(f"flushed {info.messages} messages ({info.bytes} bytes)")
 
     # ------------------------------------------------------------------ introspection
