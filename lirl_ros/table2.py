@@ -14,6 +14,7 @@ paper's Figure 3.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import os
 import time
@@ -223,19 +224,15 @@ def run_sweep(
             progress(len(todo))
         if not todo:
             return finished
-        if workers <= 1:
-            outcomes: Iterable = (_job(job) for job in todo)
+        with contextlib.ExitStack() as stack:
+            if workers <= 1:
+                outcomes: Iterable[dict] = map(_job, todo)
+            else:
+                pool = stack.enter_context(
+                    ProcessPoolExecutor(max_workers=workers, initializer=_worker_init)
+                )
+                outcomes = (f.result() for f in as_completed([pool.submit(_job, j) for j in todo]))
             for record in outcomes:
-                writer.writerow(record)
-                handle.flush()
-                finished.append(record)
-                if progress is not None:
-                    progress(-1)
-            return finished
-        with ProcessPoolExecutor(max_workers=workers, initializer=_worker_init) as pool:
-            futures = [pool.submit(_job, job) for job in todo]
-            for future in as_completed(futures):
-                record = future.result()
                 writer.writerow(record)
                 handle.flush()
                 finished.append(record)
