@@ -220,7 +220,7 @@ def demonstration_statistics(
     """
     if horizon not in HORIZONS:
         raise ValueError(f"horizon must be one of {HORIZONS}, got {horizon!r}")
-    n = int(counts.n_demonstrations.sum())
+    n = counts.total
     if n == 0:
         raise ValueError("no demonstrations")
     visits = counts.discounted_visits.sum(axis=0) / n
