@@ -43,7 +43,7 @@ def counts_of(world: ObjectWorld, positives: int, negatives: int) -> Demonstrati
     mdp = world.mdp
     demos = sample_demonstrations(mdp, world.true_reward, positives, 8, 1.0, rng=1)
     demos += sample_demonstrations(mdp, world.true_reward, negatives, 8, -1.0, rng=2)
-    return DemonstrationCounts.from_demonstrations(demos, mdp.n_states, 5, mdp.discount)
+    return DemonstrationCounts.from_demonstrations(demos, mdp.n_states, mdp.n_actions, mdp.discount)
 
 
 def main() -> None:

@@ -56,7 +56,9 @@ def test_warm_start_low_rank_evaluation_is_exact(world) -> None:
 def test_horizon_weights_reproduce_demonstration_mass(world) -> None:
     mdp = world.mdp
     demos = sample_demonstrations(mdp, world.true_reward, 20, length=8, rng=0)
-    counts = DemonstrationCounts.from_demonstrations(demos, mdp.n_states, 5, mdp.discount)
+    counts = DemonstrationCounts.from_demonstrations(
+        demos, mdp.n_states, mdp.n_actions, mdp.discount
+    )
     stats = demonstration_statistics(counts)
     np.testing.assert_allclose(stats.weights, mdp.discount ** np.arange(8))
     assert horizon_weights(2.5, 0.9).sum() == pytest.approx(2.5)
@@ -73,7 +75,9 @@ def test_policy_visits_match_the_demonstrators_expected_counts(world) -> None:
     mdp = world.mdp
     policy = mdp.solve_soft(world.true_reward).policy
     demos = sample_demonstrations(mdp, world.true_reward, 4000, length=8, rng=2)
-    counts = DemonstrationCounts.from_demonstrations(demos, mdp.n_states, 5, mdp.discount)
+    counts = DemonstrationCounts.from_demonstrations(
+        demos, mdp.n_states, mdp.n_actions, mdp.discount
+    )
     stats = demonstration_statistics(counts)
     visits, sa_visits = policy_visits(mdp.transition.T.tocsr(), policy, stats.start, stats.weights)
     assert visits.sum() == pytest.approx(stats.visits.sum())
