@@ -75,18 +75,6 @@ ALGORITHMS: dict[str, tuple[str, str]] = {
 }
 
 
-def available_algorithms() -> list[str]:
-    """Names whose module exists in this installation."""
-    names = []
-    for name, (module, function) in ALGORITHMS.items():
-        try:
-            if hasattr(importlib.import_module(module), function):
-                names.append(name)
-        except ImportError:
-            continue
-    return names
-
-
 def get_algorithm(name: str) -> FitFunction:
     """The fit function of an algorithm by name, with a clear error for unknown names."""
     if name not in ALGORITHMS:

@@ -202,12 +202,6 @@ class DemonstrationCounts:
     def total(self) -> int:
         return int(sum(self._n_demos))
 
-    def visited_states(self) -> np.ndarray:
-        """States any demonstration visited, sorted."""
-        if not self._levels:
-            return np.zeros(0, dtype=np.int64)
-        return np.flatnonzero(self.state_action.sum(axis=(0, 2)) > 0)
-
     def feature_expectations(self, features: np.ndarray) -> np.ndarray:
         """(levels, F) mean discounted feature counts per demonstration of each group."""
         per_demo = self.discounted_visits / np.maximum(self.n_demonstrations, 1)[:, None]

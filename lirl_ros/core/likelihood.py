@@ -29,7 +29,6 @@ def soft_log_likelihood(
     state_action_counts: np.ndarray,
     tol: float = 1e-8,
     v_init: np.ndarray | None = None,
-    with_gradient: bool = True,
     solver: WarmSoftSolver | None = None,
 ) -> SoftLikelihood:
     """Log-likelihood of (state, action) counts under the soft policy of `reward`, and d/dr.
@@ -42,8 +41,6 @@ def soft_log_likelihood(
         solution = mdp.solve_soft(reward, tol=tol, v_init=v_init)
     log_policy = solution.q - solution.v[:, None]
     value = float(np.sum(state_action_counts * log_policy))
-    if not with_gradient:
-        return SoftLikelihood(value, np.zeros(0), solution)
     state_counts = state_action_counts.sum(axis=1)
     successor_counts = mdp.transition.T @ state_action_counts.ravel()
     pseudo_start = state_counts - mdp.discount * successor_counts

@@ -189,18 +189,6 @@ class MDP:
             np.asarray(policy, dtype=np.float64), self.probabilities, self.discount
         )
 
-    def policy_matrix(self, policy: np.ndarray) -> sp.csr_matrix:
-        """P_pi as a sparse S x S matrix: P_pi[s, s'] = sum_a pi(a|s) T(s'|s,a)."""
-        weights = sp.csr_matrix(
-            (
-                np.asarray(policy, dtype=np.float64).ravel(),
-                np.arange(self.n_states * self.n_actions),
-                np.arange(0, self.n_states * self.n_actions + 1, self.n_actions),
-            ),
-            shape=(self.n_states, self.n_states * self.n_actions),
-        )
-        return (weights @ self._transition).tocsr()
-
     def occupancy(self, policy: np.ndarray, start: np.ndarray) -> np.ndarray:
         """Discounted state occupancy x solving (I - gamma P_pi^T) x = start, exactly (sparse LU).
 
