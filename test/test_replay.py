@@ -481,6 +481,8 @@ def test_dds_replay_options_are_checked(tmp_path, capsys):
     assert code == 2 and "/nope" in err
     code, _, err = run_cli(["replay", str(path), "--offline", "--clock"], capsys)
     assert code == 2 and "--clock" in err
+    code, _, err = run_cli(["replay", str(path), "--offline", "--option", "scheme"], capsys)
+    assert code == 2 and "--option" in err and "KEY=VALUE" in err
 
 
 def test_replay_console_script_runs(tmp_path):
