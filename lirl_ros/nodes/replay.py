@@ -286,7 +286,7 @@ class BagPlayer:
                 left = max(0.0, deadline - time.monotonic())
                 if not publisher.wait_for_all_acked(Duration(seconds=left)):
                     report.unacknowledged.append(publisher.topic_name)
-            if self.keep_alive and not report.interrupted:
+            if self.keep_alive:  # _finish runs only for a replay that was not interrupted
                 log.info("replay finished; latched topics stay up until Ctrl-C")
                 while not self.stop_event.wait(0.2):
                     pass
