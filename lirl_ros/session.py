@@ -198,8 +198,6 @@ class Session:
         self.config = config
         # Discovery must stay on this machine; rcl reads this at init, so set it first.
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-        for variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-            os.environ.setdefault(variable, "1")
         self.context = Context()
         # Our own SIGINT handling: Ctrl-C is a KeyboardInterrupt in run(), which ends cleanly.
         rclpy.init(context=self.context, domain_id=config.domain_id,

@@ -10,7 +10,6 @@ one place that stops its threads.
 from __future__ import annotations
 
 import contextlib
-import os
 import sys
 from collections.abc import Callable, Sequence
 
@@ -41,9 +40,6 @@ def run_node(
     ``args`` are the process arguments (sys.argv when None): ``--ros-args -p name:=value``
     reaches the node's parameters as usual.
     """
-    # Small dense algebra on few cores: BLAS threads only contend with the executor's.
-    for variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(variable, "1")
     try:
         with rclpy.init(args=list(args) if args is not None else None):
             try:
