@@ -29,7 +29,6 @@ import tracemalloc
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 TOTAL = 10_000
 WARMUP = 2_000
@@ -102,7 +101,6 @@ def start_publisher(count: int, size: int, seed: int, timeout: float) -> subproc
 
 
 def test_ten_thousand_demonstrations_are_all_counted_and_memory_stays_flat(rclpy_context):
-    pytest.importorskip("rclpy", reason="needs the ROS 2 wheels (scripts/bootstrap.sh)")
     from rclpy.parameter import Parameter
     from test_nodes_helpers import Spinner, wait_for
 
