@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import contextlib
 import csv
-import os
 import time
 from collections import defaultdict
 from collections.abc import Callable, Iterable
@@ -177,11 +176,6 @@ def _job(args: tuple) -> dict:
     return run_one(*args)
 
 
-def _worker_init() -> None:
-    for variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ[variable] = "1"
-
-
 def read_results(path: Path) -> list[dict]:
     """Finished runs of an earlier (possibly interrupted) sweep."""
     if not path.exists():
@@ -228,9 +222,7 @@ def run_sweep(
             if workers <= 1:
                 outcomes: Iterable[dict] = map(_job, todo)
             else:
-                pool = stack.enter_context(
-                    ProcessPoolExecutor(max_workers=workers, initializer=_worker_init)
-                )
+                pool = stack.enter_context(ProcessPoolExecutor(max_workers=workers))
                 outcomes = (f.result() for f in as_completed([pool.submit(_job, j) for j in todo]))
             for record in outcomes:
                 writer.writerow(record)
