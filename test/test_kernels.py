@@ -51,6 +51,20 @@ def test_contracted_gradient_equals_dense_contraction() -> None:
     )
 
 
+def test_nested_contraction_equals_the_two_contractions() -> None:
+    """K(y, y) with y rows of x (repeats included) contracts through K(x, y) alone."""
+    kernel, x, _ = kernel_and_points(6)
+    rows = np.array([4, 0, 4, 2])  # a repeated row: equal inputs, noised off the diagonal
+    y = x[rows]
+    rng = np.random.default_rng(7)
+    cross_weights, block_weights = rng.normal(size=(7, 4)), rng.normal(size=(4, 4))
+    expected = kernel.contract_gradient(cross_weights, kernel(x, y), x, y)
+    expected += kernel.contract_gradient(block_weights, kernel(y), y)
+    nested = kernel.contract_gradient_nested(
+        cross_weights, block_weights, kernel(x, y), x, y, rows
+    )
+    np.testing.assert_allclose(nested, expected, rtol=1e-12, atol=1e-12)
+
 def test_leveraged_kernel_is_positive_semidefinite_for_random_leverages() -> None:
     rng = np.random.default_rng(5)
     base = SquaredExponentialARD(1.0, np.ones(3))

@@ -7,7 +7,12 @@ import pytest
 
 from lirl_ros.core import DemonstrationCounts, ObjectWorld, fit, sample_demonstrations
 from lirl_ros.core.evd import evd
-from lirl_ros.core.lirl import LIRLObjective, robust_cholesky, select_inducing_states
+from lirl_ros.core.lirl import (
+    LIRLObjective,
+    _inverse_from_cholesky,
+    robust_cholesky,
+    select_inducing_states,
+)
 
 
 def counts_for(world, positive: int, negative: int, seed: int, extra=()):
@@ -73,6 +78,14 @@ def test_robust_cholesky_survives_a_singular_matrix() -> None:
     exact, none = robust_cholesky(np.eye(3) * 4.0)
     assert none == 0.0 and np.allclose(exact, 2.0 * np.eye(3))
 
+
+def test_inverse_from_cholesky_is_the_symmetric_inverse() -> None:
+    rng = np.random.default_rng(11)
+    half = rng.normal(size=(9, 9))
+    matrix = half @ half.T + 0.5 * np.eye(9)
+    inverse = _inverse_from_cholesky(np.linalg.cholesky(matrix))
+    np.testing.assert_allclose(inverse, np.linalg.inv(matrix), rtol=1e-10, atol=1e-12)
+    np.testing.assert_array_equal(inverse, inverse.T)
 
 def test_warm_start_refit_continues_from_the_previous_model() -> None:
     world = ObjectWorld.generate(12, 2, 5)

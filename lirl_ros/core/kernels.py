@@ -105,6 +105,30 @@ class SquaredExponentialARD:
         d_lambda = -0.5 * (distance_term + self.position_noise * noise_total)
         return np.concatenate([[d_log_beta], d_lambda * self.lambdas])
 
+    def contract_gradient_nested(
+        self,
+        cross_weights: np.ndarray,
+        block_weights: np.ndarray,
+        cross_kernel: np.ndarray,
+        x: np.ndarray,
+        y: np.ndarray,
+        rows: np.ndarray,
+    ) -> np.ndarray:
+        """Gradient of sum(C * K(x, y)) + sum(B * K(y, y)) when y = x[rows], from K(x, y) alone.
+
+        K(y, y) is K(x, y)[rows] except its un-noised diagonal, so both contract in one pass
+        (an optimiser needs K_ru and K_uu with the inducing inputs among the rows).
+        """
+        weights = np.array(cross_weights, dtype=np.float64)
+        np.add.at(weights, rows, block_weights)
+        gradient = self.contract_gradient(weights, cross_kernel, x, y)
+        # The pass above treated K(y, y)'s diagonal as noised cross entries beta * noise.
+        diagonal = float(np.trace(block_weights))
+        noised = self.beta * self.noise_factor() * diagonal
+        gradient[0] += self.beta * diagonal - noised
+        gradient[1:] += 0.5 * self.position_noise * noised * self.lambdas
+        return gradient
+
 
 def leverage_correlation(leverage_x: np.ndarray, leverage_y: np.ndarray) -> np.ndarray:
     """cos(pi/2 |l - l'|): how the reward of a proficiency-l demonstrator relates to l'."""

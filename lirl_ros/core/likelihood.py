@@ -13,7 +13,7 @@ import numpy as np
 
 from .mdp import MDP, SoftSolution, WarmSoftSolver
 
-__all__ = ["SoftLikelihood", "soft_log_likelihood"]
+__all__ = ["SoftLikelihood", "pseudo_start", "soft_log_likelihood"]
 
 
 @dataclass(frozen=True)
@@ -23,6 +23,12 @@ class SoftLikelihood:
     solution: SoftSolution
 
 
+def pseudo_start(mdp: MDP, state_action_counts: np.ndarray) -> np.ndarray:
+    """Demonstration state counts minus gamma times expected successor counts."""
+    counts = np.asarray(state_action_counts, dtype=np.float64)
+    return counts.sum(axis=1) - mdp.discount * (mdp.transition.T @ counts.ravel())
+
+
 def soft_log_likelihood(
     mdp: MDP,
     reward: np.ndarray,
@@ -30,10 +36,13 @@ def soft_log_likelihood(
     tol: float = 1e-8,
     v_init: np.ndarray | None = None,
     solver: WarmSoftSolver | None = None,
+    start: np.ndarray | None = None,
 ) -> SoftLikelihood:
     """Log-likelihood of (state, action) counts under the soft policy of `reward`, and d/dr.
 
     A WarmSoftSolver (one per proficiency group in an optimiser) makes repeated calls cheap.
+    start is pseudo_start(mdp, counts) when the caller has it already (it depends only on the
+    counts).
     """
     if solver is not None:
         solution = solver.solve(reward)
@@ -41,11 +50,10 @@ def soft_log_likelihood(
         solution = mdp.solve_soft(reward, tol=tol, v_init=v_init)
     log_policy = solution.q - solution.v[:, None]
     value = float(np.sum(state_action_counts * log_policy))
-    state_counts = state_action_counts.sum(axis=1)
-    successor_counts = mdp.transition.T @ state_action_counts.ravel()
-    pseudo_start = state_counts - mdp.discount * successor_counts
+    if start is None:
+        start = pseudo_start(mdp, state_action_counts)
     if solver is not None:
-        visitation = solver.occupancy(solution.policy, pseudo_start)
+        visitation = solver.occupancy(solution.policy, start)
     else:
-        visitation = mdp.occupancy(solution.policy, pseudo_start)
-    return SoftLikelihood(value, state_counts - visitation, solution)
+        visitation = mdp.occupancy(solution.policy, start)
+    return SoftLikelihood(value, state_action_counts.sum(axis=1) - visitation, solution)

@@ -32,11 +32,10 @@ from .algorithms import FitResult
 from .demos import DemonstrationCounts
 from .kernels import (
     POSITION_NOISE,
-    LeveragedKernel,
     SquaredExponentialARD,
     leverage_correlation,
 )
-from .likelihood import soft_log_likelihood
+from .likelihood import pseudo_start, soft_log_likelihood
 from .mdp import MDP, WarmSoftSolver
 
 __all__ = [
@@ -71,6 +70,15 @@ def robust_cholesky(matrix: np.ndarray, max_tries: int = 12) -> tuple[np.ndarray
         except np.linalg.LinAlgError:
             jitter *= 10.0
     raise np.linalg.LinAlgError("kernel matrix is not positive definite even with jitter")
+
+
+def _inverse_from_cholesky(chol: np.ndarray) -> np.ndarray:
+    """K^-1 from K's lower Cholesky factor (LAPACK potri: a third of a solve against I)."""
+    inverse, info = sla.lapack.dpotri(chol, lower=1)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"potri failed (info {info})")
+    lower = np.tril(inverse)
+    return lower + np.tril(inverse, -1).T
 
 
 def select_inducing_states(
@@ -187,9 +195,13 @@ class LIRLObjective:
         self.inducing_leverage = np.broadcast_to(
             np.asarray(inducing_leverage, dtype=np.float64), (m,)
         ).copy()
+        # Row of each inducing state among the distinct feature rows: K_uu = K_ru[rows] (+ diag).
+        self.inducing_rows = self.feature_group[self.inducing_states]
         keep = counts.n_demonstrations > 0
         self.proficiencies = counts.proficiencies[keep]
         self.state_action = counts.state_action[keep]
+        # The pseudo initial distribution of each group depends on its counts only.
+        self._pseudo_starts = [pseudo_start(mdp, counts) for counts in self.state_action]
         # d_i: correlation of group i's reward with each inducing output.
         self.group_correlation = leverage_correlation(self.proficiencies, self.inducing_leverage)
         self.uu_correlation = leverage_correlation(self.inducing_leverage, self.inducing_leverage)
@@ -214,12 +226,12 @@ class LIRLObjective:
         self.evaluations += 1
         u, theta = self.split(params)
         kernel = SquaredExponentialARD.from_theta(theta, self.position_noise)
-        base_uu = kernel(self.inducing_features)
-        k_uu = self.uu_correlation * base_uu
         base_ru = kernel(self.distinct_features, self.inducing_features)  # distinct rows only
+        base_uu = base_ru[self.inducing_rows]
+        np.fill_diagonal(base_uu, kernel.beta)
+        k_uu = self.uu_correlation * base_uu
         chol, _ = robust_cholesky(k_uu)
-        k_inv = sla.cho_solve((chol, True), np.eye(self.n_inducing))
-        k_inv_sq = k_inv @ k_inv
+        k_inv = _inverse_from_cholesky(chol)
         alpha = k_inv @ u
 
         # IRL likelihood of every proficiency group, r_i = K_ru diag(d_i) alpha.
@@ -229,7 +241,11 @@ class LIRLObjective:
         reward_gradients = np.empty_like(rewards)
         for i in range(len(self.proficiencies)):
             lik = soft_log_likelihood(
-                self.mdp, rewards[:, i], self.state_action[i], solver=self.solvers[i]
+                self.mdp,
+                rewards[:, i],
+                self.state_action[i],
+                solver=self.solvers[i],
+                start=self._pseudo_starts[i],
             )
             likelihood += lik.value
             reward_gradients[:, i] = lik.gradient
@@ -240,19 +256,23 @@ class LIRLObjective:
         log_det = 2.0 * np.log(np.diag(chol)).sum()
         gp = -0.5 * u @ alpha - 0.5 * log_det - 0.5 * self.n_inducing * np.log(2.0 * np.pi)
         lambdas = np.exp(theta[1:])
-        prior = -0.5 * float(np.trace(k_inv_sq)) - float(np.log(lambdas + 1.0).sum())
+        # tr(K^-2) = ||K^-1||_F^2 for symmetric K^-1.
+        prior = -0.5 * float(np.sum(k_inv * k_inv)) - float(np.log(lambdas + 1.0).sum())
         objective = likelihood + gp + prior
 
         b = k_inv @ d_alpha
         grad_u = b - alpha
+        k_inv_sq = k_inv @ k_inv
         grad_uu = (
             -np.outer(b, alpha) + 0.5 * np.outer(alpha, alpha) - 0.5 * k_inv + k_inv_sq @ k_inv
         )
-        grad_theta = LeveragedKernel(kernel).contract_gradient(
-            grad_uu, base_uu, self.uu_correlation, self.inducing_features
-        )
-        grad_theta += kernel.contract_gradient(
-            grad_ru, base_ru, self.distinct_features, self.inducing_features
+        grad_theta = kernel.contract_gradient_nested(
+            grad_ru,
+            grad_uu * self.uu_correlation,
+            base_ru,
+            self.distinct_features,
+            self.inducing_features,
+            self.inducing_rows,
         )
         grad_theta[1:] -= lambdas / (lambdas + 1.0)
         parts = {"likelihood": likelihood, "gp": float(gp), "prior": prior}

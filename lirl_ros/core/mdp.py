@@ -307,10 +307,11 @@ class WarmSoftSolver:
             v = v + self._factor.solve(difference, trans="T")
             previous_residual = residual
         self.v = v_backup
-        v = v_backup
-        q = mdp.soft_q(reward, v)
-        v = logsumexp_rows(q)
-        return SoftSolution(q=q, v=v, policy=np.exp(q - v[:, None]), iterations=iteration)
+        # Q from the last iterate and V = logsumexp Q: within tol of the fixed point, and the
+        # policy exp(Q - V) is exactly normalised (no extra backup needed).
+        return SoftSolution(
+            q=q, v=v_backup, policy=np.exp(q - v_backup[:, None]), iterations=iteration
+        )
 
     def occupancy(self, policy: np.ndarray, start: np.ndarray) -> np.ndarray:
         """(I - gamma P_pi^T) x = start, by iterative refinement with the cached factor."""
