@@ -214,6 +214,12 @@ class LIRLObjective:
     def n_inducing(self) -> int:
         return len(self.inducing_states)
 
+    def set_solver_tol(self, tol: float) -> None:
+        """Soft-Bellman residual for later evaluations (loose runs need less than a final one)."""
+        self.solver_tol = tol
+        for solver in self.solvers:
+            solver.tol = tol
+
     def split(self, params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return params[: self.n_inducing], params[self.n_inducing :]
 
@@ -321,9 +327,10 @@ def fit(
     n_inducing: int = DEFAULT_INDUCING,
     max_inducing: int | None = None,
     solver_tol: float = 1e-6,
+    restart_solver_tol: float = 1e-4,
     restart_iterations: int = 10,
     max_iterations: int = 500,
-    tight_ftol: float = 1e-7,
+    tight_ftol: float = 1e-6,
     warm_ftol: float = 1e-6,
     algorithm_name: str = "lirl",
     **_: object,
@@ -332,9 +339,11 @@ def fit(
 
     scheme "toolkit": `restarts` random starts u ~ U(0, 1) run loosely (restart_iterations
     L-BFGS iterations each), a restart from the best, then a tight final run (ftol
-    tight_ftol). The defaults (10 iterations, 1e-7) were measured on 32x32 worlds, seeds 0..3:
-    the same mean EVD as 25 iterations and 1e-9 at 16 and 64 demonstrations, with 40-60% fewer
-    objective evaluations. scheme "single": one tight run from u = 0. With init (an earlier
+    tight_ftol). The defaults were measured on 32x32 worlds: 10 iterations gave the same mean
+    EVD as 25 (seeds 0..3) and 5 a worse one (seeds 8..23); a final ftol of 1e-6 the same mean
+    EVD as 1e-7 (seeds 8..23 at 16 / 64 demonstrations: GPIRL 0.448 / 0.203 against 0.451 /
+    0.205, LIRL 30% 0.722 / 0.169 against 0.728 / 0.170) with 15-30% fewer evaluations.
+    scheme "single": one tight run from u = 0. With init (an earlier
     LIRLModel result) the fit continues from it: the old inducing states are kept, new visited
     states join, u starts at the old model's prediction and one run to warm_ftol follows
     (1e-6: on 32x32 worlds with 64+8 demonstrations it reached the cold fit's objective to
@@ -370,12 +379,14 @@ def fit(
 
     iterations = 0
     if len(runs) > 1:
+        objective.set_solver_tol(max(restart_solver_tol, solver_tol))
         loose = [_minimize(objective, x0, restart_iterations, 1e-5, 1e-4) for x0 in runs]
         iterations += sum(int(r.nit) for r in loose)
         best = min(loose, key=lambda r: r.fun)
         again = _minimize(objective, best.x, restart_iterations, 1e-5, 1e-4)
         iterations += int(again.nit)
         start = again.x if again.fun <= best.fun else best.x
+        objective.set_solver_tol(solver_tol)
     else:
         start = runs[0]
     final_ftol = warm_ftol if previous is not None else tight_ftol

@@ -8,21 +8,27 @@ successors any (state, action) has), and once as a sparse (S*A) x S matrix so th
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import reduce
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-__all__ = ["MDP", "HardSolution", "SoftSolution", "WarmSoftSolver", "logsumexp_rows"]
+__all__ = ["MDP", "HardSolution", "PermutedLU", "SoftSolution", "WarmSoftSolver", "logsumexp_rows"]
 
 #: SuperLU column ordering: minimum degree on A^T + A gives the least fill on grid-like MDPs.
+#: It depends only on the sparsity, which no policy changes, so it is computed once per MDP.
 _ORDERING = "MMD_AT_PLUS_A"
 
 
 def logsumexp_rows(q: np.ndarray) -> np.ndarray:
-    """log sum_a exp q[s, a], stabilised; several times faster than scipy's general version."""
-    peak = q.max(axis=1)
-    return peak + np.log(np.exp(q - peak[:, None]).sum(axis=1))
+    """log sum_a exp q[s, a], stabilised; several times faster than scipy's general version.
+
+    numpy reduces along a short trailing axis slowly (S x 5: 40 us for a max), so the row max
+    is an elementwise maximum of the columns and the row sum a matrix-vector product.
+    """
+    peak = reduce(np.maximum, q.T)
+    return peak + np.log(np.exp(q - peak[:, None]) @ np.ones(q.shape[1]))
 
 
 @dataclass(frozen=True)
@@ -87,7 +93,7 @@ class MDP:
         )
         transition.sum_duplicates()
         object.__setattr__(self, "_transition", transition)
-        object.__setattr__(self, "_system", _SystemStructure.build(succ))
+        object.__setattr__(self, "_system", _SystemStructure.build(succ, prob))
 
     @property
     def n_states(self) -> int:
@@ -196,9 +202,13 @@ class MDP:
         """
         return self.occupancy_solver(policy).solve(np.asarray(start, dtype=np.float64))
 
-    def occupancy_solver(self, policy: np.ndarray) -> spla.SuperLU:
+    def occupancy_solver(self, policy: np.ndarray) -> PermutedLU:
         """Sparse LU of (I - gamma P_pi^T); solve(b) gives occupancies, solve(b, 'T') values."""
-        return spla.splu(self.system_matrix(policy), permc_spec=_ORDERING)
+        structure = self._system
+        permuted = structure.assemble(
+            np.asarray(policy, dtype=np.float64), self.probabilities, self.discount, permuted=True
+        )
+        return PermutedLU(permuted, structure.order)
 
     def value(
         self, policy: np.ndarray, reward: np.ndarray, start: np.ndarray | None = None
@@ -220,12 +230,35 @@ class MDP:
         return self.successors[states, actions, index]
 
 
+class PermutedLU:
+    """Sparse LU of A[p][:, p] for a fill-reducing order p fixed per MDP; solves with A itself.
+
+    The same order serves every policy (the sparsity does not change), so SuperLU factorises
+    in natural order and skips its ordering step: about half the cost of a factorisation that
+    orders afresh, with the same fill. The system is column diagonally dominant (each column
+    is a row of I - gamma P_pi), so partial pivoting keeps the diagonal and the fill.
+    """
+
+    def __init__(self, permuted_matrix: sp.csc_matrix, order: np.ndarray) -> None:
+        self._lu = spla.splu(permuted_matrix, permc_spec="NATURAL")
+        self.order = order
+        self.shape = permuted_matrix.shape
+
+    def solve(self, rhs: np.ndarray, trans: str = "N") -> np.ndarray:
+        """x with A x = rhs (trans "N") or A^T x = rhs (trans "T"); rhs may be S x B."""
+        solution = self._lu.solve(np.asarray(rhs, dtype=np.float64)[self.order], trans=trans)
+        out = np.empty_like(solution)
+        out[self.order] = solution
+        return out
+
+
 @dataclass(frozen=True)
 class _SystemStructure:
     """Sparsity of I - gamma P_pi^T, which no policy changes: built once, refilled per policy.
 
     Column j of I - gamma P_pi^T is row j of I - gamma P_pi, so the CSR layout of the (s, s')
-    pairs (diagonal included) read as CSC is the system matrix.
+    pairs (diagonal included) read as CSC is the system matrix. A second layout holds the
+    symmetrically permuted matrix A[order][:, order] that PermutedLU factorises.
     """
 
     indptr: np.ndarray
@@ -233,32 +266,67 @@ class _SystemStructure:
     slot: np.ndarray  # (S*A*K,) position in data of each (s, a, k) successor entry
     diagonal: np.ndarray  # position in data of each (s, s)
     n_states: int
+    order: np.ndarray  # fill-reducing symmetric order
+    permuted_indptr: np.ndarray
+    permuted_indices: np.ndarray
+    permuted_slot: np.ndarray
+    permuted_diagonal: np.ndarray
 
     @classmethod
-    def build(cls, successors: np.ndarray) -> _SystemStructure:
+    def build(cls, successors: np.ndarray, probabilities: np.ndarray) -> _SystemStructure:
         n_states, n_actions, k = successors.shape
         rows = np.repeat(np.arange(n_states), n_actions * k)
         pairs = rows * n_states + successors.ravel()
         diagonal_pairs = np.arange(n_states) * (n_states + 1)
         unique, inverse = np.unique(np.concatenate([pairs, diagonal_pairs]), return_inverse=True)
-        indptr = np.searchsorted(unique // n_states, np.arange(n_states + 1))
+        columns, matrix_rows = unique // n_states, unique % n_states
+        indptr = np.searchsorted(columns, np.arange(n_states + 1)).astype(np.int32)
+        indices = matrix_rows.astype(np.int32)
+        slot, diagonal = inverse[: len(pairs)], inverse[len(pairs) :]
+        # One ordering for every policy, from the uniform policy's matrix (same sparsity).
+        uniform = np.full((n_states, n_actions, 1), 1.0 / n_actions)
+        weights = (uniform * probabilities).ravel()
+        data = -0.5 * np.bincount(slot, weights=weights, minlength=len(indices))
+        data[diagonal] += 1.0
+        matrix = sp.csc_matrix((data, indices, indptr), shape=(n_states, n_states))
+        order = spla.splu(matrix, permc_spec=_ORDERING).perm_c.argsort().astype(np.int64)
+        # Entry (row r, column c) of A sits at (rank[r], rank[c]) of A[order][:, order].
+        rank = np.empty(n_states, dtype=np.int64)
+        rank[order] = np.arange(n_states)
+        new_keys = rank[columns] * n_states + rank[matrix_rows]
+        sorted_keys = np.sort(new_keys)
+        to_permuted = np.searchsorted(sorted_keys, new_keys)
+        permuted_indptr = np.searchsorted(sorted_keys // n_states, np.arange(n_states + 1))
         return cls(
-            indptr=indptr.astype(np.int32),
-            indices=(unique % n_states).astype(np.int32),
-            slot=inverse[: len(pairs)],
-            diagonal=inverse[len(pairs) :],
+            indptr=indptr,
+            indices=indices,
+            slot=slot,
+            diagonal=diagonal,
             n_states=n_states,
+            order=order,
+            permuted_indptr=permuted_indptr.astype(np.int32),
+            permuted_indices=(sorted_keys % n_states).astype(np.int32),
+            permuted_slot=to_permuted[slot],
+            permuted_diagonal=to_permuted[diagonal],
         )
 
     def assemble(
-        self, policy: np.ndarray, probabilities: np.ndarray, discount: float
+        self,
+        policy: np.ndarray,
+        probabilities: np.ndarray,
+        discount: float,
+        permuted: bool = False,
     ) -> sp.csc_matrix:
+        """I - gamma P_pi^T (or A[order][:, order] with permuted) in CSC."""
         weights = (policy[:, :, None] * probabilities).ravel()
-        data = -discount * np.bincount(self.slot, weights=weights, minlength=len(self.indices))
-        data[self.diagonal] += 1.0
-        return sp.csc_matrix(
-            (data, self.indices, self.indptr), shape=(self.n_states, self.n_states)
-        )
+        if permuted:
+            indptr, indices = self.permuted_indptr, self.permuted_indices
+            slot, diagonal = self.permuted_slot, self.permuted_diagonal
+        else:
+            indptr, indices, slot, diagonal = self.indptr, self.indices, self.slot, self.diagonal
+        data = -discount * np.bincount(slot, weights=weights, minlength=len(indices))
+        data[diagonal] += 1.0
+        return sp.csc_matrix((data, indices, indptr), shape=(self.n_states, self.n_states))
 
 
 class WarmSoftSolver:
@@ -277,10 +345,10 @@ class WarmSoftSolver:
         self.tol = tol
         self.max_iterations = max_iterations
         self.v: np.ndarray | None = None
-        self._factor: spla.SuperLU | None = None
+        self._factor: PermutedLU | None = None
         self.factorisations = 0
 
-    def _refactor(self, policy: np.ndarray) -> spla.SuperLU:
+    def _refactor(self, policy: np.ndarray) -> PermutedLU:
         self._factor = self.mdp.occupancy_solver(policy)
         self.factorisations += 1
         return self._factor
@@ -314,17 +382,21 @@ class WarmSoftSolver:
         )
 
     def occupancy(self, policy: np.ndarray, start: np.ndarray) -> np.ndarray:
-        """(I - gamma P_pi^T) x = start, by iterative refinement with the cached factor."""
+        """(I - gamma P_pi^T) x = start, by iterative refinement with the cached factor.
+
+        Refined to a relative residual of tol / 1000: the policy itself is only as exact as the
+        soft solve (tol), so a tighter linear solve would not make the gradient more exact.
+        """
         if self._factor is None:
             return self._refactor(policy).solve(start)
         system = self.mdp.system_matrix(policy)
         x = self._factor.solve(start)
-        scale = max(float(np.max(np.abs(start))), 1e-300)
+        threshold = max(1e-3 * self.tol, 1e-14) * max(float(np.max(np.abs(start))), 1e-300)
         previous = np.inf
         for _ in range(self.max_iterations):
             residual = start - system @ x
             size = float(np.max(np.abs(residual)))
-            if size <= 1e-12 * scale:
+            if size <= threshold:
                 return x
             if size > 0.25 * previous:
                 return self._refactor(policy).solve(start)
