@@ -331,7 +331,7 @@ def fit(
     restart_iterations: int = 10,
     max_iterations: int = 500,
     tight_ftol: float = 1e-6,
-    warm_ftol: float = 1e-6,
+    warm_ftol: float = 1e-5,
     algorithm_name: str = "lirl",
     **_: object,
 ) -> FitResult:
@@ -342,12 +342,15 @@ def fit(
     tight_ftol). The defaults were measured on 32x32 worlds: 10 iterations gave the same mean
     EVD as 25 (seeds 0..3) and 5 a worse one (seeds 8..23); a final ftol of 1e-6 the same mean
     EVD as 1e-7 (seeds 8..23 at 16 / 64 demonstrations: GPIRL 0.448 / 0.203 against 0.451 /
-    0.205, LIRL 30% 0.722 / 0.169 against 0.728 / 0.170) with 15-30% fewer evaluations.
-    scheme "single": one tight run from u = 0. With init (an earlier
+    0.205, LIRL 30% 0.722 / 0.169 against 0.728 / 0.170) with 15-30% fewer evaluations. The
+    loose runs solve the soft Bellman equation to restart_solver_tol (1e-4, the toolkit's own
+    tolerance; LIRL 30% on seeds 8..23: 0.722 / 0.163 against 0.723 / 0.169 at 1e-6), the final
+    run to solver_tol. scheme "single": one tight run from u = 0. With init (an earlier
     LIRLModel result) the fit continues from it: the old inducing states are kept, new visited
     states join, u starts at the old model's prediction and one run to warm_ftol follows
-    (1e-6: on 32x32 worlds with 64+8 demonstrations it reached the cold fit's objective to
-    within 0.3 with 15-50 evaluations instead of 160-290).
+    (1e-5: on 32x32 worlds, seeds 8..23, refits after 8 more demonstrations had a mean EVD of
+    0.231 / 0.097 at 16+8 / 64+8 against 0.233 / 0.104 with 1e-6, in 24 / 10 evaluations
+    instead of 38 / 29; a cold refit of the same demonstrations: 0.396 / 0.113).
     """
     started = time.perf_counter()
     if counts.total == 0:
