@@ -52,16 +52,17 @@ def test_contracted_gradient_equals_dense_contraction() -> None:
 
 
 def test_nested_contraction_equals_the_two_contractions() -> None:
-    """K(y, y) with y rows of x (repeats included) contracts through K(x, y) alone."""
+    """K(x, u) and K(u, u) with u among the rows of x (repeats included) contract via K(x, y)."""
     kernel, x, _ = kernel_and_points(6)
-    rows = np.array([4, 0, 4, 2])  # a repeated row: equal inputs, noised off the diagonal
-    y = x[rows]
+    y_rows = np.array([4, 0, 2])  # y = the distinct inputs of u, rows of x
+    columns = np.array([0, 1, 0, 2])  # u = y[columns]: a repeated input, noised off the diagonal
+    y, u = x[y_rows], x[y_rows][columns]
     rng = np.random.default_rng(7)
     cross_weights, block_weights = rng.normal(size=(7, 4)), rng.normal(size=(4, 4))
-    expected = kernel.contract_gradient(cross_weights, kernel(x, y), x, y)
-    expected += kernel.contract_gradient(block_weights, kernel(y), y)
+    expected = kernel.contract_gradient(cross_weights, kernel(x, u), x, u)
+    expected += kernel.contract_gradient(block_weights, kernel(u), u)
     nested = kernel.contract_gradient_nested(
-        cross_weights, block_weights, kernel(x, y), x, y, rows
+        cross_weights, block_weights, kernel(x, y), x, y, y_rows, columns
     )
     np.testing.assert_allclose(nested, expected, rtol=1e-12, atol=1e-12)
 

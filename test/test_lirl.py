@@ -9,7 +9,7 @@ from lirl_ros.core import DemonstrationCounts, ObjectWorld, fit, sample_demonstr
 from lirl_ros.core.evd import evd
 from lirl_ros.core.lirl import (
     LIRLObjective,
-    _inverse_from_cholesky,
+    inverse_powers,
     robust_cholesky,
     select_inducing_states,
 )
@@ -79,13 +79,17 @@ def test_robust_cholesky_survives_a_singular_matrix() -> None:
     assert none == 0.0 and np.allclose(exact, 2.0 * np.eye(3))
 
 
-def test_inverse_from_cholesky_is_the_symmetric_inverse() -> None:
+@pytest.mark.parametrize("size", [9, 600])  # both branches (potri; trtri + trmm + syrk)
+def test_inverse_powers_are_the_symmetric_inverse_and_its_cube(size: int) -> None:
     rng = np.random.default_rng(11)
-    half = rng.normal(size=(9, 9))
-    matrix = half @ half.T + 0.5 * np.eye(9)
-    inverse = _inverse_from_cholesky(np.linalg.cholesky(matrix))
-    np.testing.assert_allclose(inverse, np.linalg.inv(matrix), rtol=1e-10, atol=1e-12)
+    half = rng.normal(size=(size, size))
+    matrix = half @ half.T + size * np.eye(size)
+    inverse, cubed = inverse_powers(np.linalg.cholesky(matrix))
+    expected = np.linalg.inv(matrix)
+    np.testing.assert_allclose(inverse, expected, rtol=1e-9, atol=1e-14)
+    np.testing.assert_allclose(cubed, expected @ expected @ expected, rtol=1e-8, atol=1e-16)
     np.testing.assert_array_equal(inverse, inverse.T)
+    np.testing.assert_allclose(cubed, cubed.T, rtol=1e-12, atol=1e-20)
 
 def test_warm_start_refit_continues_from_the_previous_model() -> None:
     world = ObjectWorld.generate(12, 2, 5)

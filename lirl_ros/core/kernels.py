@@ -109,26 +109,40 @@ class SquaredExponentialARD:
         self,
         cross_weights: np.ndarray,
         block_weights: np.ndarray,
-        cross_kernel: np.ndarray,
+        kernel_xy: np.ndarray,
         x: np.ndarray,
         y: np.ndarray,
-        rows: np.ndarray,
+        y_rows: np.ndarray,
+        columns: np.ndarray,
     ) -> np.ndarray:
-        """Gradient of sum(C * K(x, y)) + sum(B * K(y, y)) when y = x[rows], from K(x, y) alone.
+        """Gradient of sum(C * K(x, u)) + sum(B * K(u, u)) from K(x, y) alone.
 
-        K(y, y) is K(x, y)[rows] except its un-noised diagonal, so both contract in one pass
-        (an optimiser needs K_ru and K_uu with the inducing inputs among the rows).
+        The points u_j = y[columns_j] may repeat inputs; y = x[y_rows] are the distinct ones.
+        K(x, u) is K(x, y)[:, columns] and K(u, u) is K(x, y)[y_rows][:, columns] except its
+        un-noised diagonal, so both weight matrices fold onto the x-by-y grid and contract in
+        one pass over distinct inputs only (an optimiser's K_ru and K_uu, the inducing inputs
+        among the rows).
         """
-        weights = np.array(cross_weights, dtype=np.float64)
-        np.add.at(weights, rows, block_weights)
-        gradient = self.contract_gradient(weights, cross_kernel, x, y)
-        # The pass above treated K(y, y)'s diagonal as noised cross entries beta * noise.
+        weights = _sum_columns_by_label(cross_weights, columns, len(y))
+        block = _sum_columns_by_label(block_weights, columns, len(y))
+        weights[y_rows] += _sum_columns_by_label(block.T, columns, len(y)).T
+        gradient = self.contract_gradient(weights, kernel_xy, x, y)
+        # The pass above treated K(u, u)'s diagonal as noised cross entries beta * noise.
         diagonal = float(np.trace(block_weights))
         noised = self.beta * self.noise_factor() * diagonal
         gradient[0] += self.beta * diagonal - noised
         gradient[1:] += 0.5 * self.position_noise * noised * self.lambdas
         return gradient
 
+
+def _sum_columns_by_label(matrix: np.ndarray, labels: np.ndarray, n_labels: int) -> np.ndarray:
+    """out[:, c] = sum of matrix[:, j] over j with labels[j] == c (every label 0..n-1 used)."""
+    order = np.argsort(labels, kind="stable")
+    sorted_labels = labels[order]
+    starts = np.flatnonzero(np.r_[True, sorted_labels[1:] != sorted_labels[:-1]])
+    out = np.zeros((matrix.shape[0], n_labels))
+    out[:, sorted_labels[starts]] = np.add.reduceat(matrix[:, order], starts, axis=1)
+    return out
 
 def leverage_correlation(leverage_x: np.ndarray, leverage_y: np.ndarray) -> np.ndarray:
     """cos(pi/2 |l - l'|): how the reward of a proficiency-l demonstrator relates to l'."""

@@ -43,6 +43,7 @@ __all__ = [
     "LIRLObjective",
     "fit",
     "fit_gpirl",
+    "inverse_powers",
     "robust_cholesky",
     "select_inducing_states",
 ]
@@ -72,13 +73,38 @@ def robust_cholesky(matrix: np.ndarray, max_tries: int = 12) -> tuple[np.ndarray
     raise np.linalg.LinAlgError("kernel matrix is not positive definite even with jitter")
 
 
-def _inverse_from_cholesky(chol: np.ndarray) -> np.ndarray:
-    """K^-1 from K's lower Cholesky factor (LAPACK potri: a third of a solve against I)."""
-    inverse, info = sla.lapack.dpotri(chol, lower=1)
+#: From this many inducing points on, K^-3 by trmm + syrk beats two matrix products (measured:
+#: 69 against 95 ms at m = 940, slower below about 400).
+_TRIANGULAR_POWERS_FROM = 512
+
+
+def _symmetric(half: np.ndarray, lower: bool) -> np.ndarray:
+    """The full symmetric matrix from one triangle (the other is ignored)."""
+    triangle = np.tril(half) if lower else np.triu(half)
+    return triangle + (np.tril(triangle, -1) if lower else np.triu(triangle, 1)).T
+
+
+def inverse_powers(chol: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """K^-1 and K^-3 from K's lower Cholesky factor L (the GP term and the tr(K^-2) prior).
+
+    Small m: K^-1 by LAPACK potri, K^-3 as two products. Large m: M = L^-1, K^-1 = M^T M, and
+    K^-3 = B B^T with B = K^-1 M^T (a triangular product and a symmetric rank-m update).
+    """
+    if len(chol) < _TRIANGULAR_POWERS_FROM:
+        inverse, info = sla.lapack.dpotri(chol, lower=1)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"potri failed (info {info})")
+        inverse = _symmetric(inverse, lower=True)
+        return inverse, (inverse @ inverse) @ inverse
+    factor_inverse, info = sla.lapack.dtrtri(chol, lower=1)
     if info != 0:
-        raise np.linalg.LinAlgError(f"potri failed (info {info})")
-    lower = np.tril(inverse)
-    return lower + np.tril(inverse, -1).T
+        raise np.linalg.LinAlgError(f"trtri failed (info {info})")
+    inverse, info = sla.lapack.dlauum(factor_inverse, lower=1)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"lauum failed (info {info})")
+    inverse = _symmetric(inverse, lower=True)
+    half = sla.blas.dtrmm(1.0, factor_inverse, inverse, side=1, lower=1, trans_a=1)
+    return inverse, _symmetric(sla.blas.dsyrk(1.0, half), lower=False)
 
 
 def select_inducing_states(
@@ -195,8 +221,14 @@ class LIRLObjective:
         self.inducing_leverage = np.broadcast_to(
             np.asarray(inducing_leverage, dtype=np.float64), (m,)
         ).copy()
-        # Row of each inducing state among the distinct feature rows: K_uu = K_ru[rows] (+ diag).
+        # Inducing states sharing a feature vector share kernel columns: the kernel is computed
+        # against the distinct inducing rows (inducing_distinct) and expanded (inducing_column);
+        # K_uu is K_ru at the inducing rows with its diagonal set.
         self.inducing_rows = self.feature_group[self.inducing_states]
+        self.inducing_distinct, self.inducing_column = np.unique(
+            self.inducing_rows, return_inverse=True
+        )
+        self.inducing_column = self.inducing_column.ravel()
         keep = counts.n_demonstrations > 0
         self.proficiencies = counts.proficiencies[keep]
         self.state_action = counts.state_action[keep]
@@ -232,12 +264,14 @@ class LIRLObjective:
         self.evaluations += 1
         u, theta = self.split(params)
         kernel = SquaredExponentialARD.from_theta(theta, self.position_noise)
-        base_ru = kernel(self.distinct_features, self.inducing_features)  # distinct rows only
+        distinct_inducing = self.distinct_features[self.inducing_distinct]
+        base_rd = kernel(self.distinct_features, distinct_inducing)  # distinct rows and columns
+        base_ru = base_rd[:, self.inducing_column]
         base_uu = base_ru[self.inducing_rows]
         np.fill_diagonal(base_uu, kernel.beta)
         k_uu = self.uu_correlation * base_uu
         chol, _ = robust_cholesky(k_uu)
-        k_inv = _inverse_from_cholesky(chol)
+        k_inv, k_inv_cubed = inverse_powers(chol)
         alpha = k_inv @ u
 
         # IRL likelihood of every proficiency group, r_i = K_ru diag(d_i) alpha.
@@ -268,17 +302,15 @@ class LIRLObjective:
 
         b = k_inv @ d_alpha
         grad_u = b - alpha
-        k_inv_sq = k_inv @ k_inv
-        grad_uu = (
-            -np.outer(b, alpha) + 0.5 * np.outer(alpha, alpha) - 0.5 * k_inv + k_inv_sq @ k_inv
-        )
+        grad_uu = -np.outer(b, alpha) + 0.5 * np.outer(alpha, alpha) - 0.5 * k_inv + k_inv_cubed
         grad_theta = kernel.contract_gradient_nested(
             grad_ru,
             grad_uu * self.uu_correlation,
-            base_ru,
+            base_rd,
             self.distinct_features,
-            self.inducing_features,
-            self.inducing_rows,
+            distinct_inducing,
+            self.inducing_distinct,
+            self.inducing_column,
         )
         grad_theta[1:] -= lambdas / (lambdas + 1.0)
         parts = {"likelihood": likelihood, "gp": float(gp), "prior": prior}
