@@ -65,7 +65,7 @@ class _FeatureExpectations:
         self.features = features
         self.stats = demonstration_statistics(positive, horizon)
         self.expert = features.T @ self.stats.visits
-        self.transition_t = mdp.transition.T.tocsr()
+        self.transition_t = mdp.transition_t
         self._last: PolicySolution | None = None
 
     def of_weights(self, w: np.ndarray) -> np.ndarray:

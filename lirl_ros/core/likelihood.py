@@ -26,7 +26,7 @@ class SoftLikelihood:
 def pseudo_start(mdp: MDP, state_action_counts: np.ndarray) -> np.ndarray:
     """Demonstration state counts minus gamma times expected successor counts."""
     counts = np.asarray(state_action_counts, dtype=np.float64)
-    return counts.sum(axis=1) - mdp.discount * (mdp.transition.T @ counts.ravel())
+    return counts.sum(axis=1) - mdp.discount * (mdp.transition_t @ counts.ravel())
 
 
 def soft_log_likelihood(

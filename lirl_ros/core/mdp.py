@@ -66,6 +66,7 @@ class MDP:
     probabilities: np.ndarray
     discount: float
     _transition: sp.csr_matrix = field(init=False, repr=False)
+    _transition_t: sp.csr_matrix = field(init=False, repr=False)
     _system: _SystemStructure = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -93,6 +94,7 @@ class MDP:
         )
         transition.sum_duplicates()
         object.__setattr__(self, "_transition", transition)
+        object.__setattr__(self, "_transition_t", transition.T.tocsr())
         object.__setattr__(self, "_system", _SystemStructure.build(succ, prob))
 
     @property
@@ -107,6 +109,15 @@ class MDP:
     def transition(self) -> sp.csr_matrix:
         """T as a sparse (S*A) x S matrix: row s*A + a holds T(. | s, a)."""
         return self._transition
+
+    @property
+    def transition_t(self) -> sp.csr_matrix:
+        """T^T in CSR (S x S*A): pushes per-(state, action) weights to successor states."""
+        return self._transition_t
+
+    def apply_system(self, policy: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """(I - gamma P_pi^T) x without assembling the matrix: x - gamma T^T (pi * x)."""
+        return x - self.discount * (self._transition_t @ (policy * x[:, None]).ravel())
 
     def expected_next(self, values: np.ndarray) -> np.ndarray:
         """E[values(s') | s, a] as an S x A array (values may be S or S x B)."""
@@ -389,12 +400,11 @@ class WarmSoftSolver:
         """
         if self._factor is None:
             return self._refactor(policy).solve(start)
-        system = self.mdp.system_matrix(policy)
         x = self._factor.solve(start)
         threshold = max(1e-3 * self.tol, 1e-14) * max(float(np.max(np.abs(start))), 1e-300)
         previous = np.inf
         for _ in range(self.max_iterations):
-            residual = start - system @ x
+            residual = start - self.mdp.apply_system(policy, x)
             size = float(np.max(np.abs(residual)))
             if size <= threshold:
                 return x

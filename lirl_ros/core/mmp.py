@@ -87,7 +87,7 @@ def _subgradient(
     stats = demonstration_statistics(positive, horizon)
     mu_e = features.T @ stats.visits
     losses = loss_matrix(stats.state_action, loss)
-    transition_t = mdp.transition.T.tocsr()
+    transition_t = mdp.transition_t
     w = np.zeros(features.shape[1])
     model = None if init is None else init.model
     if isinstance(model, LinearRewardModel) and model.weights.shape == w.shape:
