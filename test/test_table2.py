@@ -36,3 +36,15 @@ def test_sweep_is_resumable_and_summarised(tmp_path: Path) -> None:
     assert "| MaxEnt | " in text and "(18.33)" in text and "(32.49)" in text
     table2.plot_figure3(records, tmp_path / "figure3.png")
     assert (tmp_path / "figure3.png").stat().st_size > 1000
+
+
+def test_cli_runs_held_out_worlds(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """--first-seed picks the worlds (e.g. ones held out of the published table)."""
+    from lirl_ros.cli import main as lirl
+
+    args = ["bench", "table2", "--rows", "maxent", "--sizes", "10", "--runs", "1"]
+    assert lirl([*args, "--first-seed", "3", "--workers", "1", "--out", str(tmp_path)]) == 0
+    assert [int(r["seed"]) for r in table2.read_results(tmp_path / "table2.csv")] == [3]
+    assert "1 runs for these rows" in capsys.readouterr().out
+    assert lirl([*args, "--first-seed", "-1", "--out", str(tmp_path)]) == 2
+    assert "--first-seed must be non-negative" in capsys.readouterr().err

@@ -28,6 +28,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     table.add_argument("--sizes", default="10,20,40,80,160,320,640")
     table.add_argument("--runs", type=int, default=8, help="worlds per cell (seeds 0..runs-1)")
+    table.add_argument(
+        "--first-seed",
+        type=int,
+        default=0,
+        help="first world seed (default 0; e.g. 8 with --runs 16 for worlds held out of Table II)",
+    )
     table.add_argument("--workers", type=int, default=2, help="processes (default: both cores)")
     table.add_argument("--out", type=Path, default=Path("docs/results"))
     table.add_argument(
@@ -74,6 +80,9 @@ def cmd_table2(args: argparse.Namespace) -> int:
         raise CommandError(f"unknown algorithm(s) {', '.join(unknown)}")
     if any(size <= 0 for size in sizes) or args.runs <= 0:
         raise CommandError("--sizes and --runs must be positive")
+    if args.first_seed < 0:
+        raise CommandError("--first-seed must be non-negative")
+    seeds = range(args.first_seed, args.first_seed + args.runs)
     csv_path = args.out / "table2.csv"
     if args.fresh and csv_path.exists():
         csv_path.unlink()
@@ -86,14 +95,14 @@ def cmd_table2(args: argparse.Namespace) -> int:
             bar[0].update(1)
 
     table2.run_sweep(
-        rows, sizes, range(args.runs), csv_path, args.workers, _options(args.option), progress
+        rows, sizes, seeds, csv_path, args.workers, _options(args.option), progress
     )
     if bar:
         bar[0].close()
     wanted = {row.key for row in rows}
     records = [
         r for r in table2.read_results(csv_path)
-        if r["row"] in wanted and int(r["sample_size"]) in sizes and int(r["seed"]) < args.runs
+        if r["row"] in wanted and int(r["sample_size"]) in sizes and int(r["seed"]) in seeds
     ]  # fmt: skip
     all_records = table2.read_results(csv_path)
     command = "lirl bench table2 " + " ".join(shlex.quote(a) for a in sys.argv[3:])
