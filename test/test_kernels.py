@@ -4,7 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from lirl_ros.core.kernels import LeveragedKernel, SquaredExponentialARD, leverage_correlation
+from lirl_ros.core.kernels import (
+    LeveragedKernel,
+    SquaredExponentialARD,
+    fold_matrix,
+    leverage_correlation,
+)
 
 
 def kernel_and_points(seed: int = 0):
@@ -62,7 +67,7 @@ def test_nested_contraction_equals_the_two_contractions() -> None:
     expected = kernel.contract_gradient(cross_weights, kernel(x, u), x, u)
     expected += kernel.contract_gradient(block_weights, kernel(u), u)
     nested = kernel.contract_gradient_nested(
-        cross_weights, block_weights, kernel(x, y), x, y, y_rows, columns
+        cross_weights, block_weights, kernel(x, y), x, y, y_rows, fold_matrix(columns, 3)
     )
     np.testing.assert_allclose(nested, expected, rtol=1e-12, atol=1e-12)
 

@@ -19,8 +19,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 
-__all__ = ["SquaredExponentialARD", "LeveragedKernel", "leverage_correlation"]
+__all__ = ["SquaredExponentialARD", "LeveragedKernel", "fold_matrix", "leverage_correlation"]
 
 POSITION_NOISE = 1e-2
 
@@ -113,19 +114,18 @@ class SquaredExponentialARD:
         x: np.ndarray,
         y: np.ndarray,
         y_rows: np.ndarray,
-        columns: np.ndarray,
+        fold: sp.csr_matrix,
     ) -> np.ndarray:
         """Gradient of sum(C * K(x, u)) + sum(B * K(u, u)) from K(x, y) alone.
 
-        The points u_j = y[columns_j] may repeat inputs; y = x[y_rows] are the distinct ones.
-        K(x, u) is K(x, y)[:, columns] and K(u, u) is K(x, y)[y_rows][:, columns] except its
-        un-noised diagonal, so both weight matrices fold onto the x-by-y grid and contract in
-        one pass over distinct inputs only (an optimiser's K_ru and K_uu, the inducing inputs
-        among the rows).
+        The points u may repeat inputs; y = x[y_rows] are the distinct ones and fold (from
+        ``fold_matrix``) maps each u_j to its y. K(x, u) is K(x, y)[:, columns] and K(u, u)
+        is K(x, y)[y_rows][:, columns] except its un-noised diagonal, so both weight matrices
+        fold onto the x-by-y grid and contract in one pass over distinct inputs only (an
+        optimiser's K_ru and K_uu, the inducing inputs among the rows).
         """
-        weights = _sum_columns_by_label(cross_weights, columns, len(y))
-        block = _sum_columns_by_label(block_weights, columns, len(y))
-        weights[y_rows] += _sum_columns_by_label(block.T, columns, len(y)).T
+        weights = np.asarray((fold @ cross_weights.T).T)
+        weights[y_rows] += fold @ (fold @ block_weights.T).T  # fold B fold^T
         gradient = self.contract_gradient(weights, kernel_xy, x, y)
         # The pass above treated K(u, u)'s diagonal as noised cross entries beta * noise.
         diagonal = float(np.trace(block_weights))
@@ -135,14 +135,11 @@ class SquaredExponentialARD:
         return gradient
 
 
-def _sum_columns_by_label(matrix: np.ndarray, labels: np.ndarray, n_labels: int) -> np.ndarray:
-    """out[:, c] = sum of matrix[:, j] over j with labels[j] == c (every label 0..n-1 used)."""
-    order = np.argsort(labels, kind="stable")
-    sorted_labels = labels[order]
-    starts = np.flatnonzero(np.r_[True, sorted_labels[1:] != sorted_labels[:-1]])
-    out = np.zeros((matrix.shape[0], n_labels))
-    out[:, sorted_labels[starts]] = np.add.reduceat(matrix[:, order], starts, axis=1)
-    return out
+def fold_matrix(columns: np.ndarray, n_columns: int) -> sp.csr_matrix:
+    """n_columns x len(columns) 0/1 matrix summing entries j into columns[j] (kept per fit)."""
+    columns = np.asarray(columns, dtype=np.int64)
+    ones = np.ones(len(columns))
+    return sp.csr_matrix((ones, (columns, np.arange(len(columns)))), shape=(n_columns, len(columns)))
 
 def leverage_correlation(leverage_x: np.ndarray, leverage_y: np.ndarray) -> np.ndarray:
     """cos(pi/2 |l - l'|): how the reward of a proficiency-l demonstrator relates to l'."""

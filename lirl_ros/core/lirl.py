@@ -33,6 +33,7 @@ from .demos import DemonstrationCounts
 from .kernels import (
     POSITION_NOISE,
     SquaredExponentialARD,
+    fold_matrix,
     leverage_correlation,
 )
 from .likelihood import pseudo_start, soft_log_likelihood
@@ -228,6 +229,9 @@ class LIRLObjective:
         self.inducing_distinct, self.inducing_column = np.unique(
             self.inducing_rows, return_inverse=True
         )
+        self._inducing_fold = fold_matrix(
+            self.inducing_column.ravel(), len(self.inducing_distinct)
+        )
         self.inducing_column = self.inducing_column.ravel()
         keep = counts.n_demonstrations > 0
         self.proficiencies = counts.proficiencies[keep]
@@ -310,7 +314,7 @@ class LIRLObjective:
             self.distinct_features,
             distinct_inducing,
             self.inducing_distinct,
-            self.inducing_column,
+            self._inducing_fold,
         )
         grad_theta[1:] -= lambdas / (lambdas + 1.0)
         parts = {"likelihood": likelihood, "gp": float(gp), "prior": prior}
