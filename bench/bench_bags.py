@@ -7,12 +7,15 @@ Not a test: prints the rates measured in this run. Usage:
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # no DDS here; project rule
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 

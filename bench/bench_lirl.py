@@ -4,7 +4,8 @@ Run: .venv/bin/python bench/bench_lirl.py [--quick]
 
 Prints, all measured in this run:
 1. full fits (restart scheme included) at 16 and 64 positive demonstrations, 32x32, C=2,
-   seed 0: seconds, EVD, and the ratio to the toolkit's 42.9 s / 329.5 s and to the targets
+   seed 0, after one warm-up fit, the median (and minimum) of 3 (this machine is shared: one
+   fit's time varies by up to 30% between runs): seconds, EVD, and the ratio to the toolkit's 42.9 s / 329.5 s and to the targets
    0.4 s / 3.3 s; also LIRL with 30% negatives at the same sample sizes;
 2. a warm-started refit after 8 more demonstrations (target 0.2 s);
 3. time per objective evaluation against the number of states (n = 16, 32, 64, 128; 64
@@ -18,6 +19,7 @@ import os
 import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # no DDS here; project rule
 
 import numpy as np  # noqa: E402
 
@@ -37,22 +39,25 @@ def counts_of(world: ObjectWorld, positives: int, negatives: int = 0, seed: int 
     return DemonstrationCounts.from_demonstrations(demos, world.n_states, 5, world.mdp.discount)
 
 
-def full_fits(world: ObjectWorld, features: np.ndarray) -> None:
-    print("== full fits, 32x32, C=2, seed 0 (toolkit restart scheme) ==")
-    print(f"{'method':<12}{'demos':>6}{'seconds':>9}{'EVD':>8}{'toolkit s':>10}{'speed-up':>9}"
-          f"{'target s':>9}{'vs target':>10}{'m':>5}{'evals':>6}")  # fmt: skip
+def full_fits(world: ObjectWorld, features: np.ndarray, repeats: int) -> None:
+    print(f"== full fits, 32x32, C=2, seed 0 (toolkit restart scheme), median of {repeats} ==")
+    print(f"{'method':<12}{'demos':>6}{'seconds':>9}{'min s':>7}{'EVD':>8}{'toolkit s':>10}"
+          f"{'speed-up':>9}{'target s':>9}{'vs target':>10}{'m':>5}{'evals':>6}")  # fmt: skip
+    fit("gpirl", world.mdp, features, counts_of(world, 16))  # warm-up: first-call costs
     for n in (16, 64):
         for name, counts in (
             ("gpirl", counts_of(world, n)),
             ("lirl (30%)", counts_of(world, n - round(0.3 * n), round(0.3 * n))),
         ):
-            result = fit(name.split()[0], world.mdp, features, counts)
+            results = [fit(name.split()[0], world.mdp, features, counts) for _ in range(repeats)]
+            seconds = float(np.median([r.seconds for r in results]))
+            result = results[0]
             value = evd(world.mdp, world.true_reward, result.reward)
             print(
-                f"{name:<12}{n:>6}{result.seconds:>9.2f}{value:>8.3f}{TOOLKIT_SECONDS[n]:>10.1f}"
-                f"{TOOLKIT_SECONDS[n] / result.seconds:>8.0f}x{TARGET_SECONDS[n]:>9.1f}"
-                f"{result.seconds / TARGET_SECONDS[n]:>9.2f}x{result.info['inducing_points']:>5}"
-                f"{result.info['evaluations']:>6}"
+                f"{name:<12}{n:>6}{seconds:>9.2f}{min(r.seconds for r in results):>7.2f}"
+                f"{value:>8.3f}{TOOLKIT_SECONDS[n]:>10.1f}{TOOLKIT_SECONDS[n] / seconds:>8.0f}x"
+                f"{TARGET_SECONDS[n]:>9.1f}{seconds / TARGET_SECONDS[n]:>9.2f}x"
+                f"{result.info['inducing_points']:>5}{result.info['evaluations']:>6}"
             )
     print(f"toolkit EVD at 16 / 64 demonstrations: {TOOLKIT_EVD[16]} / {TOOLKIT_EVD[64]}")
 
@@ -108,11 +113,11 @@ def per_evaluation(quick: bool) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="skip n = 128")
+    parser.add_argument("--quick", action="store_true", help="skip n = 128, one fit per setting")
     args = parser.parse_args()
     world = ObjectWorld.generate(32, 2, 0)
     features = world.features("binary")
-    full_fits(world, features)
+    full_fits(world, features, 1 if args.quick else 3)
     warm_refit(world, features)
     per_evaluation(args.quick)
 

@@ -226,13 +226,9 @@ class LIRLObjective:
         # against the distinct inducing rows (inducing_distinct) and expanded (inducing_column);
         # K_uu is K_ru at the inducing rows with its diagonal set.
         self.inducing_rows = self.feature_group[self.inducing_states]
-        self.inducing_distinct, self.inducing_column = np.unique(
-            self.inducing_rows, return_inverse=True
-        )
-        self._inducing_fold = fold_matrix(
-            self.inducing_column.ravel(), len(self.inducing_distinct)
-        )
-        self.inducing_column = self.inducing_column.ravel()
+        self.inducing_distinct, columns = np.unique(self.inducing_rows, return_inverse=True)
+        self.inducing_column = columns.ravel()
+        self._inducing_fold = fold_matrix(self.inducing_column, len(self.inducing_distinct))
         keep = counts.n_demonstrations > 0
         self.proficiencies = counts.proficiencies[keep]
         self.state_action = counts.state_action[keep]
