@@ -164,6 +164,9 @@ def test_status_line_and_plain_progress():
     assert "demos 12 (+1:9 -1:3)" in line and "EVD 0.0123" in line
     assert "fit 0.50 s" in line and "rejected 1" in line
     assert "waiting for the learner" in status_line(None, "streaming", 0.0)
+    first_negative = LearnerStatus(demonstrations_total=12, proficiencies=[-1.0, 0.5, 1.0],
+                                   demonstrations_per_proficiency=[3, 1, 8])
+    assert "(+1:8 +0.5:1 -1:3)" in status_line(first_negative, "streaming", 1.0)  # arrival order
     stream = io.StringIO()
     progress = Progress(12, stream=stream, every=100.0)
     progress(None, None, "streaming")

@@ -141,9 +141,11 @@ def status_line(status: Any, phase: str, elapsed: float) -> str:
     """One line: demonstrations by proficiency, refits, last EVD, fit time, phase."""
     if status is None:
         return f"[{elapsed:6.1f} s] waiting for the learner | {phase}"
-    groups = " ".join(
-        f"{p:+g}:{n}" for p, n in zip(status.proficiencies, status.demonstrations_per_proficiency)
+    # Highest proficiency first, whatever order the groups first arrived in.
+    pairs = sorted(
+        zip(status.proficiencies, status.demonstrations_per_proficiency), key=lambda pn: -pn[0]
     )
+    groups = " ".join(f"{p:+g}:{n}" for p, n in pairs)
     evd = status.evd if status.has_evd else float("nan")
     rejected = f" | rejected {status.rejected_total}" if status.rejected_total else ""
     return (
