@@ -38,7 +38,12 @@ import time
 
 import numpy as np
 
-from .algorithms import FitResult, LinearRewardModel
+from .algorithms import (
+    FitResult,
+    LinearRewardModel,
+    linear_fit_result,
+    warm_linear_weights,
+)
 from .demos import DemonstrationCounts
 from .mdp import MDP
 from .planning import (
@@ -77,10 +82,8 @@ class _FeatureExpectations:
 
 
 def _initial_weights(n_features: int, seed: int, init: FitResult | None) -> np.ndarray:
-    model = None if init is None else init.model
-    if isinstance(model, LinearRewardModel) and model.weights.shape == (n_features,):
-        return np.array(model.weights, dtype=np.float64)
-    return np.random.default_rng(seed).random(n_features)
+    weights = warm_linear_weights(init, n_features)
+    return np.random.default_rng(seed).random(n_features) if weights is None else weights
 
 
 def _check_select(select: str) -> None:
@@ -99,19 +102,6 @@ def _select(
     if select == "closest":
         return int(np.argmin(np.linalg.norm(points - mu_e[:, None], axis=0))), mixture
     return int(np.argmax(mixture)), mixture
-
-
-def _result(
-    name: str, features: np.ndarray, w: np.ndarray, started: float, **fields: object
-) -> FitResult:
-    model = LinearRewardModel(np.array(w, dtype=np.float64), 0.0)
-    return FitResult(
-        reward=model.predict(features),
-        algorithm=name,
-        seconds=time.perf_counter() - started,
-        model=model,
-        **fields,
-    )
 
 
 def fit(
@@ -152,10 +142,10 @@ def fit(
         weights.append(w)
         mus.append(fe.of_weights(w))
     chosen, mixture = _select(select, weights, mus, mu_e)
-    return _result(
+    return linear_fit_result(
         "al",
         features,
-        weights[chosen],
+        LinearRewardModel(np.array(weights[chosen], dtype=np.float64), 0.0),
         started,
         iterations=len(weights) - 1,
         objective=margin,
@@ -215,10 +205,10 @@ def fit_supervised(
             converged = True
             break
     chosen, mixture = _select(select, weights, mus, mu_e)
-    return _result(
+    return linear_fit_result(
         "sal",
         features,
-        weights[chosen],
+        LinearRewardModel(np.array(weights[chosen], dtype=np.float64), 0.0),
         started,
         iterations=iteration,
         objective=margin,

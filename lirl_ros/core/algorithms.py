@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib
 import json
+import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -18,7 +19,17 @@ import numpy as np
 from .demos import DemonstrationCounts
 from .mdp import MDP
 
-__all__ = ["FitResult", "RewardModel", "ALGORITHMS", "get_algorithm", "fit", "parse_options"]
+__all__ = [
+    "ALGORITHMS",
+    "FitResult",
+    "LinearRewardModel",
+    "RewardModel",
+    "fit",
+    "get_algorithm",
+    "linear_fit_result",
+    "parse_options",
+    "warm_linear_weights",
+]
 
 
 class RewardModel(Protocol):
@@ -57,6 +68,31 @@ class FitResult:
         if self.model is None:
             raise ValueError(f"{self.algorithm} learned a per-state reward; it cannot transfer")
         return self.model.predict(features)
+
+
+def warm_linear_weights(init: FitResult | None, n_features: int) -> np.ndarray | None:
+    """A copy of an earlier linear fit's weights when it has n_features of them, else None."""
+    model = None if init is None else init.model
+    if isinstance(model, LinearRewardModel) and model.weights.shape == (n_features,):
+        return np.array(model.weights, dtype=np.float64)
+    return None
+
+
+def linear_fit_result(
+    algorithm: str,
+    features: np.ndarray,
+    model: LinearRewardModel,
+    started: float,
+    **fields: Any,
+) -> FitResult:
+    """The FitResult of a linear baseline: its reward on features, wall seconds since started."""
+    return FitResult(
+        reward=model.predict(features),
+        algorithm=algorithm,
+        seconds=time.perf_counter() - started,
+        model=model,
+        **fields,
+    )
 
 
 FitFunction = Callable[..., FitResult]

@@ -35,7 +35,7 @@ import time
 
 import numpy as np
 
-from .algorithms import FitResult, LinearRewardModel
+from .algorithms import FitResult, LinearRewardModel, warm_linear_weights
 from .demos import DemonstrationCounts
 from .mdp import MDP
 from .planning import PolicySolution, _Factor, boltzmann_log_likelihood, policy_iteration
@@ -107,12 +107,8 @@ def fit(
     if init is not None:
         if by_state and np.shape(init.reward) == (mdp.n_states,):
             theta = np.array(init.reward, dtype=np.float64)
-        elif (
-            not by_state
-            and isinstance(init.model, LinearRewardModel)
-            and init.model.weights.shape == theta.shape
-        ):
-            theta = np.array(init.model.weights, dtype=np.float64)
+        elif not by_state and (warm := warm_linear_weights(init, n_params)) is not None:
+            theta = warm
     theta = np.clip(np.round(theta / step) * step, -bound, bound)
     reward = theta.copy() if by_state else features @ theta
     log_lik, solution = likelihood(reward, None)

@@ -12,7 +12,7 @@ import time
 import numpy as np
 from scipy.optimize import minimize
 
-from .algorithms import FitResult, LinearRewardModel
+from .algorithms import FitResult, LinearRewardModel, linear_fit_result, warm_linear_weights
 from .demos import DemonstrationCounts
 from .likelihood import soft_log_likelihood
 from .mdp import MDP, WarmSoftSolver
@@ -61,9 +61,9 @@ def fit(
     state_action = positive.state_action.sum(axis=0)
     design = _design(np.asarray(features, dtype=np.float64))
     x0 = np.zeros(design.shape[1])
-    warm = init is not None and isinstance(init.model, LinearRewardModel)
-    if warm and init.model.weights.shape[0] == design.shape[1] - 1:
-        x0 = np.append(init.model.weights, init.model.bias)
+    warm = warm_linear_weights(init, design.shape[1] - 1)
+    if warm is not None:
+        x0 = np.append(warm, init.model.bias)
     result = minimize(
         objective,
         x0,
@@ -73,13 +73,13 @@ def fit(
         options={"maxiter": max_iterations},
     )
     model = LinearRewardModel(result.x[:-1].copy(), float(result.x[-1]))
-    return FitResult(
-        reward=model.predict(features),
-        algorithm="maxent",
-        seconds=time.perf_counter() - started,
+    return linear_fit_result(
+        "maxent",
+        features,
+        model,
+        started,
         iterations=int(result.nit),
         objective=float(-result.fun),
         converged=bool(result.success),
-        model=model,
         info={"demonstrations_used": positive.total},
     )

@@ -41,7 +41,12 @@ import time
 
 import numpy as np
 
-from .algorithms import FitResult, LinearRewardModel
+from .algorithms import (
+    FitResult,
+    LinearRewardModel,
+    linear_fit_result,
+    warm_linear_weights,
+)
 from .demos import DemonstrationCounts
 from .mdp import MDP
 from .planning import (
@@ -88,10 +93,8 @@ def _subgradient(
     mu_e = features.T @ stats.visits
     losses = loss_matrix(stats.state_action, loss)
     transition_t = mdp.transition_t
-    w = np.zeros(features.shape[1])
-    model = None if init is None else init.model
-    if isinstance(model, LinearRewardModel) and model.weights.shape == w.shape:
-        w = np.array(model.weights, dtype=np.float64)
+    w = warm_linear_weights(init, features.shape[1])
+    w = np.zeros(features.shape[1]) if w is None else w
     best_w, best_f = w.copy(), np.inf
     plan: PolicySolution | None = None
     history = []
@@ -119,28 +122,6 @@ def _subgradient(
         "objective_history": np.array(history),
     }
     return best_w, best_f, max_iterations, info
-
-
-def _result(
-    name: str,
-    features: np.ndarray,
-    w: np.ndarray,
-    f: float,
-    iterations: int,
-    started: float,
-    info: dict[str, object],
-) -> FitResult:
-    model = LinearRewardModel(w, 0.0)
-    return FitResult(
-        reward=model.predict(features),
-        algorithm=name,
-        seconds=time.perf_counter() - started,
-        iterations=iterations,
-        objective=f,
-        converged=True,
-        model=model,
-        info=info,
-    )
 
 
 def fit(
@@ -172,7 +153,16 @@ def fit(
         horizon=horizon,
         negatives=[],
     )
-    return _result("mmp", features, w, f, iterations, started, info)
+    return linear_fit_result(
+        "mmp",
+        features,
+        LinearRewardModel(w, 0.0),
+        started,
+        iterations=iterations,
+        objective=f,
+        converged=True,
+        info=info,
+    )
 
 
 def fit_supervised(
@@ -216,4 +206,13 @@ def fit_supervised(
         negatives=negatives,
     )
     info["negative_demonstrations_used"] = negative.total
-    return _result("smmp", features, w, f, iterations, started, info)
+    return linear_fit_result(
+        "smmp",
+        features,
+        LinearRewardModel(w, 0.0),
+        started,
+        iterations=iterations,
+        objective=f,
+        converged=True,
+        info=info,
+    )
