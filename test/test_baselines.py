@@ -152,3 +152,22 @@ def test_baselines_need_positive_demonstrations(world, features, mixed_counts) -
     for name in ("al", "sal", "mmp", "smmp", "birl", "bnpfirl"):
         with pytest.raises(ValueError, match="proficiency > 0"):
             get_algorithm(name)(world.mdp, features, negatives_only)
+
+
+def test_linear_baselines_warm_start_from_a_matching_linear_fit(
+    world, features, positive_counts
+) -> None:
+    """init= continues from an earlier linear fit's weights, and only from a matching one."""
+    from lirl_ros.core.algorithms import FitResult, LinearRewardModel, warm_linear_weights
+
+    earlier = FitResult(np.zeros(3), "x", model=LinearRewardModel(np.arange(4.0)))
+    weights = warm_linear_weights(earlier, 4)
+    np.testing.assert_array_equal(weights, np.arange(4.0))
+    weights[0] = 99.0  # a copy: the earlier model is untouched
+    assert earlier.model.weights[0] == 0.0
+    assert warm_linear_weights(earlier, 5) is None and warm_linear_weights(None, 4) is None
+    assert warm_linear_weights(FitResult(np.zeros(3), "x", model=object()), 4) is None
+    # MMP with no subgradient steps returns its starting point: the earlier fit's weights.
+    first = get_algorithm("mmp")(world.mdp, features, positive_counts)
+    again = get_algorithm("mmp")(world.mdp, features, positive_counts, init=first, max_iterations=0)
+    np.testing.assert_array_equal(again.model.weights, first.model.weights)
