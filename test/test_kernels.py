@@ -71,6 +71,23 @@ def test_nested_contraction_equals_the_two_contractions() -> None:
     )
     np.testing.assert_allclose(nested, expected, rtol=1e-12, atol=1e-12)
 
+
+def test_leveraged_kernel_gradient_matches_finite_differences() -> None:
+    kernel, x, y = kernel_and_points(8)
+    rng = np.random.default_rng(9)
+    leverage_x, leverage_y = rng.uniform(-1, 1, len(x)), rng.uniform(-1, 1, len(y))
+    value, gradient = LeveragedKernel(kernel)(x, leverage_x, y, leverage_y, eval_gradient=True)
+    np.testing.assert_allclose(value, leverage_correlation(leverage_x, leverage_y) * kernel(x, y))
+    theta = kernel.theta
+    for i in range(len(theta)):
+        step = np.zeros_like(theta)
+        step[i] = 1e-6
+        plus = LeveragedKernel(SquaredExponentialARD.from_theta(theta + step))
+        minus = LeveragedKernel(SquaredExponentialARD.from_theta(theta - step))
+        difference = plus(x, leverage_x, y, leverage_y) - minus(x, leverage_x, y, leverage_y)
+        np.testing.assert_allclose(gradient[:, :, i], difference / 2e-6, atol=1e-7)
+
+
 def test_leveraged_kernel_is_positive_semidefinite_for_random_leverages() -> None:
     rng = np.random.default_rng(5)
     base = SquaredExponentialARD(1.0, np.ones(3))

@@ -171,14 +171,3 @@ class LeveragedKernel:
             return correlation * self.base(x, y)
         kernel, gradient = self.base(x, y, eval_gradient=True)
         return correlation * kernel, correlation[:, :, None] * gradient
-
-    def contract_gradient(
-        self,
-        weights: np.ndarray,
-        base_kernel: np.ndarray,
-        correlation: np.ndarray,
-        x: np.ndarray,
-        y: np.ndarray | None = None,
-    ) -> np.ndarray:
-        """sum_ij W_ij dK_ij/dtheta, K = correlation * base_kernel (both given)."""
-        return self.base.contract_gradient(weights * correlation, base_kernel, x, y)

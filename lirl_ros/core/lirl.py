@@ -305,7 +305,7 @@ class LIRLObjective:
         grad_uu = -np.outer(b, alpha) + 0.5 * np.outer(alpha, alpha) - 0.5 * k_inv + k_inv_cubed
         grad_theta = kernel.contract_gradient_nested(
             grad_ru,
-            grad_uu * self.uu_correlation,
+            grad_uu * self.uu_correlation,  # K_uu = correlation * base: chain rule
             base_rd,
             self.distinct_features,
             distinct_inducing,
