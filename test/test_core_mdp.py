@@ -79,7 +79,12 @@ def test_occupancy_is_the_exact_linear_solve(seed: int) -> None:
     np.testing.assert_allclose(mdp.occupancy(policy, start), expected, atol=1e-12)
     system = np.eye(mdp.n_states) - mdp.discount * p_pi.T
     np.testing.assert_allclose(mdp.apply_system(policy, start), system @ start, atol=1e-12)
-    np.testing.assert_allclose(mdp.system_matrix(policy).toarray(), system, atol=1e-12)
+    # The fixed-order LU solves with the system itself, both ways.
+    solver = mdp.occupancy_solver(policy)
+    np.testing.assert_allclose(solver.solve(start), np.linalg.solve(system, start), atol=1e-12)
+    np.testing.assert_allclose(
+        solver.solve(start, "T"), np.linalg.solve(system.T, start), atol=1e-12
+    )
     warm = WarmSoftSolver(mdp)
     warm.solve(rng.normal(size=mdp.n_states))  # leaves a factor of another policy cached
     np.testing.assert_allclose(warm.occupancy(policy, start), expected, atol=1e-10)

@@ -200,12 +200,6 @@ class MDP:
         )
 
     # -------------------------------------------------------------- occupancy
-    def system_matrix(self, policy: np.ndarray) -> sp.csc_matrix:
-        """I - gamma P_pi^T in CSC, assembled into a structure fixed at construction."""
-        return self._system.assemble(
-            np.asarray(policy, dtype=np.float64), self.probabilities, self.discount
-        )
-
     def occupancy(self, policy: np.ndarray, start: np.ndarray) -> np.ndarray:
         """Discounted state occupancy x solving (I - gamma P_pi^T) x = start, exactly (sparse LU).
 
@@ -215,11 +209,10 @@ class MDP:
 
     def occupancy_solver(self, policy: np.ndarray) -> PermutedLU:
         """Sparse LU of (I - gamma P_pi^T); solve(b) gives occupancies, solve(b, 'T') values."""
-        structure = self._system
-        permuted = structure.assemble(
-            np.asarray(policy, dtype=np.float64), self.probabilities, self.discount, permuted=True
+        permuted = self._system.assemble(
+            np.asarray(policy, dtype=np.float64), self.probabilities, self.discount
         )
-        return PermutedLU(permuted, structure.order)
+        return PermutedLU(permuted, self._system.order)
 
     def value(
         self, policy: np.ndarray, reward: np.ndarray, start: np.ndarray | None = None
@@ -265,11 +258,11 @@ class PermutedLU:
 
 @dataclass(frozen=True)
 class _SystemStructure:
-    """Sparsity of I - gamma P_pi^T, which no policy changes: built once, refilled per policy.
+    """Sparsity of A = I - gamma P_pi^T, which no policy changes: built once, refilled per policy.
 
-    Column j of I - gamma P_pi^T is row j of I - gamma P_pi, so the CSR layout of the (s, s')
-    pairs (diagonal included) read as CSC is the system matrix. A second layout holds the
-    symmetrically permuted matrix A[order][:, order] that PermutedLU factorises.
+    Column j of A is row j of I - gamma P_pi, so the CSR layout of the (s, s') pairs (diagonal
+    included) read as CSC is A. It is stored symmetrically permuted, A[order][:, order], with a
+    fill-reducing order, which is what PermutedLU factorises.
     """
 
     indptr: np.ndarray
@@ -278,10 +271,6 @@ class _SystemStructure:
     diagonal: np.ndarray  # position in data of each (s, s)
     n_states: int
     order: np.ndarray  # fill-reducing symmetric order
-    permuted_indptr: np.ndarray
-    permuted_indices: np.ndarray
-    permuted_slot: np.ndarray
-    permuted_diagonal: np.ndarray
 
     @classmethod
     def build(cls, successors: np.ndarray, probabilities: np.ndarray) -> _SystemStructure:
@@ -291,53 +280,46 @@ class _SystemStructure:
         diagonal_pairs = np.arange(n_states) * (n_states + 1)
         unique, inverse = np.unique(np.concatenate([pairs, diagonal_pairs]), return_inverse=True)
         columns, matrix_rows = unique // n_states, unique % n_states
-        indptr = np.searchsorted(columns, np.arange(n_states + 1)).astype(np.int32)
-        indices = matrix_rows.astype(np.int32)
         slot, diagonal = inverse[: len(pairs)], inverse[len(pairs) :]
         # One ordering for every policy, from the uniform policy's matrix (same sparsity).
-        uniform = np.full((n_states, n_actions, 1), 1.0 / n_actions)
-        weights = (uniform * probabilities).ravel()
-        data = -0.5 * np.bincount(slot, weights=weights, minlength=len(indices))
-        data[diagonal] += 1.0
-        matrix = sp.csc_matrix((data, indices, indptr), shape=(n_states, n_states))
+        natural = cls(
+            indptr=np.searchsorted(columns, np.arange(n_states + 1)).astype(np.int32),
+            indices=matrix_rows.astype(np.int32),
+            slot=slot,
+            diagonal=diagonal,
+            n_states=n_states,
+            order=np.arange(n_states),
+        )
+        uniform = np.full((n_states, n_actions), 1.0 / n_actions)
+        matrix = natural.assemble(uniform, probabilities, 0.5)
         order = spla.splu(matrix, permc_spec=_ORDERING).perm_c.argsort().astype(np.int64)
         # Entry (row r, column c) of A sits at (rank[r], rank[c]) of A[order][:, order].
         rank = np.empty(n_states, dtype=np.int64)
         rank[order] = np.arange(n_states)
-        new_keys = rank[columns] * n_states + rank[matrix_rows]
-        sorted_keys = np.sort(new_keys)
-        to_permuted = np.searchsorted(sorted_keys, new_keys)
-        permuted_indptr = np.searchsorted(sorted_keys // n_states, np.arange(n_states + 1))
+        keys = rank[columns] * n_states + rank[matrix_rows]
+        sorted_keys = np.sort(keys)
+        to_permuted = np.searchsorted(sorted_keys, keys)
         return cls(
-            indptr=indptr,
-            indices=indices,
-            slot=slot,
-            diagonal=diagonal,
+            indptr=np.searchsorted(sorted_keys // n_states, np.arange(n_states + 1)).astype(
+                np.int32
+            ),
+            indices=(sorted_keys % n_states).astype(np.int32),
+            slot=to_permuted[slot],
+            diagonal=to_permuted[diagonal],
             n_states=n_states,
             order=order,
-            permuted_indptr=permuted_indptr.astype(np.int32),
-            permuted_indices=(sorted_keys % n_states).astype(np.int32),
-            permuted_slot=to_permuted[slot],
-            permuted_diagonal=to_permuted[diagonal],
         )
 
     def assemble(
-        self,
-        policy: np.ndarray,
-        probabilities: np.ndarray,
-        discount: float,
-        permuted: bool = False,
+        self, policy: np.ndarray, probabilities: np.ndarray, discount: float
     ) -> sp.csc_matrix:
-        """I - gamma P_pi^T (or A[order][:, order] with permuted) in CSC."""
+        """This layout's matrix (A[order][:, order]) for a policy, in CSC."""
         weights = (policy[:, :, None] * probabilities).ravel()
-        if permuted:
-            indptr, indices = self.permuted_indptr, self.permuted_indices
-            slot, diagonal = self.permuted_slot, self.permuted_diagonal
-        else:
-            indptr, indices, slot, diagonal = self.indptr, self.indices, self.slot, self.diagonal
-        data = -discount * np.bincount(slot, weights=weights, minlength=len(indices))
-        data[diagonal] += 1.0
-        return sp.csc_matrix((data, indices, indptr), shape=(self.n_states, self.n_states))
+        data = -discount * np.bincount(self.slot, weights=weights, minlength=len(self.indices))
+        data[self.diagonal] += 1.0
+        return sp.csc_matrix(
+            (data, self.indices, self.indptr), shape=(self.n_states, self.n_states)
+        )
 
 
 class WarmSoftSolver:
