@@ -207,7 +207,6 @@ class LIRLObjective:
         self.mdp = mdp
         self.features = np.asarray(features, dtype=np.float64)
         self.inducing_states = np.asarray(inducing_states, dtype=np.int64)
-        self.inducing_features = self.features[self.inducing_states]
         # States sharing a feature vector share every kernel row: work on the distinct rows.
         self.distinct_features, self.feature_group = np.unique(
             self.features, axis=0, return_inverse=True
@@ -237,7 +236,6 @@ class LIRLObjective:
         # d_i: correlation of group i's reward with each inducing output.
         self.group_correlation = leverage_correlation(self.proficiencies, self.inducing_leverage)
         self.uu_correlation = leverage_correlation(self.inducing_leverage, self.inducing_leverage)
-        self.solver_tol = solver_tol
         self.position_noise = position_noise
         self.solvers = [WarmSoftSolver(mdp, solver_tol) for _ in self.proficiencies]
         self.evaluations = 0
@@ -248,7 +246,6 @@ class LIRLObjective:
 
     def set_solver_tol(self, tol: float) -> None:
         """Soft-Bellman residual for later evaluations (loose runs need less than a final one)."""
-        self.solver_tol = tol
         for solver in self.solvers:
             solver.tol = tol
 
