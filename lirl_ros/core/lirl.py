@@ -32,6 +32,7 @@ from .algorithms import FitResult
 from .demos import DemonstrationCounts
 from .kernels import (
     POSITION_NOISE,
+    LeveragedKernel,
     SquaredExponentialARD,
     fold_matrix,
     leverage_correlation,
@@ -156,18 +157,17 @@ class LIRLModel:
         self._alpha = sla.cho_solve((self._cholesky, True), self.u)
 
     @property
-    def kernel(self) -> SquaredExponentialARD:
-        return SquaredExponentialARD.from_theta(self.theta, self.position_noise)
+    def kernel(self) -> LeveragedKernel:
+        """The leveraged kernel at the fitted hyperparameters."""
+        return LeveragedKernel(SquaredExponentialARD.from_theta(self.theta, self.position_noise))
 
     def _kernel_uu(self) -> np.ndarray:
-        correlation = leverage_correlation(self.inducing_leverage, self.inducing_leverage)
-        return correlation * self.kernel(self.inducing_features)
+        return self.kernel(self.inducing_features, self.inducing_leverage)
 
     def _cross(self, features: np.ndarray, proficiency: float) -> np.ndarray:
-        correlation = leverage_correlation([proficiency], self.inducing_leverage)
-        return correlation * self.kernel(
-            np.asarray(features, dtype=np.float64), self.inducing_features
-        )
+        features = np.asarray(features, dtype=np.float64)
+        leverage = np.full(len(features), float(proficiency))
+        return self.kernel(features, leverage, self.inducing_features, self.inducing_leverage)
 
     def predict(self, features: np.ndarray, proficiency: float = 1.0) -> np.ndarray:
         """Reward of a proficiency-l demonstrator (the expert's by default) at any features."""
@@ -177,7 +177,7 @@ class LIRLModel:
         """GP predictive variance k(x, x) - k_xu K_uu^-1 k_ux per row of features."""
         cross = self._cross(features, proficiency)
         half = sla.solve_triangular(self._cholesky, cross.T, lower=True)
-        return np.maximum(self.kernel.beta - (half**2).sum(axis=0), 0.0)
+        return np.maximum(self.beta - (half**2).sum(axis=0), 0.0)
 
     @property
     def beta(self) -> float:
