@@ -49,10 +49,6 @@ class SquaredExponentialARD:
         """Log hyperparameters (log beta, log lambda_1..F)."""
         return np.concatenate([[np.log(self.beta)], np.log(self.lambdas)])
 
-    @property
-    def n_hyperparameters(self) -> int:
-        return 1 + len(self.lambdas)
-
     def noise_factor(self) -> float:
         return float(np.exp(-0.5 * self.position_noise * self.lambdas.sum()))
 

@@ -34,7 +34,6 @@ def soft_log_likelihood(
     reward: np.ndarray,
     state_action_counts: np.ndarray,
     tol: float = 1e-8,
-    v_init: np.ndarray | None = None,
     solver: WarmSoftSolver | None = None,
     start: np.ndarray | None = None,
 ) -> SoftLikelihood:
@@ -47,7 +46,7 @@ def soft_log_likelihood(
     if solver is not None:
         solution = solver.solve(reward)
     else:
-        solution = mdp.solve_soft(reward, tol=tol, v_init=v_init)
+        solution = mdp.solve_soft(reward, tol=tol)
     log_policy = solution.q - solution.v[:, None]
     value = float(np.sum(state_action_counts * log_policy))
     if start is None:

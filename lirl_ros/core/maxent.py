@@ -14,7 +14,7 @@ from scipy.optimize import minimize
 
 from .algorithms import FitResult, LinearRewardModel, linear_fit_result, warm_linear_weights
 from .demos import DemonstrationCounts
-from .likelihood import soft_log_likelihood
+from .likelihood import pseudo_start, soft_log_likelihood
 from .mdp import MDP, WarmSoftSolver
 
 __all__ = ["fit", "objective"]
@@ -31,10 +31,14 @@ def objective(
     state_action: np.ndarray,
     l2: float = 0.0,
     solver: WarmSoftSolver | None = None,
+    start: np.ndarray | None = None,
 ) -> tuple[float, np.ndarray]:
-    """Negative log-likelihood (plus l2 |w|^2 / 2) of the counts and its gradient in (w, b)."""
+    """Negative log-likelihood (plus l2 |w|^2 / 2) of the counts and its gradient in (w, b).
+
+    start: pseudo_start(mdp, state_action), computed once by the caller (it needs only counts).
+    """
     reward = design @ params
-    lik = soft_log_likelihood(mdp, reward, state_action, solver=solver)
+    lik = soft_log_likelihood(mdp, reward, state_action, solver=solver, start=start)
     penalty = 0.5 * l2 * float(params[:-1] @ params[:-1])
     grad = -(design.T @ lik.gradient)
     grad[:-1] += l2 * params[:-1]
@@ -60,6 +64,7 @@ def fit(
         raise ValueError("MaxEnt needs at least one demonstration with proficiency > 0")
     state_action = positive.state_action.sum(axis=0)
     design = _design(np.asarray(features, dtype=np.float64))
+    start = pseudo_start(mdp, state_action)
     x0 = np.zeros(design.shape[1])
     warm = warm_linear_weights(init, design.shape[1] - 1)
     if warm is not None:
@@ -67,7 +72,7 @@ def fit(
     result = minimize(
         objective,
         x0,
-        args=(mdp, design, state_action, l2, WarmSoftSolver(mdp, tol)),
+        args=(mdp, design, state_action, l2, WarmSoftSolver(mdp, tol), start),
         jac=True,
         method="L-BFGS-B",
         options={"maxiter": max_iterations},

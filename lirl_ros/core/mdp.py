@@ -14,7 +14,15 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-__all__ = ["MDP", "HardSolution", "PermutedLU", "SoftSolution", "WarmSoftSolver", "logsumexp_rows"]
+__all__ = [
+    "MDP",
+    "HardSolution",
+    "PermutedLU",
+    "SoftSolution",
+    "WarmSoftSolver",
+    "logsumexp_rows",
+    "one_hot",
+]
 
 #: SuperLU column ordering: minimum degree on A^T + A gives the least fill on grid-like MDPs.
 #: It depends only on the sparsity, which no policy changes, so it is computed once per MDP.
@@ -53,9 +61,14 @@ class HardSolution:
     @property
     def policy(self) -> np.ndarray:
         """The deterministic policy as an S x A one-hot matrix."""
-        pi = np.zeros_like(self.q)
-        pi[np.arange(self.q.shape[0]), self.actions] = 1.0
-        return pi
+        return one_hot(self.actions, self.q.shape[1])
+
+
+def one_hot(actions: np.ndarray, n_actions: int) -> np.ndarray:
+    """S x A matrix with a one at (s, actions[s]): a deterministic policy as a stochastic one."""
+    pi = np.zeros((len(actions), n_actions))
+    pi[np.arange(len(actions)), actions] = 1.0
+    return pi
 
 
 @dataclass(frozen=True, eq=False)
@@ -339,11 +352,9 @@ class WarmSoftSolver:
         self.max_iterations = max_iterations
         self.v: np.ndarray | None = None
         self._factor: PermutedLU | None = None
-        self.factorisations = 0
 
     def _refactor(self, policy: np.ndarray) -> PermutedLU:
         self._factor = self.mdp.occupancy_solver(policy)
-        self.factorisations += 1
         return self._factor
 
     def solve(self, reward: np.ndarray) -> SoftSolution:

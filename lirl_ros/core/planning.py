@@ -22,7 +22,7 @@ import scipy.sparse as sp
 from scipy.optimize import nnls
 
 from .demos import DemonstrationCounts
-from .mdp import MDP, logsumexp_rows
+from .mdp import MDP, logsumexp_rows, one_hot
 
 __all__ = [
     "PolicySolution",
@@ -110,13 +110,6 @@ class PolicySolution:
     def policy(self) -> np.ndarray:
         """The policy as an S x A one-hot matrix."""
         return one_hot(self.actions, self.q.shape[1])
-
-
-def one_hot(actions: np.ndarray, n_actions: int) -> np.ndarray:
-    """S x A matrix with a one at (s, actions[s])."""
-    pi = np.zeros((len(actions), n_actions))
-    pi[np.arange(len(actions)), actions] = 1.0
-    return pi
 
 
 def policy_iteration(
