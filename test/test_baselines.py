@@ -149,7 +149,7 @@ def test_ibp_prior_prefers_fewer_composite_features() -> None:
 
 def test_baselines_need_positive_demonstrations(world, features, mixed_counts) -> None:
     negatives_only = mixed_counts.subset(lambda level: level < 0)
-    for name in ("al", "sal", "mmp", "smmp", "birl", "bnpfirl"):
+    for name in ("al", "sal", "mmp", "smmp", "birl", "bnpfirl", "maxent"):
         with pytest.raises(ValueError, match="proficiency > 0"):
             get_algorithm(name)(world.mdp, features, negatives_only)
 

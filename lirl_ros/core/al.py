@@ -42,6 +42,7 @@ from .algorithms import (
     FitResult,
     LinearRewardModel,
     linear_fit_result,
+    positive_demonstrations,
     warm_linear_weights,
 )
 from .demos import DemonstrationCounts
@@ -63,9 +64,7 @@ class _FeatureExpectations:
     def __init__(
         self, mdp: MDP, features: np.ndarray, counts: DemonstrationCounts, horizon: str
     ) -> None:
-        positive = counts.subset(lambda level: level > 0)
-        if positive.total == 0:
-            raise ValueError("apprenticeship learning needs demonstrations with proficiency > 0")
+        positive = positive_demonstrations(counts, "apprenticeship learning")
         self.mdp = mdp
         self.features = features
         self.stats = demonstration_statistics(positive, horizon)

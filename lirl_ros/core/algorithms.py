@@ -28,6 +28,7 @@ __all__ = [
     "get_algorithm",
     "linear_fit_result",
     "parse_options",
+    "positive_demonstrations",
     "warm_linear_weights",
 ]
 
@@ -69,6 +70,13 @@ class FitResult:
             raise ValueError(f"{self.algorithm} learned a per-state reward; it cannot transfer")
         return self.model.predict(features)
 
+
+def positive_demonstrations(counts: DemonstrationCounts, algorithm: str) -> DemonstrationCounts:
+    """The proficiency > 0 groups, which positive-only baselines learn from; none is an error."""
+    positive = counts.subset(lambda level: level > 0)
+    if positive.total == 0:
+        raise ValueError(f"{algorithm} needs demonstrations with proficiency > 0")
+    return positive
 
 def warm_linear_weights(init: FitResult | None, n_features: int) -> np.ndarray | None:
     """A copy of an earlier linear fit's weights when it has n_features of them, else None."""

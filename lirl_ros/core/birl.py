@@ -35,7 +35,7 @@ import time
 
 import numpy as np
 
-from .algorithms import FitResult, LinearRewardModel, warm_linear_weights
+from .algorithms import FitResult, LinearRewardModel, positive_demonstrations, warm_linear_weights
 from .demos import DemonstrationCounts
 from .mdp import MDP
 from .planning import PolicySolution, _Factor, boltzmann_log_likelihood, policy_iteration
@@ -95,9 +95,7 @@ def fit(
     if n_samples < 1 or burn_in < 0 or step <= 0 or bound <= 0 or prior_scale <= 0:
         raise ValueError("need n_samples >= 1, burn_in >= 0 and positive step, bound, scale")
     started = time.perf_counter()
-    positive = counts.subset(lambda level: level > 0)
-    if positive.total == 0:
-        raise ValueError("BIRL needs demonstrations with proficiency > 0")
+    positive = positive_demonstrations(counts, "BIRL")
     features = np.asarray(features, dtype=np.float64)
     by_state = basis == "states"
     n_params = mdp.n_states if by_state else features.shape[1]

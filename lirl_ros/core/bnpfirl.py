@@ -41,7 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import gammaln
 
-from .algorithms import FitResult
+from .algorithms import FitResult, positive_demonstrations
 from .birl import BoltzmannLikelihood
 from .demos import DemonstrationCounts
 from .mdp import MDP
@@ -273,9 +273,7 @@ def fit(
     features = np.asarray(features, dtype=np.float64)
     if not np.all((features == 0.0) | (features == 1.0)):
         raise ValueError("BNP-FIRL composes binary atomic features; features must be 0/1")
-    positive = counts.subset(lambda level: level > 0)
-    if positive.total == 0:
-        raise ValueError("BNP-FIRL needs demonstrations with proficiency > 0")
+    positive = positive_demonstrations(counts, "BNP-FIRL")
     atoms = features > 0.5
     n_atoms = atoms.shape[1]
     likelihood = BoltzmannLikelihood(mdp, positive.state_action.sum(axis=0), confidence)

@@ -12,7 +12,13 @@ import time
 import numpy as np
 from scipy.optimize import minimize
 
-from .algorithms import FitResult, LinearRewardModel, linear_fit_result, warm_linear_weights
+from .algorithms import (
+    FitResult,
+    LinearRewardModel,
+    linear_fit_result,
+    positive_demonstrations,
+    warm_linear_weights,
+)
 from .demos import DemonstrationCounts
 from .likelihood import pseudo_start, soft_log_likelihood
 from .mdp import MDP, WarmSoftSolver
@@ -59,9 +65,7 @@ def fit(
 ) -> FitResult:
     """MaxEnt over the positive demonstrations; init warm-starts from a previous linear fit."""
     started = time.perf_counter()
-    positive = counts.subset(lambda level: level > 0)
-    if positive.total == 0:
-        raise ValueError("MaxEnt needs at least one demonstration with proficiency > 0")
+    positive = positive_demonstrations(counts, "MaxEnt")
     state_action = positive.state_action.sum(axis=0)
     design = _design(np.asarray(features, dtype=np.float64))
     start = pseudo_start(mdp, state_action)

@@ -45,6 +45,7 @@ from .algorithms import (
     FitResult,
     LinearRewardModel,
     linear_fit_result,
+    positive_demonstrations,
     warm_linear_weights,
 )
 from .demos import DemonstrationCounts
@@ -86,9 +87,7 @@ def _subgradient(
     horizon: str,
 ) -> tuple[np.ndarray, float, int, dict[str, object]]:
     """Shared subgradient loop; negatives are (weight, mu_g, margin_g) hinge terms."""
-    positive = counts.subset(lambda level: level > 0)
-    if positive.total == 0:
-        raise ValueError("MMP needs demonstrations with proficiency > 0")
+    positive = positive_demonstrations(counts, "MMP")
     stats = demonstration_statistics(positive, horizon)
     mu_e = features.T @ stats.visits
     losses = loss_matrix(stats.state_action, loss)
