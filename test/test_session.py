@@ -175,3 +175,14 @@ def test_status_line_and_plain_progress():
     progress(None, status, "done")  # phase changed: a line
     progress.close()
     assert stream.getvalue().count("\n") == 3
+
+
+@pytest.mark.parametrize(("argv", "name"), [(["--colors", "17"], "colors"),
+                                            (["--length", "20000"], "length")])
+def test_session_reports_values_the_node_descriptors_refuse(ros_domain_id, tmp_path, capsys,
+                                                            argv, name):
+    """Ranges a node's parameter descriptor refuses end in a clear error, not a traceback."""
+    code = cli.main(["session", *argv, "--domain-id", str(ros_domain_id),
+                     "--out", str(tmp_path / "session")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("lirl: error:") and name in err

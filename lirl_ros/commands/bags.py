@@ -130,25 +130,9 @@ def cmd_repair(args: argparse.Namespace) -> int:
 def cmd_replay(args: argparse.Namespace) -> int:
     if args.offline:
         return _replay_offline(args)
-    return _replay_dds(args)
+    from lirl_ros.nodes.replay import run_replay
 
-
-def _replay_dds(args: argparse.Namespace) -> int:
-    from lirl_ros.bags import BagError
-    from lirl_ros.nodes.replay import play_with_rclpy, player_from_args
-
-    try:
-        player = player_from_args(args)
-    except ValueError as error:
-        raise CommandError(str(error)) from error
-    try:
-        report = play_with_rclpy(player)
-    except BagError as error:
-        raise CommandError(str(error)) from error
-    if report.note:
-        print(report.note, file=sys.stderr)
-    print(report)
-    return 130 if report.interrupted else 0
+    return run_replay(args, prog="lirl")
 
 
 def _replay_offline(args: argparse.Namespace) -> int:

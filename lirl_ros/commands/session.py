@@ -221,11 +221,14 @@ def _interrupt_on_signals() -> dict[int, Any]:
 def cmd_session(args: argparse.Namespace) -> int:
     config = _config(args)
     out = args.out = args.out or Path("out") / f"session-{datetime.now():%Y%m%d-%H%M%S}"
+    from rclpy.exceptions import ParameterException
+
     from lirl_ros.session import Session, write_outputs
 
     try:
         session = Session(config)
-    except (ValueError, RuntimeError) as error:  # bad parameters, rclpy init failures
+    except (ValueError, RuntimeError, ParameterException) as error:
+        # bad options, rclpy init failures, values a node's parameter descriptors refuse
         raise CommandError(str(error)) from error
     try:
         attach_extra_nodes(session, args)

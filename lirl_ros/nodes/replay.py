@@ -367,17 +367,22 @@ def play_with_rclpy(player: BagPlayer, ros_args: Sequence[str] | None = None) ->
         return player.play()
 
 
-def run_replay(args: argparse.Namespace, ros_args: Sequence[str] | None = None) -> int:
-    """Play the bag, print the report; 2 for unusable bags or options, 130 if interrupted."""
+def run_replay(
+    args: argparse.Namespace, ros_args: Sequence[str] | None = None, prog: str = "replay"
+) -> int:
+    """Play the bag, print the report; 2 for unusable bags or options, 130 if interrupted.
+
+    Serves both `ros2 run lirl_ros replay` and `lirl replay` (prog names the error prefix).
+    """
     try:
         player = player_from_args(args)
     except ValueError as error:
-        print(f"replay: error: {error}", file=sys.stderr)
+        print(f"{prog}: error: {error}", file=sys.stderr)
         return 2
     try:
         report = play_with_rclpy(player, ros_args)
     except BagError as error:
-        print(f"replay: error: {error}", file=sys.stderr)
+        print(f"{prog}: error: {error}", file=sys.stderr)
         return 2
     if report.note:
         print(report.note, file=sys.stderr)
