@@ -110,7 +110,8 @@ def test_warm_start_refit_continues_from_the_previous_model() -> None:
 def test_model_transfers_and_reports_variance() -> None:
     world = ObjectWorld.generate(12, 2, 6)
     result = fit("lirl", world.mdp, world.features(), counts_for(world, 20, 8, 3), scheme="single")
-    np.testing.assert_allclose(result.predict(world.features()), result.reward)
+    order = np.random.default_rng(4).permutation(world.n_states)  # rows in another order
+    np.testing.assert_allclose(result.predict(world.features()[order]), result.reward[order])
     other = ObjectWorld.generate(12, 2, 60)
     transferred = result.predict(other.features())
     assert transferred.shape == (other.n_states,) and np.all(np.isfinite(transferred))

@@ -39,4 +39,10 @@ def test_maxent_beats_a_zero_reward_on_16x16_with_64_demonstrations() -> None:
     zero = evd(world.mdp, world.true_reward, np.zeros(world.n_states))
     learned = evd(world.mdp, world.true_reward, result.reward)
     assert learned < 0.5 * zero, (learned, zero)
-    np.testing.assert_allclose(result.predict(world.features()), result.reward)
+    # The linear model itself, on rows in another order and on another world's features.
+    order = np.random.default_rng(3).permutation(world.n_states)
+    np.testing.assert_allclose(result.predict(world.features()[order]), result.reward[order])
+    other = ObjectWorld.generate(world.size, 2, 99).features()
+    np.testing.assert_allclose(
+        result.predict(other), other @ result.model.weights + result.model.bias
+    )

@@ -191,5 +191,6 @@ def test_wrappers_run_their_entry_points(venv_ament_prefix, tmp_path):
         name, interpreter, bootstrapped = result.stdout.split()
         assert name == target
         assert Path(interpreter).parent.resolve() == Path(sys.executable).parent.resolve()
-        if importlib.util.find_spec("ros_wheels_bootstrapper") is not None:
-            assert bootstrapped == "1", "the ROS wheels' library path re-exec did not happen"
+        # ros-wheels-bootstrapper is pinned in requirements.lock: the re-exec must happen.
+        assert importlib.util.find_spec("ros_wheels_bootstrapper") is not None
+        assert bootstrapped == "1", "the ROS wheels' library path re-exec did not happen"

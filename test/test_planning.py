@@ -61,8 +61,8 @@ def test_horizon_weights_reproduce_demonstration_mass(world) -> None:
     )
     stats = demonstration_statistics(counts)
     np.testing.assert_allclose(stats.weights, mdp.discount ** np.arange(8))
-    assert horizon_weights(2.5, 0.9).sum() == pytest.approx(2.5)
-    assert len(horizon_weights(2.5, 0.9)) == 3
+    # 1 + 0.9 per step, then the 0.6 left of a mass of 2.5 on the last step.
+    np.testing.assert_allclose(horizon_weights(2.5, 0.9), [1.0, 0.9, 0.6])
     toolkit = demonstration_statistics(counts, "toolkit")
     np.testing.assert_allclose(toolkit.start, 1.0 / mdp.n_states)
     assert toolkit.weights.sum() == pytest.approx(1.0 / (1.0 - mdp.discount), rel=1e-6)
@@ -81,7 +81,18 @@ def test_policy_visits_match_the_demonstrators_expected_counts(world) -> None:
     stats = demonstration_statistics(counts)
     visits, sa_visits = policy_visits(mdp.transition.T.tocsr(), policy, stats.start, stats.weights)
     assert visits.sum() == pytest.approx(stats.visits.sum())
-    np.testing.assert_allclose(sa_visits.sum(axis=1), visits)
+    # A plain dense reference of the finite-horizon recursion, step by step.
+    p_pi = np.zeros((mdp.n_states, mdp.n_states))
+    for a in range(mdp.n_actions):
+        for k in range(mdp.successors.shape[2]):
+            np.add.at(p_pi, (np.arange(mdp.n_states), mdp.successors[:, a, k]),
+                      policy[:, a] * mdp.probabilities[:, a, k])
+    x, expected = stats.start.copy(), np.zeros_like(sa_visits)
+    for weight in stats.weights:
+        expected += weight * x[:, None] * policy
+        x = p_pi.T @ x
+    np.testing.assert_allclose(sa_visits, expected, atol=1e-12)
+    np.testing.assert_allclose(visits, expected.sum(axis=1), atol=1e-12)
     assert np.abs(visits - stats.visits).sum() < 0.05 * stats.visits.sum()
 
 

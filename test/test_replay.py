@@ -259,6 +259,7 @@ def test_dds_replay_of_the_sample_into_a_learner_process(rclpy_context, capsys):
     expected = {}
     for m in read_bag(SAMPLE, [qos.DEMONSTRATIONS_TOPIC]):
         expected[m.msg.proficiency] = expected.get(m.msg.proficiency, 0) + 1
+    assert expected == {1.0: 60, -1.0: 20}  # the sample session (bags/README.md)
     learner = subprocess.Popen(
         [str(BIN / "learner"), "--ros-args", "-p", "refit_every_n:=0", "-p", "refit_period:=0.0",
          "-p", "status_period:=0.2"],
@@ -334,7 +335,8 @@ def test_dds_replay_timing_clock_topics_and_latched_late_joiner(tmp_path, rclpy_
     assert "/unknown" in report.skipped_topics and "foo_msgs/msg/Bar" in report.skipped_topics[
         "/unknown"]
     span = arrivals[-1] - arrivals[0]
-    assert 0.6 * 0.4 < span < 0.4 + 0.5, span  # recorded 0.8 s at rate 2, loose for CI
+    # Recorded 0.8 s apart at rate 2: 0.4 s; the upper bound stays below the unscaled 0.8 s.
+    assert 0.6 * 0.4 < span < 0.7, span
     assert clocks == sorted(clocks) and clocks[0] >= T0 and clocks[-1] <= T0 + 10**9
     stamps = {T0 + (i + 1) * 200_000_000 for i in range(5)}
     assert stamps <= set(clocks)  # every message is preceded by its recorded time

@@ -88,7 +88,8 @@ def test_record_live_session_then_replay_offline_gives_the_same(tmp_path, ros_do
         np.testing.assert_array_equal(got.actions, want.actions)
     for who in ("expert_demonstrator", "inverted_demonstrator"):  # per-writer order kept
         order = [int(m.sequence) for m in recorded if m.demonstrator_id == who]
-        assert order == sorted(order) and order == list(range(len(order)))
+        assert order == list(range(len(order))) and len(order) > 0, who
+    assert len(recorded) == 40
 
     # Offline replay: the same counts and, with the same (single, final) refit, the same reward.
     replayed = replay_offline(bag, OfflineOptions(
