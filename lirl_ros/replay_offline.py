@@ -349,29 +349,11 @@ def write_csv(rows: Sequence[EvdRow], path: Path) -> Path:
 
 def write_plot(rows: Sequence[EvdRow], path: Path, label: str, title: str,
                zero_reward_evd: float | None = None) -> Path:
-    """The EVD curve of the last world (lirl_ros.plots when present, else plain matplotlib)."""
+    """The EVD curve of the last world (lirl_ros.plots)."""
+    from lirl_ros import plots
+
     world = rows[-1].world_id if rows else ""
     good = [r for r in rows if r.ok and r.world_id == world]
     xs, ys = [r.demonstrations for r in good], [r.evd for r in good]
-    try:
-        from lirl_ros import plots
-    except ImportError:
-        plots = None
-    if plots is not None:
-        figure = plots.plot_evd_curve(xs, ys, zero_reward_evd, label=label, title=title)
-        return plots.save(figure, path)
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    figure = Figure(figsize=(6.4, 4.2), layout="constrained")
-    FigureCanvasAgg(figure)
-    ax = figure.subplots()
-    ax.plot(xs, ys, marker="o", label=label)
-    ax.set_xlabel("demonstrations")
-    ax.set_ylabel("expected value difference")
-    ax.set_title(title)
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=110)
-    return path
+    figure = plots.plot_evd_curve(xs, ys, zero_reward_evd, label=label, title=title)
+    return plots.save(figure, path)

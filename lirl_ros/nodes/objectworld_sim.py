@@ -109,9 +109,7 @@ class ObjectWorldSim(Node):
 
     def _apply(self, parameters: list[Parameter]) -> None:
         if any(p.name in WORLD_PARAMETERS or p.name == "frame_id" for p in parameters):
-            # Rebuilt from the values actually set (validation may have seen a refused set).
-            values = {name: self.get_parameter(name).value for name in WORLD_PARAMETERS}
-            self._pending = self._build(values)
+            # _validate (the only on-set callback) built the world from exactly these values.
             self._publish_pending()
 
     def _publish_pending(self) -> None:
