@@ -77,3 +77,18 @@ def test_demonstration_rejects_bad_input() -> None:
     counts = DemonstrationCounts(4, 5, 0.9)
     with pytest.raises(ValueError, match="state index"):
         counts.add(Demonstration([9], [0], 1.0))
+
+
+def test_sampling_with_a_kept_policy_equals_solving_it_each_time() -> None:
+    """Block-by-block samplers (the demonstrator node) pass the policy they solved once."""
+    from lirl_ros.core.demos import demonstrator_policy
+
+    world = ObjectWorld.generate(8, 2, 1)
+    policy = demonstrator_policy(world.mdp, world.true_reward, -1.0)
+    solved = sample_demonstrations(world.mdp, world.true_reward, 5, 6, -1.0, rng=3)
+    kept = sample_demonstrations(world.mdp, world.true_reward, 5, 6, -1.0, rng=3, policy=policy)
+    for a, b in zip(solved, kept, strict=True):
+        np.testing.assert_array_equal(a.states, b.states)
+        np.testing.assert_array_equal(a.actions, b.actions)
+    flipped = demonstrator_policy(world.mdp, -world.true_reward, 1.0)  # -r at +1 is r at -1
+    np.testing.assert_allclose(flipped, policy, atol=1e-12)

@@ -18,6 +18,7 @@ from .mdp import MDP
 __all__ = [
     "Demonstration",
     "DemonstrationCounts",
+    "demonstrator_policy",
     "sample_demonstrations",
     "proficiency_reward_scale",
     "validate_demonstration",
@@ -72,6 +73,13 @@ def proficiency_reward_scale(proficiency: float | np.ndarray) -> float | np.ndar
     return np.sin(0.5 * np.pi * np.asarray(proficiency, dtype=np.float64))
 
 
+def demonstrator_policy(
+    mdp: MDP, reward: np.ndarray, proficiency: float = 1.0, tol: float = 1e-8
+) -> np.ndarray:
+    """The soft (MaxEnt) policy a proficiency-l demonstrator follows: that of sin(pi l/2) r."""
+    return mdp.solve_soft(proficiency_reward_scale(proficiency) * reward, tol=tol).policy
+
+
 def sample_demonstrations(
     mdp: MDP,
     reward: np.ndarray,
@@ -81,16 +89,19 @@ def sample_demonstrations(
     rng: np.random.Generator | int | None = None,
     start: np.ndarray | None = None,
     tol: float = 1e-8,
+    policy: np.ndarray | None = None,
 ) -> list[Demonstration]:
     """Sample `count` demonstrations of a proficiency-l demonstrator, all in one vectorised pass.
 
     Start states are uniform (or drawn from `start`); actions follow the soft policy of
-    sin(pi l / 2) * reward; successors follow the MDP's transitions.
+    sin(pi l / 2) * reward; successors follow the MDP's transitions. A caller sampling block
+    after block passes that policy (``demonstrator_policy``) instead of re-solving it each time.
     """
     rng = np.random.default_rng(rng)
     if count <= 0:
         return []
-    policy = mdp.solve_soft(proficiency_reward_scale(proficiency) * reward, tol=tol).policy
+    if policy is None:
+        policy = demonstrator_policy(mdp, reward, proficiency, tol)
     cumulative_policy = np.cumsum(policy, axis=1)
     states = np.empty((count, length), dtype=np.int64)
     actions = np.empty((count, length), dtype=np.int64)

@@ -32,6 +32,7 @@ from rclpy.parameter import Parameter
 from rclpy.timer import Timer
 
 from lirl_ros.core import Demonstration, ObjectWorld, sample_demonstrations
+from lirl_ros.core.demos import demonstrator_policy
 from lirl_ros.nodes import convert, qos
 from lirl_ros.nodes.runner import run_node
 
@@ -73,6 +74,7 @@ class Demonstrator(Node):
         self.published = 0  # in the current world
         self._rng = np.random.default_rng(0)
         self._buffer: deque[Demonstration] = deque()
+        self._cached_policy: tuple[tuple[str, float], np.ndarray] | None = None
         self._stopped = False
         self._tick_lock = threading.Lock()
         self._demo_pub = self.create_publisher(
@@ -151,13 +153,22 @@ class Demonstrator(Node):
             f"world {world_id}: sampling at proficiency {float(self._param('proficiency')):g}"
         )
 
+    def _policy(self, proficiency: float) -> np.ndarray:
+        """The soft policy for this world and proficiency, solved once and kept."""
+        key = (self.world_id, proficiency)
+        if self._cached_policy is None or self._cached_policy[0] != key:
+            policy = demonstrator_policy(self.world.mdp, self.world.true_reward, proficiency)
+            self._cached_policy = (key, policy)
+        return self._cached_policy[1]
+
     def _next(self) -> Demonstration:
         if not self._buffer:
             count = int(self._param("count"))
             block = BLOCK if count == 0 else max(1, min(BLOCK, count - self.published))
+            proficiency = float(self._param("proficiency"))
             self._buffer.extend(sample_demonstrations(
                 self.world.mdp, self.world.true_reward, block, int(self._param("length")),
-                float(self._param("proficiency")), self._rng,
+                proficiency, self._rng, policy=self._policy(proficiency),
             ))
         return self._buffer.popleft()
 
