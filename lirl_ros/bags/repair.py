@@ -32,7 +32,7 @@ from ruamel.yaml import YAML
 
 from .errors import BagError, BagInUseError, BagNotFoundError, NotABagError
 from .typestore import definition_and_hash, get_lirl_typestore, hash_from_definition
-from .writer import LOCK_NAME
+from .writer import LOCK_NAME, _fsync_path
 
 if TYPE_CHECKING:
     from rosbags.interfaces import Connection, Qos
@@ -474,15 +474,7 @@ def _write_repaired(
         writer.abort()
         raise
     for produced in [*dest.glob("*.mcap"), dest / "metadata.yaml"]:
-        _fsync(produced)
-
-
-def _fsync(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
+        _fsync_path(produced)
 
 
 def resolve_bag_dir(path: Path | str) -> Path:

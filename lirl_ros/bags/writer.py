@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Self
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 
 from .errors import BagError
-from .qos import QosSpec, TopicQos, to_qos_list
+from .qos import QosSpec, to_qos_list
 from .typestore import definition_and_hash, get_lirl_typestore, hash_from_definition, serialize
 
 if TYPE_CHECKING:
@@ -281,11 +281,6 @@ class BagWriter:
         """Messages written per topic."""
         with self._lock:
             return dict(self._counts)
-
-    def topic_qos(self, topic: str) -> list[TopicQos]:
-        """The offered QoS recorded for a topic."""
-        conn = self._connections[topic]
-        return [TopicQos.from_rosbags(q) for q in conn.ext.offered_qos_profiles]
 
     def _require_open(self) -> Writer:
         if self._writer is None:

@@ -271,16 +271,8 @@ class Recorder(Node):
 
     # ------------------------------------------------------------------ introspection
     @property
-    def counts(self) -> dict[str, int]:
-        """Messages recorded so far, per topic."""
-        return self.bag.counts
-
-    @property
     def message_count(self) -> int:
         return self.bag.message_count
-
-    def subscribed(self) -> list[str]:
-        return list(self._raw_subs)
 
     # ----------------------------------------------------------------------- shutdown
     def drain(self) -> int:
