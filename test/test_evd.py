@@ -29,3 +29,22 @@ def test_evd_is_value_difference_from_uniform_start() -> None:
     value = lambda p: mdp.value(p, world.true_reward)  # noqa: E731
     assert np.isclose(result.hard, value(optimal_policy) - value(inverted_policy))
     assert result.hard > 0
+
+
+def test_a_kept_reference_scores_like_a_fresh_evd_and_checks_its_inputs() -> None:
+    import pytest
+
+    from lirl_ros.core.evd import EVDReference
+
+    world = ObjectWorld.generate(10, 2, 4)
+    reference = EVDReference(world.mdp, world.true_reward)
+    rng = np.random.default_rng(5)
+    for learned in (world.true_reward, rng.normal(size=world.n_states), np.zeros(world.n_states)):
+        assert reference.of(learned) == expected_value_difference(
+            world.mdp, world.true_reward, learned
+        )
+    assert reference.of(world.true_reward).hard == 0.0
+    with pytest.raises(ValueError, match="shape"):
+        reference.of(np.zeros(3))
+    with pytest.raises(ValueError, match="not finite"):
+        reference.of(np.full(world.n_states, np.nan))

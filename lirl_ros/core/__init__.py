@@ -13,7 +13,7 @@ from .demos import (
     unpack_demonstrations,
     validate_demonstration,
 )
-from .evd import EVDResult, evd, expected_value_difference
+from .evd import EVDReference, EVDResult, evd, expected_value_difference
 from .likelihood import soft_log_likelihood
 from .mdp import MDP, HardSolution, SoftSolution
 from .objectworld import ObjectWorld
@@ -23,6 +23,7 @@ __all__ = [
     "MDP",
     "Demonstration",
     "DemonstrationCounts",
+    "EVDReference",
     "EVDResult",
     "FitResult",
     "HardSolution",

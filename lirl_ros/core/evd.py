@@ -13,7 +13,7 @@ import numpy as np
 
 from .mdp import MDP
 
-__all__ = ["EVDResult", "expected_value_difference", "evd"]
+__all__ = ["EVDReference", "EVDResult", "expected_value_difference", "evd"]
 
 
 @dataclass(frozen=True)
@@ -24,32 +24,48 @@ class EVDResult:
     learned_value: float
 
 
+class EVDReference:
+    """The true reward's side of the EVD (its optimal hard and soft values), solved once.
+
+    A learner that scores every refit against the same truth keeps one of these: each EVD
+    then solves only the learned reward (the true side was about half the cost of a call).
+    """
+
+    def __init__(self, mdp: MDP, true_reward: np.ndarray, tol: float = 1e-10) -> None:
+        self.mdp = mdp
+        self.true_reward = np.asarray(true_reward, dtype=np.float64)
+        if self.true_reward.shape != (mdp.n_states,):
+            raise ValueError(f"rewards must have shape ({mdp.n_states},)")
+        self.tol = tol
+        self.start = np.full(mdp.n_states, 1.0 / mdp.n_states)
+        self.optimal_hard = self._value(mdp.solve_hard(self.true_reward, tol=tol).policy)
+        self.optimal_soft = self._value(mdp.solve_soft(self.true_reward, tol=tol).policy)
+
+    def _value(self, policy: np.ndarray) -> float:
+        return self.mdp.value(policy, self.true_reward, self.start)
+
+    def of(self, learned_reward: np.ndarray) -> EVDResult:
+        """Hard and soft EVD of a learned reward against this truth."""
+        learned_reward = np.asarray(learned_reward, dtype=np.float64)
+        if learned_reward.shape != (self.mdp.n_states,):
+            raise ValueError(f"rewards must have shape ({self.mdp.n_states},)")
+        if not np.all(np.isfinite(learned_reward)):
+            raise ValueError("learned reward is not finite")
+        learned_hard = self._value(self.mdp.solve_hard(learned_reward, tol=self.tol).policy)
+        learned_soft = self._value(self.mdp.solve_soft(learned_reward, tol=self.tol).policy)
+        return EVDResult(
+            hard=self.optimal_hard - learned_hard,
+            soft=self.optimal_soft - learned_soft,
+            optimal_value=self.optimal_hard,
+            learned_value=learned_hard,
+        )
+
+
 def expected_value_difference(
     mdp: MDP, true_reward: np.ndarray, learned_reward: np.ndarray, tol: float = 1e-10
 ) -> EVDResult:
     """Hard and soft EVD of a learned reward against the true one, from a uniform start."""
-    true_reward = np.asarray(true_reward, dtype=np.float64)
-    learned_reward = np.asarray(learned_reward, dtype=np.float64)
-    if true_reward.shape != (mdp.n_states,) or learned_reward.shape != (mdp.n_states,):
-        raise ValueError(f"rewards must have shape ({mdp.n_states},)")
-    if not np.all(np.isfinite(learned_reward)):
-        raise ValueError("learned reward is not finite")
-    start = np.full(mdp.n_states, 1.0 / mdp.n_states)
-    policies = np.stack(
-        [
-            mdp.solve_hard(true_reward, tol=tol).policy,
-            mdp.solve_hard(learned_reward, tol=tol).policy,
-            mdp.solve_soft(true_reward, tol=tol).policy,
-            mdp.solve_soft(learned_reward, tol=tol).policy,
-        ]
-    )
-    values = [mdp.value(p, true_reward, start) for p in policies]
-    return EVDResult(
-        hard=values[0] - values[1],
-        soft=values[2] - values[3],
-        optimal_value=values[0],
-        learned_value=values[1],
-    )
+    return EVDReference(mdp, true_reward, tol).of(learned_reward)
 
 
 def evd(mdp: MDP, true_reward: np.ndarray, learned_reward: np.ndarray) -> float:

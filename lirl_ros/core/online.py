@@ -20,7 +20,7 @@ import numpy as np
 
 from .algorithms import FitResult, fit
 from .demos import Demonstration, DemonstrationCounts
-from .evd import expected_value_difference
+from .evd import EVDReference
 from .objectworld import ObjectWorld
 
 __all__ = ["OnlineLearner", "RefitReport", "Rejection"]
@@ -62,6 +62,7 @@ class OnlineLearner:
         self.world_id: str = ""
         self.features: np.ndarray | None = None
         self.true_reward: np.ndarray | None = None
+        self._evd_reference: EVDReference | None = None  # of true_reward, built on first use
         self.counts: DemonstrationCounts | None = None
         self.last_fit: FitResult | None = None
         self.reward: np.ndarray | None = None
@@ -82,6 +83,7 @@ class OnlineLearner:
             self.world_id = world_id
             self.features = world.features(self.feature_kind)
             self.true_reward = world.true_reward.copy()
+            self._evd_reference = None
             mdp = world.mdp
             self.counts = DemonstrationCounts(mdp.n_states, mdp.n_actions, mdp.discount)
             self.last_fit = None
@@ -100,6 +102,7 @@ class OnlineLearner:
             if reward.shape != (self.world.n_states,) or not np.all(np.isfinite(reward)):
                 return "true reward has the wrong size or non-finite values"
             self.true_reward = reward
+            self._evd_reference = None
             return None
 
     def _reject(self, reason: str) -> Rejection:
@@ -219,10 +222,15 @@ class OnlineLearner:
             self.reward = result.reward
             self.variance = result.variance
             self.refits += 1
-            true_reward = self.true_reward
+            reference, truth = self._evd_reference, self.true_reward
+        if reference is None and truth is not None:  # solved outside the lock, kept for later
+            reference = EVDReference(world.mdp, truth)
+            with self._lock:
+                if self.true_reward is truth:
+                    self._evd_reference = reference
         evd = evd_soft = float("nan")
-        if true_reward is not None:
-            value = expected_value_difference(world.mdp, true_reward, result.reward)
+        if reference is not None:
+            value = reference.of(result.reward)
             evd, evd_soft = value.hard, value.soft
         return RefitReport(
             True,
