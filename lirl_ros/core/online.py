@@ -69,7 +69,6 @@ class OnlineLearner:
         self.variance: np.ndarray | None = None
         self.rejected: Counter[str] = Counter()
         self.last_rejection = ""
-        self.refits = 0
         self.accepted_since_fit = 0
         self.history: list[RefitReport] = []
 
@@ -221,7 +220,6 @@ class OnlineLearner:
             self.last_fit = result
             self.reward = result.reward
             self.variance = result.variance
-            self.refits += 1
             reference, truth = self._evd_reference, self.true_reward
         if reference is None and truth is not None:  # solved outside the lock, kept for later
             reference = EVDReference(world.mdp, truth)
