@@ -96,6 +96,41 @@ def test_occupancy_is_the_exact_linear_solve(seed: int) -> None:
     )
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_warm_occupancy_follows_nearby_policies_and_new_starts(seed: int) -> None:
+    """The previous occupancy seeds the next refinement; answers stay the exact solves."""
+    mdp = random_mdp(seed)
+    rng = np.random.default_rng(400 + seed)
+    reward = rng.normal(size=mdp.n_states)
+    starts = [rng.random(mdp.n_states), rng.random(mdp.n_states)]
+    warm = WarmSoftSolver(mdp, tol=1e-10)
+    for scale, start in ((1.0, starts[0]), (1.05, starts[0]), (0.9, starts[1]), (1.2, starts[0])):
+        policy = warm.solve(scale * reward).policy
+        p_pi = np.einsum("sa,sat->st", policy, dense_transitions(mdp))
+        expected = np.linalg.solve(np.eye(mdp.n_states) - mdp.discount * p_pi.T, start)
+        np.testing.assert_allclose(warm.occupancy(policy, start), expected, rtol=1e-10)
+
+
+def test_warm_solver_recovers_after_a_huge_reward() -> None:
+    """A line search may try a reward far out of scale; the next solves must still converge.
+
+    Chord steps after each Newton step used to undo it here: the solver cycled to its
+    iteration limit on every later reward.
+    """
+    from lirl_ros.core import ObjectWorld
+
+    world = ObjectWorld.generate(16, 2, 0)
+    mdp = world.mdp
+    reward = world.true_reward
+    warm = WarmSoftSolver(mdp, tol=1e-8)
+    huge = warm.solve(1e4 * (reward - reward.min() + 1.0))
+    assert huge.iterations < warm.max_iterations
+    for _ in range(2):
+        solution = warm.solve(reward)
+        assert solution.iterations < warm.max_iterations
+        np.testing.assert_allclose(solution.v, mdp.solve_soft(reward, tol=1e-10).v, atol=1e-7)
+
+
 def test_bad_transitions_are_rejected() -> None:
     good = random_mdp(0)
     with pytest.raises(ValueError, match="sum to 1"):

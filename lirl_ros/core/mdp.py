@@ -352,6 +352,9 @@ class WarmSoftSolver:
         self.max_iterations = max_iterations
         self.v: np.ndarray | None = None
         self._factor: PermutedLU | None = None
+        # The last occupancy and its start: an optimiser asks for the same start at nearby
+        # policies, so the previous answer is a far better first guess than the stale factor's.
+        self._occupancy: tuple[np.ndarray, np.ndarray] | None = None
 
     def _refactor(self, policy: np.ndarray) -> PermutedLU:
         self._factor = self.mdp.occupancy_solver(policy)
@@ -370,7 +373,11 @@ class WarmSoftSolver:
             residual = float(np.max(np.abs(difference)))
             if residual < self.tol:
                 break
-            if self._factor is None or (residual > 0.25 * previous_residual and not fresh):
+            # Refactorise when the stale factor contracts too slowly; after a fresh factor allow
+            # one chord step unless the residual grew (far from the fixed point a chord step can
+            # undo each Newton step, a cycle that never converges).
+            slow = residual > 0.25 * previous_residual and (not fresh or residual > previous_residual)
+            if self._factor is None or slow:
                 self._refactor(np.exp(q - v_backup[:, None]))
                 fresh = True
             else:
@@ -391,9 +398,18 @@ class WarmSoftSolver:
         Refined to a relative residual of tol / 1000: the policy itself is only as exact as the
         soft solve (tol), so a tighter linear solve would not make the gradient more exact.
         """
+        x = self._refine_occupancy(policy, start)
+        self._occupancy = (start, x)
+        return x
+
+    def _refine_occupancy(self, policy: np.ndarray, start: np.ndarray) -> np.ndarray:
         if self._factor is None:
             return self._refactor(policy).solve(start)
-        x = self._factor.solve(start)
+        last = self._occupancy
+        if last is not None and last[0].shape == start.shape and np.array_equal(last[0], start):
+            x = last[1]
+        else:
+            x = self._factor.solve(start)
         threshold = max(1e-3 * self.tol, 1e-14) * max(float(np.max(np.abs(start))), 1e-300)
         previous = np.inf
         for _ in range(self.max_iterations):
