@@ -11,11 +11,14 @@ from dataclasses import dataclass, field
 from functools import reduce
 
 import numpy as np
+import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 __all__ = [
     "MDP",
+    "BandedLU",
     "HardSolution",
     "PermutedLU",
     "SoftSolution",
@@ -27,6 +30,12 @@ __all__ = [
 #: SuperLU column ordering: minimum degree on A^T + A gives the least fill on grid-like MDPs.
 #: It depends only on the sparsity, which no policy changes, so it is computed once per MDP.
 _ORDERING = "MMD_AT_PLUS_A"
+
+#: Largest bandwidth (after reverse Cuthill-McKee) for which I - gamma P_pi^T is factorised as a
+#: band (LAPACK gbtrf) instead of by SuperLU. Measured (bench/bench_engine.py) on objectworld
+#: grids, whose bandwidth is the side n: a band factorisation plus the ~8 triangular solves an
+#: optimiser's evaluation makes is 2-3x cheaper at n = 16-32, about even at n = 64.
+BANDED_MAX_BANDWIDTH = 48
 
 
 def logsumexp_rows(q: np.ndarray) -> np.ndarray:
@@ -80,7 +89,7 @@ class MDP:
     discount: float
     _transition: sp.csr_matrix = field(init=False, repr=False)
     _transition_t: sp.csr_matrix = field(init=False, repr=False)
-    _system: _SystemStructure = field(init=False, repr=False)
+    _system: _SparseLayout | _BandLayout = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         succ = np.ascontiguousarray(self.successors, dtype=np.int64)
@@ -108,7 +117,7 @@ class MDP:
         transition.sum_duplicates()
         object.__setattr__(self, "_transition", transition)
         object.__setattr__(self, "_transition_t", transition.T.tocsr())
-        object.__setattr__(self, "_system", _SystemStructure.build(succ, prob))
+        object.__setattr__(self, "_system", _system_layout(succ, prob))
 
     @property
     def n_states(self) -> int:
@@ -220,12 +229,14 @@ class MDP:
         """
         return self.occupancy_solver(policy).solve(np.asarray(start, dtype=np.float64))
 
-    def occupancy_solver(self, policy: np.ndarray) -> PermutedLU:
-        """Sparse LU of (I - gamma P_pi^T); solve(b) gives occupancies, solve(b, 'T') values."""
-        permuted = self._system.assemble(
+    def occupancy_solver(self, policy: np.ndarray) -> PermutedLU | BandedLU:
+        """LU of (I - gamma P_pi^T); solve(b) gives occupancies, solve(b, 'T') values.
+
+        A band LU where the MDP's bandwidth is small (grids), a sparse LU otherwise.
+        """
+        return self._system.factor(
             np.asarray(policy, dtype=np.float64), self.probabilities, self.discount
         )
-        return PermutedLU(permuted, self._system.order)
 
     def value(
         self, policy: np.ndarray, reward: np.ndarray, start: np.ndarray | None = None
@@ -270,7 +281,7 @@ class PermutedLU:
 
 
 @dataclass(frozen=True)
-class _SystemStructure:
+class _SparseLayout:
     """Sparsity of A = I - gamma P_pi^T, which no policy changes: built once, refilled per policy.
 
     Column j of A is row j of I - gamma P_pi, so the CSR layout of the (s, s') pairs (diagonal
@@ -286,7 +297,7 @@ class _SystemStructure:
     order: np.ndarray  # fill-reducing symmetric order
 
     @classmethod
-    def build(cls, successors: np.ndarray, probabilities: np.ndarray) -> _SystemStructure:
+    def build(cls, successors: np.ndarray, probabilities: np.ndarray) -> _SparseLayout:
         n_states, n_actions, k = successors.shape
         rows = np.repeat(np.arange(n_states), n_actions * k)
         pairs = rows * n_states + successors.ravel()
@@ -334,6 +345,136 @@ class _SystemStructure:
             (data, self.indices, self.indptr), shape=(self.n_states, self.n_states)
         )
 
+    def factor(self, policy: np.ndarray, probabilities: np.ndarray, discount: float) -> PermutedLU:
+        return PermutedLU(self.assemble(policy, probabilities, discount), self.order)
+
+
+class BandedLU:
+    """LAPACK band LU (gbtrf) of A[order][:, order]; solves with A itself.
+
+    The system is column diagonally dominant, so partial pivoting swaps no rows and the band
+    stays as narrow as the matrix's own. Without swaps L and U are plain band triangles, and a
+    vector solves by two BLAS band triangular solves (tbsv), about a third faster than gbtrs.
+    """
+
+    def __init__(self, band: np.ndarray, lower: int, upper: int, order: np.ndarray) -> None:
+        self._lu, self._pivots, info = sla.lapack.dgbtrf(band, lower, upper, overwrite_ab=1)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"band LU failed: U[{info - 1}, {info - 1}] is zero")
+        self.lower, self.upper = lower, upper
+        n_states = band.shape[1]
+        self.shape = (n_states, n_states)
+        self.order = None if np.array_equal(order, np.arange(n_states)) else order
+        self._triangles: tuple[np.ndarray, np.ndarray] | None = None
+        if np.array_equal(self._pivots, np.arange(n_states)):
+            # No row swaps: rows lower..lower+upper hold U's band (the top `lower` rows only
+            # gbtrf's unused fill), the rows from lower+upper L's multipliers below the diagonal.
+            unit_lower = np.asfortranarray(self._lu[lower + upper :])
+            upper_band = np.asfortranarray(self._lu[lower : lower + upper + 1])
+            self._triangles = (unit_lower, upper_band)
+
+    def solve(self, rhs: np.ndarray, trans: str = "N") -> np.ndarray:
+        """x with A x = rhs (trans "N") or A^T x = rhs (trans "T"); rhs may be S x B."""
+        rhs = np.asarray(rhs, dtype=np.float64)
+        permuted = rhs if self.order is None else rhs[self.order]
+        if self._triangles is not None and permuted.ndim == 1:
+            unit_lower, upper_band = self._triangles
+            band_solve = sla.blas.dtbsv
+            if trans == "T":  # A^T = U^T L^T
+                half = band_solve(self.upper, upper_band, permuted, lower=0, trans=1)
+                solution = band_solve(self.lower, unit_lower, half, lower=1, trans=1, diag=1)
+            else:  # A = L U
+                half = band_solve(self.lower, unit_lower, permuted, lower=1, diag=1)
+                solution = band_solve(self.upper, upper_band, half, lower=0)
+        else:
+            solution, info = sla.lapack.dgbtrs(
+                self._lu, self.lower, self.upper, permuted, self._pivots, trans=int(trans == "T")
+            )
+            if info != 0:
+                raise ValueError(f"band solve: argument {-info} is invalid")
+        if self.order is None:
+            return solution
+        out = np.empty_like(solution)
+        out[self.order] = solution
+        return out
+
+
+@dataclass(frozen=True)
+class _BandLayout:
+    """Where each transition of A = I - gamma P_pi^T lands in LAPACK band storage.
+
+    A[i, j] (in the permuted order) sits at row lower + upper + i - j, column j of a
+    (2 lower + upper + 1) x S Fortran array; the top `lower` rows hold gbtrf's fill.
+    """
+
+    slot: np.ndarray  # (S*A*K,) flat Fortran position of each (s, a, k) successor entry
+    diagonal: np.ndarray  # flat position of each (s, s)
+    lower: int
+    upper: int
+    n_states: int
+    order: np.ndarray
+
+    @classmethod
+    def build(
+        cls, successors: np.ndarray, order: np.ndarray, lower: int, upper: int
+    ) -> _BandLayout:
+        n_states, n_actions, k = successors.shape
+        rank = np.empty(n_states, dtype=np.int64)
+        rank[order] = np.arange(n_states)
+        height = 2 * lower + upper + 1
+        columns = rank[np.repeat(np.arange(n_states), n_actions * k)]
+        rows = rank[successors.ravel()]
+        diagonal = np.arange(n_states)
+        return cls(
+            slot=columns * height + lower + upper + rows - columns,
+            diagonal=diagonal * height + lower + upper,
+            lower=lower,
+            upper=upper,
+            n_states=n_states,
+            order=order,
+        )
+
+    def factor(self, policy: np.ndarray, probabilities: np.ndarray, discount: float) -> BandedLU:
+        height = 2 * self.lower + self.upper + 1
+        weights = (policy[:, :, None] * probabilities).ravel()
+        data = -discount * np.bincount(self.slot, weights=weights, minlength=height * self.n_states)
+        data[self.diagonal] += 1.0
+        band = data.reshape(self.n_states, height).T  # Fortran-ordered view
+        return BandedLU(band, self.lower, self.upper, self.order)
+
+
+def _bandwidths(successors: np.ndarray, order: np.ndarray) -> tuple[int, int]:
+    """(lower, upper) bandwidth of A = I - gamma P_pi^T in a symmetric order."""
+    n_states, n_actions, k = successors.shape
+    rank = np.empty(n_states, dtype=np.int64)
+    rank[order] = np.arange(n_states)
+    columns = rank[np.repeat(np.arange(n_states), n_actions * k)]
+    offsets = rank[successors.ravel()] - columns
+    return max(int(offsets.max(initial=0)), 0), max(int(-offsets.min(initial=0)), 0)
+
+
+def _system_layout(
+    successors: np.ndarray, probabilities: np.ndarray
+) -> _SparseLayout | _BandLayout:
+    """A band layout if some order (natural or reverse Cuthill-McKee) makes the band narrow."""
+    n_states = successors.shape[0]
+    natural = np.arange(n_states)
+    pattern = sp.csr_matrix(
+        (
+            np.ones(successors.size),
+            (np.repeat(natural, successors.shape[1] * successors.shape[2]), successors.ravel()),
+        ),
+        shape=(n_states, n_states),
+    )
+    rcm = reverse_cuthill_mckee((pattern + pattern.T).tocsr(), symmetric_mode=True)
+    candidates = [(max(_bandwidths(successors, order)), order) for order in (natural, rcm)]
+    width, order = min(candidates, key=lambda pair: pair[0])
+    if width <= BANDED_MAX_BANDWIDTH:
+        return _BandLayout.build(
+            successors, np.asarray(order, dtype=np.int64), *_bandwidths(successors, order)
+        )
+    return _SparseLayout.build(successors, probabilities)
+
 
 class WarmSoftSolver:
     """Soft-Bellman solves for a sequence of nearby rewards (an optimiser's iterates).
@@ -376,7 +517,9 @@ class WarmSoftSolver:
             # Refactorise when the stale factor contracts too slowly; after a fresh factor allow
             # one chord step unless the residual grew (far from the fixed point a chord step can
             # undo each Newton step, a cycle that never converges).
-            slow = residual > 0.25 * previous_residual and (not fresh or residual > previous_residual)
+            slow = residual > 0.25 * previous_residual and (
+                not fresh or residual > previous_residual
+            )
             if self._factor is None or slow:
                 self._refactor(np.exp(q - v_backup[:, None]))
                 fresh = True
