@@ -5,7 +5,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lirl_ros.core.mdp import MDP, WarmSoftSolver
+import lirl_ros.core.mdp as mdp_module
+from lirl_ros.core.mdp import MDP, BandedLU, PermutedLU, WarmSoftSolver
+
+MEASURED_CROSSOVER = mdp_module.BANDED_MAX_BANDWIDTH
+
+
+@pytest.fixture(autouse=True, params=["band", "sparse"])
+def layout(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
+    """Every test here runs on both system layouts: band LU (narrow MDPs) and SuperLU."""
+    limit = 10**9 if request.param == "band" else -1
+    monkeypatch.setattr(mdp_module, "BANDED_MAX_BANDWIDTH", limit)
+    return request.param
 
 
 def random_mdp(seed: int, n_states: int = 12, n_actions: int = 3, k: int = 4) -> MDP:
@@ -129,6 +140,33 @@ def test_warm_solver_recovers_after_a_huge_reward() -> None:
         solution = warm.solve(reward)
         assert solution.iterations < warm.max_iterations
         np.testing.assert_allclose(solution.v, mdp.solve_soft(reward, tol=1e-10).v, atol=1e-7)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_layout_and_order(layout: str, seed: int) -> None:
+    """The chosen factorisation, and a band LU in a non-natural (reverse Cuthill-McKee) order."""
+    mdp = random_mdp(seed, n_states=30, n_actions=2, k=2)
+    policy = np.random.default_rng(seed).dirichlet(np.ones(mdp.n_actions), size=mdp.n_states)
+    solver = mdp.occupancy_solver(policy)
+    assert isinstance(solver, BandedLU if layout == "band" else PermutedLU)
+    p_pi = np.einsum("sa,sat->st", policy, dense_transitions(mdp))
+    system = np.eye(mdp.n_states) - mdp.discount * p_pi.T
+    rhs = np.random.default_rng(50 + seed).random((mdp.n_states, 3))
+    np.testing.assert_allclose(solver.solve(rhs), np.linalg.solve(system, rhs), atol=1e-12)
+    np.testing.assert_allclose(solver.solve(rhs, "T"), np.linalg.solve(system.T, rhs), atol=1e-12)
+    if layout == "band":
+        assert not np.array_equal(mdp._system.order, np.arange(mdp.n_states))
+
+
+def test_grid_layouts_follow_the_bandwidth(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Objectworld grids: band storage up to the measured crossover, SuperLU beyond it."""
+    from lirl_ros.core import ObjectWorld
+
+    monkeypatch.setattr(mdp_module, "BANDED_MAX_BANDWIDTH", MEASURED_CROSSOVER)
+    narrow = ObjectWorld.generate(8, 2, 0).mdp
+    wide = ObjectWorld.generate(mdp_module.BANDED_MAX_BANDWIDTH + 1, 2, 0).mdp
+    assert isinstance(narrow.occupancy_solver(np.full((64, 5), 0.2)), BandedLU)
+    assert isinstance(wide.occupancy_solver(np.full((wide.n_states, 5), 0.2)), PermutedLU)
 
 
 def test_bad_transitions_are_rejected() -> None:

@@ -58,15 +58,16 @@ class SquaredExponentialARD:
         """K(x, y) (or K(x, x) with an un-noised diagonal); with eval_gradient, also dK/dtheta."""
         symmetric = y is None
         y = x if symmetric else y
-        weighted_x = x * np.sqrt(self.lambdas)
-        weighted_y = y * np.sqrt(self.lambdas)
-        sq = (
-            (weighted_x**2).sum(axis=1)[:, None]
-            + (weighted_y**2).sum(axis=1)[None, :]
-            - 2.0 * weighted_x @ weighted_y.T
-        )
-        np.maximum(sq, 0.0, out=sq)
-        kernel = self.beta * np.exp(-0.5 * sq) * self.noise_factor()
+        # sum_k lambda_k (x_k - y_k)^2 = x^2 . lambda + y^2 . lambda - 2 x diag(lambda) y^T,
+        # built in place (an optimiser calls this at every evaluation).
+        kernel = x @ (self.lambdas[:, None] * y.T)
+        kernel *= -2.0
+        kernel += ((x * x) @ self.lambdas)[:, None]
+        kernel += ((y * y) @ self.lambdas)[None, :]
+        np.maximum(kernel, 0.0, out=kernel)
+        kernel *= -0.5
+        np.exp(kernel, out=kernel)
+        kernel *= self.beta * self.noise_factor()
         if symmetric:
             np.fill_diagonal(kernel, self.beta)
         if not eval_gradient:
@@ -94,9 +95,9 @@ class SquaredExponentialARD:
         wk = weights * kernel
         d_log_beta = wk.sum()
         distance_term = (
-            wk.sum(axis=1) @ (x**2)
-            + wk.sum(axis=0) @ (y**2)
-            - 2.0 * np.einsum("ik,ik->k", x, wk @ y)
+            wk.sum(axis=1) @ (x * x)
+            + wk.sum(axis=0) @ (y * y)
+            - 2.0 * ((x.T @ wk) * y.T).sum(axis=1)
         )
         noise_total = d_log_beta - (np.trace(wk) if symmetric else 0.0)
         d_lambda = -0.5 * (distance_term + self.position_noise * noise_total)

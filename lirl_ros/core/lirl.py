@@ -61,10 +61,9 @@ RestartScheme = Literal["toolkit", "single"]
 
 def robust_cholesky(matrix: np.ndarray, max_tries: int = 12) -> tuple[np.ndarray, float]:
     """Lower Cholesky factor, adding jitter (1e-10 x mean diagonal, x10 per try) if needed."""
-    try:
-        return np.linalg.cholesky(matrix), 0.0
-    except np.linalg.LinAlgError:
-        pass
+    factor, info = sla.lapack.dpotrf(matrix, lower=1, clean=1)
+    if info == 0:
+        return factor, 0.0
     scale = max(float(np.mean(np.diag(matrix))), 1e-300)
     jitter = 1e-10 * scale
     for _ in range(max_tries):

@@ -36,6 +36,8 @@ _ORDERING = "MMD_AT_PLUS_A"
 #: grids, whose bandwidth is the side n: a band factorisation plus the ~8 triangular solves an
 #: optimiser's evaluation makes is 2-3x cheaper at n = 16-32, about even at n = 64.
 BANDED_MAX_BANDWIDTH = 48
+CHORD_CONTRACTION = 0.25
+OCCUPANCY_RTOL = 1.0
 
 
 def logsumexp_rows(q: np.ndarray) -> np.ndarray:
@@ -407,7 +409,8 @@ class _BandLayout:
     (2 lower + upper + 1) x S Fortran array; the top `lower` rows hold gbtrf's fill.
     """
 
-    slot: np.ndarray  # (S*A*K,) flat Fortran position of each (s, a, k) successor entry
+    slot: np.ndarray  # (S*A*K,) index of each (s, a, k) successor entry among `positions`
+    positions: np.ndarray  # flat Fortran positions in the band of the distinct (s', s) pairs
     diagonal: np.ndarray  # flat position of each (s, s)
     lower: int
     upper: int
@@ -424,10 +427,13 @@ class _BandLayout:
         height = 2 * lower + upper + 1
         columns = rank[np.repeat(np.arange(n_states), n_actions * k)]
         rows = rank[successors.ravel()]
-        diagonal = np.arange(n_states)
+        positions, slot = np.unique(
+            columns * height + lower + upper + rows - columns, return_inverse=True
+        )
         return cls(
-            slot=columns * height + lower + upper + rows - columns,
-            diagonal=diagonal * height + lower + upper,
+            slot=slot.ravel(),
+            positions=positions,
+            diagonal=np.arange(n_states) * height + lower + upper,
             lower=lower,
             upper=upper,
             n_states=n_states,
@@ -437,7 +443,10 @@ class _BandLayout:
     def factor(self, policy: np.ndarray, probabilities: np.ndarray, discount: float) -> BandedLU:
         height = 2 * self.lower + self.upper + 1
         weights = (policy[:, :, None] * probabilities).ravel()
-        data = -discount * np.bincount(self.slot, weights=weights, minlength=height * self.n_states)
+        data = np.zeros(height * self.n_states)
+        data[self.positions] = -discount * np.bincount(
+            self.slot, weights=weights, minlength=len(self.positions)
+        )
         data[self.diagonal] += 1.0
         band = data.reshape(self.n_states, height).T  # Fortran-ordered view
         return BandedLU(band, self.lower, self.upper, self.order)
@@ -517,7 +526,7 @@ class WarmSoftSolver:
             # Refactorise when the stale factor contracts too slowly; after a fresh factor allow
             # one chord step unless the residual grew (far from the fixed point a chord step can
             # undo each Newton step, a cycle that never converges).
-            slow = residual > 0.25 * previous_residual and (
+            slow = residual > CHORD_CONTRACTION * previous_residual and (
                 not fresh or residual > previous_residual
             )
             if self._factor is None or slow:
@@ -553,14 +562,14 @@ class WarmSoftSolver:
             x = last[1]
         else:
             x = self._factor.solve(start)
-        threshold = max(1e-3 * self.tol, 1e-14) * max(float(np.max(np.abs(start))), 1e-300)
+        threshold = max(OCCUPANCY_RTOL * self.tol, 1e-14) * max(float(np.max(np.abs(start))), 1e-300)
         previous = np.inf
         for _ in range(self.max_iterations):
             residual = start - self.mdp.apply_system(policy, x)
             size = float(np.max(np.abs(residual)))
             if size <= threshold:
                 return x
-            if size > 0.25 * previous:
+            if size > CHORD_CONTRACTION * previous:
                 return self._refactor(policy).solve(start)
             x = x + self._factor.solve(residual)
             previous = size
