@@ -2,9 +2,13 @@
 
 Run: .venv/bin/python bench/bench_engine.py
 
-Prints, all measured in this run on a 32x32 objectworld (C = 2):
-1. a sparse LU of I - gamma P_pi^T ordered afresh (SuperLU's MMD on A^T + A) against the
-   fixed per-MDP order that PermutedLU uses (factorisation and triangular solve, ms);
+Prints, all measured in this run on objectworlds (C = 2):
+0. the band LU (LAPACK gbtrf + BLAS tbsv, BandedLU) against SuperLU (PermutedLU) on n x n grids,
+   n = 16..64: factorisation with assembly, a transposed and a plain triangular solve, and one
+   factorisation plus 8 solves (about what an optimiser's evaluation asks of each group), ms;
+   the engine uses the band up to a bandwidth of BANDED_MAX_BANDWIDTH;
+1. on 32x32, a sparse LU of I - gamma P_pi^T ordered afresh (SuperLU's MMD on A^T + A) against
+   the fixed per-MDP order that PermutedLU uses (factorisation and triangular solve, ms);
 2. the row logsumexp of an S x 5 array: numpy's axis-1 reductions against the engine's;
 3. K^-1 and K^-3 from a Cholesky factor: two matrix products against trtri/lauum/trmm/syrk,
    at m = 290 and 940 inducing points (the engine switches at 512).
@@ -27,6 +31,7 @@ from lirl_ros.core import (
     ObjectWorld,  # noqa: E402
     lirl,  # noqa: E402
 )
+from lirl_ros.core import mdp as engine  # noqa: E402
 from lirl_ros.core.mdp import logsumexp_rows  # noqa: E402
 
 
@@ -53,16 +58,50 @@ def interleaved(first: Callable[[], object], second: Callable[[], object], n: in
     return tuple(1e3 * np.median(times, axis=0))
 
 
+def band_against_sparse() -> None:
+    print("== band LU against SuperLU for I - gamma P_pi^T on n x n grids, timed alternately ==")
+    print(f"{'n':>4}{'S':>6}  {'factor band / sparse':>21}  {'solve T':>15}  {'solve N':>15}"
+          f"  {'factor + 8 solves':>18}  engine")  # fmt: skip
+    for n in (16, 24, 32, 48, 64):
+        band_row(n)
+    print(f"(band used up to bandwidth {engine.BANDED_MAX_BANDWIDTH}; a grid's bandwidth is n)\n")
+
+
+def band_row(n: int) -> None:
+    mdp = ObjectWorld.generate(n, 2, 0).mdp
+    policy = np.random.default_rng(n).dirichlet(np.ones(mdp.n_actions), size=mdp.n_states)
+    args = (policy, mdp.probabilities, mdp.discount)
+    order = np.arange(mdp.n_states)
+    band = engine._BandLayout.build(
+        mdp.successors, order, *engine._bandwidths(mdp.successors, order)
+    )
+    sparse = engine._SparseLayout.build(mdp.successors, mdp.probabilities)
+    b = np.random.default_rng(1).random(mdp.n_states)
+    band_lu, sparse_lu = band.factor(*args), sparse.factor(*args)
+    np.testing.assert_allclose(band_lu.solve(b, "T"), sparse_lu.solve(b, "T"), rtol=1e-9)
+    repeats = max(200, 400_000 // mdp.n_states)
+    factor = interleaved(lambda: band.factor(*args), lambda: sparse.factor(*args), repeats)
+    solve_t = interleaved(
+        lambda: band_lu.solve(b, "T"), lambda: sparse_lu.solve(b, "T"), 4 * repeats
+    )
+    solve_n = interleaved(lambda: band_lu.solve(b), lambda: sparse_lu.solve(b), 4 * repeats)
+    per_eval = [factor[i] + 4 * (solve_t[i] + solve_n[i]) for i in range(2)]
+    print(f"{n:>4}{mdp.n_states:>6}  {factor[0]:>9.3f} / {factor[1]:<9.3f}"
+          f"  {solve_t[0]:.3f} / {solve_t[1]:<7.3f}  {solve_n[0]:.3f} / {solve_n[1]:<7.3f}"
+          f"  {per_eval[0]:>7.3f} / {per_eval[1]:<8.3f}  {type(mdp._system).__name__}")  # fmt: skip
+
+
 def factorisations(world: ObjectWorld) -> None:
     mdp = world.mdp
     policy = np.random.default_rng(0).dirichlet(np.ones(mdp.n_actions), size=mdp.n_states)
-    permuted = mdp._system.assemble(policy, mdp.probabilities, mdp.discount)
-    order = mdp._system.order
+    layout = engine._SparseLayout.build(mdp.successors, mdp.probabilities)
+    permuted = layout.assemble(policy, mdp.probabilities, mdp.discount)
+    order = layout.order
     rank = np.empty_like(order)
     rank[order] = np.arange(len(rank))
     matrix = permuted[rank][:, rank].tocsc()  # I - gamma P_pi^T in state order
     fresh = spla.splu(matrix, permc_spec="MMD_AT_PLUS_A")
-    fixed = mdp.occupancy_solver(policy)
+    fixed = layout.factor(policy, mdp.probabilities, mdp.discount)
     b = np.random.default_rng(1).random(mdp.n_states)
     np.testing.assert_allclose(fixed.solve(b), fresh.solve(b), rtol=1e-10)
     print("== sparse LU of I - gamma P_pi^T (32x32, 1024 states), timed alternately ==")
@@ -71,10 +110,12 @@ def factorisations(world: ObjectWorld) -> None:
         lambda: spla.splu(permuted, permc_spec="NATURAL"),
         2000,
     )
-    _, engine = interleaved(lambda: None, lambda: mdp.occupancy_solver(policy), 2000)
+    _, assembled = interleaved(
+        lambda: None, lambda: layout.factor(policy, mdp.probabilities, mdp.discount), 2000
+    )
     solve_fresh, solve_fixed = interleaved(lambda: fresh.solve(b), lambda: fixed.solve(b), 5000)
     print(f"factorise: ordered afresh (MMD) {afresh:.3f} ms, fixed order {natural:.3f} ms "
-          f"({engine:.3f} ms with the assembly, MDP.occupancy_solver); fill "
+          f"({assembled:.3f} ms with the assembly); fill "
           f"{fresh.L.nnz + fresh.U.nnz} and {fixed._lu.L.nnz + fixed._lu.U.nnz}")
     print(f"solve: {solve_fresh:.4f} ms against {solve_fixed:.4f} ms (with the permutation)")
 
@@ -119,6 +160,7 @@ def inverse_powers_at(m: int, rng: np.random.Generator) -> None:
 
 def main() -> None:
     world = ObjectWorld.generate(32, 2, 0)
+    band_against_sparse()
     factorisations(world)
     logsumexp(world)
     print("\n== K^-1 and K^-3 from the Cholesky factor ==")
