@@ -329,6 +329,13 @@ class LIRLObjective:
         return np.concatenate([u, [np.log(beta)], np.full(n_lambda, np.log(lam))])
 
 
+#: L-BFGS memory. 40 corrections instead of 20: on 8 held-out 32x32 worlds (seeds 12..19),
+#: GPIRL / LIRL (30%) needed 142 / 162 evaluations at 16 demonstrations (163 / 157 with 20)
+#: and 173 / 170 at 64 (181 / 189), with a slightly higher objective and lower mean EVD in all
+#: four cells; the extra work per iteration (O(parameters x memory)) is negligible.
+LBFGS_MEMORY = 40
+
+
 def _minimize(
     objective: LIRLObjective, x0: np.ndarray, max_iterations: int, ftol: float, gtol: float
 ):
@@ -338,7 +345,7 @@ def _minimize(
         jac=True,
         method="L-BFGS-B",
         bounds=objective.bounds(),
-        options={"maxiter": max_iterations, "ftol": ftol, "gtol": gtol, "maxcor": 20},
+        options={"maxiter": max_iterations, "ftol": ftol, "gtol": gtol, "maxcor": LBFGS_MEMORY},
     )
 
 
