@@ -64,7 +64,20 @@ def band_against_sparse() -> None:
           f"  {'factor + 8 solves':>18}  engine")  # fmt: skip
     for n in (16, 24, 32, 48, 64):
         band_row(n)
-    print(f"(band used up to bandwidth {engine.BANDED_MAX_BANDWIDTH}; a grid's bandwidth is n)\n")
+    print(f"(band used up to bandwidth {engine.BANDED_MAX_BANDWIDTH}; a grid's bandwidth is n)")
+    mdp = ObjectWorld.generate(32, 2, 0).mdp
+    policy = np.random.default_rng(0).dirichlet(np.ones(mdp.n_actions), size=mdp.n_states)
+    lu = mdp.occupancy_solver(policy)
+    b = np.random.default_rng(1).random(mdp.n_states)
+
+    def gbtrs(trans: int) -> np.ndarray:
+        return sla.lapack.dgbtrs(lu._lu, lu.lower, lu.upper, b, lu._pivots, trans=trans)[0]
+
+    np.testing.assert_allclose(lu.solve(b, "T"), gbtrs(1), rtol=1e-12)
+    fast_t, plain_t = interleaved(lambda: lu.solve(b, "T"), lambda: gbtrs(1), 5000)
+    fast_n, plain_n = interleaved(lambda: lu.solve(b), lambda: gbtrs(0), 5000)
+    print(f"32x32 band solves, two tbsv (BandedLU) against gbtrs: transposed {fast_t:.4f} / "
+          f"{plain_t:.4f} ms, plain {fast_n:.4f} / {plain_n:.4f} ms\n")
 
 
 def band_row(n: int) -> None:

@@ -120,6 +120,16 @@ def test_warm_occupancy_follows_nearby_policies_and_new_starts(seed: int) -> Non
         p_pi = np.einsum("sa,sat->st", policy, dense_transitions(mdp))
         expected = np.linalg.solve(np.eye(mdp.n_states) - mdp.discount * p_pi.T, start)
         np.testing.assert_allclose(warm.occupancy(policy, start), expected, rtol=1e-10)
+    # Asked again at the same policy and start, the kept answer needs no triangular solve; the
+    # caller gets its own array.
+    first = warm.occupancy(policy, starts[0])
+    factor = warm._factor
+    solves = []
+    original = factor.solve
+    factor.solve = lambda *args: solves.append(args) or original(*args)
+    again = warm.occupancy(policy, starts[0])
+    assert solves == [] and again is not first
+    np.testing.assert_array_equal(again, first)
 
 
 def test_warm_solver_recovers_after_a_huge_reward() -> None:
@@ -152,10 +162,12 @@ def test_layout_and_order(layout: str, seed: int) -> None:
     p_pi = np.einsum("sa,sat->st", policy, dense_transitions(mdp))
     system = np.eye(mdp.n_states) - mdp.discount * p_pi.T
     rhs = np.random.default_rng(50 + seed).random((mdp.n_states, 3))
-    np.testing.assert_allclose(solver.solve(rhs), np.linalg.solve(system, rhs), atol=1e-12)
-    np.testing.assert_allclose(solver.solve(rhs, "T"), np.linalg.solve(system.T, rhs), atol=1e-12)
+    for b in (rhs, rhs[:, 0]):  # several right-hand sides (gbtrs) and one (two tbsv)
+        np.testing.assert_allclose(solver.solve(b), np.linalg.solve(system, b), atol=1e-12)
+        np.testing.assert_allclose(solver.solve(b, "T"), np.linalg.solve(system.T, b), atol=1e-12)
     if layout == "band":
-        assert not np.array_equal(mdp._system.order, np.arange(mdp.n_states))
+        assert mdp._system.order is not None  # reverse Cuthill-McKee, not the natural order
+        assert solver._triangles is not None  # no row swaps: the triangular fast path
 
 
 def test_grid_layouts_follow_the_bandwidth(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -163,10 +175,11 @@ def test_grid_layouts_follow_the_bandwidth(monkeypatch: pytest.MonkeyPatch) -> N
     from lirl_ros.core import ObjectWorld
 
     monkeypatch.setattr(mdp_module, "BANDED_MAX_BANDWIDTH", MEASURED_CROSSOVER)
-    narrow = ObjectWorld.generate(8, 2, 0).mdp
-    wide = ObjectWorld.generate(mdp_module.BANDED_MAX_BANDWIDTH + 1, 2, 0).mdp
-    assert isinstance(narrow.occupancy_solver(np.full((64, 5), 0.2)), BandedLU)
-    assert isinstance(wide.occupancy_solver(np.full((wide.n_states, 5), 0.2)), PermutedLU)
+    limit = MEASURED_CROSSOVER
+    for size, kind in ((8, BandedLU), (limit, BandedLU), (limit + 1, PermutedLU)):
+        mdp = ObjectWorld.generate(size, 2, 0).mdp
+        uniform = np.full((mdp.n_states, mdp.n_actions), 1.0 / mdp.n_actions)
+        assert isinstance(mdp.occupancy_solver(uniform), kind), size
 
 
 def test_bad_transitions_are_rejected() -> None:

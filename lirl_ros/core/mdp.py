@@ -31,12 +31,17 @@ __all__ = [
 #: It depends only on the sparsity, which no policy changes, so it is computed once per MDP.
 _ORDERING = "MMD_AT_PLUS_A"
 
-#: Largest bandwidth (after reverse Cuthill-McKee) for which I - gamma P_pi^T is factorised as a
-#: band (LAPACK gbtrf) instead of by SuperLU. Measured (bench/bench_engine.py) on objectworld
-#: grids, whose bandwidth is the side n: a band factorisation plus the ~8 triangular solves an
-#: optimiser's evaluation makes is 2-3x cheaper at n = 16-32, about even at n = 64.
+#: Largest bandwidth (in natural or reverse Cuthill-McKee order, whichever is narrower) for
+#: which I - gamma P_pi^T is factorised as a band (LAPACK gbtrf) instead of by SuperLU.
+#: Measured (bench/bench_engine.py) on objectworld grids, whose bandwidth is the side n: a band
+#: factorisation plus the ~8 triangular solves an optimiser's evaluation makes is 2-3x cheaper
+#: at n = 16-32, about even at n = 64.
 BANDED_MAX_BANDWIDTH = 48
+#: A chord step (stale factor) must shrink the soft-Bellman residual by this factor, or the
+#: system is refactorised at the current policy (0.1 and 0.4-0.6 measured: no gain).
 CHORD_CONTRACTION = 0.25
+#: The occupancy solve's relative residual, in units of the soft solve's tolerance (1e-3:
+#: 3-9% more time per evaluation and the same mean EVD, worlds 0..3 at 16 demonstrations).
 OCCUPANCY_RTOL = 1.0
 
 
@@ -225,7 +230,7 @@ class MDP:
 
     # -------------------------------------------------------------- occupancy
     def occupancy(self, policy: np.ndarray, start: np.ndarray) -> np.ndarray:
-        """Discounted state occupancy x solving (I - gamma P_pi^T) x = start, exactly (sparse LU).
+        """Discounted state occupancy x solving (I - gamma P_pi^T) x = start, exactly (one LU).
 
         start may be S or S x B (several right-hand sides share one factorisation).
         """
@@ -356,17 +361,23 @@ class BandedLU:
 
     The system is column diagonally dominant, so partial pivoting swaps no rows and the band
     stays as narrow as the matrix's own. Without swaps L and U are plain band triangles, and a
-    vector solves by two BLAS band triangular solves (tbsv), about a third faster than gbtrs.
+    vector solves by two BLAS band triangular solves (tbsv) instead of gbtrs, which applies L
+    column by column (bench/bench_engine.py times both).
     """
 
-    def __init__(self, band: np.ndarray, lower: int, upper: int, order: np.ndarray) -> None:
+    def __init__(
+        self, band: np.ndarray, lower: int, upper: int, order: np.ndarray | None
+    ) -> None:
+        """Factorise `band` in place; order None means the natural order."""
         self._lu, self._pivots, info = sla.lapack.dgbtrf(band, lower, upper, overwrite_ab=1)
-        if info != 0:
+        if info > 0:
             raise np.linalg.LinAlgError(f"band LU failed: U[{info - 1}, {info - 1}] is zero")
+        if info < 0:
+            raise ValueError(f"band LU: argument {-info} is invalid")
         self.lower, self.upper = lower, upper
         n_states = band.shape[1]
         self.shape = (n_states, n_states)
-        self.order = None if np.array_equal(order, np.arange(n_states)) else order
+        self.order = order
         self._triangles: tuple[np.ndarray, np.ndarray] | None = None
         if np.array_equal(self._pivots, np.arange(n_states)):
             # No row swaps: rows lower..lower+upper hold U's band (the top `lower` rows only
@@ -415,7 +426,7 @@ class _BandLayout:
     lower: int
     upper: int
     n_states: int
-    order: np.ndarray
+    order: np.ndarray | None  # None: natural order (no permutation in solves)
 
     @classmethod
     def build(
@@ -437,7 +448,7 @@ class _BandLayout:
             lower=lower,
             upper=upper,
             n_states=n_states,
-            order=order,
+            order=None if np.array_equal(order, np.arange(n_states)) else order,
         )
 
     def factor(self, policy: np.ndarray, probabilities: np.ndarray, discount: float) -> BandedLU:
@@ -459,7 +470,7 @@ def _bandwidths(successors: np.ndarray, order: np.ndarray) -> tuple[int, int]:
     rank[order] = np.arange(n_states)
     columns = rank[np.repeat(np.arange(n_states), n_actions * k)]
     offsets = rank[successors.ravel()] - columns
-    return max(int(offsets.max(initial=0)), 0), max(int(-offsets.min(initial=0)), 0)
+    return int(offsets.max(initial=0)), int(-offsets.min(initial=0))
 
 
 def _system_layout(
@@ -476,19 +487,20 @@ def _system_layout(
         shape=(n_states, n_states),
     )
     rcm = reverse_cuthill_mckee((pattern + pattern.T).tocsr(), symmetric_mode=True)
-    candidates = [(max(_bandwidths(successors, order)), order) for order in (natural, rcm)]
-    width, order = min(candidates, key=lambda pair: pair[0])
-    if width <= BANDED_MAX_BANDWIDTH:
-        return _BandLayout.build(
-            successors, np.asarray(order, dtype=np.int64), *_bandwidths(successors, order)
-        )
+    candidates = [
+        (_bandwidths(successors, order), np.asarray(order, dtype=np.int64))
+        for order in (natural, rcm)
+    ]
+    widths, order = min(candidates, key=lambda pair: max(pair[0]))
+    if max(widths) <= BANDED_MAX_BANDWIDTH:
+        return _BandLayout.build(successors, order, *widths)
     return _SparseLayout.build(successors, probabilities)
 
 
 class WarmSoftSolver:
     """Soft-Bellman solves for a sequence of nearby rewards (an optimiser's iterates).
 
-    Keeps the last value function and one sparse LU of I - gamma P_pi^T. A solve runs
+    Keeps the last value function and one LU of I - gamma P_pi^T. A solve runs
     chord-Newton steps with that factor (one triangular solve each); only when they contract
     too slowly is the system refactorised at the current policy (a true Newton step). The
     gradient's occupancy solve is refined to `tol` with the same factor as preconditioner. For
@@ -501,12 +513,12 @@ class WarmSoftSolver:
         self.tol = tol
         self.max_iterations = max_iterations
         self.v: np.ndarray | None = None
-        self._factor: PermutedLU | None = None
+        self._factor: PermutedLU | BandedLU | None = None
         # The last occupancy and its start: an optimiser asks for the same start at nearby
         # policies, so the previous answer is a far better first guess than the stale factor's.
         self._occupancy: tuple[np.ndarray, np.ndarray] | None = None
 
-    def _refactor(self, policy: np.ndarray) -> PermutedLU:
+    def _refactor(self, policy: np.ndarray) -> PermutedLU | BandedLU:
         self._factor = self.mdp.occupancy_solver(policy)
         return self._factor
 
@@ -547,11 +559,12 @@ class WarmSoftSolver:
     def occupancy(self, policy: np.ndarray, start: np.ndarray) -> np.ndarray:
         """(I - gamma P_pi^T) x = start, by iterative refinement with the cached factor.
 
-        Refined to a relative residual of tol / 1000: the policy itself is only as exact as the
-        soft solve (tol), so a tighter linear solve would not make the gradient more exact.
+        Refined to a relative residual of OCCUPANCY_RTOL x tol, starting from the last
+        occupancy of the same start: the policy itself is only as exact as the soft solve
+        (tol), so a tighter linear solve would not make the gradient more exact.
         """
         x = self._refine_occupancy(policy, start)
-        self._occupancy = (start, x)
+        self._occupancy = (np.array(start, dtype=np.float64), x.copy())  # callers may write
         return x
 
     def _refine_occupancy(self, policy: np.ndarray, start: np.ndarray) -> np.ndarray:
@@ -562,7 +575,8 @@ class WarmSoftSolver:
             x = last[1]
         else:
             x = self._factor.solve(start)
-        threshold = max(OCCUPANCY_RTOL * self.tol, 1e-14) * max(float(np.max(np.abs(start))), 1e-300)
+        scale = max(float(np.max(np.abs(start))), 1e-300)
+        threshold = max(OCCUPANCY_RTOL * self.tol, 1e-14) * scale
         previous = np.inf
         for _ in range(self.max_iterations):
             residual = start - self.mdp.apply_system(policy, x)

@@ -3,7 +3,7 @@
 Three things the engine's value iteration does not give the baselines directly:
 
 * ``policy_iteration``: the exact optimal Q* for a state or state-action reward, warm-started
-  from a previous solution. Policy evaluation is one sparse LU (``MDP.occupancy_solver``) and
+  from a previous solution. Policy evaluation is one LU (``MDP.occupancy_solver``) and
   one triangular solve; when a new reward leaves the old policy greedy (most MCMC proposals of
   BIRL and BNP-FIRL, most subgradient steps of MMP) the factorisation is reused and a solve
   costs a few hundredths of a millisecond on 32x32, instead of hundreds of backups.
@@ -126,7 +126,7 @@ def policy_iteration(
     Warm-started from ``start`` (a previous solution), it reuses that solution's factorisation:
     policies within ``max_changes`` changed states of the factored one are evaluated by a
     low-rank (Woodbury) correction, so a reward change that moves the policy a little costs a
-    triangular solve and a small dense solve, not a new sparse LU. ``factor_hint`` (e.g. the
+    triangular solve and a small dense solve, not a new LU. ``factor_hint`` (e.g. the
     factor of a rejected MCMC proposal) is tried before ``start``'s own: any factored policy
     close enough to the evaluated one will do.
     """
