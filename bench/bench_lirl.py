@@ -4,9 +4,10 @@ Run: .venv/bin/python bench/bench_lirl.py [--quick]
 
 Prints, all measured in this run:
 1. full fits (restart scheme included) at 16 and 64 positive demonstrations, 32x32, C=2,
-   seed 0, after one warm-up fit, the median (and minimum) of 3 (this machine is shared: one
-   fit's time varies by up to 30% between runs): seconds, EVD, and the ratio to the toolkit's 42.9 s / 329.5 s and to the targets
-   0.4 s / 3.3 s; also LIRL with 30% negatives at the same sample sizes;
+   seed 0, after one warm-up fit, the median (and minimum) of 5: seconds, EVD, the ratio to
+   the toolkit's 42.9 s / 329.5 s and to the targets 0.4 s / 3.3 s, and ms per evaluation
+   (the same fit repeats the same evaluations; this shared machine moves one fit's time by up
+   to 30% between runs); also LIRL with 30% negatives at the same sample sizes;
 2. a warm-started refit after 8 more demonstrations (target 0.2 s);
 3. time per objective evaluation against the number of states (n = 16, 32, 64, 128; 64
    demonstrations) and against the number of demonstrations at a fixed inducing set.
@@ -42,7 +43,7 @@ def counts_of(world: ObjectWorld, positives: int, negatives: int = 0, seed: int 
 def full_fits(world: ObjectWorld, features: np.ndarray, repeats: int) -> None:
     print(f"== full fits, 32x32, C=2, seed 0 (toolkit restart scheme), median of {repeats} ==")
     print(f"{'method':<12}{'demos':>6}{'seconds':>9}{'min s':>7}{'EVD':>8}{'toolkit s':>10}"
-          f"{'speed-up':>9}{'target s':>9}{'vs target':>10}{'m':>5}{'evals':>6}")  # fmt: skip
+          f"{'speed-up':>9}{'target s':>9}{'vs target':>10}{'m':>5}{'evals':>6}{'ms/eval':>8}")  # fmt: skip
     fit("gpirl", world.mdp, features, counts_of(world, 16))  # warm-up: first-call costs
     for n in (16, 64):
         for name, counts in (
@@ -58,6 +59,7 @@ def full_fits(world: ObjectWorld, features: np.ndarray, repeats: int) -> None:
                 f"{value:>8.3f}{TOOLKIT_SECONDS[n]:>10.1f}{TOOLKIT_SECONDS[n] / seconds:>8.0f}x"
                 f"{TARGET_SECONDS[n]:>9.1f}{seconds / TARGET_SECONDS[n]:>9.2f}x"
                 f"{result.info['inducing_points']:>5}{result.info['evaluations']:>6}"
+                f"{1e3 * seconds / result.info['evaluations']:>8.2f}"
             )
     print(f"toolkit EVD at 16 / 64 demonstrations: {TOOLKIT_EVD[16]} / {TOOLKIT_EVD[64]}")
 
@@ -117,7 +119,7 @@ def main() -> None:
     args = parser.parse_args()
     world = ObjectWorld.generate(32, 2, 0)
     features = world.features("binary")
-    full_fits(world, features, 1 if args.quick else 3)
+    full_fits(world, features, 1 if args.quick else 5)
     warm_refit(world, features)
     per_evaluation(args.quick)
 

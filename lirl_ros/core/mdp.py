@@ -34,8 +34,8 @@ _ORDERING = "MMD_AT_PLUS_A"
 #: Largest bandwidth (in natural or reverse Cuthill-McKee order, whichever is narrower) for
 #: which I - gamma P_pi^T is factorised as a band (LAPACK gbtrf) instead of by SuperLU.
 #: Measured (bench/bench_engine.py) on objectworld grids, whose bandwidth is the side n: a band
-#: factorisation plus the ~8 triangular solves an optimiser's evaluation makes is 2-3x cheaper
-#: at n = 16-32, about even at n = 64.
+#: factorisation plus the ~8 triangular solves an optimiser's evaluation makes is 1.8-3.3x
+#: cheaper at n = 16-32, 1.2x at 48 and even at 64.
 BANDED_MAX_BANDWIDTH = 48
 #: A chord step (stale factor) must shrink the soft-Bellman residual by this factor, or the
 #: system is refactorised at the current policy (0.1 and 0.4-0.6 measured: no gain).
