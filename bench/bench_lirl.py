@@ -8,6 +8,9 @@ Prints, all measured in this run:
    the toolkit's 42.9 s / 329.5 s and to the targets 0.4 s / 3.3 s, and ms per evaluation
    (the same fit repeats the same evaluations; this shared machine moves one fit's time by up
    to 30% between runs); also LIRL with 30% negatives at the same sample sizes;
+   then the same fits with 128 random inducing points on top of the visited states
+   (random_inducing=128, the setting that meets the paper at 10-40 demonstrations,
+   docs/results/random_inducing), median of 3;
 2. a warm-started refit after 8 more demonstrations (target 0.2 s);
 3. time per objective evaluation against the number of states (n = 16, 32, 64, 128; 64
    demonstrations) and against the number of demonstrations at a fixed inducing set.
@@ -40,8 +43,11 @@ def counts_of(world: ObjectWorld, positives: int, negatives: int = 0, seed: int 
     return DemonstrationCounts.from_demonstrations(demos, world.n_states, 5, world.mdp.discount)
 
 
-def full_fits(world: ObjectWorld, features: np.ndarray, repeats: int) -> None:
-    print(f"== full fits, 32x32, C=2, seed 0 (toolkit restart scheme), median of {repeats} ==")
+def full_fits(
+    world: ObjectWorld, features: np.ndarray, repeats: int, random_inducing: int = 0
+) -> None:
+    extra = f", random_inducing={random_inducing}" if random_inducing else ""
+    print(f"== full fits, 32x32, C=2, seed 0 (toolkit restart scheme{extra}), median of {repeats} ==")
     print(f"{'method':<12}{'demos':>6}{'seconds':>9}{'min s':>7}{'EVD':>8}{'toolkit s':>10}"
           f"{'speed-up':>9}{'target s':>9}{'vs target':>10}{'m':>5}{'evals':>6}{'ms/eval':>8}")  # fmt: skip
     fit("gpirl", world.mdp, features, counts_of(world, 16))  # warm-up: first-call costs
@@ -50,7 +56,10 @@ def full_fits(world: ObjectWorld, features: np.ndarray, repeats: int) -> None:
             ("gpirl", counts_of(world, n)),
             ("lirl (30%)", counts_of(world, n - round(0.3 * n), round(0.3 * n))),
         ):
-            results = [fit(name.split()[0], world.mdp, features, counts) for _ in range(repeats)]
+            results = [
+                fit(name.split()[0], world.mdp, features, counts, random_inducing=random_inducing)
+                for _ in range(repeats)
+            ]
             seconds = float(np.median([r.seconds for r in results]))
             result = results[0]
             value = evd(world.mdp, world.true_reward, result.reward)
@@ -120,6 +129,8 @@ def main() -> None:
     world = ObjectWorld.generate(32, 2, 0)
     features = world.features("binary")
     full_fits(world, features, 1 if args.quick else 5)
+    print()
+    full_fits(world, features, 1 if args.quick else 3, random_inducing=128)
     warm_refit(world, features)
     per_evaluation(args.quick)
 

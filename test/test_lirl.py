@@ -68,6 +68,33 @@ def test_gpirl_ignores_non_expert_demonstrations() -> None:
     assert a.info["demonstrations_used"] == 12
 
 
+def test_inducing_sets_follow_the_toolkit_the_cap_and_the_random_extras() -> None:
+    world = ObjectWorld.generate(16, 2, 0)
+    features = world.features("binary")
+    few, many = counts_for(world, 2, 0, 5), counts_for(world, 20, 10, 6)
+    visited = [np.flatnonzero(c.state_action.sum(axis=(0, 2))) for c in (few, many)]
+    assert len(visited[0]) < 64 < len(visited[1])
+    rng = np.random.default_rng
+    # The toolkit: all visited states, random unvisited ones up to 64, none beyond.
+    small = select_inducing_states(few, features, rng(0))
+    assert len(small) == 64 and set(visited[0]) <= set(small)
+    np.testing.assert_array_equal(select_inducing_states(many, features, rng(0)), visited[1])
+    # max_inducing: a cut of the visited set, every distinct visited feature vector kept first.
+    cap = len(visited[1]) - 10
+    assert cap > 64
+    capped = select_inducing_states(many, features, rng(0), max_inducing=cap)
+    assert len(capped) == cap and set(capped) <= set(visited[1])
+    distinct_visited = np.unique(features[visited[1]], axis=0)
+    assert len(distinct_visited) <= cap  # so the cut keeps every distinct visited input
+    assert len(np.unique(features[capped], axis=0)) == len(distinct_visited)
+    # random_inducing: that many random unvisited states on top, however many are visited.
+    extended = select_inducing_states(many, features, rng(0), random_inducing=30)
+    assert len(extended) == len(visited[1]) + 30 and set(visited[1]) <= set(extended)
+    result = fit("gpirl", world.mdp, features, many, random_inducing=30, scheme="single")
+    experts = np.flatnonzero(many.subset(lambda level: level == 1.0).state_action.sum(axis=(0, 2)))
+    assert result.info["inducing_points"] == max(64, len(experts) + 30)
+
+
 def test_robust_cholesky_survives_a_singular_matrix() -> None:
     singular = np.full((5, 5), 2.0)  # identical inputs: a rank-one kernel matrix
     with pytest.raises(np.linalg.LinAlgError):

@@ -114,11 +114,14 @@ def select_inducing_states(
     rng: np.random.Generator,
     target: int = DEFAULT_INDUCING,
     max_inducing: int | None = None,
+    random_inducing: int = 0,
 ) -> np.ndarray:
     """The toolkit's inducing set: every visited state, plus random unvisited ones up to `target`.
 
     With max_inducing, a larger visited set is cut to that many: distinct feature vectors first
-    (a duplicate input adds almost nothing to the GP), most visited first.
+    (a duplicate input adds almost nothing to the GP), most visited first. random_inducing
+    adds at least that many random unvisited states however many are visited (the toolkit
+    adds none once the visited states reach `target`).
     """
     n_states = len(features)
     visits = counts.state_action.sum(axis=(0, 2)) if counts.total else np.zeros(n_states)
@@ -130,6 +133,7 @@ def select_inducing_states(
         rest = np.setdiff1d(by_visits, distinct, assume_unique=True)
         rest = rest[np.argsort(-visits[rest], kind="stable")]
         visited = np.sort(np.concatenate([distinct, rest])[:max_inducing])
+    target = max(target, len(visited) + random_inducing)
     if len(visited) >= min(target, n_states):
         return visited
     unvisited = np.setdiff1d(np.arange(n_states), visited)
@@ -361,6 +365,7 @@ def fit(
     inducing_leverage: float = 1.0,
     n_inducing: int = DEFAULT_INDUCING,
     max_inducing: int | None = None,
+    random_inducing: int = 0,
     solver_tol: float = 1e-6,
     restart_solver_tol: float = 1e-4,
     restart_iterations: int = 10,
@@ -386,6 +391,9 @@ def fit(
     (1e-5: on 32x32 worlds, seeds 8..23, refits after 8 more demonstrations had a mean EVD of
     0.231 / 0.097 at 16+8 / 64+8 against 0.233 / 0.104 with 1e-6, in 24 / 10 evaluations
     instead of 38 / 29; a cold refit of the same demonstrations: 0.396 / 0.113).
+    random_inducing adds that many random unvisited inducing states however many are visited
+    (the toolkit adds none once 64 are): 128 bring LIRL (30%) below the paper's Table II at
+    every sample size at 1.6-4x the fit time (docs/results/random_inducing).
     """
     started = time.perf_counter()
     if counts.total == 0:
@@ -401,7 +409,9 @@ def fit(
         if max_inducing is not None and len(inducing) > max(max_inducing, n_inducing):
             inducing = select_inducing_states(counts, features, rng, n_inducing, max_inducing)
     else:
-        inducing = select_inducing_states(counts, features, rng, n_inducing, max_inducing)
+        inducing = select_inducing_states(
+            counts, features, rng, n_inducing, max_inducing, random_inducing
+        )
     objective = LIRLObjective(mdp, features, counts, inducing, inducing_leverage, solver_tol)
 
     if previous is not None:
