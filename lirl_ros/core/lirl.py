@@ -393,7 +393,8 @@ def fit(
     instead of 38 / 29; a cold refit of the same demonstrations: 0.396 / 0.113).
     random_inducing adds that many random unvisited inducing states however many are visited
     (the toolkit adds none once 64 are): 128 bring LIRL (30%) below the paper's Table II at
-    every sample size at 1.6-4x the fit time (docs/results/random_inducing).
+    every sample size on its worlds, at 1.6-4x the fit time, but not on held-out worlds at 10
+    demonstrations (docs/results/random_inducing).
     """
     started = time.perf_counter()
     if counts.total == 0:
