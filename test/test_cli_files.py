@@ -93,6 +93,12 @@ def test_round_trip_world_demos_fit_evd(world_file: Path, demos_file: Path, tmp_
         tmp_path / "g.npy",
     )
     assert "proficiency 1 only" in plain.stdout
+    misspelt = run(
+        "fit", "--world", world_file, "--demos", demos_file, "--option", "restart=0",
+        "--out", tmp_path / "x.npy",
+    )
+    assert misspelt.returncode != 0 and "no option 'restart'" in misspelt.stderr
+    assert not (tmp_path / "x.npy").exists()
 
 
 def corrupt_world(world_file: Path, target: Path, **changes) -> Path:

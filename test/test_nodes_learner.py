@@ -69,6 +69,15 @@ def test_parse_options():
         "scheme": "single", "restarts": 3, "tol": 1e-3, "flag": True}
     with pytest.raises(ValueError):
         parse_options("restarts")
+    # Checked against the algorithm's own options: a misspelt one is an error, not ignored.
+    assert parse_options("random_inducing=128 scheme=single", "gpirl") == {
+        "random_inducing": 128, "scheme": "single"}
+    with pytest.raises(ValueError, match="'random_inducng'.*random_inducing"):
+        parse_options("random_inducng=128", "lirl")
+    with pytest.raises(ValueError, match="no option 'inducing_leverage'"):
+        parse_options("inducing_leverage=0.5", "gpirl")  # GPIRL fixes it at +1
+    with pytest.raises(ValueError, match="no option 'scheme'"):
+        parse_options("scheme=single", "maxent")
 
 
 def test_learner_publishes_a_finite_reward_map_and_status_with_evd(rclpy_context):

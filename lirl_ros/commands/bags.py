@@ -150,7 +150,7 @@ def _replay_offline(args: argparse.Namespace) -> int:
     if args.clock or args.keep_alive:
         raise CommandError("--clock and --keep-alive apply to DDS replay, not --offline")
     try:
-        fit_options = parse_options(args.option)
+        fit_options = parse_options(args.option, args.algorithm)
     except ValueError as error:
         raise CommandError(f"--option: {error}") from error
     options = OfflineOptions(

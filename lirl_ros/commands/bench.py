@@ -57,7 +57,7 @@ def _options(pairs: list[str]) -> dict[str, dict]:
         if not dot or not rest:
             raise CommandError(f"--option expects ALGORITHM.KEY=VALUE, got {pair!r}")
         try:
-            options.setdefault(algorithm, {}).update(parse_options([rest]))
+            options.setdefault(algorithm, {}).update(parse_options([rest], algorithm))
         except ValueError as error:
             raise CommandError(f"--option: {error}") from error
     return options

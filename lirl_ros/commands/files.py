@@ -76,9 +76,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     evd.set_defaults(handler=cmd_evd)
 
 
-def _parse_options(pairs: list[str]) -> dict[str, Any]:
+def _parse_options(pairs: list[str], algorithm: str | None = None) -> dict[str, Any]:
     try:
-        return parse_options(pairs)
+        return parse_options(pairs, algorithm)
     except ValueError as error:
         raise CommandError(f"--option: {error}") from error
 
@@ -135,7 +135,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
     counts = DemonstrationCounts.from_demonstrations(
         demos, problem.mdp.n_states, problem.mdp.n_actions, problem.mdp.discount
     )
-    options = _parse_options(args.option)
+    options = _parse_options(args.option, args.algorithm)
     try:
         result = fit(
             args.algorithm, problem.mdp, problem.features, counts, seed=args.seed, **options

@@ -113,7 +113,7 @@ def _config(args: argparse.Namespace) -> Any:
     if any(" " in pair or "," in pair for pair in args.option):
         raise CommandError("--option expects KEY=VALUE without spaces or commas")
     try:
-        parse_options(args.option)  # the learner parses the joined string the same way
+        parse_options(args.option, args.algorithm)  # as the learner parses the joined string
     except ValueError as error:
         raise CommandError(f"--option: {error}") from error
     demos = args.demos if args.demos is not None else (

@@ -8,6 +8,7 @@ learner's ``algorithm`` parameter, ``lirl bench table2``) to them, imported lazi
 from __future__ import annotations
 
 import importlib
+import inspect
 import json
 import time
 from collections.abc import Callable, Iterable
@@ -24,6 +25,7 @@ __all__ = [
     "FitResult",
     "LinearRewardModel",
     "RewardModel",
+    "check_options",
     "fit",
     "get_algorithm",
     "linear_fit_result",
@@ -141,13 +143,39 @@ def fit(
     return get_algorithm(name)(mdp, features, counts, **options)
 
 
-def parse_options(pairs: str | Iterable[str]) -> dict[str, Any]:
+#: Options a wrapper fixes itself (GPIRL is LIRL with these set) and the arguments every fit
+#: takes positionally: not user options.
+_NOT_OPTIONS = {"mdp", "features", "counts", "algorithm_name", "inducing_leverage"}
+
+
+def check_options(name: str, options: dict[str, Any]) -> None:
+    """ValueError naming any option the algorithm does not take (every fit swallows **rest,
+    so a misspelt option would otherwise be ignored without a word)."""
+    function = get_algorithm(name)
+    if name == "gpirl":  # fit_gpirl forwards everything to LIRL's fit
+        function = get_algorithm("lirl")
+    parameters = inspect.signature(function).parameters.values()
+    known = {
+        p.name
+        for p in parameters
+        if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and p.name not in _NOT_OPTIONS
+    }
+    unknown = sorted(set(options) - known)
+    if unknown:
+        raise ValueError(
+            f"{name} has no option {', '.join(map(repr, unknown))}; "
+            f"its options: {', '.join(sorted(known))}"
+        )
+
+
+def parse_options(pairs: str | Iterable[str], algorithm: str | None = None) -> dict[str, Any]:
     """KEY=VALUE pairs (a list, or one string split on spaces and commas) to fit options.
 
     Values are JSON where they parse (3, 1e-6, true, "single") and strings otherwise, so
     ``scheme=single restarts=3`` gives {"scheme": "single", "restarts": 3}. Every user-facing
     entry point (``lirl fit --option``, the learner's ``options`` parameter, ``lirl replay``,
-    ``lirl bench table2``) reads options through here.
+    ``lirl bench table2``) reads options through here. With `algorithm`, keys it does not
+    take are an error (check_options).
     """
     items = pairs.replace(",", " ").split() if isinstance(pairs, str) else list(pairs)
     options: dict[str, Any] = {}
@@ -159,4 +187,6 @@ def parse_options(pairs: str | Iterable[str]) -> dict[str, Any]:
             options[key] = json.loads(text)
         except json.JSONDecodeError:
             options[key] = text
+    if algorithm is not None:
+        check_options(algorithm, options)
     return options

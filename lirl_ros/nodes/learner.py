@@ -130,7 +130,7 @@ class Learner(Node):
         self.core = OnlineLearner(
             algorithm=algorithm,
             seed=int(self._param("seed")),
-            options=parse_options(str(self._param("options"))),
+            options=parse_options(str(self._param("options")), algorithm),
             warm_start=bool(self._param("warm_start")),
         )
         self._read_parameters()
