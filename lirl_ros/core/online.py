@@ -55,6 +55,12 @@ class OnlineLearner:
     seed: int = 0
     options: dict[str, Any] = field(default_factory=dict)
     warm_start: bool = True
+    #: A refit warm-starts from the last fit only while the demonstrations have grown by at most
+    #: this factor since it; beyond, it fits afresh (restarts included). A fit on one or two
+    #: demonstrations is a poor basin for many more: on the default session's 16x16 world,
+    #: LIRL refits every 8 demonstrations warm-started from a first fit on 1 stayed at EVD 7.3
+    #: up to 73 demonstrations, against 0.03-0.1 from a first fit on 8.
+    warm_start_growth: float = 2.0
 
     def __post_init__(self) -> None:
         self._lock = threading.Lock()
@@ -65,6 +71,7 @@ class OnlineLearner:
         self._evd_reference: EVDReference | None = None  # of true_reward, built on first use
         self.counts: DemonstrationCounts | None = None
         self.last_fit: FitResult | None = None
+        self.last_fit_demonstrations = 0
         self.reward: np.ndarray | None = None
         self.variance: np.ndarray | None = None
         self.rejected: Counter[str] = Counter()
@@ -86,6 +93,7 @@ class OnlineLearner:
             mdp = world.mdp
             self.counts = DemonstrationCounts(mdp.n_states, mdp.n_actions, mdp.discount)
             self.last_fit = None
+            self.last_fit_demonstrations = 0
             self.reward = None
             self.variance = None
             self.accepted_since_fit = 0
@@ -157,6 +165,11 @@ class OnlineLearner:
         return self.counts.proficiencies, self.counts.n_demonstrations
 
     # ------------------------------------------------------------------ refit
+    def warm_start_allowed(self, n_demonstrations: int) -> bool:
+        """Whether a refit on n demonstrations may continue from the last fit (see
+        warm_start_growth)."""
+        return n_demonstrations <= self.warm_start_growth * self.last_fit_demonstrations
+
     def snapshot(
         self,
     ) -> tuple[ObjectWorld, np.ndarray, DemonstrationCounts, FitResult | None, str]:
@@ -191,7 +204,7 @@ class OnlineLearner:
         if counts.total == 0:
             return RefitReport(False, "no demonstrations yet", 0, 0.0)
         options = dict(self.options)
-        if self.warm_start and previous is not None:
+        if self.warm_start and previous is not None and self.warm_start_allowed(counts.total):
             options["init"] = previous
         try:
             result = fit(self.algorithm, world.mdp, features, counts, seed=self.seed, **options)
@@ -218,6 +231,7 @@ class OnlineLearner:
                     time.perf_counter() - started,
                 )
             self.last_fit = result
+            self.last_fit_demonstrations = counts.total
             self.reward = result.reward
             self.variance = result.variance
             reference, truth = self._evd_reference, self.true_reward

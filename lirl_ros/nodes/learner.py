@@ -10,7 +10,10 @@ Parameters:
   refit_every_n (int, 16): refit as soon as this many new demonstrations arrived; 0 disables.
       With both 0 the learner only counts (ingest tests, benches).
   cold_refit_growth (double, 0.0): also refit cold (no warm start) whenever the demonstrations
-      grew by this factor since the last cold fit; 0 = always warm after the first fit.
+      grew by this factor since the last cold fit; 0 = no such periodic cold refits. (The core
+      already fits cold whenever the demonstrations more than doubled since the last fit,
+      OnlineLearner.warm_start_growth, so an early fit on one or two demonstrations never
+      becomes the basin of all later ones.)
   min_demonstrations (int, 1): no fit before this many accepted demonstrations.
   status_period (double, 1.0 s): how often /lirl/status is published besides after each fit.
   shutdown_timeout (double, 10.0 s): how long destroy_node waits for a running fit.

@@ -1,0 +1,50 @@
+"""The learner's core (no ROS): when a refit continues from the last fit and when it starts afresh."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from lirl_ros.core import ObjectWorld, sample_demonstrations
+from lirl_ros.core.online import OnlineLearner
+
+
+def stream(world: ObjectWorld) -> list:
+    """Three experts, then one inverted-reward demonstrator, as the default session sends them."""
+    positives = sample_demonstrations(world.mdp, world.true_reward, 60, 8, 1.0, rng=1)
+    negatives = sample_demonstrations(world.mdp, world.true_reward, 20, 8, -1.0, rng=2)
+    return [d for i in range(20) for d in (*positives[3 * i : 3 * i + 3], negatives[i])]
+
+
+def feed(learner: OnlineLearner, demonstrations: list) -> None:
+    for demo in demonstrations:
+        assert learner.add(demo.states, demo.actions, demo.proficiency, "w") is None
+
+
+def test_a_refit_after_the_data_more_than_doubled_starts_afresh() -> None:
+    world = ObjectWorld.generate(16, 2, 0)
+    demos = stream(world)
+    learner = OnlineLearner(algorithm="lirl")
+    learner.set_world(world, "w")
+    feed(learner, demos[:1])
+    first = learner.refit()
+    assert first.ok and first.evd > 10.0  # one demonstration: a poor reward
+    feed(learner, demos[1:9])
+    assert not learner.warm_start_allowed(9)
+    second = learner.refit()
+    assert not learner.last_fit.info["warm_start"]  # 9 > 2 x 1: restarts, not the old basin
+    assert second.evd < 1.0
+    feed(learner, demos[9:17])
+    assert learner.warm_start_allowed(17)
+    third = learner.refit()
+    assert learner.last_fit.info["warm_start"] and third.evd < 1.0
+    # Without the rule the 9-demonstration refit continues from the 1-demonstration fit.
+    unlimited = OnlineLearner(algorithm="lirl", warm_start_growth=math.inf)
+    unlimited.set_world(world, "w")
+    feed(unlimited, demos[:1])
+    unlimited.refit()
+    feed(unlimited, demos[1:9])
+    unlimited.refit()
+    assert unlimited.last_fit.info["warm_start"]
+    np.testing.assert_array_equal(learner.history[0].evd, unlimited.history[0].evd)
