@@ -93,6 +93,9 @@ def test_inducing_sets_follow_the_toolkit_the_cap_and_the_random_extras() -> Non
     result = fit("gpirl", world.mdp, features, many, random_inducing=30, scheme="single")
     experts = np.flatnonzero(many.subset(lambda level: level == 1.0).state_action.sum(axis=(0, 2)))
     assert result.info["inducing_points"] == max(64, len(experts) + 30)
+    for bad in (-1, 2.5):
+        with pytest.raises(ValueError, match="random_inducing"):
+            fit("lirl", world.mdp, features, many, random_inducing=bad, scheme="single")
 
 
 def test_robust_cholesky_survives_a_singular_matrix() -> None:

@@ -78,6 +78,9 @@ def test_parse_options():
         parse_options("inducing_leverage=0.5", "gpirl")  # GPIRL fixes it at +1
     with pytest.raises(ValueError, match="no option 'scheme'"):
         parse_options("scheme=single", "maxent")
+    assert parse_options("inducing_leverage=0.5", "lirl") == {"inducing_leverage": 0.5}
+    with pytest.raises(ValueError, match="no option 'seed'"):
+        parse_options("seed=3", "lirl")  # the seed parameter / --seed set it
 
 
 def test_learner_publishes_a_finite_reward_map_and_status_with_evd(rclpy_context):

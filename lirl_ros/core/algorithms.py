@@ -143,9 +143,11 @@ def fit(
     return get_algorithm(name)(mdp, features, counts, **options)
 
 
-#: Options a wrapper fixes itself (GPIRL is LIRL with these set) and the arguments every fit
-#: takes positionally: not user options.
-_NOT_OPTIONS = {"mdp", "features", "counts", "algorithm_name", "inducing_leverage"}
+#: Not user options: the arguments every fit takes positionally, and seed / init, which the
+#: callers (lirl fit --seed, the learner's seed parameter and warm starts) pass themselves.
+_NOT_OPTIONS = {"mdp", "features", "counts", "seed", "init"}
+#: What a wrapper fixes itself: GPIRL is LIRL with these set.
+_FIXED_BY = {"gpirl": {"algorithm_name", "inducing_leverage"}, "lirl": {"algorithm_name"}}
 
 
 def check_options(name: str, options: dict[str, Any]) -> None:
@@ -158,7 +160,8 @@ def check_options(name: str, options: dict[str, Any]) -> None:
     known = {
         p.name
         for p in parameters
-        if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and p.name not in _NOT_OPTIONS
+        if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)
+        and p.name not in _NOT_OPTIONS | _FIXED_BY.get(name, set())
     }
     unknown = sorted(set(options) - known)
     if unknown:

@@ -392,13 +392,17 @@ def fit(
     0.231 / 0.097 at 16+8 / 64+8 against 0.233 / 0.104 with 1e-6, in 24 / 10 evaluations
     instead of 38 / 29; a cold refit of the same demonstrations: 0.396 / 0.113).
     random_inducing adds that many random unvisited inducing states however many are visited
-    (the toolkit adds none once 64 are): 128 bring LIRL (30%) below the paper's Table II at
+    (the toolkit adds none once 64 are; max_inducing caps only the visited ones; a warm refit
+    keeps the earlier model's inducing states, random ones included, and adds the newly visited
+    ones): 128 bring LIRL (30%) below the paper's Table II at
     every sample size on its worlds, at 1.6-4x the fit time, but not on held-out worlds at 10
     demonstrations (docs/results/random_inducing).
     """
     started = time.perf_counter()
     if counts.total == 0:
         raise ValueError(f"{algorithm_name} needs at least one demonstration")
+    if not isinstance(random_inducing, int | np.integer) or random_inducing < 0:
+        raise ValueError(f"random_inducing must be a whole number >= 0, got {random_inducing!r}")
     features = np.asarray(features, dtype=np.float64)
     rng = np.random.default_rng(seed)
     previous = init.model if init is not None and isinstance(init.model, LIRLModel) else None
@@ -408,7 +412,9 @@ def fit(
         visited = select_inducing_states(counts, features, rng, 0, max_inducing)
         inducing = np.union1d(previous.inducing_states, visited)
         if max_inducing is not None and len(inducing) > max(max_inducing, n_inducing):
-            inducing = select_inducing_states(counts, features, rng, n_inducing, max_inducing)
+            inducing = select_inducing_states(
+                counts, features, rng, n_inducing, max_inducing, random_inducing
+            )
     else:
         inducing = select_inducing_states(
             counts, features, rng, n_inducing, max_inducing, random_inducing

@@ -165,29 +165,39 @@ class OnlineLearner:
         return self.counts.proficiencies, self.counts.n_demonstrations
 
     # ------------------------------------------------------------------ refit
-    def warm_start_allowed(self, n_demonstrations: int) -> bool:
-        """Whether a refit on n demonstrations may continue from the last fit (see
-        warm_start_growth)."""
-        return n_demonstrations <= self.warm_start_growth * self.last_fit_demonstrations
+    def warm_start_allowed(self, n_demonstrations: int, fitted_on: int | None = None) -> bool:
+        """Whether a refit on n demonstrations may continue from a fit on `fitted_on` (the
+        last fit's by default); see warm_start_growth."""
+        if fitted_on is None:
+            fitted_on = self.last_fit_demonstrations
+        return n_demonstrations <= self.warm_start_growth * fitted_on
 
     def snapshot(
         self,
-    ) -> tuple[ObjectWorld, np.ndarray, DemonstrationCounts, FitResult | None, str]:
-        """A consistent copy of what a refit needs, so fitting runs outside the lock."""
+    ) -> tuple[ObjectWorld, np.ndarray, DemonstrationCounts, FitResult | None, int, str]:
+        """A consistent copy of what a refit needs (the last fit with the number of
+        demonstrations it saw), so fitting runs outside the lock."""
         with self._lock:
             if self.world is None or self.counts is None or self.features is None:
                 raise RuntimeError("no world yet")
             self.accepted_since_fit = 0
-            return self.world, self.features, self.counts.copy(), self.last_fit, self.world_id
+            return (
+                self.world,
+                self.features,
+                self.counts.copy(),
+                self.last_fit,
+                self.last_fit_demonstrations,
+                self.world_id,
+            )
 
     def refit(self) -> RefitReport:
         """Fit on everything accepted so far, warm-started from the last good fit."""
         started = time.perf_counter()
         try:
-            world, features, counts, previous, world_id = self.snapshot()
+            world, features, counts, previous, fitted_on, world_id = self.snapshot()
         except RuntimeError as error:
             return RefitReport(False, str(error), 0, 0.0)
-        report = self._fit(world, features, counts, previous, world_id, started)
+        report = self._fit(world, features, counts, previous, fitted_on, world_id, started)
         with self._lock:
             self.history.append(report)
         return report
@@ -198,13 +208,15 @@ class OnlineLearner:
         features: np.ndarray,
         counts: DemonstrationCounts,
         previous: FitResult | None,
+        fitted_on: int,
         world_id: str,
         started: float,
     ) -> RefitReport:
         if counts.total == 0:
             return RefitReport(False, "no demonstrations yet", 0, 0.0)
         options = dict(self.options)
-        if self.warm_start and previous is not None and self.warm_start_allowed(counts.total):
+        warm = previous is not None and self.warm_start_allowed(counts.total, fitted_on)
+        if self.warm_start and warm:
             options["init"] = previous
         try:
             result = fit(self.algorithm, world.mdp, features, counts, seed=self.seed, **options)
