@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from lirl_ros.core import ObjectWorld, sample_demonstrations
@@ -31,16 +29,18 @@ def test_a_refit_after_the_data_more_than_doubled_starts_afresh() -> None:
     first = learner.refit()
     assert first.ok and first.evd > 10.0  # one demonstration: a poor reward
     feed(learner, demos[1:9])
-    assert not learner.warm_start_allowed(9)
+    assert not learner.warm_start_allowed(9, learner.last_fit_demonstrations)
     second = learner.refit()
     assert not learner.last_fit.info["warm_start"]  # 9 > 2 x 1: restarts, not the old basin
-    assert second.evd < 1.0
+    assert second.evd < 1.0 and learner.last_fit_demonstrations == 9
     feed(learner, demos[9:17])
-    assert learner.warm_start_allowed(17)
+    assert learner.warm_start_allowed(17, learner.last_fit_demonstrations)
     third = learner.refit()
     assert learner.last_fit.info["warm_start"] and third.evd < 1.0
-    # Without the rule the 9-demonstration refit continues from the 1-demonstration fit.
-    unlimited = OnlineLearner(algorithm="lirl", warm_start_growth=math.inf)
+    assert learner.last_fit_demonstrations == 17
+    assert learner.warm_start_allowed(34, 17) and not learner.warm_start_allowed(35, 17)
+    # Without the rule (0) the 9-demonstration refit continues from the 1-demonstration fit.
+    unlimited = OnlineLearner(algorithm="lirl", cold_refit_growth=0.0)
     unlimited.set_world(world, "w")
     feed(unlimited, demos[:1])
     unlimited.refit()

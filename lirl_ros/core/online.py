@@ -55,12 +55,15 @@ class OnlineLearner:
     seed: int = 0
     options: dict[str, Any] = field(default_factory=dict)
     warm_start: bool = True
-    #: A refit warm-starts from the last fit only while the demonstrations have grown by at most
-    #: this factor since it; beyond, it fits afresh (restarts included). A fit on one or two
-    #: demonstrations is a poor basin for many more: on the default session's 16x16 world,
-    #: LIRL refits every 8 demonstrations warm-started from a first fit on 1 stayed at EVD 7.3
-    #: up to 73 demonstrations, against 0.03-0.1 from a first fit on 8.
-    warm_start_growth: float = 2.0
+    #: Refit cold (restarts included, no warm start) when the demonstrations grew by more than
+    #: this factor since the last fit; 0 = always warm after the first fit. A warm start from a
+    #: fit on very few demonstrations is a poor basin for many more: on the default session's
+    #: 16x16 world, LIRL refits every 8 demonstrations, all warm after a first fit on 1, stayed
+    #: at EVD 7.3 up to 73 demonstrations, against 0.03-0.1 after a first fit on 8. Measured
+    #: against cold refits whenever the data doubled since the last *cold* fit: three default
+    #: sessions each ended at EVD 0.013 / 0.013 / 0.003 against 0.014 / 0.082 / 0.079 (a cold
+    #: restart often lands worse than refining the last basin further).
+    cold_refit_growth: float = 2.0
 
     def __post_init__(self) -> None:
         self._lock = threading.Lock()
@@ -165,12 +168,11 @@ class OnlineLearner:
         return self.counts.proficiencies, self.counts.n_demonstrations
 
     # ------------------------------------------------------------------ refit
-    def warm_start_allowed(self, n_demonstrations: int, fitted_on: int | None = None) -> bool:
-        """Whether a refit on n demonstrations may continue from a fit on `fitted_on` (the
-        last fit's by default); see warm_start_growth."""
-        if fitted_on is None:
-            fitted_on = self.last_fit_demonstrations
-        return n_demonstrations <= self.warm_start_growth * fitted_on
+    def warm_start_allowed(self, n_demonstrations: int, fitted_on: int) -> bool:
+        """Whether a refit on n demonstrations may continue from a fit on `fitted_on` (see
+        cold_refit_growth)."""
+        growth = self.cold_refit_growth
+        return growth <= 0 or n_demonstrations <= growth * fitted_on
 
     def snapshot(
         self,
@@ -215,8 +217,12 @@ class OnlineLearner:
         if counts.total == 0:
             return RefitReport(False, "no demonstrations yet", 0, 0.0)
         options = dict(self.options)
-        warm = previous is not None and self.warm_start_allowed(counts.total, fitted_on)
-        if self.warm_start and warm:
+        warm = (
+            self.warm_start
+            and previous is not None
+            and self.warm_start_allowed(counts.total, fitted_on)
+        )
+        if warm:
             options["init"] = previous
         try:
             result = fit(self.algorithm, world.mdp, features, counts, seed=self.seed, **options)

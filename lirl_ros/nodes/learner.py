@@ -9,11 +9,10 @@ Parameters:
       demonstrations arrived; 0 disables.
   refit_every_n (int, 16): refit as soon as this many new demonstrations arrived; 0 disables.
       With both 0 the learner only counts (ingest tests, benches).
-  cold_refit_growth (double, 0.0): also refit cold (no warm start) whenever the demonstrations
-      grew by this factor since the last cold fit; 0 = no such periodic cold refits. (The core
-      already fits cold whenever the demonstrations more than doubled since the last fit,
-      OnlineLearner.warm_start_growth, so an early fit on one or two demonstrations never
-      becomes the basin of all later ones.)
+  cold_refit_growth (double, 2.0): refit cold (no warm start) when the demonstrations grew by
+      more than this factor since the last fit, so that an early fit on one or two
+      demonstrations never becomes the basin of all later ones; 0 = always warm after the first
+      fit (OnlineLearner.cold_refit_growth).
   min_demonstrations (int, 1): no fit before this many accepted demonstrations.
   status_period (double, 1.0 s): how often /lirl/status is published besides after each fit.
   shutdown_timeout (double, 10.0 s): how long destroy_node waits for a running fit.
@@ -92,10 +91,10 @@ class Learner(Node):
         )
         self.declare_parameter(
             "cold_refit_growth",
-            0.0,
+            2.0,
             ParameterDescriptor(
-                description="refit cold (the first fit's restarts, no warm start) whenever the "
-                "demonstrations grew by this factor since the last cold fit (0 = never)",
+                description="refit cold (the first fit's restarts, no warm start) when the "
+                "demonstrations grew by more than this factor since the last fit (0 = never)",
                 floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e6, step=0.0)],
             ),
         )
@@ -154,7 +153,6 @@ class Learner(Node):
         self._completed = 0
         self._fitting = False
         self._last_fit_end = time.monotonic()
-        self._last_cold_n = 0
         self._publish_lock = threading.Lock()
         self._destroyed = False
 
@@ -191,7 +189,7 @@ class Learner(Node):
         self._refit_period = float(self._param("refit_period"))
         self._refit_every_n = int(self._param("refit_every_n"))
         self._min_demonstrations = int(self._param("min_demonstrations"))
-        self._cold_refit_growth = float(self._param("cold_refit_growth"))
+        self.core.cold_refit_growth = float(self._param("cold_refit_growth"))
         self._status_period = float(self._param("status_period"))
         self._shutdown_timeout = float(self._param("shutdown_timeout"))
 
@@ -320,24 +318,10 @@ class Learner(Node):
                     self._completed = max(self._completed, ticket)
                     self._done.notify_all()
 
-    def _cold_due(self) -> bool:
-        """A warm start from a fit on very few demonstrations can trap LIRL in a poor local
-        optimum for good; a cold refit each time the data grew by a factor gets it out."""
-        growth = self._cold_refit_growth
-        return (
-            growth > 0
-            and self.last_good is not None
-            and self.core.n_demonstrations >= growth * max(self._last_cold_n, 1)
-        )
-
     def _refit_once(self) -> None:
         world_id = self.core.world_id
-        cold = self._cold_due() or self.last_good is None
-        warm_start = self.core.warm_start
         self._fitting = True
         try:
-            if cold:
-                self.core.warm_start = False  # only this thread fits, so only it reads this
             report = self.core.refit()
         except Exception as error:  # noqa: BLE001 - a broken option must not kill the worker
             report = RefitReport(
@@ -347,11 +331,8 @@ class Learner(Node):
                 0.0,
             )
         finally:
-            self.core.warm_start = warm_start
             self._fitting = False
             self._last_fit_end = time.monotonic()
-        if cold and report.ok:
-            self._last_cold_n = report.n_demonstrations
         if self.core.world_id != world_id:
             return  # the world changed meanwhile: nothing here belongs to the new one
         self.last_report = report
