@@ -170,7 +170,8 @@ def test_layout_and_order(layout: str, seed: int) -> None:
         assert solver._triangles is not None  # no row swaps: the triangular fast path
 
 
-def test_grid_layouts_follow_the_bandwidth(monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize("layout", ["band"], indirect=True)  # sets the limit itself: once
+def test_grid_layouts_follow_the_bandwidth(layout: str, monkeypatch: pytest.MonkeyPatch) -> None:
     """Objectworld grids: band storage up to the measured crossover, SuperLU beyond it."""
     from lirl_ros.core import ObjectWorld
 

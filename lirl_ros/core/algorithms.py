@@ -143,25 +143,20 @@ def fit(
     return get_algorithm(name)(mdp, features, counts, **options)
 
 
-#: Not user options: the arguments every fit takes positionally, and seed / init, which the
-#: callers (lirl fit --seed, the learner's seed parameter and warm starts) pass themselves.
-_NOT_OPTIONS = {"mdp", "features", "counts", "seed", "init"}
-#: What a wrapper fixes itself: GPIRL is LIRL with these set.
-_FIXED_BY = {"gpirl": {"algorithm_name", "inducing_leverage"}, "lirl": {"algorithm_name"}}
+#: Not user options: the arguments every fit takes positionally, seed / init, which the
+#: callers (lirl fit --seed, the learner's seed parameter and warm starts) pass themselves, and
+#: the name a wrapper reports under (GPIRL's call of LIRL's fit).
+_NOT_OPTIONS = {"mdp", "features", "counts", "seed", "init", "algorithm_name"}
 
 
 def check_options(name: str, options: dict[str, Any]) -> None:
     """ValueError naming any option the algorithm does not take (every fit swallows **rest,
     so a misspelt option would otherwise be ignored without a word)."""
-    function = get_algorithm(name)
-    if name == "gpirl":  # fit_gpirl forwards everything to LIRL's fit
-        function = get_algorithm("lirl")
-    parameters = inspect.signature(function).parameters.values()
+    parameters = inspect.signature(get_algorithm(name)).parameters.values()
     known = {
         p.name
         for p in parameters
-        if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)
-        and p.name not in _NOT_OPTIONS | _FIXED_BY.get(name, set())
+        if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and p.name not in _NOT_OPTIONS
     }
     unknown = sorted(set(options) - known)
     if unknown:

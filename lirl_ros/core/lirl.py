@@ -19,6 +19,7 @@ SE-ARD.
 
 from __future__ import annotations
 
+import inspect
 import time
 from dataclasses import dataclass, field
 from typing import Literal
@@ -61,16 +62,12 @@ RestartScheme = Literal["toolkit", "single"]
 
 def robust_cholesky(matrix: np.ndarray, max_tries: int = 12) -> tuple[np.ndarray, float]:
     """Lower Cholesky factor, adding jitter (1e-10 x mean diagonal, x10 per try) if needed."""
-    factor, info = sla.lapack.dpotrf(matrix, lower=1, clean=1)
-    if info == 0:
-        return factor, 0.0
     scale = max(float(np.mean(np.diag(matrix))), 1e-300)
-    jitter = 1e-10 * scale
-    for _ in range(max_tries):
-        try:
-            return np.linalg.cholesky(matrix + jitter * np.eye(len(matrix))), jitter
-        except np.linalg.LinAlgError:
-            jitter *= 10.0
+    for jitter in [0.0] + [1e-10 * scale * 10.0**i for i in range(max_tries)]:
+        shifted = matrix + jitter * np.eye(len(matrix)) if jitter else matrix
+        factor, info = sla.lapack.dpotrf(shifted, lower=1, clean=1)
+        if info == 0:
+            return factor, jitter
     raise np.linalg.LinAlgError("kernel matrix is not positive definite even with jitter")
 
 
@@ -483,3 +480,14 @@ def fit_gpirl(
     options.pop("algorithm_name", None)
     options.pop("inducing_leverage", None)
     return fit(mdp, features, experts, algorithm_name="gpirl", inducing_leverage=1.0, **options)
+
+
+# GPIRL takes LIRL's options except the two it fixes: say so in its signature, which
+# algorithms.check_options (and help()) read.
+fit_gpirl.__signature__ = inspect.signature(fit).replace(  # type: ignore[attr-defined]
+    parameters=[
+        p
+        for p in inspect.signature(fit).parameters.values()
+        if p.name not in ("algorithm_name", "inducing_leverage")
+    ]
+)

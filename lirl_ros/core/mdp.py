@@ -432,12 +432,9 @@ class _BandLayout:
     def build(
         cls, successors: np.ndarray, order: np.ndarray, lower: int, upper: int
     ) -> _BandLayout:
-        n_states, n_actions, k = successors.shape
-        rank = np.empty(n_states, dtype=np.int64)
-        rank[order] = np.arange(n_states)
+        n_states = successors.shape[0]
         height = 2 * lower + upper + 1
-        columns = rank[np.repeat(np.arange(n_states), n_actions * k)]
-        rows = rank[successors.ravel()]
+        rows, columns = _permuted_entries(successors, order)
         positions, slot = np.unique(
             columns * height + lower + upper + rows - columns, return_inverse=True
         )
@@ -463,13 +460,21 @@ class _BandLayout:
         return BandedLU(band, self.lower, self.upper, self.order)
 
 
-def _bandwidths(successors: np.ndarray, order: np.ndarray) -> tuple[int, int]:
-    """(lower, upper) bandwidth of A = I - gamma P_pi^T in a symmetric order."""
+def _permuted_entries(
+    successors: np.ndarray, order: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Row and column in A[order][:, order] of each (s, a, k) successor entry of A: entry
+    (s', s) of A = I - gamma P_pi^T, s' the successor."""
     n_states, n_actions, k = successors.shape
     rank = np.empty(n_states, dtype=np.int64)
     rank[order] = np.arange(n_states)
-    columns = rank[np.repeat(np.arange(n_states), n_actions * k)]
-    offsets = rank[successors.ravel()] - columns
+    return rank[successors.ravel()], rank[np.repeat(np.arange(n_states), n_actions * k)]
+
+
+def _bandwidths(successors: np.ndarray, order: np.ndarray) -> tuple[int, int]:
+    """(lower, upper) bandwidth of A = I - gamma P_pi^T in a symmetric order."""
+    rows, columns = _permuted_entries(successors, order)
+    offsets = rows - columns
     return int(offsets.max(initial=0)), int(-offsets.min(initial=0))
 
 
@@ -563,18 +568,18 @@ class WarmSoftSolver:
         occupancy of the same start: the policy itself is only as exact as the soft solve
         (tol), so a tighter linear solve would not make the gradient more exact.
         """
-        x = self._refine_occupancy(policy, start)
-        self._occupancy = (np.array(start, dtype=np.float64), x.copy())  # callers may write
+        same_start = self._occupancy is not None and np.array_equal(self._occupancy[0], start)
+        x = self._refine_occupancy(policy, start, self._occupancy[1] if same_start else None)
+        kept_start = self._occupancy[0] if same_start else np.array(start, dtype=np.float64)
+        self._occupancy = (kept_start, x.copy())  # a copy: callers may write to theirs
         return x
 
-    def _refine_occupancy(self, policy: np.ndarray, start: np.ndarray) -> np.ndarray:
+    def _refine_occupancy(
+        self, policy: np.ndarray, start: np.ndarray, guess: np.ndarray | None
+    ) -> np.ndarray:
         if self._factor is None:
             return self._refactor(policy).solve(start)
-        last = self._occupancy
-        if last is not None and last[0].shape == start.shape and np.array_equal(last[0], start):
-            x = last[1]
-        else:
-            x = self._factor.solve(start)
+        x = self._factor.solve(start) if guess is None else guess
         scale = max(float(np.max(np.abs(start))), 1e-300)
         threshold = max(OCCUPANCY_RTOL * self.tol, 1e-14) * scale
         previous = np.inf
