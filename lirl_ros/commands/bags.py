@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from lirl_ros.commands import CommandError
+from lirl_ros.commands import CommandError, fit_options
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -137,7 +137,6 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 def _replay_offline(args: argparse.Namespace) -> int:
     from lirl_ros.bags import BagError
-    from lirl_ros.core.algorithms import parse_options
     from lirl_ros.replay_offline import (
         EvdRow,
         OfflineOptions,
@@ -149,12 +148,8 @@ def _replay_offline(args: argparse.Namespace) -> int:
 
     if args.clock or args.keep_alive:
         raise CommandError("--clock and --keep-alive apply to DDS replay, not --offline")
-    try:
-        fit_options = parse_options(args.option, args.algorithm)
-    except ValueError as error:
-        raise CommandError(f"--option: {error}") from error
     options = OfflineOptions(
-        algorithm=args.algorithm, options=fit_options, seed=args.seed,
+        algorithm=args.algorithm, options=fit_options(args.option, args.algorithm), seed=args.seed,
         warm_start=not args.no_warm_start, topics=args.topics,
         refit_every=0 if args.no_refit else args.refit_every, final_refit=not args.no_refit,
     )

@@ -7,7 +7,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from lirl_ros.commands import CommandError
+from lirl_ros.commands import CommandError, fit_options
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -49,17 +49,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _options(pairs: list[str]) -> dict[str, dict]:
     """ALGORITHM.KEY=VALUE pairs to {algorithm: {key: value}}."""
-    from lirl_ros.core.algorithms import parse_options
-
     options: dict[str, dict] = {}
     for pair in pairs:
         algorithm, dot, rest = pair.partition(".")
         if not dot or not rest:
             raise CommandError(f"--option expects ALGORITHM.KEY=VALUE, got {pair!r}")
-        try:
-            options.setdefault(algorithm, {}).update(parse_options([rest], algorithm))
-        except ValueError as error:
-            raise CommandError(f"--option: {error}") from error
+        options.setdefault(algorithm, {}).update(fit_options([rest], algorithm))
     return options
 
 

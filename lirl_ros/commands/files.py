@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from lirl_ros.commands import CommandError
+from lirl_ros.commands import CommandError, fit_options
 from lirl_ros.core import (
     ALGORITHMS,
     DemonstrationCounts,
@@ -20,7 +20,6 @@ from lirl_ros.core import (
     sample_demonstrations,
 )
 from lirl_ros.core import io as lio
-from lirl_ros.core.algorithms import parse_options
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -76,13 +75,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     evd.set_defaults(handler=cmd_evd)
 
 
-def _parse_options(pairs: list[str], algorithm: str | None = None) -> dict[str, Any]:
-    try:
-        return parse_options(pairs, algorithm)
-    except ValueError as error:
-        raise CommandError(f"--option: {error}") from error
-
-
 def cmd_world(args: argparse.Namespace) -> int:
     try:
         world = ObjectWorld.generate(
@@ -135,7 +127,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
     counts = DemonstrationCounts.from_demonstrations(
         demos, problem.mdp.n_states, problem.mdp.n_actions, problem.mdp.discount
     )
-    options = _parse_options(args.option, args.algorithm)
+    options = fit_options(args.option, args.algorithm)
     try:
         result = fit(
             args.algorithm, problem.mdp, problem.features, counts, seed=args.seed, **options

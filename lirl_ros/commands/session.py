@@ -19,7 +19,7 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-from lirl_ros.commands import CommandError
+from lirl_ros.commands import CommandError, fit_options
 
 DEFAULT_DEMOS = 80
 
@@ -107,15 +107,11 @@ def attach_extra_nodes(session: Any, args: argparse.Namespace) -> None:
 
 
 def _config(args: argparse.Namespace) -> Any:
-    from lirl_ros.core.algorithms import parse_options
     from lirl_ros.session import SessionConfig
 
     if any(" " in pair or "," in pair for pair in args.option):
         raise CommandError("--option expects KEY=VALUE without spaces or commas")
-    try:
-        parse_options(args.option, args.algorithm)  # as the learner parses the joined string
-    except ValueError as error:
-        raise CommandError(f"--option: {error}") from error
+    fit_options(args.option, args.algorithm)  # as the learner parses the joined string
     demos = args.demos if args.demos is not None else (
         None if args.duration is not None else DEFAULT_DEMOS)
     config = SessionConfig(
