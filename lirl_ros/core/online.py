@@ -55,14 +55,15 @@ class OnlineLearner:
     seed: int = 0
     options: dict[str, Any] = field(default_factory=dict)
     warm_start: bool = True
-    #: Refit cold (restarts included, no warm start) when the demonstrations grew by more than
-    #: this factor since the last fit; 0 = always warm after the first fit. A warm start from a
+    #: Refit cold (restarts included, no warm start) whenever the demonstrations grew by this
+    #: factor since the last cold fit; 0 = always warm after the first fit. A warm start from a
     #: fit on very few demonstrations is a poor basin for many more: on the default session's
     #: 16x16 world, LIRL refits every 8 demonstrations, all warm after a first fit on 1, stayed
-    #: at EVD 7.3 up to 73 demonstrations, against 0.03-0.1 after a first fit on 8. Measured
-    #: against cold refits whenever the data doubled since the last *cold* fit: three default
-    #: sessions each ended at EVD 0.013 / 0.013 / 0.003 against 0.014 / 0.082 / 0.079 (a cold
-    #: restart often lands worse than refining the last basin further).
+    #: at EVD 7.3 up to 73 demonstrations, against 0.03-0.1 after a first fit on 8. Counting
+    #: from the last *cold* fit keeps working however often the learner refits: a rule "more
+    #: than doubled since the last fit" never fires at a refit every 2 demonstrations (the
+    #: pipeline test stayed at EVD 6.3 with it), though on three default sessions (a refit
+    #: every 8) it ended at 0.013 / 0.013 / 0.003 against this rule's 0.014 / 0.082 / 0.079.
     cold_refit_growth: float = 2.0
 
     def __post_init__(self) -> None:
@@ -74,7 +75,7 @@ class OnlineLearner:
         self._evd_reference: EVDReference | None = None  # of true_reward, built on first use
         self.counts: DemonstrationCounts | None = None
         self.last_fit: FitResult | None = None
-        self.last_fit_demonstrations = 0
+        self.last_cold_demonstrations = 0  # demonstrations of the last cold fit
         self.reward: np.ndarray | None = None
         self.variance: np.ndarray | None = None
         self.rejected: Counter[str] = Counter()
@@ -96,7 +97,7 @@ class OnlineLearner:
             mdp = world.mdp
             self.counts = DemonstrationCounts(mdp.n_states, mdp.n_actions, mdp.discount)
             self.last_fit = None
-            self.last_fit_demonstrations = 0
+            self.last_cold_demonstrations = 0
             self.reward = None
             self.variance = None
             self.accepted_since_fit = 0
@@ -168,17 +169,17 @@ class OnlineLearner:
         return self.counts.proficiencies, self.counts.n_demonstrations
 
     # ------------------------------------------------------------------ refit
-    def warm_start_allowed(self, n_demonstrations: int, fitted_on: int) -> bool:
-        """Whether a refit on n demonstrations may continue from a fit on `fitted_on` (see
-        cold_refit_growth)."""
+    def warm_start_allowed(self, n_demonstrations: int, last_cold: int) -> bool:
+        """Whether a refit on n demonstrations may continue from the last fit, given the
+        demonstrations of the last cold fit (see cold_refit_growth)."""
         growth = self.cold_refit_growth
-        return growth <= 0 or n_demonstrations <= growth * fitted_on
+        return growth <= 0 or n_demonstrations < growth * max(last_cold, 1)
 
     def snapshot(
         self,
     ) -> tuple[ObjectWorld, np.ndarray, DemonstrationCounts, FitResult | None, int, str]:
-        """A consistent copy of what a refit needs (the last fit with the number of
-        demonstrations it saw), so fitting runs outside the lock."""
+        """A consistent copy of what a refit needs (with the demonstrations of the last cold
+        fit), so fitting runs outside the lock."""
         with self._lock:
             if self.world is None or self.counts is None or self.features is None:
                 raise RuntimeError("no world yet")
@@ -188,7 +189,7 @@ class OnlineLearner:
                 self.features,
                 self.counts.copy(),
                 self.last_fit,
-                self.last_fit_demonstrations,
+                self.last_cold_demonstrations,
                 self.world_id,
             )
 
@@ -196,10 +197,10 @@ class OnlineLearner:
         """Fit on everything accepted so far, warm-started from the last good fit."""
         started = time.perf_counter()
         try:
-            world, features, counts, previous, fitted_on, world_id = self.snapshot()
+            world, features, counts, previous, last_cold, world_id = self.snapshot()
         except RuntimeError as error:
             return RefitReport(False, str(error), 0, 0.0)
-        report = self._fit(world, features, counts, previous, fitted_on, world_id, started)
+        report = self._fit(world, features, counts, previous, last_cold, world_id, started)
         with self._lock:
             self.history.append(report)
         return report
@@ -210,7 +211,7 @@ class OnlineLearner:
         features: np.ndarray,
         counts: DemonstrationCounts,
         previous: FitResult | None,
-        fitted_on: int,
+        last_cold: int,
         world_id: str,
         started: float,
     ) -> RefitReport:
@@ -220,7 +221,7 @@ class OnlineLearner:
         warm = (
             self.warm_start
             and previous is not None
-            and self.warm_start_allowed(counts.total, fitted_on)
+            and self.warm_start_allowed(counts.total, last_cold)
         )
         if warm:
             options["init"] = previous
@@ -249,7 +250,8 @@ class OnlineLearner:
                     time.perf_counter() - started,
                 )
             self.last_fit = result
-            self.last_fit_demonstrations = counts.total
+            if not warm:
+                self.last_cold_demonstrations = counts.total
             self.reward = result.reward
             self.variance = result.variance
             reference, truth = self._evd_reference, self.true_reward

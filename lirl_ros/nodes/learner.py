@@ -9,8 +9,8 @@ Parameters:
       demonstrations arrived; 0 disables.
   refit_every_n (int, 16): refit as soon as this many new demonstrations arrived; 0 disables.
       With both 0 the learner only counts (ingest tests, benches).
-  cold_refit_growth (double, 2.0): refit cold (no warm start) when the demonstrations grew by
-      more than this factor since the last fit, so that an early fit on one or two
+  cold_refit_growth (double, 2.0): refit cold (no warm start) whenever the demonstrations
+      grew by this factor since the last cold fit, so that an early fit on one or two
       demonstrations never becomes the basin of all later ones; 0 = always warm after the first
       fit (OnlineLearner.cold_refit_growth).
   min_demonstrations (int, 1): no fit before this many accepted demonstrations.
@@ -93,8 +93,8 @@ class Learner(Node):
             "cold_refit_growth",
             2.0,
             ParameterDescriptor(
-                description="refit cold (the first fit's restarts, no warm start) when the "
-                "demonstrations grew by more than this factor since the last fit (0 = never)",
+                description="refit cold (the first fit's restarts, no warm start) whenever the "
+                "demonstrations grew by this factor since the last cold fit (0 = never)",
                 floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e6, step=0.0)],
             ),
         )
