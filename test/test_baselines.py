@@ -158,7 +158,7 @@ def test_linear_baselines_warm_start_from_a_matching_linear_fit(
     world, features, positive_counts
 ) -> None:
     """init= continues from an earlier linear fit's weights, and only from a matching one."""
-    from lirl_ros.core.algorithms import FitResult, LinearRewardModel, warm_linear_weights
+    from lirl_ros.core.results import FitResult, LinearRewardModel, warm_linear_weights
 
     earlier = FitResult(np.zeros(3), "x", model=LinearRewardModel(np.arange(4.0)))
     weights = warm_linear_weights(earlier, 4)

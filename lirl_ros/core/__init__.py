@@ -3,7 +3,7 @@
 Nothing here imports rclpy; ``from lirl_ros.core import ...`` works in any Python.
 """
 
-from .algorithms import ALGORITHMS, FitResult, LinearRewardModel, fit, get_algorithm
+from .algorithms import ALGORITHMS, fit, get_algorithm
 from .demos import (
     Demonstration,
     DemonstrationCounts,
@@ -17,6 +17,7 @@ from .evd import EVDReference, EVDResult, evd, expected_value_difference
 from .likelihood import soft_log_likelihood
 from .mdp import MDP, HardSolution, SoftSolution
 from .objectworld import ObjectWorld
+from .results import FitResult, LinearRewardModel
 
 __all__ = [
     "ALGORITHMS",

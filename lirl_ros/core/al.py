@@ -34,19 +34,8 @@ no negative demonstrations SAL is max-margin AL. The reported reward is the fina
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
-from .algorithms import (
-    FitResult,
-    LinearRewardModel,
-    linear_fit_result,
-    positive_demonstrations,
-    warm_linear_weights,
-)
-from .demos import DemonstrationCounts
-from .mdp import MDP
 from .planning import (
     PolicySolution,
     demonstration_statistics,
@@ -54,171 +43,177 @@ from .planning import (
     policy_visits,
     simplex_least_squares,
 )
+from .results import FitResult, IRLProblem, LinearRewardModel, irl_algorithm, warm_linear_weights
 
 __all__ = ["fit", "fit_supervised"]
 
 
-class _FeatureExpectations:
-    """mu(pi) of the optimal policy of a linear reward, matched to the positive demos."""
+class _Policies:
+    """The policies generated so far: each one's w and feature expectations mu(pi), the
+    latter matched to the positive demonstrations (mu_E = ``expert``)."""
 
-    def __init__(
-        self, mdp: MDP, features: np.ndarray, counts: DemonstrationCounts, horizon: str
-    ) -> None:
-        positive = positive_demonstrations(counts, "apprenticeship learning")
-        self.mdp = mdp
-        self.features = features
-        self.stats = demonstration_statistics(positive, horizon)
-        self.expert = features.T @ self.stats.visits
-        self.transition_t = mdp.transition_t
+    def __init__(self, problem: IRLProblem, horizon: str) -> None:
+        self.mdp = problem.mdp
+        self.features = problem.features
+        self.stats = demonstration_statistics(problem.positive("apprenticeship learning"), horizon)
+        self.expert = self.features.T @ self.stats.visits
+        self.transition_t = self.mdp.transition_t
+        self.weights: list[np.ndarray] = []
+        self.mus: list[np.ndarray] = []
         self._last: PolicySolution | None = None
 
-    def of_weights(self, w: np.ndarray) -> np.ndarray:
+    def add(self, w: np.ndarray) -> np.ndarray:
+        """Plan the optimal policy of w . phi (warm-started) and keep w and its mu."""
         self._last = policy_iteration(self.mdp, self.features @ w, self._last)
         visits, _ = policy_visits(
             self.transition_t, self._last.policy, self.stats.start, self.stats.weights
         )
-        return self.features.T @ visits
+        self.weights.append(w)
+        self.mus.append(self.features.T @ visits)
+        return self.mus[-1]
+
+    def select(self, select: str) -> tuple[int, np.ndarray]:
+        """Index of the reported w (option ``select``) and the policies' mixture weights."""
+        points = np.column_stack(self.mus)
+        mixture = simplex_least_squares(points, self.expert)
+        if select == "last":
+            return len(self.weights) - 1, mixture
+        if select == "closest":
+            distances = np.linalg.norm(points - self.expert[:, None], axis=0)
+            return int(np.argmin(distances)), mixture
+        return int(np.argmax(mixture)), mixture
 
 
-def _initial_weights(n_features: int, seed: int, init: FitResult | None) -> np.ndarray:
-    weights = warm_linear_weights(init, n_features)
-    return np.random.default_rng(seed).random(n_features) if weights is None else weights
+class _Projection:
+    """Abbeel & Ng's projection: mu_bar steps toward mu_E, w = mu_E - mu_bar, t = |w|; stops
+    when t < epsilon or t stops changing (within tol)."""
+
+    def __init__(self, epsilon: float) -> None:
+        self.epsilon = epsilon
+
+    def __call__(
+        self, policies: _Policies, max_iterations: int, tol: float
+    ) -> tuple[int, float, bool]:
+        """(iterations, margin t, converged), adding each new w's policy to policies."""
+        mu_e, mu_bar = policies.expert, policies.mus[0]
+        margin = np.inf
+        for iteration in range(1, max_iterations + 1):
+            if iteration > 1:
+                step = policies.mus[-1] - mu_bar
+                denom = float(step @ step)
+                if denom > 0:
+                    mu_bar = mu_bar + (float(step @ (mu_e - mu_bar)) / denom) * step
+            w = mu_e - mu_bar
+            previous, margin = margin, float(np.linalg.norm(w))
+            if margin <= self.epsilon or abs(previous - margin) <= tol:
+                return len(policies.weights) - 1, margin, True
+            policies.add(w)
+        return len(policies.weights) - 1, margin, False
+
+    def info(self, policies: _Policies, w: np.ndarray) -> dict[str, object]:
+        return {}
 
 
-def _check_select(select: str) -> None:
+class _MaxMargin:
+    """SAL's step: w is the min-norm point of conv{mu_E - mu_i, (mu_E - mu_g) / kappa}; stops
+    when the best response violates no constraint (within tol) or t stops changing."""
+
+    def __init__(self, problem: IRLProblem, negative_margin: float) -> None:
+        if negative_margin <= 0:
+            raise ValueError(f"negative_margin must be positive, got {negative_margin}")
+        self.negative = problem.counts.subset(lambda level: level < 0)
+        self.mu_neg = self.negative.feature_expectations(problem.features)  # (groups, F)
+        self.negative_margin = negative_margin
+
+    def __call__(
+        self, policies: _Policies, max_iterations: int, tol: float
+    ) -> tuple[int, float, bool]:
+        """(iterations, margin t, converged), adding each new w's policy to policies."""
+        mu_e = policies.expert
+        negative_columns = [(mu_e - mu) / self.negative_margin for mu in self.mu_neg]
+        margin, iteration = 0.0, 0
+        for iteration in range(1, max_iterations + 1):
+            diffs = np.column_stack(negative_columns + [mu_e - mu for mu in policies.mus])
+            point = diffs @ simplex_least_squares(diffs, np.zeros(len(mu_e)))
+            previous, margin = margin, float(np.linalg.norm(point))
+            if margin <= 1e-12:  # mu_E lies inside the hull: no separating direction is left
+                return iteration, margin, True
+            w = point / margin
+            if iteration > 1 and abs(previous - margin) <= tol:
+                return iteration, margin, True
+            if (
+                float(w @ (mu_e - policies.add(w))) >= margin - tol
+            ):  # the best response violates nothing
+                return iteration, margin, True
+        return iteration, margin, False
+
+    def info(self, policies: _Policies, w: np.ndarray) -> dict[str, object]:
+        return {
+            "negative_demonstrations_used": self.negative.total,
+            "negative_margins": [float(w @ (policies.expert - mu)) for mu in self.mu_neg],
+        }
+
+
+def _apprenticeship(
+    problem: IRLProblem,
+    search: _Projection | _MaxMargin,
+    *,
+    max_iterations: int,
+    tol: float,
+    select: str,
+    horizon: str,
+) -> FitResult:
+    """AL and SAL alike: the initial policy, the method's search, the reported w (select)."""
     if select not in ("max_weight", "last", "closest"):
         raise ValueError(f"select must be 'max_weight', 'last' or 'closest', got {select!r}")
+    policies = _Policies(problem, horizon)
+    first = warm_linear_weights(problem.init, problem.n_features)
+    if first is None:
+        first = np.random.default_rng(problem.seed).random(problem.n_features)
+    policies.add(first)
+    iterations, margin, converged = search(policies, max_iterations, tol)
+    chosen, mixture = policies.select(select)
+    w = np.array(policies.weights[chosen], dtype=np.float64)
+    return problem.linear_result(
+        LinearRewardModel(w, 0.0),
+        iterations=iterations,
+        objective=margin,
+        converged=converged,
+        info={
+            "demonstrations_used": policies.stats.n_demonstrations,
+            "select": select,
+            "chosen": chosen,
+            "mixture": mixture,
+            "margin": margin,
+            **search.info(policies, w),
+        },
+    )
 
 
-def _select(
-    select: str, weights: list[np.ndarray], mus: list[np.ndarray], mu_e: np.ndarray
-) -> tuple[int, np.ndarray]:
-    """Index of the reported w among the generated ones, and the policies' mixture weights."""
-    points = np.column_stack(mus)
-    mixture = simplex_least_squares(points, mu_e)
-    if select == "last":
-        return len(weights) - 1, mixture
-    if select == "closest":
-        return int(np.argmin(np.linalg.norm(points - mu_e[:, None], axis=0))), mixture
-    return int(np.argmax(mixture)), mixture
-
-
+@irl_algorithm("al")
 def fit(
-    mdp: MDP,
-    features: np.ndarray,
-    counts: DemonstrationCounts,
+    problem: IRLProblem,
     *,
-    seed: int = 0,
-    init: FitResult | None = None,
     max_iterations: int = 100,
     epsilon: float = 1e-3,
     tol: float = 1e-4,
     select: str = "max_weight",
     horizon: str = "matched",
-    **_: object,
 ) -> FitResult:
     """Abbeel & Ng's projection method on the positive demonstrations."""
-    _check_select(select)
-    started = time.perf_counter()
-    features = np.asarray(features, dtype=np.float64)
-    fe = _FeatureExpectations(mdp, features, counts, horizon)
-    mu_e = fe.expert
-    weights = [_initial_weights(features.shape[1], seed, init)]
-    mus = [fe.of_weights(weights[0])]
-    mu_bar = mus[0]
-    margin, converged = np.inf, False
-    for iteration in range(1, max_iterations + 1):
-        if iteration > 1:
-            step = mus[-1] - mu_bar
-            denom = float(step @ step)
-            if denom > 0:
-                mu_bar = mu_bar + (float(step @ (mu_e - mu_bar)) / denom) * step
-        w = mu_e - mu_bar
-        previous, margin = margin, float(np.linalg.norm(w))
-        if margin <= epsilon or abs(previous - margin) <= tol:
-            converged = True
-            break
-        weights.append(w)
-        mus.append(fe.of_weights(w))
-    chosen, mixture = _select(select, weights, mus, mu_e)
-    return linear_fit_result(
-        "al",
-        features,
-        LinearRewardModel(np.array(weights[chosen], dtype=np.float64), 0.0),
-        started,
-        iterations=len(weights) - 1,
-        objective=margin,
-        converged=converged,
-        info={
-            "demonstrations_used": fe.stats.n_demonstrations,
-            "select": select,
-            "chosen": chosen,
-            "mixture": mixture,
-            "margin": margin,
-        },
+    return _apprenticeship(
+        problem,
+        _Projection(epsilon),
+        max_iterations=max_iterations,
+        tol=tol,
+        select=select,
+        horizon=horizon,
     )
 
 
+@irl_algorithm("sal", extends=fit, without=("epsilon",))
 def fit_supervised(
-    mdp: MDP,
-    features: np.ndarray,
-    counts: DemonstrationCounts,
-    *,
-    seed: int = 0,
-    init: FitResult | None = None,
-    max_iterations: int = 100,
-    tol: float = 1e-4,
-    negative_margin: float = 1.0,
-    select: str = "max_weight",
-    horizon: str = "matched",
-    **_: object,
+    problem: IRLProblem, *, negative_margin: float = 1.0, **options: object
 ) -> FitResult:
-    """SAL: max-margin AL with the negative groups' feature expectations as extra constraints."""
-    _check_select(select)
-    if negative_margin <= 0:
-        raise ValueError(f"negative_margin must be positive, got {negative_margin}")
-    started = time.perf_counter()
-    features = np.asarray(features, dtype=np.float64)
-    fe = _FeatureExpectations(mdp, features, counts, horizon)
-    mu_e = fe.expert
-    negative = counts.subset(lambda level: level < 0)
-    mu_neg = negative.feature_expectations(features)  # (groups, F)
-    weights = [_initial_weights(features.shape[1], seed, init)]
-    mus = [fe.of_weights(weights[0])]
-    negative_columns = [(mu_e - mu) / negative_margin for mu in mu_neg]
-    margin, converged, iteration = 0.0, False, 0
-    for iteration in range(1, max_iterations + 1):
-        diffs = np.column_stack(negative_columns + [mu_e - mu for mu in mus])
-        point = diffs @ simplex_least_squares(diffs, np.zeros(len(mu_e)))
-        previous, margin = margin, float(np.linalg.norm(point))
-        if margin <= 1e-12:  # mu_E lies inside the hull: no separating direction is left
-            converged = True
-            break
-        w = point / margin
-        if iteration > 1 and abs(previous - margin) <= tol:
-            converged = True
-            break
-        weights.append(w)
-        mus.append(fe.of_weights(w))
-        if float(w @ (mu_e - mus[-1])) >= margin - tol:  # the best response violates nothing
-            converged = True
-            break
-    chosen, mixture = _select(select, weights, mus, mu_e)
-    return linear_fit_result(
-        "sal",
-        features,
-        LinearRewardModel(np.array(weights[chosen], dtype=np.float64), 0.0),
-        started,
-        iterations=iteration,
-        objective=margin,
-        converged=converged,
-        info={
-            "demonstrations_used": fe.stats.n_demonstrations,
-            "negative_demonstrations_used": negative.total,
-            "margin": margin,
-            "select": select,
-            "chosen": chosen,
-            "mixture": mixture,
-            "negative_margins": [float(weights[chosen] @ (mu_e - mu)) for mu in mu_neg],
-        },
-    )
+    """SAL: max-margin AL (AL's options but epsilon), the negatives as extra constraints."""
+    return _apprenticeship(problem, _MaxMargin(problem, negative_margin), **options)  # type: ignore[arg-type]

@@ -1,8 +1,9 @@
-"""The algorithm registry and the result every IRL algorithm returns.
+"""The algorithm registry: user-facing names to fit functions, and the one check of options.
 
 Every algorithm is a module exposing ``fit(mdp, features, counts, *, seed=0, init=None,
-**options) -> FitResult``; this registry maps user-facing names (``lirl fit --algorithm``, the
-learner's ``algorithm`` parameter, ``lirl bench table2``) to them, imported lazily.
+**options) -> FitResult`` (``results.irl_algorithm`` gives it that signature); this registry
+maps user-facing names (``lirl fit --algorithm``, the learner's ``algorithm`` parameter,
+``lirl bench table2``) to them, imported lazily. Nothing imports this module back.
 """
 
 from __future__ import annotations
@@ -10,102 +11,24 @@ from __future__ import annotations
 import importlib
 import inspect
 import json
-import time
-from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field
-from typing import Any, Protocol
+from collections.abc import Iterable
+from typing import Any
 
 import numpy as np
 
 from .demos import DemonstrationCounts
 from .mdp import MDP
+from .results import FitFunction, FitResult
 
 __all__ = [
     "ALGORITHMS",
-    "FitResult",
-    "LinearRewardModel",
-    "RewardModel",
     "check_options",
     "fit",
     "get_algorithm",
-    "linear_fit_result",
     "parse_options",
-    "positive_demonstrations",
-    "warm_linear_weights",
+    "validate_algorithm",
 ]
 
-
-class RewardModel(Protocol):
-    """Anything that maps a feature matrix (S x F) to a reward (S,)."""
-
-    def predict(self, features: np.ndarray) -> np.ndarray: ...
-
-
-@dataclass
-class LinearRewardModel:
-    """r = features @ weights + bias: the model of every linear baseline."""
-
-    weights: np.ndarray
-    bias: float = 0.0
-
-    def predict(self, features: np.ndarray) -> np.ndarray:
-        return np.asarray(features, dtype=np.float64) @ self.weights + self.bias
-
-
-@dataclass
-class FitResult:
-    """A learned reward over the training MDP's states, and how the fit went."""
-
-    reward: np.ndarray
-    algorithm: str
-    seconds: float = 0.0
-    iterations: int = 0
-    objective: float = float("nan")
-    converged: bool = True
-    model: Any = None
-    variance: np.ndarray | None = None
-    info: dict[str, Any] = field(default_factory=dict)
-
-    def predict(self, features: np.ndarray) -> np.ndarray:
-        """Reward for another feature matrix (transfer to a new world)."""
-        if self.model is None:
-            raise ValueError(f"{self.algorithm} learned a per-state reward; it cannot transfer")
-        return self.model.predict(features)
-
-
-def positive_demonstrations(counts: DemonstrationCounts, algorithm: str) -> DemonstrationCounts:
-    """The proficiency > 0 groups, which positive-only baselines learn from; none is an error."""
-    positive = counts.subset(lambda level: level > 0)
-    if positive.total == 0:
-        raise ValueError(f"{algorithm} needs demonstrations with proficiency > 0")
-    return positive
-
-def warm_linear_weights(init: FitResult | None, n_features: int) -> np.ndarray | None:
-    """A copy of an earlier linear fit's weights when it has n_features of them, else None."""
-    model = None if init is None else init.model
-    if isinstance(model, LinearRewardModel) and model.weights.shape == (n_features,):
-        return np.array(model.weights, dtype=np.float64)
-    return None
-
-
-def linear_fit_result(
-    algorithm: str,
-    features: np.ndarray,
-    model: LinearRewardModel,
-    started: float,
-    **fields: Any,
-) -> FitResult:
-    """The FitResult of a linear baseline: its reward on features, wall seconds since started."""
-    return FitResult(
-        reward=model.predict(features),
-        algorithm=algorithm,
-        seconds=time.perf_counter() - started,
-        model=model,
-        **fields,
-    )
-
-
-FitFunction = Callable[..., FitResult]
 
 #: name -> (module, function). GPIRL is LIRL restricted to positive demonstrations.
 ALGORITHMS: dict[str, tuple[str, str]] = {
@@ -139,19 +62,24 @@ def fit(
     counts: DemonstrationCounts,
     **options: Any,
 ) -> FitResult:
-    """Fit the named algorithm; every entry point (CLI, learner, bench) goes through here."""
-    return get_algorithm(name)(mdp, features, counts, **options)
+    """Fit the named algorithm; every entry point (CLI, learner, bench) goes through here.
+
+    seed and init are the fit's inputs; the other options are checked first
+    (validate_algorithm): a misspelt one is a ValueError, not ignored.
+    """
+    inputs = {key: options.pop(key) for key in ("seed", "init") if key in options}
+    checked = validate_algorithm(name, options)
+    return get_algorithm(name)(mdp, features, counts, **inputs, **checked)
 
 
-#: Not user options: the arguments every fit takes positionally, seed / init, which the
-#: callers (lirl fit --seed, the learner's seed parameter and warm starts) pass themselves, and
-#: the name a wrapper reports under (GPIRL's call of LIRL's fit).
-_NOT_OPTIONS = {"mdp", "features", "counts", "seed", "init", "algorithm_name"}
+#: Not user options: the fit's inputs, which the callers (lirl fit --seed, the learner's seed
+#: parameter and warm starts) pass themselves.
+_NOT_OPTIONS = {"mdp", "features", "counts", "seed", "init"}
 
 
-def check_options(name: str, options: dict[str, Any]) -> None:
-    """ValueError naming any option the algorithm does not take (every fit swallows **rest,
-    so a misspelt option would otherwise be ignored without a word)."""
+def validate_algorithm(name: str, options: dict[str, Any]) -> dict[str, Any]:
+    """The options of a fit of `name` (a copy), after checking both: the one place a name and
+    its options are validated (ValueError naming an unknown algorithm or option)."""
     parameters = inspect.signature(get_algorithm(name)).parameters.values()
     known = {
         p.name
@@ -164,6 +92,12 @@ def check_options(name: str, options: dict[str, Any]) -> None:
             f"{name} has no option {', '.join(map(repr, unknown))}; "
             f"its options: {', '.join(sorted(known))}"
         )
+    return dict(options)
+
+
+def check_options(name: str, options: dict[str, Any]) -> None:
+    """ValueError naming an unknown algorithm or any option it does not take (validate_algorithm)."""
+    validate_algorithm(name, options)
 
 
 def parse_options(pairs: str | Iterable[str], algorithm: str | None = None) -> dict[str, Any]:

@@ -31,14 +31,11 @@ posterior variance.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
-from .algorithms import FitResult, LinearRewardModel, positive_demonstrations, warm_linear_weights
-from .demos import DemonstrationCounts
 from .mdp import MDP
 from .planning import PolicySolution, _Factor, boltzmann_log_likelihood, policy_iteration
+from .results import FitResult, IRLProblem, LinearRewardModel, irl_algorithm, warm_linear_weights
 
 __all__ = ["fit", "BoltzmannLikelihood"]
 
@@ -70,13 +67,10 @@ def _log_prior(theta: np.ndarray | float, prior: str, scale: float) -> np.ndarra
     return -np.abs(theta) / scale
 
 
+@irl_algorithm("birl")
 def fit(
-    mdp: MDP,
-    features: np.ndarray,
-    counts: DemonstrationCounts,
+    problem: IRLProblem,
     *,
-    seed: int = 0,
-    init: FitResult | None = None,
     basis: str = "states",
     confidence: float = 1.0,
     prior: str = "gaussian",
@@ -85,7 +79,6 @@ def fit(
     step: float = 2.0,
     n_samples: int = 12_000,
     burn_in: int = 3_000,
-    **_: object,
 ) -> FitResult:
     """PolicyWalk BIRL on the positive demonstrations; the posterior mean reward."""
     if basis not in ("states", "features"):
@@ -94,9 +87,8 @@ def fit(
         raise ValueError(f"prior must be 'gaussian' or 'laplace', got {prior!r}")
     if n_samples < 1 or burn_in < 0 or step <= 0 or bound <= 0 or prior_scale <= 0:
         raise ValueError("need n_samples >= 1, burn_in >= 0 and positive step, bound, scale")
-    started = time.perf_counter()
-    positive = positive_demonstrations(counts, "BIRL")
-    features = np.asarray(features, dtype=np.float64)
+    positive = problem.positive("BIRL")
+    mdp, features, init = problem.mdp, problem.features, problem.init
     by_state = basis == "states"
     n_params = mdp.n_states if by_state else features.shape[1]
     likelihood = BoltzmannLikelihood(mdp, positive.state_action.sum(axis=0), confidence)
@@ -112,7 +104,7 @@ def fit(
     log_lik, solution = likelihood(reward, None)
 
     total = burn_in + n_samples
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(problem.seed)
     coordinates = rng.integers(0, n_params, size=total)
     moves = np.where(rng.random(total) < 0.5, -step, step)
     log_uniforms = np.log(rng.random(total))
@@ -150,10 +142,8 @@ def fit(
     model = None
     if not by_state:  # the posterior mean of a linear reward is the mean weights' reward
         model = LinearRewardModel(theta_sum / n_samples, 0.0)
-    return FitResult(
-        reward=mean,
-        algorithm="birl",
-        seconds=time.perf_counter() - started,
+    return problem.result(
+        mean,
         iterations=total,
         objective=log_lik,
         converged=True,
@@ -163,6 +153,6 @@ def fit(
             "demonstrations_used": positive.total,
             "acceptance_rate": accepted / total,
             "basis": basis,
-            "seed": seed,
+            "seed": problem.seed,
         },
     )

@@ -35,17 +35,14 @@ them (``estimate="mean"``). The learned formulas transfer to other worlds throug
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.special import gammaln
 
-from .algorithms import FitResult, positive_demonstrations
 from .birl import BoltzmannLikelihood
-from .demos import DemonstrationCounts
-from .mdp import MDP
 from .planning import PolicySolution
+from .results import FitResult, IRLProblem, irl_algorithm
 
 __all__ = ["fit", "CompositeRewardModel", "ibp_log_prior"]
 
@@ -245,13 +242,10 @@ def _log_posterior(chain: _Chain, alpha: float, sigma: float) -> float:
     )
 
 
+@irl_algorithm("bnpfirl")
 def fit(
-    mdp: MDP,
-    features: np.ndarray,
-    counts: DemonstrationCounts,
+    problem: IRLProblem,
     *,
-    seed: int = 0,
-    init: FitResult | None = None,
     alpha: float = 1.0,
     weight_scale: float = 5.0,
     confidence: float = 1.0,
@@ -260,7 +254,6 @@ def fit(
     weight_step: float = 1.0,
     weight_moves: int = 2,
     estimate: str = "map",
-    **_: object,
 ) -> FitResult:
     """BNP-FIRL on binary atomic features and the positive demonstrations."""
     if estimate not in ("map", "mean"):
@@ -269,22 +262,21 @@ def fit(
         raise ValueError(f"need 0 <= burn_in < n_sweeps, got {burn_in} and {n_sweeps}")
     if alpha <= 0 or weight_scale <= 0 or weight_step <= 0:
         raise ValueError("alpha, weight_scale and weight_step must be positive")
-    started = time.perf_counter()
-    features = np.asarray(features, dtype=np.float64)
+    features = problem.features
     if not np.all((features == 0.0) | (features == 1.0)):
         raise ValueError("BNP-FIRL composes binary atomic features; features must be 0/1")
-    positive = positive_demonstrations(counts, "BNP-FIRL")
+    positive = problem.positive("BNP-FIRL")
     atoms = features > 0.5
     n_atoms = atoms.shape[1]
-    likelihood = BoltzmannLikelihood(mdp, positive.state_action.sum(axis=0), confidence)
+    likelihood = BoltzmannLikelihood(problem.mdp, positive.state_action.sum(axis=0), confidence)
     start_model = CompositeRewardModel(
         np.zeros((n_atoms, 0), dtype=bool), np.zeros((n_atoms, 0), dtype=bool), np.zeros(0)
     )
-    model = None if init is None else init.model
+    model = None if problem.init is None else problem.init.model
     if isinstance(model, CompositeRewardModel) and model.members.shape[0] == n_atoms:
         start_model = model
     chain = _Chain(atoms, likelihood, start_model)
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(problem.seed)
 
     best_model, best_value, best_reward = None, -np.inf, chain.reward.copy()
     kept = []
@@ -302,10 +294,8 @@ def fit(
     samples = np.array(kept)
     mean = samples.mean(axis=0)
     reward = best_reward if estimate == "map" else mean
-    return FitResult(
-        reward=reward,
-        algorithm="bnpfirl",
-        seconds=time.perf_counter() - started,
+    return problem.result(
+        reward,
         iterations=n_sweeps,
         objective=best_value,
         converged=True,
@@ -317,6 +307,6 @@ def fit(
             "n_composite": int(best_model.weights.size) if best_model is not None else 0,
             "formulas": best_model.formulas() if best_model is not None else [],
             "likelihood_solves": chain.solves,
-            "seed": seed,
+            "seed": problem.seed,
         },
     )

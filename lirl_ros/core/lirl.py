@@ -19,8 +19,6 @@ SE-ARD.
 
 from __future__ import annotations
 
-import inspect
-import time
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -29,7 +27,6 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 from scipy.optimize import minimize
 
-from .algorithms import FitResult
 from .demos import DemonstrationCounts
 from .kernels import (
     POSITION_NOISE,
@@ -40,6 +37,7 @@ from .kernels import (
 )
 from .likelihood import pseudo_start, soft_log_likelihood
 from .mdp import MDP, WarmSoftSolver
+from .results import FitResult, IRLProblem, irl_algorithm
 
 __all__ = [
     "LIRLModel",
@@ -350,13 +348,9 @@ def _minimize(
     )
 
 
-def fit(
-    mdp: MDP,
-    features: np.ndarray,
-    counts: DemonstrationCounts,
+def _fit_lirl(
+    problem: IRLProblem,
     *,
-    seed: int = 0,
-    init: FitResult | None = None,
     restarts: int = 5,
     scheme: RestartScheme = "toolkit",
     inducing_leverage: float = 1.0,
@@ -369,39 +363,35 @@ def fit(
     max_iterations: int = 500,
     tight_ftol: float = 1e-6,
     warm_ftol: float = 1e-5,
-    algorithm_name: str = "lirl",
-    **_: object,
 ) -> FitResult:
-    """Fit LIRL to all proficiency groups.
+    """Fit LIRL to all proficiency groups (how the defaults were chosen: docs/lirl.md,
+    'Fit schedule').
 
-    scheme "toolkit": `restarts` random starts u ~ U(0, 1) run loosely (restart_iterations
-    L-BFGS iterations each), a restart from the best, then a tight final run (ftol
-    tight_ftol). The defaults were measured on 32x32 worlds: 10 iterations gave the same mean
-    EVD as 25 (seeds 0..3) and 5 a worse one (seeds 8..23); a final ftol of 1e-6 the same mean
-    EVD as 1e-7 (seeds 8..23 at 16 / 64 demonstrations: GPIRL 0.448 / 0.203 against 0.451 /
-    0.205, LIRL 30% 0.722 / 0.169 against 0.728 / 0.170) with 15-30% fewer evaluations. The
-    loose runs solve the soft Bellman equation to restart_solver_tol (1e-4, the toolkit's own
-    tolerance; LIRL 30% on seeds 8..23: 0.722 / 0.163 against 0.723 / 0.169 at 1e-6), the final
-    run to solver_tol. scheme "single": one tight run from u = 0. With init (an earlier
-    LIRLModel result) the fit continues from it: the old inducing states are kept, new visited
-    states join, u starts at the old model's prediction and one run to warm_ftol follows
-    (1e-5: on 32x32 worlds, seeds 8..23, refits after 8 more demonstrations had a mean EVD of
-    0.231 / 0.097 at 16+8 / 64+8 against 0.233 / 0.104 with 1e-6, in 24 / 10 evaluations
-    instead of 38 / 29; a cold refit of the same demonstrations: 0.396 / 0.113).
-    random_inducing adds that many random unvisited inducing states however many are visited
-    (the toolkit adds none once 64 are; max_inducing caps only the visited ones; a warm refit
-    keeps the earlier model's inducing states, random ones included, and adds the newly visited
-    ones): 128 bring LIRL (30%) below the paper's Table II at
-    every sample size on its worlds, at 1.6-4x the fit time, but not on held-out worlds at 10
-    demonstrations (docs/results/random_inducing).
+    Args:
+        restarts: random starts u ~ U(0, 1) of scheme "toolkit" (5).
+        scheme: "toolkit": the loose restarts, a restart from the best, then a tight final
+            run; "single": one tight run from u = 0 ("toolkit").
+        inducing_leverage: leverage of the inducing states, the expert's +1 (1.0).
+        n_inducing: inducing states: every visited one, random unvisited ones up to this (64).
+        max_inducing: a cap on the visited inducing states, or None for no cap (None).
+        random_inducing: random unvisited inducing states added however many are visited (0).
+        solver_tol: soft-Bellman residual of the final run (1e-6).
+        restart_solver_tol: soft-Bellman residual of the loose runs (1e-4).
+        restart_iterations: L-BFGS iterations of each loose run (10).
+        max_iterations: L-BFGS iterations of the final run (500).
+        tight_ftol: L-BFGS ftol of the final run of a cold fit (1e-6).
+        warm_ftol: L-BFGS ftol of the one run of a warm fit (1e-5).
+
+    With init (an earlier LIRLModel result on features as wide) the fit continues from it: the
+    old inducing states are kept, new visited states join, u starts at the old model's
+    prediction and one run to warm_ftol follows.
     """
-    started = time.perf_counter()
+    mdp, features, counts, init = problem.mdp, problem.features, problem.counts, problem.init
     if counts.total == 0:
-        raise ValueError(f"{algorithm_name} needs at least one demonstration")
+        raise ValueError(f"{problem.algorithm} needs at least one demonstration")
     if not isinstance(random_inducing, int | np.integer) or random_inducing < 0:
         raise ValueError(f"random_inducing must be a whole number >= 0, got {random_inducing!r}")
-    features = np.asarray(features, dtype=np.float64)
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(problem.seed)
     previous = init.model if init is not None and isinstance(init.model, LIRLModel) else None
     if previous is not None and previous.inducing_features.shape[1] != features.shape[1]:
         previous = None
@@ -449,11 +439,9 @@ def fit(
     model = LIRLModel(inducing, features[inducing], objective.inducing_leverage, u, theta)
     reward = model.predict(features)
     if not np.all(np.isfinite(reward)):
-        raise FloatingPointError(f"{algorithm_name} produced a non-finite reward")
-    return FitResult(
-        reward=reward,
-        algorithm=algorithm_name,
-        seconds=time.perf_counter() - started,
+        raise FloatingPointError(f"{problem.algorithm} produced a non-finite reward")
+    return problem.result(
+        reward,
         iterations=iterations,
         objective=float(-final.fun),
         converged=bool(final.success),
@@ -470,24 +458,14 @@ def fit(
     )
 
 
-def fit_gpirl(
-    mdp: MDP, features: np.ndarray, counts: DemonstrationCounts, **options: object
-) -> FitResult:
-    """GPIRL: LIRL on the proficiency-1 demonstrations only (the same code path)."""
-    experts = counts.subset(lambda level: abs(level - 1.0) < 1e-9)
+fit = irl_algorithm("lirl")(_fit_lirl)
+
+
+@irl_algorithm("gpirl", extends=fit, without=("inducing_leverage",))
+def fit_gpirl(problem: IRLProblem, **options: object) -> FitResult:
+    """GPIRL: LIRL (its options but the leverage, fixed at +1) on the proficiency-1
+    demonstrations only: the same code path."""
+    experts = problem.counts.subset(lambda level: abs(level - 1.0) < 1e-9)
     if experts.total == 0:
         raise ValueError("GPIRL needs at least one demonstration with proficiency 1")
-    options.pop("algorithm_name", None)
-    options.pop("inducing_leverage", None)
-    return fit(mdp, features, experts, algorithm_name="gpirl", inducing_leverage=1.0, **options)
-
-
-# GPIRL takes LIRL's options except the two it fixes: say so in its signature, which
-# algorithms.check_options (and help()) read.
-fit_gpirl.__signature__ = inspect.signature(fit).replace(  # type: ignore[attr-defined]
-    parameters=[
-        p
-        for p in inspect.signature(fit).parameters.values()
-        if p.name not in ("algorithm_name", "inducing_leverage")
-    ]
-)
+    return _fit_lirl(problem.with_counts(experts), inducing_leverage=1.0, **options)

@@ -7,21 +7,12 @@ analytic gradient being features^T (empirical counts - expected visitation). A s
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 from scipy.optimize import minimize
 
-from .algorithms import (
-    FitResult,
-    LinearRewardModel,
-    linear_fit_result,
-    positive_demonstrations,
-    warm_linear_weights,
-)
-from .demos import DemonstrationCounts
 from .likelihood import pseudo_start, soft_log_likelihood
 from .mdp import MDP, WarmSoftSolver
+from .results import FitResult, IRLProblem, LinearRewardModel, irl_algorithm, warm_linear_weights
 
 __all__ = ["fit", "objective"]
 
@@ -51,28 +42,20 @@ def objective(
     return -lik.value + penalty, grad
 
 
+@irl_algorithm("maxent")
 def fit(
-    mdp: MDP,
-    features: np.ndarray,
-    counts: DemonstrationCounts,
-    *,
-    seed: int = 0,
-    init: FitResult | None = None,
-    l2: float = 0.0,
-    max_iterations: int = 200,
-    tol: float = 1e-8,
-    **_: object,
+    problem: IRLProblem, *, l2: float = 0.0, max_iterations: int = 200, tol: float = 1e-8
 ) -> FitResult:
     """MaxEnt over the positive demonstrations; init warm-starts from a previous linear fit."""
-    started = time.perf_counter()
-    positive = positive_demonstrations(counts, "MaxEnt")
+    positive = problem.positive("MaxEnt")
     state_action = positive.state_action.sum(axis=0)
-    design = _design(np.asarray(features, dtype=np.float64))
+    design = _design(problem.features)
+    mdp = problem.mdp
     start = pseudo_start(mdp, state_action)
     x0 = np.zeros(design.shape[1])
-    warm = warm_linear_weights(init, design.shape[1] - 1)
+    warm = warm_linear_weights(problem.init, problem.n_features)
     if warm is not None:
-        x0 = np.append(warm, init.model.bias)
+        x0 = np.append(warm, problem.init.model.bias)
     result = minimize(
         objective,
         x0,
@@ -81,12 +64,8 @@ def fit(
         method="L-BFGS-B",
         options={"maxiter": max_iterations},
     )
-    model = LinearRewardModel(result.x[:-1].copy(), float(result.x[-1]))
-    return linear_fit_result(
-        "maxent",
-        features,
-        model,
-        started,
+    return problem.linear_result(
+        LinearRewardModel(result.x[:-1].copy(), float(result.x[-1])),
         iterations=int(result.nit),
         objective=float(-result.fun),
         converged=bool(result.success),

@@ -37,25 +37,10 @@ added while the hinge is active.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
-from .algorithms import (
-    FitResult,
-    LinearRewardModel,
-    linear_fit_result,
-    positive_demonstrations,
-    warm_linear_weights,
-)
-from .demos import DemonstrationCounts
-from .mdp import MDP
-from .planning import (
-    PolicySolution,
-    demonstration_statistics,
-    policy_iteration,
-    policy_visits,
-)
+from .planning import PolicySolution, demonstration_statistics, policy_iteration, policy_visits
+from .results import FitResult, IRLProblem, LinearRewardModel, irl_algorithm, warm_linear_weights
 
 __all__ = ["fit", "fit_supervised", "loss_matrix"]
 
@@ -74,32 +59,30 @@ def loss_matrix(state_action: np.ndarray, kind: str = "action") -> np.ndarray:
 
 
 def _subgradient(
-    mdp: MDP,
-    features: np.ndarray,
-    counts: DemonstrationCounts,
+    problem: IRLProblem,
+    negatives: list[tuple[float, np.ndarray, float]],
     *,
-    init: FitResult | None,
     l2: float,
     step_size: float,
     max_iterations: int,
     loss: str,
-    negatives: list[tuple[float, np.ndarray, float]],
     horizon: str,
-) -> tuple[np.ndarray, float, int, dict[str, object]]:
-    """Shared subgradient loop; negatives are (weight, mu_g, margin_g) hinge terms."""
-    positive = positive_demonstrations(counts, "MMP")
+) -> FitResult:
+    """MMP's subgradient loop (SMMP's too); negatives are (weight, mu_g, margin_g) hinge terms."""
+    positive = problem.positive("MMP")
+    features = problem.features
     stats = demonstration_statistics(positive, horizon)
     mu_e = features.T @ stats.visits
     losses = loss_matrix(stats.state_action, loss)
-    transition_t = mdp.transition_t
-    w = warm_linear_weights(init, features.shape[1])
-    w = np.zeros(features.shape[1]) if w is None else w
+    transition_t = problem.mdp.transition_t
+    w = warm_linear_weights(problem.init, problem.n_features)
+    w = np.zeros(problem.n_features) if w is None else w
     best_w, best_f = w.copy(), np.inf
     plan: PolicySolution | None = None
     history = []
     for iteration in range(1, max_iterations + 1):
         reward = features @ w
-        plan = policy_iteration(mdp, reward[:, None] + losses, plan)
+        plan = policy_iteration(problem.mdp, reward[:, None] + losses, plan)
         visits, sa_visits = policy_visits(transition_t, plan.policy, stats.start, stats.weights)
         mu = features.T @ visits
         objective = (
@@ -115,103 +98,60 @@ def _subgradient(
         if objective < best_f:
             best_w, best_f = w.copy(), objective
         w = w - (step_size / np.sqrt(iteration)) * gradient
-    info = {
-        "demonstrations_used": positive.total,
-        "loss": loss,
-        "objective_history": np.array(history),
-    }
-    return best_w, best_f, max_iterations, info
+    return problem.linear_result(
+        LinearRewardModel(best_w, 0.0),
+        iterations=max_iterations,
+        objective=best_f,
+        converged=True,
+        info={
+            "demonstrations_used": positive.total,
+            "loss": loss,
+            "objective_history": np.array(history),
+        },
+    )
 
 
+@irl_algorithm("mmp")
 def fit(
-    mdp: MDP,
-    features: np.ndarray,
-    counts: DemonstrationCounts,
+    problem: IRLProblem,
     *,
-    seed: int = 0,
-    init: FitResult | None = None,
     l2: float = 0.1,
     step_size: float = 1.0,
     max_iterations: int = 200,
     loss: str = "action",
     horizon: str = "matched",
-    **_: object,
 ) -> FitResult:
     """MMP on the positive demonstrations (deterministic: ``seed`` is unused)."""
-    started = time.perf_counter()
-    features = np.asarray(features, dtype=np.float64)
-    w, f, iterations, info = _subgradient(
-        mdp,
-        features,
-        counts,
-        init=init,
+    return _subgradient(
+        problem,
+        [],
         l2=l2,
         step_size=step_size,
         max_iterations=max_iterations,
         loss=loss,
         horizon=horizon,
-        negatives=[],
-    )
-    return linear_fit_result(
-        "mmp",
-        features,
-        LinearRewardModel(w, 0.0),
-        started,
-        iterations=iterations,
-        objective=f,
-        converged=True,
-        info=info,
     )
 
 
+@irl_algorithm("smmp", extends=fit)
 def fit_supervised(
-    mdp: MDP,
-    features: np.ndarray,
-    counts: DemonstrationCounts,
+    problem: IRLProblem,
     *,
-    seed: int = 0,
-    init: FitResult | None = None,
-    l2: float = 0.1,
-    step_size: float = 1.0,
-    max_iterations: int = 200,
-    loss: str = "action",
-    horizon: str = "matched",
     negative_weight: float = 1.0,
     negative_margin: float = 1.0,
-    **_: object,
+    **options: object,
 ) -> FitResult:
-    """SMMP: MMP plus a hinge keeping the negatives' learned value below the positives'."""
-    started = time.perf_counter()
-    features = np.asarray(features, dtype=np.float64)
-    negative = counts.subset(lambda level: level < 0)
+    """SMMP: MMP (its options) plus a hinge keeping the negatives' learned value below the
+    positives'."""
+    negative = problem.counts.subset(lambda level: level < 0)
     n_neg = max(negative.total, 1)
     mass = negative.discounted_visits.sum(axis=1) / np.maximum(negative.n_demonstrations, 1)
     negatives = [
         (negative_weight * n / n_neg, mu_g, negative_margin * float(m))
         for n, mu_g, m in zip(
-            negative.n_demonstrations, negative.feature_expectations(features), mass
+            negative.n_demonstrations, negative.feature_expectations(problem.features), mass
         )
     ]
-    w, f, iterations, info = _subgradient(
-        mdp,
-        features,
-        counts,
-        init=init,
-        l2=l2,
-        step_size=step_size,
-        max_iterations=max_iterations,
-        loss=loss,
-        horizon=horizon,
-        negatives=negatives,
-    )
-    info["negative_demonstrations_used"] = negative.total
-    return linear_fit_result(
-        "smmp",
-        features,
-        LinearRewardModel(w, 0.0),
-        started,
-        iterations=iterations,
-        objective=f,
-        converged=True,
-        info=info,
-    )
+    result = _subgradient(problem, negatives, **options)  # type: ignore[arg-type]
+    result.info["negative_demonstrations_used"] = negative.total
+    return result
