@@ -22,10 +22,19 @@ from nav_msgs.msg import OccupancyGrid  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from test_nodes_helpers import Collector, Spinner, wait_for  # noqa: E402
 
-from lirl_ros.core import ObjectWorld, evd, sample_demonstrations  # noqa: E402
-from lirl_ros.core.algorithms import ALGORITHMS, FitResult  # noqa: E402
+from lirl_ros.core import (  # noqa: E402
+    ObjectWorld,
+    evd,
+    messages,  # noqa: E402
+    sample_demonstrations,
+)
+from lirl_ros.core.algorithms import (  # noqa: E402
+    ALGORITHMS,
+    FitResult,
+    parse_options,  # noqa: E402
+)
 from lirl_ros.nodes import convert, qos  # noqa: E402
-from lirl_ros.nodes.learner import Learner, parse_options  # noqa: E402
+from lirl_ros.nodes.learner import Learner  # noqa: E402
 
 
 class Inputs:
@@ -44,7 +53,7 @@ class Inputs:
     def publish_world(self) -> None:
         self.world_pub.publish(self.world_msg)
         self.truth_pub.publish(convert.reward_to_msg(
-            self.world.true_reward, self.world.size, self.world_id, "true"))
+            self.world.true_reward, self.world.geometry, self.world_id, "true"))
 
     def publish_raw(self, states, actions, proficiency=1.0, world_id=None) -> None:
         self.demo_pub.publish(convert.demonstration_to_msg(
@@ -104,7 +113,7 @@ def test_learner_publishes_a_finite_reward_map_and_status_with_evd(rclpy_context
         status = statuses.wait(5.0, lambda s: s.refits == learner.refits >= 1
                                and s.demonstrations_total == 24 and s.message == "ok")
         assert status is not None, statuses.last
-        data = convert.reward_from_msg(reward)
+        data = messages.reward_from_msg(reward).reward
         assert data.shape == (64,) and np.all(np.isfinite(data))
         assert reward.world_id == inputs.world_id and reward.source == "lirl"
         assert len(reward.variance) == 64 and np.all(np.isfinite(np.array(reward.variance)))
@@ -139,11 +148,13 @@ def test_every_malformed_demonstration_is_rejected_counted_and_the_learner_still
     statuses = Collector(probe, LearnerStatus, qos.STATUS_TOPIC, qos.STATUS)
     with Spinner(rclpy_context, learner, probe, threads=2):
         assert statuses.wait(10.0) is not None
-        inputs.publish_raw([0, 1], [2, 0])  # before any world
-        assert statuses.wait(10.0, lambda s: s.rejected_total == 1) is not None
-        assert "no world" in statuses.last.last_rejection
+        inputs.publish_raw([0, 1], [2, 0], world_id="")  # before any world: held, then judged
+        assert statuses.wait(10.0, lambda s: "1 demonstrations held" in s.message) is not None
+        assert statuses.last.rejected_total == 0
         inputs.publish_world()
-        assert statuses.wait(10.0, lambda s: s.world_id == inputs.world_id) is not None
+        assert statuses.wait(10.0, lambda s: s.world_id == inputs.world_id
+                             and s.rejected_total == 1) is not None
+        assert "world mismatch" in statuses.last.last_rejection
         cases = {
             "state out of range": ([0, 64], [1, 1], 1.0, None),
             "negative state": ([-1, 0], [1, 1], 1.0, None),
@@ -158,15 +169,15 @@ def test_every_malformed_demonstration_is_rejected_counted_and_the_learner_still
         }
         for states, actions, proficiency, world_id in cases.values():
             inputs.publish_raw(states, actions, proficiency, world_id)
-        total = 1 + len(cases)
+        total = 1 + len(cases)  # the held one with its empty world_id, then the cases
         status = statuses.wait(10.0, lambda s: s.rejected_total == total)
         assert status is not None, statuses.last
         assert status.demonstrations_total == 0
         reasons = learner.core.rejected
-        assert reasons["no world"] == 1 and reasons["world mismatch"] == 2
+        assert reasons["world mismatch"] == 3
         assert reasons["bad proficiency"] == 3 and reasons["length mismatch"] == 1
         assert reasons["bad indices"] == 4  # two states, an action, the empty demonstration
-        assert learner.input_errors == 0
+        assert not any(reason.startswith("unusable") for reason in reasons)
         # ... and it still learns from good demonstrations afterwards
         inputs.publish_sampled(16, 1.0, seed=3)
         status = statuses.wait(30.0, lambda s: s.refits >= 1 and s.demonstrations_total == 16)

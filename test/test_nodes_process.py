@@ -71,13 +71,13 @@ def test_objectworld_sim_process_publishes_and_exits_cleanly_on_sigint(
         with Spinner(rclpy_context, probe):
             msg = worlds.wait(20.0)
             assert msg is not None, "no world from the objectworld_sim process"
-            assert msg.world_id == convert.core_world_id(ObjectWorld.generate(8, 2, 6), "binary")
+            assert msg.world_id == ObjectWorld.generate(8, 2, 6).world_id
             assert client.wait_for_services(10.0)
             future = client.set_parameters([Parameter("seed", value=7)])
             assert wait_for(future.done, 10.0) and future.result().results[0].successful
             second = worlds.wait(10.0, lambda m: m.seed == 7)
             assert second is not None
-            assert second.world_id == convert.core_world_id(ObjectWorld.generate(8, 2, 7), "binary")
+            assert second.world_id == ObjectWorld.generate(8, 2, 7).world_id
     finally:
         returncode, output = _stop(proc, signal.SIGINT)
     assert returncode == 0, output

@@ -16,7 +16,7 @@ from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from test_nodes_helpers import Collector, Spinner, wait_for  # noqa: E402
 
 from lirl_ros.core import ObjectWorld  # noqa: E402
-from lirl_ros.nodes import convert, qos  # noqa: E402
+from lirl_ros.nodes import qos  # noqa: E402
 from lirl_ros.nodes.objectworld_sim import ObjectWorldSim  # noqa: E402
 
 
@@ -27,8 +27,8 @@ def _set(node, client: AsyncParameterClient, *parameters: Parameter) -> list:
 
 
 def _assert_world_matches(msg, truth, size: int, colors: int, seed: int, kind: str) -> None:
-    expected = ObjectWorld.generate(size, colors, seed)
-    assert msg.world_id == convert.core_world_id(expected, kind)
+    expected = ObjectWorld.generate(size, colors, seed, feature_kind=kind)
+    assert msg.world_id == expected.world_id
     assert (msg.width, msg.height, msg.n_colors, msg.seed, msg.feature_kind) == (
         size, size, colors, seed, kind)
     objects = np.array([(o.x, o.y, o.inner_color, o.outer_color) for o in msg.objects])

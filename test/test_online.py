@@ -17,14 +17,14 @@ def stream(world: ObjectWorld) -> list:
 
 def feed(learner: OnlineLearner, demonstrations: list) -> None:
     for demo in demonstrations:
-        assert learner.add(demo.states, demo.actions, demo.proficiency, "w") is None
+        assert learner.add(demo.states, demo.actions, demo.proficiency, learner.world_id) is None
 
 
 def test_a_refit_after_the_data_doubled_since_the_last_cold_fit_starts_afresh() -> None:
     world = ObjectWorld.generate(16, 2, 0)
     demos = stream(world)
     learner = OnlineLearner(algorithm="lirl")
-    learner.set_world(world, "w")
+    learner.set_world(world)
     feed(learner, demos[:1])
     first = learner.refit()
     assert first.ok and first.evd > 10.0  # one demonstration: a poor reward
@@ -44,7 +44,7 @@ def test_a_refit_after_the_data_doubled_since_the_last_cold_fit_starts_afresh() 
     assert learner.warm_start_allowed(10, 9) and learner.warm_start_allowed(17, 9)
     # Without the rule (0) the 9-demonstration refit continues from the 1-demonstration fit.
     unlimited = OnlineLearner(algorithm="lirl", cold_refit_growth=0.0)
-    unlimited.set_world(world, "w")
+    unlimited.set_world(world)
     feed(unlimited, demos[:1])
     unlimited.refit()
     feed(unlimited, demos[1:9])

@@ -22,12 +22,19 @@ from lirl_interfaces.msg import Demonstration as DemonstrationMsg
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from lirl_ros.bags import BagReader, demonstration_from_msg
+from lirl_ros.bags import BagReader
 from lirl_ros.core.online import OnlineLearner
-from lirl_ros.nodes import convert, qos
+from lirl_ros.nodes import qos
 from lirl_ros.nodes.recorder import Recorder
-from lirl_ros.replay_offline import OfflineOptions, replay_offline
-from lirl_ros.session import Session, SessionConfig
+from lirl_ros.runs.replay_offline import OfflineOptions, replay_offline
+from lirl_ros.runs.session import Session, SessionConfig
+
+
+def fields(msg: object) -> tuple:
+    """A Demonstration's scalar fields and header stamp (ns), rclpy- or rosbags-decoded."""
+    stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+    return (str(msg.demonstrator_id), str(msg.world_id), int(msg.sequence),
+            float(msg.proficiency), stamp)
 
 
 class Spy(Node):
@@ -70,7 +77,7 @@ def test_record_live_session_then_replay_offline_gives_the_same(tmp_path, ros_do
     assert recorder.bag.flushed_count == recorder.bag.message_count  # closed: all on disk
 
     # Same demonstrations: what went over the wire is what the bag holds, fields equal.
-    with BagReader(bag, auto_repair=False) as reader:
+    with BagReader(bag) as reader:
         topics = reader.topics()
         recorded = [m.msg for m in reader.messages([qos.DEMONSTRATIONS_TOPIC])]
         world_msg = next(m.msg for m in reader.messages([qos.WORLD_TOPIC]))
@@ -80,12 +87,10 @@ def test_record_live_session_then_replay_offline_gives_the_same(tmp_path, ros_do
     wire = {key(m): m for m in spy.demos}
     assert len(wire) == 40 and sorted(wire) == sorted(key(m) for m in recorded)
     for msg in recorded:
-        got, want = demonstration_from_msg(msg), demonstration_from_msg(wire[key(msg)])
-        assert (got.demonstrator_id, got.world_id, got.sequence, got.proficiency,
-                got.stamp_ns) == (want.demonstrator_id, want.world_id, want.sequence,
-                                  want.proficiency, want.stamp_ns)
-        np.testing.assert_array_equal(got.states, want.states)
-        np.testing.assert_array_equal(got.actions, want.actions)
+        got, want = msg, wire[key(msg)]
+        assert fields(got) == fields(want)
+        np.testing.assert_array_equal(np.asarray(got.states), np.asarray(want.states))
+        np.testing.assert_array_equal(np.asarray(got.actions), np.asarray(want.actions))
     for who in ("expert_demonstrator", "inverted_demonstrator"):  # per-writer order kept
         order = [int(m.sequence) for m in recorded if m.demonstrator_id == who]
         assert order == list(range(len(order))) and len(order) > 0, who
@@ -104,11 +109,9 @@ def test_record_live_session_then_replay_offline_gives_the_same(tmp_path, ros_do
 
     # And a fresh OnlineLearner fed the live demonstrations in their arrival order agrees.
     fresh = OnlineLearner(options={"scheme": "single"}, seed=config.seed)
-    world, feature_kind, world_id = convert.world_from_msg(world_msg)
-    fresh.feature_kind = feature_kind
-    fresh.set_world(world, world_id)
+    assert fresh.receive_world(world_msg).new
     for msg in spy.demos:
-        assert fresh.add(*convert.demonstration_from_msg(msg)) is None
+        assert fresh.receive_demonstration(msg) is None
     assert fresh.refit().ok
     assert fresh.reward.tobytes() == result.reward.tobytes()
 

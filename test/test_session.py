@@ -1,4 +1,4 @@
-"""`lirl session` and lirl_ros.session: the embedded pipeline, its outputs, its CLI."""
+"""`lirl session` and lirl_ros.runs.session: the embedded pipeline, its outputs, its CLI."""
 
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ from rclpy.context import Context  # noqa: E402
 from lirl_ros import cli  # noqa: E402
 from lirl_ros.commands.session import Progress, status_line  # noqa: E402
 from lirl_ros.nodes import qos  # noqa: E402
-from lirl_ros.session import Session, SessionConfig, write_outputs  # noqa: E402
+from lirl_ros.runs.session import Session, SessionConfig, write_outputs  # noqa: E402
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -116,6 +116,7 @@ def test_session_command_rejects_bad_arguments(argv, message, capsys):
 
 def test_session_command_end_to_end(ros_domain_id, tmp_path, capsys):
     out = tmp_path / "session"
+    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
     code = cli.main(["session", "--size", "8", "--demos", "16", "--rate", "40",
                      "--option", "scheme=single", "--domain-id", str(ros_domain_id),
                      "--out", str(out)])
@@ -128,7 +129,8 @@ def test_session_command_end_to_end(ros_domain_id, tmp_path, capsys):
     assert json.loads((out / "summary.json").read_text())["demonstrations"] == 16
     # not a terminal: plain status lines on stderr
     assert "demos 16 (+1:12 -1:4)" in captured.err and "\r" not in captured.err
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+    # the session's own handlers are gone again, whatever the caller had installed
+    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before
 
 
 def test_session_process_ends_cleanly_on_sigint(ros_domain_id, tmp_path):

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from lirl_ros import table2
+from lirl_ros.runs import table2
 
 
 def test_parse_rows() -> None:

@@ -61,8 +61,8 @@ def _options(pairs: list[str]) -> dict[str, dict]:
 def cmd_table2(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from lirl_ros import table2
     from lirl_ros.core.algorithms import ALGORITHMS
+    from lirl_ros.runs import table2
 
     specs = table2.DEFAULT_ROWS if args.rows == "all" else args.rows.split(",")
     try:

@@ -1,9 +1,7 @@
 """`lirl session`: simulator, demonstrators and learner in one process over loopback DDS.
 
 Live status on stderr (a tqdm line on a terminal, plain periodic lines otherwise); figures and
-a JSON summary in --out. To hang another node on a session from an option (a recorder's
-``--record DIR``), add the argument in ``register`` and create the node in
-``attach_extra_nodes``: it receives the built Session before anything spins.
+a JSON summary in --out; the session's recording (runs.session) in OUT/bag or --record DIR.
 """
 
 from __future__ import annotations
@@ -11,15 +9,14 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import signal
 import sys
-import threading
 import time
 from datetime import datetime
 from pathlib import Path
 from typing import Any
 
 from lirl_ros.commands import CommandError, fit_options
+from lirl_ros.runs.outputs import format_number
 
 DEFAULT_DEMOS = 80
 
@@ -81,33 +78,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=cmd_session)
 
 
-def attach_extra_nodes(session: Any, args: argparse.Namespace) -> None:
-    """Add optional nodes to a built session (``session.add_node(node)``, context
-    ``session.context``, topics ``session.topics()``): the recorder unless --no-record."""
-    if getattr(args, "no_record", False):
-        return
-    import rclpy.logging
-    from rclpy.logging import LoggingSeverity
-    from rclpy.parameter import Parameter
-
-    from lirl_ros.nodes.recorder import Recorder
-
-    out = args.record or Path(args.out) / "bag"
-    if args.record is None and out.exists():  # a re-run into the same --out: keep both
+def _record_dir(args: argparse.Namespace) -> Path | None:
+    """Where the session records: --record DIR, else OUT/bag (a new name if that exists)."""
+    if args.no_record:
+        return None
+    if args.record is not None:
+        return args.record
+    out = Path(args.out) / "bag"
+    if out.exists():  # a re-run into the same --out: keep both
         out = out.with_name(time.strftime("bag-%Y%m%d-%H%M%S", time.gmtime()))
-    if session.config.quiet_nodes:  # before construction: it logs as it starts
-        rclpy.logging.set_logger_level("recorder", LoggingSeverity.WARN)
-    try:
-        recorder = Recorder(context=session.context,
-                            parameter_overrides=[Parameter("output", value=str(out))])
-    except ValueError as error:  # the directory exists already
-        raise CommandError(f"--record: {error}") from error
-    session.add_node(recorder)
-    print(f"recording to {out} (replay: lirl replay {out} [--offline])", file=sys.stderr)
+    return out
 
 
 def _config(args: argparse.Namespace) -> Any:
-    from lirl_ros.session import SessionConfig
+    """The SessionConfig the arguments ask for (args.out set already)."""
+    from lirl_ros.runs.session import SessionConfig
 
     if any(" " in pair or "," in pair for pair in args.option):
         raise CommandError("--option expects KEY=VALUE without spaces or commas")
@@ -121,16 +106,13 @@ def _config(args: argparse.Namespace) -> Any:
         algorithm=args.algorithm, options=" ".join(args.option),
         refit_every_n=args.refit_every, refit_period=args.refit_period,
         feature_kind=args.features, domain_id=args.domain_id, quiet_nodes=not args.verbose,
+        record=_record_dir(args),
     )
     try:
         config.validate()
     except ValueError as error:
         raise CommandError(str(error)) from error
     return config
-
-
-def _fmt(value: float, spec: str = ".3g") -> str:
-    return "-" if value is None or not math.isfinite(value) else format(value, spec)
 
 
 def status_line(status: Any, phase: str, elapsed: float) -> str:
@@ -146,7 +128,8 @@ def status_line(status: Any, phase: str, elapsed: float) -> str:
     rejected = f" | rejected {status.rejected_total}" if status.rejected_total else ""
     return (
         f"[{elapsed:6.1f} s] demos {status.demonstrations_total} ({groups or 'none'}) | "
-        f"refits {status.refits} | EVD {_fmt(evd)} | fit {_fmt(status.fit_seconds, '.2f')} s"
+        f"refits {status.refits} | EVD {format_number(evd, '.3g')} | "
+        f"fit {format_number(status.fit_seconds, '.2f')} s"
         f"{rejected} | {phase}"
     )
 
@@ -199,46 +182,33 @@ class Progress:
             self.bar.close()
 
 
-def _interrupt(signum: int, frame: Any) -> None:
+def _interrupt() -> None:
     raise KeyboardInterrupt
 
 
-def _interrupt_on_signals() -> dict[int, Any]:
-    """SIGINT and SIGTERM end the session cleanly (figures of what was learned, exit 130).
-
-    Installed explicitly: a shell starts background jobs with SIGINT ignored, and Python then
-    never raises KeyboardInterrupt.
-    """
-    if threading.current_thread() is not threading.main_thread():
-        return {}
-    return {signum: signal.signal(signum, _interrupt) for signum in (signal.SIGINT, signal.SIGTERM)}
-
-
 def cmd_session(args: argparse.Namespace) -> int:
-    config = _config(args)
     out = args.out = args.out or Path("out") / f"session-{datetime.now():%Y%m%d-%H%M%S}"
+    config = _config(args)
     from rclpy.exceptions import ParameterException
 
-    from lirl_ros.session import Session, write_outputs
+    from lirl_ros.nodes.runner import on_stop_signals
+    from lirl_ros.runs.session import Session, write_outputs
 
     try:
         session = Session(config)
     except (ValueError, RuntimeError, ParameterException) as error:
         # bad options, rclpy init failures, values a node's parameter descriptors refuse
         raise CommandError(str(error)) from error
-    try:
-        attach_extra_nodes(session, args)
-    except BaseException:
-        session.close()
-        raise
+    if config.record is not None:
+        print(f"recording to {config.record} (replay: lirl replay {config.record} [--offline])",
+              file=sys.stderr)
     progress = Progress(config.demos)
-    previous = _interrupt_on_signals()
+    # SIGINT and SIGTERM end the session cleanly: figures of what was learned, exit 130.
     try:
-        result = session.run(progress)
+        with on_stop_signals(_interrupt):
+            result = session.run(progress)
     finally:
         progress.close()
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
     written = write_outputs(result, out)
     final = result.final
     groups = ", ".join(f"{n} at {p:+g}" for p, n in sorted(result.by_proficiency.items(),

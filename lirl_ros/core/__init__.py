@@ -18,6 +18,7 @@ from .likelihood import soft_log_likelihood
 from .mdp import MDP, HardSolution, SoftSolution
 from .objectworld import ObjectWorld
 from .results import FitResult, LinearRewardModel
+from .world import GridGeometry, GridWorld, World
 
 __all__ = [
     "ALGORITHMS",
@@ -27,10 +28,13 @@ __all__ = [
     "EVDReference",
     "EVDResult",
     "FitResult",
+    "GridGeometry",
+    "GridWorld",
     "HardSolution",
     "LinearRewardModel",
     "ObjectWorld",
     "SoftSolution",
+    "World",
     "evd",
     "expected_value_difference",
     "fit",

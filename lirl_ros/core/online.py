@@ -1,10 +1,15 @@
 """The learner's core: streamed demonstrations in, warm-started refits out. No ROS here.
 
-The learner node and `lirl replay --offline` both drive this one class, so a recorded session
-replayed offline learns exactly what the live learner learned. It validates every incoming
-demonstration (rejecting, with a reason and a counter, instead of raising), folds accepted ones
-into per-proficiency counts at once, and refits on demand from the last good solution. A fit
-that fails or yields a non-finite reward keeps the previous reward and records why.
+The learner node and `lirl replay --offline` both drive this one class, and it owns every input
+rule, so a recorded session replayed offline learns exactly what the live learner learned:
+messages in (``receive_world``, ``receive_true_reward``, ``receive_demonstration``, which go
+through lirl_ros.core.messages), a world switch starts a new problem, a true reward for a world
+not yet seen waits for it, demonstrations before any world are held (a bounded number) until
+one arrives, and every demonstration is validated (rejected with a reason and a counter,
+unusable messages included, never raised). Accepted ones are folded into per-proficiency counts
+at once; refits run on demand from the last good solution, and one that fails or yields a
+non-finite reward keeps the previous reward and records why. The world is any
+lirl_ros.core.world.World.
 """
 
 from __future__ import annotations
@@ -13,22 +18,37 @@ import math
 import threading
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from .algorithms import FitResult, fit
+from . import messages
+from .algorithms import FitResult, check_options, fit
 from .demos import Demonstration, DemonstrationCounts
 from .evd import EVDReference
-from .objectworld import ObjectWorld
+from .world import World, check_world
 
-__all__ = ["OnlineLearner", "RefitReport", "Rejection"]
+__all__ = ["OnlineLearner", "RefitReport", "Rejection", "WorldUpdate"]
+
+#: Demonstrations held while no world has arrived; more are rejected ("no world").
+MAX_PENDING = 10_000
 
 
 @dataclass(frozen=True)
 class Rejection:
     reason: str
+
+
+@dataclass(frozen=True)
+class WorldUpdate:
+    """What a received world did: started a new problem, repeated the current one, or was
+    refused (``problem`` says why)."""
+
+    world: World | None
+    new: bool = False
+    problem: str = ""
 
 
 @dataclass(frozen=True)
@@ -51,27 +71,28 @@ class OnlineLearner:
     """Aggregates demonstrations for one world and refits an IRL algorithm on request."""
 
     algorithm: str = "lirl"
-    feature_kind: str = "binary"
     seed: int = 0
     options: dict[str, Any] = field(default_factory=dict)
     warm_start: bool = True
-    #: Refit cold (restarts included, no warm start) whenever the demonstrations grew by this
-    #: factor since the last cold fit; 0 = always warm after the first fit. A warm start from a
-    #: fit on very few demonstrations is a poor basin for many more: on the default session's
-    #: 16x16 world, LIRL refits every 8 demonstrations, all warm after a first fit on 1, stayed
-    #: at EVD 7.3 up to 73 demonstrations, against 0.03-0.1 after a first fit on 8. Counting
-    #: from the last *cold* fit keeps working however often the learner refits: a rule "more
-    #: than doubled since the last fit" never fires at a refit every 2 demonstrations (the
-    #: pipeline test stayed at EVD 6.3 with it), though on three default sessions (a refit
-    #: every 8) it ended at 0.013 / 0.013 / 0.003 against this rule's 0.014 / 0.082 / 0.079.
+    #: Refit cold (restarts, no warm start) whenever the demonstrations grew by this factor
+    #: since the last cold fit; 0 = always warm after the first fit (docs/lirl.md, "Warm
+    #: starts in the online learner").
     cold_refit_growth: float = 2.0
+    #: Called with the learner just before a new world replaces the current one (offline
+    #: replay's final refit of the old world).
+    on_world_change: Callable[[OnlineLearner], None] | None = None
 
     def __post_init__(self) -> None:
+        """ValueError for an unknown algorithm or an option it does not take."""
+        check_options(self.algorithm, self.options)
         self._lock = threading.Lock()
-        self.world: ObjectWorld | None = None
+        self.world: World | None = None
         self.world_id: str = ""
         self.features: np.ndarray | None = None
         self.true_reward: np.ndarray | None = None
+        self.true_reward_given = False  # a true reward message for this world was applied
+        self._pending_truth: tuple[str, np.ndarray] | None = None  # for a world not yet seen
+        self._pending: list[messages.ReceivedDemonstration] = []  # before the first world
         self._evd_reference: EVDReference | None = None  # of true_reward, built on first use
         self.counts: DemonstrationCounts | None = None
         self.last_fit: FitResult | None = None
@@ -79,20 +100,74 @@ class OnlineLearner:
         self.reward: np.ndarray | None = None
         self.variance: np.ndarray | None = None
         self.rejected: Counter[str] = Counter()
+        self.unusable_worlds: list[str] = []  # why each refused world message was refused
         self.last_rejection = ""
         self.accepted_since_fit = 0
         self.history: list[RefitReport] = []
 
-    # ----------------------------------------------------------------- inputs
-    def set_world(self, world: ObjectWorld, world_id: str) -> bool:
-        """Start a new problem for a new world; returns False if it is the same world."""
+    # --------------------------------------------------------------- messages in
+    def receive_world(self, msg: Any) -> WorldUpdate:
+        """A world message: a new problem when its id is new; unusable ones are listed."""
+        try:
+            world = messages.world_from_msg(msg)
+        except (ValueError, TypeError) as error:
+            problem = f"{str(getattr(msg, 'world_id', '?'))[:64]!r}: {error}"
+            with self._lock:
+                self.unusable_worlds.append(problem)
+            return WorldUpdate(None, problem=problem)
+        return WorldUpdate(world, new=self.set_world(world))
+
+    def receive_true_reward(self, msg: Any) -> str | None:
+        """A true reward message (for EVD); returns why it was refused, or None."""
+        try:
+            received = messages.reward_from_msg(msg)
+        except (ValueError, TypeError) as error:
+            return f"unusable true reward: {error}"
+        return self.set_true_reward(received.reward, received.world_id)
+
+    def receive_demonstration(self, msg: Any) -> Rejection | None:
+        """A demonstration message; a Rejection says why it was refused (never raises).
+
+        Before any world it is held (None), up to MAX_PENDING.
+        """
+        try:
+            received = messages.demonstration_from_msg(msg)
+            with self._lock:
+                if self.world is None:
+                    if len(self._pending) >= MAX_PENDING:
+                        return self._reject(
+                            f"no world: demonstration arrived before any world and "
+                            f"{MAX_PENDING} are held already"
+                        )
+                    self._pending.append(received)
+                    return None
+            return self.add(received.states, received.actions, received.proficiency,
+                            received.world_id)
+        except Exception as error:  # noqa: BLE001 - input never takes the learner down
+            with self._lock:
+                return self._reject(f"unusable message ({type(error).__name__}): {error}")
+
+    # ------------------------------------------------------------------ core types in
+    def set_world(self, world: World) -> bool:
+        """Start a new problem for a new world; returns False if it is the same world.
+
+        A true reward that arrived for it earlier is applied, and demonstrations held before
+        the first world are fed in their order of arrival.
+        """
+        check_world(world)
         with self._lock:
-            if world_id == self.world_id and self.world is not None:
+            if world.world_id == self.world_id and self.world is not None:
                 return False
+            switching = self.world is not None
+        if switching and self.on_world_change is not None:
+            self.on_world_change(self)
+        with self._lock:
             self.world = world
-            self.world_id = world_id
-            self.features = world.features(self.feature_kind)
-            self.true_reward = world.true_reward.copy()
+            self.world_id = world.world_id
+            self.features = world.feature_matrix
+            truth = world.true_reward
+            self.true_reward = None if truth is None else np.array(truth, dtype=np.float64)
+            self.true_reward_given = False
             self._evd_reference = None
             mdp = world.mdp
             self.counts = DemonstrationCounts(mdp.n_states, mdp.n_actions, mdp.discount)
@@ -102,21 +177,36 @@ class OnlineLearner:
             self.variance = None
             self.accepted_since_fit = 0
             self.history = []
-            return True
+            pending_truth, self._pending_truth = self._pending_truth, None
+            held, self._pending = self._pending, []
+        if pending_truth is not None:
+            if pending_truth[0] == world.world_id:
+                self.set_true_reward(pending_truth[1], pending_truth[0])
+            else:
+                self._pending_truth = pending_truth
+        for demo in held:
+            self.add(demo.states, demo.actions, demo.proficiency, demo.world_id)
+        return True
 
     def set_true_reward(self, reward: np.ndarray, world_id: str) -> str | None:
-        """Use a published true reward for EVD; returns why it was refused, or None."""
+        """Use a published true reward for EVD; returns why it was refused, or None.
+
+        One for a world that has not arrived yet is kept until it does.
+        """
         reward = np.asarray(reward, dtype=np.float64)
         with self._lock:
             if self.world is None or world_id != self.world_id:
-                return f"true reward for world {world_id!r} but the learner has {self.world_id!r}"
+                self._pending_truth = (world_id, reward)
+                return None
             if reward.shape != (self.world.n_states,) or not np.all(np.isfinite(reward)):
                 return "true reward has the wrong size or non-finite values"
             self.true_reward = reward
+            self.true_reward_given = True
             self._evd_reference = None
             return None
 
     def _reject(self, reason: str) -> Rejection:
+        """Count a refused demonstration under its reason's class (caller holds the lock)."""
         self.rejected[reason.split(":")[0]] += 1
         self.last_rejection = reason
         return Rejection(reason)
@@ -163,6 +253,11 @@ class OnlineLearner:
     def n_demonstrations(self) -> int:
         return 0 if self.counts is None else self.counts.total
 
+    @property
+    def n_pending(self) -> int:
+        """Demonstrations held until the first world arrives."""
+        return len(self._pending)
+
     def demonstrations_by_proficiency(self) -> tuple[np.ndarray, np.ndarray]:
         if self.counts is None:
             return np.zeros(0), np.zeros(0, dtype=np.int64)
@@ -177,7 +272,7 @@ class OnlineLearner:
 
     def snapshot(
         self,
-    ) -> tuple[ObjectWorld, np.ndarray, DemonstrationCounts, FitResult | None, int, str]:
+    ) -> tuple[World, np.ndarray, DemonstrationCounts, FitResult | None, int, str]:
         """A consistent copy of what a refit needs (with the demonstrations of the last cold
         fit), so fitting runs outside the lock."""
         with self._lock:
@@ -207,7 +302,7 @@ class OnlineLearner:
 
     def _fit(
         self,
-        world: ObjectWorld,
+        world: World,
         features: np.ndarray,
         counts: DemonstrationCounts,
         previous: FitResult | None,

@@ -22,18 +22,15 @@ import numpy as np
 from lirl_interfaces.msg import Demonstration as DemonstrationMsg
 from lirl_interfaces.msg import ObjectWorld as ObjectWorldMsg
 from nav_msgs.msg import Path
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.timer import Timer
 
 from lirl_ros.core import Demonstration, ObjectWorld, sample_demonstrations
 from lirl_ros.core.demos import demonstrator_policy
+from lirl_ros.core.messages import world_from_msg
 from lirl_ros.nodes import convert, qos
+from lirl_ros.nodes.params import INT32_MAX, declare, value
 from lirl_ros.nodes.runner import run_node
 
 __all__ = ["Demonstrator", "main", "main_expert", "main_inverted"]
@@ -41,6 +38,8 @@ __all__ = ["Demonstrator", "main", "main_expert", "main_inverted"]
 #: Demonstrations sampled per soft-Bellman solve.
 BLOCK = 32
 MIN_RATE, MAX_RATE = 0.001, 10000.0
+#: Longest demonstration a demonstrator samples.
+MAX_LENGTH = 10_000
 
 
 class Demonstrator(Node):
@@ -50,23 +49,17 @@ class Demonstrator(Node):
         self, node_name: str = "demonstrator", default_proficiency: float = 1.0, **kwargs: Any
     ) -> None:
         super().__init__(node_name, **kwargs)
-        self.declare_parameter("proficiency", float(default_proficiency), ParameterDescriptor(
-            description="demonstrator proficiency: 1 expert, -1 inverted reward, 0 random",
-            floating_point_range=[FloatingPointRange(from_value=-1.0, to_value=1.0, step=0.0)]))
-        self.declare_parameter("rate", 5.0, ParameterDescriptor(
-            description="demonstrations per second",
-            floating_point_range=[FloatingPointRange(from_value=MIN_RATE, to_value=MAX_RATE, step=0.0)]))
-        self.declare_parameter("length", 8, ParameterDescriptor(
-            description="steps per demonstration",
-            integer_range=[IntegerRange(from_value=1, to_value=10000, step=1)]))
-        self.declare_parameter("count", 0, ParameterDescriptor(
-            description="demonstrations per world, then stop (0 = unlimited)",
-            integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1, step=1)]))
-        self.declare_parameter("seed", 0, ParameterDescriptor(
-            description="random seed (>= 0); the sequence restarts from it in every new world",
-            integer_range=[IntegerRange(from_value=0, to_value=2**63 - 1, step=1)]))
-        self.declare_parameter("id", "", ParameterDescriptor(
-            description="demonstrator_id in the messages ('' = node name)"))
+        declare(self, "proficiency", float(default_proficiency),
+                "demonstrator proficiency: 1 expert, -1 inverted reward, 0 random",
+                low=-1.0, high=1.0)
+        declare(self, "rate", 5.0, "demonstrations per second", low=MIN_RATE, high=MAX_RATE)
+        declare(self, "length", 8, "steps per demonstration", low=1, high=MAX_LENGTH)
+        declare(self, "count", 0, "demonstrations per world, then stop (0 = unlimited)",
+                low=0, high=INT32_MAX)
+        declare(self, "seed", 0,
+                "random seed (>= 0); the sequence restarts from it in every new world",
+                low=0, high=2**63 - 1)
+        declare(self, "id", "", "demonstrator_id in the messages ('' = node name)")
 
         self.world: ObjectWorld | None = None
         self.world_id = ""
@@ -88,7 +81,7 @@ class Demonstrator(Node):
 
     # ------------------------------------------------------------------ parameters
     def _param(self, name: str) -> Any:
-        return self.get_parameter(name).value
+        return value(self, name)
 
     @property
     def demonstrator_id(self) -> str:
@@ -142,15 +135,15 @@ class Demonstrator(Node):
         if msg.world_id == self.world_id and self.world is not None:
             return
         try:
-            world, _, world_id = convert.world_from_msg(msg)
-        except ValueError as error:
-            self.get_logger().error(f"ignoring unusable world {msg.world_id!r}: {error}")
+            world = world_from_msg(msg)
+        except (ValueError, TypeError) as error:
+            self.get_logger().error(f"ignoring unusable world {msg.world_id[:64]!r}: {error}")
             return
-        self.world, self.world_id = world, world_id
+        self.world, self.world_id = world, world.world_id
         self.frame_id = msg.header.frame_id or "map"
         self._restart()
         self.get_logger().info(
-            f"world {world_id}: sampling at proficiency {float(self._param('proficiency')):g}"
+            f"world {world.world_id}: sampling at proficiency {float(self._param('proficiency')):g}"
         )
 
     def _policy(self, proficiency: float) -> np.ndarray:
@@ -186,7 +179,8 @@ class Demonstrator(Node):
             demo.states, demo.actions, demo.proficiency, self.world_id, self.demonstrator_id,
             self.published, stamp, self.frame_id,
         ))
-        self._path_pub.publish(convert.path_msg(demo.states, self.world.size, stamp, self.frame_id))
+        self._path_pub.publish(convert.path_msg(demo.states, self.world.geometry, stamp,
+                                               self.frame_id))
         self.published += 1
         if self.finished:
             self.get_logger().info(f"published all {self.published} demonstrations")

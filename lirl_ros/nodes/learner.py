@@ -38,17 +38,16 @@ from lirl_interfaces.msg import Demonstration as DemonstrationMsg
 from lirl_interfaces.msg import LearnerStatus, RewardGrid
 from lirl_interfaces.msg import ObjectWorld as ObjectWorldMsg
 from nav_msgs.msg import OccupancyGrid
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from lirl_ros.core import get_algorithm
 from lirl_ros.core.algorithms import parse_options
 from lirl_ros.core.online import OnlineLearner, RefitReport
 from lirl_ros.nodes import convert, qos
+from lirl_ros.nodes.params import INT32_MAX, declare, value
 from lirl_ros.nodes.runner import run_node
 
-__all__ = ["Learner", "main", "parse_options"]
+__all__ = ["Learner", "main"]
 
 #: How often the worker looks at the clock when nothing wakes it.
 WORKER_POLL = 0.1
@@ -56,94 +55,43 @@ WORKER_POLL = 0.1
 LOG_THROTTLE = 5.0
 
 
-def _read_only(description: str) -> ParameterDescriptor:
-    return ParameterDescriptor(description=description, read_only=True)
-
-
 class Learner(Node):
     """Feeds an OnlineLearner from topics and publishes what its refits learn."""
 
     def __init__(self, node_name: str = "learner", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        self.declare_parameter("algorithm", "lirl", _read_only("IRL algorithm (registry name)"))
-        self.declare_parameter(
-            "options",
-            "",
-            _read_only("algorithm options, KEY=VALUE pairs, e.g. 'scheme=single max_inducing=256'"),
-        )
-        self.declare_parameter("seed", 0, _read_only("random seed of the fits"))
-        self.declare_parameter("warm_start", True, _read_only("start each refit from the last"))
-        self.declare_parameter(
-            "refit_period",
-            2.0,
-            ParameterDescriptor(
-                description="seconds between refits while new demonstrations arrive (0 = off)",
-                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e6, step=0.0)],
-            ),
-        )
-        self.declare_parameter(
-            "refit_every_n",
-            16,
-            ParameterDescriptor(
-                description="refit after this many new demonstrations (0 = off)",
-                integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1, step=1)],
-            ),
-        )
-        self.declare_parameter(
-            "cold_refit_growth",
-            2.0,
-            ParameterDescriptor(
-                description="refit cold (the first fit's restarts, no warm start) whenever the "
-                "demonstrations grew by this factor since the last cold fit (0 = never)",
-                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e6, step=0.0)],
-            ),
-        )
-        self.declare_parameter(
-            "min_demonstrations",
-            1,
-            ParameterDescriptor(
-                description="no fit before this many accepted demonstrations",
-                integer_range=[IntegerRange(from_value=1, to_value=2**31 - 1, step=1)],
-            ),
-        )
-        self.declare_parameter(
-            "status_period",
-            1.0,
-            ParameterDescriptor(
-                description="seconds between periodic /lirl/status messages",
-                floating_point_range=[
-                    FloatingPointRange(from_value=0.01, to_value=3600.0, step=0.0)
-                ],
-            ),
-        )
-        self.declare_parameter(
-            "shutdown_timeout",
-            10.0,
-            ParameterDescriptor(
-                description="seconds destroy_node waits for a running fit to finish",
-                floating_point_range=[
-                    FloatingPointRange(from_value=0.0, to_value=3600.0, step=0.0)
-                ],
-            ),
-        )
+        algorithm = declare(self, "algorithm", "lirl", "IRL algorithm (registry name)",
+                            read_only=True)
+        options = declare(self, "options", "", "algorithm options, KEY=VALUE pairs, e.g. "
+                          "'scheme=single max_inducing=256'", read_only=True)
+        seed = declare(self, "seed", 0, "random seed of the fits", read_only=True)
+        warm_start = declare(self, "warm_start", True, "start each refit from the last",
+                             read_only=True)
+        declare(self, "refit_period", 2.0, "seconds between refits while new demonstrations "
+                "arrive (0 = off)", low=0.0, high=1e6)
+        declare(self, "refit_every_n", 16, "refit after this many new demonstrations (0 = off)",
+                low=0, high=INT32_MAX)
+        declare(self, "cold_refit_growth", 2.0, "refit cold (the first fit's restarts, no warm "
+                "start) whenever the demonstrations grew by this factor since the last cold fit "
+                "(0 = never)", low=0.0, high=1e6)
+        declare(self, "min_demonstrations", 1, "no fit before this many accepted demonstrations",
+                low=1, high=INT32_MAX)
+        declare(self, "status_period", 1.0, "seconds between periodic /lirl/status messages",
+                low=0.01, high=3600.0)
+        declare(self, "shutdown_timeout", 10.0, "seconds destroy_node waits for a running fit "
+                "to finish", low=0.0, high=3600.0)
 
-        algorithm = str(self._param("algorithm"))
-        get_algorithm(algorithm)  # ValueError for an unknown or unavailable name
+        # ValueError for an unknown algorithm or option: run_node reports it, exit status 2.
         self.core = OnlineLearner(
-            algorithm=algorithm,
-            seed=int(self._param("seed")),
-            options=parse_options(str(self._param("options")), algorithm),
-            warm_start=bool(self._param("warm_start")),
+            algorithm=str(algorithm), seed=int(seed), options=parse_options(str(options)),
+            warm_start=bool(warm_start),
         )
         self._read_parameters()
 
         self.frame_id = "map"
         self.last_report: RefitReport | None = None
         self.last_good: RefitReport | None = None
-        self.input_errors = 0  # exceptions converting a message (the core rejects the rest)
         self.refits = 0  # successful refits published (consistent with last_good in status)
-        self._truth_world_id = ""
-        self._pending_truth: tuple[str, np.ndarray] | None = None
 
         # Worker state. _requested/_completed number explicit refit requests (request_refit).
         self._stop = threading.Event()
@@ -181,17 +129,14 @@ class Learner(Node):
         )
 
     # ------------------------------------------------------------------ parameters
-    def _param(self, name: str) -> Any:
-        return self.get_parameter(name).value
-
     def _read_parameters(self) -> None:
         """Cache tunables in plain attributes: the worker thread reads them without rclpy."""
-        self._refit_period = float(self._param("refit_period"))
-        self._refit_every_n = int(self._param("refit_every_n"))
-        self._min_demonstrations = int(self._param("min_demonstrations"))
-        self.core.cold_refit_growth = float(self._param("cold_refit_growth"))
-        self._status_period = float(self._param("status_period"))
-        self._shutdown_timeout = float(self._param("shutdown_timeout"))
+        self._refit_period = float(value(self, "refit_period"))
+        self._refit_every_n = int(value(self, "refit_every_n"))
+        self._min_demonstrations = int(value(self, "min_demonstrations"))
+        self.core.cold_refit_growth = float(value(self, "cold_refit_growth"))
+        self._status_period = float(value(self, "status_period"))
+        self._shutdown_timeout = float(value(self, "shutdown_timeout"))
 
     def _on_parameters(self, parameters: list[Parameter]) -> None:
         self._read_parameters()
@@ -202,57 +147,32 @@ class Learner(Node):
 
     # ---------------------------------------------------------------------- inputs
     def _on_world(self, msg: ObjectWorldMsg) -> None:
-        try:
-            world, feature_kind, world_id = convert.world_from_msg(msg)
-        except ValueError as error:
-            self.get_logger().error(f"ignoring unusable world {msg.world_id!r}: {error}")
+        update = self.core.receive_world(msg)
+        if update.problem:
+            self.get_logger().error(f"ignoring unusable world {update.problem}")
             return
-        self.core.feature_kind = feature_kind  # read by set_world when it builds the features
-        if not self.core.set_world(world, world_id):
+        if not update.new:
             return
+        world = update.world
         self.frame_id = msg.header.frame_id or "map"
         self.last_report = self.last_good = None
-        self._truth_world_id = ""
-        if self._pending_truth is not None and self._pending_truth[0] == world_id:
-            self._apply_truth(*self._pending_truth)
+        geometry = world.geometry
         self.get_logger().info(
-            f"world {world_id}: {world.size}x{world.size}, learning with {self.core.algorithm}"
+            f"world {world.world_id}: {geometry.width}x{geometry.height}, learning with "
+            f"{self.core.algorithm}"
         )
         self.publish_status()
 
     def _on_truth(self, msg: RewardGrid) -> None:
-        try:
-            reward = convert.reward_from_msg(msg)
-        except ValueError as error:
-            self.get_logger().warning(f"ignoring true reward: {error}")
-            return
-        if msg.world_id == self.core.world_id:
-            self._apply_truth(msg.world_id, reward)
-        else:  # the world has not arrived yet (topics are not ordered with each other)
-            self._pending_truth = (msg.world_id, reward)
-
-    def _apply_truth(self, world_id: str, reward: np.ndarray) -> None:
-        problem = self.core.set_true_reward(reward, world_id)
-        if problem is None:
-            self._truth_world_id = world_id
-            self._pending_truth = None
-        else:
+        problem = self.core.receive_true_reward(msg)
+        if problem is not None:
             self.get_logger().warning(f"ignoring true reward: {problem}")
 
     def _on_demonstration(self, msg: DemonstrationMsg) -> None:
-        try:
-            states, actions, proficiency, world_id = convert.demonstration_from_msg(msg)
-            rejection = self.core.add(states, actions, proficiency, world_id)
-        except Exception as error:  # noqa: BLE001 - input must never take the node down
-            self.input_errors += 1
-            self.get_logger().error(
-                f"demonstration raised {type(error).__name__}: {error}",
-                throttle_duration_sec=LOG_THROTTLE,
-            )
-            return
+        rejection = self.core.receive_demonstration(msg)
         if rejection is not None:
             self.get_logger().warning(
-                f"rejected demonstration {msg.demonstrator_id}#{msg.sequence}: "
+                f"rejected demonstration {str(msg.demonstrator_id)[:64]}#{msg.sequence}: "
                 f"{rejection.reason} ({self.core.rejected_total} rejected so far)",
                 throttle_duration_sec=LOG_THROTTLE,
             )
@@ -357,7 +277,7 @@ class Learner(Node):
         stamp = self.get_clock().now().to_msg()
         grid = convert.reward_to_msg(
             reward,
-            world.size,
+            world.geometry,
             world_id,
             self.core.algorithm,
             variance,
@@ -365,7 +285,7 @@ class Learner(Node):
             stamp,
             self.frame_id,
         )
-        occupancy = convert.occupancy_grid(reward, world.size, stamp, self.frame_id)
+        occupancy = convert.occupancy_grid(reward, world.geometry, stamp, self.frame_id)
         self._publish(self._reward_pub, grid)
         self._publish(self._map_pub, occupancy)
 
@@ -387,6 +307,8 @@ class Learner(Node):
         good, last = self.last_good, self.last_report
         if core.world is None:
             message = "waiting for a world"
+            if core.n_pending:
+                message += f" ({core.n_pending} demonstrations held)"
         elif last is None:
             message = f"waiting for demonstrations ({core.n_demonstrations} so far)"
             if self._fitting:
@@ -394,7 +316,7 @@ class Learner(Node):
         else:
             message = last.message
         evd = good.evd if good is not None else math.nan
-        has_evd = good is not None and math.isfinite(evd) and self._truth_world_id == core.world_id
+        has_evd = good is not None and math.isfinite(evd) and core.true_reward_given
         msg = LearnerStatus(
             header=convert.header(self.get_clock().now().to_msg(), self.frame_id),
             world_id=core.world_id,

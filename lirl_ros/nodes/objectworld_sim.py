@@ -13,17 +13,13 @@ from typing import Any
 
 from lirl_interfaces.msg import ObjectWorld as ObjectWorldMsg
 from lirl_interfaces.msg import RewardGrid
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    SetParametersResult,
-)
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from lirl_ros.core import ObjectWorld
 from lirl_ros.nodes import convert, qos
+from lirl_ros.nodes.params import INT32_MAX, declare
 from lirl_ros.nodes.runner import run_node
 
 __all__ = ["ObjectWorldSim", "main"]
@@ -33,42 +29,26 @@ MAX_SIZE = 128
 WORLD_PARAMETERS = ("size", "colors", "determinism", "discount", "seed", "feature_kind")
 
 
-def _int_range(low: int, high: int) -> list[IntegerRange]:
-    return [IntegerRange(from_value=low, to_value=high, step=1)]
-
-
-def _float_range(low: float, high: float) -> list[FloatingPointRange]:
-    return [FloatingPointRange(from_value=low, to_value=high, step=0.0)]
-
-
 class ObjectWorldSim(Node):
     """Generates the world from its parameters with ObjectWorld.generate and latches it."""
 
     def __init__(self, node_name: str = "objectworld_sim", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        self.declare_parameter("size", 16, ParameterDescriptor(
-            description="grid side n (n x n states)", integer_range=_int_range(2, MAX_SIZE)))
-        self.declare_parameter("colors", 2, ParameterDescriptor(
-            description="number of object colours C (features: 2C distances)",
-            integer_range=_int_range(2, 16)))
-        self.declare_parameter("determinism", 0.7, ParameterDescriptor(
-            description="probability that the intended move happens",
-            floating_point_range=_float_range(0.0, 1.0)))
-        self.declare_parameter("discount", 0.9, ParameterDescriptor(
-            description="discount factor gamma, in [0, 1)",
-            floating_point_range=_float_range(0.0, 1.0)))
-        self.declare_parameter("seed", 0, ParameterDescriptor(
-            description="random seed of the object placement (>= 0)",
-            integer_range=_int_range(0, 2**31 - 1)))
-        self.declare_parameter("feature_kind", "binary", ParameterDescriptor(
-            description="features learners use: 'binary' (distance indicators) or 'continuous'"))
-        self.declare_parameter("frame_id", "map", ParameterDescriptor(
-            description="frame of the published grid (one unit per cell)"))
+        declare(self, "size", 16, "grid side n (n x n states)", low=2, high=MAX_SIZE)
+        declare(self, "colors", 2, "number of object colours C (features: 2C distances)",
+                low=2, high=16)
+        declare(self, "determinism", 0.7, "probability that the intended move happens",
+                low=0.0, high=1.0)
+        declare(self, "discount", 0.9, "discount factor gamma, in [0, 1)", low=0.0, high=1.0)
+        declare(self, "seed", 0, "random seed of the object placement (>= 0)",
+                low=0, high=INT32_MAX)
+        declare(self, "feature_kind", "binary",
+                "features learners use: 'binary' (distance indicators) or 'continuous'")
+        declare(self, "frame_id", "map", "frame of the published grid (one unit per cell)")
 
         self._world_pub = self.create_publisher(ObjectWorldMsg, qos.WORLD_TOPIC, qos.LATCHED)
         self._truth_pub = self.create_publisher(RewardGrid, qos.TRUE_REWARD_TOPIC, qos.LATCHED)
         self.world: ObjectWorld | None = None
-        self.feature_kind = "binary"
         self.world_id = ""
         self.worlds_published = 0
 
@@ -79,20 +59,15 @@ class ObjectWorldSim(Node):
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._apply)
 
-    def _build(self, values: dict[str, Any]) -> tuple[ObjectWorld, str]:
+    def _build(self, values: dict[str, Any]) -> ObjectWorld:
         """The world for these parameter values; ValueError says why they are unusable."""
-        if values["feature_kind"] not in convert.FEATURE_KINDS:
-            raise ValueError(
-                f"feature_kind must be one of {', '.join(convert.FEATURE_KINDS)}, "
-                f"got {values['feature_kind']!r}"
-            )
         if not values["discount"] < 1.0:
             raise ValueError(f"discount must be below 1, got {values['discount']}")
-        world = ObjectWorld.generate(
+        return ObjectWorld.generate(
             int(values["size"]), int(values["colors"]), int(values["seed"]),
             float(values["determinism"]), float(values["discount"]),
+            str(values["feature_kind"]),
         )
-        return world, str(values["feature_kind"])
 
     def _validate(self, parameters: list[Parameter]) -> SetParametersResult:
         """Build the would-be world now, so a bad combination is refused with the reason."""
@@ -113,20 +88,21 @@ class ObjectWorldSim(Node):
             self._publish_pending()
 
     def _publish_pending(self) -> None:
-        world, feature_kind = self._pending
+        world = self._pending
         stamp = self.get_clock().now().to_msg()
         frame_id = str(self.get_parameter("frame_id").value)
-        msg = convert.world_to_msg(world, feature_kind, stamp, frame_id)
+        msg = convert.world_to_msg(world, stamp, frame_id)
         truth = convert.reward_to_msg(
-            world.true_reward, world.size, msg.world_id, "true", stamp=stamp, frame_id=frame_id
+            world.true_reward, world.geometry, msg.world_id, "true", stamp=stamp,
+            frame_id=frame_id,
         )
-        self.world, self.feature_kind, self.world_id = world, feature_kind, msg.world_id
+        self.world, self.world_id = world, msg.world_id
         self._world_pub.publish(msg)
         self._truth_pub.publish(truth)
         self.worlds_published += 1
         self.get_logger().info(
             f"world {msg.world_id}: {world.size}x{world.size}, {len(world.objects)} objects, "
-            f"{feature_kind} features"
+            f"{world.feature_kind} features"
         )
 
 

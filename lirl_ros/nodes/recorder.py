@@ -21,7 +21,6 @@ knows to publish latched topics latched again. SIGINT/SIGTERM finalise the bag c
 from __future__ import annotations
 
 import importlib
-import signal
 import sys
 import threading
 import time
@@ -31,7 +30,6 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -56,6 +54,8 @@ from lirl_ros.bags import (
     TopicQos,
 )
 from lirl_ros.nodes import qos
+from lirl_ros.nodes.params import declare
+from lirl_ros.nodes.runner import on_stop_signals
 
 __all__ = [
     "DEFAULT_TOPICS",
@@ -143,31 +143,28 @@ class Recorder(Node):
         super().__init__(node_name, **kwargs)
         self._closed = True  # until the bag is open: destroy_node must not touch it
         self._raw_subs: dict[str, Subscription] = {}
-        self.declare_parameter("topics", list(DEFAULT_TOPICS), ParameterDescriptor(
-            description="topics to record", read_only=True))
-        self.declare_parameter("output", "", ParameterDescriptor(
-            description="bag directory to create ('' = bags/session-<UTC time>)", read_only=True))
-        self.declare_parameter("flush_interval", 1.0, ParameterDescriptor(
-            description="seconds between flushes: the most a SIGKILL can lose (0 = only on close)",
-            read_only=True,
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0, step=0.0)]))
-        self.declare_parameter("fsync", True, ParameterDescriptor(
-            description="fsync every flush", read_only=True))
-        self.declare_parameter("discovery_period", 0.5, ParameterDescriptor(
-            description="seconds between looks for listed topics not yet subscribed",
-            read_only=True,
-            floating_point_range=[FloatingPointRange(from_value=0.01, to_value=60.0, step=0.0)]))
+        topics = declare(self, "topics", list(DEFAULT_TOPICS), "topics to record",
+                         read_only=True)
+        output = declare(self, "output", "", "bag directory to create ('' = "
+                         "bags/session-<UTC time>)", read_only=True)
+        flush_interval = declare(self, "flush_interval", 1.0, "seconds between flushes: the "
+                                 "most a SIGKILL can lose (0 = only on close)", low=0.0,
+                                 high=3600.0, read_only=True)
+        fsync = declare(self, "fsync", True, "fsync every flush", read_only=True)
+        discovery_period = declare(self, "discovery_period", 0.5, "seconds between looks for "
+                                   "listed topics not yet subscribed", low=0.01, high=60.0,
+                                   read_only=True)
 
-        topics = [str(t) for t in self.get_parameter("topics").value if str(t)]
+        topics = [str(t) for t in topics if str(t)]
         if not topics:
             raise ValueError("topics is empty: nothing to record")
         self.topics = list(dict.fromkeys(topics))
-        output = str(self.get_parameter("output").value)
+        output = str(output)
         self.output = Path(output) if output else default_output()
         if self.output.exists():
             raise ValueError(f"output {self.output} exists already; a bag is never overwritten")
         self.output.parent.mkdir(parents=True, exist_ok=True)
-        flush_interval = float(self.get_parameter("flush_interval").value)
+        flush_interval = float(flush_interval)
 
         self._lock = threading.Lock()
         self._added: set[str] = set()
@@ -176,7 +173,7 @@ class Recorder(Node):
         self.bag = BagWriter(
             self.output,
             flush_interval=flush_interval or None,
-            fsync=bool(self.get_parameter("fsync").value),
+            fsync=bool(fsync),
             custom_data={"recorder": "lirl_ros.nodes.recorder", "topics": " ".join(self.topics)},
             on_flush=self._on_flush,
         ).open()
@@ -188,8 +185,7 @@ class Recorder(Node):
                 self._subscribe(topic, known.msgtype, subscription_qos(latched))
         self._discovery_timer = None
         if set(self.topics) - set(self._raw_subs):
-            period = float(self.get_parameter("discovery_period").value)
-            self._discovery_timer = self.create_timer(period, self._discover)
+            self._discovery_timer = self.create_timer(float(discovery_period), self._discover)
             self._discover()
         self.get_logger().info(
             f"recording {', '.join(self.topics)} to {self.output} "
@@ -324,33 +320,26 @@ def main(args: Sequence[str] | None = None) -> int:
     down first, and messages still queued in the readers could then no longer be taken.
     """
     stop = threading.Event()
-
-    def request_stop(signum: int, frame: object) -> None:
-        stop.set()
-
-    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        with rclpy.init(args=list(args) if args is not None else None,
-                        signal_handler_options=SignalHandlerOptions.NO):
-            context = rclpy.get_default_context()
-            try:
-                node = Recorder()
-            except (ParameterException, ValueError) as error:
-                print(f"error: {error}", file=sys.stderr)
-                return 2
-            executor = SingleThreadedExecutor()
-            executor.add_node(node)
-            try:
-                while not stop.is_set() and context.ok():
-                    executor.spin_once(timeout_sec=0.1)
-            except (ExternalShutdownException, KeyboardInterrupt):
-                pass
-            finally:
-                node.destroy_node()  # drains and closes the bag while the context lives
-                executor.shutdown()
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+    with on_stop_signals(stop.set), rclpy.init(
+        args=list(args) if args is not None else None,
+        signal_handler_options=SignalHandlerOptions.NO,
+    ):
+        context = rclpy.get_default_context()
+        try:
+            node = Recorder()
+        except (ParameterException, ValueError) as error:
+            print(f"error: {error}", file=sys.stderr)
+            return 2
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        try:
+            while not stop.is_set() and context.ok():
+                executor.spin_once(timeout_sec=0.1)
+        except (ExternalShutdownException, KeyboardInterrupt):
+            pass
+        finally:
+            node.destroy_node()  # drains and closes the bag while the context lives
+            executor.shutdown()
     return 0
 
 

@@ -10,8 +10,10 @@ one place that stops its threads.
 from __future__ import annotations
 
 import contextlib
+import signal
 import sys
-from collections.abc import Callable, Sequence
+import threading
+from collections.abc import Callable, Iterator, Sequence
 
 import rclpy
 from rclpy.exceptions import ParameterException
@@ -23,7 +25,31 @@ from rclpy.executors import (
 )
 from rclpy.node import Node
 
-__all__ = ["run_node", "spin_until_shutdown"]
+__all__ = ["on_stop_signals", "run_node", "spin_until_shutdown"]
+
+#: The signals that ask a process to stop: Ctrl-C and kill's default.
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+@contextlib.contextmanager
+def on_stop_signals(handler: Callable[[], None]) -> Iterator[None]:
+    """Within the block, SIGINT and SIGTERM call `handler` (then the old handlers return).
+
+    For processes that must finish work before stopping (a recorder draining its readers, a
+    replay between two publishes, a session writing its figures), instead of rclpy's handlers,
+    which shut the context down at once. Installed explicitly, since a shell starts background
+    jobs with SIGINT ignored. Off the main thread (where Python allows no handlers) it does
+    nothing.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {sig: signal.signal(sig, lambda signum, frame: handler()) for sig in STOP_SIGNALS}
+    try:
+        yield
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
 
 
 def spin_until_shutdown(executor: Executor) -> None:

@@ -1,23 +1,20 @@
 """Offline replay: a recorded bag's demonstrations straight into OnlineLearner, no DDS.
 
-Messages are taken in recorded order and handled as the learner node handles them: the same
-conversions (lirl_ros.nodes.convert, which read attributes and so accept rosbags-decoded
-messages), the same world ids, the same validation in the core (a demonstration for another
-world, with bad indices or a bad proficiency is rejected and counted, never fatal). What
-differs is only *when* refits happen: here after every ``refit_every`` accepted demonstrations
-and at the end, never on a clock, so the same bag and options give the same reward bit for bit.
+Messages are taken in recorded order and handed to the same OnlineLearner methods the learner
+node's callbacks call (receive_world, receive_true_reward, receive_demonstration), so every
+input rule (conversions, world ids and switches, pending truth, demonstrations held before the
+first world, validation and rejection counts) is the live learner's. What differs is only
+*when* refits happen: here after every ``refit_every`` accepted demonstrations and at the end of
+each world, never on a clock, so the same bag and options give the same reward bit for bit.
 
 Topics are recognised by message type, not by name, so bags written by other tools replay too:
-ObjectWorld messages set the world, RewardGrid messages whose source is "true" (or on
-/objectworld/true_reward) give the true reward for EVD, Demonstration messages are learned
-from. Demonstrations that arrive before any world are held back and fed in order once the
-first world arrives (a live learner with a latched world never sees that case).
+ObjectWorld messages set the world, RewardGrid messages whose source is "true" (or on the true
+reward topic) give the true reward for EVD, Demonstration messages are learned from.
 """
 
 from __future__ import annotations
 
 import csv
-import math
 from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -28,8 +25,10 @@ import numpy as np
 
 from lirl_ros.bags import DEMONSTRATION, OBJECT_WORLD, REWARD_GRID, BagError
 from lirl_ros.bags.playback import open_for_replay
-from lirl_ros.core import evd, get_algorithm
+from lirl_ros.core import evd
 from lirl_ros.core.online import OnlineLearner, RefitReport
+from lirl_ros.nodes.qos import TRUE_REWARD_TOPIC
+from lirl_ros.runs.outputs import format_number
 
 __all__ = [
     "EvdRow",
@@ -41,7 +40,6 @@ __all__ = [
     "write_plot",
 ]
 
-TRUE_REWARD_TOPIC = "/objectworld/true_reward"
 CSV_COLUMNS = [
     "world_id", "demonstrations", "evd", "evd_soft", "ok", "fit_seconds", "iterations",
     "objective", "converged", "message",
@@ -125,16 +123,12 @@ class OfflineResult:
         good = [r for r in self.rows if r.ok]
         if good:
             last = good[-1]
-            lines.append(f"  {len(good)} refits; final EVD {_fmt(last.evd)} "
-                         f"(soft {_fmt(last.evd_soft)}) from {last.demonstrations} demonstrations")
+            lines.append(f"  {len(good)} refits; final EVD {format_number(last.evd)} "
+                         f"(soft {format_number(last.evd_soft)}) from {last.demonstrations} demonstrations")
         failed = [r for r in self.rows if not r.ok]
         if failed:
             lines.append(f"  {len(failed)} refits failed; last: {failed[-1].message}")
         return "\n".join(lines)
-
-
-def _fmt(value: float) -> str:
-    return "-" if not math.isfinite(value) else f"{value:.4g}"
 
 
 def _is_truth(topic: str, msg: Any) -> bool:
@@ -142,73 +136,42 @@ def _is_truth(topic: str, msg: Any) -> bool:
 
 
 class _Replay:
-    """The message loop; mirrors lirl_ros.nodes.learner.Learner's callbacks."""
+    """The message loop over one OnlineLearner, with offline replay's refit schedule."""
 
     def __init__(self, options: OfflineOptions, result: OfflineResult,
                  on_refit: Callable[[EvdRow], None] | None) -> None:
-        from lirl_ros.nodes import convert  # rclpy message types load only here
-
-        self.convert = convert
         self.options = options
         self.result = result
         self.on_refit = on_refit
-        self.learner = OnlineLearner(algorithm=options.algorithm, seed=options.seed,
-                                     options=dict(options.options),
-                                     warm_start=options.warm_start)
+        try:
+            self.learner = OnlineLearner(algorithm=options.algorithm, seed=options.seed,
+                                         options=dict(options.options),
+                                         warm_start=options.warm_start,
+                                         on_world_change=lambda _: self.finish_world())
+        except ValueError as error:
+            raise OfflineReplayError(str(error)) from error
         result.learner = self.learner
-        self.pending_truth: tuple[str, np.ndarray] | None = None
-        self.early: list[Any] = []  # demonstrations before the first world
 
     # -------------------------------------------------------------------- messages
     def world(self, msg: Any) -> None:
-        try:
-            world, feature_kind, world_id = self.convert.world_from_msg(msg)
-        except (ValueError, TypeError) as error:
-            self.result.bad_worlds.append(f"{getattr(msg, 'world_id', '?')!r}: {error}")
-            return
-        if world_id != self.learner.world_id and self.learner.world is not None:
-            self.finish_world()
-        self.learner.feature_kind = feature_kind
-        if not self.learner.set_world(world, world_id):
-            return
-        self.result.worlds.append(world_id)
-        if self.pending_truth is not None and self.pending_truth[0] == world_id:
-            self.truth(*self.pending_truth)
-        early, self.early = self.early, []
-        for demo in early:
-            self.demonstration(demo)
+        update = self.learner.receive_world(msg)
+        if update.new:
+            self.result.worlds.append(self.learner.world_id)
+            self.refit_if_due()  # demonstrations held before the first world are in now
 
     def true_reward(self, msg: Any) -> None:
-        try:
-            reward = self.convert.reward_from_msg(msg)
-        except (ValueError, TypeError):
-            return
-        world_id = str(msg.world_id)
-        if world_id == self.learner.world_id and self.learner.world is not None:
-            self.truth(world_id, reward)
-        else:
-            self.pending_truth = (world_id, reward)
-
-    def truth(self, world_id: str, reward: np.ndarray) -> None:
-        if self.learner.set_true_reward(reward, world_id) is None:
-            self.pending_truth = None
+        self.learner.receive_true_reward(msg)
 
     def demonstration(self, msg: Any) -> None:
-        if self.learner.world is None:
-            self.early.append(msg)
-            return
-        try:
-            states, actions, proficiency, world_id = self.convert.demonstration_from_msg(msg)
-            rejection = self.learner.add(states, actions, proficiency, world_id)
-        except Exception as error:  # noqa: BLE001 - as the learner node: input never crashes
-            self.learner.rejected[f"unusable message ({type(error).__name__})"] += 1
-            self.learner.last_rejection = f"{type(error).__name__}: {error}"
-            return
-        every = self.options.refit_every
-        if rejection is None and 0 < every <= self.learner.accepted_since_fit:
-            self.refit()
+        if self.learner.receive_demonstration(msg) is None:
+            self.refit_if_due()
 
     # ---------------------------------------------------------------------- refits
+    def refit_if_due(self) -> None:
+        every = self.options.refit_every
+        if 0 < every <= self.learner.accepted_since_fit:
+            self.refit()
+
     def refit(self) -> None:
         try:
             report = self.learner.refit()
@@ -257,11 +220,8 @@ def replay_offline(
     options = options or OfflineOptions()
     if options.refit_every < 0:
         raise OfflineReplayError(f"refit_every must be >= 0, got {options.refit_every}")
-    try:
-        get_algorithm(options.algorithm)
-    except ValueError as error:
-        raise OfflineReplayError(str(error)) from error
     result = OfflineResult(Path(bag))
+    replay = _Replay(options, result, on_refit)  # OfflineReplayError for bad algorithm/options
     with open_for_replay(bag) as opened:
         result.note = opened.note
         reader = opened.reader
@@ -290,7 +250,6 @@ def replay_offline(
             if topics[t].problem:
                 result.unreadable[t] = topics[t].count
 
-        replay = _Replay(options, result, on_refit)
         bar = None
         if progress:
             from tqdm import tqdm
@@ -315,6 +274,7 @@ def replay_offline(
         for topic, n in reader.skipped.items():
             result.unreadable[topic] = max(result.unreadable.get(topic, 0), n)
     learner = replay.learner
+    result.bad_worlds = list(learner.unusable_worlds)
     if learner.world is None:
         reasons = "; ".join(result.bad_worlds) or "none could be used"
         raise OfflineReplayError(f"{result.bag}: no usable {OBJECT_WORLD} message ({reasons})")
@@ -327,7 +287,7 @@ def replay_offline(
 
 def _with_bar(bar: Any, then: Callable[[EvdRow], None] | None) -> Callable[[EvdRow], None]:
     def on_refit(row: EvdRow) -> None:
-        bar.set_postfix_str(f"EVD {_fmt(row.evd)} at {row.demonstrations}", refresh=False)
+        bar.set_postfix_str(f"EVD {format_number(row.evd)} at {row.demonstrations}", refresh=False)
         if then is not None:
             then(row)
 
@@ -349,8 +309,8 @@ def write_csv(rows: Sequence[EvdRow], path: Path) -> Path:
 
 def write_plot(rows: Sequence[EvdRow], path: Path, label: str, title: str,
                zero_reward_evd: float | None = None) -> Path:
-    """The EVD curve of the last world (lirl_ros.plots)."""
-    from lirl_ros import plots
+    """The EVD curve of the last world (lirl_ros.runs.plots)."""
+    from lirl_ros.runs import plots
 
     world = rows[-1].world_id if rows else ""
     good = [r for r in rows if r.ok and r.world_id == world]

@@ -1,20 +1,19 @@
 """The embedded session: simulator, expert and inverted demonstrators and the learner in one
 process, on one MultiThreadedExecutor, talking over real DDS on loopback.
 
-    with Session(SessionConfig(demos=80)) as session:
-        session.add_node(MyRecorder(context=session.context))   # optional extra nodes
+    with Session(SessionConfig(demos=80, record=Path("out/bag"))) as session:
+        session.add_node(MyViewer(context=session.context))   # optional extra nodes
         result = session.run(progress)
     write_outputs(result, out_dir)
 
-Extra nodes (a recorder, a viewer bridge) must be created with ``session.context`` and added
-before ``run()``; the session spins them with its own nodes and destroys them at the end.
-``Session.topics()`` lists the topics the session's nodes use, for a recorder to subscribe.
+With ``record`` the session records itself (a Recorder node). Extra nodes (a viewer bridge)
+must be created with ``session.context`` and added before ``run()``; the session spins them
+with its own nodes and destroys them at the end. ``Session.topics()`` lists the topics the
+session's nodes use.
 """
 
 from __future__ import annotations
 
-import json
-import math
 import os
 import threading
 import time
@@ -37,12 +36,15 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
 from lirl_ros.core import ObjectWorld, evd
+from lirl_ros.core.messages import demonstration_from_msg
 from lirl_ros.core.online import RefitReport
-from lirl_ros.nodes import convert, qos
+from lirl_ros.nodes import qos
 from lirl_ros.nodes.demonstrator import Demonstrator
 from lirl_ros.nodes.learner import Learner
-from lirl_ros.nodes.objectworld_sim import ObjectWorldSim
+from lirl_ros.nodes.objectworld_sim import MAX_SIZE, ObjectWorldSim
+from lirl_ros.nodes.recorder import Recorder
 from lirl_ros.nodes.runner import spin_until_shutdown
+from lirl_ros.runs.outputs import write_json
 
 __all__ = [
     "Session",
@@ -84,6 +86,7 @@ class SessionConfig:
     domain_id: int = 0
     final_refit_timeout: float = 300.0
     quiet_nodes: bool = True  # node logs at WARN, so they do not break the status line
+    record: Path | None = None  # record the session's topics into this new bag directory
 
     def validate(self) -> None:
         """ValueError with the reason when the configuration cannot run."""
@@ -101,8 +104,8 @@ class SessionConfig:
                 raise ValueError(f"--{name.replace('_', '-')} must not be negative, got {value}")
         if self.expert_count_rate()[1] + self.inverted_count_rate()[1] <= 0:
             raise ValueError("no demonstrator has a positive rate")
-        if not 2 <= self.size <= 128:
-            raise ValueError(f"--size must lie in 2..128, got {self.size}")
+        if not 2 <= self.size <= MAX_SIZE:
+            raise ValueError(f"--size must lie in 2..{MAX_SIZE}, got {self.size}")
         if not 0 <= self.seed < 2**31 - 2:
             raise ValueError(f"--seed must lie in 0..{2**31 - 3}, got {self.seed}")
         if self.length <= 0 or self.colors < 2:
@@ -178,9 +181,11 @@ class SessionMonitor(Node):
         self.status = msg
 
     def _on_demonstration(self, msg: DemonstrationMsg) -> None:
-        states, _, proficiency, world_id = convert.demonstration_from_msg(msg)
+        received = demonstration_from_msg(msg)
         with self._lock:
-            self.demonstrations.append((states.astype(np.int64), proficiency, world_id))
+            self.demonstrations.append(
+                (received.states.astype(np.int64), received.proficiency, received.world_id)
+            )
 
     def drawn(self, world_id: str) -> list[tuple[np.ndarray, float]]:
         with self._lock:
@@ -238,6 +243,14 @@ class Session:
             Parameter("refit_period", value=float(c.refit_period)),
         ])
         self.monitor = SessionMonitor(context=ctx)
+        if c.record is not None:
+            if c.quiet_nodes:
+                rclpy.logging.set_logger_level("recorder", LoggingSeverity.WARN)
+            try:
+                self.add_node(Recorder(context=ctx, parameter_overrides=[
+                    Parameter("output", value=str(c.record))]))
+            except ValueError as error:  # the directory exists already
+                raise ValueError(f"--record: {error}") from error
 
     @property
     def nodes(self) -> list[Node]:
@@ -269,7 +282,7 @@ class Session:
                 # Every demonstration is out; allow delivery, then stop (reliable QoS: no loss).
                 if self._all_sent_at is None:
                     self._all_sent_at = time.monotonic()
-                elif time.monotonic() - self._all_sent_at > 5.0:
+                elif time.monotonic() - self._all_sent_at > IN_FLIGHT_TIMEOUT:
                     return True, "demonstrators finished"
         return False, ""
 
@@ -403,19 +416,9 @@ def summary(result: SessionResult) -> dict[str, Any]:
     }
 
 
-def _finite_or_none(value: Any) -> Any:
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _finite_or_none(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_finite_or_none(v) for v in value]
-    return value
-
-
 def write_outputs(result: SessionResult, out_dir: Path) -> dict[str, Path]:
     """reward.png (learned beside true, with objects and demonstrations), evd.png, summary.json."""
-    from lirl_ros import plots  # matplotlib loads only when a session writes its figures
+    from lirl_ros.runs import plots  # matplotlib loads only when a session writes its figures
 
     out_dir.mkdir(parents=True, exist_ok=True)
     written: dict[str, Path] = {}
@@ -435,7 +438,5 @@ def write_outputs(result: SessionResult, out_dir: Path) -> dict[str, Path]:
         title=f"EVD against demonstrations ({result.world.size}x{result.world.size} objectworld)",
     )
     written["evd"] = plots.save(figure, out_dir / "evd.png")
-    path = out_dir / "summary.json"
-    path.write_text(json.dumps(_finite_or_none(summary(result)), indent=2) + "\n")
-    written["summary"] = path
+    written["summary"] = write_json(summary(result), out_dir / "summary.json")
     return written

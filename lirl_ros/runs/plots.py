@@ -1,8 +1,9 @@
 """Figures: a learned reward beside the true one, and EVD against demonstrations. No ROS.
 
 Plain matplotlib Figure objects on an Agg canvas: no pyplot, so no global backend switch, no
-display, safe in worker threads and headless CI. Inputs are numpy arrays, an ObjectWorld and lists of
-(states, proficiency) pairs, so the session, the bench and replay tools can all use them.
+display, safe in worker threads and headless CI. Inputs are numpy arrays, any World (cells
+drawn on its grid, an objectworld's objects on top) and lists of (states, proficiency) pairs,
+so the session, the bench and replay tools can all use them.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from lirl_ros.core import ObjectWorld
+from lirl_ros.core import ObjectWorld, World
 
 __all__ = ["demonstration_color", "plot_evd_curve", "plot_reward_comparison", "save"]
 
@@ -40,15 +41,15 @@ def _object_color(colour: int) -> str:
     return OBJECT_PALETTE[(int(colour) - 1) % len(OBJECT_PALETTE)]
 
 
-def _draw_grid(ax: Axes, reward: np.ndarray, size: int, title: str) -> object:
+def _draw_grid(ax: Axes, reward: np.ndarray, width: int, height: int, title: str) -> object:
     image = ax.imshow(
-        np.asarray(reward, dtype=np.float64).reshape(size, size),  # row y, column x
+        np.asarray(reward, dtype=np.float64).reshape(height, width),  # row y, column x
         origin="lower", cmap="gray", interpolation="nearest",
-        extent=(-0.5, size - 0.5, -0.5, size - 0.5),
+        extent=(-0.5, width - 0.5, -0.5, height - 0.5),
     )
     ax.set_title(title)
-    ax.set_xlim(-0.5, size - 0.5)
-    ax.set_ylim(-0.5, size - 0.5)
+    ax.set_xlim(-0.5, width - 0.5)
+    ax.set_ylim(-0.5, height - 0.5)
     ax.set_xticks([])
     ax.set_yticks([])
     return image
@@ -62,7 +63,7 @@ def _draw_objects(ax: Axes, world: ObjectWorld) -> None:
 
 
 def _draw_demonstrations(
-    ax: Axes, size: int, demonstrations: DemonstrationList, limit: int, alpha: float
+    ax: Axes, width: int, demonstrations: DemonstrationList, limit: int, alpha: float
 ) -> None:
     """Paths through cell centres with an arrow on each move; stays appear as dots."""
     rng = np.random.default_rng(0)  # small fixed jitter so overlapping paths stay visible
@@ -72,8 +73,8 @@ def _draw_demonstrations(
             continue
         color = demonstration_color(float(proficiency))
         jitter = rng.uniform(-0.18, 0.18, size=2)
-        x = states % size + jitter[0]
-        y = states // size + jitter[1]
+        x = states % width + jitter[0]
+        y = states // width + jitter[1]
         ax.plot(x, y, color=color, alpha=alpha, linewidth=1.2, zorder=3)
         ax.plot(x[:1], y[:1], marker="o", markersize=3, color=color, alpha=alpha, zorder=3)
         for t in range(len(states) - 1):
@@ -87,36 +88,40 @@ def _draw_demonstrations(
 def plot_reward_comparison(
     learned: np.ndarray,
     true_reward: np.ndarray,
-    world: ObjectWorld,
+    world: World,
     demonstrations: DemonstrationList = (),
     title: str | None = None,
     learned_title: str = "learned reward",
     max_demonstrations: int = 120,
     alpha: float = 0.55,
 ) -> Figure:
-    """Two panels, learned | true, objects on both, demonstrations on the learned one.
+    """Two panels, learned | true, demonstrations on the learned one (an objectworld's
+    objects on both).
 
     demonstrations: (states, proficiency) pairs; the last `max_demonstrations` are drawn.
     """
-    size = world.size
+    width, height = world.geometry.width, world.geometry.height
     figure = Figure(figsize=(11, 5.4), layout="constrained")
     FigureCanvasAgg(figure)
     left, right = figure.subplots(1, 2)
-    learned_image = _draw_grid(left, learned, size, learned_title)
-    true_image = _draw_grid(right, true_reward, size, "true reward")
+    learned_image = _draw_grid(left, learned, width, height, learned_title)
+    true_image = _draw_grid(right, true_reward, width, height, "true reward")
     figure.colorbar(learned_image, ax=left, shrink=0.8)
     figure.colorbar(true_image, ax=right, shrink=0.8)
-    for ax in (left, right):
-        _draw_objects(ax, world)
-    _draw_demonstrations(left, size, demonstrations, max_demonstrations, alpha)
+    _draw_demonstrations(left, width, demonstrations, max_demonstrations, alpha)
     handles = [
         Line2D([], [], color=POSITIVE, label="positive demonstration"),
         Line2D([], [], color=NEGATIVE, label="negative demonstration"),
-    ] + [
-        Line2D([], [], marker="o", linestyle="", markerfacecolor="white", markersize=8,
-               markeredgewidth=2.5, markeredgecolor=_object_color(c), label=f"outer colour {c}")
-        for c in range(1, world.n_colors + 1)
     ]
+    if isinstance(world, ObjectWorld):
+        for ax in (left, right):
+            _draw_objects(ax, world)
+        handles += [
+            Line2D([], [], marker="o", linestyle="", markerfacecolor="white", markersize=8,
+                   markeredgewidth=2.5, markeredgecolor=_object_color(c),
+                   label=f"outer colour {c}")
+            for c in range(1, world.n_colors + 1)
+        ]
     figure.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=8)
     if title:
         figure.suptitle(title)
