@@ -135,8 +135,9 @@ def _is_truth(topic: str, msg: Any) -> bool:
     return topic == TRUE_REWARD_TOPIC or str(getattr(msg, "source", "")) == "true"
 
 
-class _Replay:
-    """The message loop over one OnlineLearner, with offline replay's refit schedule."""
+class ReplayLoop:
+    """The message loop replay_offline runs over a bag: one OnlineLearner, offline replay's
+    refit schedule. Any World can be set on ``loop.learner`` directly (set_world)."""
 
     def __init__(self, options: OfflineOptions, result: OfflineResult,
                  on_refit: Callable[[EvdRow], None] | None) -> None:
@@ -221,7 +222,7 @@ def replay_offline(
     if options.refit_every < 0:
         raise OfflineReplayError(f"refit_every must be >= 0, got {options.refit_every}")
     result = OfflineResult(Path(bag))
-    replay = _Replay(options, result, on_refit)  # OfflineReplayError for bad algorithm/options
+    replay = ReplayLoop(options, result, on_refit)  # OfflineReplayError for bad algorithm/options
     with open_for_replay(bag) as opened:
         result.note = opened.note
         reader = opened.reader
