@@ -5,8 +5,7 @@ demonstrations (proficiency > 0). Feature expectations mu(pi) are discounted fea
 over the same horizon and from the same empirical start states as the demonstrations
 (``horizon="matched"``, default). ``horizon="toolkit"`` reproduces Levine's toolkit instead,
 which compares the demonstrations' 8-step counts with a policy's infinite-horizon occupancy
-from a uniform start: measured on 32x32 worlds 0-4 with 64 demonstrations that mismatch alone
-moves AL's EVD from ~14 to ~30 and MMP's from ~11 to ~31, the LIRL paper's level.
+from a uniform start (what that mismatch does: docs/algorithms.md, 'Measured').
 Each iteration plans the optimal deterministic policy of w . phi exactly (policy iteration,
 warm-started), computes its mu, and projects: mu_bar <- mu_bar + proj(mu - mu_bar) toward mu_E,
 w = mu_E - mu_bar, t = |w|. It stops when t < epsilon, |t - t_prev| < tol (the toolkit's test)

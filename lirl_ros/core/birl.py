@@ -17,13 +17,12 @@ lattice, rejects moves outside the box, and accepts by Metropolis-Hastings. Its 
 that Q* is re-solved incrementally: the current policy is re-evaluated under the proposed reward
 with its cached LU factorisation (one triangular solve), and policy iteration runs only if the
 proposal makes another action greedy somewhere, and then evaluates the nearby policies by a
-low-rank correction of a cached factorisation (``planning.policy_iteration``): a step costs
-about a millisecond on 32x32 instead of a cold solve (~20 ms).
+low-rank correction of a cached factorisation (``planning.policy_iteration``), far cheaper
+than a cold solve (docs/algorithms.md, 'BIRL').
 
 The chain runs ``n_samples`` steps (default 12 000) after ``burn_in`` (default 3 000), all
-drawn from ``numpy.random.default_rng(seed)``: the same seed gives the same chain (about 15 s
-on 32x32 with one core; with 1024 coordinates that is ~15 proposals per state, so the chain is
-short of mixed: ``basis="features"`` mixes far better in the same time). It starts
+drawn from ``numpy.random.default_rng(seed)``: the same seed gives the same chain (short of
+mixed with one reward per state, see docs/algorithms.md, 'BIRL'). It starts
 at theta = 0, or at ``init``'s reward (states basis) / weights (features basis). The reported
 reward is the posterior mean of r over the kept steps; ``variance`` holds its per-state
 posterior variance.

@@ -26,7 +26,7 @@ MCMC, one sweep (atomic features in a random order drawn from ``seed``):
 
 Choices the paper leaves open, and ours: alpha = 1, sigma = 5, confidence = 1 (as BIRL);
 the chain starts empty (r = 0) or from ``init``'s composite model; ``n_sweeps`` = 12 with
-``burn_in`` = 4 (a 32x32, 124-feature fit in ~20-30 s on one core). The reported reward is
+``burn_in`` = 4 (timings: docs/algorithms.md, 'Measured'). The reported reward is
 the MAP state among the kept end-of-sweep samples (``estimate="map"``, default; the log
 posterior includes the IBP's left-ordered-form probability) or the posterior mean reward over
 them (``estimate="mean"``). The learned formulas transfer to other worlds through

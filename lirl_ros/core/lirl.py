@@ -69,8 +69,8 @@ def robust_cholesky(matrix: np.ndarray, max_tries: int = 12) -> tuple[np.ndarray
     raise np.linalg.LinAlgError("kernel matrix is not positive definite even with jitter")
 
 
-#: From this many inducing points on, K^-3 by trmm + syrk beats two matrix products (measured:
-#: 69 against 95 ms at m = 940, slower below about 400).
+#: From this many inducing points on, inverse_powers forms K^-3 by trmm + syrk instead of two
+#: matrix products (docs/lirl.md, 'What makes it fast', item 8).
 _TRIANGULAR_POWERS_FROM = 512
 
 
@@ -328,10 +328,7 @@ class LIRLObjective:
         return np.concatenate([u, [np.log(beta)], np.full(n_lambda, np.log(lam))])
 
 
-#: L-BFGS memory. 40 corrections instead of 20: on 8 held-out 32x32 worlds (seeds 12..19),
-#: GPIRL / LIRL (30%) needed 142 / 162 evaluations at 16 demonstrations (163 / 157 with 20)
-#: and 173 / 170 at 64 (181 / 189), with a slightly higher objective and lower mean EVD in all
-#: four cells; the extra work per iteration (O(parameters x memory)) is negligible.
+#: L-BFGS memory: corrections kept (docs/lirl.md, 'What makes it fast', item 12).
 LBFGS_MEMORY = 40
 
 

@@ -32,24 +32,23 @@ __all__ = [
 _ORDERING = "MMD_AT_PLUS_A"
 
 #: Largest bandwidth (in natural or reverse Cuthill-McKee order, whichever is narrower) for
-#: which I - gamma P_pi^T is factorised as a band (LAPACK gbtrf) instead of by SuperLU.
-#: Measured (bench/bench_engine.py) on objectworld grids, whose bandwidth is the side n: a band
-#: factorisation plus the ~8 triangular solves an optimiser's evaluation makes is 1.8-3.3x
-#: cheaper at n = 16-32, 1.2x at 48 and even at 64.
+#: which I - gamma P_pi^T is factorised as a band (LAPACK gbtrf) instead of by SuperLU
+#: (docs/lirl.md, 'What makes it fast', item 9: 'Band LU').
 BANDED_MAX_BANDWIDTH = 48
 #: A chord step (stale factor) must shrink the soft-Bellman residual by this factor, or the
-#: system is refactorised at the current policy (0.1 and 0.4-0.6 measured: no gain).
+#: system is refactorised at the current policy (docs/lirl.md, 'What makes it fast').
 CHORD_CONTRACTION = 0.25
-#: The occupancy solve's relative residual, in units of the soft solve's tolerance (1e-3:
-#: 3-9% more time per evaluation and the same mean EVD, worlds 0..3 at 16 demonstrations).
+#: The occupancy solve's relative residual, in units of the soft solve's tolerance
+#: (docs/lirl.md, 'What makes it fast', item 10).
 OCCUPANCY_RTOL = 1.0
 
 
 def logsumexp_rows(q: np.ndarray) -> np.ndarray:
-    """log sum_a exp q[s, a], stabilised; several times faster than scipy's general version.
+    """log sum_a exp q[s, a], stabilised; faster than scipy's general version.
 
-    numpy reduces along a short trailing axis slowly (S x 5: 40 us for a max), so the row max
-    is an elementwise maximum of the columns and the row sum a matrix-vector product.
+    numpy reduces along a short trailing axis slowly, so the row max is an elementwise maximum
+    of the columns and the row sum a matrix-vector product (docs/lirl.md, 'What makes it fast',
+    item 6).
     """
     peak = reduce(np.maximum, q.T)
     return peak + np.log(np.exp(q - peak[:, None]) @ np.ones(q.shape[1]))

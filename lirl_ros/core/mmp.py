@@ -17,7 +17,7 @@ Choices the paper leaves open:
 * loss ``loss="action"`` (default, the toolkit's): l(s, a) = 1 - c(s, a) / c(s) at states the
   experts visited (the fraction of expert visits to s that took another action), 0 elsewhere;
   ``loss="state"``: l(s, a) = 1 at states no expert visited (a state-visitation Hamming
-  loss), 0 at visited ones. Measured on 32x32 worlds 1-6 the two are even (EVD 11.5 / 11.8).
+  loss), 0 at visited ones (the two compared: docs/algorithms.md, 'MMP').
 * L2 weight ``l2`` = lambda, default 0.1; step size eta_t = ``step_size`` / sqrt(t), default 1
   (a standard diminishing rule for a non-smooth objective), ``max_iterations`` 200.
 * the returned w is the iterate with the lowest objective (f is evaluated exactly at every

@@ -6,7 +6,7 @@ Three things the engine's value iteration does not give the baselines directly:
   from a previous solution. Policy evaluation is one LU (``MDP.occupancy_solver``) and
   one triangular solve; when a new reward leaves the old policy greedy (most MCMC proposals of
   BIRL and BNP-FIRL, most subgradient steps of MMP) the factorisation is reused and a solve
-  costs a few hundredths of a millisecond on 32x32, instead of hundreds of backups.
+  is one triangular solve instead of hundreds of backups (timings: docs/algorithms.md).
 * finite-horizon feature expectations of a policy that match how the demonstrations were
   counted (``DemonstrationCounts.discounted_visits`` sums gamma^t over the steps a demonstration
   has), so that apprenticeship learning and MMP compare like with like;
