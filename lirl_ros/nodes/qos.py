@@ -8,9 +8,8 @@ Demonstrations are a stream that must not lose samples. On this rmw (Fast DDS) a
 than its depth, whatever the writer does; only a KEEP_ALL reader pushes back on the writer
 (it withholds acknowledgements, so a KEEP_ALL writer keeps and re-sends). Hence the learner
 subscribes KEEP_ALL, and demonstrators publish KeepLast(1000): a deep buffer for bursts that
-still bounds a demonstrator's memory if nobody reads. (Measured: 10,000 as-fast-as-possible
-demonstrations from another process all arrive with a KEEP_ALL reader; with a KeepLast(1000)
-reader about a third do.)
+still bounds a demonstrator's memory if nobody reads (measured: docs/architecture.md,
+"QoS").
 """
 
 from __future__ import annotations
@@ -40,42 +39,21 @@ REWARD_TOPIC = "/lirl/reward"
 REWARD_MAP_TOPIC = "/lirl/reward_map"
 STATUS_TOPIC = "/lirl/status"
 
+
+def _profile(history: HistoryPolicy, depth: int, durability: DurabilityPolicy) -> QoSProfile:
+    """Every lirl_ros topic is RELIABLE; they differ in history and durability."""
+    return QoSProfile(history=history, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=durability)
+
+
 #: World, true reward, learned reward and reward map: the last sample reaches late joiners.
-LATCHED = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
-
+LATCHED = _profile(HistoryPolicy.KEEP_LAST, 1, DurabilityPolicy.TRANSIENT_LOCAL)
 #: Demonstrators' side of /demonstrations: reliable with room for long bursts.
-DEMONSTRATIONS_PUBLISHER = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1000,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
-
-#: Learner's side of /demonstrations: KEEP_ALL, so a slow learner throttles instead of dropping.
-DEMONSTRATIONS_SUBSCRIBER = QoSProfile(
-    history=HistoryPolicy.KEEP_ALL,
-    depth=1000,  # ignored with KEEP_ALL; kept so the profile prints sensibly
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
-
+DEMONSTRATIONS_PUBLISHER = _profile(HistoryPolicy.KEEP_LAST, 1000, DurabilityPolicy.VOLATILE)
+#: Learner's side of /demonstrations: KEEP_ALL, so a slow learner throttles instead of dropping
+#: (the depth is ignored with KEEP_ALL; kept so the profile prints sensibly).
+DEMONSTRATIONS_SUBSCRIBER = _profile(HistoryPolicy.KEEP_ALL, 1000, DurabilityPolicy.VOLATILE)
 #: /lirl/status: a reliable stream; only the latest matters.
-STATUS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=10,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
-
+STATUS = _profile(HistoryPolicy.KEEP_LAST, 10, DurabilityPolicy.VOLATILE)
 #: /demonstrations/path: for viewers (RViz, Foxglove) only.
-VIEWER = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=10,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
+VIEWER = _profile(HistoryPolicy.KEEP_LAST, 10, DurabilityPolicy.VOLATILE)

@@ -1,0 +1,78 @@
+"""The layer map of docs/architecture.md, checked on the source: imports only point down.
+
+core < bags < nodes < runs < commands < cli. The core imports no ROS at all, and bags no rclpy
+(they read and write bags in any Python); a module may import its own layer and those below.
+Read with ast, so it checks every module, imported or not.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parents[1] / "lirl_ros"
+#: Layers bottom-up; a layer may import the ones before it.
+LAYERS = ["core", "bags", "nodes", "runs", "commands", "cli"]
+#: The package's __init__ is of no layer: anything may import it, it imports nothing of ours.
+NEUTRAL = {"__init__"}
+ROS_MODULES = ("rclpy", "rcl_interfaces", "lirl_interfaces", "nav_msgs", "std_msgs",
+               "geometry_msgs", "builtin_interfaces", "rosgraph_msgs")
+
+
+def _layer(module: str) -> str | None:
+    """The layer of a lirl_ros module name ('lirl_ros.nodes.qos' -> 'nodes')."""
+    parts = module.split(".")
+    if parts[0] != "lirl_ros":
+        return None
+    if len(parts) == 1 or parts[1] in NEUTRAL:
+        return "neutral"
+    return "cli" if parts[1] == "__main__" else parts[1]  # `python -m lirl_ros` is the CLI
+
+
+def _imports(path: Path) -> list[tuple[int, str]]:
+    """(line, absolute module name) of every import in a file, relative ones resolved."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    package = ".".join(path.relative_to(PACKAGE.parent).with_suffix("").parts[:-1])
+    found: list[tuple[int, str]] = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found += [(node.lineno, alias.name) for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                module = ".".join(base + ([node.module] if node.module else []))
+            else:
+                module = node.module or ""
+            found.append((node.lineno, module))
+            if node.module is None or module in ("lirl_ros",):
+                found += [(node.lineno, f"{module}.{alias.name}") for alias in node.names]
+    return found
+
+
+def _sources() -> list[Path]:
+    return sorted(p for p in PACKAGE.rglob("*.py") if "__pycache__" not in p.parts)
+
+
+def test_every_module_belongs_to_a_layer():
+    for path in _sources():
+        name = ".".join(path.relative_to(PACKAGE.parent).with_suffix("").parts)
+        assert _layer(name) in (*LAYERS, "neutral"), f"{name} is in no layer of {LAYERS}"
+
+
+@pytest.mark.parametrize("path", _sources(), ids=lambda p: str(p.relative_to(PACKAGE)))
+def test_imports_point_down(path: Path):
+    name = ".".join(path.relative_to(PACKAGE.parent).with_suffix("").parts)
+    own = _layer(name)
+    if own == "neutral":
+        allowed: set[str] = {"neutral"}
+    else:
+        allowed = {*LAYERS[: LAYERS.index(own) + 1], "neutral"}
+    for line, module in _imports(path):
+        layer = _layer(module)
+        if layer is not None:
+            assert layer in allowed, f"{name}:{line} imports {module} ({layer} is above {own})"
+        top = module.split(".")[0]
+        if own == "core" and top in ROS_MODULES or own == "bags" and top == "rclpy":
+            pytest.fail(f"{name}:{line} imports {module}: the {own} layer runs without it")
