@@ -120,7 +120,7 @@ class _MaxMargin:
     def __init__(self, problem: IRLProblem, negative_margin: float) -> None:
         if negative_margin <= 0:
             raise ValueError(f"negative_margin must be positive, got {negative_margin}")
-        self.negative = problem.counts.subset(lambda level: level < 0)
+        self.negative = problem.negative()
         self.mu_neg = self.negative.feature_expectations(problem.features)  # (groups, F)
         self.negative_margin = negative_margin
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from .demos import DemonstrationCounts
 from .mdp import MDP
-from .results import FitFunction, FitResult
+from .results import INPUT_NAMES, FitFunction, FitResult
 
 __all__ = [
     "ALGORITHMS",
@@ -67,14 +67,9 @@ def fit(
     seed and init are the fit's inputs; the other options are checked first
     (validate_algorithm): a misspelt one is a ValueError, not ignored.
     """
-    inputs = {key: options.pop(key) for key in ("seed", "init") if key in options}
+    inputs = {key: options.pop(key) for key in list(options) if key in INPUT_NAMES}
     checked = validate_algorithm(name, options)
     return get_algorithm(name)(mdp, features, counts, **inputs, **checked)
-
-
-#: Not user options: the fit's inputs, which the callers (lirl fit --seed, the learner's seed
-#: parameter and warm starts) pass themselves.
-_NOT_OPTIONS = {"mdp", "features", "counts", "seed", "init"}
 
 
 def validate_algorithm(name: str, options: dict[str, Any]) -> dict[str, Any]:
@@ -84,7 +79,7 @@ def validate_algorithm(name: str, options: dict[str, Any]) -> dict[str, Any]:
     known = {
         p.name
         for p in parameters
-        if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and p.name not in _NOT_OPTIONS
+        if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and p.name not in INPUT_NAMES
     }
     unknown = sorted(set(options) - known)
     if unknown:

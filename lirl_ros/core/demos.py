@@ -187,6 +187,11 @@ class DemonstrationCounts:
                 other._n_demos.append(self._n_demos[i])
         return other
 
+    def at(self, proficiency: float) -> DemonstrationCounts:
+        """The group of one proficiency, matched as demonstrations are grouped (within
+        PROFICIENCY_RESOLUTION)."""
+        return self.subset(lambda level: abs(level - proficiency) < PROFICIENCY_RESOLUTION)
+
     @property
     def proficiencies(self) -> np.ndarray:
         return np.array(self._levels, dtype=np.float64)

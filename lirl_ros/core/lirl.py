@@ -462,7 +462,7 @@ fit = irl_algorithm("lirl")(_fit_lirl)
 def fit_gpirl(problem: IRLProblem, **options: object) -> FitResult:
     """GPIRL: LIRL (its options but the leverage, fixed at +1) on the proficiency-1
     demonstrations only: the same code path."""
-    experts = problem.counts.subset(lambda level: abs(level - 1.0) < 1e-9)
+    experts = problem.counts.at(1.0)
     if experts.total == 0:
         raise ValueError("GPIRL needs at least one demonstration with proficiency 1")
     return _fit_lirl(problem.with_counts(experts), inducing_leverage=1.0, **options)

@@ -143,7 +143,7 @@ def fit_supervised(
 ) -> FitResult:
     """SMMP: MMP (its options) plus a hinge keeping the negatives' learned value below the
     positives'."""
-    negative = problem.counts.subset(lambda level: level < 0)
+    negative = problem.negative()
     n_neg = max(negative.total, 1)
     mass = negative.discounted_visits.sum(axis=1) / np.maximum(negative.n_demonstrations, 1)
     negatives = [

@@ -24,6 +24,7 @@ from .mdp import MDP
 __all__ = [
     "FitFunction",
     "FitResult",
+    "INPUT_NAMES",
     "IRLProblem",
     "LinearRewardModel",
     "RewardModel",
@@ -107,6 +108,10 @@ class IRLProblem:
             raise ValueError(f"{label} needs demonstrations with proficiency > 0")
         return positive
 
+    def negative(self) -> DemonstrationCounts:
+        """The proficiency < 0 groups, which the supervised baselines (SAL, SMMP) push away from."""
+        return self.counts.subset(lambda level: level < 0)
+
     def with_counts(self, counts: DemonstrationCounts) -> IRLProblem:
         """The same problem on a subset of the demonstrations (GPIRL's experts)."""
         return replace(self, counts=counts)
@@ -122,7 +127,7 @@ class IRLProblem:
 
 
 #: The parameters of every registered fit before its own options (the registry's contract).
-_INPUTS = [
+_INPUTS: list[inspect.Parameter] = [
     inspect.Parameter(name, inspect.Parameter.POSITIONAL_OR_KEYWORD, annotation=annotation)
     for name, annotation in (
         ("mdp", "MDP"),
@@ -135,6 +140,8 @@ _INPUTS = [
         "init", inspect.Parameter.KEYWORD_ONLY, default=None, annotation="FitResult | None"
     ),
 ]
+#: Their names: a fit's inputs, never options (callers pass seed and init themselves).
+INPUT_NAMES = frozenset(p.name for p in _INPUTS)
 
 
 def _options(function: Callable[..., Any]) -> list[inspect.Parameter]:
@@ -142,7 +149,7 @@ def _options(function: Callable[..., Any]) -> list[inspect.Parameter]:
     return [
         p
         for p in inspect.signature(function).parameters.values()
-        if p.kind is p.KEYWORD_ONLY and p.name not in ("seed", "init")
+        if p.kind is p.KEYWORD_ONLY and p.name not in INPUT_NAMES
     ]
 
 
