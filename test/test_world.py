@@ -8,10 +8,17 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from lirl_ros.core import MDP, GridGeometry, GridWorld, ObjectWorld, World, evd
-from lirl_ros.core import sample_demonstrations
+from lirl_ros.core import (
+    MDP,
+    GridGeometry,
+    GridWorld,
+    ObjectWorld,
+    World,
+    evd,
+    sample_demonstrations,
+)
 from lirl_ros.core.online import OnlineLearner
-from lirl_ros.core.world import check_world
+from lirl_ros.core.world import check_world, start_distribution
 
 
 def corridor(length: int = 12, goal: int = 9) -> GridWorld:
@@ -57,6 +64,19 @@ def test_both_world_kinds_meet_the_protocol():
     assert objectworld.with_features("continuous").feature_names[0] == "distance to outer 1"
 
 
+def test_evd_starts_from_the_free_cells_only():
+    world = corridor()
+    blocked = np.arange(12) >= 10
+    start = start_distribution(GridWorld("w", world.geometry, world.mdp, world.feature_matrix,
+                                         blocked=blocked))
+    assert start[10:].sum() == 0 and start[:10] == pytest.approx(np.full(10, 0.1))
+    zero = np.zeros(12)
+    assert evd(world.mdp, world.true_reward, zero, start=start) != pytest.approx(
+        evd(world.mdp, world.true_reward, zero))
+    assert evd(world.mdp, world.true_reward, world.true_reward, start=start) == pytest.approx(
+        0.0, abs=1e-9)
+
+
 def test_a_world_whose_parts_disagree_is_refused():
     good = corridor()
     with pytest.raises(ValueError, match="cells"):
@@ -65,6 +85,8 @@ def test_a_world_whose_parts_disagree_is_refused():
         GridWorld("bad", good.geometry, good.mdp, good.feature_matrix, ("only one",))
     with pytest.raises(ValueError, match="true reward"):
         GridWorld("bad", good.geometry, good.mdp, good.feature_matrix, (), np.zeros(3))
+    with pytest.raises(ValueError, match="blocked"):
+        GridWorld("bad", good.geometry, good.mdp, good.feature_matrix, blocked=np.ones(12, bool))
     with pytest.raises(ValueError, match="resolution"):
         GridGeometry(3, 3, resolution=0.0)
 
@@ -127,3 +149,10 @@ def test_replay_loop_and_reward_plot_take_any_world(tmp_path):
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     image = figure.axes[0].images[0].get_array()
     assert image.shape == (1, 12)  # drawn on the world's own grid, height x width
+    # A world with blocked cells: they are drawn over, and EVD starts only from free cells.
+    walled = GridWorld("walled", world.geometry, world.mdp, world.feature_matrix,
+                       world.feature_names, world.true_reward, blocked=np.arange(12) < 2)
+    figure = plots.plot_reward_comparison(result.reward, world.true_reward, walled)
+    learned = figure.axes[0].images[0].get_array()
+    assert learned.mask[0, :2].all() and not learned.mask[0, 2:].any()
+    assert len(figure.axes[0].images) == 2  # the reward and the blocked overlay

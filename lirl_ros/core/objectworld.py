@@ -112,6 +112,11 @@ class ObjectWorld:
         return self.size * self.size
 
     @property
+    def blocked(self) -> None:
+        """No cell of an objectworld is blocked."""
+        return None
+
+    @property
     def geometry(self) -> GridGeometry:
         """One metre per cell, origin at (0, 0): the frame the simulator publishes in."""
         return GridGeometry(self.size, self.size)

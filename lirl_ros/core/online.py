@@ -28,7 +28,7 @@ from . import messages
 from .algorithms import FitResult, check_options, fit
 from .demos import Demonstration, DemonstrationCounts
 from .evd import EVDReference
-from .world import World, check_world
+from .world import World, check_world, start_distribution
 
 __all__ = ["OnlineLearner", "RefitReport", "Rejection", "WorldUpdate"]
 
@@ -351,7 +351,7 @@ class OnlineLearner:
             self.variance = result.variance
             reference, truth = self._evd_reference, self.true_reward
         if reference is None and truth is not None:  # solved outside the lock, kept for later
-            reference = EVDReference(world.mdp, truth)
+            reference = EVDReference(world.mdp, truth, start=start_distribution(world))
             with self._lock:
                 if self.true_reward is truth:
                     self._evd_reference = reference

@@ -2,8 +2,9 @@
 
 A world is a grid of cells (state s = y * width + x, as nav_msgs/OccupancyGrid orders its data)
 with a tabular MDP over those cells, a feature matrix with named columns, an optional true
-reward (for EVD) and an id that names the problem. ObjectWorld is one implementation;
-GridWorld is the plain one, built from arrays (a map, a corridor, a WORLD.npz file).
+reward (for EVD), an optional mask of blocked cells (absorbing, never a start: EVD averages
+over the free cells, plots grey them out) and an id that names the problem. ObjectWorld is one
+implementation; GridWorld is the plain one, built from arrays (a corridor, a WORLD.npz file).
 """
 
 from __future__ import annotations
@@ -15,9 +16,10 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from .evd import uniform_start
 from .mdp import MDP
 
-__all__ = ["GridGeometry", "GridWorld", "World", "check_world"]
+__all__ = ["GridGeometry", "GridWorld", "World", "check_world", "start_distribution"]
 
 
 @dataclass(frozen=True)
@@ -77,7 +79,15 @@ class World(Protocol):
     def true_reward(self) -> np.ndarray | None: ...
 
     @property
+    def blocked(self) -> np.ndarray | None: ...
+
+    @property
     def n_states(self) -> int: ...
+
+
+def start_distribution(world: World) -> np.ndarray:
+    """EVD's start states: uniform over the world's free cells."""
+    return uniform_start(world.n_states, world.blocked)
 
 
 def check_world(world: World) -> None:
@@ -97,6 +107,9 @@ def check_world(world: World) -> None:
     truth = world.true_reward
     if truth is not None and np.shape(truth) != (n,):
         raise ValueError(f"true reward must be ({n},), got {np.shape(truth)}")
+    blocked = world.blocked
+    if blocked is not None and (np.shape(blocked) != (n,) or np.all(blocked)):
+        raise ValueError(f"blocked must be a ({n},) mask with at least one free cell")
 
 
 @dataclass(frozen=True, eq=False)
@@ -109,6 +122,7 @@ class GridWorld:
     feature_matrix: np.ndarray
     feature_names: tuple[str, ...] = ()
     true_reward: np.ndarray | None = None
+    blocked: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         features = np.asarray(self.feature_matrix, dtype=np.float64)
@@ -122,6 +136,8 @@ class GridWorld:
             object.__setattr__(
                 self, "true_reward", np.asarray(self.true_reward, dtype=np.float64)
             )
+        if self.blocked is not None:
+            object.__setattr__(self, "blocked", np.asarray(self.blocked, dtype=bool))
         check_world(self)
 
     @property

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import to_rgba
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
@@ -25,6 +26,8 @@ __all__ = ["demonstration_color", "plot_evd_curve", "plot_reward_comparison", "s
 OBJECT_PALETTE = ["#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf",
                   "#bcbd22", "#7f7f7f"]
 POSITIVE, NEGATIVE, NEUTRAL = "#1f4fff", "#e0201b", "#777777"
+#: Blocked cells (walls, obstacles) are drawn over the reward in this flat colour.
+BLOCKED = "#8c9bb0"
 DemonstrationList = Sequence[tuple[np.ndarray, float]]
 
 
@@ -41,12 +44,20 @@ def _object_color(colour: int) -> str:
     return OBJECT_PALETTE[(int(colour) - 1) % len(OBJECT_PALETTE)]
 
 
-def _draw_grid(ax: Axes, reward: np.ndarray, width: int, height: int, title: str) -> object:
-    image = ax.imshow(
-        np.asarray(reward, dtype=np.float64).reshape(height, width),  # row y, column x
-        origin="lower", cmap="gray", interpolation="nearest",
-        extent=(-0.5, width - 0.5, -0.5, height - 0.5),
-    )
+def _draw_grid(
+    ax: Axes, reward: np.ndarray, width: int, height: int, title: str,
+    blocked: np.ndarray | None = None,
+) -> object:
+    extent = (-0.5, width - 0.5, -0.5, height - 0.5)
+    values = np.asarray(reward, dtype=np.float64).reshape(height, width)  # row y, column x
+    if blocked is not None:  # the colour scale spans the free cells only
+        values = np.ma.masked_array(values, np.asarray(blocked, bool).reshape(height, width))
+    image = ax.imshow(values, origin="lower", cmap="gray", interpolation="nearest",
+                      extent=extent)
+    if blocked is not None:
+        overlay = np.zeros((height, width, 4))
+        overlay[np.asarray(blocked, bool).reshape(height, width)] = to_rgba(BLOCKED)
+        ax.imshow(overlay, origin="lower", interpolation="nearest", extent=extent, zorder=2)
     ax.set_title(title)
     ax.set_xlim(-0.5, width - 0.5)
     ax.set_ylim(-0.5, height - 0.5)
@@ -104,8 +115,9 @@ def plot_reward_comparison(
     figure = Figure(figsize=(11, 5.4), layout="constrained")
     FigureCanvasAgg(figure)
     left, right = figure.subplots(1, 2)
-    learned_image = _draw_grid(left, learned, width, height, learned_title)
-    true_image = _draw_grid(right, true_reward, width, height, "true reward")
+    blocked = world.blocked
+    learned_image = _draw_grid(left, learned, width, height, learned_title, blocked)
+    true_image = _draw_grid(right, true_reward, width, height, "true reward", blocked)
     figure.colorbar(learned_image, ax=left, shrink=0.8)
     figure.colorbar(true_image, ax=right, shrink=0.8)
     _draw_demonstrations(left, width, demonstrations, max_demonstrations, alpha)
@@ -113,6 +125,9 @@ def plot_reward_comparison(
         Line2D([], [], color=POSITIVE, label="positive demonstration"),
         Line2D([], [], color=NEGATIVE, label="negative demonstration"),
     ]
+    if blocked is not None:
+        handles.append(Line2D([], [], marker="s", linestyle="", markersize=8,
+                              markerfacecolor=BLOCKED, markeredgecolor=BLOCKED, label="blocked"))
     if isinstance(world, ObjectWorld):
         for ax in (left, right):
             _draw_objects(ax, world)
