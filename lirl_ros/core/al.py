@@ -28,7 +28,7 @@ rank the positives above the negatives by a margin as well as above every policy
 far. The solution is the min-norm point of conv{mu_E - mu_i, (mu_E - mu_g) / kappa} (a
 simplex least-squares problem); each iteration adds the optimal policy of the current w and
 stops when that policy violates no constraint (margin within ``tol``) or t stops changing. With
-no negative demonstrations SAL is max-margin AL. The reported reward is the final w . phi.
+no negative demonstrations SAL is max-margin AL. The reported w is chosen by ``select``, as for AL.
 """
 
 from __future__ import annotations
