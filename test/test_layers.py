@@ -32,7 +32,8 @@ def _layer(module: str) -> str | None:
 
 
 def _imports(path: Path) -> list[tuple[int, str]]:
-    """(line, absolute module name) of every import in a file, relative ones resolved."""
+    """(line, absolute module name) of every import in a file, relative ones resolved; for
+    `from PACKAGE import name` also PACKAGE.name (it may be a module)."""
     tree = ast.parse(path.read_text(encoding="utf-8"))
     package = ".".join(path.relative_to(PACKAGE.parent).with_suffix("").parts[:-1])
     found: list[tuple[int, str]] = []
@@ -65,12 +66,20 @@ def test_every_module_belongs_to_a_layer():
 def test_imports_point_down(path: Path):
     name = ".".join(path.relative_to(PACKAGE.parent).with_suffix("").parts)
     own = _layer(name)
+    imports = _imports(path)
+    aliases = {m for _, m in imports[1:] if any(m.startswith(f"{p}.") for _, p in imports)}
     if own == "neutral":
         allowed: set[str] = {"neutral"}
     else:
         allowed = {*LAYERS[: LAYERS.index(own) + 1], "neutral"}
-    for line, module in _imports(path):
+    for line, module in imports:
         layer = _layer(module)
+        if layer is not None and layer != "neutral":
+            parts = module.split(".")[1:]
+            found = (PACKAGE.joinpath(*parts).with_suffix(".py").exists()
+                     or PACKAGE.joinpath(*parts, "__init__.py").exists()
+                     or module in aliases)  # `from lirl_ros.x import name`: name may be a value
+            assert found, f"{name}:{line} imports {module}, which does not exist"
         if layer is not None:
             assert layer in allowed, f"{name}:{line} imports {module} ({layer} is above {own})"
         top = module.split(".")[0]

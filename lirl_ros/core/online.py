@@ -25,9 +25,10 @@ from typing import Any
 import numpy as np
 
 from . import messages
-from .algorithms import FitResult, check_options, fit
+from .algorithms import check_options, fit
 from .demos import Demonstration, DemonstrationCounts
 from .evd import EVDReference
+from .results import FitResult
 from .world import World, check_world, start_distribution
 
 __all__ = ["OnlineLearner", "RefitReport", "Rejection", "WorldUpdate"]

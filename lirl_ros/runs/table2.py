@@ -26,8 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .core import DemonstrationCounts, ObjectWorld, fit, sample_demonstrations
-from .core.evd import expected_value_difference
+from lirl_ros.core import DemonstrationCounts, ObjectWorld, fit, sample_demonstrations
+from lirl_ros.core.evd import expected_value_difference
 
 __all__ = [
     "PAPER_TABLE",
