@@ -31,70 +31,91 @@ from lirl_ros.bags import (
     OCCUPANCY_GRID,
     REWARD_GRID,
     BagError,
+    BagInUseError,
     BagNotFoundError,
     BagReader,
     BagWriter,
-    DemonstrationData,
     NotABagError,
-    ObjectWorldData,
-    RewardGridData,
     TopicQos,
     UnfinishedBagError,
     bag_info,
-    demonstration_from_msg,
-    demonstration_to_msg,
+    bag_state,
+    demonstration_message,
     deserialize,
     get_lirl_typestore,
     new_message,
-    object_world_from_msg,
-    object_world_to_msg,
+    object_world_message,
     read_bag,
     repair_bag,
-    reward_grid_from_msg,
-    reward_grid_to_msg,
+    reward_grid_message,
     serialize,
 )
-from lirl_ros.bags.repair import mcap_is_finished, needs_repair
+from lirl_ros.bags.layout import LOCK_NAME, mcap_is_finished
+from lirl_ros.bags.playback import open_for_replay
 from lirl_ros.bags.typestore import LEARNER_STATUS, find_msg_dir
-from lirl_ros.bags.writer import LOCK_NAME
 
 REPO = Path(__file__).resolve().parents[1]
 T0 = 1_700_000_000_000_000_000  # a plausible epoch time in ns
 
 
-def make_demo(i: int) -> DemonstrationData:
-    """Deterministic demonstration number i (the SIGKILL child builds the same ones)."""
+def make_demo(i: int) -> dict:
+    """Fields of deterministic demonstration number i (the SIGKILL child builds the same ones)."""
     k = np.arange(8)
-    return DemonstrationData(
-        demonstrator_id="expert" if i % 2 == 0 else "inverted",
-        world_id="world-0",
-        sequence=i,
-        proficiency=1.0 if i % 2 == 0 else -1.0,
-        states=(i * 7 + k) % 1024,
-        actions=(i + k) % 5,
-        stamp_ns=T0 + (i + 1) * 1000,
-    )
+    return {
+        "demonstrator_id": "expert" if i % 2 == 0 else "inverted",
+        "world_id": "world-0",
+        "sequence": i,
+        "proficiency": 1.0 if i % 2 == 0 else -1.0,
+        "states": (i * 7 + k) % 1024,
+        "actions": (i + k) % 5,
+        "stamp_ns": T0 + (i + 1) * 1000,
+    }
 
 
-def make_world() -> ObjectWorldData:
+def demo_msg(i: int) -> object:
+    """Demonstration number i as a rosbags message."""
+    return demonstration_message(**make_demo(i))
+
+
+def make_world() -> dict:
     objects = np.array([[1, 2, 1, 2], [30, 31, 2, 1], [0, 0, 1, 1]], dtype=np.int64)
-    return ObjectWorldData("world-0", 32, 32, 2, 0.7, 0.9, 7, "binary", objects, T0)
+    return {"world_id": "world-0", "width": 32, "height": 32, "n_colors": 2, "determinism": 0.7,
+            "discount": 0.9, "seed": 7, "feature_kind": "binary", "objects": objects,
+            "stamp_ns": T0}
 
 
-def make_reward() -> RewardGridData:
-    data = np.linspace(-10.0, 5.0, 16)
-    return RewardGridData("world-0", "true", 4, 4, data, np.zeros(0), 0, T0)
+def make_reward() -> dict:
+    return {"world_id": "world-0", "source": "true", "width": 4, "height": 4,
+            "data": np.linspace(-10.0, 5.0, 16), "variance": np.zeros(0), "n_demonstrations": 0,
+            "stamp_ns": T0}
 
 
-def assert_demo_equal(got: DemonstrationData, want: DemonstrationData) -> None:
-    assert got.demonstrator_id == want.demonstrator_id
-    assert got.world_id == want.world_id
-    assert got.sequence == want.sequence
-    assert got.proficiency == want.proficiency
-    assert got.stamp_ns == want.stamp_ns
-    assert got.states.dtype == np.int64 and got.actions.dtype == np.int64
-    np.testing.assert_array_equal(got.states, want.states)
-    np.testing.assert_array_equal(got.actions, want.actions)
+def stamp_of(msg: object) -> int:
+    """A decoded message's header stamp in nanoseconds."""
+    return int(msg.header.stamp.sec) * 10**9 + int(msg.header.stamp.nanosec)
+
+
+def objects_of(msg: object) -> np.ndarray:
+    """A decoded ObjectWorld's objects as (N, 4) rows of x, y, inner, outer colour."""
+    rows = [(o.x, o.y, o.inner_color, o.outer_color) for o in msg.objects]
+    return np.array(rows, dtype=np.int64).reshape(len(rows), 4)
+
+
+def assert_demo_equal(got: object, want: dict) -> None:
+    """A decoded Demonstration message holds exactly the fields of ``want``."""
+    assert got.demonstrator_id == want["demonstrator_id"]
+    assert got.world_id == want["world_id"]
+    assert got.sequence == want["sequence"]
+    assert got.proficiency == want["proficiency"]
+    assert stamp_of(got) == want["stamp_ns"]
+    assert got.states.dtype == np.int32 and got.actions.dtype == np.int32  # int32[] on the wire
+    np.testing.assert_array_equal(got.states, want["states"])
+    np.testing.assert_array_equal(got.actions, want["actions"])
+
+
+def snapshot(bag: Path) -> dict[str, bytes]:
+    """Every file under a directory, by relative path: to show a bag was not modified."""
+    return {str(p.relative_to(bag)): p.read_bytes() for p in sorted(bag.rglob("*")) if p.is_file()}
 
 
 def write_session(path: Path, n_demos: int = 20, **kwargs: object) -> None:
@@ -106,14 +127,13 @@ def write_session(path: Path, n_demos: int = 20, **kwargs: object) -> None:
         bag.add_topic("/demonstrations", DEMONSTRATION, "reliable")
         bag.add_topic("/demonstrations/path", NAV_PATH)
         bag.add_topic("/lirl/reward_map", OCCUPANCY_GRID, "latched")
-        bag.write_message("/objectworld/world", T0, object_world_to_msg(make_world()))
-        bag.write_message("/objectworld/true_reward", T0 + 1, reward_grid_to_msg(make_reward()))
+        bag.write_message("/objectworld/world", T0, object_world_message(**make_world()))
+        bag.write_message("/objectworld/true_reward", T0 + 1, reward_grid_message(**make_reward()))
         for i in range(n_demos):
-            demo = make_demo(i)
             bag.write(
                 "/demonstrations",
-                demo.stamp_ns,
-                serialize(demonstration_to_msg(demo), DEMONSTRATION),
+                make_demo(i)["stamp_ns"],
+                serialize(demo_msg(i), DEMONSTRATION),
             )
         header = store.types["std_msgs/msg/Header"](
             stamp=store.types["builtin_interfaces/msg/Time"](sec=3, nanosec=4), frame_id="map"
@@ -161,26 +181,28 @@ def test_typestore_has_lirl_and_stock_types() -> None:
     ):
         assert name in store.fielddefs, name
     # The nested ObjectPlacement resolves: an ObjectWorld with objects round-trips through CDR.
-    raw = serialize(object_world_to_msg(make_world()), OBJECT_WORLD)
+    raw = serialize(object_world_message(**make_world()), OBJECT_WORLD)
     assert isinstance(raw, bytes)
-    world = object_world_from_msg(deserialize(raw, OBJECT_WORLD))
-    np.testing.assert_array_equal(world.objects, make_world().objects)
-    assert world.objects.shape == (3, 4)
+    world = deserialize(raw, OBJECT_WORLD)
+    np.testing.assert_array_equal(objects_of(world), make_world()["objects"])
+    assert objects_of(world).shape == (3, 4)
     assert (world.width, world.seed, world.feature_kind) == (32, 7, "binary")
 
 
-def test_conversions_round_trip() -> None:
-    demo = make_demo(3)
-    assert_demo_equal(demonstration_from_msg(demonstration_to_msg(demo)), demo)
-    grid = reward_grid_from_msg(
-        deserialize(serialize(reward_grid_to_msg(make_reward()), REWARD_GRID), REWARD_GRID)
-    )
-    np.testing.assert_allclose(grid.data, make_reward().data)  # float32 on the wire
-    assert grid.data.dtype == np.float64 and grid.variance.shape == (0,)
-    empty = object_world_from_msg(
-        object_world_to_msg(ObjectWorldData("w", 2, 2, 2, 0.7, 0.9, 0, "binary"))
-    )
-    assert empty.objects.shape == (0, 4)
+def test_builders_round_trip_through_cdr() -> None:
+    demo = deserialize(serialize(demo_msg(3), DEMONSTRATION), DEMONSTRATION)
+    assert_demo_equal(demo, make_demo(3))
+    assert demo.header.frame_id == ""
+    grid = deserialize(serialize(reward_grid_message(**make_reward()), REWARD_GRID), REWARD_GRID)
+    np.testing.assert_allclose(grid.data, make_reward()["data"])  # float32 on the wire
+    assert grid.data.dtype == np.float32 and grid.variance.shape == (0,)
+    assert (grid.world_id, grid.source, grid.width, grid.n_demonstrations) == ("world-0", "true",
+                                                                              4, 0)
+    assert stamp_of(grid) == T0 and grid.header.frame_id == "map"
+    empty = object_world_message(world_id="w", width=2, height=2, n_colors=2, determinism=0.7,
+                                 discount=0.9, seed=0, feature_kind="binary")
+    assert objects_of(empty).shape == (0, 4)
+    assert objects_of(deserialize(serialize(empty, OBJECT_WORLD), OBJECT_WORLD)).shape == (0, 4)
 
 
 # -- round trips ----------------------------------------------------------------------------------
@@ -194,12 +216,12 @@ def test_round_trip_read_bag_anyreader_and_mcap(tmp_path: Path) -> None:
     # Ours (AnyReader underneath), in recorded order.
     got = list(read_bag(path))
     assert [m.topic for m in got][:2] == ["/objectworld/world", "/objectworld/true_reward"]
-    demos = [demonstration_from_msg(m.msg) for m in got if m.topic == "/demonstrations"]
+    demos = [m.msg for m in got if m.topic == "/demonstrations"]
     assert len(demos) == 20
     for g, w in zip(demos, want):
         assert_demo_equal(g, w)
-    world = object_world_from_msg(next(m.msg for m in got if m.topic == "/objectworld/world"))
-    np.testing.assert_array_equal(world.objects, make_world().objects)
+    world = next(m.msg for m in got if m.topic == "/objectworld/world")
+    np.testing.assert_array_equal(objects_of(world), make_world()["objects"])
     assert [m.timestamp_ns for m in got] == sorted(m.timestamp_ns for m in got)
     assert all(isinstance(m.raw, bytes) for m in got)
 
@@ -210,7 +232,7 @@ def test_round_trip_read_bag_anyreader_and_mcap(tmp_path: Path) -> None:
             for c, _, raw in reader.messages()
             if c.topic == "/demonstrations"
         ]
-    assert [demonstration_from_msg(m).sequence for _, m in plain] == list(range(20))
+    assert [m.sequence for _, m in plain] == list(range(20))
 
     # The mcap library's ROS 2 decoder on the same file.
     with (path / "session.mcap").open("rb") as fh:
@@ -221,13 +243,13 @@ def test_round_trip_read_bag_anyreader_and_mcap(tmp_path: Path) -> None:
     mdemos = [d for s, c, m, d in decoded if c.topic == "/demonstrations"]
     assert len(mdemos) == 20
     for m, w in zip(mdemos, want):
-        assert m.demonstrator_id == w.demonstrator_id and m.world_id == w.world_id
-        assert m.sequence == w.sequence and m.proficiency == w.proficiency
-        assert list(m.states) == w.states.tolist() and list(m.actions) == w.actions.tolist()
-        assert m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == w.stamp_ns
+        assert m.demonstrator_id == w["demonstrator_id"] and m.world_id == w["world_id"]
+        assert m.sequence == w["sequence"] and m.proficiency == w["proficiency"]
+        assert list(m.states) == w["states"].tolist() and list(m.actions) == w["actions"].tolist()
+        assert m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == w["stamp_ns"]
     mworld = next(d for s, c, m, d in decoded if c.topic == "/objectworld/world")
     rows = [[o.x, o.y, o.inner_color, o.outer_color] for o in mworld.objects]
-    assert rows == make_world().objects.tolist()
+    assert rows == make_world()["objects"].tolist()
     assert (mworld.determinism, mworld.discount, mworld.n_colors) == (0.7, 0.9, 2)
     mgrid = next(d for s, c, m, d in decoded if c.topic == "/lirl/reward_map")
     assert list(mgrid.data) == [0, 50, 99, -1]
@@ -241,7 +263,7 @@ def test_clean_close_gives_finished_bag(tmp_path: Path) -> None:
     write_session(path, n_demos=5)
     assert not (path / LOCK_NAME).exists()
     assert mcap_is_finished(path / "clean.mcap")
-    assert needs_repair(path) is None
+    assert bag_state(path).reason is None
     meta = load_yaml(path / "metadata.yaml")
     assert meta["version"] == 9 and meta["storage_identifier"] == "mcap"
     assert meta["relative_file_paths"] == ["clean.mcap"]
@@ -255,8 +277,9 @@ def test_clean_close_gives_finished_bag(tmp_path: Path) -> None:
     with AnyReader([path]) as reader:
         assert reader.message_count == 9
         assert len(list(reader.messages())) == 9
+    before = snapshot(path)
     info = bag_info(path)
-    assert info.repair is None and info.message_count == 9
+    assert snapshot(path) == before and info.message_count == 9  # reading never rewrites
     assert info.topics["/demonstrations"].count == 5
     assert "Topic: /demonstrations" in str(info)
 
@@ -276,7 +299,7 @@ def test_latched_qos_kept_and_read_back(tmp_path: Path) -> None:
         bag.add_topic("/objectworld/world", OBJECT_WORLD, "latched")  # same again: no-op
         with pytest.raises(BagError):
             bag.add_topic("/objectworld/world", OBJECT_WORLD, "reliable")
-        bag.write_message("/objectworld/world", T0, object_world_to_msg(make_world()))
+        bag.write_message("/objectworld/world", T0, object_world_message(**make_world()))
 
     meta = load_yaml(path / "metadata.yaml")
     qos = {
@@ -317,7 +340,7 @@ def test_latched_qos_kept_and_read_back(tmp_path: Path) -> None:
 
 def test_concurrent_writes_all_kept(tmp_path: Path) -> None:
     path = tmp_path / "threads"
-    raws = [serialize(demonstration_to_msg(make_demo(i)), DEMONSTRATION) for i in range(400)]
+    raws = [serialize(demo_msg(i), DEMONSTRATION) for i in range(400)]
     with BagWriter(path, flush_interval=0.01) as bag:
         bag.add_topic("/demonstrations", DEMONSTRATION)
 
@@ -331,7 +354,7 @@ def test_concurrent_writes_all_kept(tmp_path: Path) -> None:
         for t in threads:
             t.join()
         assert bag.message_count == 400
-    seqs = [demonstration_from_msg(m.msg).sequence for m in read_bag(path)]
+    seqs = [m.msg.sequence for m in read_bag(path)]
     assert seqs == list(range(400))  # timestamp order == sequence order
 
 
@@ -341,19 +364,19 @@ def test_flush_makes_messages_recoverable_without_close(tmp_path: Path) -> None:
     bag = BagWriter(path, flush_interval=None).open()
     bag.add_topic("/demonstrations", DEMONSTRATION)
     for i in range(30):
-        bag.write_message("/demonstrations", T0 + i, demonstration_to_msg(make_demo(i)))
+        bag.write_message("/demonstrations", T0 + i, demo_msg(i))
     info = bag.flush()
     assert info.messages == 30 and bag.flushed_count == 30
     snapshot = tmp_path / "snapshot"
     snapshot.mkdir()
     shutil.copy(path / "open.mcap", snapshot / "open.mcap")
-    bag.write_message("/demonstrations", T0 + 99, demonstration_to_msg(make_demo(99)))
+    bag.write_message("/demonstrations", T0 + 99, demo_msg(99))
     bag.close()
     assert not mcap_is_finished(snapshot / "open.mcap")
     report = repair_bag(snapshot)
     assert report.needed and report.messages == {"/demonstrations": 30}
     assert report.bytes_dropped == 0  # nothing cut: the file just has no footer
-    got = [demonstration_from_msg(m.msg) for m in read_bag(snapshot)]
+    got = [m.msg for m in read_bag(snapshot)]
     assert [d.sequence for d in got] == list(range(30))
 
 
@@ -363,8 +386,8 @@ CHILD = r"""
 import sys, time
 sys.path.insert(0, {repo!r})
 sys.path.insert(0, {testdir!r})
-from test_bags import make_demo
-from lirl_ros.bags import DEMONSTRATION, BagWriter, demonstration_to_msg
+from test_bags import demo_msg, make_demo
+from lirl_ros.bags import DEMONSTRATION, BagWriter
 
 def on_flush(info):
     print(info.messages, flush=True)
@@ -374,8 +397,7 @@ bag.add_topic("/objectworld/world", "lirl_interfaces/msg/ObjectWorld", "latched"
 bag.add_topic("/demonstrations", DEMONSTRATION)
 i = 0
 while True:
-    demo = make_demo(i)
-    bag.write_message("/demonstrations", demo.stamp_ns, demonstration_to_msg(demo))
+    bag.write_message("/demonstrations", make_demo(i)["stamp_ns"], demo_msg(i))
     i += 1
     time.sleep(0.002)
 """
@@ -435,7 +457,7 @@ def test_sigkill_then_repair_recovers_every_flushed_message(tmp_path: Path) -> N
     assert not (path / "metadata.yaml").exists()  # rosbags writes it only on close
     assert not mcap_is_finished(mcap)
     with pytest.raises(UnfinishedBagError, match="lirl bag repair"):
-        BagReader(path, auto_repair=False).open()
+        BagReader(path).open()
 
     report = repair_bag(path)
     assert report.needed and report.metadata == "missing"
@@ -447,9 +469,9 @@ def test_sigkill_then_repair_recovers_every_flushed_message(tmp_path: Path) -> N
         and (report.backup / "killed.mcap").stat().st_size == original_size
     )
     assert not (path / LOCK_NAME).exists()
-    assert mcap_is_finished(mcap) and needs_repair(path) is None
+    assert mcap_is_finished(mcap) and bag_state(path).reason is None
 
-    got = [demonstration_from_msg(m.msg) for m in read_bag(path)]
+    got = [m.msg for m in read_bag(path)]
     assert len(got) == recovered
     for i, demo in enumerate(got):  # a gap-free prefix of what the child wrote: no garbage
         assert_demo_equal(demo, make_demo(i))
@@ -507,7 +529,7 @@ def test_mcap_truncated_in_the_middle(tmp_path: Path) -> None:
     with BagWriter(path, flush_interval=None) as bag:
         bag.add_topic("/demonstrations", DEMONSTRATION)
         for i in range(200):
-            bag.write_message("/demonstrations", T0 + i * 1000, demonstration_to_msg(make_demo(i)))
+            bag.write_message("/demonstrations", T0 + i * 1000, demo_msg(i))
             if i % 20 == 19:
                 bag.flush()  # 10 chunks
     mcap = path / "cut.mcap"
@@ -515,10 +537,10 @@ def test_mcap_truncated_in_the_middle(tmp_path: Path) -> None:
     mcap.write_bytes(data[: len(data) // 2])
 
     with pytest.raises(UnfinishedBagError, match="without footer"):
-        read_bag(path, auto_repair=False)
-    with BagReader(path) as reader:  # auto-repair on open
-        got = [demonstration_from_msg(m.msg) for m in reader.messages()]
-        report = reader.repair_report
+        read_bag(path)
+    report = repair_bag(path)
+    with BagReader(path) as reader:
+        got = [m.msg for m in reader.messages()]
     assert report is not None and report.needed and report.metadata == "present but stale"
     assert 0 < len(got) < 200 and len(got) % 20 == 0  # whole chunks only
     for i, demo in enumerate(got):
@@ -542,6 +564,83 @@ def test_repair_to_output_leaves_original(tmp_path: Path) -> None:
     assert [m.topic for m in read_bag(out)].count("/demonstrations") == 4
     with pytest.raises(BagError, match="exists already"):
         repair_bag(path, output=out)
+
+
+def cut_bag(path: Path) -> bytes:
+    """A 10-chunk bag whose MCAP lost its second half (recorder killed); the bytes kept."""
+    with BagWriter(path, flush_interval=None) as bag:
+        bag.add_topic("/demonstrations", DEMONSTRATION)
+        for i in range(100):
+            bag.write_message("/demonstrations", T0 + i * 1000, demo_msg(i))
+            if i % 10 == 9:
+                bag.flush()
+    mcap = path / f"{path.name}.mcap"
+    data = mcap.read_bytes()[: mcap.stat().st_size // 2]
+    mcap.write_bytes(data)
+    return data
+
+
+@pytest.mark.parametrize("metadata", ["stale", "missing"])
+def test_reader_refuses_unfinished_bag_and_leaves_it_as_it_was(tmp_path: Path, metadata) -> None:
+    path = tmp_path / "cut"
+    cut_bag(path)
+    if metadata == "missing":
+        (path / "metadata.yaml").unlink()
+    before = snapshot(path)
+    for read in (lambda: BagReader(path).open(), lambda: read_bag(path),
+                 lambda: bag_info(path), lambda: read_bag(path / "cut.mcap")):
+        with pytest.raises(UnfinishedBagError, match=r"run `lirl bag repair .*cut` first"):
+            read()
+        assert snapshot(path) == before  # byte for byte, and nothing added (no unrepaired-*/)
+    state = bag_state(path)
+    assert state.unfinished == ("cut.mcap",) and state.recorder is None and not state.not_mcap
+    assert state.metadata_state == ("ok" if metadata == "stale" else "missing")
+
+
+def test_reader_refuses_bag_being_recorded(tmp_path: Path) -> None:
+    path = tmp_path / "live"
+    bag = BagWriter(path, flush_interval=None).open()
+    try:
+        bag.add_topic("/demonstrations", DEMONSTRATION)
+        bag.write_message("/demonstrations", T0, demo_msg(0))
+        bag.flush()
+        before = snapshot(path)
+        assert bag_state(path).recorder == os.getpid()
+        with pytest.raises(BagInUseError, match=f"still being recorded by process {os.getpid()}"):
+            BagReader(path).open()
+        with pytest.raises(BagInUseError), open_for_replay(path):
+            pass
+        assert snapshot(path) == before
+    finally:
+        bag.close()
+    assert bag_state(path).recorder is None and [m.msg.sequence for m in read_bag(path)] == [0]
+
+
+def test_open_for_replay_reads_a_repaired_copy_and_leaves_the_original(tmp_path: Path) -> None:
+    path = tmp_path / "cut"
+    kept = cut_bag(path)
+    before = snapshot(path)
+    with open_for_replay(path) as opened:
+        assert opened.repair is not None and opened.path == path
+        assert opened.reader.bag != path and opened.reader.bag.name == "cut"  # a copy elsewhere
+        copy = opened.reader.bag
+        got = [m.msg for m in opened.reader.messages()]
+        assert "`lirl bag repair" in opened.note and str(opened.repair.recovered) in opened.note
+    assert not copy.exists()  # the temporary copy is gone with the block
+    assert 0 < len(got) < 100 and len(got) % 10 == 0 and opened.repair.recovered == len(got)
+    for i, demo in enumerate(got):
+        assert_demo_equal(demo, make_demo(i))
+    assert snapshot(path) == before and (path / "cut.mcap").read_bytes() == kept
+    with pytest.raises(UnfinishedBagError):  # still unfinished: the replay repaired nothing
+        BagReader(path).open()
+
+    finished = tmp_path / "finished"
+    write_session(finished, n_demos=3)
+    before = snapshot(finished)
+    with open_for_replay(finished) as opened:
+        assert opened.repair is None and opened.note == "" and opened.reader.bag == finished
+        assert [m.topic for m in opened.reader.messages()].count("/demonstrations") == 3
+    assert snapshot(finished) == before
 
 
 def test_custom_type_known_only_at_write_time_decodes(tmp_path: Path) -> None:
@@ -575,7 +674,7 @@ def test_broken_definitions_are_skipped_and_counted(tmp_path: Path) -> None:
             type_hash="RIHS01_" + "2" * 64,
         )
         for i in range(5):
-            bag.write_message("/demonstrations", T0 + i, demonstration_to_msg(make_demo(i)))
+            bag.write_message("/demonstrations", T0 + i, demo_msg(i))
             bag.write("/garbled", T0 + i, b"\x00\x01\x00\x00" + bytes(8))
         for i in range(2):
             bag.write("/dangling", T0 + 10 + i, b"\x00\x01\x00\x00")
@@ -586,7 +685,7 @@ def test_broken_definitions_are_skipped_and_counted(tmp_path: Path) -> None:
         got = list(reader.messages())
         skipped = dict(reader.skipped)
         raw = list(reader.messages(decode=False))
-    assert [demonstration_from_msg(m.msg).sequence for m in got] == list(range(5))
+    assert [m.msg.sequence for m in got] == list(range(5))
     assert skipped == {"/garbled": 5, "/dangling": 2}
     assert not topics["/garbled"].decodable and "Garbled" in topics["/garbled"].problem
     assert not topics["/dangling"].decodable and topics["/demonstrations"].decodable
@@ -607,14 +706,16 @@ def test_foreign_mcap_with_unsupported_schema_encoding(tmp_path: Path) -> None:
         demo_ch = writer.register_channel("/demonstrations", "cdr", sid)
         json_ch = writer.register_channel("/notes", "json", jid)
         for i in range(50):
-            raw = serialize(demonstration_to_msg(make_demo(i)), DEMONSTRATION)
+            raw = serialize(demo_msg(i), DEMONSTRATION)
             writer.add_message(demo_ch, T0 + i * 1000, raw, T0 + i * 1000, i)
             writer.add_message(json_ch, T0 + i * 1000, b'{"i": %d}' % i, T0 + i * 1000, i)
         writer.finish()
-    assert needs_repair(bag) == "metadata.yaml missing"
+    assert bag_state(bag).reason == "metadata.yaml missing"
+    with pytest.raises(UnfinishedBagError, match="metadata.yaml missing"):
+        BagReader(bag).open()
+    report = repair_bag(bag)
     with BagReader(bag) as reader:
-        got = [demonstration_from_msg(m.msg) for m in reader.messages()]
-        report = reader.repair_report
+        got = [m.msg for m in reader.messages()]
         assert set(reader.topics()) == {"/demonstrations"}
     assert [d.sequence for d in got] == list(range(50))
     assert report is not None and report.dropped_messages == 50
@@ -671,17 +772,17 @@ def test_rclpy_cdr_round_trips_through_a_bag(tmp_path: Path) -> None:
         bag.write("/objectworld/world", T0, serialization.serialize_message(world))
         bag.write("/demonstrations", T0 + 1, serialization.serialize_message(demo))
     got = {m.topic: m for m in read_bag(path)}
-    w = object_world_from_msg(got["/objectworld/world"].msg)
-    assert w.objects.tolist() == [[3, 4, 1, 2]] and w.feature_kind == "continuous"
-    d = demonstration_from_msg(got["/demonstrations"].msg)
+    w = got["/objectworld/world"].msg
+    assert objects_of(w).tolist() == [[3, 4, 1, 2]] and w.feature_kind == "continuous"
+    d = got["/demonstrations"].msg
     assert d.states.tolist() == [1, 2, 3] and d.proficiency == -0.5 and d.sequence == 9
-    # The converters take rclpy messages too, and rclpy decodes what the replay would publish.
-    assert demonstration_from_msg(demo).actions.tolist() == [4, 0, 1]
+    assert d.actions.tolist() == [4, 0, 1]
+    # rclpy decodes what the replay would publish, and what our builders make.
     back = serialization.deserialize_message(got["/demonstrations"].raw, msgs.Demonstration)
     assert list(back.states) == [1, 2, 3] and back.demonstrator_id == "e"
-    ours = serialize(demonstration_to_msg(make_demo(2)), DEMONSTRATION)
+    ours = serialize(demo_msg(2), DEMONSTRATION)
     again = serialization.deserialize_message(ours, msgs.Demonstration)
-    assert list(again.states) == make_demo(2).states.tolist() and again.sequence == 2
+    assert list(again.states) == make_demo(2)["states"].tolist() and again.sequence == 2
 
 
 def test_rclpy_qos_profiles_convert_both_ways(tmp_path: Path) -> None:

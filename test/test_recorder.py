@@ -22,13 +22,8 @@ from lirl_interfaces.msg import Demonstration as DemonstrationMsg
 from lirl_interfaces.msg import ObjectWorld as ObjectWorldMsg
 from rclpy.node import Node
 
-from lirl_ros.bags import (
-    BagReader,
-    UnfinishedBagError,
-    demonstration_from_msg,
-    object_world_from_msg,
-)
-from lirl_ros.bags.repair import mcap_is_finished
+from lirl_ros.bags import BagReader, UnfinishedBagError
+from lirl_ros.bags.layout import mcap_is_finished
 from lirl_ros.cli import main as lirl
 from lirl_ros.core import ObjectWorld
 from lirl_ros.nodes import convert, qos
@@ -126,12 +121,12 @@ class Lines:
 
 
 def assert_demo_fields(got: object, i: int, world_id: str) -> None:
-    want = demonstration_from_msg(make_demo(i, world_id))
-    have = demonstration_from_msg(got)
-    assert (have.demonstrator_id, have.world_id, have.sequence, have.proficiency) == (
+    """A decoded Demonstration equals, field by field, number i as the test published it."""
+    want = make_demo(i, world_id)
+    assert (got.demonstrator_id, got.world_id, got.sequence, got.proficiency) == (
         want.demonstrator_id, want.world_id, want.sequence, want.proficiency)
-    np.testing.assert_array_equal(have.states, want.states)
-    np.testing.assert_array_equal(have.actions, want.actions)
+    np.testing.assert_array_equal(np.asarray(got.states), np.asarray(want.states))
+    np.testing.assert_array_equal(np.asarray(got.actions), np.asarray(want.actions))
 
 
 def check_recovered(messages: list, feeder: Feeder, flushed: int) -> list:
@@ -139,9 +134,11 @@ def check_recovered(messages: list, feeder: Feeder, flushed: int) -> list:
     assert len(messages) >= flushed
     worlds = [m.msg for m in messages if m.topic == qos.WORLD_TOPIC]
     assert len(worlds) == 1  # published before the recorder started: latched, so still there
-    world = object_world_from_msg(worlds[0])
+    world = worlds[0]
+    objects = [(o.x, o.y, o.inner_color, o.outer_color) for o in world.objects]
     assert world.world_id == feeder.world_id
-    np.testing.assert_array_equal(world.objects, feeder.world.objects)
+    np.testing.assert_array_equal(np.array(objects, dtype=np.int64).reshape(-1, 4),
+                                  feeder.world.objects)
     demos = [m.msg for m in messages if m.topic == qos.DEMONSTRATIONS_TOPIC]
     assert 0 < len(demos) <= feeder.sent
     first = int(demos[0].sequence)  # the stream starts before the recorder has matched it
@@ -192,12 +189,12 @@ def test_stop_mid_session(rclpy_context, tmp_path, capsys, how):
         assert proc.returncode == -signal.SIGKILL
         assert not (out / "metadata.yaml").exists() and not mcap_is_finished(mcap)
         with pytest.raises(UnfinishedBagError):
-            BagReader(out, auto_repair=False).open()
+            BagReader(out).open()
         assert lirl(["bag", "repair", str(out)]) == 0
         report = capsys.readouterr().out
         assert "recovered" in report and "unrepaired-" in report
 
-    with BagReader(out, auto_repair=False) as reader:
+    with BagReader(out) as reader:
         world_qos = reader.offered_qos(qos.WORLD_TOPIC)
         demo_qos = reader.offered_qos(qos.DEMONSTRATIONS_TOPIC)
         messages = list(reader.messages())

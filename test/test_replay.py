@@ -33,15 +33,15 @@ from lirl_ros.bags import (
     get_lirl_typestore,
     read_bag,
 )
+from lirl_ros.bags.layout import LOCK_NAME
 from lirl_ros.bags.typestore import definition_and_hash
-from lirl_ros.bags.writer import LOCK_NAME
 from lirl_ros.cli import main as lirl
 from lirl_ros.core import ObjectWorld, sample_demonstrations
 from lirl_ros.core.online import OnlineLearner
 from lirl_ros.nodes import convert, qos
 from lirl_ros.nodes.learner import Learner
 from lirl_ros.nodes.replay import BagPlayer
-from lirl_ros.replay_offline import OfflineOptions, replay_offline
+from lirl_ros.runs.replay_offline import OfflineOptions, replay_offline
 
 REPO = Path(__file__).resolve().parents[1]
 SAMPLE = REPO / "bags" / "sample_session"
@@ -65,7 +65,8 @@ class Problem:
         self.world = ObjectWorld.generate(size, 2, 5)
         self.world_msg = convert.world_to_msg(self.world)
         self.world_id = self.world_msg.world_id
-        self.truth_msg = convert.reward_to_msg(self.world.true_reward, size, self.world_id, "true")
+        self.truth_msg = convert.reward_to_msg(self.world.true_reward, self.world.geometry,
+                                               self.world_id, "true")
         rng = np.random.default_rng(9)
         self.demos = [
             d for count, proficiency in ((n_expert, 1.0), (n_inverted, -1.0))
@@ -104,9 +105,8 @@ class Problem:
     def direct(self, options: dict | None = None) -> OnlineLearner:
         """A fresh OnlineLearner fed this problem's demonstrations in order, refitted once."""
         learner = OnlineLearner(options=options or {})
-        learner.feature_kind = self.world_msg.feature_kind
-        learner.set_world(self.world, self.world_id)
-        learner.set_true_reward(convert.reward_from_msg(self.truth_msg), self.world_id)
+        learner.set_world(self.world)
+        assert learner.receive_true_reward(self.truth_msg) is None
         for demo in self.demos:
             assert learner.add(demo.states.astype(np.int32), demo.actions.astype(np.int32),
                                demo.proficiency, self.world_id) is None
@@ -196,7 +196,7 @@ def test_bag_written_by_rosbags_writer_replays_the_same(tmp_path, rclpy_context)
 
     result = offline(path)
     direct = OnlineLearner(options=FAST)
-    direct.set_world(problem.world, problem.world_id)
+    direct.set_world(problem.world)
     for d in problem.demos:
         direct.add(d.states.astype(np.int32), d.actions.astype(np.int32), d.proficiency,
                    problem.world_id)

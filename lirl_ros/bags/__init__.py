@@ -1,29 +1,21 @@
 """MCAP (rosbag2 layout) recording, reading and repair; pure Python, no rclpy.
 
 Nodes hand BagWriter the serialized CDR bytes of raw subscriptions; replay gets raw bytes (to
-publish) and decoded messages (for offline learning) back from read_bag.
+publish) and decoded messages (for offline learning) back from read_bag. Where a bag's files
+are and whether it is finished is layout.bag_state's answer; only repair (explicit, or into a
+temporary copy by playback.open_for_replay) ever rewrites a bag.
 """
 
-from .convert import (
-    DemonstrationData,
-    ObjectWorldData,
-    RewardGridData,
-    demonstration_from_msg,
-    demonstration_to_msg,
-    object_world_from_msg,
-    object_world_to_msg,
-    reward_grid_from_msg,
-    reward_grid_to_msg,
-)
+from .builders import demonstration_message, object_world_message, reward_grid_message
 from .errors import BagError, BagInUseError, BagNotFoundError, NotABagError, UnfinishedBagError
+from .layout import BagState, bag_state
 from .qos import LATCHED, RELIABLE, TopicQos, replay_qos, to_qos_list
 from .reader import BagInfo, BagMessage, BagReader, TopicSummary, bag_info, open_bag, read_bag
-from .repair import RepairReport, needs_repair, repair_bag
+from .repair import RepairReport, repair_bag
 from .typestore import (
     DEMONSTRATION,
     LEARNER_STATUS,
     NAV_PATH,
-    OBJECT_PLACEMENT,
     OBJECT_WORLD,
     OCCUPANCY_GRID,
     REWARD_GRID,
@@ -39,7 +31,6 @@ __all__ = [
     "LATCHED",
     "LEARNER_STATUS",
     "NAV_PATH",
-    "OBJECT_PLACEMENT",
     "OBJECT_WORLD",
     "OCCUPANCY_GRID",
     "RELIABLE",
@@ -50,31 +41,26 @@ __all__ = [
     "BagMessage",
     "BagNotFoundError",
     "BagReader",
+    "BagState",
     "BagWriter",
-    "DemonstrationData",
     "FlushInfo",
     "NotABagError",
-    "ObjectWorldData",
     "RepairReport",
-    "RewardGridData",
     "TopicQos",
     "TopicSummary",
     "UnfinishedBagError",
     "bag_info",
-    "demonstration_from_msg",
-    "demonstration_to_msg",
+    "bag_state",
+    "demonstration_message",
     "deserialize",
     "get_lirl_typestore",
-    "needs_repair",
     "new_message",
-    "object_world_from_msg",
-    "object_world_to_msg",
+    "object_world_message",
     "open_bag",
     "read_bag",
     "repair_bag",
     "replay_qos",
-    "reward_grid_from_msg",
-    "reward_grid_to_msg",
+    "reward_grid_message",
     "serialize",
     "to_qos_list",
 ]

@@ -7,7 +7,6 @@ pacing helper maps recorded timestamps to wall-clock deadlines for a playback ra
 
 from __future__ import annotations
 
-import argparse
 import logging
 import shutil
 import tempfile
@@ -17,11 +16,11 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-from .errors import BagInUseError
+from .errors import UnfinishedBagError
 from .reader import BagReader
-from .repair import RepairReport, live_recorder, needs_repair, repair_bag, resolve_bag_dir
+from .repair import RepairReport, repair_state
 
-__all__ = ["OpenedBag", "Pacer", "add_replay_arguments", "open_for_replay"]
+__all__ = ["OpenedBag", "Pacer", "open_for_replay"]
 
 log = logging.getLogger(__name__)
 
@@ -50,20 +49,26 @@ class OpenedBag:
 def open_for_replay(path: Path | str) -> Iterator[OpenedBag]:
     """Open a bag read-only; an unfinished one is repaired into a temporary copy first.
 
-    Raises BagError (or a subclass) for missing paths, non-bags and bags being recorded.
+    The reader asks whether the bag is finished (and refuses it while a recorder writes it);
+    only its UnfinishedBagError leads here to the copy. Raises BagError (or a subclass) for
+    missing paths, non-bags and bags being recorded.
     """
-    bag = resolve_bag_dir(path)
-    reason = needs_repair(bag)
-    if reason is None:
-        with BagReader(bag, auto_repair=False) as reader:
-            yield OpenedBag(reader, bag)
+    reader = BagReader(path)
+    try:
+        reader.open()
+    except UnfinishedBagError:
+        pass
+    else:
+        with reader:
+            yield OpenedBag(reader, reader.bag)
         return
-    if (pid := live_recorder(bag)) is not None:
-        raise BagInUseError(bag, f"{reason}; still being recorded by process {pid}")
+    state = reader.state
+    assert state is not None  # open() read it before refusing the bag
+    bag = state.path
     scratch = Path(tempfile.mkdtemp(prefix="lirl-replay-"))
     try:
-        report = repair_bag(bag, output=scratch / bag.name)
-        with BagReader(scratch / bag.name, auto_repair=False) as reader:
+        report = repair_state(state, output=scratch / bag.name)
+        with BagReader(scratch / bag.name) as reader:
             opened = OpenedBag(reader, bag, report)
             log.info("%s", opened.note)  # callers show the note to the user
             yield opened
@@ -105,50 +110,3 @@ class Pacer:
         now = time.monotonic() if now is None else now
         return self._t0 + int((now - self._wall0) * self.rate * 1e9)
 
-
-def add_replay_arguments(parser: argparse.ArgumentParser) -> None:
-    """The DDS replay options, shared by `replay` and `lirl replay` (argparse only: no rclpy)."""
-    parser.add_argument("bag", type=Path, metavar="BAG", help="bag directory (or its .mcap)")
-    speed = parser.add_mutually_exclusive_group()
-    speed.add_argument(
-        "--rate", type=float, default=1.0,
-        help="playback rate: 1.0 recorded timing, 2.0 twice as fast, 0 as fast as possible",
-    )
-    speed.add_argument("--fast", action="store_true", help="as fast as possible (--rate 0)")
-    parser.add_argument(
-        "--topics", nargs="+", metavar="TOPIC", default=None,
-        help="replay only these topics (default: every topic in the bag)",
-    )
-    parser.add_argument(
-        "--remap", action="append", default=[], metavar="/FROM:=/TO",
-        help="publish a recorded topic under another name (repeatable)",
-    )
-    parser.add_argument(
-        "--latched", nargs="+", default=[], metavar="TOPIC",
-        help="publish these (output) topics latched whatever the bag says; without recorded "
-        "QoS, the package's latched topics and ObjectWorld topics are latched anyway",
-    )
-    parser.add_argument(
-        "--clock", action="store_true",
-        help="also publish /clock (rosgraph_msgs/Clock) with the recorded time, for use_sim_time",
-    )
-    parser.add_argument("--clock-hz", type=float, default=50.0,
-                        help="/clock rate while waiting between messages (default 50)")
-    parser.add_argument(
-        "--wait-for-subscribers", type=float, default=5.0, metavar="SECONDS",
-        help="before starting, wait up to this long for every topic to have a subscriber",
-    )
-    parser.add_argument("--queue-depth", type=int, default=1000,
-                        help="KeepLast depth of replayed streams (latched topics keep theirs)")
-    parser.add_argument(
-        "--ack-timeout", type=float, default=5.0, metavar="SECONDS",
-        help="at the end, wait up to this long for reliable subscribers to acknowledge",
-    )
-    parser.add_argument(
-        "--keep-alive", action="store_true",
-        help="after the last message keep the publishers (latched topics) up until Ctrl-C",
-    )
-    parser.add_argument(
-        "--progress", action=argparse.BooleanOptionalAction, default=None,
-        help="progress bar (default: on for --offline, off over DDS)",
-    )

@@ -5,9 +5,9 @@ other tools (ros2 bag record, Foxglove, ...) with the same type names decode. An
 gives up on the whole bag if one topic's definition is broken; here such topics are set aside
 and counted as skipped while every other topic still reads.
 
-Unfinished bags (recorder killed: no MCAP footer, or metadata.yaml missing) are repaired on
-open by default (repair.repair_bag in place; the originals move to ``unrepaired-<time>/``).
-With auto_repair=False they raise UnfinishedBagError naming ``lirl bag repair DIR``.
+Reading never modifies a bag: an unfinished one (recorder killed: no MCAP footer, or
+metadata.yaml missing) raises UnfinishedBagError naming ``lirl bag repair DIR``; replay reads
+such a bag from a repaired temporary copy (playback.open_for_replay).
 """
 
 from __future__ import annotations
@@ -17,7 +17,6 @@ from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from types import TracebackType
 from typing import TYPE_CHECKING, NamedTuple, Self
 
 from rosbags.highlevel import AnyReader, AnyReaderError
@@ -25,17 +24,9 @@ from rosbags.interfaces import MessageDefinitionFormat
 from rosbags.rosbag2 import ReaderError
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 
-from .errors import BagError, BagInUseError, NotABagError, UnfinishedBagError
+from .errors import BagError, NotABagError, UnfinishedBagError
+from .layout import BagState, bag_state
 from .qos import TopicQos, replay_qos
-from .repair import (
-    RepairReport,
-    live_recorder,
-    load_metadata,
-    mcap_files,
-    needs_repair,
-    repair_bag,
-    resolve_bag_dir,
-)
 from .typestore import get_lirl_typestore
 
 if TYPE_CHECKING:
@@ -88,7 +79,6 @@ class BagInfo:
     start_ns: int
     end_ns: int
     topics: dict[str, TopicSummary] = field(default_factory=dict)
-    repair: RepairReport | None = None
 
     @property
     def duration_ns(self) -> int:
@@ -158,45 +148,38 @@ class _TolerantAnyReader(AnyReader):
 class BagReader:
     """An open bag. Use as a context manager; messages() may be iterated several times."""
 
-    def __init__(
-        self,
-        path: Path | str,
-        *,
-        auto_repair: bool = True,
-        typestore: Typestore | None = None,
-    ) -> None:
+    def __init__(self, path: Path | str, *, typestore: Typestore | None = None) -> None:
         """Bind to a bag directory (or its .mcap); nothing is read before open()."""
         self.path = Path(path)
-        self.auto_repair = auto_repair
         self.default_typestore = typestore if typestore is not None else get_lirl_typestore()
-        self.repair_report: RepairReport | None = None
         self.skipped: dict[str, int] = {}
         self._any: _TolerantAnyReader | None = None
         self.bag = self.path
+        self.state: BagState | None = None  # set by open()
 
     # -- lifecycle -------------------------------------------------------------------------
 
     def open(self) -> Self:
-        """Validate, repair if unfinished (see module doc), and open with AnyReader."""
+        """Validate and open with AnyReader; an unfinished bag is refused, never repaired.
+
+        Raises BagInUseError while a live recorder writes it, NotABagError for a file that is
+        not MCAP, and UnfinishedBagError (naming ``lirl bag repair``) for any other unfinished
+        bag.
+        """
         if self._any is not None:
             raise BagError(self.path, "bag reader already open")
-        self.bag = bag = resolve_bag_dir(self.path)
-        metadata = load_metadata(bag)
-        files = mcap_files(bag, metadata)
-        if metadata is None and not files:
+        self.state = state = bag_state(self.path)
+        self.bag = bag = state.path
+        if not state.is_bag:
             have = sorted(p.name for p in bag.iterdir())
             found = ", ".join(have[:5]) + (" ..." if len(have) > 5 else "") if have else "nothing"
             raise NotABagError(
                 bag, f"not a bag: no metadata.yaml and no .mcap file (found {found})"
             )
-        storage = str((metadata or {}).get("storage_identifier", "mcap"))
-        if storage == "mcap" and (reason := needs_repair(bag)):
-            if (pid := live_recorder(bag)) is not None:
-                raise BagInUseError(bag, f"{reason}; still being recorded by process {pid}")
-            if not self.auto_repair:
-                raise UnfinishedBagError(bag, f"{reason}; run `lirl bag repair {bag}` first")
-            log.warning("%s: %s; repairing (originals kept in unrepaired-*/)", bag, reason)
-            self.repair_report = repair_bag(bag)
+        if state.storage == "mcap" and (reason := state.reason):
+            state.refuse_if_recording()
+            state.refuse_if_not_mcap()
+            raise UnfinishedBagError(bag, f"{reason}; run `lirl bag repair {bag}` first")
         try:
             reader = _TolerantAnyReader([bag], default_typestore=self.default_typestore)
             reader.open()
@@ -216,12 +199,7 @@ class BagReader:
     def __enter__(self) -> Self:
         return self if self._any is not None else self.open()  # open_bag() already opened it
 
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     # -- metadata ------------------------------------------------------------------------------
@@ -260,7 +238,9 @@ class BagReader:
     def info(self) -> BagInfo:
         """Summary like `ros2 bag info`."""
         reader = self._reader
-        metadata = load_metadata(self.bag) or {}
+        state = self.state
+        assert state is not None  # open, so open() has set it
+        metadata = state.metadata or {}
         files = [str(Path(str(f)).name) for f in metadata.get("relative_file_paths") or []]
         count = reader.message_count
         sub = reader.readers[0]
@@ -268,13 +248,12 @@ class BagReader:
             path=self.bag,
             files=files,
             size_bytes=sum((self.bag / f).stat().st_size for f in files if (self.bag / f).exists()),
-            storage=str(metadata.get("storage_identifier", "mcap")),
+            storage=state.storage,
             ros_distro=str(getattr(sub, "ros_distro", "") or ""),
             message_count=count,
             start_ns=reader.start_time if count else 0,
             end_ns=max(0, reader.end_time - 1) if count else 0,  # rosbags' end is last + 1
             topics=self.topics(),
-            repair=self.repair_report,
         )
 
     # -- messages ------------------------------------------------------------------------------
@@ -320,9 +299,9 @@ class BagReader:
             log.warning("%s: skipped undecodable messages: %s", self.bag, self.skipped)
 
 
-def open_bag(path: Path | str, *, auto_repair: bool = True) -> BagReader:
+def open_bag(path: Path | str) -> BagReader:
     """Open a bag for reading (an opened BagReader; close it or use it in a with block)."""
-    return BagReader(path, auto_repair=auto_repair).open()
+    return BagReader(path).open()
 
 
 def read_bag(
@@ -330,14 +309,13 @@ def read_bag(
     topics: Iterable[str] | None = None,
     *,
     decode: bool = True,
-    auto_repair: bool = True,
 ) -> Iterator[BagMessage]:
     """Iterate a bag's messages as BagMessage(topic, msgtype, timestamp_ns, raw, msg).
 
     Opens (and validates, raising BagError) immediately; the files close when the iteration
     ends. Undecodable topics are skipped and logged; use BagReader for the per-topic counts.
     """
-    reader = open_bag(path, auto_repair=auto_repair)
+    reader = open_bag(path)
     try:
         conns = reader._select(topics)
     except BaseException:
@@ -353,9 +331,9 @@ def read_bag(
     return iterate()
 
 
-def bag_info(path: Path | str, *, auto_repair: bool = True) -> BagInfo:
+def bag_info(path: Path | str) -> BagInfo:
     """Topics with types, counts and QoS, time range and size, like `ros2 bag info`."""
-    with open_bag(path, auto_repair=auto_repair) as reader:
+    with open_bag(path) as reader:
         return reader.info()
 
 
@@ -397,6 +375,4 @@ def format_bag_info(info: BagInfo) -> str:
             f"  Topic: {t.name} | Type: {t.msgtype} | Count: {t.count} | Serialization Format: "
             f"{t.serialization_format} | QoS: {_fmt_qos(t.qos)}{note}"
         )
-    if info.repair is not None and info.repair.needed:
-        lines.append(f"Repaired on open: {info.repair.recovered} messages recovered")
     return "\n".join(lines)

@@ -14,10 +14,8 @@ In place, the originals are never deleted: they move to ``<bag>/unrepaired-<UTC 
 from __future__ import annotations
 
 import contextlib
-import json
 import logging
 import os
-import socket
 import struct
 import time
 import zlib
@@ -26,93 +24,30 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
+from rosbags.rosbag2 import Writer, WriterError
 from rosbags.rosbag2.metadata import parse_qos
-from ruamel.yaml import YAML
 
-from .errors import BagError, BagInUseError, BagNotFoundError, NotABagError
+from .errors import BagError, BagInUseError, NotABagError
+from .layout import (
+    MAGIC,
+    METADATA_NAME,
+    OP_FOOTER,
+    BagState,
+    bag_state,
+    clear_lock,
+    fsync_path,
+    rosbag2_writer,
+)
 from .typestore import definition_and_hash, get_lirl_typestore, hash_from_definition
-from .writer import LOCK_NAME, _fsync_path
 
 if TYPE_CHECKING:
     from rosbags.interfaces import Connection, Qos
 
 log = logging.getLogger(__name__)
 
-MAGIC = b"\x89MCAP0\r\n"
-FOOTER_LEN = 1 + 8 + 20  # opcode, length, footer body
-_OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 2, 3, 4, 5, 6
+_OP_HEADER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 3, 4, 5, 6
 _OP_DATA_END = 0x0F
 _UNHASHABLE = "RIHS01_" + "0" * 64  # placeholder when a stored definition does not even parse
-
-
-# -- detection ----------------------------------------------------------------------------------
-
-
-def mcap_is_finished(path: Path) -> bool:
-    """True if the file ends with an MCAP footer and the closing magic (cheap tail check)."""
-    try:
-        with path.open("rb") as fh:
-            size = fh.seek(0, os.SEEK_END)
-            if size < 2 * len(MAGIC) + FOOTER_LEN:
-                return False
-            fh.seek(size - len(MAGIC) - FOOTER_LEN)
-            tail = fh.read()
-    except OSError:
-        return False
-    return tail[-8:] == MAGIC and tail[0] == _OP_FOOTER and tail[1:9] == (20).to_bytes(8, "little")
-
-
-def load_metadata(bag: Path) -> dict | None:
-    """The rosbag2_bagfile_information mapping of metadata.yaml, or None if absent/unreadable."""
-    try:
-        doc = YAML(typ="safe").load((bag / "metadata.yaml").read_text(encoding="utf-8"))
-    except Exception:  # missing, unreadable or not YAML: all mean "rebuild it"
-        return None
-    info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
-    return info if isinstance(info, dict) else None
-
-
-def mcap_files(bag: Path, metadata: dict | None) -> list[Path]:
-    """The bag's storage files: those metadata.yaml names, else every *.mcap in the directory."""
-    if metadata is not None:
-        names = metadata.get("relative_file_paths") or []
-        files = [bag / Path(str(n)).name for n in names]
-        if files and all(f.is_file() for f in files):
-            return files
-    return sorted(p for p in bag.glob("*.mcap") if p.is_file())
-
-
-def live_recorder(bag: Path) -> int | None:
-    """PID of a live BagWriter on this host that holds the bag's lock file, else None."""
-    try:
-        lock = json.loads((bag / LOCK_NAME).read_text(encoding="utf-8"))
-        pid, host = int(lock["pid"]), str(lock["host"])
-    except (OSError, ValueError, KeyError, TypeError):
-        return None
-    if host != socket.gethostname():
-        return None
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return None
-    except PermissionError:
-        return pid
-    return pid
-
-
-def needs_repair(bag: Path) -> str | None:
-    """Why the bag directory is unfinished (None if it looks finished or holds no MCAP)."""
-    metadata = load_metadata(bag)
-    files = mcap_files(bag, metadata)
-    if not files:
-        return None
-    if unfinished := [f.name for f in files if not mcap_is_finished(f)]:
-        return f"MCAP file(s) without footer (recording not closed): {', '.join(unfinished)}"
-    if metadata is None:
-        state = "unreadable" if (bag / "metadata.yaml").exists() else "missing"
-        return f"metadata.yaml {state}"
-    return None
 
 
 # -- scanning -----------------------------------------------------------------------------------
@@ -293,7 +228,7 @@ def scan_mcap(path: Path, result: ScanResult) -> Iterator[Record]:
             pos += 9 + length
             result.good_end = pos
             yield from (r for r in records if r is not None)
-            if op in (_OP_DATA_END, _OP_FOOTER):
+            if op in (_OP_DATA_END, OP_FOOTER):
                 result.reached_end = True
                 result.stop_reason = "reached end of data section"
                 return
@@ -452,9 +387,7 @@ def _write_repaired(
 ) -> None:
     """Rewrite the recoverable part of ``sources`` as a finished bag directory ``dest``."""
     hints, custom = _hints(metadata)
-    writer = Writer(dest, version=9, storage_plugin=StoragePlugin.MCAP)
-    for key, value in custom.items():
-        writer.set_custom_data(key, value)
+    writer = rosbag2_writer(dest, custom)
     writer.open()
     try:
         rewriter = _Rewriter(writer, hints, report)
@@ -473,20 +406,8 @@ def _write_repaired(
     except BaseException:
         writer.abort()
         raise
-    for produced in [*dest.glob("*.mcap"), dest / "metadata.yaml"]:
-        _fsync_path(produced)
-
-
-def resolve_bag_dir(path: Path | str) -> Path:
-    """The bag directory for a path that is the directory itself or one of its .mcap files."""
-    path = Path(path)
-    if not path.exists():
-        raise BagNotFoundError(path, "no such file or directory")
-    if path.is_file():
-        if path.suffix == ".mcap":
-            return path.parent
-        raise NotABagError(path, "is a file; expected a rosbag2 bag directory (or its .mcap)")
-    return path
+    for produced in [*dest.glob("*.mcap"), dest / METADATA_NAME]:
+        fsync_path(produced)
 
 
 def repair_bag(
@@ -499,16 +420,21 @@ def repair_bag(
     output directory (must not exist) the original bag is left untouched. A finished bag is
     left alone unless force=True. Refuses (BagInUseError) while a live recorder holds the bag.
     """
-    bag = resolve_bag_dir(path)
-    metadata = load_metadata(bag)
-    sources = mcap_files(bag, metadata)
+    return repair_state(bag_state(path), output=output, force=force)
+
+
+def repair_state(
+    state: BagState, *, output: Path | str | None = None, force: bool = False
+) -> RepairReport:
+    """repair_bag for a bag whose state the caller has already read (see layout.bag_state)."""
+    bag, metadata, sources = state.path, state.metadata, list(state.files)
     if not sources:
         raise NotABagError(bag, f"no .mcap file to repair (found: {_listing(bag)})")
-    reason = needs_repair(bag)
+    reason = state.reason
     report = RepairReport(source=bag, output=bag, needed=bool(reason or force))
     report.reason = reason or "forced rewrite of a finished bag"
     if metadata is None:
-        report.metadata = "unreadable" if (bag / "metadata.yaml").exists() else "missing"
+        report.metadata = state.metadata_state
     elif reason:
         report.metadata = "present but stale"
     if not report.needed:
@@ -516,12 +442,9 @@ def repair_bag(
             with contextlib.suppress(KeyError, TypeError, ValueError):
                 report.messages[entry["topic_metadata"]["name"]] = int(entry["message_count"])
         return report
-    if (pid := live_recorder(bag)) is not None:
-        raise BagInUseError(bag, f"still being recorded by process {pid}; stop it first")
-    for source in sources:  # fail before touching anything if a file is not MCAP at all
-        with source.open("rb") as fh:
-            if fh.read(len(MAGIC)) != MAGIC:
-                raise NotABagError(source, "not an MCAP file (bad magic)")
+    if state.recorder is not None:
+        raise BagInUseError(bag, f"still being recorded by process {state.recorder}; stop it first")
+    state.refuse_if_not_mcap()  # fail before touching anything if a file is not MCAP at all
 
     if output is not None:
         dest = Path(output)
@@ -548,13 +471,13 @@ def repair_bag(
             n += 1
             backup = bag / f"unrepaired-{stamp}-{n}"
         backup.mkdir()
-        for original in [*sources, bag / "metadata.yaml"]:
+        for original in [*sources, bag / METADATA_NAME]:
             if original.exists():
                 original.replace(backup / original.name)
         report.backup = backup
         (dest / sources[0].name).replace(bag / sources[0].name)
-        (dest / "metadata.yaml").replace(bag / "metadata.yaml")
-        (bag / LOCK_NAME).unlink(missing_ok=True)
+        (dest / METADATA_NAME).replace(bag / METADATA_NAME)
+        clear_lock(bag)
         dest.rmdir()
         tmp.rmdir()
     except (WriterError, OSError) as err:

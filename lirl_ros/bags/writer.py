@@ -4,25 +4,24 @@ rosbags' MCAP writer keeps every message in an in-memory chunk until the chunk p
 and writes the summary only on close, so a SIGKILLed recorder would lose everything since the
 last full chunk. This wrapper closes the pending chunk and flushes the file on a fixed interval
 (a background thread), bounding what a crash can lose to ``flush_interval`` seconds; repair.py
-recovers the complete chunks of a file that never got its footer.
+recovers the complete chunks of a file that never got its footer. While the bag is open its
+directory holds the recording lock (layout.LOCK_NAME), so nobody repairs it under our feet.
 """
 
 from __future__ import annotations
 
-import json
 import logging
 import os
-import socket
 import threading
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from types import TracebackType
 from typing import TYPE_CHECKING, Self
 
-from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
+from rosbags.rosbag2 import Writer, WriterError
 
 from .errors import BagError
+from .layout import METADATA_NAME, clear_lock, fsync_path, rosbag2_writer, write_lock
 from .qos import QosSpec, to_qos_list
 from .typestore import definition_and_hash, get_lirl_typestore, hash_from_definition, serialize
 
@@ -31,10 +30,6 @@ if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
 
 log = logging.getLogger(__name__)
-
-#: Written into the bag directory while recording, removed on close: lets readers refuse to
-#: "repair" a bag that a live recorder is still appending to.
-LOCK_NAME = ".recording.lock"
 
 
 @dataclass(frozen=True)
@@ -105,16 +100,13 @@ class BagWriter:
                 raise BagError(self.path, "writer already opened")
             if self.path.exists():
                 raise BagError(self.path, "exists already; a bag is never overwritten")
-            writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
-            for key, value in self.custom_data.items():
-                writer.set_custom_data(key, str(value))
+            writer = rosbag2_writer(self.path, self.custom_data)
             try:
                 writer.open()
             except (WriterError, OSError) as err:
                 raise BagError(self.path, f"cannot create bag: {err}") from err
             _check_mcap_internals(writer.storage)
-            lock = {"pid": os.getpid(), "host": socket.gethostname()}
-            (self.path / LOCK_NAME).write_text(json.dumps(lock), encoding="utf-8")
+            write_lock(self.path)
             self._writer = writer
         if self.flush_interval:
             self._thread = threading.Thread(
@@ -141,9 +133,9 @@ class BagWriter:
             except (WriterError, OSError) as err:
                 raise BagError(self.path, f"cannot finalise bag: {err}") from err
             if self.fsync:
-                for done in (mcap_path, self.path / "metadata.yaml"):
-                    _fsync_path(done)
-            (self.path / LOCK_NAME).unlink(missing_ok=True)
+                for done in (mcap_path, self.path / METADATA_NAME):
+                    fsync_path(done)
+            clear_lock(self.path)
             wrote = self._flushed != self._written
             self._flushed = self._written
             if wrote and self.on_flush is not None:
@@ -152,12 +144,7 @@ class BagWriter:
     def __enter__(self) -> Self:
         return self.open()
 
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()  # keep what was recorded even when the recorder fails
 
     # -- topics and messages -------------------------------------------------------------------
@@ -288,14 +275,3 @@ class BagWriter:
             raise BagError(self.path, f"writer is {state}")
         return self._writer
 
-
-def _fsync_path(path: Path) -> None:
-    """fsync a file by name (rosbags closes its handles before we could)."""
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)

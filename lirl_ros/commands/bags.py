@@ -53,7 +53,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "and reward.npy into --out."
         ),
     )
-    from lirl_ros.bags.playback import add_replay_arguments
+    from lirl_ros.nodes.replay import add_replay_arguments  # the replay node's own options
 
     add_replay_arguments(replay)
     offline = replay.add_argument_group("offline replay (--offline)")
@@ -82,7 +82,7 @@ def cmd_info(args: argparse.Namespace) -> int:
     from lirl_ros.bags import BagError, bag_info
 
     try:
-        info = bag_info(args.bag, auto_repair=False)
+        info = bag_info(args.bag)
     except BagError as error:
         raise CommandError(str(error)) from error
     if args.json:
@@ -137,7 +137,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 def _replay_offline(args: argparse.Namespace) -> int:
     from lirl_ros.bags import BagError
-    from lirl_ros.replay_offline import (
+    from lirl_ros.runs.replay_offline import (
         EvdRow,
         OfflineOptions,
         OfflineReplayError,

@@ -1,0 +1,230 @@
+"""A bag directory's layout and state, asked in one place.
+
+A bag is a directory with ``metadata.yaml`` and its MCAP file(s); while a BagWriter records,
+``.recording.lock`` (pid, host) marks it. Reader, repair, playback and writer all ask the same
+questions (which directory, which files, finished or not, recorded right now or not), so
+bag_state() answers them once and the answer travels as a frozen BagState.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from rosbags.rosbag2 import StoragePlugin, Writer
+from ruamel.yaml import YAML
+
+from .errors import BagInUseError, BagNotFoundError, NotABagError
+
+__all__ = [
+    "LOCK_NAME",
+    "MAGIC",
+    "METADATA_NAME",
+    "BagState",
+    "bag_state",
+    "clear_lock",
+    "fsync_path",
+    "live_recorder",
+    "load_metadata",
+    "mcap_files",
+    "mcap_is_finished",
+    "resolve_bag_dir",
+    "rosbag2_writer",
+    "write_lock",
+]
+
+#: Written into the bag directory while recording, removed on close: lets readers refuse to
+#: "repair" a bag that a live recorder is still appending to.
+LOCK_NAME = ".recording.lock"
+METADATA_NAME = "metadata.yaml"
+
+MAGIC = b"\x89MCAP0\r\n"  # opens and closes every MCAP file
+OP_FOOTER = 0x02
+FOOTER_LEN = 1 + 8 + 20  # opcode, length, footer body
+
+
+# -- files ----------------------------------------------------------------------------------------
+
+
+def resolve_bag_dir(path: Path | str) -> Path:
+    """The bag directory for a path that is the directory itself or one of its .mcap files."""
+    path = Path(path)
+    if not path.exists():
+        raise BagNotFoundError(path, "no such file or directory")
+    if path.is_file():
+        if path.suffix == ".mcap":
+            return path.parent
+        raise NotABagError(path, "is a file; expected a rosbag2 bag directory (or its .mcap)")
+    return path
+
+
+def load_metadata(bag: Path) -> dict | None:
+    """The rosbag2_bagfile_information mapping of metadata.yaml, or None if absent/unreadable."""
+    try:
+        doc = YAML(typ="safe").load((bag / METADATA_NAME).read_text(encoding="utf-8"))
+    except Exception:  # missing, unreadable or not YAML: all mean "rebuild it"
+        return None
+    info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
+    return info if isinstance(info, dict) else None
+
+
+def mcap_files(bag: Path, metadata: dict | None) -> list[Path]:
+    """The bag's storage files: those metadata.yaml names, else every *.mcap in the directory."""
+    if metadata is not None:
+        names = metadata.get("relative_file_paths") or []
+        files = [bag / Path(str(n)).name for n in names]
+        if files and all(f.is_file() for f in files):
+            return files
+    return sorted(p for p in bag.glob("*.mcap") if p.is_file())
+
+
+def _starts_with_magic(path: Path) -> bool:
+    """False for a file that is not MCAP at all (or cannot be read)."""
+    try:
+        with path.open("rb") as fh:
+            return fh.read(len(MAGIC)) == MAGIC
+    except OSError:
+        return False
+
+
+def mcap_is_finished(path: Path) -> bool:
+    """True if the file ends with an MCAP footer and the closing magic (cheap tail check)."""
+    try:
+        with path.open("rb") as fh:
+            size = fh.seek(0, os.SEEK_END)
+            if size < 2 * len(MAGIC) + FOOTER_LEN:
+                return False
+            fh.seek(size - len(MAGIC) - FOOTER_LEN)
+            tail = fh.read()
+    except OSError:
+        return False
+    return tail[-8:] == MAGIC and tail[0] == OP_FOOTER and tail[1:9] == (20).to_bytes(8, "little")
+
+
+def rosbag2_writer(path: Path, custom_data: Mapping[str, str] | None = None) -> Writer:
+    """A rosbags Writer, not yet open, for what every bag made here is: rosbag2 v9, MCAP."""
+    writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+    for key, value in (custom_data or {}).items():
+        writer.set_custom_data(key, str(value))
+    return writer
+
+
+def fsync_path(path: Path) -> None:
+    """fsync a file by name (rosbags closes its handles before we could)."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+# -- the recording lock ---------------------------------------------------------------------------
+
+
+def write_lock(bag: Path) -> None:
+    """Mark the bag as being recorded by this process (read back by live_recorder)."""
+    lock = {"pid": os.getpid(), "host": socket.gethostname()}
+    (bag / LOCK_NAME).write_text(json.dumps(lock), encoding="utf-8")
+
+
+def clear_lock(bag: Path) -> None:
+    """Unmark the bag: recording finished (or the bag was repaired)."""
+    (bag / LOCK_NAME).unlink(missing_ok=True)
+
+
+def live_recorder(bag: Path) -> int | None:
+    """PID of a live BagWriter on this host that holds the bag's lock file, else None."""
+    try:
+        lock = json.loads((bag / LOCK_NAME).read_text(encoding="utf-8"))
+        pid, host = int(lock["pid"]), str(lock["host"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    if host != socket.gethostname():
+        return None
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return None
+    except PermissionError:
+        return pid
+    return pid
+
+
+# -- state ----------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class BagState:
+    """What a bag directory holds and whether it is finished, read once by bag_state()."""
+
+    path: Path  # the bag directory
+    metadata: dict | None = field(compare=False)  # rosbag2_bagfile_information, None if unusable
+    metadata_state: str  # ok, missing or unreadable
+    files: tuple[Path, ...]  # the storage files (see mcap_files)
+    unfinished: tuple[str, ...]  # names of files without an MCAP footer
+    not_mcap: tuple[Path, ...]  # files that do not even start like an MCAP file
+    recorder: int | None  # pid of a live recorder holding the lock, else None
+
+    @property
+    def is_bag(self) -> bool:
+        """Something to read or repair: a metadata.yaml or at least one storage file."""
+        return self.metadata is not None or bool(self.files)
+
+    @property
+    def storage(self) -> str:
+        """The storage plugin metadata.yaml names (mcap when it names none)."""
+        return str((self.metadata or {}).get("storage_identifier", "mcap"))
+
+    @property
+    def reason(self) -> str | None:
+        """Why the bag is unfinished (None if it looks finished or holds no MCAP)."""
+        if not self.files:
+            return None
+        if self.unfinished:
+            names = ", ".join(self.unfinished)
+            return f"MCAP file(s) without footer (recording not closed): {names}"
+        if self.metadata is None:
+            return f"metadata.yaml {self.metadata_state}"
+        return None
+
+    def refuse_if_recording(self) -> None:
+        """BagInUseError while a live recorder holds an unfinished bag: reading it would race."""
+        if (reason := self.reason) and self.recorder is not None:
+            raise BagInUseError(
+                self.path, f"{reason}; still being recorded by process {self.recorder}"
+            )
+
+    def refuse_if_not_mcap(self) -> None:
+        """NotABagError naming the first storage file that is not MCAP at all."""
+        if self.not_mcap:
+            raise NotABagError(self.not_mcap[0], "not an MCAP file (bad magic)")
+
+
+def bag_state(path: Path | str) -> BagState:
+    """Resolve ``path`` to its bag directory and answer every state question about it once.
+
+    Raises BagNotFoundError / NotABagError for paths that cannot be a bag at all.
+    """
+    bag = resolve_bag_dir(path)
+    metadata = load_metadata(bag)
+    files = mcap_files(bag, metadata)
+    if metadata is not None:
+        metadata_state = "ok"
+    else:
+        metadata_state = "unreadable" if (bag / METADATA_NAME).exists() else "missing"
+    return BagState(
+        path=bag,
+        metadata=metadata,
+        metadata_state=metadata_state,
+        files=tuple(files),
+        unfinished=tuple(f.name for f in files if not mcap_is_finished(f)),
+        not_mcap=tuple(f for f in files if not _starts_with_magic(f)),
+        recorder=live_recorder(bag),
+    )
