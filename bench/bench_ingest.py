@@ -84,15 +84,13 @@ def publisher(n: int, size: int, seed: int, domain_id: int, timeout: float) -> i
 def core_rate(n: int, size: int, seed: int) -> float:
     """OnlineLearner.add alone, from messages (the node's per-demonstration work)."""
     world, pool = _pool(size, seed)
-    world_id = convert.core_world_id(world, "binary")
-    msgs = [convert.demonstration_to_msg(d.states, d.actions, 1.0, world_id, "bench", 0)
+    msgs = [convert.demonstration_to_msg(d.states, d.actions, 1.0, world.world_id, "bench", 0)
             for d in pool]
     learner = OnlineLearner()
-    learner.set_world(world, world_id)
+    learner.set_world(world)
     started = time.perf_counter()
     for i in range(n):
-        states, actions, proficiency, wid = convert.demonstration_from_msg(msgs[i % len(msgs)])
-        learner.add(states, actions, proficiency, wid)
+        learner.receive_demonstration(msgs[i % len(msgs)])
     return n / (time.perf_counter() - started)
 
 

@@ -35,7 +35,7 @@ import numpy as np  # noqa: E402
 
 from lirl_ros.bags import DEMONSTRATION, OBJECT_WORLD, BagWriter, read_bag  # noqa: E402
 from lirl_ros.core import ObjectWorld, sample_demonstrations  # noqa: E402
-from lirl_ros.replay_offline import OfflineOptions, replay_offline  # noqa: E402
+from lirl_ros.runs.replay_offline import OfflineOptions, replay_offline  # noqa: E402
 
 
 def make_bag(path: Path, n: int, size: int = 32) -> None:
