@@ -19,6 +19,7 @@ import numpy as np
 from .demos import Demonstration, pack_demonstrations, unpack_demonstrations
 from .mdp import MDP
 from .objectworld import ObjectWorld
+from .world import World
 
 __all__ = [
     "FileFormatError",
@@ -140,17 +141,31 @@ def load_world(path: str | Path, need_true_reward: bool = False) -> TabularProbl
     return TabularProblem(mdp, features, true_reward)
 
 
-def world_arrays(world: ObjectWorld, feature_kind: str = "binary") -> dict[str, np.ndarray]:
-    """The WORLD.npz arrays of an objectworld (plus its objects, for plots)."""
-    return {
+def world_arrays(world: World, feature_kind: str | None = None) -> dict[str, np.ndarray]:
+    """The WORLD.npz arrays of any World (an objectworld's objects too, for plots); an
+    objectworld's features of `feature_kind` when given, else the world's own."""
+    if feature_kind is not None and isinstance(world, ObjectWorld):
+        world = world.with_features(feature_kind)
+    geometry = world.geometry
+    arrays = {
         "transition_successors": world.mdp.successors,
         "transition_probabilities": world.mdp.probabilities,
         "discount": np.array(world.mdp.discount),
-        "features": world.features(feature_kind),
-        "true_reward": world.true_reward,
-        "grid_size": np.array(world.size),
-        "objects": world.objects,
+        "features": world.feature_matrix,
+        "feature_names": np.array(world.feature_names, dtype=str),
+        "width": np.array(geometry.width),
+        "height": np.array(geometry.height),
+        "resolution": np.array(geometry.resolution),
+        "origin": np.array(geometry.origin, dtype=np.float64),
     }
+    if world.true_reward is not None:
+        arrays["true_reward"] = world.true_reward
+    if world.blocked is not None:
+        arrays["blocked"] = world.blocked
+    if isinstance(world, ObjectWorld):
+        arrays["grid_size"] = np.array(world.size)
+        arrays["objects"] = world.objects
+    return arrays
 
 
 def save_world(path: str | Path, arrays: dict[str, np.ndarray]) -> None:

@@ -10,20 +10,35 @@ the nodes (lirl_ros.nodes.convert).
 from __future__ import annotations
 
 import array
+import math
 from typing import Any, NamedTuple
 
 import numpy as np
 
 from .objectworld import FEATURE_KINDS, NO_SEED, ObjectWorld
+from .world import GridGeometry
 
 __all__ = [
+    "MAX_GRID_CELLS",
+    "MAX_PATH_POSES",
     "ReceivedDemonstration",
+    "ReceivedGrid",
+    "ReceivedPath",
     "ReceivedReward",
     "demonstration_from_msg",
+    "geometry_from_info",
+    "grid_from_msg",
     "int_array",
+    "path_demonstration_from_msg",
+    "path_from_msg",
     "reward_from_msg",
     "world_from_msg",
 ]
+
+#: Largest map a learner takes (cells): 4096 x 4096, far beyond what a fit handles.
+MAX_GRID_CELLS = 4096 * 4096
+#: Most poses one path may have (a day-long drive at 10 Hz is under 10^6).
+MAX_PATH_POSES = 1_000_000
 
 
 class ReceivedDemonstration(NamedTuple):
@@ -84,3 +99,78 @@ def demonstration_from_msg(msg: Any) -> ReceivedDemonstration:
         int_array(msg.states), int_array(msg.actions), float(msg.proficiency),
         str(msg.world_id), str(msg.demonstrator_id), int(msg.sequence),
     )
+
+
+class ReceivedGrid(NamedTuple):
+    """A nav_msgs/OccupancyGrid's geometry, its cell values (int8, row-major) and frame."""
+
+    geometry: GridGeometry
+    values: np.ndarray
+    frame_id: str
+
+
+class ReceivedPath(NamedTuple):
+    """A nav_msgs/Path's positions (N, 2) in its frame, and each pose's stamp (ns)."""
+
+    frame_id: str
+    xy: np.ndarray
+    stamps_ns: np.ndarray
+
+
+def _yaw(q: Any) -> float:
+    """The rotation about z of a quaternion (the only one a 2-D map has)."""
+    x, y, z, w = float(q.x), float(q.y), float(q.z), float(q.w)
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def geometry_from_info(info: Any) -> GridGeometry:
+    """nav_msgs/MapMetaData to GridGeometry; ValueError for an unusable one."""
+    width, height = int(info.width), int(info.height)
+    if width * height > MAX_GRID_CELLS:
+        raise ValueError(f"map of {width}x{height} cells is larger than {MAX_GRID_CELLS}")
+    position = info.origin.position
+    return GridGeometry(width, height, float(info.resolution),
+                        (float(position.x), float(position.y), _yaw(info.origin.orientation)))
+
+
+def grid_from_msg(msg: Any) -> ReceivedGrid:
+    """A nav_msgs/OccupancyGrid (a map or a feature layer); ValueError if malformed."""
+    geometry = geometry_from_info(msg.info)
+    data = msg.data
+    if isinstance(data, array.array):
+        values = np.frombuffer(data, dtype=np.int8) if len(data) else np.zeros(0, np.int8)
+    elif isinstance(data, (bytes, bytearray, memoryview)):
+        values = np.frombuffer(data, dtype=np.int8)
+    else:
+        values = np.asarray(data).astype(np.int8)
+    if values.shape != (geometry.n_cells,):
+        raise ValueError(
+            f"occupancy grid has {values.size} cells for {geometry.width}x{geometry.height}"
+        )
+    if values.size and (values.min() < -1 or values.max() > 100):
+        raise ValueError("occupancy values must lie in -1..100")
+    return ReceivedGrid(geometry, values, str(msg.header.frame_id))
+
+
+def path_from_msg(msg: Any) -> ReceivedPath:
+    """A nav_msgs/Path's positions and stamps; ValueError if a pose names another frame."""
+    frame_id = str(msg.header.frame_id)
+    poses = msg.poses
+    if len(poses) > MAX_PATH_POSES:
+        raise ValueError(f"path of {len(poses)} poses is longer than {MAX_PATH_POSES}")
+    xy = np.empty((len(poses), 2))
+    stamps = np.empty(len(poses), dtype=np.int64)
+    for i, pose in enumerate(poses):
+        frame = str(pose.header.frame_id)
+        if frame and frame != frame_id:
+            raise ValueError(f"pose {i} is in frame {frame!r}, the path in {frame_id!r}")
+        xy[i] = float(pose.pose.position.x), float(pose.pose.position.y)
+        stamp = pose.header.stamp
+        stamps[i] = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+    return ReceivedPath(frame_id, xy, stamps)
+
+
+def path_demonstration_from_msg(msg: Any) -> tuple[ReceivedPath, float, str, int]:
+    """A PathDemonstration: (path, proficiency, demonstrator_id, sequence), unvalidated."""
+    return (path_from_msg(msg.path), float(msg.proficiency), str(msg.demonstrator_id),
+            int(msg.sequence))

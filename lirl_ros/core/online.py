@@ -31,7 +31,7 @@ from .evd import EVDReference
 from .results import FitResult
 from .world import World, check_world, start_distribution
 
-__all__ = ["OnlineLearner", "RefitReport", "Rejection", "WorldUpdate"]
+__all__ = ["MapSpec", "OnlineLearner", "RefitReport", "Rejection", "WorldUpdate"]
 
 #: Demonstrations held while no world has arrived; more are rejected ("no world").
 MAX_PENDING = 10_000
@@ -40,6 +40,27 @@ MAX_PENDING = 10_000
 @dataclass(frozen=True)
 class Rejection:
     reason: str
+
+
+class _Refused(Exception):
+    """An input refused while it was being held (the Rejection is already counted)."""
+
+    def __init__(self, rejection: Rejection) -> None:
+        super().__init__(rejection.reason)
+        self.rejection = rejection
+
+
+@dataclass(frozen=True)
+class MapSpec:
+    """How map messages become a MapWorld: the feature layers to wait for (by name) and the
+    pinned motion model's parameters (docs/maps.md)."""
+
+    layers: tuple[str, ...] = ()
+    determinism: float = 0.7
+    discount: float = 0.9
+    occupied_threshold: int = 65
+    unknown_is_free: bool = False
+    min_steps: int = 2  # shorter pieces of a cut path are dropped
 
 
 @dataclass(frozen=True)
@@ -82,6 +103,9 @@ class OnlineLearner:
     #: Called with the learner just before a new world replaces the current one (offline
     #: replay's final refit of the old world).
     on_world_change: Callable[[OnlineLearner], None] | None = None
+    #: With a MapSpec the world comes from map and layer messages (receive_map,
+    #: receive_layer) and drives from paths (receive_path, receive_path_demonstration).
+    map_spec: MapSpec | None = None
 
     def __post_init__(self) -> None:
         """ValueError for an unknown algorithm or an option it does not take."""
@@ -93,7 +117,13 @@ class OnlineLearner:
         self.true_reward: np.ndarray | None = None
         self.true_reward_given = False  # a true reward message for this world was applied
         self._pending_truth: tuple[str, np.ndarray] | None = None  # for a world not yet seen
-        self._pending: list[messages.ReceivedDemonstration] = []  # before the first world
+        # Inputs before the first world, in order: ("demo", ReceivedDemonstration) or
+        # ("path", (ReceivedPath, proficiency, demonstrator_id)).
+        self._pending: list[tuple[str, Any]] = []
+        self.frame_id = ""  # the current world's frame (a map's header.frame_id)
+        self._map: messages.ReceivedGrid | None = None
+        self._layers: dict[str, messages.ReceivedGrid] = {}
+        self.path_cuts: Counter[str] = Counter()  # why parts of paths were cut, and how often
         self._evd_reference: EVDReference | None = None  # of true_reward, built on first use
         self.counts: DemonstrationCounts | None = None
         self.last_fit: FitResult | None = None
@@ -105,6 +135,7 @@ class OnlineLearner:
         self.last_rejection = ""
         self.accepted_since_fit = 0
         self.history: list[RefitReport] = []
+        self._problem = 0  # counts new worlds and resets: a fit of an older one is dropped
 
     # --------------------------------------------------------------- messages in
     def receive_world(self, msg: Any) -> WorldUpdate:
@@ -116,7 +147,8 @@ class OnlineLearner:
             with self._lock:
                 self.unusable_worlds.append(problem)
             return WorldUpdate(None, problem=problem)
-        return WorldUpdate(world, new=self.set_world(world))
+        frame_id = str(getattr(getattr(msg, "header", None), "frame_id", "")) or "map"
+        return WorldUpdate(world, new=self.set_world(world, frame_id))
 
     def receive_true_reward(self, msg: Any) -> str | None:
         """A true reward message (for EVD); returns why it was refused, or None."""
@@ -133,23 +165,142 @@ class OnlineLearner:
         """
         try:
             received = messages.demonstration_from_msg(msg)
-            with self._lock:
-                if self.world is None:
-                    if len(self._pending) >= MAX_PENDING:
-                        return self._reject(
-                            f"no world: demonstration arrived before any world and "
-                            f"{MAX_PENDING} are held already"
-                        )
-                    self._pending.append(received)
-                    return None
+            if self._hold("demo", received):
+                return None
             return self.add(received.states, received.actions, received.proficiency,
                             received.world_id)
+        except _Refused as refused:
+            return refused.rejection
         except Exception as error:  # noqa: BLE001 - input never takes the learner down
             with self._lock:
                 return self._reject(f"unusable message ({type(error).__name__}): {error}")
 
+    def _hold(self, kind: str, item: Any) -> bool:
+        """Keep an input that came before any world; False once there is one."""
+        with self._lock:
+            if self.world is not None:
+                return False
+            if len(self._pending) >= MAX_PENDING:
+                raise _Refused(self._reject(
+                    f"no world: input arrived before any world and {MAX_PENDING} are held "
+                    "already"
+                ))
+            self._pending.append((kind, item))
+            return True
+
+    # ------------------------------------------------------------------ map worlds in
+    def receive_map(self, msg: Any) -> WorldUpdate:
+        """The map (nav_msgs/OccupancyGrid): with every layer present, a MapWorld."""
+        return self._grid_input(None, msg)
+
+    def receive_layer(self, name: str, msg: Any) -> WorldUpdate:
+        """A feature layer (nav_msgs/OccupancyGrid of the map's geometry), by its name."""
+        return self._grid_input(name, msg)
+
+    def _grid_input(self, name: str | None, msg: Any) -> WorldUpdate:
+        spec = self.map_spec
+        what = "map" if name is None else f"layer {name!r}"
+        if spec is None:
+            return self._unusable(f"{what}: this learner takes no map (no map_spec)")
+        if name is not None and name not in spec.layers:
+            return self._unusable(f"{what}: not one of the layers {list(spec.layers)}")
+        try:
+            grid = messages.grid_from_msg(msg)
+        except (ValueError, TypeError, AttributeError) as error:
+            return self._unusable(f"{what}: {error}")
+        with self._lock:
+            if name is None:
+                self._map = grid
+                stale = [n for n, g in self._layers.items() if g.geometry != grid.geometry]
+                for n in stale:  # layers of another geometry wait for their new version
+                    del self._layers[n]
+            elif self._map is not None and grid.geometry != self._map.geometry:
+                problem = (f"{what}: {grid.geometry.width}x{grid.geometry.height} at "
+                           f"{grid.geometry.resolution} m, the map is "
+                           f"{self._map.geometry.width}x{self._map.geometry.height} at "
+                           f"{self._map.geometry.resolution} m")
+                self.unusable_worlds.append(problem)
+                return WorldUpdate(None, problem=problem)
+            else:
+                self._layers[name] = grid
+            base, layers = self._map, dict(self._layers)
+        if base is None or set(layers) != set(spec.layers):
+            return WorldUpdate(None)  # waiting for the rest
+        from .mapworld import MapWorld, layer_from_occupancy  # the map world's own module
+
+        try:
+            world = MapWorld(
+                base.geometry, base.values.astype(np.int64),
+                {n: layer_from_occupancy(layers[n].values) for n in spec.layers},
+                determinism=spec.determinism, discount=spec.discount,
+                occupied_threshold=spec.occupied_threshold,
+                unknown_is_free=spec.unknown_is_free,
+            )
+        except ValueError as error:
+            return self._unusable(f"map: {error}")
+        return WorldUpdate(world, new=self.set_world(world, base.frame_id))
+
+    def _unusable(self, problem: str) -> WorldUpdate:
+        with self._lock:
+            self.unusable_worlds.append(problem)
+        return WorldUpdate(None, problem=problem)
+
+    def receive_path(self, msg: Any, proficiency: float, demonstrator_id: str) -> Rejection | None:
+        """A drive as nav_msgs/Path with the proficiency of its topic; cut into demonstrations
+        on the map world (pieces off the map or through obstacles are cut and counted)."""
+        try:
+            received = messages.path_from_msg(msg)
+            return self._path(received, proficiency, demonstrator_id)
+        except _Refused as refused:
+            return refused.rejection
+        except Exception as error:  # noqa: BLE001 - input never takes the learner down
+            with self._lock:
+                return self._reject(f"unusable path ({type(error).__name__}): {error}")
+
+    def receive_path_demonstration(self, msg: Any) -> Rejection | None:
+        """A PathDemonstration: a drive with its own proficiency and demonstrator id."""
+        try:
+            received, proficiency, demonstrator_id, _ = messages.path_demonstration_from_msg(msg)
+            return self._path(received, proficiency, demonstrator_id)
+        except _Refused as refused:
+            return refused.rejection
+        except Exception as error:  # noqa: BLE001 - input never takes the learner down
+            with self._lock:
+                return self._reject(f"unusable path ({type(error).__name__}): {error}")
+
+    def _path(
+        self, received: messages.ReceivedPath, proficiency: float, demonstrator_id: str
+    ) -> Rejection | None:
+        if self._hold("path", (received, proficiency, demonstrator_id)):
+            return None
+        world = self.world
+        convert = getattr(world, "path_to_demonstrations", None)
+        with self._lock:
+            if convert is None:
+                return self._reject("no map: paths are learned on a map world only")
+            if received.frame_id != self.frame_id:
+                return self._reject(
+                    f"frame mismatch: path in {received.frame_id!r}, the map in "
+                    f"{self.frame_id!r}"
+                )
+            if received.xy.shape[0] == 0:
+                return self._reject("empty path: no poses")
+        spec = self.map_spec or MapSpec()
+        conversion = convert(received.xy, min_steps=spec.min_steps)
+        with self._lock:
+            self.path_cuts.update(conversion.cuts)
+        rejection = None
+        for states, actions in conversion.demonstrations:
+            rejection = self.add(states, actions, proficiency, None) or rejection
+        if not conversion.demonstrations:
+            reasons = ", ".join(f"{n} {r}" for r, n in sorted(conversion.cuts.items()))
+            with self._lock:
+                return self._reject(f"path unusable: no piece of {spec.min_steps} steps "
+                                    f"({reasons or 'nothing left'})")
+        return rejection
+
     # ------------------------------------------------------------------ core types in
-    def set_world(self, world: World) -> bool:
+    def set_world(self, world: World, frame_id: str = "map") -> bool:
         """Start a new problem for a new world; returns False if it is the same world.
 
         A true reward that arrived for it earlier is applied, and demonstrations held before
@@ -165,6 +316,8 @@ class OnlineLearner:
         with self._lock:
             self.world = world
             self.world_id = world.world_id
+            self.frame_id = frame_id
+            self._problem += 1
             self.features = world.feature_matrix
             truth = world.true_reward
             self.true_reward = None if truth is None else np.array(truth, dtype=np.float64)
@@ -180,13 +333,17 @@ class OnlineLearner:
             self.history = []
             pending_truth, self._pending_truth = self._pending_truth, None
             held, self._pending = self._pending, []
+            self.path_cuts = Counter()
         if pending_truth is not None:
             if pending_truth[0] == world.world_id:
                 self.set_true_reward(pending_truth[1], pending_truth[0])
             else:
                 self._pending_truth = pending_truth
-        for demo in held:
-            self.add(demo.states, demo.actions, demo.proficiency, demo.world_id)
+        for kind, item in held:
+            if kind == "demo":
+                self.add(item.states, item.actions, item.proficiency, item.world_id)
+            else:
+                self._path(*item)
         return True
 
     def set_true_reward(self, reward: np.ndarray, world_id: str) -> str | None:
@@ -246,6 +403,24 @@ class OnlineLearner:
             self.accepted_since_fit += 1
             return None
 
+    def reset(self) -> int:
+        """Forget every demonstration of the current world (the world stays); returns how
+        many were forgotten."""
+        with self._lock:
+            if self.world is None or self.counts is None:
+                return 0
+            forgotten = self.counts.total
+            self._problem += 1
+            mdp = self.world.mdp
+            self.counts = DemonstrationCounts(mdp.n_states, mdp.n_actions, mdp.discount)
+            self.last_fit = None
+            self.last_cold_demonstrations = 0
+            self.reward = None
+            self.variance = None
+            self.accepted_since_fit = 0
+            self.history = []
+            return forgotten
+
     @property
     def rejected_total(self) -> int:
         return int(sum(self.rejected.values()))
@@ -286,7 +461,7 @@ class OnlineLearner:
                 self.counts.copy(),
                 self.last_fit,
                 self.last_cold_demonstrations,
-                self.world_id,
+                f"{self.world_id}#{self._problem}",
             )
 
     def refit(self) -> RefitReport:
@@ -338,10 +513,11 @@ class OnlineLearner:
                 time.perf_counter() - started,
             )
         with self._lock:
-            if world_id != self.world_id:
+            if world_id != f"{self.world_id}#{self._problem}":
                 return RefitReport(
                     False,
-                    "world changed during the fit; result dropped",
+                    "world changed or demonstrations were reset during the fit; result "
+                    "dropped",
                     counts.total,
                     time.perf_counter() - started,
                 )
