@@ -19,6 +19,7 @@ SE-ARD.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -46,6 +47,7 @@ __all__ = [
     "fit_gpirl",
     "inverse_powers",
     "robust_cholesky",
+    "distinct_rows_of",
     "select_inducing_states",
 ]
 
@@ -56,6 +58,11 @@ INITIAL_LAMBDA = 1.0
 LOG_BETA_BOUNDS = (-12.0, 12.0)
 LOG_LAMBDA_BOUNDS = (-15.0, 8.0)
 RestartScheme = Literal["toolkit", "single"]
+InducingRows = Literal["auto", "states", "distinct"]
+#: inducing_rows "auto" puts inducing points on distinct feature rows once more than this many
+#: states are visited; at most this many it keeps the toolkit's every-visited-state set, so no
+#: 32x32 fit changes (docs/lirl.md, 'Large maps').
+DISTINCT_ROWS_FROM = 1024
 
 
 def robust_cholesky(matrix: np.ndarray, max_tries: int = 12) -> tuple[np.ndarray, float]:
@@ -110,30 +117,75 @@ def select_inducing_states(
     target: int = DEFAULT_INDUCING,
     max_inducing: int | None = None,
     random_inducing: int = 0,
+    distinct: bool = False,
 ) -> np.ndarray:
     """The toolkit's inducing set: every visited state, plus random unvisited ones up to `target`.
 
     With max_inducing, a larger visited set is cut to that many: distinct feature vectors first
     (a duplicate input adds almost nothing to the GP), most visited first. random_inducing
     adds at least that many random unvisited states however many are visited (the toolkit
-    adds none once the visited states reach `target`).
+    adds none once the visited states reach `target`). With distinct, no two inducing states
+    share a feature row: the most visited state stands for each visited row, and random ones
+    come from rows not yet represented (docs/lirl.md, 'Large maps').
     """
     n_states = len(features)
     visits = counts.state_action.sum(axis=(0, 2)) if counts.total else np.zeros(n_states)
     visited = np.flatnonzero(visits > 0)
+    if distinct:
+        return _distinct_inducing(visited, visits, features, rng, target, random_inducing)
     if max_inducing is not None and len(visited) > max_inducing:
         by_visits = visited[np.argsort(-visits[visited], kind="stable")]
         _, first = np.unique(features[by_visits], axis=0, return_index=True)
-        distinct = by_visits[np.sort(first)]
-        rest = np.setdiff1d(by_visits, distinct, assume_unique=True)
+        distinct_states = by_visits[np.sort(first)]
+        rest = np.setdiff1d(by_visits, distinct_states, assume_unique=True)
         rest = rest[np.argsort(-visits[rest], kind="stable")]
-        visited = np.sort(np.concatenate([distinct, rest])[:max_inducing])
+        visited = np.sort(np.concatenate([distinct_states, rest])[:max_inducing])
     target = max(target, len(visited) + random_inducing)
     if len(visited) >= min(target, n_states):
         return visited
     unvisited = np.setdiff1d(np.arange(n_states), visited)
     extra = rng.choice(unvisited, size=min(target, n_states) - len(visited), replace=False)
     return np.sort(np.concatenate([visited, extra]))
+
+
+def _first_per_row(states: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """The first state of `states` (in their order) for each distinct value of rows[states]."""
+    _, first = np.unique(rows[states], return_index=True)
+    return states[np.sort(first)]
+
+
+def _distinct_inducing(
+    visited: np.ndarray,
+    visits: np.ndarray,
+    features: np.ndarray,
+    rng: np.random.Generator,
+    target: int,
+    random_inducing: int,
+) -> np.ndarray:
+    """One inducing state per distinct visited feature row, plus random unrepresented rows."""
+    _, rows = np.unique(features, axis=0, return_inverse=True)
+    rows = rows.ravel()
+    by_visits = visited[np.argsort(-visits[visited], kind="stable")]
+    chosen = _first_per_row(by_visits, rows)
+    wanted = max(target - len(chosen), random_inducing)
+    if wanted > 0:
+        taken = np.zeros(rows.max() + 1, dtype=bool)
+        taken[rows[chosen]] = True
+        candidates = rng.permutation(np.flatnonzero(~taken[rows]))
+        chosen = np.concatenate([chosen, _first_per_row(candidates, rows)[:wanted]])
+    return np.sort(chosen)
+
+
+def distinct_rows_of(states: np.ndarray, features: np.ndarray) -> np.ndarray:
+    """`states` cut to the first of each feature row (a warm refit keeps its old states first)."""
+    states = np.asarray(states, dtype=np.int64)
+    _, rows = np.unique(features[states], axis=0, return_inverse=True)
+    return np.sort(states[_first_per_row(np.arange(len(states)), rows.ravel())])
+
+
+#: Largest features x inducing array LIRLModel forms at once (32 MiB); larger inputs are taken
+#: on distinct rows in blocks (docs/lirl.md, 'Large maps').
+_DENSE_ENTRIES = 1 << 22
 
 
 @dataclass
@@ -169,13 +221,31 @@ class LIRLModel:
 
     def predict(self, features: np.ndarray, proficiency: float = 1.0) -> np.ndarray:
         """Reward of a proficiency-l demonstrator (the expert's by default) at any features."""
-        return self._cross(features, proficiency) @ self._alpha
+        return self._by_rows(features, lambda x: self._cross(x, proficiency) @ self._alpha)
 
     def variance(self, features: np.ndarray, proficiency: float = 1.0) -> np.ndarray:
         """GP predictive variance k(x, x) - k_xu K_uu^-1 k_ux per row of features."""
-        cross = self._cross(features, proficiency)
-        half = sla.solve_triangular(self._cholesky, cross.T, lower=True)
-        return np.maximum(self.beta - (half**2).sum(axis=0), 0.0)
+
+        def rows(x: np.ndarray) -> np.ndarray:
+            half = sla.solve_triangular(self._cholesky, self._cross(x, proficiency).T, lower=True)
+            return np.maximum(self.beta - (half**2).sum(axis=0), 0.0)
+
+        return self._by_rows(features, rows)
+
+    def _by_rows(
+        self, features: np.ndarray, function: Callable[[np.ndarray], np.ndarray]
+    ) -> np.ndarray:
+        """function(features), on distinct rows in blocks where a features x m array is large."""
+        features = np.asarray(features, dtype=np.float64)
+        m = len(self.inducing_states)
+        if len(features) * m <= _DENSE_ENTRIES:
+            return function(features)
+        distinct, group = np.unique(features, axis=0, return_inverse=True)
+        block = max(1, _DENSE_ENTRIES // m)
+        values = np.concatenate(
+            [function(distinct[i : i + block]) for i in range(0, len(distinct), block)]
+        )
+        return values[group.ravel()]
 
     @property
     def beta(self) -> float:
@@ -354,6 +424,7 @@ def _fit_lirl(
     n_inducing: int = DEFAULT_INDUCING,
     max_inducing: int | None = None,
     random_inducing: int = 0,
+    inducing_rows: InducingRows = "auto",
     solver_tol: float = 1e-6,
     restart_solver_tol: float = 1e-4,
     restart_iterations: int = 10,
@@ -372,6 +443,9 @@ def _fit_lirl(
         n_inducing: inducing states: every visited one, random unvisited ones up to this (64).
         max_inducing: a cap on the visited inducing states, or None for no cap (None).
         random_inducing: random unvisited inducing states added however many are visited (0).
+        inducing_rows: "states": the toolkit's every visited state; "distinct": one inducing
+            state per distinct feature row (max_inducing then unused); "auto": distinct once
+            more than DISTINCT_ROWS_FROM states are visited ("auto").
         solver_tol: soft-Bellman residual of the final run (1e-6).
         restart_solver_tol: soft-Bellman residual of the loose runs (1e-4).
         restart_iterations: L-BFGS iterations of each loose run (10).
@@ -388,20 +462,29 @@ def _fit_lirl(
         raise ValueError(f"{problem.algorithm} needs at least one demonstration")
     if not isinstance(random_inducing, int | np.integer) or random_inducing < 0:
         raise ValueError(f"random_inducing must be a whole number >= 0, got {random_inducing!r}")
+    if inducing_rows not in ("auto", "states", "distinct"):
+        raise ValueError(f"inducing_rows must be auto, states or distinct, got {inducing_rows!r}")
     rng = np.random.default_rng(problem.seed)
     previous = init.model if init is not None and isinstance(init.model, LIRLModel) else None
     if previous is not None and previous.inducing_features.shape[1] != features.shape[1]:
         previous = None
+    distinct = inducing_rows == "distinct" or (
+        inducing_rows == "auto" and _visited_count(counts) > DISTINCT_ROWS_FROM
+    )
     if previous is not None:
-        visited = select_inducing_states(counts, features, rng, 0, max_inducing)
+        visited = select_inducing_states(counts, features, rng, 0, max_inducing, 0, distinct)
         inducing = np.union1d(previous.inducing_states, visited)
-        if max_inducing is not None and len(inducing) > max(max_inducing, n_inducing):
+        if distinct:  # the old states first: each keeps its row
+            inducing = distinct_rows_of(
+                np.concatenate([previous.inducing_states, visited]), features
+            )
+        elif max_inducing is not None and len(inducing) > max(max_inducing, n_inducing):
             inducing = select_inducing_states(
                 counts, features, rng, n_inducing, max_inducing, random_inducing
             )
     else:
         inducing = select_inducing_states(
-            counts, features, rng, n_inducing, max_inducing, random_inducing
+            counts, features, rng, n_inducing, max_inducing, random_inducing, distinct
         )
     objective = LIRLObjective(mdp, features, counts, inducing, inducing_leverage, solver_tol)
 
@@ -446,6 +529,7 @@ def _fit_lirl(
         variance=model.variance(features),
         info={
             "inducing_points": len(inducing),
+            "inducing_rows": "distinct" if distinct else "states",
             "evaluations": objective.evaluations,
             "demonstrations_used": counts.total,
             "proficiency_groups": len(objective.proficiencies),
@@ -453,6 +537,10 @@ def _fit_lirl(
             "message": str(final.message),
         },
     )
+
+
+def _visited_count(counts: DemonstrationCounts) -> int:
+    return int(np.count_nonzero(counts.state_action.sum(axis=(0, 2))))
 
 
 fit = irl_algorithm("lirl")(_fit_lirl)

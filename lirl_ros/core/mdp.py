@@ -29,7 +29,7 @@ __all__ = [
 
 #: SuperLU column ordering: minimum degree on A^T + A gives the least fill on grid-like MDPs.
 #: It depends only on the sparsity, which no policy changes, so it is computed once per MDP.
-_ORDERING = "MMD_AT_PLUS_A"
+_ORDERING = "COLAMD"
 
 #: Largest bandwidth (in natural or reverse Cuthill-McKee order, whichever is narrower) for
 #: which I - gamma P_pi^T is factorised as a band (LAPACK gbtrf) instead of by SuperLU
