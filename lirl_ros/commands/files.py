@@ -1,4 +1,5 @@
-"""`lirl world`, `lirl demos`, `lirl fit`, `lirl evd`: the core on files, for any tabular MDP."""
+"""`lirl world`, `lirl demos`, `lirl fit`, `lirl evd`, `lirl export`: the core on files, for any
+tabular MDP (a map world's: blocked cells never start a demonstration or an EVD)."""
 
 from __future__ import annotations
 
@@ -17,13 +18,17 @@ from lirl_ros.core import (
     ObjectWorld,
     expected_value_difference,
     fit,
+    mapio,
     sample_demonstrations,
 )
 from lirl_ros.core import io as lio
+from lirl_ros.core.mapgen import MAP_KINDS, generate_map
+from lirl_ros.core.mapworld import DEFAULT_DISTANCE_BINS
+from lirl_ros.core.world import start_distribution
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    world = subparsers.add_parser("world", help="write a WORLD.npz (objectworld)")
+    world = subparsers.add_parser("world", help="write a WORLD.npz (objectworld, map, mapgen)")
     world_kinds = world.add_subparsers(dest="kind", required=True, metavar="KIND")
     objectworld = world_kinds.add_parser("objectworld", help="Levine's objectworld")
     objectworld.add_argument("--size", type=int, default=32)
@@ -34,6 +39,39 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     objectworld.add_argument("--features", choices=["binary", "continuous"], default="binary")
     objectworld.add_argument("--out", type=Path, required=True)
     objectworld.set_defaults(handler=cmd_world)
+
+    map_world = world_kinds.add_parser(
+        "map", help="a map_server map (YAML + image) and feature layer images"
+    )
+    map_world.add_argument("--map", type=Path, required=True, metavar="MAP.yaml")
+    map_world.add_argument(
+        "--layer", action="append", default=[], metavar="NAME=IMAGE",
+        help="a feature layer image of the map's size (value = pixel / 255; repeatable)",
+    )
+    _motion_arguments(map_world)
+    map_world.add_argument("--occupied-threshold", type=int, default=65)
+    map_world.add_argument("--unknown-is-free", action="store_true")
+    map_world.add_argument("--out", type=Path, required=True)
+    map_world.set_defaults(handler=cmd_world_map)
+
+    mapgen = world_kinds.add_parser("mapgen", help="a generated map with a hidden true reward")
+    mapgen.add_argument("--kind", choices=list(MAP_KINDS), default="rooms")
+    mapgen.add_argument("--width", type=int, default=64)
+    mapgen.add_argument("--height", type=int, default=64)
+    mapgen.add_argument("--seed", type=int, default=0)
+    mapgen.add_argument("--resolution", type=float, default=0.1)
+    _motion_arguments(mapgen)
+    mapgen.add_argument("--out", type=Path, required=True)
+    mapgen.set_defaults(handler=cmd_world_mapgen)
+
+    export = subparsers.add_parser(
+        "export", help="a REWARD.npy as a map_server cost map (YAML + PGM) for Nav2"
+    )
+    export.add_argument("reward", type=Path, metavar="REWARD.npy")
+    export.add_argument("--world", type=Path, required=True)
+    export.add_argument("--out", type=Path, required=True, metavar="DIR")
+    export.add_argument("--name", default="lirl_cost")
+    export.set_defaults(handler=cmd_export)
 
     demos = subparsers.add_parser("demos", help="sample a DEMOS.npz from a WORLD.npz")
     demos.add_argument("--world", type=Path, required=True)
@@ -90,6 +128,70 @@ def cmd_world(args: argparse.Namespace) -> int:
     return 0
 
 
+def _motion_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--determinism", type=float, default=0.7)
+    parser.add_argument("--discount", type=float, default=0.9)
+    parser.add_argument("--distance-bins", type=int, default=DEFAULT_DISTANCE_BINS)
+
+
+def _describe(world: Any) -> str:
+    g = world.geometry
+    return (
+        f"{g.width}x{g.height} map at {g.resolution:g} m, {int(world.blocked.sum())} blocked "
+        f"cells, {world.feature_matrix.shape[1]} features, id {world.world_id}"
+    )
+
+
+def cmd_world_map(args: argparse.Namespace) -> int:
+    layers: dict[str, Path] = {}
+    for pair in args.layer:
+        name, sep, image = pair.partition("=")
+        if not sep or not name or not image:
+            raise CommandError(f"--layer {pair!r}: expected NAME=IMAGE")
+        if name in layers:
+            raise CommandError(f"--layer {name!r} given twice")
+        layers[name] = Path(image)
+    try:
+        world = mapio.load_map_world(
+            args.map, layers, determinism=args.determinism, discount=args.discount,
+            occupied_threshold=args.occupied_threshold, unknown_is_free=args.unknown_is_free,
+            distance_bins=args.distance_bins,
+        )
+    except ValueError as error:  # FileFormatError included
+        raise CommandError(str(error)) from error
+    lio.save_world(args.out, lio.world_arrays(world))
+    print(f"wrote {args.out}: {_describe(world)}")
+    return 0
+
+
+def cmd_world_mapgen(args: argparse.Namespace) -> int:
+    try:
+        world = generate_map(
+            args.width, args.height, args.seed, args.kind, args.resolution,
+            determinism=args.determinism, discount=args.discount,
+            distance_bins=args.distance_bins,
+        )
+    except ValueError as error:
+        raise CommandError(str(error)) from error
+    lio.save_world(args.out, lio.world_arrays(world))
+    print(f"wrote {args.out}: {args.kind} {_describe(world)}, true reward included")
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    problem = _load_world(args.world)
+    try:
+        reward = lio.load_reward(args.reward, problem.n_states)
+    except lio.FileFormatError as error:
+        raise CommandError(str(error)) from error
+    try:
+        written = mapio.export_costmap(reward, problem, args.out, args.name)
+    except (ValueError, OSError) as error:
+        raise CommandError(f"{args.out}: {error}") from error
+    print(f"wrote {written} and {written.with_suffix('.pgm')}")
+    return 0
+
+
 def cmd_demos(args: argparse.Namespace) -> int:
     if args.count < 0 or args.length <= 0:
         raise CommandError("--count must be >= 0 and --length > 0")
@@ -100,9 +202,15 @@ def cmd_demos(args: argparse.Namespace) -> int:
     problem = _load_world(args.world, need_true_reward=True)
     rng = np.random.default_rng(args.seed)
     negatives = int(round(args.negative_fraction * args.count))
+    # Free cells only on a map; without blocked cells the sampler's own uniform start (its
+    # random stream, hence the files it wrote before, unchanged).
+    start = None if problem.blocked is None else start_distribution(problem)
     demos = sample_demonstrations(
-        problem.mdp, problem.true_reward, args.count - negatives, args.length, args.proficiency, rng
-    ) + sample_demonstrations(problem.mdp, problem.true_reward, negatives, args.length, -1.0, rng)
+        problem.mdp, problem.true_reward, args.count - negatives, args.length, args.proficiency,
+        rng, start=start,
+    ) + sample_demonstrations(
+        problem.mdp, problem.true_reward, negatives, args.length, -1.0, rng, start=start
+    )
     lio.save_demonstrations(args.out, demos)
     print(
         f"wrote {args.out}: {len(demos)} demonstrations of {args.length} steps "
@@ -148,7 +256,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
     }
     if problem.true_reward is not None:
         summary["evd"] = expected_value_difference(
-            problem.mdp, problem.true_reward, result.reward
+            problem.mdp, problem.true_reward, result.reward, start=start_distribution(problem)
         ).hard
     if args.json:
         print(json.dumps(summary))
@@ -174,7 +282,9 @@ def cmd_evd(args: argparse.Namespace) -> int:
         reward = lio.load_reward(args.reward, problem.mdp.n_states)
     except lio.FileFormatError as error:
         raise CommandError(str(error)) from error
-    result = expected_value_difference(problem.mdp, problem.true_reward, reward)
+    result = expected_value_difference(
+        problem.mdp, problem.true_reward, reward, start=start_distribution(problem)
+    )
     if args.json:
         json.dump(
             {

@@ -1,7 +1,10 @@
 """WORLD.npz / DEMOS.npz / REWARD.npy files: any tabular IRL problem, validated on load.
 
 WORLD.npz: transition_successors int (S, A, K), transition_probabilities float (S, A, K) with
-rows summing to 1, discount float, features float (S, F), true_reward float (S,) (evd only).
+rows summing to 1, discount float, features float (S, F), true_reward float (S,) (evd only);
+optional: width, height (the grid, width * height = S; without them a S x 1 strip, or an
+objectworld's grid_size square), resolution, origin (3,) x, y, yaw, feature_names str (F,),
+blocked bool (S,), world_id str. A loaded world meets core.world.World.
 DEMOS.npz: states int (T,), actions int (T,), lengths int (N,), proficiency float (N,);
 demonstration i is the i-th slice of states/actions by lengths.
 
@@ -10,8 +13,9 @@ Every problem raises FileFormatError naming the file, the array and what is wron
 
 from __future__ import annotations
 
+import hashlib
 import zipfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +23,7 @@ import numpy as np
 from .demos import Demonstration, pack_demonstrations, unpack_demonstrations
 from .mdp import MDP
 from .objectworld import ObjectWorld
-from .world import World
+from .world import GridGeometry, World, check_world
 
 __all__ = [
     "FileFormatError",
@@ -40,16 +44,91 @@ class FileFormatError(ValueError):
     """A WORLD, DEMOS or REWARD file that cannot be used, with the array and the reason."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class TabularProblem:
-    """An MDP with state features and, optionally, the true reward."""
+    """An MDP with state features and, optionally, the true reward: a World (geometry None
+    means a S x 1 strip; ``features`` is ``feature_matrix``)."""
 
     mdp: MDP
     features: np.ndarray
     true_reward: np.ndarray | None = None
+    geometry: GridGeometry = field(default=None)  # type: ignore[assignment]
+    feature_names: tuple[str, ...] = ()
+    blocked: np.ndarray | None = None
+    world_id: str = ""
+
+    def __post_init__(self) -> None:
+        if self.geometry is None:
+            object.__setattr__(self, "geometry", GridGeometry(self.mdp.n_states, 1))
+        if not self.feature_names and np.ndim(self.features) == 2:
+            names = tuple(f"feature {i}" for i in range(np.shape(self.features)[1]))
+            object.__setattr__(self, "feature_names", names)
+        object.__setattr__(self, "feature_names", tuple(self.feature_names))
+        if not self.world_id:
+            digest = hashlib.sha256(np.ascontiguousarray(self.features).tobytes())
+            digest.update(np.ascontiguousarray(self.mdp.successors).tobytes())
+            object.__setattr__(self, "world_id", f"tabular-{digest.hexdigest()[:12]}")
+        check_world(self)
+
+    @property
+    def feature_matrix(self) -> np.ndarray:
+        return self.features
+
+    @property
+    def n_states(self) -> int:
+        return self.mdp.n_states
 
 
-def _open_npz(path: Path) -> dict[str, np.ndarray]:
+def _headers(path: Path, archive: zipfile.ZipFile) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """Each member's declared shape and dtype, read from its .npy header alone; a declared
+    size that the member's own (uncompressed) size cannot hold is refused before any load."""
+    headers = {}
+    for info in archive.infolist():
+        if not info.filename.endswith(".npy"):
+            continue
+        name = info.filename[:-4]
+        try:
+            with archive.open(info) as member:
+                version = np.lib.format.read_magic(member)
+                if version == (1, 0):
+                    shape, _, dtype = np.lib.format.read_array_header_1_0(member)
+                else:
+                    shape, _, dtype = np.lib.format.read_array_header_2_0(member)
+                offset = member.tell()
+        except (OSError, ValueError, zipfile.BadZipFile, EOFError) as error:
+            raise FileFormatError(f"{path}: array {name} has a bad header ({error})") from error
+        if dtype.hasobject:
+            raise FileFormatError(f"{path}: array {name} holds Python objects (not allowed)")
+        declared = int(np.prod(shape, dtype=np.float64)) * dtype.itemsize
+        if declared != info.file_size - offset:
+            raise FileFormatError(
+                f"{path}: array {name} declares shape {shape} ({declared} bytes) but holds "
+                f"{info.file_size - offset} bytes"
+            )
+        headers[name] = (tuple(shape), dtype)
+    return headers
+
+
+def _check_world_shapes(path: Path, shapes: dict[str, tuple[int, ...]]) -> None:
+    """The WORLD arrays' declared shapes agree, checked before the big ones are loaded."""
+    successors = shapes.get("transition_successors")
+    if successors is None or len(successors) != 3:
+        return  # the full checks after loading name the problem
+    n_states = successors[0]
+    expected = {
+        "transition_probabilities": successors,
+        "true_reward": (n_states,),
+        "blocked": (n_states,),
+    }
+    for name, shape in expected.items():
+        if name in shapes and shapes[name] != shape:
+            raise FileFormatError(f"{path}: {name} has shape {shapes[name]}, expected {shape}")
+    features = shapes.get("features")
+    if features is not None and (len(features) != 2 or features[0] != n_states):
+        raise FileFormatError(f"{path}: features must have shape ({n_states}, F), has {features}")
+
+
+def _open_npz(path: Path, world: bool = False) -> dict[str, np.ndarray]:
     if not path.exists():
         raise FileFormatError(f"{path}: no such file")
     try:
@@ -60,8 +139,13 @@ def _open_npz(path: Path) -> dict[str, np.ndarray]:
         raise FileFormatError(f"{path}: not an .npz archive (a single .npy array?)")
     try:
         with data:
+            headers = _headers(path, data.zip)
+            if world:
+                _check_world_shapes(path, {n: shape for n, (shape, _) in headers.items()})
             return {name: data[name] for name in data.files}
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as error:
+        if isinstance(error, FileFormatError):
+            raise
         raise FileFormatError(f"{path}: cannot read as .npz ({error})") from error
 
 
@@ -99,7 +183,7 @@ def _finite(path: Path, name: str, array: np.ndarray) -> np.ndarray:
 def load_world(path: str | Path, need_true_reward: bool = False) -> TabularProblem:
     """Load and check a WORLD.npz."""
     path = Path(path)
-    arrays = _open_npz(path)
+    arrays = _open_npz(path, world=True)
     _require(arrays, WORLD_ARRAYS + (("true_reward",) if need_true_reward else ()), path)
     successors = _integer(path, "transition_successors", arrays["transition_successors"], 3)
     probabilities = _finite(path, "transition_probabilities", arrays["transition_probabilities"])
@@ -137,8 +221,67 @@ def load_world(path: str | Path, need_true_reward: bool = False) -> TabularProbl
             raise FileFormatError(
                 f"{path}: true_reward must have shape ({n_states},), has {true_reward.shape}"
             )
+    geometry = _geometry(path, arrays, n_states)
+    names: tuple[str, ...] = ()
+    if "feature_names" in arrays:
+        raw = arrays["feature_names"]
+        if raw.dtype.kind != "U" or raw.shape != (features.shape[1],):
+            raise FileFormatError(
+                f"{path}: feature_names must be {features.shape[1]} strings, has "
+                f"shape {raw.shape}, dtype {raw.dtype}"
+            )
+        names = tuple(str(v) for v in raw)
+    blocked = None
+    if "blocked" in arrays:
+        raw = arrays["blocked"]
+        if raw.shape != (n_states,) or raw.dtype.kind not in "biu" or not np.isin(raw, (0, 1)).all():
+            raise FileFormatError(f"{path}: blocked must be ({n_states},) booleans")
+        blocked = raw.astype(bool)
+        if blocked.all():
+            raise FileFormatError(f"{path}: blocked leaves no free cell")
+    world_id = ""
+    if "world_id" in arrays:
+        raw = arrays["world_id"]
+        if raw.dtype.kind != "U" or raw.ndim != 0:
+            raise FileFormatError(f"{path}: world_id must be one string")
+        world_id = str(raw)
     mdp = MDP(successors, probabilities, float(discount.ravel()[0]))
-    return TabularProblem(mdp, features, true_reward)
+    return TabularProblem(mdp, features, true_reward, geometry, names, blocked, world_id)
+
+
+def _scalar(path: Path, arrays: dict[str, np.ndarray], name: str) -> float:
+    value = np.asarray(arrays[name])
+    if value.size != 1 or value.dtype.kind not in "iuf" or not np.isfinite(value).all():
+        raise FileFormatError(f"{path}: {name} must be one finite number")
+    return float(value.ravel()[0])
+
+
+def _geometry(path: Path, arrays: dict[str, np.ndarray], n_states: int) -> GridGeometry:
+    """The grid of the optional width/height/resolution/origin arrays (a strip without)."""
+    has = [name in arrays for name in ("width", "height")]
+    if any(has) and not all(has):
+        raise FileFormatError(f"{path}: width and height must come together")
+    if all(has):
+        width, height = (_scalar(path, arrays, n) for n in ("width", "height"))
+    elif "grid_size" in arrays and _scalar(path, arrays, "grid_size") ** 2 == n_states:
+        width = height = _scalar(path, arrays, "grid_size")
+    else:
+        width, height = float(n_states), 1.0
+    if width != int(width) or height != int(height) or int(width) * int(height) != n_states:
+        raise FileFormatError(
+            f"{path}: width x height is {width:g} x {height:g}, the MDP has {n_states} states"
+        )
+    resolution = _scalar(path, arrays, "resolution") if "resolution" in arrays else 1.0
+    origin = (0.0, 0.0, 0.0)
+    if "origin" in arrays:
+        raw = np.asarray(arrays["origin"])
+        if raw.shape != (3,) or raw.dtype.kind not in "iuf" or not np.isfinite(raw).all():
+            raise FileFormatError(f"{path}: origin must be 3 finite numbers (x, y, yaw)")
+        origin = tuple(float(v) for v in raw)
+    try:
+        return GridGeometry(int(width), int(height), resolution, origin)
+    except ValueError as error:
+        raise FileFormatError(f"{path}: {error}") from error
 
 
 def world_arrays(world: World, feature_kind: str | None = None) -> dict[str, np.ndarray]:
@@ -162,6 +305,8 @@ def world_arrays(world: World, feature_kind: str | None = None) -> dict[str, np.
         arrays["true_reward"] = world.true_reward
     if world.blocked is not None:
         arrays["blocked"] = world.blocked
+    if world.world_id:
+        arrays["world_id"] = np.array(world.world_id, dtype=str)
     if isinstance(world, ObjectWorld):
         arrays["grid_size"] = np.array(world.size)
         arrays["objects"] = world.objects

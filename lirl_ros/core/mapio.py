@@ -368,10 +368,11 @@ def export_costmap(
     cost = cost_from_reward(reward, world.blocked)
     blocked = np.zeros(reward.shape, bool) if world.blocked is None else world.blocked
     free = reward[~blocked]
+    high, low = float(free.max()), float(free.min())
     comment = (
         f"lirl cost map of world {world.world_id}: cost = rint({COST_FREE_MAX} * (r_max - r) / "
-        f"(r_max - r_min))\nover the free cells' learned reward r (r_max = {free.max()!r}, "
-        f"r_min = {free.min()!r});\n{COST_LETHAL} = blocked (lethal). Scale mode, thresholds "
+        f"(r_max - r_min))\nover the free cells' learned reward r (r_max = {high!r}, "
+        f"r_min = {low!r});\n{COST_LETHAL} = blocked (lethal). Scale mode, thresholds "
         "1.0 / 0.0: the map's cell value is the cost."
     )
     return write_map(out_dir, name, cost, world.geometry, mode="scale", comment=comment)
