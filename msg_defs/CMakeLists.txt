@@ -49,6 +49,8 @@ find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
 find_package(builtin_interfaces REQUIRED)
 find_package(std_msgs REQUIRED)
+find_package(geometry_msgs REQUIRED)
+find_package(nav_msgs REQUIRED)
 
 # --- wheels fix 2: Python/NumPy include dirs of the dependencies' generator_py targets ------
 # The wheels' exported <dep>::<dep>__rosidl_generator_py targets carry the include
@@ -84,7 +86,9 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Demonstration.msg"
   "msg/RewardGrid.msg"
   "msg/LearnerStatus.msg"
-  DEPENDENCIES builtin_interfaces std_msgs
+  "msg/PathDemonstration.msg"
+  "srv/SaveReward.srv"
+  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs nav_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

@@ -96,7 +96,7 @@ def test_reward_grid_round_trip_and_size_check():
         messages.reward_from_msg(msg)
 
 
-def test_occupancy_grid_scales_min_to_0_and_max_to_99_row_major():
+def test_occupancy_grid_has_a_fixed_clipped_scale_row_major():
     reward = np.zeros(16)
     reward[1 * 4 + 3] = 5.0  # x = 3, y = 1
     reward[2 * 4 + 0] = -10.0  # x = 0, y = 2
@@ -112,8 +112,18 @@ def test_occupancy_grid_scales_min_to_0_and_max_to_99_row_major():
     assert data[1 * 4 + 3] == 99 and data[2 * 4 + 0] == 0
     assert data.min() >= 0 and data.max() <= 99
     assert data[0] == round(99 * 10 / 15)
+    # the same reward scaled twice gives the same cells (no min-max per message)
+    half = np.array(convert.occupancy_grid(reward / 2, geometry).data)
+    assert half[1 * 4 + 3] == round(99 * 12.5 / 15) and half[2 * 4 + 0] == round(99 * 5 / 15)
     flat = np.array(convert.occupancy_grid(np.full(16, 2.0), GridGeometry(4, 4)).data)
-    assert np.all(flat == 50)
+    assert np.all(flat == round(99 * 12 / 15))
+    # outside the range: clipped; a custom range; blocked cells -1
+    wide = np.array(convert.occupancy_grid(np.array([-50.0, 50.0, 0.0, 1.0]), GridGeometry(2, 2),
+                                           low=0.0, high=1.0, blocked=np.array([0, 0, 1, 0],
+                                                                              bool)).data)
+    assert wide.tolist() == [0, 99, -1, 99]
+    with pytest.raises(ValueError):
+        convert.occupancy_grid(reward, geometry, low=1.0, high=1.0)
 
 
 def test_path_goes_through_cell_centres():

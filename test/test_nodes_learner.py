@@ -117,10 +117,13 @@ def test_learner_publishes_a_finite_reward_map_and_status_with_evd(rclpy_context
         assert data.shape == (64,) and np.all(np.isfinite(data))
         assert reward.world_id == inputs.world_id and reward.source == "lirl"
         assert len(reward.variance) == 64 and np.all(np.isfinite(np.array(reward.variance)))
-        grid = maps.wait(5.0)
+        grid = maps.wait(5.0, lambda g: g.header.stamp == reward.header.stamp)  # same refit
         assert grid is not None and (grid.info.width, grid.info.height) == (8, 8)
         values = np.array(grid.data)
-        assert values.min() == 0 and values.max() == 99
+        # the fixed default scale: -10 -> 0, 5 -> 99, clipped; the same cells as the reward
+        expected = np.clip(np.rint(99 * (data - -10.0) / 15.0), 0, 99)
+        np.testing.assert_array_equal(values, expected)
+        assert (reward.info.width, reward.info.height, reward.info.resolution) == (8, 8, 1.0)
         # status: counts per proficiency, EVD against the published truth, fit figures
         groups = dict(zip(status.proficiencies, status.demonstrations_per_proficiency))
         assert groups == {1.0: 18, -1.0: 6}

@@ -28,8 +28,12 @@ from lirl_ros.cli import main as lirl
 from lirl_ros.core import ObjectWorld
 from lirl_ros.nodes import convert, qos
 
+#: The package topics as they resolve in the root namespace (what bags hold).
+DEMONSTRATIONS_TOPIC = qos.absolute(qos.DEMONSTRATIONS_TOPIC)
+WORLD_TOPIC = qos.absolute(qos.WORLD_TOPIC)
+
 BIN = Path(sys.executable).parent
-TOPICS = [qos.WORLD_TOPIC, qos.DEMONSTRATIONS_TOPIC]
+TOPICS = [WORLD_TOPIC, DEMONSTRATIONS_TOPIC]
 
 
 def make_demo(i: int, world_id: str) -> DemonstrationMsg:
@@ -49,9 +53,9 @@ class Feeder:
         self.world = ObjectWorld.generate(8, 2, 3)
         self.world_msg = convert.world_to_msg(self.world)
         self.world_id = self.world_msg.world_id
-        self.world_pub = self.node.create_publisher(ObjectWorldMsg, qos.WORLD_TOPIC, qos.LATCHED)
+        self.world_pub = self.node.create_publisher(ObjectWorldMsg, WORLD_TOPIC, qos.LATCHED)
         self.demo_pub = self.node.create_publisher(
-            DemonstrationMsg, qos.DEMONSTRATIONS_TOPIC, qos.DEMONSTRATIONS_PUBLISHER
+            DemonstrationMsg, DEMONSTRATIONS_TOPIC, qos.DEMONSTRATIONS_PUBLISHER
         )
         self.sent = 0
         self._stop = threading.Event()
@@ -132,14 +136,14 @@ def assert_demo_fields(got: object, i: int, world_id: str) -> None:
 def check_recovered(messages: list, feeder: Feeder, flushed: int) -> list:
     """Every message up to the last flush, the stream as a gap-free run with equal fields."""
     assert len(messages) >= flushed
-    worlds = [m.msg for m in messages if m.topic == qos.WORLD_TOPIC]
+    worlds = [m.msg for m in messages if m.topic == WORLD_TOPIC]
     assert len(worlds) == 1  # published before the recorder started: latched, so still there
     world = worlds[0]
     objects = [(o.x, o.y, o.inner_color, o.outer_color) for o in world.objects]
     assert world.world_id == feeder.world_id
     np.testing.assert_array_equal(np.array(objects, dtype=np.int64).reshape(-1, 4),
                                   feeder.world.objects)
-    demos = [m.msg for m in messages if m.topic == qos.DEMONSTRATIONS_TOPIC]
+    demos = [m.msg for m in messages if m.topic == DEMONSTRATIONS_TOPIC]
     assert 0 < len(demos) <= feeder.sent
     first = int(demos[0].sequence)  # the stream starts before the recorder has matched it
     for i, msg in enumerate(demos):
@@ -195,8 +199,8 @@ def test_stop_mid_session(rclpy_context, tmp_path, capsys, how):
         assert "recovered" in report and "unrepaired-" in report
 
     with BagReader(out) as reader:
-        world_qos = reader.offered_qos(qos.WORLD_TOPIC)
-        demo_qos = reader.offered_qos(qos.DEMONSTRATIONS_TOPIC)
+        world_qos = reader.offered_qos(WORLD_TOPIC)
+        demo_qos = reader.offered_qos(DEMONSTRATIONS_TOPIC)
         messages = list(reader.messages())
     assert world_qos.latched and world_qos.depth == 1 and world_qos.reliability == "reliable"
     assert not demo_qos.latched and demo_qos.depth == 1000

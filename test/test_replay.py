@@ -43,11 +43,16 @@ from lirl_ros.nodes.learner import Learner
 from lirl_ros.nodes.replay import BagPlayer
 from lirl_ros.runs.replay_offline import OfflineOptions, replay_offline
 
+#: The package topics as they resolve in the root namespace (what bags hold).
+DEMONSTRATIONS_TOPIC = qos.absolute(qos.DEMONSTRATIONS_TOPIC)
+STATUS_TOPIC = qos.absolute(qos.STATUS_TOPIC)
+TRUE_REWARD_TOPIC = qos.absolute(qos.TRUE_REWARD_TOPIC)
+WORLD_TOPIC = qos.absolute(qos.WORLD_TOPIC)
 REPO = Path(__file__).resolve().parents[1]
 SAMPLE = REPO / "bags" / "sample_session"
 BIN = Path(sys.executable).parent
 T0 = 1_700_000_000_000_000_000
-INPUTS = [qos.WORLD_TOPIC, qos.TRUE_REWARD_TOPIC, qos.DEMONSTRATIONS_TOPIC]
+INPUTS = [WORLD_TOPIC, TRUE_REWARD_TOPIC, DEMONSTRATIONS_TOPIC]
 
 
 # ------------------------------------------------------------------------------------ helpers
@@ -88,8 +93,8 @@ class Problem:
         """A finished bag (our BagWriter): world, truth, then the demonstrations 1 ms apart."""
         from rclpy.serialization import serialize_message
 
-        names = {"world": qos.WORLD_TOPIC, "truth": qos.TRUE_REWARD_TOPIC,
-                 "demos": qos.DEMONSTRATIONS_TOPIC, **topics}
+        names = {"world": WORLD_TOPIC, "truth": TRUE_REWARD_TOPIC,
+                 "demos": DEMONSTRATIONS_TOPIC, **topics}
         msgs = demo_msgs if demo_msgs is not None else [
             self.demo_msg(i) for i in range(len(self.demos))]
         with BagWriter(path, flush_interval=None, fsync=False) as bag:
@@ -163,11 +168,11 @@ def test_offline_replay_equals_a_direct_fit_and_holds_early_demonstrations(tmp_p
 
     late = tmp_path / "late_world"
     with BagWriter(late, flush_interval=None, fsync=False) as bag:
-        bag.add_topic(qos.DEMONSTRATIONS_TOPIC, DEMONSTRATION)
-        bag.add_topic(qos.WORLD_TOPIC, OBJECT_WORLD, "latched")
+        bag.add_topic(DEMONSTRATIONS_TOPIC, DEMONSTRATION)
+        bag.add_topic(WORLD_TOPIC, OBJECT_WORLD, "latched")
         for i in range(len(problem.demos)):
-            bag.write(qos.DEMONSTRATIONS_TOPIC, T0 + i, serialize_message(problem.demo_msg(i)))
-        bag.write(qos.WORLD_TOPIC, T0 + 10**9, serialize_message(problem.world_msg))
+            bag.write(DEMONSTRATIONS_TOPIC, T0 + i, serialize_message(problem.demo_msg(i)))
+        bag.write(WORLD_TOPIC, T0 + 10**9, serialize_message(problem.world_msg))
     again = offline(late)
     assert again.accepted == len(problem.demos)
     assert again.reward.tobytes() == result.reward.tobytes()
@@ -208,12 +213,12 @@ def test_bag_written_by_rosbags_writer_replays_the_same(tmp_path, rclpy_context)
     learner = Learner(context=rclpy_context, parameter_overrides=[
         Parameter("refit_every_n", value=0), Parameter("refit_period", value=0.0)])
     player = BagPlayer(path, rate=0.0, context=rclpy_context, wait_for_subscribers=10.0,
-                       remap={"/sim/world": qos.WORLD_TOPIC,
-                              "/expert/demos": qos.DEMONSTRATIONS_TOPIC})
+                       remap={"/sim/world": WORLD_TOPIC,
+                              "/expert/demos": DEMONSTRATIONS_TOPIC})
     with spinning(rclpy_context, learner):
         report = player.play()
         assert wait_until(lambda: learner.core.n_demonstrations == len(problem.demos), 20)
-    assert report.published == {qos.WORLD_TOPIC: 1, qos.DEMONSTRATIONS_TOPIC: len(problem.demos)}
+    assert report.published == {WORLD_TOPIC: 1, DEMONSTRATIONS_TOPIC: len(problem.demos)}
     assert learner.core.rejected_total == 0 and not report.unmatched
     learner.destroy_node()
 
@@ -257,7 +262,7 @@ def wait_until(predicate: object, timeout: float) -> bool:
 def test_dds_replay_of_the_sample_into_a_learner_process(rclpy_context, capsys):
     """The learner console script learns from `lirl replay` as from the live session."""
     expected = {}
-    for m in read_bag(SAMPLE, [qos.DEMONSTRATIONS_TOPIC]):
+    for m in read_bag(SAMPLE, [DEMONSTRATIONS_TOPIC]):
         expected[m.msg.proficiency] = expected.get(m.msg.proficiency, 0) + 1
     assert expected == {1.0: 60, -1.0: 20}  # the sample session (bags/README.md)
     learner = subprocess.Popen(
@@ -266,7 +271,7 @@ def test_dds_replay_of_the_sample_into_a_learner_process(rclpy_context, capsys):
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
     probe = Node("probe", context=rclpy_context)
     statuses: list[LearnerStatus] = []
-    probe.create_subscription(LearnerStatus, qos.STATUS_TOPIC, statuses.append, qos.STATUS)
+    probe.create_subscription(LearnerStatus, STATUS_TOPIC, statuses.append, qos.STATUS)
     try:
         with spinning(rclpy_context, probe):
             assert wait_until(lambda: statuses, 30), "the learner never published a status"
@@ -281,10 +286,10 @@ def test_dds_replay_of_the_sample_into_a_learner_process(rclpy_context, capsys):
     finally:
         learner.terminate()
         learner.wait(30)
-    assert f"{qos.DEMONSTRATIONS_TOPIC}: {total}" in out
+    assert f"{DEMONSTRATIONS_TOPIC}: {total}" in out
     got = dict(zip(status.proficiencies, status.demonstrations_per_proficiency))
     assert got == expected and status.rejected_total == 0
-    assert status.world_id == next(iter(read_bag(SAMPLE, [qos.WORLD_TOPIC]))).msg.world_id
+    assert status.world_id == next(iter(read_bag(SAMPLE, [WORLD_TOPIC]))).msg.world_id
     assert learner.returncode == 0, learner.stderr.read()
 
 
@@ -295,12 +300,12 @@ def test_dds_replay_timing_clock_topics_and_latched_late_joiner(tmp_path, rclpy_
     from rclpy.serialization import serialize_message
 
     with BagWriter(path, flush_interval=None, fsync=False) as bag:
-        bag.add_topic(qos.WORLD_TOPIC, OBJECT_WORLD, "latched")
-        bag.add_topic(qos.DEMONSTRATIONS_TOPIC, DEMONSTRATION)
+        bag.add_topic(WORLD_TOPIC, OBJECT_WORLD, "latched")
+        bag.add_topic(DEMONSTRATIONS_TOPIC, DEMONSTRATION)
         bag.add_topic("/unknown", "foo_msgs/msg/Bar", msgdef="int32 x\n")
-        bag.write(qos.WORLD_TOPIC, T0, serialize_message(problem.world_msg))
+        bag.write(WORLD_TOPIC, T0, serialize_message(problem.world_msg))
         for i in range(5):  # 0.2 s apart: 0.8 s recorded, 0.4 s at rate 2
-            bag.write(qos.DEMONSTRATIONS_TOPIC, T0 + (i + 1) * 200_000_000,
+            bag.write(DEMONSTRATIONS_TOPIC, T0 + (i + 1) * 200_000_000,
                       serialize_message(problem.demo_msg(i)))
         bag.write("/unknown", T0 + 5 * 200_000_000, b"\x00\x01\x00\x00\x07\x00\x00\x00")
 
@@ -308,9 +313,9 @@ def test_dds_replay_timing_clock_topics_and_latched_late_joiner(tmp_path, rclpy_
     arrivals: list[float] = []
     clocks: list[int] = []
     probe.create_subscription(
-        type(problem.demo_msg(0)), qos.DEMONSTRATIONS_TOPIC,
+        type(problem.demo_msg(0)), DEMONSTRATIONS_TOPIC,
         lambda m: arrivals.append(time.monotonic()), qos.DEMONSTRATIONS_SUBSCRIBER)
-    probe.create_subscription(ObjectWorldMsg, qos.WORLD_TOPIC, lambda m: None, qos.LATCHED)
+    probe.create_subscription(ObjectWorldMsg, WORLD_TOPIC, lambda m: None, qos.LATCHED)
     probe.create_subscription(
         Clock, "/clock", lambda m: clocks.append(m.clock.sec * 10**9 + m.clock.nanosec),
         QoSProfile(depth=100))
@@ -324,14 +329,14 @@ def test_dds_replay_timing_clock_topics_and_latched_late_joiner(tmp_path, rclpy_
         # A subscriber that comes after the world went out still gets it: latched.
         late: list[ObjectWorldMsg] = []
         late_node = Node("late", context=rclpy_context)
-        late_node.create_subscription(ObjectWorldMsg, qos.WORLD_TOPIC, late.append, qos.LATCHED)
+        late_node.create_subscription(ObjectWorldMsg, WORLD_TOPIC, late.append, qos.LATCHED)
         spin.executor.add_node(late_node)
         assert wait_until(lambda: late, 10), "late subscriber did not get the latched world"
         player.stop()
         thread.join(10)
     report = reports[0]
     assert late[0].world_id == problem.world_id
-    assert report.published == {qos.WORLD_TOPIC: 1, qos.DEMONSTRATIONS_TOPIC: 5}
+    assert report.published == {WORLD_TOPIC: 1, DEMONSTRATIONS_TOPIC: 5}
     assert "/unknown" in report.skipped_topics and "foo_msgs/msg/Bar" in report.skipped_topics[
         "/unknown"]
     span = arrivals[-1] - arrivals[0]
@@ -375,8 +380,8 @@ def test_offline_needs_a_world_and_demonstrations(tmp_path, capsys):
 
     no_world = tmp_path / "no_world"
     with BagWriter(no_world, flush_interval=None, fsync=False) as bag:
-        bag.add_topic(qos.DEMONSTRATIONS_TOPIC, DEMONSTRATION)
-        bag.write(qos.DEMONSTRATIONS_TOPIC, T0, serialize_message(problem.demo_msg(0)))
+        bag.add_topic(DEMONSTRATIONS_TOPIC, DEMONSTRATION)
+        bag.write(DEMONSTRATIONS_TOPIC, T0, serialize_message(problem.demo_msg(0)))
     code, _, err = run_cli(["replay", str(no_world), "--offline"], capsys)
     assert code == 2 and "no lirl_interfaces/msg/ObjectWorld message" in err
 
@@ -388,10 +393,10 @@ def test_offline_needs_a_world_and_demonstrations(tmp_path, capsys):
     bad_world_msg.feature_kind = "sparkly"
     bad = tmp_path / "bad_world"
     with BagWriter(bad, flush_interval=None, fsync=False) as bag:
-        bag.add_topic(qos.WORLD_TOPIC, OBJECT_WORLD, "latched")
-        bag.add_topic(qos.DEMONSTRATIONS_TOPIC, DEMONSTRATION)
-        bag.write(qos.WORLD_TOPIC, T0, serialize_message(bad_world_msg))
-        bag.write(qos.DEMONSTRATIONS_TOPIC, T0 + 1, serialize_message(problem.demo_msg(0)))
+        bag.add_topic(WORLD_TOPIC, OBJECT_WORLD, "latched")
+        bag.add_topic(DEMONSTRATIONS_TOPIC, DEMONSTRATION)
+        bag.write(WORLD_TOPIC, T0, serialize_message(bad_world_msg))
+        bag.write(DEMONSTRATIONS_TOPIC, T0 + 1, serialize_message(problem.demo_msg(0)))
     code, _, err = run_cli(["replay", str(bad), "--offline"], capsys)
     assert code == 2 and "no usable" in err and "sparkly" in err
 
@@ -428,12 +433,12 @@ def test_truncated_bag_replays_its_complete_part_and_is_left_as_it_was(tmp_path,
     from rclpy.serialization import serialize_message
 
     bag = BagWriter(path, flush_interval=None, fsync=False).open()
-    bag.add_topic(qos.WORLD_TOPIC, OBJECT_WORLD, "latched")
-    bag.add_topic(qos.DEMONSTRATIONS_TOPIC, DEMONSTRATION)
-    bag.write(qos.WORLD_TOPIC, T0, serialize_message(problem.world_msg))
+    bag.add_topic(WORLD_TOPIC, OBJECT_WORLD, "latched")
+    bag.add_topic(DEMONSTRATIONS_TOPIC, DEMONSTRATION)
+    bag.write(WORLD_TOPIC, T0, serialize_message(problem.world_msg))
     sizes = []
     for i in range(50):
-        bag.write(qos.DEMONSTRATIONS_TOPIC, T0 + i + 1, serialize_message(problem.demo_msg(i)))
+        bag.write(DEMONSTRATIONS_TOPIC, T0 + i + 1, serialize_message(problem.demo_msg(i)))
         if i in (19, 39):
             sizes.append(bag.flush().bytes)  # two complete chunks: 20 and 40 demonstrations in
     mcap = path / "cut.mcap"
@@ -457,21 +462,21 @@ def test_unknown_types_and_undecodable_topics_are_skipped(tmp_path, capsys):
     from rclpy.serialization import serialize_message
 
     with BagWriter(path, flush_interval=None, fsync=False) as bag:
-        bag.add_topic(qos.WORLD_TOPIC, OBJECT_WORLD, "latched")
-        bag.add_topic(qos.DEMONSTRATIONS_TOPIC, DEMONSTRATION)
+        bag.add_topic(WORLD_TOPIC, OBJECT_WORLD, "latched")
+        bag.add_topic(DEMONSTRATIONS_TOPIC, DEMONSTRATION)
         bag.add_topic("/odd", "foo_msgs/msg/Bar", msgdef="int32 x\n")
-        bag.write(qos.WORLD_TOPIC, T0, serialize_message(problem.world_msg))
+        bag.write(WORLD_TOPIC, T0, serialize_message(problem.world_msg))
         bag.write("/odd", T0 + 1, b"\x00\x01\x00\x00\x07\x00\x00\x00")
         for i in range(len(problem.demos)):
-            bag.write(qos.DEMONSTRATIONS_TOPIC, T0 + 2 + i, serialize_message(problem.demo_msg(i)))
-        bag.write(qos.DEMONSTRATIONS_TOPIC, T0 + 10**6, b"\x00\x01\x00\x00garbage")
+            bag.write(DEMONSTRATIONS_TOPIC, T0 + 2 + i, serialize_message(problem.demo_msg(i)))
+        bag.write(DEMONSTRATIONS_TOPIC, T0 + 10**6, b"\x00\x01\x00\x00garbage")
     result = offline(path)
     assert result.ignored_topics == {"/odd": "foo_msgs/msg/Bar"}
     assert result.accepted == len(problem.demos)
-    assert result.unreadable == {qos.DEMONSTRATIONS_TOPIC: 1}
+    assert result.unreadable == {DEMONSTRATIONS_TOPIC: 1}
     code, out, _ = run_cli(["replay", str(path), "--offline", "--no-progress", "--no-plot",
                             "--out", str(tmp_path / "o")], capsys)
-    assert code == 0 and f"unreadable messages on {qos.DEMONSTRATIONS_TOPIC}: 1" in out
+    assert code == 0 and f"unreadable messages on {DEMONSTRATIONS_TOPIC}: 1" in out
 
 
 def test_dds_replay_options_are_checked(tmp_path, capsys):
@@ -494,7 +499,7 @@ def test_replay_console_script_runs(tmp_path):
         [str(BIN / "replay"), str(path), "--fast", "--wait-for-subscribers", "0",
          "--ack-timeout", "0"], capture_output=True, text=True, timeout=60, env=dict(os.environ))
     assert done.returncode == 0, done.stderr
-    assert f"{qos.DEMONSTRATIONS_TOPIC}: 3" in done.stdout
+    assert f"{DEMONSTRATIONS_TOPIC}: 3" in done.stdout
     bad = subprocess.run([str(BIN / "replay"), str(tmp_path / "nope")], capture_output=True,
                          text=True, timeout=60, env=dict(os.environ))
     assert bad.returncode == 2 and "Traceback" not in bad.stderr

@@ -79,11 +79,11 @@ def test_record_live_session_then_replay_offline_gives_the_same(tmp_path, ros_do
     # Same demonstrations: what went over the wire is what the bag holds, fields equal.
     with BagReader(bag) as reader:
         topics = reader.topics()
-        recorded = [m.msg for m in reader.messages([qos.DEMONSTRATIONS_TOPIC])]
-        world_msg = next(m.msg for m in reader.messages([qos.WORLD_TOPIC]))
-        assert reader.offered_qos(qos.WORLD_TOPIC).latched
-    assert topics[qos.DEMONSTRATIONS_TOPIC].count == 40
-    assert topics[qos.WORLD_TOPIC].count == 1 and topics[qos.TRUE_REWARD_TOPIC].count == 1
+        recorded = [m.msg for m in reader.messages([qos.absolute(qos.DEMONSTRATIONS_TOPIC)])]
+        world_msg = next(m.msg for m in reader.messages([qos.absolute(qos.WORLD_TOPIC)]))
+        assert reader.offered_qos(qos.absolute(qos.WORLD_TOPIC)).latched
+    assert topics[qos.absolute(qos.DEMONSTRATIONS_TOPIC)].count == 40
+    assert topics[qos.absolute(qos.WORLD_TOPIC)].count == 1 and topics[qos.absolute(qos.TRUE_REWARD_TOPIC)].count == 1
     wire = {key(m): m for m in spy.demos}
     assert len(wire) == 40 and sorted(wire) == sorted(key(m) for m in recorded)
     for msg in recorded:

@@ -7,6 +7,7 @@ nodes/convert.py). Stamps are nanoseconds; arrays take anything np.asarray does.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -20,7 +21,7 @@ from .typestore import (
     new_message,
 )
 
-__all__ = ["demonstration_message", "object_world_message", "reward_grid_message"]
+__all__ = ["demonstration_message", "map_meta_data", "object_world_message", "reward_grid_message"]
 
 
 def _header(stamp_ns: int, frame_id: str) -> object:
@@ -100,8 +101,11 @@ def reward_grid_message(
     n_demonstrations: int = 0,
     stamp_ns: int = 0,
     frame_id: str = "map",
+    resolution: float = 1.0,
+    origin: tuple[float, float, float] = (0.0, 0.0, 0.0),
 ) -> object:
-    """A lirl_interfaces/msg/RewardGrid, row-major (index y * width + x), float32 on the wire."""
+    """A lirl_interfaces/msg/RewardGrid, row-major (index y * width + x), float32 on the wire,
+    on a grid of `resolution` m cells whose corner lies at `origin` (x, y, yaw)."""
     return new_message(
         REWARD_GRID,
         header=_header(stamp_ns, frame_id),
@@ -112,4 +116,24 @@ def reward_grid_message(
         data=np.asarray(data, dtype=np.float32),
         variance=np.asarray(variance, dtype=np.float32),
         n_demonstrations=int(n_demonstrations),
+        info=map_meta_data(width, height, resolution, origin, stamp_ns),
+    )
+
+
+def map_meta_data(
+    width: int, height: int, resolution: float = 1.0,
+    origin: tuple[float, float, float] = (0.0, 0.0, 0.0), stamp_ns: int = 0,
+) -> object:
+    """A nav_msgs/msg/MapMetaData: the grid's size, cell size and origin pose (yaw about z)."""
+    types = get_lirl_typestore().types
+    x, y, yaw = (float(v) for v in origin)
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    pose = types["geometry_msgs/msg/Pose"](
+        position=types["geometry_msgs/msg/Point"](x=x, y=y, z=0.0),
+        orientation=types["geometry_msgs/msg/Quaternion"](
+            x=0.0, y=0.0, z=math.sin(yaw / 2.0), w=math.cos(yaw / 2.0)),
+    )
+    return types["nav_msgs/msg/MapMetaData"](
+        map_load_time=types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec),
+        resolution=float(resolution), width=int(width), height=int(height), origin=pose,
     )

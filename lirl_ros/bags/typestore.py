@@ -30,6 +30,7 @@ OBJECT_WORLD = f"{PACKAGE}/msg/ObjectWorld"
 OBJECT_PLACEMENT = f"{PACKAGE}/msg/ObjectPlacement"
 REWARD_GRID = f"{PACKAGE}/msg/RewardGrid"
 LEARNER_STATUS = f"{PACKAGE}/msg/LearnerStatus"
+PATH_DEMONSTRATION = f"{PACKAGE}/msg/PathDemonstration"
 NAV_PATH = "nav_msgs/msg/Path"
 OCCUPANCY_GRID = "nav_msgs/msg/OccupancyGrid"
 

@@ -18,7 +18,7 @@ from geometry_msgs.msg import PoseStamped
 from lirl_interfaces.msg import Demonstration as DemonstrationMsg
 from lirl_interfaces.msg import ObjectPlacement, RewardGrid
 from lirl_interfaces.msg import ObjectWorld as ObjectWorldMsg
-from nav_msgs.msg import OccupancyGrid, Path
+from nav_msgs.msg import MapMetaData, OccupancyGrid, Path
 from std_msgs.msg import Header
 
 from lirl_ros.core import GridGeometry, ObjectWorld
@@ -88,7 +88,7 @@ def reward_to_msg(
     reward = np.asarray(reward, dtype=np.float64).ravel()
     if reward.shape != (geometry.n_cells,):
         raise ValueError(f"reward has {reward.size} values, the world {geometry.n_cells}")
-    return RewardGrid(
+    msg = RewardGrid(
         header=header(stamp, frame_id),
         world_id=world_id,
         source=source,
@@ -98,6 +98,21 @@ def reward_to_msg(
         variance=_float32([] if variance is None else np.asarray(variance).ravel()),
         n_demonstrations=int(n_demonstrations),
     )
+    _set_info(msg.info, geometry, msg.header.stamp)
+    return msg
+
+
+def _set_info(info: MapMetaData, geometry: GridGeometry, stamp: Time) -> None:
+    """nav_msgs/MapMetaData of a grid: size, resolution, origin pose (yaw about z)."""
+    info.map_load_time = stamp
+    info.resolution = float(geometry.resolution)
+    info.width = geometry.width
+    info.height = geometry.height
+    x0, y0, yaw = geometry.origin
+    info.origin.position.x = float(x0)
+    info.origin.position.y = float(y0)
+    info.origin.orientation.z = math.sin(yaw / 2.0)
+    info.origin.orientation.w = math.cos(yaw / 2.0)
 
 
 def occupancy_grid(
@@ -105,28 +120,25 @@ def occupancy_grid(
     geometry: GridGeometry,
     stamp: Time | None = None,
     frame_id: str = "map",
+    *,
+    low: float = -10.0,
+    high: float = 5.0,
+    blocked: np.ndarray | None = None,
 ) -> OccupancyGrid:
-    """The reward scaled linearly to 0..99 (min..max) for map viewers; a flat reward is 50.
+    """The reward on a fixed scale for map viewers: `low` -> 0, `high` -> 99, linear and
+    clipped, so colours compare across refits; blocked cells are -1 (no reward there).
 
     One cell per state on the world's grid (resolution, origin), so cell (x, y) is the state
     y * width + x, matching the row-major layout OccupancyGrid uses.
     """
+    if not low < high:
+        raise ValueError(f"the reward scale needs low < high, got {low}, {high}")
     reward = np.asarray(reward, dtype=np.float64).ravel()
-    low, high = float(reward.min()), float(reward.max())
-    if high > low:
-        scaled = np.rint(99.0 * (reward - low) / (high - low))
-    else:
-        scaled = np.full(reward.shape, 50.0)
+    scaled = np.clip(np.rint(99.0 * (reward - low) / (high - low)), 0.0, 99.0)
+    if blocked is not None:
+        scaled[np.asarray(blocked, dtype=bool)] = -1.0
     grid = OccupancyGrid(header=header(stamp, frame_id))
-    grid.info.map_load_time = grid.header.stamp
-    grid.info.resolution = float(geometry.resolution)
-    grid.info.width = geometry.width
-    grid.info.height = geometry.height
-    x0, y0, yaw = geometry.origin
-    grid.info.origin.position.x = float(x0)
-    grid.info.origin.position.y = float(y0)
-    grid.info.origin.orientation.z = math.sin(yaw / 2.0)
-    grid.info.origin.orientation.w = math.cos(yaw / 2.0)
+    _set_info(grid.info, geometry, grid.header.stamp)
     data = array.array("b")
     data.frombytes(scaled.astype(np.int8).tobytes())
     grid.data = data

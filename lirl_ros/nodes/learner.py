@@ -14,11 +14,24 @@ Parameters:
       demonstrations never becomes the basin of all later ones; 0 = always warm after the first
       fit (OnlineLearner.cold_refit_growth).
   min_demonstrations (int, 1): no fit before this many accepted demonstrations.
-  status_period (double, 1.0 s): how often /lirl/status is published besides after each fit.
+  status_period (double, 1.0 s): how often lirl/status is published besides after each fit.
   shutdown_timeout (double, 10.0 s): how long destroy_node waits for a running fit.
-Subscribes /objectworld/world and /objectworld/true_reward (latched), /demonstrations
-(RELIABLE, KEEP_ALL). Publishes /lirl/reward (RewardGrid) and /lirl/reward_map
-(nav_msgs/OccupancyGrid, 0..99), both latched, and /lirl/status (LearnerStatus).
+  reward_map_range (double[2], [-10, 5]): the reward mapped to 0 and 99 in lirl/reward_map
+      (clipped), fixed so that colours compare across refits.
+  world_source ("objectworld" | "map"), read-only. For "map": map_topic ("map",
+      nav_msgs/OccupancyGrid), feature_topics (string[]: OccupancyGrid layers of the map's
+      geometry, value / 100), path_topics (string[], nav_msgs/Path) with path_proficiencies
+      (double[], one per path topic), occupied_threshold (65), unknown_is_free (false),
+      determinism (0.7), discount (0.9), min_path_steps (2); PathDemonstration messages on
+      path_demonstrations carry their own proficiency.
+Every topic name is relative, so ``--ros-args -r __ns:=/robot1`` moves the learner with its
+pipeline. Subscribes objectworld/world and objectworld/true_reward (latched) and
+demonstrations (RELIABLE, KEEP_ALL), or the map inputs above. Publishes lirl/reward
+(RewardGrid with the grid's geometry) and lirl/reward_map (nav_msgs/OccupancyGrid in the world's
+frame and geometry, blocked cells -1), both latched, and lirl/status (LearnerStatus).
+Services: ~/reset (std_srvs/Trigger: forget the demonstrations), ~/refit (std_srvs/Trigger:
+refit now, answered when done), ~/save (lirl_interfaces/SaveReward: write reward, variance and
+world into a new directory).
 
 Validation, aggregation, warm starts and the keep-the-last-good-reward rule live in the core;
 this node adds a worker thread so that fits never run in a callback (callbacks only fold a
@@ -35,14 +48,18 @@ from typing import Any
 
 import numpy as np
 from lirl_interfaces.msg import Demonstration as DemonstrationMsg
-from lirl_interfaces.msg import LearnerStatus, RewardGrid
+from lirl_interfaces.msg import LearnerStatus, PathDemonstration, RewardGrid
 from lirl_interfaces.msg import ObjectWorld as ObjectWorldMsg
-from nav_msgs.msg import OccupancyGrid
+from lirl_interfaces.srv import SaveReward
+from nav_msgs.msg import OccupancyGrid, Path
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from std_srvs.srv import Trigger
 
 from lirl_ros.core.algorithms import parse_options
-from lirl_ros.core.online import OnlineLearner, RefitReport
+from lirl_ros.core.online import MapSpec, OnlineLearner, RefitReport
+from lirl_ros.core.storage import save_learner
 from lirl_ros.nodes import convert, qos
 from lirl_ros.nodes.params import INT32_MAX, declare, value
 from lirl_ros.nodes.runner import run_node
@@ -53,6 +70,15 @@ __all__ = ["Learner", "main"]
 WORKER_POLL = 0.1
 #: Minimum seconds between two log lines about rejected input.
 LOG_THROTTLE = 5.0
+WORLD_SOURCES = ("objectworld", "map")
+
+
+def _reward_map_range(values: Any) -> tuple[float, float]:
+    """(low, high) of reward_map's scale; ValueError unless two finite numbers, low < high."""
+    span = [float(v) for v in values]
+    if len(span) != 2 or not all(math.isfinite(v) for v in span) or not span[0] < span[1]:
+        raise ValueError(f"reward_map_range must be [low, high] with low < high, got {span}")
+    return span[0], span[1]
 
 
 class Learner(Node):
@@ -80,15 +106,22 @@ class Learner(Node):
                 low=0.01, high=3600.0)
         declare(self, "shutdown_timeout", 10.0, "seconds destroy_node waits for a running fit "
                 "to finish", low=0.0, high=3600.0)
+        declare(self, "reward_map_range", [-10.0, 5.0], "rewards drawn as 0 and 99 in "
+                "reward_map (clipped)")
+        source = declare(self, "world_source", "objectworld", "where the world comes from: "
+                         "'objectworld' (ObjectWorld messages) or 'map' (OccupancyGrid map, "
+                         "layers and Path drives)", read_only=True)
+        if source not in WORLD_SOURCES:
+            raise ValueError(f"world_source must be one of {WORLD_SOURCES}, got {source!r}")
+        map_spec = self._declare_map_inputs() if source == "map" else None
 
         # ValueError for an unknown algorithm or option: run_node reports it, exit status 2.
         self.core = OnlineLearner(
             algorithm=str(algorithm), seed=int(seed), options=parse_options(str(options)),
-            warm_start=bool(warm_start),
+            warm_start=bool(warm_start), map_spec=map_spec,
         )
         self._read_parameters()
 
-        self.frame_id = "map"
         self.last_report: RefitReport | None = None
         self.last_good: RefitReport | None = None
         self.refits = 0  # successful refits published (consistent with last_good in status)
@@ -107,15 +140,20 @@ class Learner(Node):
         self._reward_pub = self.create_publisher(RewardGrid, qos.REWARD_TOPIC, qos.LATCHED)
         self._map_pub = self.create_publisher(OccupancyGrid, qos.REWARD_MAP_TOPIC, qos.LATCHED)
         self._status_pub = self.create_publisher(LearnerStatus, qos.STATUS_TOPIC, qos.STATUS)
-        self.create_subscription(ObjectWorldMsg, qos.WORLD_TOPIC, self._on_world, qos.LATCHED)
-        self.create_subscription(RewardGrid, qos.TRUE_REWARD_TOPIC, self._on_truth, qos.LATCHED)
-        self.create_subscription(
-            DemonstrationMsg,
-            qos.DEMONSTRATIONS_TOPIC,
-            self._on_demonstration,
-            qos.DEMONSTRATIONS_SUBSCRIBER,
-        )
+        if map_spec is None:
+            self.create_subscription(ObjectWorldMsg, qos.WORLD_TOPIC, self._on_world,
+                                     qos.LATCHED)
+            self.create_subscription(RewardGrid, qos.TRUE_REWARD_TOPIC, self._on_truth,
+                                     qos.LATCHED)
+            self.create_subscription(DemonstrationMsg, qos.DEMONSTRATIONS_TOPIC,
+                                     self._on_demonstration, qos.DEMONSTRATIONS_SUBSCRIBER)
+        else:
+            self._subscribe_map_inputs(map_spec)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+        self.create_service(Trigger, "~/refit", self._on_refit)
+        self.create_service(SaveReward, "~/save", self._on_save)
         self._status_timer = self.create_timer(self._status_period, self.publish_status)
+        self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._on_parameters)
 
         self._worker = threading.Thread(target=self._work, name=f"{node_name}-refit", daemon=True)
@@ -129,6 +167,58 @@ class Learner(Node):
         )
 
     # ------------------------------------------------------------------ parameters
+    def _declare_map_inputs(self) -> MapSpec:
+        """The map world's parameters (read-only: they define the problem)."""
+        declare(self, "map_topic", "map", "nav_msgs/OccupancyGrid map (latched)", read_only=True)
+        layers = declare(self, "feature_topics", [""], "nav_msgs/OccupancyGrid feature layers "
+                         "of the map's geometry", read_only=True)
+        paths = declare(self, "path_topics", [""], "nav_msgs/Path drive topics",
+                        read_only=True)
+        proficiencies = declare(self, "path_proficiencies", [1.0], "proficiency of each path "
+                                "topic, in [-1, 1]", read_only=True)
+        threshold = declare(self, "occupied_threshold", 65, "occupancy from which a cell is "
+                            "blocked", low=0, high=101, read_only=True)
+        unknown_free = declare(self, "unknown_is_free", False, "unknown (-1) cells are free",
+                               read_only=True)
+        determinism = declare(self, "determinism", 0.7, "probability of the intended move",
+                              low=0.0, high=1.0, read_only=True)
+        discount = declare(self, "discount", 0.9, "discount factor, below 1", low=0.0,
+                           high=0.999999, read_only=True)
+        min_steps = declare(self, "min_path_steps", 2, "shorter pieces of a cut path are "
+                            "dropped", low=1, high=INT32_MAX, read_only=True)
+        layers = [str(t) for t in layers if str(t)]
+        paths = [str(t) for t in paths if str(t)]
+        proficiencies = [float(p) for p in proficiencies][: len(paths)] if paths else []
+        if len(proficiencies) != len(paths):
+            raise ValueError(f"path_proficiencies needs one value per path topic "
+                             f"({len(paths)}), got {len(proficiencies)}")
+        if any(not -1.0 <= p <= 1.0 for p in proficiencies):
+            raise ValueError(f"path_proficiencies must lie in [-1, 1], got {proficiencies}")
+        if len(set(layers)) != len(layers):
+            raise ValueError(f"feature_topics has a topic twice: {layers}")
+        self._path_topics = dict(zip(paths, proficiencies))
+        return MapSpec(tuple(layers), float(determinism), float(discount), int(threshold),
+                       bool(unknown_free), int(min_steps))
+
+    def _subscribe_map_inputs(self, spec: MapSpec) -> None:
+        self.create_subscription(OccupancyGrid, str(value(self, "map_topic")),
+                                 lambda msg: self._on_grid(None, msg), qos.LATCHED)
+        for layer in spec.layers:
+            self.create_subscription(OccupancyGrid, layer,
+                                     lambda msg, name=layer: self._on_grid(name, msg),
+                                     qos.LATCHED)
+        for topic, proficiency in self._path_topics.items():
+            self.create_subscription(
+                Path, topic,
+                lambda msg, t=topic, p=proficiency: self._on_input(
+                    self.core.receive_path(msg, p, t), f"path on {t}"),
+                qos.DEMONSTRATIONS_SUBSCRIBER)
+        self.create_subscription(
+            PathDemonstration, qos.PATH_DEMONSTRATIONS_TOPIC,
+            lambda msg: self._on_input(self.core.receive_path_demonstration(msg),
+                                       f"drive {str(msg.demonstrator_id)[:64]}#{msg.sequence}"),
+            qos.DEMONSTRATIONS_SUBSCRIBER)
+
     def _read_parameters(self) -> None:
         """Cache tunables in plain attributes: the worker thread reads them without rclpy."""
         self._refit_period = float(value(self, "refit_period"))
@@ -137,6 +227,19 @@ class Learner(Node):
         self.core.cold_refit_growth = float(value(self, "cold_refit_growth"))
         self._status_period = float(value(self, "status_period"))
         self._shutdown_timeout = float(value(self, "shutdown_timeout"))
+        self._refit_timeout = 600.0  # how long ~/refit waits for its fit before answering
+        low, high = _reward_map_range(value(self, "reward_map_range"))
+        self._reward_map_range = (low, high)
+
+    def _check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        """Refuse a runtime value the descriptors cannot express (a [low, high] pair)."""
+        for parameter in parameters:
+            if parameter.name == "reward_map_range":
+                try:
+                    _reward_map_range(parameter.value)
+                except (ValueError, TypeError) as error:
+                    return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
 
     def _on_parameters(self, parameters: list[Parameter]) -> None:
         self._read_parameters()
@@ -147,14 +250,21 @@ class Learner(Node):
 
     # ---------------------------------------------------------------------- inputs
     def _on_world(self, msg: ObjectWorldMsg) -> None:
-        update = self.core.receive_world(msg)
+        self._world_update(self.core.receive_world(msg))
+
+    def _on_grid(self, layer: str | None, msg: OccupancyGrid) -> None:
+        if layer is None:
+            self._world_update(self.core.receive_map(msg))
+        else:
+            self._world_update(self.core.receive_layer(layer, msg))
+
+    def _world_update(self, update: Any) -> None:
         if update.problem:
-            self.get_logger().error(f"ignoring unusable world {update.problem}")
+            self.get_logger().error(f"ignoring unusable world input: {update.problem}")
             return
         if not update.new:
             return
         world = update.world
-        self.frame_id = msg.header.frame_id or "map"
         self.last_report = self.last_good = None
         geometry = world.geometry
         self.get_logger().info(
@@ -169,15 +279,60 @@ class Learner(Node):
             self.get_logger().warning(f"ignoring true reward: {problem}")
 
     def _on_demonstration(self, msg: DemonstrationMsg) -> None:
-        rejection = self.core.receive_demonstration(msg)
+        self._on_input(self.core.receive_demonstration(msg),
+                       f"demonstration {str(msg.demonstrator_id)[:64]}#{msg.sequence}")
+
+    def _on_input(self, rejection: Any, what: str) -> None:
+        """Log a refused input (throttled); wake the worker when enough new ones came."""
         if rejection is not None:
             self.get_logger().warning(
-                f"rejected demonstration {str(msg.demonstrator_id)[:64]}#{msg.sequence}: "
-                f"{rejection.reason} ({self.core.rejected_total} rejected so far)",
+                f"rejected {what}: {rejection.reason[:300]} "
+                f"({self.core.rejected_total} rejected so far)",
                 throttle_duration_sec=LOG_THROTTLE,
             )
         elif 0 < self._refit_every_n <= self.core.accepted_since_fit:
             self._wake.set()
+
+    # -------------------------------------------------------------------- services
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        forgotten = self.core.reset()
+        self.last_report = self.last_good = None
+        response.success = self.core.world is not None
+        response.message = (f"forgot {forgotten} demonstrations" if response.success
+                            else "no world yet: nothing to forget")
+        self.publish_status()
+        return response
+
+    def _on_refit(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        """Refit on everything received; answered when the fit is done (or refused)."""
+        if self.core.world is None:
+            response.success, response.message = False, "no world yet"
+            return response
+        if self.core.n_demonstrations < self._min_demonstrations:
+            response.success = False
+            response.message = (f"{self.core.n_demonstrations} demonstrations, fewer than "
+                                f"min_demonstrations ({self._min_demonstrations})")
+            return response
+        ticket = self.request_refit()
+        if not self.wait_for_refit(ticket, self._refit_timeout):
+            response.success, response.message = False, "the refit is still running"
+            return response
+        report = self.last_report
+        response.success = report is not None and report.ok
+        response.message = "no refit ran" if report is None else (
+            f"{report.message}: {report.n_demonstrations} demonstrations, "
+            f"{report.seconds:.2f} s")
+        return response
+
+    def _on_save(self, request: SaveReward.Request, response: SaveReward.Response) -> Any:
+        try:
+            files = save_learner(self.core, request.path)
+        except (ValueError, OSError) as error:
+            response.success, response.message = False, str(error)
+            return response
+        response.success, response.files = True, [str(f) for f in files]
+        response.message = f"wrote {len(files)} files to {request.path}"
+        return response
 
     # ---------------------------------------------------------------------- refits
     @property
@@ -275,6 +430,7 @@ class Learner(Node):
         if variance is not None and not np.all(np.isfinite(variance)):
             variance = None
         stamp = self.get_clock().now().to_msg()
+        frame_id = self.core.frame_id or "map"
         grid = convert.reward_to_msg(
             reward,
             world.geometry,
@@ -283,9 +439,11 @@ class Learner(Node):
             variance,
             report.n_demonstrations,
             stamp,
-            self.frame_id,
+            frame_id,
         )
-        occupancy = convert.occupancy_grid(reward, world.geometry, stamp, self.frame_id)
+        low, high = self._reward_map_range
+        occupancy = convert.occupancy_grid(reward, world.geometry, stamp, frame_id,
+                                           low=low, high=high, blocked=world.blocked)
         self._publish(self._reward_pub, grid)
         self._publish(self._map_pub, occupancy)
 
@@ -318,7 +476,7 @@ class Learner(Node):
         evd = good.evd if good is not None else math.nan
         has_evd = good is not None and math.isfinite(evd) and core.true_reward_given
         msg = LearnerStatus(
-            header=convert.header(self.get_clock().now().to_msg(), self.frame_id),
+            header=convert.header(self.get_clock().now().to_msg(), core.frame_id or "map"),
             world_id=core.world_id,
             algorithm=core.algorithm,
             demonstrations_total=core.n_demonstrations,

@@ -21,6 +21,7 @@ __all__ = [
     "DEMONSTRATIONS_SUBSCRIBER",
     "DEMONSTRATIONS_TOPIC",
     "LATCHED",
+    "PATH_DEMONSTRATIONS_TOPIC",
     "PATH_TOPIC",
     "REWARD_MAP_TOPIC",
     "REWARD_TOPIC",
@@ -29,15 +30,25 @@ __all__ = [
     "TRUE_REWARD_TOPIC",
     "WORLD_TOPIC",
     "VIEWER",
+    "absolute",
 ]
 
-WORLD_TOPIC = "/objectworld/world"
-TRUE_REWARD_TOPIC = "/objectworld/true_reward"
-DEMONSTRATIONS_TOPIC = "/demonstrations"
-PATH_TOPIC = "/demonstrations/path"
-REWARD_TOPIC = "/lirl/reward"
-REWARD_MAP_TOPIC = "/lirl/reward_map"
-STATUS_TOPIC = "/lirl/status"
+#: Relative names: a node's namespace (``--ros-args -r __ns:=/robot1``) moves all of them.
+WORLD_TOPIC = "objectworld/world"
+TRUE_REWARD_TOPIC = "objectworld/true_reward"
+DEMONSTRATIONS_TOPIC = "demonstrations"
+PATH_TOPIC = "demonstrations/path"
+PATH_DEMONSTRATIONS_TOPIC = "path_demonstrations"
+REWARD_TOPIC = "lirl/reward"
+REWARD_MAP_TOPIC = "lirl/reward_map"
+STATUS_TOPIC = "lirl/status"
+
+
+def absolute(topic: str, namespace: str = "/") -> str:
+    """A relative topic name as it resolves in `namespace` (what bags and tools list)."""
+    if topic.startswith("/"):
+        return topic
+    return f"{namespace.rstrip('/')}/{topic}"
 
 
 def _profile(history: HistoryPolicy, depth: int, durability: DurabilityPolicy) -> QoSProfile:

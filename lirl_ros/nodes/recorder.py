@@ -155,10 +155,13 @@ class Recorder(Node):
                                    "listed topics not yet subscribed", low=0.01, high=60.0,
                                    read_only=True)
 
-        topics = [str(t) for t in topics if str(t)]
+        # Relative names resolve in this node's namespace; the bag holds the full names.
+        topics = [self.resolve_topic_name(str(t)) for t in topics if str(t)]
         if not topics:
             raise ValueError("topics is empty: nothing to record")
         self.topics = list(dict.fromkeys(topics))
+        self._known = {self.resolve_topic_name(name): known
+                       for name, known in KNOWN_TOPICS.items()}
         output = str(output)
         self.output = Path(output) if output else default_output()
         if self.output.exists():
@@ -180,7 +183,7 @@ class Recorder(Node):
         self._closed = False
 
         for topic in self.topics:
-            if (known := KNOWN_TOPICS.get(topic)) is not None:
+            if (known := self._known.get(topic)) is not None:
                 latched = known.offered.durability == DurabilityPolicy.TRANSIENT_LOCAL
                 self._subscribe(topic, known.msgtype, subscription_qos(latched))
         self._discovery_timer = None
@@ -235,7 +238,7 @@ class Recorder(Node):
     # ----------------------------------------------------------------------- messages
     def _offered_qos(self, topic: str) -> list[TopicQos]:
         """One profile per publisher now on the topic, as rosbag2 stores it."""
-        known = KNOWN_TOPICS.get(topic)
+        known = self._known.get(topic)
         fallback = known.offered if known is not None else None
         try:
             infos = self.get_publishers_info_by_topic(topic)

@@ -183,6 +183,7 @@ class BagPlayer:
                 )
             summaries = {t: s for t, s in summaries.items() if t in self.topics}
         publishers: dict[str, Publisher] = {}
+        known = {node.resolve_topic_name(name): k for name, k in KNOWN_TOPICS.items()}
         for topic, summary in summaries.items():
             try:
                 cls = message_class(summary.msgtype)
@@ -193,9 +194,10 @@ class BagPlayer:
                 )
                 continue
             name = self.remap.get(topic, topic)
+            package = known.get(node.resolve_topic_name(name))
             latched = name in self.latched or summary.msgtype == OBJECT_WORLD or (
-                name in KNOWN_TOPICS
-                and KNOWN_TOPICS[name].offered.durability == DurabilityPolicy.TRANSIENT_LOCAL)
+                package is not None
+                and package.offered.durability == DurabilityPolicy.TRANSIENT_LOCAL)
             recorded = None if name in self.latched else reader.offered_qos(topic)
             profile = publisher_qos(recorded, self.queue_depth, latched)
             publishers[topic] = node.create_publisher(cls, name, profile)

@@ -10,3 +10,6 @@ float32[] data
 float32[] variance
 # Demonstrations the reward was learned from (0 for the true reward).
 uint32 n_demonstrations
+# Where the grid lies: resolution (m per cell) and the pose of cell (0, 0)'s corner in
+# header.frame_id, as nav_msgs/OccupancyGrid has it (objectworlds: 1 m cells from (0, 0)).
+nav_msgs/MapMetaData info
