@@ -15,6 +15,8 @@ from .demos import (
 )
 from .evd import EVDReference, EVDResult, evd, expected_value_difference
 from .likelihood import soft_log_likelihood
+from .mapgen import generate_map
+from .mapworld import MapWorld, PathConversion
 from .mdp import MDP, HardSolution, SoftSolution
 from .objectworld import ObjectWorld
 from .results import FitResult, LinearRewardModel
@@ -32,12 +34,15 @@ __all__ = [
     "GridWorld",
     "HardSolution",
     "LinearRewardModel",
+    "MapWorld",
     "ObjectWorld",
+    "PathConversion",
     "SoftSolution",
     "World",
     "evd",
     "expected_value_difference",
     "fit",
+    "generate_map",
     "get_algorithm",
     "pack_demonstrations",
     "proficiency_reward_scale",
