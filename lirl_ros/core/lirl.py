@@ -167,12 +167,20 @@ def _distinct_inducing(
     rows = rows.ravel()
     by_visits = visited[np.argsort(-visits[visited], kind="stable")]
     chosen = _first_per_row(by_visits, rows)
-    wanted = max(target - len(chosen), random_inducing)
-    if wanted > 0:
-        taken = np.zeros(rows.max() + 1, dtype=bool)
-        taken[rows[chosen]] = True
-        candidates = rng.permutation(np.flatnonzero(~taken[rows]))
-        chosen = np.concatenate([chosen, _first_per_row(candidates, rows)[:wanted]])
+    wanted = min(max(target, len(chosen) + random_inducing), len(features)) - len(chosen)
+    taken = np.zeros(rows.max() + 1, dtype=bool)
+    taken[rows[chosen]] = True
+    # Draw as the toolkit does (so with no repeated rows the set is the toolkit's, exactly),
+    # drop draws of rows already taken, and draw again for the shortfall.
+    while wanted > 0:
+        candidates = np.flatnonzero(~taken[rows])
+        if len(candidates) == 0:
+            break
+        draws = rng.choice(candidates, size=min(wanted, len(candidates)), replace=False)
+        fresh = _first_per_row(draws, rows)
+        taken[rows[fresh]] = True
+        chosen = np.concatenate([chosen, fresh])
+        wanted -= len(fresh)
     return np.sort(chosen)
 
 

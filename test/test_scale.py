@@ -1,0 +1,156 @@
+"""Issue 17 (LIRL at map size): inducing points on distinct feature rows, the large-input
+prediction path and the SuperLU path of the engine, each pinned against the exact one."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse.linalg as spla
+
+from lirl_ros.core import DemonstrationCounts, ObjectWorld, fit, sample_demonstrations
+from lirl_ros.core import lirl as lirl_module
+from lirl_ros.core.lirl import LIRLObjective, distinct_rows_of, select_inducing_states
+from lirl_ros.core.mdp import PermutedLU, _SparseLayout
+from lirl_ros.core.objectworld import _grid_mdp
+
+
+def _counts(world, positive: int = 8, negative: int = 4, seed: int = 1):
+    demos = sample_demonstrations(world.mdp, world.true_reward, positive, 8, 1.0, rng=seed)
+    demos += sample_demonstrations(world.mdp, world.true_reward, negative, 8, -1.0, rng=seed + 1)
+    return DemonstrationCounts.from_demonstrations(demos, world.n_states, 5, world.mdp.discount)
+
+
+def _coarse(world: ObjectWorld) -> np.ndarray:
+    """Features with many repeated rows: three thresholds of the colour distances."""
+    return (world.distances[:, :, None] < np.array([1.0, 2.0, 4.0])).reshape(
+        world.n_states, -1
+    ).astype(np.float64)
+
+
+def test_distinct_inducing_has_one_state_per_visited_row_and_random_new_rows() -> None:
+    world = ObjectWorld.generate(12, 2, 0)
+    features = _coarse(world)
+    counts = _counts(world)
+    visits = counts.state_action.sum(axis=(0, 2))
+    chosen = select_inducing_states(counts, features, np.random.default_rng(0), 0, distinct=True)
+    rows = {tuple(r) for r in features[chosen]}
+    assert len(rows) == len(chosen)  # no two inducing states share a row
+    assert rows == {tuple(r) for r in features[visits > 0]}  # every visited row represented
+    for state in chosen:  # the most visited state of its row stands for it
+        same = np.all(features == features[state], axis=1) & (visits > 0)
+        assert visits[state] == visits[same].max()
+    more = select_inducing_states(counts, features, np.random.default_rng(0), 64, distinct=True)
+    assert len({tuple(r) for r in features[more]}) == len(more)
+    n_rows = len(np.unique(features, axis=0))
+    assert len(more) == min(64, n_rows) and set(chosen) <= set(more)
+
+
+def test_distinct_inducing_is_the_toolkit_set_exactly_when_no_row_repeats() -> None:
+    world = ObjectWorld.generate(10, 2, 1)
+    features = world.features("continuous") + 1e-3 * np.arange(world.n_states)[:, None]
+    counts = _counts(world)
+    for target, extra in ((0, 0), (64, 0), (10, 20)):
+        toolkit = select_inducing_states(
+            counts, features, np.random.default_rng(5), target, random_inducing=extra
+        )
+        distinct = select_inducing_states(
+            counts, features, np.random.default_rng(5), target, random_inducing=extra,
+            distinct=True,
+        )  # fmt: skip
+        np.testing.assert_array_equal(distinct, toolkit)
+    # so the fits are bit-identical too
+    a = fit("lirl", world.mdp, features, counts, inducing_rows="states", restarts=1)
+    b = fit("lirl", world.mdp, features, counts, inducing_rows="distinct", restarts=1)
+    np.testing.assert_array_equal(a.reward, b.reward)
+
+
+def test_auto_keeps_the_toolkit_model_up_to_the_threshold() -> None:
+    world = ObjectWorld.generate(10, 2, 2)
+    features = _coarse(world)
+    counts = _counts(world)
+    a = fit("lirl", world.mdp, features, counts, restarts=1)
+    b = fit("lirl", world.mdp, features, counts, inducing_rows="states", restarts=1)
+    np.testing.assert_array_equal(a.reward, b.reward)
+    assert a.info["inducing_rows"] == "states"
+    with pytest.raises(ValueError, match="inducing_rows"):
+        fit("lirl", world.mdp, features, counts, inducing_rows="rows")
+
+
+def test_auto_switches_to_distinct_rows_past_the_threshold(monkeypatch) -> None:
+    world = ObjectWorld.generate(10, 2, 2)
+    features = _coarse(world)
+    counts = _counts(world)
+    monkeypatch.setattr(lirl_module, "DISTINCT_ROWS_FROM", 5)
+    result = fit("lirl", world.mdp, features, counts, restarts=1)
+    assert result.info["inducing_rows"] == "distinct"
+    states = result.model.inducing_states
+    assert len(np.unique(features[states], axis=0)) == len(states)
+
+
+def test_objective_gradient_with_distinct_inducing_rows_matches_finite_differences() -> None:
+    world = ObjectWorld.generate(8, 2, 3)
+    features = _coarse(world)
+    counts = _counts(world, positive=6, negative=4)
+    rng = np.random.default_rng(0)
+    inducing = select_inducing_states(counts, features, rng, 10, distinct=True)
+    objective = LIRLObjective(world.mdp, features, counts, inducing, 1.0, solver_tol=1e-12)
+    params = np.concatenate(
+        [rng.normal(size=len(inducing)), [np.log(2.0)], rng.normal(-1.0, 0.5, features.shape[1])]
+    )
+    _, gradient, _ = objective.evaluate(params)
+    numeric = np.zeros_like(params)
+    for i in range(len(params)):
+        step = np.zeros_like(params)
+        step[i] = 1e-6
+        numeric[i] = (
+            objective.evaluate(params + step)[0] - objective.evaluate(params - step)[0]
+        ) / 2e-6
+    np.testing.assert_allclose(gradient, numeric, rtol=1e-5, atol=1e-5)
+
+
+def test_warm_refit_on_distinct_rows_keeps_old_states_and_adds_new_rows() -> None:
+    world = ObjectWorld.generate(12, 2, 4)
+    features = _coarse(world)
+    counts = _counts(world, positive=4, negative=2)
+    first = fit("lirl", world.mdp, features, counts, inducing_rows="distinct", restarts=1)
+    more = counts.copy()
+    for demo in sample_demonstrations(world.mdp, world.true_reward, 8, 8, 1.0, rng=9):
+        more.add(demo)
+    warm = fit("lirl", world.mdp, features, more, inducing_rows="distinct", init=first)
+    old, new = first.model.inducing_states, warm.model.inducing_states
+    assert set(old) <= set(new)
+    assert len(np.unique(features[new], axis=0)) == len(new)
+    np.testing.assert_array_equal(distinct_rows_of(np.r_[old, old], features), np.sort(old))
+
+
+def test_model_predicts_large_inputs_on_distinct_rows_as_the_dense_path(monkeypatch) -> None:
+    world = ObjectWorld.generate(10, 2, 5)
+    features = _coarse(world)
+    result = fit("lirl", world.mdp, features, _counts(world), restarts=1)
+    model = result.model
+    dense_reward, dense_variance = model.predict(features), model.variance(features, 0.5)
+    monkeypatch.setattr(lirl_module, "_DENSE_ENTRIES", 7 * len(model.inducing_states))
+    np.testing.assert_allclose(model.predict(features), dense_reward, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(model.variance(features, 0.5), dense_variance, atol=1e-12)
+
+
+def test_sparse_lu_path_solves_the_exact_system() -> None:
+    mdp = _grid_mdp(52, 0.7, 0.9)  # bandwidth 52 > 48: SuperLU, COLAMD order
+    assert isinstance(mdp._system, _SparseLayout)
+    rng = np.random.default_rng(0)
+    policy = rng.dirichlet(np.ones(5), size=mdp.n_states)
+    solver = mdp.occupancy_solver(policy)
+    assert isinstance(solver, PermutedLU)
+    start = rng.random(mdp.n_states)
+    layout = mdp._system
+    inverse = np.argsort(layout.order)
+    matrix = layout.assemble(policy, mdp.probabilities, mdp.discount)[inverse][:, inverse]
+    np.testing.assert_allclose(solver.solve(start), spla.spsolve(matrix.tocsc(), start),
+                               rtol=1e-10, atol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(solver.solve(start, "T"), spla.spsolve(matrix.T.tocsc(), start),
+                               rtol=1e-10, atol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(mdp.apply_system(policy, solver.solve(start)), start, atol=1e-10)
+    reward = rng.normal(size=mdp.n_states)
+    newton = mdp.solve_soft(reward, tol=1e-10)
+    iterated = mdp.solve_soft(reward, tol=1e-10, method="iterate")
+    np.testing.assert_allclose(newton.v, iterated.v, atol=1e-8)
