@@ -28,6 +28,7 @@ from . import messages
 from .algorithms import check_options, fit
 from .demos import Demonstration, DemonstrationCounts
 from .evd import EVDReference
+from .mapinput import MapAssembler, MapSpec
 from .results import FitResult
 from .world import World, check_world, start_distribution
 
@@ -48,19 +49,6 @@ class _Refused(Exception):
     def __init__(self, rejection: Rejection) -> None:
         super().__init__(rejection.reason)
         self.rejection = rejection
-
-
-@dataclass(frozen=True)
-class MapSpec:
-    """How map messages become a MapWorld: the feature layers to wait for (by name) and the
-    pinned motion model's parameters (docs/maps.md)."""
-
-    layers: tuple[str, ...] = ()
-    determinism: float = 0.7
-    discount: float = 0.9
-    occupied_threshold: int = 65
-    unknown_is_free: bool = False
-    min_steps: int = 2  # shorter pieces of a cut path are dropped
 
 
 @dataclass(frozen=True)
@@ -121,8 +109,7 @@ class OnlineLearner:
         # ("path", (ReceivedPath, proficiency, demonstrator_id)).
         self._pending: list[tuple[str, Any]] = []
         self.frame_id = ""  # the current world's frame (a map's header.frame_id)
-        self._map: messages.ReceivedGrid | None = None
-        self._layers: dict[str, messages.ReceivedGrid] = {}
+        self._assembler = None if self.map_spec is None else MapAssembler(self.map_spec)
         self.path_cuts: Counter[str] = Counter()  # why parts of paths were cut, and how often
         self._evd_reference: EVDReference | None = None  # of true_reward, built on first use
         self.counts: DemonstrationCounts | None = None
@@ -198,47 +185,16 @@ class OnlineLearner:
         return self._grid_input(name, msg)
 
     def _grid_input(self, name: str | None, msg: Any) -> WorldUpdate:
-        spec = self.map_spec
-        what = "map" if name is None else f"layer {name!r}"
-        if spec is None:
+        if self._assembler is None:
+            what = "map" if name is None else f"layer {name!r}"
             return self._unusable(f"{what}: this learner takes no map (no map_spec)")
-        if name is not None and name not in spec.layers:
-            return self._unusable(f"{what}: not one of the layers {list(spec.layers)}")
-        try:
-            grid = messages.grid_from_msg(msg)
-        except (ValueError, TypeError, AttributeError) as error:
-            return self._unusable(f"{what}: {error}")
-        with self._lock:
-            if name is None:
-                self._map = grid
-                stale = [n for n, g in self._layers.items() if g.geometry != grid.geometry]
-                for n in stale:  # layers of another geometry wait for their new version
-                    del self._layers[n]
-            elif self._map is not None and grid.geometry != self._map.geometry:
-                problem = (f"{what}: {grid.geometry.width}x{grid.geometry.height} at "
-                           f"{grid.geometry.resolution} m, the map is "
-                           f"{self._map.geometry.width}x{self._map.geometry.height} at "
-                           f"{self._map.geometry.resolution} m")
-                self.unusable_worlds.append(problem)
-                return WorldUpdate(None, problem=problem)
-            else:
-                self._layers[name] = grid
-            base, layers = self._map, dict(self._layers)
-        if base is None or set(layers) != set(spec.layers):
+        assembly = (self._assembler.map(msg) if name is None
+                    else self._assembler.layer(name, msg))
+        if assembly.problem:
+            return self._unusable(assembly.problem)
+        if assembly.world is None:
             return WorldUpdate(None)  # waiting for the rest
-        from .mapworld import MapWorld, layer_from_occupancy  # the map world's own module
-
-        try:
-            world = MapWorld(
-                base.geometry, base.values.astype(np.int64),
-                {n: layer_from_occupancy(layers[n].values) for n in spec.layers},
-                determinism=spec.determinism, discount=spec.discount,
-                occupied_threshold=spec.occupied_threshold,
-                unknown_is_free=spec.unknown_is_free,
-            )
-        except ValueError as error:
-            return self._unusable(f"map: {error}")
-        return WorldUpdate(world, new=self.set_world(world, base.frame_id))
+        return WorldUpdate(assembly.world, new=self.set_world(assembly.world, assembly.frame_id))
 
     def _unusable(self, problem: str) -> WorldUpdate:
         with self._lock:

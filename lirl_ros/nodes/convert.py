@@ -26,9 +26,11 @@ from lirl_ros.core.objectworld import NO_SEED
 
 __all__ = [
     "demonstration_to_msg",
+    "grid_to_msg",
     "header",
     "occupancy_grid",
     "path_msg",
+    "poses_to_path",
     "reward_to_msg",
     "world_to_msg",
 ]
@@ -115,6 +117,41 @@ def _set_info(info: MapMetaData, geometry: GridGeometry, stamp: Time) -> None:
     info.origin.orientation.w = math.cos(yaw / 2.0)
 
 
+def grid_to_msg(
+    values: np.ndarray, geometry: GridGeometry, stamp: Time | None = None,
+    frame_id: str = "map",
+) -> OccupancyGrid:
+    """A nav_msgs/OccupancyGrid of int8 cell values (-1 unknown, 0..100), row-major."""
+    values = np.ascontiguousarray(values, dtype=np.int8).ravel()
+    if values.shape != (geometry.n_cells,):
+        raise ValueError(f"{values.size} cell values for a grid of {geometry.n_cells}")
+    grid = OccupancyGrid(header=header(stamp, frame_id))
+    _set_info(grid.info, geometry, grid.header.stamp)
+    data = array.array("b")
+    data.frombytes(values.tobytes())
+    grid.data = data
+    return grid
+
+
+def poses_to_path(
+    poses: np.ndarray, stamps_ns: np.ndarray | None = None, frame_id: str = "map",
+    stamp: Time | None = None,
+) -> Path:
+    """(N, 2) positions or (N, 3) x, y, yaw poses as a nav_msgs/Path, each pose stamped."""
+    poses = np.asarray(poses, dtype=np.float64)
+    path = Path(header=header(stamp, frame_id))
+    for i, pose in enumerate(poses):
+        item = PoseStamped()
+        item.header.frame_id = frame_id
+        if stamps_ns is not None:
+            item.header.stamp.sec, item.header.stamp.nanosec = divmod(int(stamps_ns[i]), 10**9)
+        item.pose.position.x, item.pose.position.y = float(pose[0]), float(pose[1])
+        yaw = float(pose[2]) if poses.shape[1] > 2 else 0.0
+        item.pose.orientation.z, item.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+        path.poses.append(item)
+    return path
+
+
 def occupancy_grid(
     reward: np.ndarray,
     geometry: GridGeometry,
@@ -137,12 +174,7 @@ def occupancy_grid(
     scaled = np.clip(np.rint(99.0 * (reward - low) / (high - low)), 0.0, 99.0)
     if blocked is not None:
         scaled[np.asarray(blocked, dtype=bool)] = -1.0
-    grid = OccupancyGrid(header=header(stamp, frame_id))
-    _set_info(grid.info, geometry, grid.header.stamp)
-    data = array.array("b")
-    data.frombytes(scaled.astype(np.int8).tobytes())
-    grid.data = data
-    return grid
+    return grid_to_msg(scaled.astype(np.int8), geometry, stamp, frame_id)
 
 
 # -------------------------------------------------------------------------- demonstrations

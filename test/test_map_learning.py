@@ -1,0 +1,140 @@
+"""Learning on a map from standard messages (OccupancyGrid map and layers, Path drives), through
+OnlineLearner, the core path the learner node and offline replay share. No DDS."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy", reason="builds real nav_msgs messages")
+
+from lirl_ros.core import GridGeometry, evd, sample_demonstrations  # noqa: E402
+from lirl_ros.core.mapgen import generate_map  # noqa: E402
+from lirl_ros.core.mapinput import MapSpec, layer_to_grid, quantised  # noqa: E402
+from lirl_ros.core.online import OnlineLearner  # noqa: E402
+from lirl_ros.core.world import start_distribution  # noqa: E402
+from lirl_ros.nodes import convert  # noqa: E402
+
+LAYERS = ("roughness", "preferred_lane")
+
+
+def map_messages(world, frame_id: str = "map") -> tuple:
+    """The map and one OccupancyGrid per layer, as a map publisher sends them."""
+    grid = convert.grid_to_msg(world.occupancy, world.geometry, frame_id=frame_id)
+    layers = {name: convert.grid_to_msg(layer_to_grid(world.layers[name]), world.geometry,
+                                        frame_id=frame_id) for name in LAYERS}
+    return grid, layers
+
+
+def drives(world, count: int, proficiency: float, seed: int, frame_id: str = "map") -> list:
+    """Paths a driver of this proficiency logs: sampled on the world, as noisy poses."""
+    rng = np.random.default_rng(seed)
+    demos = sample_demonstrations(world.mdp, world.true_reward, count, 30, proficiency, rng,
+                                  start=start_distribution(world))
+    return [convert.poses_to_path(world.states_to_poses(d.states, rng), frame_id=frame_id)
+            for d in demos]
+
+
+@pytest.fixture(scope="module")
+def world():
+    return quantised(generate_map(20, 20, seed=4, kind="rooms", resolution=0.5))
+
+
+def learner() -> OnlineLearner:
+    return OnlineLearner(algorithm="lirl", options={"scheme": "single"},
+                         map_spec=MapSpec(LAYERS))
+
+
+def test_the_learner_rebuilds_the_publishers_world_from_its_messages(world):
+    core = learner()
+    grid, layers = map_messages(world)
+    assert core.receive_map(grid).world is None  # waits for its layers
+    assert core.receive_layer("roughness", layers["roughness"]).world is None
+    update = core.receive_layer("preferred_lane", layers["preferred_lane"])
+    assert update.new and core.world_id == world.world_id  # the same problem, by content
+    np.testing.assert_array_equal(core.world.feature_matrix, world.feature_matrix)
+    assert core.frame_id == "map"
+    # the same map again: no new problem; another map: a new one
+    assert not core.receive_map(grid).new
+    other = quantised(generate_map(20, 20, seed=5, kind="rooms", resolution=0.5))
+    other_grid, other_layers = map_messages(other)
+    core.receive_map(other_grid)
+    for name in LAYERS:
+        update = core.receive_layer(name, other_layers[name])
+    assert update.new and core.world_id == other.world_id
+
+
+def test_drives_on_a_map_learn_a_reward_far_better_than_zero(world):
+    core = learner()
+    early = drives(world, 2, 1.0, seed=1)
+    for path in early:  # before the map: held
+        assert core.receive_path(path, 1.0, "good") is None
+    # the hidden truth (for EVD only) may come before the map; it waits for its world
+    truth = convert.reward_to_msg(world.true_reward, world.geometry, world.world_id, "true")
+    assert core.receive_true_reward(truth) is None
+    grid, layers = map_messages(world)
+    core.receive_map(grid)
+    for name in LAYERS:
+        core.receive_layer(name, layers[name])
+    assert core.n_pending == 0 and core.n_demonstrations > 0 and core.true_reward_given
+    for path in drives(world, 40, 1.0, seed=2):
+        core.receive_path(path, 1.0, "good")
+    for path in drives(world, 15, -1.0, seed=3):
+        core.receive_path(path, -1.0, "bad")
+    assert core.n_demonstrations >= 50
+    report = core.refit()
+    assert report.ok, report.message
+    start = start_distribution(world)
+    zero = evd(world.mdp, world.true_reward, np.zeros(world.n_states), start=start)
+    assert report.evd < 0.25 * zero, (report.evd, zero)
+
+
+def test_bad_map_inputs_are_refused_with_a_reason_and_counted(world):
+    core = learner()
+    grid, layers = map_messages(world)
+    core.receive_map(grid)
+    small = convert.grid_to_msg(np.zeros(16, np.int8), GridGeometry(4, 4, 0.5))
+    update = core.receive_layer("roughness", small)
+    assert "the map is 20x20" in update.problem
+    assert "not one of the layers" in core.receive_layer("elevation", small).problem
+    for name in LAYERS:
+        core.receive_layer(name, layers[name])
+    assert core.world is not None
+    path = drives(world, 1, 1.0, seed=6)[0]
+    path.header.frame_id = "odom"
+    for pose in path.poses:
+        pose.header.frame_id = "odom"
+    assert "frame mismatch" in core.receive_path(path, 1.0, "x").reason
+    empty = convert.poses_to_path(np.zeros((0, 3)))
+    assert "empty path" in core.receive_path(empty, 1.0, "x").reason
+    nan = convert.poses_to_path(np.full((5, 3), math.nan))
+    assert "path unusable" in core.receive_path(nan, 1.0, "x").reason
+    assert core.path_cuts["non-finite pose"] >= 1
+    mixed = drives(world, 1, 1.0, seed=7)[0]
+    mixed.poses[3].header.frame_id = "odom"
+    assert "unusable path" in core.receive_path(mixed, 1.0, "x").reason
+    bad_level = drives(world, 1, 1.0, seed=8)[0]
+    assert "bad proficiency" in core.receive_path(bad_level, 1.5, "x").reason
+    assert core.n_demonstrations == 0
+    assert core.rejected_total == 5
+
+
+def test_a_long_drive_is_cut_where_it_leaves_the_map(world):
+    core = learner()
+    grid, layers = map_messages(world)
+    core.receive_map(grid)
+    for name in LAYERS:
+        core.receive_layer(name, layers[name])
+    free = np.flatnonzero(~world.blocked)
+    xy = world.geometry.cell_centres(free[:1])
+    row = int(free[0] // world.geometry.width)
+    along = [c for c in free if c // world.geometry.width == row]
+    inside = world.geometry.cell_centres(along[:6])
+    outside = np.array([[-50.0, -50.0], [-51.0, -50.0]])
+    poses = np.vstack([inside, outside, inside[::-1]])
+    assert xy.shape == (1, 2)
+    core.receive_path(convert.poses_to_path(poses), 1.0, "x")
+    assert core.path_cuts["off the map"] >= 1
+    assert core.n_demonstrations >= 1  # the parts on the map are kept
