@@ -21,7 +21,8 @@ Parameters:
   world_source ("objectworld" | "map"), read-only. For "map": map_topic ("map",
       nav_msgs/OccupancyGrid), feature_topics (string[]: OccupancyGrid layers of the map's
       geometry, value / 100), path_topics (string[], nav_msgs/Path) with path_proficiencies
-      (double[], one per path topic), occupied_threshold (65), unknown_is_free (false),
+      (double[], one per path topic), true_reward_topic ("map_sim/true_reward", for EVD;
+      "" = none), occupied_threshold (65), unknown_is_free (false),
       determinism (0.7), discount (0.9), min_path_steps (2); PathDemonstration messages on
       path_demonstrations carry their own proficiency.
 Every topic name is relative, so ``--ros-args -r __ns:=/robot1`` moves the learner with its
@@ -169,7 +170,10 @@ class Learner(Node):
     # ------------------------------------------------------------------ parameters
     def _declare_map_inputs(self) -> MapSpec:
         """The map world's parameters (read-only: they define the problem)."""
-        declare(self, "map_topic", "map", "nav_msgs/OccupancyGrid map (latched)", read_only=True)
+        declare(self, "map_topic", qos.MAP_TOPIC, "nav_msgs/OccupancyGrid map (latched)",
+                read_only=True)
+        declare(self, "true_reward_topic", qos.MAP_TRUE_REWARD_TOPIC, "RewardGrid of a known "
+                "true reward, for EVD only ('' = none)", read_only=True)
         layers = declare(self, "feature_topics", [""], "nav_msgs/OccupancyGrid feature layers "
                          "of the map's geometry", read_only=True)
         paths = declare(self, "path_topics", [""], "nav_msgs/Path drive topics",
@@ -203,6 +207,8 @@ class Learner(Node):
     def _subscribe_map_inputs(self, spec: MapSpec) -> None:
         self.create_subscription(OccupancyGrid, str(value(self, "map_topic")),
                                  lambda msg: self._on_grid(None, msg), qos.LATCHED)
+        if truth := str(value(self, "true_reward_topic")):
+            self.create_subscription(RewardGrid, truth, self._on_truth, qos.LATCHED)
         for layer in spec.layers:
             self.create_subscription(OccupancyGrid, layer,
                                      lambda msg, name=layer: self._on_grid(name, msg),

@@ -21,6 +21,9 @@ __all__ = [
     "DEMONSTRATIONS_SUBSCRIBER",
     "DEMONSTRATIONS_TOPIC",
     "LATCHED",
+    "MAP_LAYER_PREFIX",
+    "MAP_TOPIC",
+    "MAP_TRUE_REWARD_TOPIC",
     "PATH_DEMONSTRATIONS_TOPIC",
     "PATH_TOPIC",
     "REWARD_MAP_TOPIC",
@@ -39,6 +42,10 @@ TRUE_REWARD_TOPIC = "objectworld/true_reward"
 DEMONSTRATIONS_TOPIC = "demonstrations"
 PATH_TOPIC = "demonstrations/path"
 PATH_DEMONSTRATIONS_TOPIC = "path_demonstrations"
+MAP_TOPIC = "map"
+#: map_sim's layers are MAP_LAYER_PREFIX + name; its hidden true reward, for EVD only.
+MAP_LAYER_PREFIX = "map_layers/"
+MAP_TRUE_REWARD_TOPIC = "map_sim/true_reward"
 REWARD_TOPIC = "lirl/reward"
 REWARD_MAP_TOPIC = "lirl/reward_map"
 STATUS_TOPIC = "lirl/status"
