@@ -53,7 +53,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "and reward.npy into --out."
         ),
     )
-    from lirl_ros.nodes.replay import add_replay_arguments  # the replay node's own options
+    from lirl_ros.nodes.replay_options import add_replay_arguments  # no rclpy at parse time
 
     add_replay_arguments(replay)
     offline = replay.add_argument_group("offline replay (--offline)")
