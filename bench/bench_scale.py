@@ -172,25 +172,28 @@ def section_full(n: int) -> dict:
     return r
 
 
-def section_exact(sizes: tuple[int, ...], n_drives: int) -> list[dict]:
+def section_exact(sizes: tuple[int, ...], n_drives: int, seeds: tuple[int, ...] = (0, 1, 2)):
     good = round(0.7 * n_drives)
     print(f"\n== default (distinct rows) against the exact model (every visited state), "
-          f"{good} good + {n_drives - good} bad drives ==")  # fmt: skip
-    print(f"{'n':>5}{'visited':>8}{'m':>6}{'s':>8}{'EVD':>9}{'exact m':>8}{'exact s':>9}"
-          f"{'exact EVD':>10}{'EVD ratio':>10}")  # fmt: skip
+          f"{good} good + {n_drives - good} bad drives, world seeds {seeds} ==")  # fmt: skip
+    print(f"{'n':>5}{'seed':>5}{'visited':>8}{'m':>6}{'s':>8}{'EVD':>9}{'exact m':>8}"
+          f"{'exact s':>9}{'exact EVD':>10}")  # fmt: skip
     rows = []
     for n in sizes:
-        world = map_world(n)
-        counts = counts_of(world, drives(world, good, n_drives - good, seed=1))
-        new = fit("lirl", world.mdp, world.feature_matrix, counts, inducing_rows="distinct")
-        exact = fit("lirl", world.mdp, world.feature_matrix, counts, inducing_rows="states")
-        a, b = score(world, new.reward), score(world, exact.reward)
-        ratio = a / b if b > 0 else float("nan")
-        print(f"{n:>5}{visited(counts):>8}{new.info['inducing_points']:>6}{new.seconds:>8.1f}"
-              f"{a:>9.4f}{exact.info['inducing_points']:>8}{exact.seconds:>9.1f}{b:>10.4f}"
-              f"{ratio:>10.2f}")  # fmt: skip
-        rows.append({"n": n, "evd": a, "exact_evd": b, "s": new.seconds, "exact_s": exact.seconds})
-    print("EVD ratio: default / exact (within 10%: at most 1.10; lower is better)")
+        for seed in seeds:
+            world = map_world(n, seed)
+            counts = counts_of(world, drives(world, good, n_drives - good, seed=1))
+            new = fit("lirl", world.mdp, world.feature_matrix, counts, inducing_rows="distinct")
+            exact = fit("lirl", world.mdp, world.feature_matrix, counts, inducing_rows="states")
+            a, b = score(world, new.reward), score(world, exact.reward)
+            print(f"{n:>5}{seed:>5}{visited(counts):>8}{new.info['inducing_points']:>6}"
+                  f"{new.seconds:>8.1f}{a:>9.4f}{exact.info['inducing_points']:>8}"
+                  f"{exact.seconds:>9.1f}{b:>10.4f}")  # fmt: skip
+            rows.append({"n": n, "evd": a, "exact_evd": b})
+        mean_new = np.mean([r["evd"] for r in rows if r["n"] == n])
+        mean_exact = np.mean([r["exact_evd"] for r in rows if r["n"] == n])
+        print(f"{n:>5} mean EVD: default {mean_new:.4f}, exact {mean_exact:.4f}, "
+              f"ratio {mean_new / mean_exact:.2f} (within 10%: at most 1.10; lower is better)")
     return rows
 
 
