@@ -18,7 +18,7 @@ from pathlib import Path
 from rosbags.rosbag2 import StoragePlugin, Writer
 from ruamel.yaml import YAML
 
-from .errors import BagInUseError, BagNotFoundError, NotABagError
+from .errors import BagError, BagInUseError, BagNotFoundError, NotABagError
 
 __all__ = [
     "LOCK_NAME",
@@ -74,12 +74,18 @@ def load_metadata(bag: Path) -> dict | None:
 
 def mcap_files(bag: Path, metadata: dict | None) -> list[Path]:
     """The bag's storage files: those metadata.yaml names, else every *.mcap in the directory."""
-    if metadata is not None:
-        names = metadata.get("relative_file_paths") or []
-        files = [bag / Path(str(n)).name for n in names]
-        if files and all(f.is_file() for f in files):
-            return files
+    if (named := _named_files(bag, metadata)) and all(f.is_file() for f in named):
+        return named
     return sorted(p for p in bag.glob("*.mcap") if p.is_file())
+
+
+def _named_files(bag: Path, metadata: dict | None) -> list[Path]:
+    if metadata is None:
+        return []
+    names = metadata.get("relative_file_paths") or []
+    if not isinstance(names, list):
+        return []
+    return [bag / Path(str(n)).name for n in names]
 
 
 def _starts_with_magic(path: Path) -> bool:
@@ -128,9 +134,21 @@ def fsync_path(path: Path) -> None:
 # -- the recording lock ---------------------------------------------------------------------------
 
 
+def _process_start(pid: int) -> str | None:
+    """Boot id and start time (clock ticks since boot) of a process: a PID reused by another
+    process after the recorder died has another start, so a stale lock is told apart."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text(encoding="ascii")
+        boot = Path("/proc/sys/kernel/random/boot_id").read_text(encoding="ascii").strip()
+    except OSError:
+        return None
+    fields = stat[stat.rindex(")") + 2 :].split()
+    return f"{boot}:{fields[19]}" if len(fields) > 19 else None  # field 22 of stat
+
+
 def write_lock(bag: Path) -> None:
     """Mark the bag as being recorded by this process (read back by live_recorder)."""
-    lock = {"pid": os.getpid(), "host": socket.gethostname()}
+    lock = {"pid": os.getpid(), "host": socket.gethostname(), "start": _process_start(os.getpid())}
     (bag / LOCK_NAME).write_text(json.dumps(lock), encoding="utf-8")
 
 
@@ -141,20 +159,36 @@ def clear_lock(bag: Path) -> None:
 
 def live_recorder(bag: Path) -> int | None:
     """PID of a live BagWriter on this host that holds the bag's lock file, else None."""
+    return _lock_holder(bag)[0]
+
+
+def _lock_holder(bag: Path) -> tuple[int | None, bool]:
+    """(pid of the live process the lock names, whether it is surely the recorder).
+
+    A lock with the recorder's start time is checked against the live process's: a reused PID
+    does not count. A lock without one (older writers) names a live process that may or may
+    not be the recorder: unconfirmed.
+    """
     try:
         lock = json.loads((bag / LOCK_NAME).read_text(encoding="utf-8"))
         pid, host = int(lock["pid"]), str(lock["host"])
-    except (OSError, ValueError, KeyError, TypeError):
-        return None
+        start = lock.get("start")
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return None, False
     if host != socket.gethostname():
-        return None
+        return None, False
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
-        return None
+        return None, False
     except PermissionError:
-        return pid
-    return pid
+        pass
+    if start is None:
+        return pid, False
+    live = _process_start(pid)
+    if live is not None and live != start:
+        return None, False  # the PID now belongs to another process
+    return pid, True
 
 
 # -- state ----------------------------------------------------------------------------------------
@@ -171,6 +205,9 @@ class BagState:
     unfinished: tuple[str, ...]  # names of files without an MCAP footer
     not_mcap: tuple[Path, ...]  # files that do not even start like an MCAP file
     recorder: int | None  # pid of a live recorder holding the lock, else None
+    recorder_unconfirmed: bool = False  # the lock names a live PID but not its start time
+    missing: tuple[str, ...] = ()  # files metadata.yaml names that are not there
+    listed: bool = False  # files are the ones metadata.yaml names (else a directory listing)
 
     @property
     def is_bag(self) -> bool:
@@ -184,15 +221,40 @@ class BagState:
 
     @property
     def reason(self) -> str | None:
-        """Why the bag is unfinished (None if it looks finished or holds no MCAP)."""
+        """Why the bag is unfinished or its metadata stale (None if it looks finished)."""
         if not self.files:
             return None
+        has_mcap = any(f.suffix == ".mcap" for f in self.files)
+        if self.storage != "mcap":
+            if has_mcap and not self.listed:
+                return (f"metadata.yaml names storage {self.storage!r} and files that are not "
+                        "there; the bag holds MCAP")
+            return None  # another storage (sqlite3): not ours to judge
         if self.unfinished:
             names = ", ".join(self.unfinished)
             return f"MCAP file(s) without footer (recording not closed): {names}"
         if self.metadata is None:
             return f"metadata.yaml {self.metadata_state}"
+        if self.missing:
+            return f"metadata.yaml names missing file(s): {', '.join(self.missing)}"
+        if not self.listed:
+            return "metadata.yaml names no storage file of the bag"
         return None
+
+    def refuse_if_ambiguous(self) -> None:
+        """BagError for several .mcap files that no metadata.yaml ties together.
+
+        They may be one split recording or copies of the same one (learned twice if merged);
+        only metadata.yaml can say which, so repair does not guess.
+        """
+        if not self.listed and len(self.files) > 1:
+            names = ", ".join(f.name for f in self.files)
+            raise BagError(
+                self.path,
+                f"{len(self.files)} MCAP files ({names}) and no metadata.yaml naming them: they "
+                "may be copies of one recording; move all but one out (or give each its own "
+                "directory) and repair again",
+            )
 
     def refuse_if_recording(self) -> None:
         """BagInUseError while a live recorder holds an unfinished bag: reading it would race."""
@@ -215,6 +277,9 @@ def bag_state(path: Path | str) -> BagState:
     bag = resolve_bag_dir(path)
     metadata = load_metadata(bag)
     files = mcap_files(bag, metadata)
+    named = _named_files(bag, metadata)
+    recorder, confirmed = _lock_holder(bag)
+    ours = str((metadata or {}).get("storage_identifier", "mcap")) == "mcap"
     if metadata is not None:
         metadata_state = "ok"
     else:
@@ -224,7 +289,12 @@ def bag_state(path: Path | str) -> BagState:
         metadata=metadata,
         metadata_state=metadata_state,
         files=tuple(files),
-        unfinished=tuple(f.name for f in files if not mcap_is_finished(f)),
-        not_mcap=tuple(f for f in files if not _starts_with_magic(f)),
-        recorder=live_recorder(bag),
+        unfinished=tuple(f.name for f in files
+                         if (ours or f.suffix == ".mcap") and not mcap_is_finished(f)),
+        not_mcap=tuple(f for f in files
+                       if (ours or f.suffix == ".mcap") and not _starts_with_magic(f)),
+        recorder=recorder,
+        recorder_unconfirmed=recorder is not None and not confirmed,
+        missing=tuple(f.name for f in named if not f.is_file()),
+        listed=bool(named) and files == named,
     )

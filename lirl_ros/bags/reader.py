@@ -5,6 +5,12 @@ other tools (ros2 bag record, Foxglove, ...) with the same type names decode. An
 gives up on the whole bag if one topic's definition is broken; here such topics are set aside
 and counted as skipped while every other topic still reads.
 
+Damage inside a finished bag is found before anything is read: every chunk the MCAP index
+lists is checked (sizes, CRC, records) and a bad one is taken out of the reading, its messages
+counted as unreadable per topic (from the index), so the rest of the bag still reads. Counts
+and the time range come from the MCAP index of the chunks that read, not from metadata.yaml;
+where metadata.yaml disagrees, that is reported as damage too.
+
 Reading never modifies a bag: an unfinished one (recorder killed: no MCAP footer, or
 metadata.yaml missing) raises UnfinishedBagError naming ``lirl bag repair DIR``; replay reads
 such a bag from a repaired temporary copy (playback.open_for_replay).
@@ -24,6 +30,7 @@ from rosbags.interfaces import MessageDefinitionFormat
 from rosbags.rosbag2 import ReaderError
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 
+from .chunks import ChunkCheck, check_indexed_chunks
 from .errors import BagError, NotABagError, UnfinishedBagError
 from .layout import BagState, bag_state
 from .qos import TopicQos, replay_qos
@@ -59,6 +66,7 @@ class TopicSummary:
     serialization_format: str
     qos: list[TopicQos]
     problem: str = ""  # why its messages are skipped when decoding; empty if decodable
+    lost: int = 0  # messages in damaged chunks (by the MCAP index), not readable
 
     @property
     def decodable(self) -> bool:
@@ -79,6 +87,13 @@ class BagInfo:
     start_ns: int
     end_ns: int
     topics: dict[str, TopicSummary] = field(default_factory=dict)
+    damage: list[str] = field(default_factory=list)  # what is wrong with the bag; [] if nothing
+    crc: str = ""  # whether chunks carry CRCs (corruption inside a chunk is only seen if so)
+
+    @property
+    def damaged(self) -> bool:
+        """True when part of the bag cannot be read or its metadata disagrees with it."""
+        return bool(self.damage)
 
     @property
     def duration_ns(self) -> int:
@@ -153,6 +168,10 @@ class BagReader:
         self.path = Path(path)
         self.default_typestore = typestore if typestore is not None else get_lirl_typestore()
         self.skipped: dict[str, int] = {}
+        self.checks: list[ChunkCheck] = []  # one per MCAP file, set by open()
+        self.lost: dict[str, int] = {}  # topic -> messages in damaged chunks
+        self._counts: dict[str, int] | None = None  # topic -> messages in readable chunks
+        self._span: tuple[int, int] = (0, 0)  # first and last log time in readable chunks
         self._any: _TolerantAnyReader | None = None
         self.bag = self.path
         self.state: BagState | None = None  # set by open()
@@ -176,7 +195,7 @@ class BagReader:
             raise NotABagError(
                 bag, f"not a bag: no metadata.yaml and no .mcap file (found {found})"
             )
-        if state.storage == "mcap" and (reason := state.reason):
+        if reason := state.reason:
             state.refuse_if_recording()
             state.refuse_if_not_mcap()
             raise UnfinishedBagError(bag, f"{reason}; run `lirl bag repair {bag}` first")
@@ -186,9 +205,82 @@ class BagReader:
         except (AnyReaderError, ReaderError, FileNotFoundError, KeyError, ValueError) as err:
             raise BagError(bag, f"cannot open bag: {err}") from err
         self._any = reader
+        self._set_damaged_chunks_aside(reader)
         for msgtype, problem in reader.hash_mismatches.items():
             log.info("%s: type hash mismatch for %s (%s); decoding anyway", bag, msgtype, problem)
         return self
+
+    def _set_damaged_chunks_aside(self, reader: _TolerantAnyReader) -> None:
+        """Check every indexed chunk; keep bad ones from rosbags, count what they held."""
+        counts: dict[str, int] = {}
+        first, last = 2**63 - 1, 0
+        storages = []
+        for sub in reader.readers:  # a unified Reader around a DirectoryReader or a storage
+            inner = getattr(sub, "storage", sub)
+            storages += list(getattr(inner, "storages", [inner]))
+        for storage in storages:
+            if not hasattr(storage, "chunks") or not hasattr(storage, "path"):
+                return  # not MCAP (sqlite3): rosbags' own counts stand
+        for storage in storages:
+            topics = {c.id: c.topic for c in storage.connections}
+            infos = list(storage.chunks)
+            check = check_indexed_chunks(Path(storage.path), infos)
+            self.checks.append(check)
+            bad = {d.offset for d in check.damaged}
+            for damage in check.damaged:
+                for cid, n in damage.messages.items():
+                    topic = topics.get(cid, f"channel {cid}")
+                    self.lost[topic] = self.lost.get(topic, 0) + n
+                log.warning("%s: damaged chunk at offset %d skipped: %s", self.bag,
+                            damage.offset, damage.reason)
+            good = [c for c in infos if c.chunk_start_offset not in bad]
+            storage.chunks[:] = good
+            if not good and infos:  # rosbags would fall back to a linear scan of the file
+                storage.messages = _no_messages
+            for chunk in good:
+                for cid, n in chunk.channel_count.items():
+                    if n and (topic := topics.get(cid)) is not None:
+                        counts[topic] = counts.get(topic, 0) + n
+                if any(chunk.channel_count.values()):
+                    first = min(first, chunk.message_start_time)
+                    last = max(last, chunk.message_end_time)
+        self._counts = counts
+        self._span = (first, last) if last else (0, 0)
+
+    def damage(self) -> list[str]:
+        """What is wrong with the open bag: damaged chunks, counts metadata.yaml gets wrong."""
+        out = []
+        for check in self.checks:
+            for d in check.damaged:
+                n = sum(d.messages.values())
+                out.append(f"{d.file}: chunk at offset {d.offset} unreadable ({d.reason}); "
+                           f"{n} messages skipped")
+        if self._counts is not None and self.state is not None and self.state.metadata:
+            said = {}
+            for entry in self.state.metadata.get("topics_with_message_count") or []:
+                try:
+                    said[str(entry["topic_metadata"]["name"])] = int(entry["message_count"])
+                except (KeyError, TypeError, ValueError):
+                    continue
+            holds = {t: self._counts.get(t, 0) + self.lost.get(t, 0)
+                     for t in set(said) | set(self._counts) | set(self.lost)}
+            wrong = sorted(t for t in holds if said.get(t, 0) != holds[t])
+            if wrong:
+                out.append("metadata.yaml counts disagree with the MCAP index: " + ", ".join(
+                    f"{t} {said.get(t, 0)} (file {holds[t]})" for t in wrong))
+        return out
+
+    def crc_state(self) -> str:
+        """Whether the chunks carry CRCs, in words."""
+        total = sum(c.chunks for c in self.checks)
+        with_crc = sum(c.with_crc for c in self.checks)
+        if not self.checks:
+            return ""
+        if with_crc == total:
+            return f"all {total} chunks"
+        if with_crc == 0:
+            return f"none of {total} chunks (corruption inside a chunk cannot be detected)"
+        return f"{with_crc} of {total} chunks"
 
     def close(self) -> None:
         """Close the underlying files; idempotent."""
@@ -218,13 +310,15 @@ class BagReader:
             conns = info.connections
             qos = [TopicQos.from_rosbags(q) for c in conns for q in c.ext.offered_qos_profiles]
             problems = [reader.undecodable[c.id] for c in conns if c.id in reader.undecodable]
+            count = int(info.msgcount) if self._counts is None else self._counts.get(name, 0)
             out[name] = TopicSummary(
                 name=name,
                 msgtype=info.msgtype or "/".join(sorted({c.msgtype for c in conns})),
-                count=int(info.msgcount),
+                count=count,
                 serialization_format=getattr(conns[0].ext, "serialization_format", "cdr"),
                 qos=qos,
                 problem="; ".join(problems),
+                lost=self.lost.get(name, 0),
             )
         return out
 
@@ -242,7 +336,14 @@ class BagReader:
         assert state is not None  # open, so open() has set it
         metadata = state.metadata or {}
         files = [str(Path(str(f)).name) for f in metadata.get("relative_file_paths") or []]
-        count = reader.message_count
+        topics = self.topics()
+        if self._counts is None:
+            count = reader.message_count
+            start = reader.start_time if count else 0
+            end = max(0, reader.end_time - 1) if count else 0  # rosbags' end is last + 1
+        else:
+            count = sum(t.count for t in topics.values())
+            start, end = self._span if count else (0, 0)
         sub = reader.readers[0]
         return BagInfo(
             path=self.bag,
@@ -251,9 +352,11 @@ class BagReader:
             storage=state.storage,
             ros_distro=str(getattr(sub, "ros_distro", "") or ""),
             message_count=count,
-            start_ns=reader.start_time if count else 0,
-            end_ns=max(0, reader.end_time - 1) if count else 0,  # rosbags' end is last + 1
-            topics=self.topics(),
+            start_ns=start,
+            end_ns=end,
+            topics=topics,
+            damage=self.damage(),
+            crc=self.crc_state(),
         )
 
     # -- messages ------------------------------------------------------------------------------
@@ -279,7 +382,8 @@ class BagReader:
 
     def _iterate(self, conns: list[Connection], decode: bool) -> Iterator[BagMessage]:
         reader = self._reader
-        self.skipped = {}
+        wanted = {c.topic for c in conns}
+        self.skipped = {t: n for t, n in self.lost.items() if t in wanted and n}
         store = reader.typestore
         for conn, timestamp, raw in reader.messages(connections=conns):
             msg = None
@@ -296,7 +400,12 @@ class BagReader:
                     continue
             yield BagMessage(conn.topic, conn.msgtype, timestamp, bytes(raw), msg)
         if self.skipped:
-            log.warning("%s: skipped undecodable messages: %s", self.bag, self.skipped)
+            log.warning("%s: skipped unreadable messages: %s", self.bag, self.skipped)
+
+
+def _no_messages(*args: object, **kwargs: object) -> Iterator[tuple]:
+    """A storage's messages() when every chunk of it is damaged: nothing to read."""
+    return iter(())
 
 
 def open_bag(path: Path | str) -> BagReader:
@@ -368,9 +477,17 @@ def format_bag_info(info: BagInfo) -> str:
             f"End:               {_fmt_time(info.end_ns)}",
         ]
     lines.append(f"Messages:          {info.message_count}")
+    if info.crc:
+        lines.append(f"Chunk CRCs:        {info.crc}")
+    if info.damage:
+        lines.append(f"DAMAGED:           {len(info.damage)} problem(s); `lirl bag repair "
+                     f"{info.path}` keeps every intact chunk")
+        lines += [f"  {d}" for d in info.damage]
     lines.append("Topic information:")
     for t in info.topics.values():
         note = f" | SKIPPED: {t.problem}" if t.problem else ""
+        if t.lost:
+            note += f" | LOST in damaged chunks: {t.lost}"
         lines.append(
             f"  Topic: {t.name} | Type: {t.msgtype} | Count: {t.count} | Serialization Format: "
             f"{t.serialization_format} | QoS: {_fmt_qos(t.qos)}{note}"

@@ -1,12 +1,15 @@
-"""Repair of bags whose recorder died: the MCAP has no summary/footer, metadata.yaml is missing
-or stale.
+"""Repair of bags whose recorder died, or whose file was damaged afterwards.
 
-The file is scanned record by record from the start. Everything up to the first record that is
-incomplete (or not a valid record) is kept; chunks are all-or-nothing, which matches what
-BagWriter makes durable on each flush. Topics, types, definitions and QoS come from the schema
-and channel records inside the file, so no metadata.yaml is needed; a stale one only supplies
-hints (type hashes, QoS of channels that lack it, custom_data). The result is rewritten with
-rosbags' Writer, so it is an ordinary finished bag.
+Unfinished bags: the MCAP has no summary/footer, metadata.yaml is missing or stale. Damaged
+finished bags: a chunk that does not read back (zeroed, a flipped bit in its length field, its
+data or CRC) or a summary that cannot be read. Either way the file is scanned record by record
+from the start; every intact record is kept and chunks are all-or-nothing (which matches what
+BagWriter makes durable on each flush). After a damaged record the scan resynchronises on the
+next intact chunk, so damage costs the chunk it hit and nothing after it. Topics, types,
+definitions and QoS come from the schema and channel records inside the file, so no
+metadata.yaml is needed; a stale one only supplies hints (type hashes, QoS of channels that lack
+it, custom_data). The result is rewritten with rosbags' Writer (with chunk CRCs), so it is an
+ordinary finished bag.
 
 In place, the originals are never deleted: they move to ``<bag>/unrepaired-<UTC time>/``.
 """
@@ -15,10 +18,9 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import mmap
 import os
-import struct
 import time
-import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,6 +29,19 @@ from typing import TYPE_CHECKING
 from rosbags.rosbag2 import Writer, WriterError
 from rosbags.rosbag2.metadata import parse_qos
 
+from .chunks import (
+    OP_CHUNK,
+    OP_DATA_END,
+    OP_HEADER,
+    BadRecord,
+    Record,
+    ScannedChannel,
+    ScannedSchema,
+    check_file,
+    chunk_records,
+    enable_chunk_crcs,
+    parse_record,
+)
 from .errors import BagError, BagInUseError, NotABagError
 from .layout import (
     MAGIC,
@@ -45,193 +60,138 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-_OP_HEADER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 3, 4, 5, 6
-_OP_DATA_END = 0x0F
 _UNHASHABLE = "RIHS01_" + "0" * 64  # placeholder when a stored definition does not even parse
 
 
 # -- scanning -----------------------------------------------------------------------------------
 
 
-class _Truncated(Exception):
-    """The bytes end (or stop making sense) inside a record."""
-
-
-class _Buf:
-    """Little-endian cursor over one record body; raises _Truncated past its end."""
-
-    def __init__(self, data: bytes | memoryview) -> None:
-        self.data = memoryview(data)
-        self.pos = 0
-
-    def take(self, n: int) -> memoryview:
-        if n < 0 or self.pos + n > len(self.data):
-            raise _Truncated(f"field of {n} bytes overruns record")
-        out = self.data[self.pos : self.pos + n]
-        self.pos += n
-        return out
-
-    def u16(self) -> int:
-        return struct.unpack_from("<H", self.take(2))[0]
-
-    def u32(self) -> int:
-        return struct.unpack_from("<I", self.take(4))[0]
-
-    def u64(self) -> int:
-        return struct.unpack_from("<Q", self.take(8))[0]
-
-    def string(self) -> str:
-        return bytes(self.take(self.u32())).decode("utf-8")
-
-    def string_map(self) -> dict[str, str]:
-        sub = _Buf(self.take(self.u32()))
-        out: dict[str, str] = {}
-        while sub.pos < len(sub.data):
-            key = sub.string()
-            out[key] = sub.string()
-        return out
-
-
-@dataclass(frozen=True)
-class ScannedSchema:
-    """An MCAP schema record."""
-
-    id: int
-    name: str
-    encoding: str
-    data: str
-
-
-@dataclass(frozen=True)
-class ScannedChannel:
-    """An MCAP channel record."""
-
-    id: int
-    schema_id: int
-    topic: str
-    message_encoding: str
-    metadata: dict[str, str]
-
-
-@dataclass(frozen=True)
-class ScannedMessage:
-    """An MCAP message record."""
-
-    channel_id: int
-    log_time: int
-    data: bytes
-
-
-Record = ScannedSchema | ScannedChannel | ScannedMessage
-
-
-def _decompress(data: bytes, compression: str) -> bytes:
-    if compression == "":
-        return data
-    if compression == "zstd":
-        try:
-            from compression import zstd  # type: ignore[import-not-found]
-        except ImportError:
-            from backports import zstd  # type: ignore[import-not-found,no-redef]
-        return zstd.decompress(data)
-    if compression == "lz4":
-        from lz4.frame import decompress  # type: ignore[import-untyped]
-
-        return decompress(data)
-    raise _Truncated(f"unsupported chunk compression {compression!r}")
-
-
-def _parse(op: int, body: memoryview) -> Record | None:
-    buf = _Buf(body)
-    if op == _OP_SCHEMA:
-        sid, name, enc = buf.u16(), buf.string(), buf.string()
-        return ScannedSchema(sid, name, enc, bytes(buf.take(buf.u32())).decode("utf-8"))
-    if op == _OP_CHANNEL:
-        cid, sid, topic, enc = buf.u16(), buf.u16(), buf.string(), buf.string()
-        return ScannedChannel(cid, sid, topic, enc, buf.string_map())
-    if op == _OP_MESSAGE:
-        cid, _seq, log_time, _publish_time = buf.u16(), buf.u32(), buf.u64(), buf.u64()
-        return ScannedMessage(cid, log_time, bytes(buf.data[buf.pos :]))
-    return None
-
-
-def _chunk_records(body: memoryview) -> list[Record]:
-    """All records of one chunk, or _Truncated if any part of it is inconsistent."""
-    buf = _Buf(body)
-    buf.take(16)  # message start / end time: recomputed by the rewrite
-    size, crc = buf.u64(), buf.u32()
-    compression = buf.string()
-    raw = _decompress(bytes(buf.take(buf.u64())), compression)
-    if len(raw) != size or (crc and zlib.crc32(raw) != crc):
-        raise _Truncated("chunk size or CRC mismatch")
-    inner = memoryview(raw)
-    records: list[Record] = []
-    pos = 0
-    while pos < len(inner):
-        if pos + 9 > len(inner):
-            raise _Truncated("chunk ends inside a record header")
-        op, length = inner[pos], int.from_bytes(inner[pos + 1 : pos + 9], "little")
-        if op == 0 or pos + 9 + length > len(inner):
-            raise _Truncated("chunk record overruns chunk")
-        if (rec := _parse(op, inner[pos + 9 : pos + 9 + length])) is not None:
-            records.append(rec)
-        pos += 9 + length
-    return records
-
-
 @dataclass
 class ScanResult:
-    """Where a linear scan of one MCAP file stopped and why."""
+    """Where a linear scan of one MCAP file stopped, what it skipped, and why."""
 
     size: int = 0
     good_end: int = 0  # offset just after the last complete record
     reached_end: bool = False  # saw DataEnd/Footer: nothing was truncated
     stop_reason: str = ""
+    skipped: list[tuple[int, int, str]] = field(default_factory=list)  # offset, bytes, why
+
+    @property
+    def bytes_skipped(self) -> int:
+        """Bytes of damaged records between good ones (not counting a cut-off tail)."""
+        return sum(n for _, n, _ in self.skipped)
+
+
+_DATA_END_RECORD = bytes([OP_DATA_END]) + (4).to_bytes(8, "little")
+
+
+def _u(mm: mmap.mmap, at: int, n: int) -> int:
+    return int.from_bytes(mm[at : at + n], "little")
+
+
+def _record_at(mm: mmap.mmap, pos: int, size: int) -> tuple[int, list[Record]]:
+    """(length, records) of the record at pos, trusting its own length field; BadRecord if not.
+
+    A chunk whose length field is damaged but whose body is intact (its own sizes agree and a
+    written CRC matches) is taken with the length its body implies.
+    """
+    op, length = mm[pos], _u(mm, pos + 1, 8)
+    problem = ""
+    if op == 0:
+        problem = "invalid opcode 0"
+    elif pos + 9 + length > size:
+        problem = f"record 0x{op:02x} of {length} bytes cut off"
+    elif op == OP_HEADER and pos != len(MAGIC):
+        problem = "second header record"
+    else:
+        body = memoryview(bytes(mm[pos + 9 : pos + 9 + length]))
+        try:
+            return length, chunk_records(body) if op == OP_CHUNK else _top_level(op, body)
+        except (BadRecord, ValueError, RuntimeError) as err:
+            problem = f"malformed record 0x{op:02x}: {err}"
+    if op == OP_CHUNK and (found := _chunk_by_own_sizes(mm, pos, size)) is not None:
+        return found
+    raise BadRecord(problem)
+
+
+def _top_level(op: int, body: memoryview) -> list[Record]:
+    rec = parse_record(op, body)
+    return [] if rec is None else [rec]
+
+
+def _chunk_by_own_sizes(mm: mmap.mmap, pos: int, size: int) -> tuple[int, list[Record]] | None:
+    """A chunk at pos sized by its inner fields; only trusted past a bad length field if a
+    written CRC vouches for the data."""
+    if mm[pos] != OP_CHUNK or pos + 9 + 32 > size:
+        return None
+    body = pos + 9
+    name_len = _u(mm, body + 28, 4)
+    if name_len > 16 or body + 32 + name_len + 8 > size:
+        return None
+    length = 32 + name_len + 8 + _u(mm, body + 32 + name_len, 8)
+    if body + length > size:
+        return None
+    if length != _u(mm, pos + 1, 8) and not _u(mm, body + 24, 4):
+        return None
+    try:
+        return length, chunk_records(memoryview(bytes(mm[body : body + length])))
+    except (BadRecord, ValueError, RuntimeError):
+        return None
+
+
+def _resync(mm: mmap.mmap, start: int, size: int) -> int | None:
+    """Offset of the next intact chunk (or the DataEnd record) at or after start, else None."""
+    end = mm.find(_DATA_END_RECORD, start)
+    at = start
+    while (at := mm.find(bytes([OP_CHUNK]), at)) >= 0 and (end < 0 or at < end):
+        if _chunk_by_own_sizes(mm, at, size) is not None:
+            return at
+        at += 1
+    return end if end >= 0 else None
 
 
 def scan_mcap(path: Path, result: ScanResult) -> Iterator[Record]:
-    """Yield schema/channel/message records in file order, stopping at the first bad record.
+    """Yield schema/channel/message records in file order, skipping damaged ones.
 
-    Reads one record at a time (memory stays at one chunk). Chunks are parsed completely before
-    any of their records is yielded, so a chunk cut by the crash contributes nothing.
-    ``result`` is filled in as the scan proceeds.
+    Chunks are parsed completely (sizes, CRC when written, every inner record) before any of
+    their records is yielded, so a damaged chunk contributes nothing. After a damaged record
+    the scan resynchronises on the next intact chunk, so one bad chunk costs only itself; the
+    skipped byte ranges go into ``result.skipped``. A tail cut off by a crash ends the scan.
     """
     with path.open("rb") as fh:
-        size = result.size = fh.seek(0, os.SEEK_END)
-        fh.seek(0)
+        size = result.size = os.fstat(fh.fileno()).st_size
         if fh.read(len(MAGIC)) != MAGIC:
             raise NotABagError(path, "not an MCAP file (bad magic)")
         pos = result.good_end = len(MAGIC)
-        while True:
-            if pos == size:
-                result.stop_reason = "file ends after a complete record (no footer)"
-                return
-            head = fh.read(9)
-            if len(head) < 9:
-                result.stop_reason = f"truncated record header at offset {pos}"
-                return
-            op, length = head[0], int.from_bytes(head[1:], "little")
-            if op == 0 or pos + 9 + length > size:
-                kind = "invalid opcode 0" if op == 0 else f"record 0x{op:02x} of {length} bytes"
-                result.stop_reason = f"{kind} cut off at offset {pos}"
-                return
-            body = memoryview(fh.read(length))
-            try:
-                if len(body) != length:
-                    raise _Truncated("short read")
-                if op == _OP_HEADER and pos != len(MAGIC):
-                    raise _Truncated("second header record")
-                records = _chunk_records(body) if op == _OP_CHUNK else [_parse(op, body)]
-            except (_Truncated, UnicodeDecodeError, ValueError, RuntimeError) as err:
-                result.stop_reason = f"malformed record 0x{op:02x} at offset {pos}: {err}"
-                return
-            pos += 9 + length
-            result.good_end = pos
-            yield from (r for r in records if r is not None)
-            if op in (_OP_DATA_END, OP_FOOTER):
-                result.reached_end = True
-                result.stop_reason = "reached end of data section"
-                return
+        if size == pos:
+            result.stop_reason = "file ends after the magic"
+            return
+        with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+            while True:
+                if pos == size:
+                    result.stop_reason = "file ends after a complete record (no footer)"
+                    return
+                if pos + 9 > size:
+                    result.stop_reason = f"truncated record header at offset {pos}"
+                    return
+                op = mm[pos]
+                try:
+                    length, records = _record_at(mm, pos, size)
+                except BadRecord as err:
+                    nxt = _resync(mm, pos + 1, size)
+                    if nxt is None:
+                        result.stop_reason = f"{err} at offset {pos}"
+                        return
+                    result.skipped.append((pos, nxt - pos, str(err)))
+                    pos = nxt
+                    continue
+                pos += 9 + length
+                result.good_end = pos
+                yield from records
+                if op in (OP_DATA_END, OP_FOOTER):
+                    result.reached_end = True
+                    result.stop_reason = "reached end of data section"
+                    return
 
 
 # -- rewriting ----------------------------------------------------------------------------------
@@ -249,6 +209,7 @@ class RepairReport:
     bytes_total: int = 0
     bytes_dropped: int = 0  # bytes after the last complete record (the cut-off tail)
     dropped_messages: int = 0  # complete records that could not be kept (no channel/schema)
+    damaged: list[str] = field(default_factory=list)  # "file: N bytes at offset O (why)"
     stop_reason: str = ""
     metadata: str = "ok"  # state of the original metadata.yaml: ok, missing, unreadable
     backup: Path | None = None
@@ -267,6 +228,7 @@ class RepairReport:
             f"  recovered {self.recovered} messages into {self.output}",
             *(f"    {topic}: {n}" for topic, n in sorted(self.messages.items())),
             f"  dropped {self.bytes_dropped} of {self.bytes_total} bytes ({self.stop_reason})",
+            *(f"  skipped damaged {d}" for d in self.damaged),
             f"  metadata.yaml was {self.metadata}; rebuilt from the MCAP records",
         ]
         if self.dropped_messages:
@@ -389,6 +351,7 @@ def _write_repaired(
     hints, custom = _hints(metadata)
     writer = rosbag2_writer(dest, custom)
     writer.open()
+    enable_chunk_crcs(writer.storage)
     try:
         rewriter = _Rewriter(writer, hints, report)
         stops = []
@@ -398,8 +361,11 @@ def _write_repaired(
             for rec in scan_mcap(source, result):
                 rewriter.feed(rec)
             report.bytes_total += result.size
+            report.bytes_dropped += result.bytes_skipped
             if not result.reached_end:
                 report.bytes_dropped += result.size - result.good_end
+            report.damaged += [f"{source.name}: {n} bytes at offset {at} ({why})"
+                               for at, n, why in result.skipped]
             stops.append(f"{source.name}: {result.stop_reason}")
         report.stop_reason = "; ".join(stops)
         writer.close()
@@ -430,20 +396,25 @@ def repair_state(
     bag, metadata, sources = state.path, state.metadata, list(state.files)
     if not sources:
         raise NotABagError(bag, f"no .mcap file to repair (found: {_listing(bag)})")
-    reason = state.reason
+    state.refuse_if_ambiguous()
+    reason = state.reason or damage_reason(state)
     report = RepairReport(source=bag, output=bag, needed=bool(reason or force))
     report.reason = reason or "forced rewrite of a finished bag"
     if metadata is None:
         report.metadata = state.metadata_state
-    elif reason:
+    elif state.reason:
         report.metadata = "present but stale"
     if not report.needed:
         for entry in (metadata or {}).get("topics_with_message_count") or []:
             with contextlib.suppress(KeyError, TypeError, ValueError):
                 report.messages[entry["topic_metadata"]["name"]] = int(entry["message_count"])
         return report
-    if state.recorder is not None:
-        raise BagInUseError(bag, f"still being recorded by process {state.recorder}; stop it first")
+    if state.recorder is not None and not (force and state.recorder_unconfirmed):
+        raise BagInUseError(
+            bag, f"still being recorded by process {state.recorder}; stop it first"
+            + (" (or --force if that process is not its recorder)"
+               if state.recorder_unconfirmed else "")
+        )
     state.refuse_if_not_mcap()  # fail before touching anything if a file is not MCAP at all
 
     if output is not None:
@@ -488,6 +459,23 @@ def repair_state(
         ) from err
     log.info("%s", report)
     return report
+
+
+def damage_reason(state: BagState) -> str:
+    """Why a finished MCAP bag needs repair although it has its footer and metadata, or ""."""
+    if state.storage != "mcap" or state.reason:
+        return ""
+    problems = []
+    for path in state.files:
+        check = check_file(path)
+        if check.index_problem:
+            problems.append(f"{path.name}: {check.index_problem}")
+        elif check.damaged:
+            lost = sum(sum(d.messages.values()) for d in check.damaged)
+            problems.append(f"{path.name}: {len(check.damaged)} of {check.chunks} chunks "
+                            f"damaged ({lost} messages by the index; first: "
+                            f"{check.damaged[0].reason} at offset {check.damaged[0].offset})")
+    return "finished bag with damage: " + "; ".join(problems) if problems else ""
 
 
 def _listing(bag: Path, limit: int = 5) -> str:

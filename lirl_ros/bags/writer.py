@@ -4,7 +4,8 @@ rosbags' MCAP writer keeps every message in an in-memory chunk until the chunk p
 and writes the summary only on close, so a SIGKILLed recorder would lose everything since the
 last full chunk. This wrapper closes the pending chunk and flushes the file on a fixed interval
 (a background thread), bounding what a crash can lose to ``flush_interval`` seconds; repair.py
-recovers the complete chunks of a file that never got its footer. While the bag is open its
+recovers the complete chunks of a file that never got its footer. Every chunk carries its
+CRC32 (chunks.enable_chunk_crcs), so damage inside a finished bag is detected when read. While the bag is open its
 directory holds the recording lock (layout.LOCK_NAME), so nobody repairs it under our feet.
 """
 
@@ -20,6 +21,7 @@ from typing import TYPE_CHECKING, Self
 
 from rosbags.rosbag2 import Writer, WriterError
 
+from .chunks import enable_chunk_crcs
 from .errors import BagError
 from .layout import METADATA_NAME, clear_lock, fsync_path, rosbag2_writer, write_lock
 from .qos import QosSpec, to_qos_list
@@ -42,7 +44,7 @@ class FlushInfo:
 
 def _check_mcap_internals(storage: object) -> None:
     """Fail loudly if rosbags' McapWriter no longer has the members flushing relies on."""
-    for name in ("chunk", "close_chunk", "bio"):
+    for name in ("chunk", "chunks", "close_chunk", "bio"):
         if not hasattr(storage, name):
             raise BagError(
                 getattr(storage, "path", "?"),
@@ -106,6 +108,7 @@ class BagWriter:
             except (WriterError, OSError) as err:
                 raise BagError(self.path, f"cannot create bag: {err}") from err
             _check_mcap_internals(writer.storage)
+            enable_chunk_crcs(writer.storage)  # rosbags writes 0: corruption would go unseen
             write_lock(self.path)
             self._writer = writer
         if self.flush_interval:
