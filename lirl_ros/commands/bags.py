@@ -73,7 +73,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     offline.add_argument("--out", type=Path, default=None,
                          help="where evd.csv, evd.png and reward.npy go "
                          "(default out/replay-<bag name>)")
-    offline.add_argument("--no-plot", action="store_true", help="skip evd.png")
+    offline.add_argument("--no-plot", action="store_true", help="skip the figures")
+    maps = replay.add_argument_group("offline replay of map worlds (--offline --world map)")
+    maps.add_argument("--world", choices=["objectworld", "map"], default="objectworld",
+                      help="where the world comes from: ObjectWorld messages (default) or a "
+                      "map (nav_msgs/OccupancyGrid) with feature layers")
+    maps.add_argument("--map-topic", default="/map", help="the map's topic (default /map)")
+    maps.add_argument("--feature-topics", nargs="*", default=[], metavar="TOPIC",
+                      help="OccupancyGrid layers of the map's geometry (value / 100)")
+    maps.add_argument("--path-topic", action="append", default=[], metavar="TOPIC=PROFICIENCY",
+                      help="a nav_msgs/Path topic of drives and their proficiency, e.g. "
+                      "/good_drives=1.0 (repeatable); PathDemonstration topics are used anyway")
+    maps.add_argument("--determinism", type=float, default=0.7)
+    maps.add_argument("--discount", type=float, default=0.9)
+    maps.add_argument("--occupied-threshold", type=int, default=65)
+    maps.add_argument("--unknown-is-free", action="store_true")
+    maps.add_argument("--min-path-steps", type=int, default=2,
+                      help="shorter pieces of a cut drive are dropped (default 2)")
     replay.set_defaults(handler=cmd_replay)
 
 
@@ -135,23 +151,47 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return run_replay(args, prog="lirl")
 
 
+def _path_topics(pairs: list[str]) -> dict[str, float]:
+    """--path-topic TOPIC=PROFICIENCY pairs, proficiencies in [-1, 1]."""
+    topics: dict[str, float] = {}
+    for pair in pairs:
+        topic, sep, text = pair.rpartition("=")
+        try:
+            proficiency = float(text)
+        except ValueError:
+            proficiency = float("nan")
+        if not sep or not topic or not -1.0 <= proficiency <= 1.0:
+            raise CommandError(f"--path-topic expects TOPIC=PROFICIENCY with a proficiency in "
+                               f"[-1, 1], got {pair!r}")
+        topics[topic] = proficiency
+    return topics
+
+
 def _replay_offline(args: argparse.Namespace) -> int:
     from lirl_ros.bags import BagError
+    from lirl_ros.core.mapinput import MapSpec
     from lirl_ros.runs.replay_offline import (
         EvdRow,
         OfflineOptions,
         OfflineReplayError,
         replay_offline,
-        write_csv,
-        write_plot,
+        write_outputs,
     )
 
     if args.clock or args.keep_alive:
         raise CommandError("--clock and --keep-alive apply to DDS replay, not --offline")
+    if args.world != "map" and (args.feature_topics or args.path_topic):
+        raise CommandError("--feature-topics and --path-topic need --world map")
+    if not 0.0 <= args.determinism <= 1.0 or not 0.0 <= args.discount < 1.0:
+        raise CommandError("--determinism must lie in [0, 1] and --discount in [0, 1)")
     options = OfflineOptions(
         algorithm=args.algorithm, options=fit_options(args.option, args.algorithm), seed=args.seed,
         warm_start=not args.no_warm_start, topics=args.topics,
         refit_every=0 if args.no_refit else args.refit_every, final_refit=not args.no_refit,
+        world=args.world, map_topic=args.map_topic,
+        feature_topics=tuple(args.feature_topics), path_topics=_path_topics(args.path_topic),
+        map_spec=MapSpec((), args.determinism, args.discount, args.occupied_threshold,
+                         args.unknown_is_free, max(1, args.min_path_steps)),
     )
     progress = args.progress is not False
 
@@ -176,19 +216,7 @@ def _replay_offline(args: argparse.Namespace) -> int:
     if bag_name.endswith(".mcap"):
         bag_name = Path(args.bag).resolve().parent.name
     out = args.out or Path("out") / f"replay-{bag_name}"
-    out.mkdir(parents=True, exist_ok=True)
-    written = [write_csv(result.rows, out / "evd.csv")]
-    if result.reward is not None:
-        import numpy as np
-
-        np.save(out / "reward.npy", result.reward)
-        written.append(out / "reward.npy")
-    if not args.no_plot and any(r.ok for r in result.rows):
-        written.append(write_plot(
-            result.rows, out / "evd.png", label=args.algorithm,
-            title=f"offline replay of {bag_name}: EVD against demonstrations",
-            zero_reward_evd=result.zero_reward_evd,
-        ))
+    written = write_outputs(result, out, args.algorithm, bag_name, plots=not args.no_plot)
     print(result.summary())
     for path in written:
         print(f"wrote {path}")

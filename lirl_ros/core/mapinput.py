@@ -17,8 +17,9 @@ import numpy as np
 
 from . import messages
 from .mapworld import MapWorld, layer_from_occupancy
+from .world import GridGeometry
 
-__all__ = ["Assembly", "MapAssembler", "MapSpec", "layer_to_grid", "quantised"]
+__all__ = ["Assembly", "MapAssembler", "MapSpec", "layer_name", "layer_to_grid", "quantised"]
 
 
 def layer_to_grid(values: np.ndarray) -> np.ndarray:
@@ -29,15 +30,26 @@ def layer_to_grid(values: np.ndarray) -> np.ndarray:
 
 
 def quantised(world: MapWorld) -> MapWorld:
-    """The world a receiver of its map and layer messages rebuilds (layers at 1/100 steps):
-    a publisher uses it so its world_id, features and truth are what learners see."""
+    """The world a receiver of its map and layer messages rebuilds (layers at 1/100 steps,
+    the resolution as MapMetaData's float32 carries it): a publisher uses it so its world_id,
+    features and truth are what learners see."""
     layers = {name: layer_from_occupancy(layer_to_grid(values))
               for name, values in (world.layers or {}).items()}
-    return MapWorld(world.geometry, np.asarray(world.occupancy, dtype=np.int64), layers,
+    g = world.geometry
+    geometry = GridGeometry(g.width, g.height, float(np.float32(g.resolution)), g.origin)
+    return MapWorld(geometry, np.asarray(world.occupancy, dtype=np.int64), layers,
                     determinism=world.determinism, discount=world.discount,
                     occupied_threshold=world.occupied_threshold,
                     unknown_is_free=world.unknown_is_free, distance_bins=world.distance_bins,
                     true_reward=world.true_reward)
+
+
+def layer_name(topic: str, topics: tuple[str, ...] = ()) -> str:
+    """A layer's feature name from its topic: the last part ('map_layers/roughness' ->
+    'roughness'), or the whole topic where two layers' last parts agree."""
+    short = topic.rstrip("/").rsplit("/", 1)[-1] or topic
+    clashes = [t for t in topics if t.rstrip("/").rsplit("/", 1)[-1] == short]
+    return topic if len(clashes) > 1 else short
 
 
 @dataclass(frozen=True)
@@ -57,7 +69,8 @@ class MapSpec:
         """The MapWorld of a map and its layers (ValueError if they do not make one)."""
         return MapWorld(
             grid.geometry, grid.values.astype(np.int64),
-            {name: layer_from_occupancy(layers[name].values) for name in self.layers},
+            {layer_name(name, self.layers): layer_from_occupancy(layers[name].values)
+             for name in self.layers},
             determinism=self.determinism, discount=self.discount,
             occupied_threshold=self.occupied_threshold, unknown_is_free=self.unknown_is_free,
             true_reward=true_reward,

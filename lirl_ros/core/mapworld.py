@@ -322,7 +322,8 @@ def map_world_id(world: MapWorld) -> str:
 
     Deterministic across processes; the true reward is not part of it, so a learner that
     rebuilds the world from the map alone agrees on the id with the simulator that holds the
-    truth.
+    truth. Layers count by content and order, not by name: the same layers published under
+    other topic names are the same problem.
     """
     g = world.geometry
     digest = hashlib.sha256()
@@ -333,8 +334,8 @@ def map_world_id(world: MapWorld) -> str:
         f"{world.distance_bins}|".encode()
     )
     digest.update(np.ascontiguousarray(world.occupancy, dtype="<i2").tobytes())
-    for name, values in world.layers.items():
-        digest.update(f"|{name}|".encode())
+    for values in world.layers.values():
+        digest.update(b"|layer|")
         canonical = np.where(np.isnan(values), np.nan, values)  # one NaN bit pattern
         digest.update(np.ascontiguousarray(canonical, dtype="<f8").tobytes())
     return f"map{g.width}x{g.height}-{digest.hexdigest()[:12]}"

@@ -36,10 +36,14 @@ from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from lirl_ros.bags import OBJECT_WORLD, BagError, TopicQos
+from lirl_ros.bags import OBJECT_WORLD, OCCUPANCY_GRID, REWARD_GRID, BagError, TopicQos
 from lirl_ros.bags.playback import OpenedBag, Pacer, open_for_replay
 from lirl_ros.nodes.recorder import KNOWN_TOPICS, message_class
 from lirl_ros.nodes.replay_options import add_replay_arguments
+
+#: Types whose topics are state, not a stream (worlds, maps and layers, reward grids): played
+#: latched, as their publishers offer them, even from a bag without QoS metadata.
+LATCHED_TYPES = frozenset({OBJECT_WORLD, OCCUPANCY_GRID, REWARD_GRID})
 
 __all__ = ["BagPlayer", "ReplayReport", "add_replay_arguments", "main", "player_from_args"]
 
@@ -196,7 +200,7 @@ class BagPlayer:
                 continue
             name = self.remap.get(topic, topic)
             package = known.get(node.resolve_topic_name(name))
-            latched = name in self.latched or summary.msgtype == OBJECT_WORLD or (
+            latched = name in self.latched or summary.msgtype in LATCHED_TYPES or (
                 package is not None
                 and package.offered.durability == DurabilityPolicy.TRANSIENT_LOCAL)
             recorded = None if name in self.latched else reader.offered_qos(topic)

@@ -9,7 +9,10 @@ each world, never on a clock, so the same bag and options give the same reward b
 
 Topics are recognised by message type, not by name, so bags written by other tools replay too:
 ObjectWorld messages set the world, RewardGrid messages whose source is "true" (or on the true
-reward topic) give the true reward for EVD, Demonstration messages are learned from.
+reward topic) give the true reward for EVD, Demonstration messages are learned from. With
+``world="map"`` the world is the map (``map_topic``, nav_msgs/OccupancyGrid) with the layers on
+``feature_topics``, and drives come from nav_msgs/Path topics with a proficiency each
+(``path_topics``) and from every PathDemonstration topic.
 """
 
 from __future__ import annotations
@@ -17,18 +20,28 @@ from __future__ import annotations
 import csv
 from collections import Counter
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from lirl_ros.bags import DEMONSTRATION, OBJECT_WORLD, REWARD_GRID, BagError
+from lirl_ros.bags import (
+    DEMONSTRATION,
+    NAV_PATH,
+    OBJECT_WORLD,
+    OCCUPANCY_GRID,
+    PATH_DEMONSTRATION,
+    REWARD_GRID,
+    BagError,
+)
 from lirl_ros.bags.playback import open_for_replay
 from lirl_ros.core import evd
+from lirl_ros.core.mapinput import MapSpec
 from lirl_ros.core.online import OnlineLearner, RefitReport
+from lirl_ros.core.world import start_distribution
 from lirl_ros.nodes.qos import TRUE_REWARD_TOPIC
-from lirl_ros.runs.outputs import format_number
+from lirl_ros.runs.outputs import format_number, write_json
 
 __all__ = [
     "EvdRow",
@@ -37,6 +50,7 @@ __all__ = [
     "OfflineResult",
     "replay_offline",
     "write_csv",
+    "write_outputs",
     "write_plot",
 ]
 
@@ -61,6 +75,19 @@ class OfflineOptions:
     refit_every: int = 16  # accepted demonstrations between refits; 0 = only at the end
     final_refit: bool = True  # False with refit_every 0: only count (ingestion benchmarks)
     topics: Sequence[str] | None = None  # restrict to these topics (default: all)
+    world: str = "objectworld"  # or "map": the world from map_topic and feature_topics
+    map_topic: str = "/map"
+    feature_topics: tuple[str, ...] = ()
+    path_topics: dict[str, float] = field(default_factory=dict)  # Path topic -> proficiency
+    map_spec: MapSpec = field(default_factory=MapSpec)  # the motion model (its layers unused)
+
+    def learner_map_spec(self) -> MapSpec | None:
+        """The MapSpec the learner runs with: the motion model with this replay's layers."""
+        if self.world != "map":
+            return None
+        spec = self.map_spec
+        return MapSpec(tuple(self.feature_topics), spec.determinism, spec.discount,
+                       spec.occupied_threshold, spec.unknown_is_free, spec.min_steps)
 
 
 @dataclass(frozen=True)
@@ -105,6 +132,10 @@ class OfflineResult:
     note: str = ""
     zero_reward_evd: float = float("nan")  # the EVD of learning nothing, for scale
     learner: OnlineLearner | None = None
+    world: Any = None  # the last world (a World)
+    variance: np.ndarray | None = None
+    true_reward: np.ndarray | None = None
+    path_cuts: dict[str, int] = field(default_factory=dict)  # why parts of drives were cut
 
     @property
     def rejected_total(self) -> int:
@@ -120,6 +151,9 @@ class OfflineResult:
             lines.append(f"  last rejection: {self.last_rejection}")
         lines += [f"  unreadable messages on {t}: {n}" for t, n in sorted(self.unreadable.items())]
         lines += [f"  unusable world: {why}" for why in self.bad_worlds]
+        if self.path_cuts:
+            cuts = ", ".join(f"{n} {reason}" for reason, n in sorted(self.path_cuts.items()))
+            lines.append(f"  drives cut: {cuts}")
         good = [r for r in self.rows if r.ok]
         if good:
             last = good[-1]
@@ -148,7 +182,8 @@ class ReplayLoop:
             self.learner = OnlineLearner(algorithm=options.algorithm, seed=options.seed,
                                          options=dict(options.options),
                                          warm_start=options.warm_start,
-                                         on_world_change=lambda _: self.finish_world())
+                                         on_world_change=lambda _: self.finish_world(),
+                                         map_spec=options.learner_map_spec())
         except ValueError as error:
             raise OfflineReplayError(str(error)) from error
         result.learner = self.learner
@@ -162,6 +197,25 @@ class ReplayLoop:
 
     def true_reward(self, msg: Any) -> None:
         self.learner.receive_true_reward(msg)
+
+    def map(self, msg: Any) -> None:
+        self._world_update(self.learner.receive_map(msg))
+
+    def layer(self, name: str, msg: Any) -> None:
+        self._world_update(self.learner.receive_layer(name, msg))
+
+    def _world_update(self, update: Any) -> None:
+        if update.new:
+            self.result.worlds.append(self.learner.world_id)
+            self.refit_if_due()
+
+    def path(self, msg: Any, proficiency: float, topic: str) -> None:
+        if self.learner.receive_path(msg, proficiency, topic) is None:
+            self.refit_if_due()
+
+    def path_demonstration(self, msg: Any) -> None:
+        if self.learner.receive_path_demonstration(msg) is None:
+            self.refit_if_due()
 
     def demonstration(self, msg: Any) -> None:
         if self.learner.receive_demonstration(msg) is None:
@@ -201,9 +255,14 @@ class ReplayLoop:
         result.reward = None if learner.reward is None else learner.reward.copy()
         proficiencies, counts = learner.demonstrations_by_proficiency()
         result.by_proficiency = {float(p): int(n) for p, n in zip(proficiencies, counts)}
+        result.world = learner.world
+        result.variance = None if learner.variance is None else learner.variance.copy()
+        result.true_reward = learner.true_reward
+        result.path_cuts = dict(learner.path_cuts)
         if learner.world is not None and learner.true_reward is not None:
             result.zero_reward_evd = float(evd(learner.world.mdp, learner.true_reward,
-                                               np.zeros(learner.world.n_states)))
+                                               np.zeros(learner.world.n_states),
+                                               start=start_distribution(learner.world)))
 
 
 def replay_offline(
@@ -232,21 +291,10 @@ def replay_offline(
             if missing:
                 raise BagError(opened.path, f"topics not in the bag: {', '.join(missing)}")
             topics = {t: s for t, s in topics.items() if t in set(options.topics)}
-        used = {DEMONSTRATION, OBJECT_WORLD, REWARD_GRID}
-        result.ignored_topics = {t: s.msgtype for t, s in topics.items() if s.msgtype not in used}
-        wanted = [t for t, s in topics.items() if s.msgtype in used]
-        worlds = [t for t in wanted if topics[t].msgtype == OBJECT_WORLD]
-        demos = [t for t in wanted if topics[t].msgtype == DEMONSTRATION]
-        have = ", ".join(f"{t} ({s.msgtype})" for t, s in topics.items()) or "no topics"
-        if not any(topics[t].count for t in worlds):
-            raise OfflineReplayError(
-                f"{opened.path}: no {OBJECT_WORLD} message; offline replay takes the world from "
-                f"the bag (it has {have})"
-            )
-        if not any(topics[t].count for t in demos):
-            raise OfflineReplayError(
-                f"{opened.path}: no {DEMONSTRATION} message to learn from (it has {have})"
-            )
+        routes = _routes(opened.path, topics, options)
+        result.ignored_topics = {t: s.msgtype for t, s in topics.items() if t not in routes}
+        wanted = list(routes)
+        learned = [t for t in wanted if routes[t] in LEARNED]
         for t in wanted:
             if topics[t].problem:
                 result.unreadable[t] = topics[t].count
@@ -255,20 +303,31 @@ def replay_offline(
         if progress:
             from tqdm import tqdm
 
-            bar = tqdm(total=sum(topics[t].count for t in demos), unit="demo", desc="replay",
+            bar = tqdm(total=sum(topics[t].count for t in learned), unit="demo", desc="replay",
                        leave=False, disable=None)  # None: off when stderr is no terminal
             replay.on_refit = _with_bar(bar, on_refit)
         try:
             for message in reader.messages(wanted):
-                if message.msgtype == DEMONSTRATION:
+                route = routes[message.topic]
+                if route in LEARNED:
                     result.demonstrations_seen += 1
                     if bar is not None:
                         bar.update(1)
+                if route == "demo":
                     replay.demonstration(message.msg)
-                elif message.msgtype == OBJECT_WORLD:
+                elif route == "world":
                     replay.world(message.msg)
-                elif _is_truth(message.topic, message.msg):
-                    replay.true_reward(message.msg)
+                elif route == "reward":
+                    if _is_truth(message.topic, message.msg):
+                        replay.true_reward(message.msg)
+                elif route == "map":
+                    replay.map(message.msg)
+                elif route == "layer":
+                    replay.layer(message.topic, message.msg)
+                elif route == "path":
+                    replay.path(message.msg, options.path_topics[message.topic], message.topic)
+                elif route == "path_demo":
+                    replay.path_demonstration(message.msg)
         finally:
             if bar is not None:
                 bar.close()
@@ -278,12 +337,53 @@ def replay_offline(
     result.bad_worlds = list(learner.unusable_worlds)
     if learner.world is None:
         reasons = "; ".join(result.bad_worlds) or "none could be used"
-        raise OfflineReplayError(f"{result.bag}: no usable {OBJECT_WORLD} message ({reasons})")
+        what = (f"map on {options.map_topic} with its layers" if options.world == "map"
+                else f"{OBJECT_WORLD} message")
+        raise OfflineReplayError(f"{result.bag}: no usable {what} ({reasons})")
     replay.finish_world()
     result.rejected = Counter(learner.rejected)
     result.last_rejection = learner.last_rejection
     result.accepted = sum(result.by_proficiency.values())
     return result
+
+
+#: Routes whose messages are demonstrations (counted, on the progress bar).
+LEARNED = ("demo", "path", "path_demo")
+
+
+def _routes(bag: Path, topics: dict[str, Any], options: OfflineOptions) -> dict[str, str]:
+    """What each topic of the bag is for in this replay; errors name what is missing."""
+    have = ", ".join(f"{t} ({s.msgtype})" for t, s in topics.items()) or "no topics"
+    routes: dict[str, str] = {}
+    for topic, summary in topics.items():
+        kind = {DEMONSTRATION: "demo", REWARD_GRID: "reward",
+                PATH_DEMONSTRATION: "path_demo"}.get(summary.msgtype)
+        if options.world != "map" and summary.msgtype == OBJECT_WORLD:
+            kind = "world"
+        if kind is not None:
+            routes[topic] = kind
+    if options.world == "map":
+        named = {options.map_topic: ("map", OCCUPANCY_GRID)}
+        named.update({t: ("layer", OCCUPANCY_GRID) for t in options.feature_topics})
+        named.update({t: ("path", NAV_PATH) for t in options.path_topics})
+        for topic, (kind, msgtype) in named.items():
+            if topic not in topics:
+                raise BagError(bag, f"{kind} topic {topic} is not in the bag (it has {have})")
+            if topics[topic].msgtype != msgtype:
+                raise BagError(bag, f"{kind} topic {topic} holds {topics[topic].msgtype}, "
+                               f"not {msgtype}")
+            routes[topic] = kind
+        if not topics[options.map_topic].count:
+            raise OfflineReplayError(f"{bag}: no map message on {options.map_topic}")
+    elif not any(topics[t].count for t, k in routes.items() if k == "world"):
+        raise OfflineReplayError(
+            f"{bag}: no {OBJECT_WORLD} message; offline replay takes the world from the bag "
+            f"(it has {have})"
+        )
+    if not any(topics[t].count for t, k in routes.items() if k in LEARNED):
+        raise OfflineReplayError(f"{bag}: nothing to learn from: no demonstration, drive or "
+                                 f"path topic with messages (it has {have})")
+    return routes
 
 
 def _with_bar(bar: Any, then: Callable[[EvdRow], None] | None) -> Callable[[EvdRow], None]:
@@ -318,3 +418,43 @@ def write_plot(rows: Sequence[EvdRow], path: Path, label: str, title: str,
     xs, ys = [r.demonstrations for r in good], [r.evd for r in good]
     figure = plots.plot_evd_curve(xs, ys, zero_reward_evd, label=label, title=title)
     return plots.save(figure, path)
+
+
+def write_outputs(result: OfflineResult, out: Path, label: str, bag_name: str,
+                  plots: bool = True) -> list[Path]:
+    """evd.csv, reward.npy (row-major, y * width + x), variance.npy, summary.json, and the
+    figures: evd.png and, with a known truth, reward.png (learned beside true)."""
+    out.mkdir(parents=True, exist_ok=True)
+    written = [write_csv(result.rows, out / "evd.csv")]
+    if result.reward is not None:
+        written.append(out / "reward.npy")
+        np.save(written[-1], result.reward)
+    if result.variance is not None:
+        written.append(out / "variance.npy")
+        np.save(written[-1], result.variance)
+    good = [r for r in result.rows if r.ok]
+    written.append(write_json({
+        "bag": str(result.bag), "world_id": result.world_id,
+        "demonstrations_seen": result.demonstrations_seen, "accepted": result.accepted,
+        "by_proficiency": {f"{p:g}": n for p, n in result.by_proficiency.items()},
+        "rejected": dict(result.rejected), "drives_cut": result.path_cuts,
+        "unreadable": result.unreadable, "refits": len(good),
+        "final_evd": good[-1].evd if good else None,
+        "zero_reward_evd": result.zero_reward_evd,
+        "rows": [asdict(r) for r in result.rows],
+    }, out / "summary.json"))
+    if plots and good:
+        written.append(write_plot(
+            result.rows, out / "evd.png", label=label,
+            title=f"offline replay of {bag_name}: EVD against demonstrations",
+            zero_reward_evd=result.zero_reward_evd,
+        ))
+    if plots and result.reward is not None and result.true_reward is not None:
+        from lirl_ros.runs import plots as figures
+
+        figure = figures.plot_reward_comparison(
+            result.reward, result.true_reward, result.world,
+            title=f"offline replay of {bag_name}: EVD {format_number(good[-1].evd if good else None)}",
+            learned_title=f"learned reward ({label})")
+        written.append(figures.save(figure, out / "reward.png"))
+    return written
