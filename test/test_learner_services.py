@@ -1,0 +1,95 @@
+"""The learner's services from a client over DDS: ~/refit, ~/save (files `lirl evd` reads),
+~/reset; and a namespaced learner keeps to its namespace."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy", reason="needs the ROS 2 wheels (scripts/bootstrap.sh)")
+
+from lirl_interfaces.msg import Demonstration as DemonstrationMsg  # noqa: E402
+from lirl_interfaces.msg import ObjectWorld as ObjectWorldMsg  # noqa: E402
+from lirl_interfaces.srv import SaveReward  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+from test_nodes_helpers import Spinner, wait_for  # noqa: E402
+
+from lirl_ros.cli import main as lirl  # noqa: E402
+from lirl_ros.core import ObjectWorld, sample_demonstrations  # noqa: E402
+from lirl_ros.nodes import convert, qos  # noqa: E402
+from lirl_ros.nodes.learner import Learner  # noqa: E402
+
+
+def call(node, client, request, timeout: float = 60.0):
+    assert client.wait_for_service(timeout_sec=10.0), f"{client.srv_name} never appeared"
+    future = client.call_async(request)
+    assert wait_for(future.done, timeout), f"{client.srv_name} did not answer"
+    return future.result()
+
+
+def publish_problem(node, world: ObjectWorld, count: int) -> None:
+    world_pub = node.create_publisher(ObjectWorldMsg, qos.WORLD_TOPIC, qos.LATCHED)
+    demo_pub = node.create_publisher(DemonstrationMsg, qos.DEMONSTRATIONS_TOPIC,
+                                     qos.DEMONSTRATIONS_PUBLISHER)
+    world_pub.publish(convert.world_to_msg(world))
+    demos = sample_demonstrations(world.mdp, world.true_reward, count, 8, 1.0, rng=3)
+    for i, demo in enumerate(demos):
+        demo_pub.publish(convert.demonstration_to_msg(demo.states, demo.actions, 1.0,
+                                                      world.world_id, "probe", i))
+
+
+def test_refit_save_and_reset_from_a_client(rclpy_context, tmp_path, capsys):
+    world = ObjectWorld.generate(8, 2, 1)
+    learner = Learner(context=rclpy_context, parameter_overrides=[
+        Parameter("options", value="scheme=single"), Parameter("refit_every_n", value=0),
+        Parameter("refit_period", value=0.0)])
+    probe = rclpy.create_node("probe", context=rclpy_context)
+    refit = probe.create_client(Trigger, "/learner/refit")
+    save = probe.create_client(SaveReward, "/learner/save")
+    reset = probe.create_client(Trigger, "/learner/reset")
+    with Spinner(rclpy_context, learner, probe, threads=3):
+        answer = call(probe, refit, Trigger.Request())
+        assert not answer.success and "no world" in answer.message
+        answer = call(probe, save, SaveReward.Request(path=str(tmp_path / "early")))
+        assert not answer.success and "no reward yet" in answer.message
+        publish_problem(probe, world, 12)
+        assert wait_for(lambda: learner.core.n_demonstrations == 12, 15.0)
+        answer = call(probe, refit, Trigger.Request())
+        assert answer.success, answer.message
+        assert "12 demonstrations" in answer.message and learner.last_report.ok
+        learned_evd = learner.last_report.evd
+        out = tmp_path / "saved"
+        answer = call(probe, save, SaveReward.Request(path=str(out)))
+        assert answer.success, answer.message
+        assert {p.rsplit("/", 1)[-1] for p in answer.files} == {
+            "reward.npy", "variance.npy", "world.npz", "summary.json"}
+        np.testing.assert_array_equal(np.load(out / "reward.npy"), learner.core.reward)
+        answer = call(probe, save, SaveReward.Request(path=str(out)))  # never overwrites
+        assert not answer.success and "not an empty directory" in answer.message
+        answer = call(probe, reset, Trigger.Request())
+        assert answer.success and "forgot 12" in answer.message
+        assert learner.core.n_demonstrations == 0 and learner.core.reward is None
+    capsys.readouterr()
+    # what ~/save wrote is what `lirl evd` reads
+    assert lirl(["evd", "--world", str(out / "world.npz"), "--reward",
+                 str(out / "reward.npy")]) == 0
+    assert float(capsys.readouterr().out) == pytest.approx(learned_evd, abs=1e-9)
+
+
+def test_a_namespaced_learner_hears_only_its_namespace(rclpy_context):
+    world = ObjectWorld.generate(8, 2, 2)
+    here = Learner(context=rclpy_context, namespace="/robot1", parameter_overrides=[
+        Parameter("refit_every_n", value=0), Parameter("refit_period", value=0.0)])
+    probe = rclpy.create_node("probe", context=rclpy_context, namespace="/robot2")
+    with Spinner(rclpy_context, here, probe, threads=2):
+        publish_problem(probe, world, 5)  # into /robot2: not for /robot1's learner
+        elsewhere = rclpy.create_node("probe1", context=rclpy_context, namespace="/robot1")
+        assert not wait_for(lambda: here.core.world is not None, 2.0)
+        publish_problem(elsewhere, world, 4)
+        assert wait_for(lambda: here.core.n_demonstrations == 4, 15.0)
+        names = dict(here.get_topic_names_and_types())
+        assert "/robot1/lirl/status" in names and "/robot1/demonstrations" in names
+        services = {name for name, _ in here.get_service_names_and_types()}
+        assert {"/robot1/learner/refit", "/robot1/learner/save",
+                "/robot1/learner/reset"} <= services
