@@ -1,0 +1,337 @@
+"""driver: a simulated robot driver of a known proficiency on a map world, logging its drives.
+
+Parameters:
+  proficiency (double, 1.0, in [-1, 1]): 1 a good driver, -1 one that optimises the inverted
+      reward, 0 random.
+  rate (double, 2.0 drives/s), length (int, 40 steps per drive), count (int, 0 = unlimited,
+      per map), seed (int, 0), id (string, "" = the node's name).
+  noise (double, 0.25 cells): uniform offset of each pose from its cell centre, per axis.
+  step_period (double, 0.2 s): the drive's time per step; pose stamps follow it.
+  mode ("path" | "path_demonstration"): "path" publishes each drive as nav_msgs/Path on
+      `drives` (remap it per driver; a learner gives that topic a proficiency);
+      "path_demonstration" publishes lirl_interfaces/PathDemonstration on path_demonstrations
+      (carrying proficiency, demonstrator_id and sequence).
+  layers (string[], map_layers/roughness, map_layers/preferred_lane): the map's layer topics,
+      in the simulator's order (they define the world, as the learner's feature_topics do).
+  determinism (0.7), discount (0.9), occupied_threshold (65): the motion model, read-only;
+      they must match the simulator's for the true reward's world_id to match.
+Subscribes map, the layers and map_sim/true_reward (latched). Publishes the drives (RELIABLE
+KeepLast(1000)) and every drive again on ~/path (nav_msgs/Path, for viewers) in both modes.
+
+The model is the paper's: sample_demonstrations on the received true reward (a proficiency-l
+driver follows the soft-optimal policy of sin(pi l / 2) r, one soft-Bellman solve per map and
+proficiency), starting on free cells; MapWorld.states_to_poses turns each state sequence into
+a log with sub-cell noise, irregular spacing and yaw, stamped from the publish time, one
+step_period per step. A new map (or seed) restarts the sequence: the same map and seed always
+give the same drives.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import deque
+from typing import Any
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from lirl_interfaces.msg import PathDemonstration, RewardGrid
+from nav_msgs.msg import OccupancyGrid, Path
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.time import Time as RclpyTime
+from rclpy.timer import Timer
+
+from lirl_ros.core import Demonstration, sample_demonstrations
+from lirl_ros.core.demos import demonstrator_policy
+from lirl_ros.core.mapinput import Assembly, MapAssembler, MapSpec
+from lirl_ros.core.mapworld import MapWorld, positions_to_cells
+from lirl_ros.core.messages import reward_from_msg
+from lirl_ros.core.world import start_distribution
+from lirl_ros.nodes import convert, qos
+from lirl_ros.nodes.map_sim import LAYER_TOPICS
+from lirl_ros.nodes.params import INT32_MAX, declare, value
+from lirl_ros.nodes.runner import run_node
+
+__all__ = ["DRIVES_TOPIC", "Driver", "main", "main_bad", "main_good", "pose_steps"]
+
+#: Where a driver in "path" mode publishes (relative; remap per driver, e.g. drives:=drives/good).
+DRIVES_TOPIC = "drives"
+VIEWER_TOPIC = "~/path"
+MODES = ("path", "path_demonstration")
+#: Drives sampled per batch (the policy is solved once per map and proficiency).
+BLOCK = 32
+MIN_RATE, MAX_RATE = 0.001, 10000.0
+MAX_LENGTH = 10_000
+LOG_THROTTLE = 5.0
+
+
+def pose_steps(states: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """The step of the state sequence each logged pose belongs to (non-decreasing).
+
+    states_to_poses keeps the order, repeats a pose within its cell and skips some middle
+    cells, so walking forward to the next step in the pose's cell recovers each pose's step.
+    """
+    steps = np.empty(len(cells), dtype=np.int64)
+    step = 0
+    for i, cell in enumerate(cells):
+        if states[step] != cell:
+            later = np.flatnonzero(states[step + 1:] == cell)
+            step = step + 1 + int(later[0]) if later.size else step
+        steps[i] = step
+    return steps
+
+
+def pose_stamps_ns(steps: np.ndarray, start_ns: int, step_period: float) -> np.ndarray:
+    """Stamps from start_ns: each step's poses spread evenly over that step's time."""
+    period_ns = int(round(step_period * 1e9))
+    _, first, counts = np.unique(steps, return_index=True, return_counts=True)
+    within = np.arange(len(steps)) - np.repeat(first, counts)
+    share = np.repeat(counts, counts)
+    return start_ns + steps * period_ns + (within * period_ns) // share
+
+
+class Driver(Node):
+    """Publishes `rate` drives a second on the current map until `count` are out."""
+
+    def __init__(
+        self, node_name: str = "driver", default_proficiency: float = 1.0, **kwargs: Any
+    ) -> None:
+        super().__init__(node_name, **kwargs)
+        declare(self, "proficiency", float(default_proficiency),
+                "driver proficiency: 1 good, -1 optimises the inverted reward, 0 random",
+                low=-1.0, high=1.0)
+        declare(self, "rate", 2.0, "drives per second", low=MIN_RATE, high=MAX_RATE)
+        declare(self, "length", 40, "steps per drive", low=2, high=MAX_LENGTH)
+        declare(self, "count", 0, "drives per map, then stop (0 = unlimited)",
+                low=0, high=INT32_MAX)
+        declare(self, "seed", 0, "random seed (>= 0); the sequence restarts from it on every "
+                "new map", low=0, high=2**63 - 1)
+        declare(self, "id", "", "demonstrator_id of the drives ('' = node name)")
+        declare(self, "noise", 0.25, "pose offset from the cell centre, cells per axis",
+                low=0.0, high=0.49)
+        declare(self, "step_period", 0.2, "seconds of drive time per step (pose stamps)",
+                low=1e-6, high=3600.0)
+        mode = declare(self, "mode", "path", "'path': nav_msgs/Path on drives; "
+                       "'path_demonstration': PathDemonstration on path_demonstrations",
+                       read_only=True)
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        layers = declare(self, "layers", list(LAYER_TOPICS), "the map's layer topics, in the "
+                         "simulator's order", read_only=True)
+        determinism = declare(self, "determinism", 0.7, "probability of the intended move "
+                              "(the simulator's)", low=0.0, high=1.0, read_only=True)
+        discount = declare(self, "discount", 0.9, "discount factor (the simulator's)",
+                           low=0.0, high=0.999999, read_only=True)
+        threshold = declare(self, "occupied_threshold", 65, "occupancy from which a cell is "
+                            "blocked", low=0, high=101, read_only=True)
+        layers = [str(t) for t in layers if str(t)]
+        if len(set(layers)) != len(layers):
+            raise ValueError(f"layers has a topic twice: {layers}")
+        self.mode = str(mode)
+        self._assembler = MapAssembler(MapSpec(tuple(layers), float(determinism),
+                                               float(discount), int(threshold)))
+
+        self.world: MapWorld | None = None  # the map's world, once its true reward is here
+        self.world_id = ""
+        self.frame_id = "map"
+        self._truths: dict[str, np.ndarray] = {}  # world_id -> true reward, latest few
+        self._assembled: tuple[MapWorld, str] | None = None  # built, perhaps without truth
+        self._truth = np.zeros(0)
+        self._start = np.zeros(0)
+        self.published = 0  # on the current map
+        self.maps = 0  # maps driven on so far
+        self._rng = np.random.default_rng(0)
+        self._buffer: deque[Demonstration] = deque()
+        self._cached_policy: tuple[tuple[str, float], np.ndarray] | None = None
+        self._stopped = False
+        self._lock = threading.Lock()  # world changes against ticks (parallel callbacks)
+
+        if self.mode == "path":
+            self._drive_pub = self.create_publisher(Path, DRIVES_TOPIC,
+                                                    qos.DEMONSTRATIONS_PUBLISHER)
+        else:
+            self._drive_pub = self.create_publisher(
+                PathDemonstration, qos.PATH_DEMONSTRATIONS_TOPIC, qos.DEMONSTRATIONS_PUBLISHER)
+        self._viewer_pub = self.create_publisher(Path, VIEWER_TOPIC, qos.VIEWER)
+        self.create_subscription(OccupancyGrid, qos.MAP_TOPIC,
+                                 lambda msg: self._on_assembly(self._assembler.map(msg)),
+                                 qos.LATCHED)
+        for layer in layers:
+            self.create_subscription(
+                OccupancyGrid, layer,
+                lambda msg, name=layer: self._on_assembly(self._assembler.layer(name, msg)),
+                qos.LATCHED)
+        self.create_subscription(RewardGrid, qos.MAP_TRUE_REWARD_TOPIC, self._on_truth,
+                                 qos.LATCHED)
+        self._timer: Timer | None = None
+        self._make_timer()
+        self.add_post_set_parameters_callback(self._apply)
+
+    # ------------------------------------------------------------------ parameters
+    @property
+    def demonstrator_id(self) -> str:
+        return str(value(self, "id")) or self.get_name()
+
+    @property
+    def ready(self) -> bool:
+        """True once a map and its true reward are here (drives can be sampled)."""
+        return self.world is not None
+
+    @property
+    def finished(self) -> bool:
+        """True once `count` drives went out on the current map (never if count is 0)."""
+        count = int(value(self, "count"))
+        return count > 0 and self.published >= count
+
+    def _apply(self, parameters: list[Parameter]) -> None:
+        names = {p.name for p in parameters}
+        if "rate" in names:
+            self._make_timer()
+        with self._lock:
+            if "seed" in names:
+                self._restart()
+            elif names & {"proficiency", "length"}:
+                self._buffer.clear()  # sampled with the old values
+
+    def _make_timer(self) -> None:
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+            self._timer = None
+        if not self._stopped:
+            self._timer = self.create_timer(1.0 / float(value(self, "rate")), self._tick)
+
+    def stop(self) -> None:
+        """Publish no more until start(); once it returns `published` is final."""
+        with self._lock:
+            self._stopped = True
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+            self._timer = None
+
+    def start(self) -> None:
+        """Resume publishing after stop()."""
+        self._stopped = False
+        self._make_timer()
+
+    # ------------------------------------------------------------------------ inputs
+    def _on_assembly(self, assembly: Assembly) -> None:
+        if assembly.problem:
+            self.get_logger().error(f"ignoring unusable map input: {assembly.problem}",
+                                    throttle_duration_sec=LOG_THROTTLE)
+        elif assembly.world is not None:
+            with self._lock:
+                self._assembled = (assembly.world, assembly.frame_id or "map")
+                self._match()
+
+    def _on_truth(self, msg: RewardGrid) -> None:
+        try:
+            received = reward_from_msg(msg)
+        except (ValueError, TypeError) as error:
+            self.get_logger().error(f"ignoring unusable true reward: {error}")
+            return
+        with self._lock:
+            self._truths[received.world_id] = received.reward
+            while len(self._truths) > 4:  # a truth waits for its map; old ones go
+                self._truths.pop(next(iter(self._truths)))
+            self._match()
+
+    def _match(self) -> None:
+        """Drive on the assembled map once its true reward is here (caller holds the lock).
+
+        Until then nothing is driven, not even the previous map: the learners have moved on.
+        """
+        if self._assembled is None:
+            return
+        world, frame_id = self._assembled
+        if self.world is not None and (world.world_id, frame_id) == (self.world_id,
+                                                                     self.frame_id):
+            return
+        self.world = None
+        truth = self._truths.get(world.world_id)
+        if truth is None:
+            self.get_logger().info(
+                f"map {world.world_id}: waiting for its true reward (a simulator with other "
+                "determinism, discount or layers gives another world)",
+                throttle_duration_sec=LOG_THROTTLE)
+            return
+        if truth.shape != (world.n_states,):
+            self.get_logger().error(f"true reward of {world.world_id} has {truth.size} values "
+                                    f"for {world.n_states} cells; ignored")
+            return
+        self._truth = truth
+        self.world, self.world_id, self.frame_id = world, world.world_id, frame_id
+        self._start = start_distribution(world)
+        self.maps += 1
+        self._restart()
+        self.get_logger().info(
+            f"map {world.world_id}: driving at proficiency "
+            f"{float(value(self, 'proficiency')):g}")
+
+    # ---------------------------------------------------------------------- sampling
+    def _restart(self) -> None:
+        self._rng = np.random.default_rng(int(value(self, "seed")))
+        self._buffer.clear()
+        self.published = 0
+
+    def _policy(self, proficiency: float) -> np.ndarray:
+        """The soft policy for this map and proficiency, solved once and kept."""
+        key = (self.world_id, proficiency)
+        if self._cached_policy is None or self._cached_policy[0] != key:
+            policy = demonstrator_policy(self.world.mdp, self._truth, proficiency)
+            self._cached_policy = (key, policy)
+        return self._cached_policy[1]
+
+    def _next(self) -> Demonstration:
+        if not self._buffer:
+            count = int(value(self, "count"))
+            block = BLOCK if count == 0 else max(1, min(BLOCK, count - self.published))
+            proficiency = float(value(self, "proficiency"))
+            self._buffer.extend(sample_demonstrations(
+                self.world.mdp, self._truth, block, int(value(self, "length")), proficiency,
+                self._rng, start=self._start, policy=self._policy(proficiency),
+            ))
+        return self._buffer.popleft()
+
+    def drive(self, stamp: Time) -> Path:
+        """The next drive as a stamped nav_msgs/Path in the map's frame."""
+        demo = self._next()
+        world = self.world
+        poses = world.states_to_poses(demo.states, self._rng, noise=float(value(self, "noise")))
+        steps = pose_steps(demo.states, positions_to_cells(world.geometry, poses[:, :2]))
+        start_ns = RclpyTime.from_msg(stamp).nanoseconds
+        stamps = pose_stamps_ns(steps, start_ns, float(value(self, "step_period")))
+        return convert.poses_to_path(poses, stamps, self.frame_id, stamp)
+
+    def _tick(self) -> None:
+        with self._lock:
+            if not self._stopped and self.world is not None and not self.finished:
+                self._publish_next()
+
+    def _publish_next(self) -> None:
+        stamp = self.get_clock().now().to_msg()
+        path = self.drive(stamp)
+        if self.mode == "path":
+            self._drive_pub.publish(path)
+        else:
+            self._drive_pub.publish(PathDemonstration(
+                header=convert.header(stamp, self.frame_id),
+                demonstrator_id=self.demonstrator_id, sequence=self.published,
+                proficiency=float(value(self, "proficiency")), path=path))
+        self._viewer_pub.publish(path)
+        self.published += 1
+        if self.finished:
+            self.get_logger().info(f"published all {self.published} drives")
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(Driver, args)
+
+
+def main_good(args: list[str] | None = None) -> int:
+    """The good driver preset: proficiency 1.0 unless overridden."""
+    return run_node(lambda: Driver("good_driver", 1.0), args)
+
+
+def main_bad(args: list[str] | None = None) -> int:
+    """The bad driver preset: proficiency -1.0 (optimises -r) unless overridden."""
+    return run_node(lambda: Driver("bad_driver", -1.0), args)
