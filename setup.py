@@ -36,6 +36,10 @@ EXECUTABLES = {
     "expert_demonstrator": "lirl_ros.nodes.demonstrator:main_expert",
     "inverted_demonstrator": "lirl_ros.nodes.demonstrator:main_inverted",
     "learner": "lirl_ros.nodes.learner:main",
+    "map_sim": "lirl_ros.nodes.map_sim:main",
+    "driver": "lirl_ros.nodes.driver:main",
+    "good_driver": "lirl_ros.nodes.driver:main_good",
+    "bad_driver": "lirl_ros.nodes.driver:main_bad",
     "recorder": "lirl_ros.nodes.recorder:main",
     "replay": "lirl_ros.nodes.replay:main",
 }
