@@ -238,11 +238,13 @@ class ChunkCheck:
     with_crc: int = 0
     damaged: list[ChunkDamage] = field(default_factory=list)
     index_problem: str = ""  # the summary itself could not be read
+    misframed: list[int] = field(default_factory=list)  # offsets of chunks that read but
+    # whose record length disagrees with the index: a linear reader (and repair) stumbles there
 
     @property
     def ok(self) -> bool:
         """Nothing damaged that this check can see."""
-        return not self.damaged and not self.index_problem
+        return not self.damaged and not self.index_problem and not self.misframed
 
     @property
     def without_crc(self) -> int:
@@ -276,6 +278,11 @@ def check_indexed_chunk(bio: BinaryIO, info: Any) -> tuple[bool, str]:
     return bool(crc), ""
 
 
+def _record_length(bio: BinaryIO, info: Any) -> int:
+    bio.seek(info.chunk_start_offset + 1)
+    return int.from_bytes(bio.read(8), "little")
+
+
 def check_indexed_chunks(path: Path, chunk_infos: list[Any]) -> ChunkCheck:
     """Check every chunk a finished file's index lists (rosbags ChunkInfo objects)."""
     check = ChunkCheck(file=path.name, chunks=len(chunk_infos))
@@ -288,6 +295,8 @@ def check_indexed_chunks(path: Path, chunk_infos: list[Any]) -> ChunkCheck:
                 check.damaged.append(
                     ChunkDamage(path.name, int(info.chunk_start_offset), problem, counts)
                 )
+            elif _record_length(bio, info) != info.chunk_length - 9:
+                check.misframed.append(int(info.chunk_start_offset))
     return check
 
 

@@ -35,14 +35,24 @@ class OpenedBag:
 
     @property
     def note(self) -> str:
-        """One line for the user when the bag was unfinished, else empty."""
-        if self.repair is None:
-            return ""
-        return (
-            f"{self.path}: unfinished recording ({self.repair.reason}); replaying the "
-            f"{self.repair.recovered} messages it holds in complete chunks. "
-            f"`lirl bag repair {self.path}` fixes the bag itself."
-        )
+        """What the user must know about the bag read: unfinished, damaged chunks skipped."""
+        lines = []
+        if self.repair is not None:
+            damaged = self.repair.damaged
+            skipped = (f", skipping {len(damaged)} damaged part(s) "
+                       f"({self.repair.bytes_skipped} bytes)" if damaged else "")
+            lines.append(
+                f"{self.path}: unfinished recording ({self.repair.reason}); replaying the "
+                f"{self.repair.recovered} messages it holds in intact chunks{skipped}. "
+                f"`lirl bag repair {self.path}` fixes the bag itself."
+            )
+        damage = self.reader.damage()
+        if damage:
+            lost = sum(self.reader.lost.values())
+            lines.append(f"{self.path}: damaged bag; {lost} messages in unreadable chunks "
+                         f"skipped ({'; '.join(damage)}). `lirl bag repair {self.path}` keeps "
+                         "every intact chunk.")
+        return "\n".join(lines)
 
 
 @contextmanager

@@ -255,6 +255,8 @@ class BagReader:
                 n = sum(d.messages.values())
                 out.append(f"{d.file}: chunk at offset {d.offset} unreadable ({d.reason}); "
                            f"{n} messages skipped")
+            out += [f"{check.file}: chunk at offset {at} has a damaged length field (its data "
+                    "reads through the index)" for at in check.misframed]
         if self._counts is not None and self.state is not None and self.state.metadata:
             said = {}
             for entry in self.state.metadata.get("topics_with_message_count") or []:

@@ -210,6 +210,7 @@ class RepairReport:
     bytes_dropped: int = 0  # bytes after the last complete record (the cut-off tail)
     dropped_messages: int = 0  # complete records that could not be kept (no channel/schema)
     damaged: list[str] = field(default_factory=list)  # "file: N bytes at offset O (why)"
+    bytes_skipped: int = 0  # bytes of damaged records between intact ones (in bytes_dropped)
     stop_reason: str = ""
     metadata: str = "ok"  # state of the original metadata.yaml: ok, missing, unreadable
     backup: Path | None = None
@@ -362,6 +363,7 @@ def _write_repaired(
                 rewriter.feed(rec)
             report.bytes_total += result.size
             report.bytes_dropped += result.bytes_skipped
+            report.bytes_skipped += result.bytes_skipped
             if not result.reached_end:
                 report.bytes_dropped += result.size - result.good_end
             report.damaged += [f"{source.name}: {n} bytes at offset {at} ({why})"
@@ -475,6 +477,9 @@ def damage_reason(state: BagState) -> str:
             problems.append(f"{path.name}: {len(check.damaged)} of {check.chunks} chunks "
                             f"damaged ({lost} messages by the index; first: "
                             f"{check.damaged[0].reason} at offset {check.damaged[0].offset})")
+        if check.misframed:
+            problems.append(f"{path.name}: {len(check.misframed)} chunk(s) with a damaged "
+                            "length field")
     return "finished bag with damage: " + "; ".join(problems) if problems else ""
 
 

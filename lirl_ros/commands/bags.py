@@ -118,6 +118,8 @@ def _info_json(info: Any) -> dict[str, Any]:
         "start_ns": info.start_ns,
         "end_ns": info.end_ns,
         "duration_ns": info.duration_ns,
+        "damage": info.damage,
+        "chunk_crcs": info.crc,
         "topics": {
             name: {
                 "type": t.msgtype,
@@ -125,6 +127,7 @@ def _info_json(info: Any) -> dict[str, Any]:
                 "serialization_format": t.serialization_format,
                 "qos": [q.__dict__ for q in t.qos],
                 "problem": t.problem,
+                "lost": t.lost,
             }
             for name, t in info.topics.items()
         },

@@ -52,6 +52,13 @@ log = logging.getLogger(__name__)
 CLOCK_TOPIC = "/clock"
 #: Longest single sleep, so a stop request or Ctrl-C is seen promptly.
 MAX_SLEEP = 0.05
+#: Every CDR payload starts with a 4-byte encapsulation header; anything shorter is not a
+#: message. Published, an empty payload silences the Fast DDS writer for everything after it.
+MIN_PAYLOAD = 4
+#: Shortest wait for acknowledgements that can tell loss from slowness: Fast DDS's reliable
+#: writers announce their last samples in a heartbeat every 3 s, and subscribers acknowledge
+#: them only then (docs/bags.md: 3.0 s measured for the sample into a learner).
+ACK_FLOOR = 3.5
 
 
 @dataclass
@@ -66,7 +73,13 @@ class ReplayReport:
     clock_messages: int = 0
     unmatched: list[str] = field(default_factory=list)  # topics nobody subscribed to in time
     unacknowledged: list[str] = field(default_factory=list)
+    empty: dict[str, int] = field(default_factory=dict)  # topic -> payloads not published
     interrupted: bool = False
+
+    @property
+    def delivered(self) -> bool:
+        """False when a reliable subscriber did not acknowledge everything that was sent."""
+        return not self.unacknowledged
 
     @property
     def total(self) -> int:
@@ -78,6 +91,8 @@ class ReplayReport:
         if self.clock_messages:
             lines.append(f"  {CLOCK_TOPIC}: {self.clock_messages} (recorded time)")
         lines += [f"  skipped {t}: {why}" for t, why in sorted(self.skipped_topics.items())]
+        lines += [f"  skipped {n} empty payload(s) on {t} (shorter than a CDR header; never "
+                  "published)" for t, n in sorted(self.empty.items())]
         if self.unmatched:
             lines.append(f"  no subscriber in time on: {', '.join(self.unmatched)}")
         if self.unacknowledged:
@@ -266,6 +281,12 @@ class BagPlayer:
                     clock_pub.publish(_clock_msg(message.timestamp_ns))
                     report.clock_messages += 1
                 publisher = publishers[message.topic]
+                if len(message.raw) < MIN_PAYLOAD:
+                    report.empty[publisher.topic_name] = report.empty.get(
+                        publisher.topic_name, 0) + 1
+                    if bar is not None:
+                        bar.update(1)
+                    continue
                 publisher.publish(message.raw)
                 report.published[publisher.topic_name] += 1
                 if message.topic in latched:  # delivered before what refers to it
@@ -284,11 +305,16 @@ class BagPlayer:
             self._finish(publishers, report)
 
     def _finish(self, publishers: dict[str, Publisher], report: ReplayReport) -> None:
-        """Wait for reliable subscribers to acknowledge; optionally stay up for late joiners."""
-        deadline = time.monotonic() + self.ack_timeout
+        """Wait for reliable subscribers to acknowledge; optionally stay up for late joiners.
+
+        --ack-timeout 0 does not wait (and claims nothing); shorter waits than ACK_FLOOR are
+        raised to it, since below it a subscriber that got everything still looks behind.
+        """
+        wait = max(self.ack_timeout, ACK_FLOOR) if self.ack_timeout > 0 else 0.0
+        deadline = time.monotonic() + wait
         try:
             for publisher in publishers.values():
-                if publisher.qos_profile.reliability != ReliabilityPolicy.RELIABLE:
+                if publisher.qos_profile.reliability != ReliabilityPolicy.RELIABLE or not wait:
                     continue
                 left = max(0.0, deadline - time.monotonic())
                 if not publisher.wait_for_all_acked(Duration(seconds=left)):
@@ -377,7 +403,8 @@ def play_with_rclpy(player: BagPlayer, ros_args: Sequence[str] | None = None) ->
 def run_replay(
     args: argparse.Namespace, ros_args: Sequence[str] | None = None, prog: str = "replay"
 ) -> int:
-    """Play the bag, print the report; 2 for unusable bags or options, 130 if interrupted.
+    """Play the bag, print the report; 2 for unusable bags or options, 130 if interrupted,
+    1 if a reliable subscriber did not acknowledge everything sent.
 
     Serves both `ros2 run lirl_ros replay` and `lirl replay` (prog names the error prefix).
     """
@@ -394,7 +421,13 @@ def run_replay(
     if report.note:
         print(report.note, file=sys.stderr)
     print(report)
-    return 130 if report.interrupted else 0
+    if report.interrupted:
+        return 130
+    if not report.delivered:
+        print(f"{prog}: error: subscribers on {', '.join(report.unacknowledged)} did not "
+              "acknowledge every message sent", file=sys.stderr)
+        return 1
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -49,7 +49,8 @@ def add_replay_arguments(parser: argparse.ArgumentParser) -> None:
                         help="KeepLast depth of replayed streams (latched topics keep theirs)")
     parser.add_argument(
         "--ack-timeout", type=float, default=5.0, metavar="SECONDS",
-        help="at the end, wait up to this long for reliable subscribers to acknowledge",
+        help="at the end, wait up to this long (at least 3.5 s: Fast DDS heartbeats every 3 s; "
+        "0 = do not wait) for reliable subscribers to acknowledge; exit 1 if they do not",
     )
     parser.add_argument(
         "--keep-alive", action="store_true",
