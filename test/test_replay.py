@@ -510,3 +510,72 @@ def test_sample_bag_is_small_and_complete():
     assert size < 5 * 2**20
     topics = {m.topic for m in read_bag(SAMPLE, decode=False)}
     assert set(INPUTS) <= topics
+
+
+def test_dds_replay_skips_an_empty_payload_and_delivers_the_rest(tmp_path, rclpy_context):
+    """A 0-byte payload, published, silences Fast DDS's writer towards another process for
+    every later message (the learner counted 10 of 80): replay skips and counts it."""
+    from rclpy.serialization import serialize_message
+
+    problem = Problem(n_expert=30, n_inverted=10)
+    n = len(problem.demos)
+    msgs = [serialize_message(problem.demo_msg(i)) for i in range(n)]
+    msgs[5] = b""
+    path = tmp_path / "empty"
+    with BagWriter(path, flush_interval=None, fsync=False) as bag:
+        bag.add_topic(WORLD_TOPIC, OBJECT_WORLD, "latched")
+        bag.add_topic(DEMONSTRATIONS_TOPIC, DEMONSTRATION, "reliable")
+        bag.write(WORLD_TOPIC, T0, serialize_message(problem.world_msg))
+        for i, raw in enumerate(msgs):
+            bag.write(DEMONSTRATIONS_TOPIC, T0 + (i + 1) * 1_000, raw)
+    learner = subprocess.Popen(
+        [str(BIN / "learner"), "--ros-args", "-p", "refit_every_n:=0", "-p", "refit_period:=0.0",
+         "-p", "status_period:=0.2"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+    probe = Node("empty_probe", context=rclpy_context)
+    statuses: list[LearnerStatus] = []
+    probe.create_subscription(LearnerStatus, STATUS_TOPIC, statuses.append, qos.STATUS)
+    try:
+        with spinning(rclpy_context, probe):
+            assert wait_until(lambda: statuses, 30), "the learner never published a status"
+            player = BagPlayer(path, rate=0.0, context=rclpy_context, wait_for_subscribers=20.0,
+                               ack_timeout=5.0, node_name="empty_replay")
+            report = player.play()
+            wait_until(lambda: statuses[-1].demonstrations_total == n - 1, 10)
+        status = statuses[-1]
+    finally:
+        learner.terminate()
+        learner.wait(30)
+    assert status.demonstrations_total == n - 1, (status, str(report))
+    assert report.empty == {DEMONSTRATIONS_TOPIC: 1}
+    assert report.published[DEMONSTRATIONS_TOPIC] == n - 1
+    assert report.delivered and "skipped 1 empty payload" in str(report)
+
+
+def test_dds_replay_exits_1_when_subscribers_did_not_acknowledge(tmp_path, monkeypatch, capsys):
+    import argparse
+
+    from lirl_ros.nodes import replay as replay_node
+    from lirl_ros.nodes.replay import ReplayReport
+    from lirl_ros.nodes.replay_options import add_replay_arguments
+
+    def fake_play(player, ros_args=None):
+        return ReplayReport(player.bag, published={DEMONSTRATIONS_TOPIC: 80},
+                            unacknowledged=[DEMONSTRATIONS_TOPIC])
+
+    monkeypatch.setattr(replay_node, "play_with_rclpy", fake_play)
+    parser = argparse.ArgumentParser()
+    add_replay_arguments(parser)
+    assert replay_node.run_replay(parser.parse_args([str(SAMPLE)])) == 1
+    assert "did not acknowledge" in capsys.readouterr().err
+    monkeypatch.setattr(replay_node, "play_with_rclpy", lambda p, r=None: ReplayReport(p.bag))
+    assert replay_node.run_replay(parser.parse_args([str(SAMPLE)])) == 0
+
+
+def test_building_the_lirl_parser_does_not_import_rclpy():
+    code = ("import sys; from lirl_ros.cli import main\n"
+            "try:\n    main(['replay', '--help'])\nexcept SystemExit:\n    pass\n"
+            "print('rclpy' in sys.modules)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=60, env=dict(os.environ))
+    assert done.stdout.strip().splitlines()[-1] == "False", done.stderr
