@@ -19,6 +19,12 @@ from lirl_ros.commands import CommandError, fit_options
 from lirl_ros.runs.outputs import format_number
 
 DEFAULT_DEMOS = 80
+#: The objectworld session's defaults of the options whose map-session defaults differ
+#: (runs.session.MAP_DEFAULTS holds those).
+OBJECTWORLD_DEFAULTS = {"size": 16, "demos": DEFAULT_DEMOS, "length": 8, "rate": 8.0,
+                        "refit_every": 8, "refit_period": 2.0}
+MAP_DEFAULTS = {"size": 32, "demos": 60, "length": 40, "rate": 6.0, "refit_every": 10,
+                "refit_period": 0.0}
 
 
 def _default_domain() -> int:
@@ -39,31 +45,51 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "and the learner on one executor over DDS on loopback, until --demos "
             f"demonstrations (default {DEFAULT_DEMOS} when no --duration is given) or "
             "--duration seconds, then refits once more and writes reward.png, evd.png and "
-            "summary.json into --out."
+            "summary.json into --out. With --world map: map_sim (a generated map with a hidden "
+            "true reward), a good driver (+1, nav_msgs/Path on drives/good) and a bad driver "
+            "(-1, PathDemonstration) instead, the learner learning on the map from the drives "
+            f"(defaults: {MAP_DEFAULTS['size']}x{MAP_DEFAULTS['size']} rooms, "
+            f"{MAP_DEFAULTS['demos']} drives of {MAP_DEFAULTS['length']} steps)."
         ),
     )
+    p.add_argument("--world", choices=["objectworld", "map"], default="objectworld",
+                   help="objectworld (default) or a generated map with drivers")
+    p.add_argument("--map-kind", choices=["rooms", "terrain"], default="rooms",
+                   help="generated map kind with --world map (default rooms)")
     p.add_argument("--duration", type=float, default=None, metavar="SECONDS",
                    help="stop after this long (alone: no demonstration limit)")
     p.add_argument("--demos", type=int, default=None, metavar="N",
-                   help=f"stop after N demonstrations (default {DEFAULT_DEMOS} without --duration)")
-    p.add_argument("--size", type=int, default=16, help="grid side (default 16)")
+                   help=f"stop after N demonstrations, or drives on a map (default "
+                   f"{DEFAULT_DEMOS}, map {MAP_DEFAULTS['demos']}, without --duration)")
+    p.add_argument("--size", type=int, default=None,
+                   help=f"grid side in cells (default {OBJECTWORLD_DEFAULTS['size']}, "
+                   f"map {MAP_DEFAULTS['size']})")
     p.add_argument("--colors", type=int, default=2)
     p.add_argument("--seed", type=int, default=0, help="world seed (demonstrators: seed+1, +2)")
     p.add_argument("--negative-fraction", type=float, default=0.25,
-                   help="share of demonstrations from the inverted demonstrator (default 0.25)")
-    p.add_argument("--rate", type=float, default=8.0,
-                   help="demonstrations per second, both demonstrators together (default 8)")
-    p.add_argument("--expert-rate", type=float, default=None, help="overrides the expert's rate")
+                   help="share of demonstrations from the inverted demonstrator (the bad "
+                   "driver on a map) (default 0.25)")
+    p.add_argument("--rate", type=float, default=None,
+                   help="demonstrations (drives) per second, both demonstrators together "
+                   f"(default {OBJECTWORLD_DEFAULTS['rate']:g}, map {MAP_DEFAULTS['rate']:g})")
+    p.add_argument("--expert-rate", type=float, default=None,
+                   help="overrides the expert's (good driver's) rate")
     p.add_argument("--inverted-rate", type=float, default=None,
-                   help="overrides the inverted demonstrator's rate")
-    p.add_argument("--length", type=int, default=8, help="steps per demonstration")
+                   help="overrides the inverted demonstrator's (bad driver's) rate")
+    p.add_argument("--length", type=int, default=None,
+                   help=f"steps per demonstration (default {OBJECTWORLD_DEFAULTS['length']}, "
+                   f"map {MAP_DEFAULTS['length']})")
     p.add_argument("--algorithm", choices=list(ALGORITHMS), default="lirl")
     p.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
                    help="algorithm option, e.g. scheme=single (repeatable)")
-    p.add_argument("--refit-every", type=int, default=8, metavar="N",
-                   help="refit after N new demonstrations (default 8; 0 = off)")
-    p.add_argument("--refit-period", type=float, default=2.0, metavar="SECONDS",
-                   help="refit at least this often while demonstrations arrive (0 = off)")
+    p.add_argument("--refit-every", type=int, default=None, metavar="N",
+                   help="refit after N new demonstrations (default "
+                   f"{OBJECTWORLD_DEFAULTS['refit_every']}, map {MAP_DEFAULTS['refit_every']}; "
+                   "0 = off)")
+    p.add_argument("--refit-period", type=float, default=None, metavar="SECONDS",
+                   help="refit at least this often while demonstrations arrive (default "
+                   f"{OBJECTWORLD_DEFAULTS['refit_period']:g}, map "
+                   f"{MAP_DEFAULTS['refit_period']:g}; 0 = off)")
     p.add_argument("--features", choices=["binary", "continuous"], default="binary")
     p.add_argument("--domain-id", type=int, default=_default_domain(),
                    help="ROS domain id (default $ROS_DOMAIN_ID or 0); discovery is localhost only")
@@ -97,16 +123,22 @@ def _config(args: argparse.Namespace) -> Any:
     if any(" " in pair or "," in pair for pair in args.option):
         raise CommandError("--option expects KEY=VALUE without spaces or commas")
     fit_options(args.option, args.algorithm)  # as the learner parses the joined string
+    defaults = MAP_DEFAULTS if args.world == "map" else OBJECTWORLD_DEFAULTS
+
+    def given(name: str) -> Any:
+        value = getattr(args, name)
+        return defaults[name] if value is None else value
+
     demos = args.demos if args.demos is not None else (
-        None if args.duration is not None else DEFAULT_DEMOS)
+        None if args.duration is not None else defaults["demos"])
     config = SessionConfig(
-        demos=demos, duration=args.duration, size=args.size, colors=args.colors,
-        seed=args.seed, negative_fraction=args.negative_fraction, rate=args.rate,
-        expert_rate=args.expert_rate, inverted_rate=args.inverted_rate, length=args.length,
+        demos=demos, duration=args.duration, size=given("size"), colors=args.colors,
+        seed=args.seed, negative_fraction=args.negative_fraction, rate=given("rate"),
+        expert_rate=args.expert_rate, inverted_rate=args.inverted_rate, length=given("length"),
         algorithm=args.algorithm, options=" ".join(args.option),
-        refit_every_n=args.refit_every, refit_period=args.refit_period,
+        refit_every_n=given("refit_every"), refit_period=given("refit_period"),
         feature_kind=args.features, domain_id=args.domain_id, quiet_nodes=not args.verbose,
-        record=_record_dir(args),
+        record=_record_dir(args), world=args.world, map_kind=args.map_kind,
     )
     try:
         config.validate()

@@ -48,6 +48,7 @@ from lirl_ros.bags import (
     NAV_PATH,
     OBJECT_WORLD,
     OCCUPANCY_GRID,
+    PATH_DEMONSTRATION,
     REWARD_GRID,
     BagWriter,
     FlushInfo,
@@ -92,6 +93,12 @@ KNOWN_TOPICS: dict[str, KnownTopic] = {
     qos.REWARD_TOPIC: KnownTopic(REWARD_GRID, qos.LATCHED),
     qos.REWARD_MAP_TOPIC: KnownTopic(OCCUPANCY_GRID, qos.LATCHED),
     qos.STATUS_TOPIC: KnownTopic(LEARNER_STATUS, qos.STATUS),
+    # map worlds (nodes/map_sim.py, nodes/driver.py): the generator's layers by name
+    qos.MAP_TOPIC: KnownTopic(OCCUPANCY_GRID, qos.LATCHED),
+    qos.MAP_LAYER_PREFIX + "roughness": KnownTopic(OCCUPANCY_GRID, qos.LATCHED),
+    qos.MAP_LAYER_PREFIX + "preferred_lane": KnownTopic(OCCUPANCY_GRID, qos.LATCHED),
+    qos.MAP_TRUE_REWARD_TOPIC: KnownTopic(REWARD_GRID, qos.LATCHED),
+    qos.PATH_DEMONSTRATIONS_TOPIC: KnownTopic(PATH_DEMONSTRATION, qos.DEMONSTRATIONS_PUBLISHER),
 }
 
 

@@ -150,10 +150,12 @@ def plot_evd_curve(
     label: str = "learned reward",
     title: str = "EVD against demonstrations",
     series: dict[str, tuple[Sequence[int], Sequence[float]]] | None = None,
+    xlabel: str = "demonstrations",
 ) -> Figure:
     """EVD (log scale when positive) against the number of demonstrations fitted.
 
-    series: more named curves to draw alongside (e.g. other algorithms).
+    series: more named curves to draw alongside (e.g. other algorithms); xlabel: what was
+    counted (a map session counts drives).
     """
     figure = Figure(figsize=(6.4, 4.2), layout="constrained")
     FigureCanvasAgg(figure)
@@ -170,7 +172,7 @@ def plot_evd_curve(
         positive.append(zero_reward_evd)
     if positive:
         ax.set_yscale("symlog", linthresh=max(min(positive), 1e-3))
-    ax.set_xlabel("demonstrations")
+    ax.set_xlabel(xlabel)
     ax.set_ylabel("expected value difference")
     ax.set_title(title)
     ax.grid(True, alpha=0.3)

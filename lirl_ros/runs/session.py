@@ -1,6 +1,11 @@
 """The embedded session: simulator, expert and inverted demonstrators and the learner in one
 process, on one MultiThreadedExecutor, talking over real DDS on loopback.
 
+``SessionConfig(world="map")`` runs the map pipeline instead: map_sim (a generated map with a
+hidden true reward), a good driver (proficiency 1, nav_msgs/Path on drives/good, a path topic
+of the learner's), a bad driver (proficiency -1, PathDemonstration on path_demonstrations) and
+the learner with world_source=map.
+
     with Session(SessionConfig(demos=80, record=Path("out/bag"))) as session:
         session.add_node(MyViewer(context=session.context))   # optional extra nodes
         result = session.run(progress)
@@ -27,7 +32,8 @@ import numpy as np
 import rclpy
 import rclpy.logging
 from lirl_interfaces.msg import Demonstration as DemonstrationMsg
-from lirl_interfaces.msg import LearnerStatus
+from lirl_interfaces.msg import LearnerStatus, PathDemonstration
+from nav_msgs.msg import Path as PathMsg
 from rclpy.context import Context
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.logging import LoggingSeverity
@@ -35,12 +41,23 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
-from lirl_ros.core import ObjectWorld, evd
-from lirl_ros.core.messages import demonstration_from_msg
+from lirl_ros.core import GridGeometry, ObjectWorld, World, evd
+from lirl_ros.core.mapgen import MAP_KINDS
+from lirl_ros.core.mapworld import positions_to_cells
+from lirl_ros.core.messages import (
+    demonstration_from_msg,
+    path_demonstration_from_msg,
+    path_from_msg,
+)
 from lirl_ros.core.online import RefitReport
+from lirl_ros.core.world import start_distribution
 from lirl_ros.nodes import qos
 from lirl_ros.nodes.demonstrator import Demonstrator
+from lirl_ros.nodes.driver import DRIVES_TOPIC, Driver
 from lirl_ros.nodes.learner import Learner
+from lirl_ros.nodes.map_sim import LAYER_TOPICS, MapSim
+from lirl_ros.nodes.map_sim import MAX_SIDE as MAX_MAP_SIDE
+from lirl_ros.nodes.map_sim import MIN_SIDE as MIN_MAP_SIDE
 from lirl_ros.nodes.objectworld_sim import MAX_SIZE, ObjectWorldSim
 from lirl_ros.nodes.recorder import Recorder
 from lirl_ros.nodes.runner import spin_until_shutdown
@@ -55,7 +72,14 @@ __all__ = [
 ]
 
 NODE_NAMES = ("objectworld_sim", "expert_demonstrator", "inverted_demonstrator", "learner",
-              "session_monitor")
+              "session_monitor", "map_sim", "good_driver", "bad_driver")
+WORLDS = ("objectworld", "map")
+#: The good driver's Path topic in a map session (a path topic of the learner's, at +1).
+GOOD_DRIVES_TOPIC = f"{DRIVES_TOPIC}/good"
+#: A map session's defaults where they differ from the objectworld session's (SessionConfig's
+#: own defaults): 32x32 rooms, 60 drives of 40 steps, LIRL refitting every 10 drives.
+MAP_DEFAULTS: dict[str, Any] = {"size": 32, "demos": 60, "length": 40, "rate": 6.0,
+                                "refit_every_n": 10, "refit_period": 0.0}
 #: Seconds the learner may take to receive the world over DDS.
 WORLD_TIMEOUT = 30.0
 #: Seconds to wait for demonstrations already published when the session stops.
@@ -87,6 +111,18 @@ class SessionConfig:
     final_refit_timeout: float = 300.0
     quiet_nodes: bool = True  # node logs at WARN, so they do not break the status line
     record: Path | None = None  # record the session's topics into this new bag directory
+    world: str = "objectworld"  # or "map": map_sim and drivers (MAP_DEFAULTS, map_defaults())
+    map_kind: str = "rooms"  # generated map kind (world "map")
+    resolution: float = 0.1  # metres per map cell (world "map")
+
+    @classmethod
+    def map_defaults(cls, **values: Any) -> SessionConfig:
+        """A map session: MAP_DEFAULTS, then `values` on top."""
+        return cls(**{"world": "map", **MAP_DEFAULTS, **values})
+
+    @property
+    def is_map(self) -> bool:
+        return self.world == "map"
 
     def validate(self) -> None:
         """ValueError with the reason when the configuration cannot run."""
@@ -104,7 +140,20 @@ class SessionConfig:
                 raise ValueError(f"--{name.replace('_', '-')} must not be negative, got {value}")
         if self.expert_count_rate()[1] + self.inverted_count_rate()[1] <= 0:
             raise ValueError("no demonstrator has a positive rate")
-        if not 2 <= self.size <= MAX_SIZE:
+        if self.world not in WORLDS:
+            raise ValueError(f"--world must be one of {list(WORLDS)}, got {self.world!r}")
+        if self.is_map:
+            if not MIN_MAP_SIDE <= self.size <= MAX_MAP_SIDE:
+                raise ValueError(f"--size of a map must lie in {MIN_MAP_SIDE}..{MAX_MAP_SIDE}, "
+                                 f"got {self.size}")
+            if self.map_kind not in MAP_KINDS:
+                raise ValueError(f"--map-kind must be one of {list(MAP_KINDS)}, "
+                                 f"got {self.map_kind!r}")
+            if self.length < 2:
+                raise ValueError(f"--length of a drive must be at least 2, got {self.length}")
+            if not self.resolution > 0:
+                raise ValueError(f"the map resolution must be positive, got {self.resolution}")
+        elif not 2 <= self.size <= MAX_SIZE:
             raise ValueError(f"--size must lie in 2..{MAX_SIZE}, got {self.size}")
         if not 0 <= self.seed < 2**31 - 2:
             raise ValueError(f"--seed must lie in 0..{2**31 - 3}, got {self.seed}")
@@ -140,7 +189,7 @@ class SessionResult:
     """Everything a session learned, for plots and the summary."""
 
     config: SessionConfig
-    world: ObjectWorld
+    world: World  # an ObjectWorld, or the learner's MapWorld in a map session
     world_id: str
     true_reward: np.ndarray
     reward: np.ndarray | None
@@ -164,18 +213,35 @@ class SessionResult:
 
 
 class SessionMonitor(Node):
-    """Watches the session over DDS like any outside tool: status and demonstrations."""
+    """Watches the session over DDS like any outside tool: status and demonstrations.
 
-    def __init__(self, node_name: str = "session_monitor", **kwargs: Any) -> None:
+    With ``path_topics`` (topic -> proficiency) it watches drives instead: those Path topics
+    and PathDemonstrations, kept as map-frame positions (drawn_on puts them on a grid).
+    """
+
+    def __init__(
+        self, node_name: str = "session_monitor", path_topics: dict[str, float] | None = None,
+        **kwargs: Any,
+    ) -> None:
         super().__init__(node_name, **kwargs)
         self.status: LearnerStatus | None = None
         self.demonstrations: deque[tuple[np.ndarray, float, str]] = deque(maxlen=MAX_DRAWN)
+        self.drives: deque[tuple[np.ndarray, float]] = deque(maxlen=MAX_DRAWN)
         self._lock = threading.Lock()
         self.create_subscription(LearnerStatus, qos.STATUS_TOPIC, self._on_status, qos.STATUS)
-        self.create_subscription(
-            DemonstrationMsg, qos.DEMONSTRATIONS_TOPIC, self._on_demonstration,
-            qos.DEMONSTRATIONS_SUBSCRIBER,
-        )
+        if path_topics is None:
+            self.create_subscription(
+                DemonstrationMsg, qos.DEMONSTRATIONS_TOPIC, self._on_demonstration,
+                qos.DEMONSTRATIONS_SUBSCRIBER,
+            )
+            return
+        for topic, proficiency in path_topics.items():
+            self.create_subscription(
+                PathMsg, topic,
+                lambda msg, p=proficiency: self._on_drive(path_from_msg(msg).xy, p),
+                qos.DEMONSTRATIONS_SUBSCRIBER)
+        self.create_subscription(PathDemonstration, qos.PATH_DEMONSTRATIONS_TOPIC,
+                                 self._on_path_demonstration, qos.DEMONSTRATIONS_SUBSCRIBER)
 
     def _on_status(self, msg: LearnerStatus) -> None:
         self.status = msg
@@ -190,6 +256,28 @@ class SessionMonitor(Node):
     def drawn(self, world_id: str) -> list[tuple[np.ndarray, float]]:
         with self._lock:
             return [(s, p) for s, p, w in self.demonstrations if w == world_id]
+
+    def _on_path_demonstration(self, msg: PathDemonstration) -> None:
+        path, proficiency, _, _ = path_demonstration_from_msg(msg)
+        self._on_drive(path.xy, proficiency)
+
+    def _on_drive(self, xy: np.ndarray, proficiency: float) -> None:
+        with self._lock:
+            self.drives.append((np.asarray(xy, dtype=np.float64), float(proficiency)))
+
+    def drawn_on(self, geometry: GridGeometry) -> list[tuple[np.ndarray, float]]:
+        """The drives as cell sequences on `geometry` (for plots): off-map poses dropped,
+        consecutive poses in one cell merged."""
+        with self._lock:
+            drives = list(self.drives)
+        drawn = []
+        for xy, proficiency in drives:
+            cells = positions_to_cells(geometry, xy)
+            cells = cells[cells >= 0]
+            if cells.size:
+                keep = np.concatenate([[True], cells[1:] != cells[:-1]])
+                drawn.append((cells[keep], proficiency))
+        return drawn
 
 
 ProgressCallback = Callable[["Session", LearnerStatus | None, str], None]
@@ -221,6 +309,24 @@ class Session:
         if c.quiet_nodes:  # before construction: the nodes log as they start
             for name in NODE_NAMES:
                 rclpy.logging.set_logger_level(name, LoggingSeverity.WARN)
+        if c.is_map:
+            self._build_map_nodes()
+        else:
+            self._build_objectworld_nodes()
+        if c.record is not None:
+            if c.quiet_nodes:
+                rclpy.logging.set_logger_level("recorder", LoggingSeverity.WARN)
+            overrides = [Parameter("output", value=str(c.record))]
+            if c.is_map:  # the objectworld session records the recorder's DEFAULT_TOPICS
+                overrides.append(Parameter("topics", value=self.topics()))
+            try:
+                self.add_node(Recorder(context=ctx, parameter_overrides=overrides))
+            except ValueError as error:  # the directory exists already
+                raise ValueError(f"--record: {error}") from error
+
+    def _build_objectworld_nodes(self) -> None:
+        c = self.config
+        ctx = self.context
         self.sim = ObjectWorldSim(context=ctx, parameter_overrides=[
             Parameter("size", value=c.size), Parameter("colors", value=c.colors),
             Parameter("seed", value=c.seed), Parameter("feature_kind", value=c.feature_kind),
@@ -243,14 +349,44 @@ class Session:
             Parameter("refit_period", value=float(c.refit_period)),
         ])
         self.monitor = SessionMonitor(context=ctx)
-        if c.record is not None:
-            if c.quiet_nodes:
-                rclpy.logging.set_logger_level("recorder", LoggingSeverity.WARN)
-            try:
-                self.add_node(Recorder(context=ctx, parameter_overrides=[
-                    Parameter("output", value=str(c.record))]))
-            except ValueError as error:  # the directory exists already
-                raise ValueError(f"--record: {error}") from error
+
+    def _build_map_nodes(self) -> None:
+        """map_sim, a good driver on a Path topic, a bad one on path_demonstrations, the
+        learner on the map (its layers as features, the good drives' topic at +1)."""
+        c = self.config
+        ctx = self.context
+        self.sim = MapSim(context=ctx, parameter_overrides=[
+            Parameter("width", value=c.size), Parameter("height", value=c.size),
+            Parameter("kind", value=c.map_kind), Parameter("seed", value=c.seed),
+            Parameter("resolution", value=float(c.resolution)),
+        ])
+        self.demonstrators: list[Demonstrator | Driver] = []
+        for name, proficiency, (count, rate), seed, mode in (
+            ("good_driver", 1.0, c.expert_count_rate(), c.seed + 1, "path"),
+            ("bad_driver", -1.0, c.inverted_count_rate(), c.seed + 2, "path_demonstration"),
+        ):
+            if rate > 0:
+                remap = ["--ros-args", "-r", f"{DRIVES_TOPIC}:={GOOD_DRIVES_TOPIC}"]
+                driver = Driver(name, proficiency, context=ctx,
+                                cli_args=remap if mode == "path" else None,
+                                parameter_overrides=[
+                                    Parameter("rate", value=float(rate)),
+                                    Parameter("count", value=count),
+                                    Parameter("length", value=c.length),
+                                    Parameter("seed", value=seed),
+                                    Parameter("mode", value=mode)])
+                driver.stop()  # run() starts them once the learner has the map
+                self.demonstrators.append(driver)
+        self.learner = Learner(context=ctx, parameter_overrides=[
+            Parameter("algorithm", value=c.algorithm), Parameter("options", value=c.options),
+            Parameter("seed", value=c.seed), Parameter("refit_every_n", value=c.refit_every_n),
+            Parameter("refit_period", value=float(c.refit_period)),
+            Parameter("world_source", value="map"),
+            Parameter("feature_topics", value=list(LAYER_TOPICS)),
+            Parameter("path_topics", value=[GOOD_DRIVES_TOPIC]),
+            Parameter("path_proficiencies", value=[1.0]),
+        ])
+        self.monitor = SessionMonitor(context=ctx, path_topics={GOOD_DRIVES_TOPIC: 1.0})
 
     @property
     def nodes(self) -> list[Node]:
@@ -264,9 +400,12 @@ class Session:
         self.extra_nodes.append(node)
         return node
 
-    @staticmethod
-    def topics() -> list[str]:
-        """Every topic the session's nodes publish."""
+    def topics(self) -> list[str]:
+        """The topics the session's nodes publish (what it records, relative names)."""
+        if self.config.is_map:
+            return [qos.MAP_TOPIC, *LAYER_TOPICS, qos.MAP_TRUE_REWARD_TOPIC, GOOD_DRIVES_TOPIC,
+                    qos.PATH_DEMONSTRATIONS_TOPIC, qos.REWARD_TOPIC, qos.REWARD_MAP_TOPIC,
+                    qos.STATUS_TOPIC]
         return [qos.WORLD_TOPIC, qos.TRUE_REWARD_TOPIC, qos.DEMONSTRATIONS_TOPIC, qos.PATH_TOPIC,
                 qos.REWARD_TOPIC, qos.REWARD_MAP_TOPIC, qos.STATUS_TOPIC]
 
@@ -275,7 +414,15 @@ class Session:
         c = self.config
         if c.duration is not None and time.monotonic() - started >= c.duration:
             return True, f"{c.duration:g} s elapsed"
-        if c.demos is not None:
+        if c.demos is not None and c.is_map:
+            # Drives, not demonstrations: a drive cut by an obstacle is several of those.
+            if all(d.finished for d in self.demonstrators):
+                if self._all_sent_at is None:
+                    self._all_sent_at = time.monotonic()
+                if (self._arrived() >= sum(d.published for d in self.demonstrators)
+                        or time.monotonic() - self._all_sent_at > IN_FLIGHT_TIMEOUT):
+                    return True, f"{c.demos} drives sent"
+        elif c.demos is not None:
             if self.learner.core.n_demonstrations >= c.demos:
                 return True, f"{c.demos} demonstrations received"
             if all(d.finished for d in self.demonstrators):
@@ -285,6 +432,18 @@ class Session:
                 elif time.monotonic() - self._all_sent_at > IN_FLIGHT_TIMEOUT:
                     return True, "demonstrators finished"
         return False, ""
+
+    def _arrived(self) -> int:
+        """What the learner has taken in: each message is at least one demonstration or one
+        rejection (a drive may be cut into several pieces)."""
+        return self.learner.core.n_demonstrations + self.learner.core.rejected_total
+
+    def _ready(self) -> bool:
+        """The learner (and, on a map, every driver: it needs the true reward) has the world."""
+        if self.learner.core.world_id != self.sim.world_id:
+            return False
+        return not self.config.is_map or all(
+            d.world_id == self.sim.world_id and d.ready for d in self.demonstrators)
 
     def run(self, progress: ProgressCallback | None = None, tick: float = 0.25) -> SessionResult:
         """Spin until --demos or --duration, refit once more on everything, collect results."""
@@ -303,7 +462,7 @@ class Session:
         try:
             try:
                 # Demonstrations sent before the learner has the world would only be rejected.
-                while self.learner.core.world_id != self.sim.world_id:
+                while not self._ready():
                     if time.monotonic() - started > WORLD_TIMEOUT:
                         raise RuntimeError("the learner never received the world")
                     report(self, self.monitor.status, "waiting for the world")
@@ -322,8 +481,7 @@ class Session:
                 # Let what is already published arrive (reliable: it does), then fit on it all.
                 sent = sum(d.published for d in self.demonstrators)
                 deadline = time.monotonic() + IN_FLIGHT_TIMEOUT
-                while (self.learner.core.n_demonstrations + self.learner.core.rejected_total
-                       < sent and time.monotonic() < deadline):
+                while self._arrived() < sent and time.monotonic() < deadline:
                     time.sleep(0.01)
                 report(self, self.monitor.status, f"stopping ({why}); final refit")
                 ticket = self.learner.request_refit()
@@ -350,7 +508,20 @@ class Session:
         world = core.world if core.world is not None else self.sim.world
         world_id = core.world_id or self.sim.world_id
         proficiencies, counts = core.demonstrations_by_proficiency()
-        truth = world.true_reward if core.true_reward is None else core.true_reward
+        if core.true_reward is not None:
+            truth = core.true_reward
+        elif world.true_reward is not None:
+            truth = world.true_reward
+        else:  # a map the learner rebuilt, its truth never delivered: the simulator's
+            truth = self.sim.world.true_reward
+        extra: dict[str, Any] = {}
+        start = None
+        if self.config.is_map:
+            start = start_distribution(world)  # EVD from the free cells, as the learner's
+            extra = {
+                "drives": {d.get_name(): int(d.published) for d in self.demonstrators},
+                "path_cuts": dict(core.path_cuts),
+            }
         return SessionResult(
             config=self.config,
             world=world,
@@ -358,12 +529,14 @@ class Session:
             true_reward=np.asarray(truth, dtype=np.float64),
             reward=None if core.reward is None else np.asarray(core.reward, dtype=np.float64),
             reports=self.learner.reports,
-            demonstrations=self.monitor.drawn(world_id),
+            demonstrations=(self.monitor.drawn_on(world.geometry) if self.config.is_map
+                            else self.monitor.drawn(world_id)),
             by_proficiency={float(p): int(n) for p, n in zip(proficiencies, counts)},
             rejected=core.rejected_total,
-            zero_reward_evd=float(evd(world.mdp, truth, np.zeros(world.n_states))),
+            zero_reward_evd=float(evd(world.mdp, truth, np.zeros(world.n_states), start=start)),
             seconds=seconds,
             interrupted=interrupted,
+            extra=extra,
         )
 
     def close(self) -> None:
@@ -392,10 +565,20 @@ class Session:
 def summary(result: SessionResult) -> dict[str, Any]:
     """A JSON-ready summary of a session."""
     final = result.final
+    world = result.world
+    if isinstance(world, ObjectWorld):
+        described: dict[str, Any] = {"size": world.size, "objects": int(len(world.objects))}
+    else:
+        g = world.geometry
+        described = {
+            "world": "map", "map_kind": result.config.map_kind, "width": g.width,
+            "height": g.height, "resolution": g.resolution,
+            "blocked_cells": int(np.sum(world.blocked)) if world.blocked is not None else 0,
+            **result.extra,
+        }
     return {
         "world_id": result.world_id,
-        "size": result.world.size,
-        "objects": int(len(result.world.objects)),
+        **described,
         "demonstrations": result.n_demonstrations,
         "demonstrations_by_proficiency": {f"{p:g}": n for p, n in result.by_proficiency.items()},
         "rejected": result.rejected,
@@ -417,7 +600,8 @@ def summary(result: SessionResult) -> dict[str, Any]:
 
 
 def write_outputs(result: SessionResult, out_dir: Path) -> dict[str, Path]:
-    """reward.png (learned beside true, with objects and demonstrations), evd.png, summary.json."""
+    """reward.png (learned beside true, with objects or blocked cells, and the demonstrations
+    or drives), evd.png, summary.json."""
     from lirl_ros.runs import plots  # matplotlib loads only when a session writes its figures
 
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -432,10 +616,15 @@ def write_outputs(result: SessionResult, out_dir: Path) -> dict[str, Path]:
     )
     written["reward"] = plots.save(figure, out_dir / "reward.png")
     good = [r for r in result.reports if r.ok]
+    g = result.world.geometry
+    if result.config.is_map:
+        title = f"EVD against drives ({g.width}x{g.height} {result.config.map_kind} map)"
+    else:
+        title = f"EVD against demonstrations ({g.width}x{g.height} objectworld)"
     figure = plots.plot_evd_curve(
         [r.n_demonstrations for r in good], [r.evd for r in good], result.zero_reward_evd,
-        label=result.config.algorithm,
-        title=f"EVD against demonstrations ({result.world.size}x{result.world.size} objectworld)",
+        label=result.config.algorithm, title=title,
+        xlabel="drives (demonstrations)" if result.config.is_map else "demonstrations",
     )
     written["evd"] = plots.save(figure, out_dir / "evd.png")
     written["summary"] = write_json(summary(result), out_dir / "summary.json")
