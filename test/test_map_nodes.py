@@ -249,7 +249,7 @@ def test_two_namespaced_map_pipelines_learn_separately(rclpy_context):
             executor.spin_once(timeout_sec=0.02)
         ids = {ns: nodes[0].world_id for ns, nodes in robots.items()}
         assert ids["/robot1"] != ids["/robot2"]
-        for ns, (map_sim, good, bad, learner) in robots.items():
+        for ns, (_, good, bad, learner) in robots.items():
             core = learner.core
             assert core.world_id == ids[ns] and good.world_id == bad.world_id == ids[ns]
             assert core.true_reward_given and core.rejected_total == 0
@@ -258,7 +258,8 @@ def test_two_namespaced_map_pipelines_learn_separately(rclpy_context):
             assert learner.resolve_topic_name(qos.MAP_TOPIC) == f"{ns}/map"
         for ns, (map_sim, _, _, learner) in robots.items():
             ticket = learner.request_refit()
-            assert spin_until(executor, lambda: learner.wait_for_refit(ticket, 0.01), 120.0)
+            assert spin_until(executor, lambda learner=learner, ticket=ticket:
+                              learner.wait_for_refit(ticket, 0.01), 120.0)
             report = learner.last_report
             assert report is not None and report.ok, report
             world = map_sim.world
