@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
+import pytest
 
 from lirl_ros.core import ObjectWorld, sample_demonstrations
+from lirl_ros.core.mapinput import MapSpec
 from lirl_ros.core.online import OnlineLearner
 
 
@@ -51,3 +55,82 @@ def test_a_refit_after_the_data_doubled_since_the_last_cold_fit_starts_afresh() 
     unlimited.refit()
     assert unlimited.last_fit.info["warm_start"]
     np.testing.assert_array_equal(learner.history[0].evd, unlimited.history[0].evd)
+
+
+# ------------------------------------------------------------------ hostile or careless input
+def world_message(size: int, world_id: str = "") -> SimpleNamespace:
+    """An ObjectWorld message as any reader decodes it (attributes only)."""
+    return SimpleNamespace(width=size, height=size, n_colors=2, determinism=0.7, discount=0.9,
+                           seed=0, feature_kind="binary", world_id=world_id, objects=[],
+                           header=SimpleNamespace(frame_id="map"))
+
+
+def demo_message(states, actions, proficiency=1.0, world_id="", who="d", sequence=0):
+    return SimpleNamespace(states=np.asarray(states, np.int32),
+                           actions=np.asarray(actions, np.int32), proficiency=proficiency,
+                           world_id=world_id, demonstrator_id=who, sequence=sequence)
+
+
+def test_a_huge_world_is_refused_before_anything_is_built() -> None:
+    learner = OnlineLearner(algorithm="maxent")
+    update = learner.receive_world(world_message(100_000))
+    assert update.world is None and "limit of 2..128" in update.problem
+    assert learner.world is None and learner.unusable_worlds
+    huge_map = SimpleNamespace(
+        header=SimpleNamespace(frame_id="map"), data=b"",
+        info=SimpleNamespace(width=100_000, height=100_000, resolution=0.1,
+                             origin=SimpleNamespace(position=SimpleNamespace(x=0.0, y=0.0),
+                                                    orientation=SimpleNamespace(
+                                                        x=0.0, y=0.0, z=0.0, w=1.0))))
+    mapped = OnlineLearner(algorithm="maxent", map_spec=MapSpec())
+    assert "limit of 250000 cells" in mapped.receive_map(huge_map).problem
+    # the learner still takes a world it can hold
+    assert learner.receive_world(world_message(8)).new
+
+
+def test_proficiencies_are_grouped_and_their_number_bounded() -> None:
+    world = ObjectWorld.generate(8, 2, 0)
+    learner = OnlineLearner(algorithm="maxent", max_proficiency_groups=4)
+    learner.set_world(world)
+    rng = np.random.default_rng(0)
+    for i, level in enumerate(rng.uniform(-1, 1, 3000)):
+        learner.receive_demonstration(demo_message([0], [1], float(level), world.world_id,
+                                                   sequence=i))
+    assert len(learner.counts.proficiencies) == 4  # a refit solves at most 4 groups
+    assert learner.rejected["too many proficiency groups"] == 3000 - learner.n_demonstrations
+    # labels closer than the resolution are one group
+    grouped = OnlineLearner(algorithm="maxent")
+    grouped.set_world(world)
+    for level in (0.501, 0.499, 0.5, 1.0, -1.0):
+        assert grouped.add([0], [1], level, world.world_id) is None
+    assert sorted(grouped.counts.proficiencies) == [-1.0, 0.5, 1.0]
+
+
+def test_too_long_and_duplicate_demonstrations_are_rejected_and_counted() -> None:
+    world = ObjectWorld.generate(8, 2, 0)
+    learner = OnlineLearner(algorithm="maxent")
+    learner.set_world(world)
+    long = np.zeros(1_000_000, dtype=np.int32)
+    assert "too long" in learner.receive_demonstration(
+        demo_message(long, long, 1.0, world.world_id)).reason
+    for _ in range(50):
+        learner.receive_demonstration(demo_message([0, 1], [2, 0], 1.0, world.world_id,
+                                                   who="alice", sequence=7))
+    assert learner.n_demonstrations == 1 and learner.rejected["duplicate"] == 49
+    big_id = "w" * 1_000_000
+    reason = learner.receive_demonstration(demo_message([0], [1], 1.0, big_id)).reason
+    assert len(reason) < 300 and len(learner.last_rejection) < 300
+
+
+def test_world_policy_first_keeps_the_first_world() -> None:
+    first, second = ObjectWorld.generate(8, 2, 0), ObjectWorld.generate(8, 2, 1)
+    learner = OnlineLearner(algorithm="maxent", world_policy="first")
+    assert learner.set_world(first)
+    learner.add([0, 1], [2, 0], 1.0, first.world_id)
+    assert not learner.set_world(second)  # a second simulator does not take over
+    assert learner.world_id == first.world_id and learner.n_demonstrations == 1
+    assert learner.ignored_worlds[second.world_id] == 1
+    named = OnlineLearner(algorithm="maxent", world_policy=second.world_id)
+    assert not named.set_world(first) and named.set_world(second)
+    with pytest.raises(ValueError, match="max_proficiency_groups"):
+        OnlineLearner(algorithm="maxent", max_proficiency_groups=0)

@@ -47,7 +47,7 @@ def demonstration_messages(world: GridWorld, count: int, proficiency: float, see
     return [
         SimpleNamespace(states=d.states.astype(np.int32), actions=d.actions.astype(np.int32),
                         proficiency=proficiency, world_id=world.world_id,
-                        demonstrator_id="corridor-driver", sequence=i)
+                        demonstrator_id=f"corridor-driver-{seed}", sequence=i)
         for i, d in enumerate(demos)
     ]
 

@@ -90,8 +90,9 @@ class Assembly:
 class MapAssembler:
     """Keeps the latest map and layers; thread-safe (callbacks may run in parallel)."""
 
-    def __init__(self, spec: MapSpec) -> None:
+    def __init__(self, spec: MapSpec, max_cells: int = messages.MAX_GRID_CELLS) -> None:
         self.spec = spec
+        self.max_cells = max_cells
         self._lock = threading.Lock()
         self._map: messages.ReceivedGrid | None = None
         self._layers: dict[str, messages.ReceivedGrid] = {}
@@ -107,8 +108,8 @@ class MapAssembler:
         if name is not None and name not in self.spec.layers:
             return Assembly(problem=f"{what}: not one of the layers {list(self.spec.layers)}")
         try:
-            grid = messages.grid_from_msg(msg)
-        except (ValueError, TypeError, AttributeError) as error:
+            grid = messages.grid_from_msg(msg, self.max_cells)
+        except (ValueError, TypeError, AttributeError, MemoryError) as error:
             return Assembly(problem=f"{what}: {error}")
         with self._lock:
             if name is None:
@@ -130,5 +131,5 @@ class MapAssembler:
             return Assembly(problem=f"layers in frames {frames}, the map in {base.frame_id!r}")
         try:
             return Assembly(self.spec.world(base, layers), base.frame_id)
-        except ValueError as error:
+        except (ValueError, MemoryError) as error:
             return Assembly(problem=f"map: {error}")

@@ -20,6 +20,7 @@ from .world import GridGeometry
 
 __all__ = [
     "MAX_GRID_CELLS",
+    "MAX_OBJECTWORLD_SIZE",
     "MAX_PATH_POSES",
     "ReceivedDemonstration",
     "ReceivedGrid",
@@ -35,8 +36,11 @@ __all__ = [
     "world_from_msg",
 ]
 
-#: Largest map a learner takes (cells): 4096 x 4096, far beyond what a fit handles.
-MAX_GRID_CELLS = 4096 * 4096
+#: Largest map a receiver takes unless told otherwise (cells): 1000 x 1000 builds in seconds;
+#: its MDP alone is about 0.4 GB.
+MAX_GRID_CELLS = 1_000_000
+#: Largest objectworld side a receiver takes unless told otherwise (objectworld_sim's limit).
+MAX_OBJECTWORLD_SIZE = 128
 #: Most poses one path may have (a day-long drive at 10 Hz is under 10^6).
 MAX_PATH_POSES = 1_000_000
 
@@ -67,13 +71,19 @@ def int_array(values: Any) -> np.ndarray:
     return np.asarray(values)
 
 
-def world_from_msg(msg: Any) -> ObjectWorld:
-    """The ObjectWorld a lirl_interfaces/ObjectWorld message describes; ValueError if unusable.
+def world_from_msg(msg: Any, max_size: int = MAX_OBJECTWORLD_SIZE) -> ObjectWorld:
+    """The ObjectWorld a lirl_interfaces/ObjectWorld message describes; ValueError if unusable
+    (one larger than max_size a side is refused before anything is built).
 
     An empty world_id is filled in with the deterministic one (objectworld_id).
     """
     if msg.width != msg.height:
         raise ValueError(f"objectworlds are square, got {msg.width}x{msg.height}")
+    if not 2 <= int(msg.width) <= max_size:
+        raise ValueError(f"a {msg.width}x{msg.height} objectworld is outside this receiver's "
+                         f"limit of 2..{max_size} a side")
+    if len(msg.objects) > int(msg.width) * int(msg.height):
+        raise ValueError(f"{len(msg.objects)} objects do not fit {msg.width}x{msg.height} cells")
     if msg.feature_kind not in FEATURE_KINDS:
         raise ValueError(f"feature_kind must be one of {FEATURE_KINDS}, got {msg.feature_kind!r}")
     if not 0.0 <= msg.discount < 1.0:
@@ -123,19 +133,22 @@ def _yaw(q: Any) -> float:
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
-def geometry_from_info(info: Any) -> GridGeometry:
-    """nav_msgs/MapMetaData to GridGeometry; ValueError for an unusable one."""
+def geometry_from_info(info: Any, max_cells: int = MAX_GRID_CELLS) -> GridGeometry:
+    """nav_msgs/MapMetaData to GridGeometry; ValueError for an unusable one (or one of more
+    than max_cells cells)."""
     width, height = int(info.width), int(info.height)
-    if width * height > MAX_GRID_CELLS:
-        raise ValueError(f"map of {width}x{height} cells is larger than {MAX_GRID_CELLS}")
+    if width * height > max_cells:
+        raise ValueError(f"a map of {width}x{height} cells is larger than this receiver's "
+                         f"limit of {max_cells} cells")
     position = info.origin.position
     return GridGeometry(width, height, float(info.resolution),
                         (float(position.x), float(position.y), _yaw(info.origin.orientation)))
 
 
-def grid_from_msg(msg: Any) -> ReceivedGrid:
-    """A nav_msgs/OccupancyGrid (a map or a feature layer); ValueError if malformed."""
-    geometry = geometry_from_info(msg.info)
+def grid_from_msg(msg: Any, max_cells: int = MAX_GRID_CELLS) -> ReceivedGrid:
+    """A nav_msgs/OccupancyGrid (a map or a feature layer); ValueError if malformed or larger
+    than max_cells."""
+    geometry = geometry_from_info(msg.info, max_cells)
     data = msg.data
     if isinstance(data, array.array):
         values = np.frombuffer(data, dtype=np.int8) if len(data) else np.zeros(0, np.int8)

@@ -26,7 +26,12 @@ import numpy as np
 
 from . import messages
 from .algorithms import check_options, fit
-from .demos import Demonstration, DemonstrationCounts
+from .demos import (
+    PROFICIENCY_RESOLUTION,
+    Demonstration,
+    DemonstrationCounts,
+    validate_demonstration,
+)
 from .evd import EVDReference
 from .mapinput import MapAssembler, MapSpec
 from .results import FitResult
@@ -94,10 +99,32 @@ class OnlineLearner:
     #: With a MapSpec the world comes from map and layer messages (receive_map,
     #: receive_layer) and drives from paths (receive_path, receive_path_demonstration).
     map_spec: MapSpec | None = None
+    #: Limits that keep a hostile or careless sender from taking the learner down
+    #: (docs/architecture.md, "Input limits"): the largest objectworld side and map (cells)
+    #: built at all, the longest demonstration (steps), the proficiency grid (labels are
+    #: rounded to it, so a refit costs at most one solve per grid point) and the most
+    #: proficiency groups one world may have.
+    max_world_size: int = 128
+    max_map_cells: int = 250_000
+    max_demonstration_length: int = 10_000
+    proficiency_resolution: float = 0.01
+    max_proficiency_groups: int = 16
+    #: Which world to learn in: "latest" (a new world id starts a new problem), "first" (the
+    #: first world stays; others are counted and ignored) or one world id.
+    world_policy: str = "latest"
 
     def __post_init__(self) -> None:
-        """ValueError for an unknown algorithm or an option it does not take."""
+        """ValueError for an unknown algorithm, an option it does not take or a bad limit."""
         check_options(self.algorithm, self.options)
+        for name in ("max_world_size", "max_map_cells", "max_demonstration_length",
+                     "max_proficiency_groups"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
+        if not 0.0 < self.proficiency_resolution <= 1.0:
+            raise ValueError(f"proficiency_resolution must lie in (0, 1], got "
+                             f"{self.proficiency_resolution}")
+        if not self.world_policy:
+            raise ValueError("world_policy must be 'latest', 'first' or a world id")
         self._lock = threading.Lock()
         self.world: World | None = None
         self.world_id: str = ""
@@ -109,7 +136,8 @@ class OnlineLearner:
         # ("path", (ReceivedPath, proficiency, demonstrator_id)).
         self._pending: list[tuple[str, Any]] = []
         self.frame_id = ""  # the current world's frame (a map's header.frame_id)
-        self._assembler = None if self.map_spec is None else MapAssembler(self.map_spec)
+        self._assembler = (None if self.map_spec is None
+                           else MapAssembler(self.map_spec, self.max_map_cells))
         self.path_cuts: Counter[str] = Counter()  # why parts of paths were cut, and how often
         self._evd_reference: EVDReference | None = None  # of true_reward, built on first use
         self.counts: DemonstrationCounts | None = None
@@ -119,6 +147,8 @@ class OnlineLearner:
         self.variance: np.ndarray | None = None
         self.rejected: Counter[str] = Counter()
         self.unusable_worlds: list[str] = []  # why each refused world message was refused
+        self.ignored_worlds: Counter[str] = Counter()  # world id -> messages world_policy skipped
+        self._seen: set[tuple[str, int]] = set()  # (demonstrator, sequence) of this world
         self.last_rejection = ""
         self.accepted_since_fit = 0
         self.history: list[RefitReport] = []
@@ -128,8 +158,8 @@ class OnlineLearner:
     def receive_world(self, msg: Any) -> WorldUpdate:
         """A world message: a new problem when its id is new; unusable ones are listed."""
         try:
-            world = messages.world_from_msg(msg)
-        except (ValueError, TypeError) as error:
+            world = messages.world_from_msg(msg, self.max_world_size)
+        except (ValueError, TypeError, MemoryError) as error:
             problem = f"{str(getattr(msg, 'world_id', '?'))[:64]!r}: {error}"
             with self._lock:
                 self.unusable_worlds.append(problem)
@@ -155,7 +185,7 @@ class OnlineLearner:
             if self._hold("demo", received):
                 return None
             return self.add(received.states, received.actions, received.proficiency,
-                            received.world_id)
+                            received.world_id, key=(received.demonstrator_id, received.sequence))
         except _Refused as refused:
             return refused.rejection
         except Exception as error:  # noqa: BLE001 - input never takes the learner down
@@ -216,8 +246,17 @@ class OnlineLearner:
     def receive_path_demonstration(self, msg: Any) -> Rejection | None:
         """A PathDemonstration: a drive with its own proficiency and demonstrator id."""
         try:
-            received, proficiency, demonstrator_id, _ = messages.path_demonstration_from_msg(msg)
-            return self._path(received, proficiency, demonstrator_id)
+            received, proficiency, demonstrator_id, sequence = (
+                messages.path_demonstration_from_msg(msg))
+            with self._lock:
+                if (demonstrator_id, sequence) in self._seen:
+                    return self._reject(f"duplicate: {demonstrator_id[:64]!r} #{sequence} was "
+                                        "received already")
+            rejection = self._path(received, proficiency, demonstrator_id)
+            with self._lock:
+                if self.world is not None:
+                    self._seen.add((demonstrator_id, sequence))
+            return rejection
         except _Refused as refused:
             return refused.rejection
         except Exception as error:  # noqa: BLE001 - input never takes the learner down
@@ -266,6 +305,13 @@ class OnlineLearner:
         with self._lock:
             if world.world_id == self.world_id and self.world is not None:
                 return False
+            policy = self.world_policy
+            if policy != "latest" and (
+                (policy == "first" and self.world is not None)
+                or (policy != "first" and world.world_id != policy)
+            ):
+                self.ignored_worlds[world.world_id[:64]] += 1
+                return False
             switching = self.world is not None
         if switching and self.on_world_change is not None:
             self.on_world_change(self)
@@ -287,6 +333,7 @@ class OnlineLearner:
             self.variance = None
             self.accepted_since_fit = 0
             self.history = []
+            self._seen = set()
             pending_truth, self._pending_truth = self._pending_truth, None
             held, self._pending = self._pending, []
             self.path_cuts = Counter()
@@ -297,7 +344,8 @@ class OnlineLearner:
                 self._pending_truth = pending_truth
         for kind, item in held:
             if kind == "demo":
-                self.add(item.states, item.actions, item.proficiency, item.world_id)
+                self.add(item.states, item.actions, item.proficiency, item.world_id,
+                         key=(item.demonstrator_id, item.sequence))
             else:
                 self._path(*item)
         return True
@@ -326,23 +374,37 @@ class OnlineLearner:
         return Rejection(reason)
 
     def add(
-        self, states: Any, actions: Any, proficiency: float, world_id: str | None = None
+        self, states: Any, actions: Any, proficiency: float, world_id: str | None = None,
+        key: tuple[str, int] | None = None,
     ) -> Rejection | None:
-        """Validate and fold in one demonstration; a Rejection says why it was refused."""
+        """Validate and fold in one demonstration; a Rejection says why it was refused.
+
+        key (demonstrator id, sequence) names it: a valid one whose key was seen in this world
+        is a duplicate, rejected and counted.
+        """
         with self._lock:
             if self.world is None or self.counts is None:
                 return self._reject("no world: demonstration arrived before any world")
             if world_id is not None and world_id != self.world_id:
                 return self._reject(
-                    f"world mismatch: demonstration for {world_id!r}, learner has {self.world_id!r}"
+                    f"world mismatch: demonstration for {world_id[:64]!r}, learner has "
+                    f"{self.world_id[:64]!r}"
                 )
             try:
                 proficiency = float(proficiency)
             except (TypeError, ValueError):
-                return self._reject(f"bad proficiency: {proficiency!r} is not a number")
+                return self._reject(f"bad proficiency: {str(proficiency)[:32]!r} is not a number")
             if not math.isfinite(proficiency) or not -1.0 <= proficiency <= 1.0:
                 return self._reject(
                     f"bad proficiency: {proficiency} is not a finite value in [-1, 1]"
+                )
+            proficiency = self.quantise_proficiency(proficiency)
+            levels = self.counts.proficiencies
+            if (len(levels) >= self.max_proficiency_groups
+                    and not np.any(np.abs(levels - proficiency) < PROFICIENCY_RESOLUTION)):
+                return self._reject(
+                    f"too many proficiency groups: {proficiency:g} would be group "
+                    f"{len(levels) + 1}, max_proficiency_groups is {self.max_proficiency_groups}"
                 )
             states = np.asarray(states)
             actions = np.asarray(actions)
@@ -350,14 +412,34 @@ class OnlineLearner:
                 return self._reject(
                     f"length mismatch: {states.size} states but {actions.size} actions"
                 )
+            if len(states) > self.max_demonstration_length:
+                return self._reject(
+                    f"too long: {len(states)} steps, max_demonstration_length is "
+                    f"{self.max_demonstration_length}"
+                )
             if states.dtype.kind not in "iu" or actions.dtype.kind not in "iu":
                 return self._reject("bad indices: states and actions must be integers")
-            try:  # DemonstrationCounts.add validates against the MDP before it changes anything
-                self.counts.add(Demonstration(states, actions, proficiency))
+            try:
+                demo = Demonstration(states, actions, proficiency)
             except ValueError as error:
                 return self._reject(f"bad indices: {error}")
+            problem = validate_demonstration(demo, self.counts.n_states, self.counts.n_actions)
+            if problem is not None:
+                return self._reject(f"bad indices: {problem}")
+            if key is not None and key in self._seen:
+                return self._reject(f"duplicate: {key[0][:64]!r} #{key[1]} was received "
+                                    "already")
+            self.counts.add(demo)
+            if key is not None:
+                self._seen.add(key)
             self.accepted_since_fit += 1
             return None
+
+    def quantise_proficiency(self, proficiency: float) -> float:
+        """A label on the proficiency grid (proficiency_resolution): nearby labels are one
+        group, so the number of groups, and a refit's cost, is bounded."""
+        steps = round(proficiency / self.proficiency_resolution)
+        return float(min(1.0, max(-1.0, steps * self.proficiency_resolution)))
 
     def reset(self) -> int:
         """Forget every demonstration of the current world (the world stays); returns how
@@ -367,6 +449,7 @@ class OnlineLearner:
                 return 0
             forgotten = self.counts.total
             self._problem += 1
+            self._seen = set()
             mdp = self.world.mdp
             self.counts = DemonstrationCounts(mdp.n_states, mdp.n_actions, mdp.discount)
             self.last_fit = None

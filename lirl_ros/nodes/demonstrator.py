@@ -28,7 +28,7 @@ from rclpy.timer import Timer
 
 from lirl_ros.core import Demonstration, ObjectWorld, sample_demonstrations
 from lirl_ros.core.demos import demonstrator_policy
-from lirl_ros.core.messages import world_from_msg
+from lirl_ros.core.messages import MAX_OBJECTWORLD_SIZE, world_from_msg
 from lirl_ros.nodes import convert, qos
 from lirl_ros.nodes.params import INT32_MAX, declare, value
 from lirl_ros.nodes.runner import run_node
@@ -60,6 +60,8 @@ class Demonstrator(Node):
                 "random seed (>= 0); the sequence restarts from it in every new world",
                 low=0, high=2**63 - 1)
         declare(self, "id", "", "demonstrator_id in the messages ('' = node name)")
+        declare(self, "max_world_size", MAX_OBJECTWORLD_SIZE, "largest objectworld side built",
+                low=2, high=INT32_MAX, read_only=True)
 
         self.world: ObjectWorld | None = None
         self.world_id = ""
@@ -135,8 +137,8 @@ class Demonstrator(Node):
         if msg.world_id == self.world_id and self.world is not None:
             return
         try:
-            world = world_from_msg(msg)
-        except (ValueError, TypeError) as error:
+            world = world_from_msg(msg, int(self._param("max_world_size")))
+        except (ValueError, TypeError, MemoryError) as error:
             self.get_logger().error(f"ignoring unusable world {msg.world_id[:64]!r}: {error}")
             return
         self.world, self.world_id = world, world.world_id

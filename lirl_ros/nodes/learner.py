@@ -18,6 +18,10 @@ Parameters:
   shutdown_timeout (double, 10.0 s): how long destroy_node waits for a running fit.
   reward_map_range (double[2], [-10, 5]): the reward mapped to 0 and 99 in lirl/reward_map
       (clipped), fixed so that colours compare across refits.
+  max_world_size (128), max_map_cells (250,000), max_demonstration_length (10,000 steps),
+      proficiency_resolution (0.01: labels are rounded to it), max_proficiency_groups (16),
+      world_policy ("latest" | "first" | a world id): input limits, read-only
+      (docs/architecture.md, "Input limits").
   world_source ("objectworld" | "map"), read-only. For "map": map_topic ("map",
       nav_msgs/OccupancyGrid), feature_topics (string[]: OccupancyGrid layers of the map's
       geometry, value / 100), path_topics (string[], nav_msgs/Path) with path_proficiencies
@@ -115,11 +119,35 @@ class Learner(Node):
         if source not in WORLD_SOURCES:
             raise ValueError(f"world_source must be one of {WORLD_SOURCES}, got {source!r}")
         map_spec = self._declare_map_inputs() if source == "map" else None
+        defaults = OnlineLearner
+        limits = {
+            "max_world_size": declare(self, "max_world_size", defaults.max_world_size,
+                                      "largest objectworld side built", low=2,
+                                      high=INT32_MAX, read_only=True),
+            "max_map_cells": declare(self, "max_map_cells", defaults.max_map_cells,
+                                     "largest map (cells) built", low=1, high=INT32_MAX,
+                                     read_only=True),
+            "max_demonstration_length": declare(
+                self, "max_demonstration_length", defaults.max_demonstration_length,
+                "longer demonstrations are rejected (steps)", low=1, high=INT32_MAX,
+                read_only=True),
+            "proficiency_resolution": declare(
+                self, "proficiency_resolution", defaults.proficiency_resolution,
+                "proficiency labels are rounded to this grid", low=1e-6, high=1.0,
+                read_only=True),
+            "max_proficiency_groups": declare(
+                self, "max_proficiency_groups", defaults.max_proficiency_groups,
+                "most proficiency groups per world (one solve each per evaluation)", low=1,
+                high=201, read_only=True),
+            "world_policy": declare(self, "world_policy", defaults.world_policy,
+                                    "'latest' (a new world id is a new problem), 'first' "
+                                    "(keep the first world) or a world id", read_only=True),
+        }
 
         # ValueError for an unknown algorithm or option: run_node reports it, exit status 2.
         self.core = OnlineLearner(
             algorithm=str(algorithm), seed=int(seed), options=parse_options(str(options)),
-            warm_start=bool(warm_start), map_spec=map_spec,
+            warm_start=bool(warm_start), map_spec=map_spec, **limits,
         )
         self._read_parameters()
 

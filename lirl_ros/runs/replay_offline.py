@@ -381,8 +381,9 @@ def _routes(bag: Path, topics: dict[str, Any], options: OfflineOptions) -> dict[
             f"(it has {have})"
         )
     if not any(topics[t].count for t, k in routes.items() if k in LEARNED):
-        raise OfflineReplayError(f"{bag}: nothing to learn from: no demonstration, drive or "
-                                 f"path topic with messages (it has {have})")
+        what = ("drive (nav_msgs/msg/Path on a --path-topic, or PathDemonstration)"
+                if options.world == "map" else DEMONSTRATION)
+        raise OfflineReplayError(f"{bag}: no {what} message to learn from (it has {have})")
     return routes
 
 
