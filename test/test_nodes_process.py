@@ -144,3 +144,36 @@ def test_demonstrator_process_streams_for_this_world_and_exits_cleanly_on_sigter
         returncode, output = _stop(proc, signal.SIGTERM)
     assert returncode == 0, output
     assert "Traceback" not in output, output
+
+
+def test_learner_process_stops_a_long_fit_on_sigint_and_exits_0(rclpy_context, ros_domain_id):
+    """A fit of many seconds (48x48, full restart scheme) must not delay Ctrl-C."""
+    import time
+
+    world = ObjectWorld.generate(48, 2, 4)
+    proc = _start("learner", ros_domain_id, "refit_every_n:=200", "refit_period:=0.0",
+                  "status_period:=0.1")
+    try:
+        probe = rclpy.create_node("probe", context=rclpy_context)
+        world_pub = probe.create_publisher(ObjectWorldMsg, qos.WORLD_TOPIC, qos.LATCHED)
+        demo_pub = probe.create_publisher(DemonstrationMsg, qos.DEMONSTRATIONS_TOPIC,
+                                          qos.DEMONSTRATIONS_PUBLISHER)
+        statuses = Collector(probe, LearnerStatus, qos.STATUS_TOPIC, qos.STATUS)
+        with Spinner(rclpy_context, probe):
+            world_pub.publish(convert.world_to_msg(world))
+            assert statuses.wait(20.0, lambda s: s.world_id == world.world_id) is not None
+            for i, demo in enumerate(sample_demonstrations(world.mdp, world.true_reward, 200, 8,
+                                                           1.0, rng=5)):
+                demo_pub.publish(convert.demonstration_to_msg(
+                    demo.states, demo.actions, 1.0, world.world_id, "probe", i))
+            assert statuses.wait(20.0, lambda s: s.message == "fitting"
+                                 or s.demonstrations_total == 200) is not None
+            time.sleep(0.5)  # the fit (seconds long) is under way
+        sent = time.monotonic()
+        returncode, output = _stop(proc, signal.SIGINT, timeout=15.0)
+        assert time.monotonic() - sent < 8.0, output
+    finally:
+        if proc.poll() is None:
+            _stop(proc, signal.SIGKILL)
+    assert returncode == 0, output
+    assert "Traceback" not in output and "still running" not in output, output

@@ -134,3 +134,38 @@ def test_world_policy_first_keeps_the_first_world() -> None:
     assert not named.set_world(first) and named.set_world(second)
     with pytest.raises(ValueError, match="max_proficiency_groups"):
         OnlineLearner(algorithm="maxent", max_proficiency_groups=0)
+
+
+def test_a_running_fit_stops_when_the_world_changes_and_on_cancel() -> None:
+    import threading
+    import time
+
+    world = ObjectWorld.generate(32, 2, 0)
+    learner = OnlineLearner(algorithm="lirl")  # the full restart scheme: seconds of work
+    learner.set_world(world)
+    for demo in sample_demonstrations(world.mdp, world.true_reward, 120, 8, 1.0, rng=1):
+        learner.add(demo.states, demo.actions, 1.0, world.world_id)
+    reports = []
+    fit = threading.Thread(target=lambda: reports.append(learner.refit()))
+    fit.start()
+    time.sleep(0.3)
+    changed = time.monotonic()
+    learner.set_world(ObjectWorld.generate(32, 2, 1))
+    fit.join(10.0)
+    assert not fit.is_alive() and time.monotonic() - changed < 2.0
+    assert not reports[0].ok and "cancelled" in reports[0].message
+    assert learner.reward is None  # nothing of the old world leaks into the new one
+    # cancel() stops a fit of the current world; the learner then fits as usual
+    for demo in sample_demonstrations(learner.world.mdp, learner.world.true_reward, 60, 8, 1.0,
+                                      rng=2):
+        learner.add(demo.states, demo.actions, 1.0, learner.world_id)
+    fit = threading.Thread(target=lambda: reports.append(learner.refit()))
+    fit.start()
+    time.sleep(0.3)
+    learner.cancel()
+    fit.join(10.0)
+    assert not fit.is_alive() and "cancelled" in reports[1].message
+    quick = OnlineLearner(algorithm="maxent")
+    quick.set_world(world)
+    quick.add([0, 1], [2, 0], 1.0, world.world_id)
+    assert quick.refit().ok

@@ -16,6 +16,8 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
+from .cancel import check_cancelled
+
 __all__ = [
     "MDP",
     "BandedLU",
@@ -154,6 +156,8 @@ class MDP:
 
     # ------------------------------------------------------------------ solvers
     def soft_q(self, reward: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Q = r + gamma E[V(s')]: every solver's backup, where a cancelled fit stops."""
+        check_cancelled()
         return reward[:, None] + self.discount * self.expected_next(v)
 
     def solve_soft(

@@ -26,6 +26,7 @@ import numpy as np
 
 from . import messages
 from .algorithms import check_options, fit
+from .cancel import FitCancelled, cancellable
 from .demos import (
     PROFICIENCY_RESOLUTION,
     Demonstration,
@@ -153,6 +154,7 @@ class OnlineLearner:
         self.accepted_since_fit = 0
         self.history: list[RefitReport] = []
         self._problem = 0  # counts new worlds and resets: a fit of an older one is dropped
+        self._stop_fits = threading.Event()  # set when the problem changes: its fits stop
 
     # --------------------------------------------------------------- messages in
     def receive_world(self, msg: Any) -> WorldUpdate:
@@ -319,7 +321,7 @@ class OnlineLearner:
             self.world = world
             self.world_id = world.world_id
             self.frame_id = frame_id
-            self._problem += 1
+            self._new_problem()
             self.features = world.feature_matrix
             truth = world.true_reward
             self.true_reward = None if truth is None else np.array(truth, dtype=np.float64)
@@ -435,6 +437,18 @@ class OnlineLearner:
             self.accepted_since_fit += 1
             return None
 
+    def _new_problem(self) -> None:
+        """Another problem (world or reset): fits of the old one stop (caller holds the lock)."""
+        self._problem += 1
+        self._stop_fits.set()
+        self._stop_fits = threading.Event()
+
+    def cancel(self) -> None:
+        """Stop a running fit now (shutdown); the learner stays usable."""
+        with self._lock:
+            self._stop_fits.set()
+            self._stop_fits = threading.Event()
+
     def quantise_proficiency(self, proficiency: float) -> float:
         """A label on the proficiency grid (proficiency_resolution): nearby labels are one
         group, so the number of groups, and a refit's cost, is bounded."""
@@ -448,7 +462,7 @@ class OnlineLearner:
             if self.world is None or self.counts is None:
                 return 0
             forgotten = self.counts.total
-            self._problem += 1
+            self._new_problem()
             self._seen = set()
             mdp = self.world.mdp
             self.counts = DemonstrationCounts(mdp.n_states, mdp.n_actions, mdp.discount)
@@ -487,9 +501,11 @@ class OnlineLearner:
 
     def snapshot(
         self,
-    ) -> tuple[World, np.ndarray, DemonstrationCounts, FitResult | None, int, str]:
+    ) -> tuple[World, np.ndarray, DemonstrationCounts, FitResult | None, int, str,
+               threading.Event]:
         """A consistent copy of what a refit needs (with the demonstrations of the last cold
-        fit), so fitting runs outside the lock."""
+        fit, the problem's token and the event that cancels its fits), so fitting runs outside
+        the lock."""
         with self._lock:
             if self.world is None or self.counts is None or self.features is None:
                 raise RuntimeError("no world yet")
@@ -501,16 +517,24 @@ class OnlineLearner:
                 self.last_fit,
                 self.last_cold_demonstrations,
                 f"{self.world_id}#{self._problem}",
+                self._stop_fits,
             )
 
     def refit(self) -> RefitReport:
         """Fit on everything accepted so far, warm-started from the last good fit."""
         started = time.perf_counter()
         try:
-            world, features, counts, previous, last_cold, world_id = self.snapshot()
+            world, features, counts, previous, last_cold, world_id, stop = self.snapshot()
         except RuntimeError as error:
             return RefitReport(False, str(error), 0, 0.0)
-        report = self._fit(world, features, counts, previous, last_cold, world_id, started)
+        try:
+            with cancellable(stop):
+                report = self._fit(world, features, counts, previous, last_cold, world_id,
+                                   started)
+        except FitCancelled:
+            report = RefitReport(False, "fit cancelled (a new world, a reset or shutdown); "
+                                 "kept the last reward", counts.total,
+                                 time.perf_counter() - started)
         with self._lock:
             self.history.append(report)
         return report

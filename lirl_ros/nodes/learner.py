@@ -538,6 +538,7 @@ class Learner(Node):
         """Stop the refit thread; False if a fit was still running after shutdown_timeout."""
         self._stop.set()
         self._wake.set()
+        self.core.cancel()  # a running fit stops at its next backup
         with self._done:
             self._done.notify_all()
         if self._worker.is_alive() and self._worker is not threading.current_thread():
