@@ -51,6 +51,7 @@ from lirl_ros.core import (  # noqa: E402
 from lirl_ros.core import lirl as lirl_module  # noqa: E402
 from lirl_ros.core.evd import evd  # noqa: E402
 from lirl_ros.core.lirl import LIRLObjective, select_inducing_states  # noqa: E402
+from lirl_ros.core.mapgen import generate_map  # noqa: E402
 from lirl_ros.core.mdp import MDP  # noqa: E402
 from lirl_ros.core.world import GridGeometry, GridWorld, start_distribution  # noqa: E402
 
@@ -152,6 +153,77 @@ def child_fit(n: int) -> dict:
     }  # fmt: skip
 
 
+def child_map(kind: str, n: int, seed: int, options: dict) -> dict:
+    """Section 5's fit in a fresh process: a generated map, full fit, warm refit, EVDs, peak."""
+    world = generate_map(n, n, seed, kind=kind)
+    counts = counts_of(world, drives(world, 210, 90, seed=1))
+    first = fit("lirl", world.mdp, world.feature_matrix, counts, **options)
+    more = counts.copy()
+    for demo in drives(world, 14, 6, seed=11):
+        more.add(demo)
+    warm = fit("lirl", world.mdp, world.feature_matrix, more, init=first, **options)
+    return {
+        "cells": world.n_states, "visited": visited(counts), "rows": int(len(np.unique(
+            world.feature_matrix[counts.state_action.sum(axis=(0, 2)) > 0], axis=0))),
+        "mode": first.info["inducing_rows"], "m": first.info["inducing_points"],
+        "fit_s": first.seconds, "evaluations": first.info["evaluations"],
+        "fit_evd": score(world, first.reward), "warm_s": warm.seconds,
+        "warm_m": warm.info["inducing_points"], "warm_evaluations": warm.info["evaluations"],
+        "warm_evd": score(world, warm.reward), "zero_evd": score(world, np.zeros(world.n_states)),
+        "peak_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20,
+    }  # fmt: skip
+
+
+def section_maps(kinds: tuple[str, ...], n: int, options: dict) -> list[dict]:
+    print(f"\n== core.mapgen {n}x{n} maps, seed 0, 210 good + 90 bad drives of 40 steps, then 20 "
+          f"more (child process each; options {options or 'default'}) ==")  # fmt: skip
+    print(f"{'kind':<8}{'visited':>8}{'rows':>6}{'mode':>9}{'m':>5}{'fit s':>7}{'ev.':>5}"
+          f"{'warm s':>7}{'ev.':>4}{'peak GB':>8}{'EVD':>8}{'warm EVD':>9}{'zero EVD':>9}"
+          "  verdict (60 s, 5 s, 2 GB)")  # fmt: skip
+    rows = []
+    for kind in kinds:
+        out = subprocess.run(
+            [sys.executable, __file__, "--child-map", kind, str(n), json.dumps(options)],
+            capture_output=True, text=True, check=True,
+        )  # fmt: skip
+        r = json.loads(out.stdout.strip().splitlines()[-1])
+        met = [r["fit_s"] <= TARGETS["fit"], r["warm_s"] <= TARGETS["warm"],
+               r["peak_gb"] <= TARGETS["memory_gb"]]  # fmt: skip
+        verdict = ", ".join("met" if ok else "MISSED" for ok in met)
+        print(f"{kind:<8}{r['visited']:>8}{r['rows']:>6}{r['mode']:>9}{r['m']:>5}"
+              f"{r['fit_s']:>7.1f}{r['evaluations']:>5}{r['warm_s']:>7.1f}"
+              f"{r['warm_evaluations']:>4}{r['peak_gb']:>8.2f}{r['fit_evd']:>8.3f}"
+              f"{r['warm_evd']:>9.3f}{r['zero_evd']:>9.3f}  {verdict}")  # fmt: skip
+        rows.append({"kind": kind, **r})
+    return rows
+
+
+def section_maps_exact(n: int, n_drives: int, seeds: tuple[int, ...] = (0, 1, 2)) -> list[dict]:
+    good = round(0.7 * n_drives)
+    print(f"\n== core.mapgen {n}x{n}: pivoted selection against the exact model (every visited "
+          f"state), {good} good + {n_drives - good} bad drives, seeds {seeds} ==")  # fmt: skip
+    print(f"{'kind':<8}{'seed':>5}{'visited':>8}{'m':>5}{'s':>7}{'EVD':>8}{'exact m':>8}"
+          f"{'exact s':>8}{'exact EVD':>10}{'zero EVD':>9}")  # fmt: skip
+    rows = []
+    for kind in ("terrain", "rooms"):
+        for seed in seeds:
+            world = generate_map(n, n, seed, kind=kind)
+            counts = counts_of(world, drives(world, good, n_drives - good, seed=1))
+            new = fit("lirl", world.mdp, world.feature_matrix, counts, inducing_rows="pivoted")
+            exact = fit("lirl", world.mdp, world.feature_matrix, counts, inducing_rows="states")
+            a, b = score(world, new.reward), score(world, exact.reward)
+            zero = score(world, np.zeros(world.n_states))
+            print(f"{kind:<8}{seed:>5}{visited(counts):>8}{new.info['inducing_points']:>5}"
+                  f"{new.seconds:>7.1f}{a:>8.3f}{exact.info['inducing_points']:>8}"
+                  f"{exact.seconds:>8.1f}{b:>10.3f}{zero:>9.3f}")  # fmt: skip
+            rows.append({"kind": kind, "evd": a, "exact_evd": b, "zero_evd": zero})
+        mine = [r for r in rows if r["kind"] == kind]
+        a, b = np.mean([r["evd"] for r in mine]), np.mean([r["exact_evd"] for r in mine])
+        print(f"{kind:<8} mean EVD: pivoted {a:.3f}, exact {b:.3f}, ratio {a / b:.2f}, zero "
+              f"{np.mean([r['zero_evd'] for r in mine]):.3f}")  # fmt: skip
+    return rows
+
+
 def section_full(n: int) -> dict:
     print(f"== {n}x{n} map world, 210 good + 90 bad drives of 40 steps (child process) ==")
     out = subprocess.run(
@@ -206,11 +278,12 @@ def section_objectworld(exact: bool) -> None:
     counts = counts_of(world, demos)
     rows = len(np.unique(features[np.flatnonzero(counts.state_action.sum(axis=(0, 2)))], axis=0))
     print(f"visited {visited(counts)}, distinct visited feature rows {rows}")
-    runs = [("default", {})] + ([("exact (states)", {"inducing_rows": "states"})] if exact else [])
+    runs = [("default", {}), ("distinct rows", {"inducing_rows": "distinct"})]
+    runs += [("exact (states)", {"inducing_rows": "states"})] if exact else []
     for name, options in runs:
         result = fit("lirl", world.mdp, features, counts, **options)
         value = evd(world.mdp, world.true_reward, result.reward)
-        print(f"{name:<16}{result.seconds:>7.1f} s (target {TARGETS['objectworld']:.0f} s, "
+        print(f"{name:<16}{result.info['inducing_rows']:>9}{result.seconds:>7.1f} s (target {TARGETS['objectworld']:.0f} s, "
               f"{result.seconds / TARGETS['objectworld']:.2f}x)  EVD {value:.4f}  "
               f"m {result.info['inducing_points']}  {result.info['evaluations']} evaluations")  # fmt: skip
     print(f"before issue 17 (exact model, old solver): {BEFORE['objectworld_s']} s, "
@@ -330,9 +403,26 @@ def main() -> None:
     parser.add_argument("--compare-drives", type=int, default=50)
     parser.add_argument("--out", type=Path, default=None, help="folder for the plot")
     parser.add_argument("--child", type=int, default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--child-map", nargs=3, default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--only", choices=("maps", "maps-exact", "objectworld", "exact"),
+                        default=None, help="run one section only")  # fmt: skip
+    parser.add_argument("--map-options", default="{}", help="JSON fit options for section 5")
     args = parser.parse_args()
     if args.child is not None:
         print(json.dumps(child_fit(args.child)))
+        return
+    if args.child_map is not None:
+        kind, n, options = args.child_map
+        print(json.dumps(child_map(kind, int(n), 0, json.loads(options))))
+        return
+    map_options = json.loads(args.map_options)
+    if args.only is not None:
+        print(f"# bench/bench_scale.py --only {args.only}, {time.strftime('%Y-%m-%d %H:%M')}, "
+              f"load {os.getloadavg()[0]:.2f}")  # fmt: skip
+        {"maps": lambda: section_maps(("terrain", "rooms"), 200, map_options),
+         "maps-exact": lambda: section_maps_exact(64, args.compare_drives),
+         "objectworld": lambda: section_objectworld(exact=True),
+         "exact": lambda: section_exact((64, 100), args.compare_drives)}[args.only]()
         return
     print(f"# bench/bench_scale.py{' --quick' if args.quick else ''}, "
           f"{time.strftime('%Y-%m-%d %H:%M')}, load {os.getloadavg()[0]:.2f}")  # fmt: skip

@@ -9,7 +9,15 @@ import scipy.sparse.linalg as spla
 
 from lirl_ros.core import DemonstrationCounts, ObjectWorld, fit, sample_demonstrations
 from lirl_ros.core import lirl as lirl_module
-from lirl_ros.core.lirl import LIRLObjective, distinct_rows_of, select_inducing_states
+from lirl_ros.core.evd import evd
+from lirl_ros.core.kernels import SquaredExponentialARD
+from lirl_ros.core.lirl import (
+    LIRLObjective,
+    distinct_rows_of,
+    pivoted_inducing_states,
+    select_inducing_states,
+)
+from lirl_ros.core.mapgen import generate_map
 from lirl_ros.core.mdp import PermutedLU, _SparseLayout
 from lirl_ros.core.objectworld import _grid_mdp
 
@@ -154,3 +162,125 @@ def test_sparse_lu_path_solves_the_exact_system() -> None:
     newton = mdp.solve_soft(reward, tol=1e-10)
     iterated = mdp.solve_soft(reward, tol=1e-10, method="iterate")
     np.testing.assert_allclose(newton.v, iterated.v, atol=1e-8)
+
+
+def _rounded(world: ObjectWorld) -> np.ndarray:
+    """Continuous features with some repeated rows (distances rounded to halves)."""
+    return np.round(2.0 * world.features("continuous")) / 2.0
+
+
+def _visited_rows(counts, features: np.ndarray) -> np.ndarray:
+    return np.unique(features[counts.state_action.sum(axis=(0, 2)) > 0], axis=0)
+
+
+def test_pivoted_selection_picks_distinct_visited_well_spread_rows_within_the_budget() -> None:
+    world = ObjectWorld.generate(16, 2, 0)
+    features = _rounded(world)
+    counts = _counts(world, positive=24, negative=8)
+    visits = counts.state_action.sum(axis=(0, 2))
+    rows = _visited_rows(counts, features)
+    assert len(rows) > 30
+    for budget in (5, 12, 30):
+        chosen = pivoted_inducing_states(counts, features, budget, tolerance=0.0)
+        assert len(chosen) == budget and np.all(visits[chosen] > 0)
+        assert len(np.unique(features[chosen], axis=0)) == budget  # one state per row
+    # Well spread: its covering radius over the visited rows beats random picks of the size.
+    chosen = pivoted_inducing_states(counts, features, 12, tolerance=0.0)
+
+    def radius(points: np.ndarray) -> float:
+        return float(np.sqrt(((rows[:, None] - points[None]) ** 2).sum(-1)).min(1).max())
+
+    rng = np.random.default_rng(0)
+    randoms = [radius(rows[rng.choice(len(rows), 12, replace=False)]) for _ in range(20)]
+    assert radius(features[chosen]) < np.median(randoms)
+    # With the budget free, it stops once every visited row's residual variance is small.
+    loose = pivoted_inducing_states(counts, features, 10_000, tolerance=1e-2)
+    assert len(loose) < len(rows)
+    kernel = SquaredExponentialARD(5.0, np.ones(features.shape[1]), 0.0)
+    cross = kernel(rows, features[loose])
+    explained = (cross * np.linalg.solve(kernel(features[loose], features[loose]), cross.T).T)
+    assert np.all(5.0 - explained.sum(axis=1) <= 1e-2 * 5.0 + 1e-9)
+
+
+def test_auto_stays_distinct_within_the_budget_and_pivots_past_it(monkeypatch) -> None:
+    world = ObjectWorld.generate(10, 2, 2)
+    features = _rounded(world)
+    counts = _counts(world)
+    n_rows = len(_visited_rows(counts, features))
+    monkeypatch.setattr(lirl_module, "DISTINCT_ROWS_FROM", 5)
+    within = fit("lirl", world.mdp, features, counts, restarts=1, inducing_budget=n_rows)
+    distinct = fit("lirl", world.mdp, features, counts, restarts=1, inducing_rows="distinct")
+    assert within.info["inducing_rows"] == "distinct"
+    np.testing.assert_array_equal(within.reward, distinct.reward)  # nothing changed there
+    past = fit("lirl", world.mdp, features, counts, restarts=1, inducing_budget=n_rows - 1)
+    assert past.info["inducing_rows"] == "pivoted"
+    assert past.info["inducing_points"] <= n_rows - 1
+    with pytest.raises(ValueError, match="inducing_budget"):
+        fit("lirl", world.mdp, features, counts, inducing_budget=0)
+
+
+@pytest.mark.parametrize("blocked", [False, True])
+def test_objective_gradient_with_pivoted_inducing_rows_matches_finite_differences(
+    monkeypatch, blocked: bool
+) -> None:
+    world = ObjectWorld.generate(8, 2, 3)
+    features = world.features("continuous")
+    counts = _counts(world, positive=6, negative=4)
+    inducing = pivoted_inducing_states(counts, features, 9, tolerance=0.0)
+    assert len(inducing) == 9
+    objective = LIRLObjective(world.mdp, features, counts, inducing, 1.0, solver_tol=1e-12)
+    if blocked:  # rows x inducing above the limit: the kernel in row blocks
+        monkeypatch.setattr(lirl_module, "_DENSE_ENTRIES", 5 * len(inducing))
+    rng = np.random.default_rng(0)
+    params = np.concatenate(
+        [rng.normal(size=len(inducing)), [np.log(2.0)], rng.normal(-1.0, 0.5, features.shape[1])]
+    )
+    _, gradient, _ = objective.evaluate(params)
+    numeric = np.zeros_like(params)
+    for i in range(len(params)):
+        step = np.zeros_like(params)
+        step[i] = 1e-6
+        numeric[i] = (
+            objective.evaluate(params + step)[0] - objective.evaluate(params - step)[0]
+        ) / 2e-6
+    np.testing.assert_allclose(gradient, numeric, rtol=1e-5, atol=1e-5)
+
+
+def test_blocked_objective_is_the_dense_one(monkeypatch) -> None:
+    world = ObjectWorld.generate(10, 2, 6)
+    features = _rounded(world)
+    counts = _counts(world)
+    inducing = np.sort(np.r_[select_inducing_states(counts, features, np.random.default_rng(0))])
+    objective = LIRLObjective(world.mdp, features, counts, inducing, 1.0, solver_tol=1e-12)
+    params = objective.initial_params(np.random.default_rng(1).normal(size=len(inducing)))
+    dense = objective.evaluate(params)
+    monkeypatch.setattr(lirl_module, "_DENSE_ENTRIES", 3 * len(objective.inducing_distinct))
+    blocked = objective.evaluate(params)
+    assert blocked[0] == pytest.approx(dense[0], rel=1e-12)
+    np.testing.assert_allclose(blocked[1], dense[1], rtol=1e-9, atol=1e-9)
+
+
+def test_small_map_fit_with_pivoted_rows_beats_the_zero_reward_and_refits_warm() -> None:
+    world = generate_map(20, 20, 3, kind="terrain")
+    start = np.where(world.blocked, 0.0, 1.0)
+    start /= start.sum()
+    demos = sample_demonstrations(world.mdp, world.true_reward, 21, 20, 1.0, rng=1, start=start)
+    demos += sample_demonstrations(world.mdp, world.true_reward, 9, 20, -1.0, rng=2, start=start)
+    counts = DemonstrationCounts.from_demonstrations(demos, world.n_states, 5, world.mdp.discount)
+    features = world.feature_matrix
+    options = {"inducing_rows": "pivoted", "inducing_budget": 24, "restarts": 1}
+    result = fit("lirl", world.mdp, features, counts, **options)
+    assert result.info["inducing_rows"] == "pivoted"
+    assert result.info["inducing_points"] <= 24
+    learned = evd(world.mdp, world.true_reward, result.reward, start=start)
+    zero = evd(world.mdp, world.true_reward, np.zeros(world.n_states), start=start)
+    assert learned < 0.5 * zero
+    more = counts.copy()
+    for demo in sample_demonstrations(world.mdp, world.true_reward, 6, 20, 1.0, rng=5,
+                                      start=start):  # fmt: skip
+        more.add(demo)
+    warm = fit("lirl", world.mdp, features, more, init=result, **options)
+    assert set(result.model.inducing_states) <= set(warm.model.inducing_states)
+    assert len(np.unique(features[warm.model.inducing_states], axis=0)) == warm.info[
+        "inducing_points"
+    ]

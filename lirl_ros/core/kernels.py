@@ -131,6 +131,19 @@ class SquaredExponentialARD:
         gradient[1:] += 0.5 * self.position_noise * noised * self.lambdas
         return gradient
 
+    def contract_gradient_inducing(
+        self, block_weights: np.ndarray, kernel_yy: np.ndarray, y: np.ndarray, fold: sp.csr_matrix
+    ) -> np.ndarray:
+        """Gradient of sum(B * K(u, u)) from kernel_yy = self(y, y) (every entry noised) of the
+        distinct inducing inputs y: the K(u, u) half of contract_gradient_nested, on its own."""
+        weights = np.asarray(fold @ (fold @ block_weights.T).T)
+        gradient = self.contract_gradient(weights, kernel_yy, y, y)
+        diagonal = float(np.trace(block_weights))
+        noised = self.beta * self.noise_factor() * diagonal
+        gradient[0] += self.beta * diagonal - noised
+        gradient[1:] += 0.5 * self.position_noise * noised * self.lambdas
+        return gradient
+
 
 def fold_matrix(columns: np.ndarray, n_columns: int) -> sp.csr_matrix:
     """n_columns x len(columns) 0/1 matrix summing entries j into columns[j] (kept per fit)."""

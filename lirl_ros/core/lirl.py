@@ -38,7 +38,7 @@ from .kernels import (
 )
 from .likelihood import pseudo_start, soft_log_likelihood
 from .mdp import MDP, WarmSoftSolver
-from .results import FitResult, IRLProblem, irl_algorithm
+from .results import FitResult, IRLProblem, choice, irl_algorithm, number, whole
 
 __all__ = [
     "LIRLModel",
@@ -49,6 +49,8 @@ __all__ = [
     "robust_cholesky",
     "distinct_rows_of",
     "select_inducing_states",
+    "pivoted_inducing_states",
+    "pivoted_cholesky",
 ]
 
 DEFAULT_INDUCING = 64
@@ -58,11 +60,17 @@ INITIAL_LAMBDA = 1.0
 LOG_BETA_BOUNDS = (-12.0, 12.0)
 LOG_LAMBDA_BOUNDS = (-15.0, 8.0)
 RestartScheme = Literal["toolkit", "single"]
-InducingRows = Literal["auto", "states", "distinct"]
+InducingRows = Literal["auto", "states", "distinct", "pivoted"]
 #: inducing_rows "auto" puts inducing points on distinct feature rows once more than this many
 #: states are visited; at most this many it keeps the toolkit's every-visited-state set, so no
 #: 32x32 fit changes (docs/lirl.md, 'Large maps').
 DISTINCT_ROWS_FROM = 1024
+#: inducing_rows "auto" (past DISTINCT_ROWS_FROM) selects inducing rows by pivoted Cholesky once
+#: more distinct rows than this are visited, and "pivoted" never takes more (docs/lirl.md).
+INDUCING_BUDGET = 256
+#: Pivoted Cholesky stops once no visited row keeps more than this fraction of its prior
+#: variance unexplained by the inducing rows (docs/lirl.md, 'Large maps').
+PIVOT_TOLERANCE = 1e-3
 
 
 def robust_cholesky(matrix: np.ndarray, max_tries: int = 12) -> tuple[np.ndarray, float]:
@@ -182,6 +190,68 @@ def _distinct_inducing(
         chosen = np.concatenate([chosen, fresh])
         wanted -= len(fresh)
     return np.sort(chosen)
+
+
+def pivoted_cholesky(
+    rows: np.ndarray,
+    kernel: SquaredExponentialARD,
+    budget: int,
+    tolerance: float = PIVOT_TOLERANCE,
+    forced: int = 0,
+) -> np.ndarray:
+    """Greedy pivoted Cholesky of kernel(rows, rows): indices of the rows picked, in order.
+
+    The first `forced` rows are taken as they are; then, while fewer than `budget` are taken,
+    the row with the largest residual variance k(x, x) - k_xP K_PP^-1 k_Px, until none has more
+    than tolerance x beta. O(n budget^2) time, n x budget memory; ties go to the earlier row.
+    """
+    n = len(rows)
+    limit = min(n, max(budget, forced))
+    factor = np.zeros((limit, n))
+    residual = np.full(n, kernel.beta)
+    picked: list[int] = []
+    for j in range(limit):
+        pivot = j if j < forced else int(np.argmax(residual))
+        if j >= forced and residual[pivot] <= tolerance * kernel.beta:
+            break
+        column = kernel(rows, rows[pivot : pivot + 1])[:, 0] - factor[:j].T @ factor[:j, pivot]
+        factor[j] = column / np.sqrt(max(residual[pivot], 1e-300))
+        residual -= factor[j] ** 2
+        residual[pivot] = 0.0
+        np.maximum(residual, 0.0, out=residual)
+        picked.append(pivot)
+    return np.asarray(picked, dtype=np.int64)
+
+
+def pivoted_inducing_states(
+    counts: DemonstrationCounts,
+    features: np.ndarray,
+    budget: int = INDUCING_BUDGET,
+    tolerance: float = PIVOT_TOLERANCE,
+    keep: np.ndarray | None = None,
+) -> np.ndarray:
+    """At most `budget` visited states on distinct, well-spread feature rows (sorted).
+
+    Pivoted Cholesky of the SE-ARD kernel at the initial hyperparameters, without the position
+    noise, over the distinct visited rows (each stood for by its most visited state, which
+    breaks ties): the rows that explain the others' prior variance best. States in keep (a
+    warm refit's old set, one per row) are taken first and always kept (docs/lirl.md).
+    """
+    n_states, width = features.shape
+    visits = counts.state_action.sum(axis=(0, 2)) if counts.total else np.zeros(n_states)
+    visited = np.flatnonzero(visits > 0)
+    _, rows = np.unique(features, axis=0, return_inverse=True)
+    rows = rows.ravel()
+    candidates = _first_per_row(visited[np.argsort(-visits[visited], kind="stable")], rows)
+    forced = 0
+    if keep is not None and len(keep):
+        keep = np.asarray(keep, dtype=np.int64)
+        candidates = candidates[~np.isin(rows[candidates], rows[keep])]
+        candidates = np.concatenate([keep, candidates])
+        forced = len(keep)
+    initial = SquaredExponentialARD(INITIAL_BETA, np.full(width, INITIAL_LAMBDA), 0.0)
+    picked = pivoted_cholesky(features[candidates], initial, budget, tolerance, forced)
+    return np.sort(candidates[picked])
 
 
 def distinct_rows_of(states: np.ndarray, features: np.ndarray) -> np.ndarray:
@@ -337,6 +407,8 @@ class LIRLObjective:
         self.evaluations += 1
         u, theta = self.split(params)
         kernel = SquaredExponentialARD.from_theta(theta, self.position_noise)
+        if len(self.distinct_features) * len(self.inducing_distinct) > _DENSE_ENTRIES:
+            return self._evaluate_blocked(u, theta, kernel)
         distinct_inducing = self.distinct_features[self.inducing_distinct]
         base_rd = kernel(self.distinct_features, distinct_inducing)  # distinct rows and columns
         base_ru = base_rd[:, self.inducing_column]
@@ -389,6 +461,71 @@ class LIRLObjective:
         parts = {"likelihood": likelihood, "gp": float(gp), "prior": prior}
         return float(objective), np.concatenate([grad_u, grad_theta]), parts
 
+    def _row_blocks(self) -> list[slice]:
+        """Slices of the distinct rows, each at most _DENSE_ENTRIES kernel entries."""
+        block = max(1, _DENSE_ENTRIES // len(self.inducing_distinct))
+        return [slice(i, i + block) for i in range(0, len(self.distinct_features), block)]
+
+    def _likelihood(self, rewards: np.ndarray) -> tuple[float, np.ndarray]:
+        """Sum of the groups' soft-Bellman log likelihoods, and d/d reward on distinct rows."""
+        likelihood = 0.0
+        reward_gradients = np.empty_like(rewards)
+        for i in range(len(self.proficiencies)):
+            lik = soft_log_likelihood(
+                self.mdp,
+                rewards[:, i],
+                self.state_action[i],
+                solver=self.solvers[i],
+                start=self._pseudo_starts[i],
+            )
+            likelihood += lik.value
+            reward_gradients[:, i] = lik.gradient
+        return likelihood, self._group_sum @ reward_gradients
+
+    def _evaluate_blocked(
+        self, u: np.ndarray, theta: np.ndarray, kernel: SquaredExponentialARD
+    ) -> tuple[float, np.ndarray, dict[str, float]]:
+        """evaluate() without a distinct rows x inducing array: the kernel is formed in row
+        blocks twice (rewards, then gradients); the same terms (docs/lirl.md, 'Large maps')."""
+        x = self.distinct_features
+        y = x[self.inducing_distinct]
+        fold, columns = self._inducing_fold, self.inducing_column
+        base_yy = kernel(y, y)  # all entries noised, as K_ru's rows at the inducing rows
+        base_uu = base_yy[np.ix_(columns, columns)]
+        np.fill_diagonal(base_uu, kernel.beta)
+        k_uu = self.uu_correlation * base_uu
+        chol, _ = robust_cholesky(k_uu)
+        k_inv, k_inv_cubed = inverse_powers(chol)
+        alpha = k_inv @ u
+        scaled_alpha = self.group_correlation * alpha  # (groups, m)
+        folded_alpha = np.asarray(fold @ scaled_alpha.T)  # (distinct inducing, groups)
+        blocks = self._row_blocks()
+        distinct_rewards = np.concatenate([kernel(x[b], y) @ folded_alpha for b in blocks])
+        likelihood, gradients = self._likelihood(distinct_rewards[self.feature_group])
+
+        grad_theta = np.zeros(len(theta))
+        k_t_g = np.zeros((len(y), gradients.shape[1]))
+        for b in blocks:  # sum over rows of C * dK_ru, C = G alpha^T folded onto y
+            base = kernel(x[b], y)
+            k_t_g += base.T @ gradients[b]
+            grad_theta += kernel.contract_gradient(gradients[b] @ folded_alpha.T, base, x[b], y)
+        d_alpha = (k_t_g[columns] * self.group_correlation.T).sum(axis=1)
+
+        log_det = 2.0 * np.log(np.diag(chol)).sum()
+        gp = -0.5 * u @ alpha - 0.5 * log_det - 0.5 * self.n_inducing * np.log(2.0 * np.pi)
+        lambdas = np.exp(theta[1:])
+        prior = -0.5 * float(np.sum(k_inv * k_inv)) - float(np.log(lambdas + 1.0).sum())
+        b_vec = k_inv @ d_alpha
+        grad_u = b_vec - alpha
+        grad_uu = -np.outer(b_vec, alpha) + 0.5 * np.outer(alpha, alpha) - 0.5 * k_inv
+        grad_uu += k_inv_cubed
+        grad_theta += kernel.contract_gradient_inducing(
+            grad_uu * self.uu_correlation, base_yy, y, fold
+        )
+        grad_theta[1:] -= lambdas / (lambdas + 1.0)
+        parts = {"likelihood": likelihood, "gp": float(gp), "prior": prior}
+        return float(likelihood + gp + prior), np.concatenate([grad_u, grad_theta]), parts
+
     def __call__(self, params: np.ndarray) -> tuple[float, np.ndarray]:
         """Negated for minimisation; non-finite values become a large finite penalty."""
         try:
@@ -433,6 +570,8 @@ def _fit_lirl(
     max_inducing: int | None = None,
     random_inducing: int = 0,
     inducing_rows: InducingRows = "auto",
+    inducing_budget: int = INDUCING_BUDGET,
+    inducing_tolerance: float = PIVOT_TOLERANCE,
     solver_tol: float = 1e-6,
     restart_solver_tol: float = 1e-4,
     restart_iterations: int = 10,
@@ -453,7 +592,12 @@ def _fit_lirl(
         random_inducing: random unvisited inducing states added however many are visited (0).
         inducing_rows: "states": the toolkit's every visited state; "distinct": one inducing
             state per distinct feature row (max_inducing then unused); "auto": distinct once
-            more than DISTINCT_ROWS_FROM states are visited ("auto").
+            more than DISTINCT_ROWS_FROM states are visited, and "pivoted" once more than
+            inducing_budget distinct rows are; "pivoted": at most inducing_budget visited rows
+            by pivoted Cholesky of the initial kernel ("auto").
+        inducing_budget: most inducing rows "pivoted" selects (256).
+        inducing_tolerance: "pivoted" stops once every visited row's residual prior variance
+            is at most this fraction of beta (1e-3).
         solver_tol: soft-Bellman residual of the final run (1e-6).
         restart_solver_tol: soft-Bellman residual of the loose runs (1e-4).
         restart_iterations: L-BFGS iterations of each loose run (10).
@@ -470,16 +614,29 @@ def _fit_lirl(
         raise ValueError(f"{problem.algorithm} needs at least one demonstration")
     if not isinstance(random_inducing, int | np.integer) or random_inducing < 0:
         raise ValueError(f"random_inducing must be a whole number >= 0, got {random_inducing!r}")
-    if inducing_rows not in ("auto", "states", "distinct"):
-        raise ValueError(f"inducing_rows must be auto, states or distinct, got {inducing_rows!r}")
+    if inducing_rows not in ("auto", "states", "distinct", "pivoted"):
+        raise ValueError(
+            f"inducing_rows must be auto, states, distinct or pivoted, got {inducing_rows!r}"
+        )
+    if not isinstance(inducing_budget, int | np.integer) or inducing_budget < 1:
+        raise ValueError(f"inducing_budget must be a whole number >= 1, got {inducing_budget!r}")
+    if not 0.0 <= inducing_tolerance < 1.0:
+        raise ValueError(f"inducing_tolerance must lie in [0, 1), got {inducing_tolerance!r}")
     rng = np.random.default_rng(problem.seed)
     previous = init.model if init is not None and isinstance(init.model, LIRLModel) else None
     if previous is not None and previous.inducing_features.shape[1] != features.shape[1]:
         previous = None
-    distinct = inducing_rows == "distinct" or (
-        inducing_rows == "auto" and _visited_count(counts) > DISTINCT_ROWS_FROM
-    )
-    if previous is not None:
+    mode = _inducing_mode(inducing_rows, counts, features, inducing_budget)
+    distinct = mode == "distinct"
+    if mode == "pivoted":
+        keep = None if previous is None else distinct_rows_of(previous.inducing_states, features)
+        inducing = pivoted_inducing_states(
+            counts, features, inducing_budget, inducing_tolerance, keep
+        )
+        if random_inducing and previous is None:
+            inducing = _distinct_inducing(inducing, np.zeros(len(features)), features, rng, 0,
+                                          random_inducing)  # fmt: skip
+    elif previous is not None:
         visited = select_inducing_states(counts, features, rng, 0, max_inducing, 0, distinct)
         inducing = np.union1d(previous.inducing_states, visited)
         if distinct:  # the old states first: each keeps its row
@@ -537,7 +694,7 @@ def _fit_lirl(
         variance=model.variance(features),
         info={
             "inducing_points": len(inducing),
-            "inducing_rows": "distinct" if distinct else "states",
+            "inducing_rows": mode,
             "evaluations": objective.evaluations,
             "demonstrations_used": counts.total,
             "proficiency_groups": len(objective.proficiencies),
@@ -547,11 +704,42 @@ def _fit_lirl(
     )
 
 
+def _inducing_mode(
+    inducing_rows: InducingRows, counts: DemonstrationCounts, features: np.ndarray, budget: int
+) -> str:
+    """What "auto" means for these counts: states, distinct or pivoted (docs/lirl.md)."""
+    if inducing_rows != "auto":
+        return inducing_rows
+    if _visited_count(counts) <= DISTINCT_ROWS_FROM:
+        return "states"
+    visited = np.flatnonzero(counts.state_action.sum(axis=(0, 2)))
+    rows = len(np.unique(features[visited], axis=0))
+    return "pivoted" if rows > budget else "distinct"
+
+
 def _visited_count(counts: DemonstrationCounts) -> int:
     return int(np.count_nonzero(counts.state_action.sum(axis=(0, 2))))
 
 
-fit = irl_algorithm("lirl")(_fit_lirl)
+#: The values each option takes (docs/algorithms.md lists them), checked before any fit.
+OPTIONS = {
+    "restarts": whole(0, 100),
+    "scheme": choice("toolkit", "single"),
+    "inducing_leverage": number(-1.0, 1.0),
+    "n_inducing": whole(1, 1_000_000),
+    "max_inducing": whole(1, 1_000_000, none=True),
+    "random_inducing": whole(0, 1_000_000),
+    "inducing_rows": choice("auto", "states", "distinct", "pivoted"),
+    "inducing_budget": whole(1, 1_000_000),
+    "inducing_tolerance": number(0.0, 1.0, open_low=True),
+    "solver_tol": number(0.0, 1.0, open_low=True),
+    "restart_solver_tol": number(0.0, 1.0, open_low=True),
+    "restart_iterations": whole(1, 100_000),
+    "max_iterations": whole(1, 100_000),
+    "tight_ftol": number(0.0, 1.0, open_low=True),
+    "warm_ftol": number(0.0, 1.0, open_low=True),
+}
+fit = irl_algorithm("lirl", options=OPTIONS)(_fit_lirl)
 
 
 @irl_algorithm("gpirl", extends=fit, without=("inducing_leverage",))
