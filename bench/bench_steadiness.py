@@ -1,0 +1,96 @@
+"""How often a refit of the online learner is much worse than the best one before it.
+
+Streams demonstrations as the default session does (three experts, then one inverted-reward
+demonstrator, repeating), refitting every N through OnlineLearner, the core path of the live
+learner and of offline replay, on many worlds: with warm starts (the learner's default: a
+refit continues the last fit, cold with restarts whenever the data doubled) and with every refit
+cold. A refit is "much worse" when its EVD is more than twice the best EVD before it and worse
+by more than --floor. Prints both in one run (docs/lirl.md, "A steadier live estimate").
+
+    .venv/bin/python bench/bench_steadiness.py --sizes 16,32 --worlds 8
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+from lirl_ros.core import ObjectWorld, sample_demonstrations  # noqa: E402
+from lirl_ros.core.online import OnlineLearner  # noqa: E402
+
+
+def stream(world: ObjectWorld, n: int, seed: int) -> list:
+    positives = sample_demonstrations(world.mdp, world.true_reward, n, 8, 1.0, rng=seed)
+    negatives = sample_demonstrations(world.mdp, world.true_reward, n // 3 + 1, 8, -1.0,
+                                      rng=seed + 1000)
+    out = []
+    for i in range(n):
+        out.append(positives[i])
+        if i % 3 == 2:
+            out.append(negatives[i // 3])
+    return out[:n]
+
+
+def session(world: ObjectWorld, demos: list, every: int, warm: bool) -> list[tuple]:
+    learner = OnlineLearner(algorithm="lirl", warm_start=warm)
+    learner.set_world(world)
+    rows = []
+    for i, demo in enumerate(demos, 1):
+        learner.add(demo.states, demo.actions, demo.proficiency, world.world_id)
+        if i % every == 0:
+            report = learner.refit()
+            rows.append((i, report.evd, report.seconds))
+    return rows
+
+
+def much_worse(evds: list[float], floor: float) -> int:
+    count, best = 0, np.inf
+    for value in evds:
+        if value > 2.0 * best and value - best > floor:
+            count += 1
+        best = min(best, value)
+    return count
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", default="16,32")
+    parser.add_argument("--worlds", type=int, default=8)
+    parser.add_argument("--demos", type=int, default=80)
+    parser.add_argument("--every", type=int, default=8)
+    parser.add_argument("--floor", type=float, default=0.05)
+    args = parser.parse_args()
+    print(f"# {args.worlds} worlds per size, {args.demos} demonstrations (a quarter inverted), "
+          f"LIRL refit every {args.every}; 'much worse' = EVD > 2x the best before and "
+          f"> best + {args.floor}")
+    print("size  warm_start  refits  much_worse  final_evd_mean  final_evd_median  "
+          "fit_s_total")
+    for size in (int(s) for s in args.sizes.split(",")):
+        for keep in (True, False):
+            refits = worse = 0
+            finals, seconds = [], 0.0
+            started = time.perf_counter()
+            for seed in range(args.worlds):
+                world = ObjectWorld.generate(size, 2, seed)
+                rows = session(world, stream(world, args.demos, seed + 1), args.every, keep)
+                evds = [e for _, e, _ in rows]
+                refits += len(evds)
+                worse += much_worse(evds, args.floor)
+                finals.append(evds[-1])
+                seconds += sum(s for _, _, s in rows)
+                print(f"#   {size} {keep} world {seed}: " +
+                      " ".join(f"{e:.3g}" for e in evds), file=sys.stderr, flush=True)
+            print(f"{size:4d}  {str(keep):10s}  {refits:6d}  {worse:10d}  "
+                  f"{np.mean(finals):14.4g}  {np.median(finals):16.4g}  {seconds:11.1f}"
+                  f"   ({time.perf_counter() - started:.0f} s wall)", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
