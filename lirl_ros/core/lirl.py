@@ -435,7 +435,9 @@ class LIRLObjective:
             likelihood += lik.value
             reward_gradients[:, i] = lik.gradient
         distinct_gradients = self._group_sum @ reward_gradients  # (distinct rows, groups)
-        d_alpha = ((base_ru.T @ distinct_gradients) * self.group_correlation.T).sum(axis=1)
+        leverage_terms = base_ru.T @ distinct_gradients  # (m, groups): d J / d group scale
+        self._leverage_terms = (leverage_terms, alpha)  # for core.proficiency
+        d_alpha = (leverage_terms * self.group_correlation.T).sum(axis=1)
         grad_ru = distinct_gradients @ scaled_alpha  # dJ/d base K over distinct rows
 
         log_det = 2.0 * np.log(np.diag(chol)).sum()
@@ -509,6 +511,7 @@ class LIRLObjective:
             base = kernel(x[b], y)
             k_t_g += base.T @ gradients[b]
             grad_theta += kernel.contract_gradient(gradients[b] @ folded_alpha.T, base, x[b], y)
+        self._leverage_terms = (k_t_g[columns], alpha)  # for core.proficiency
         d_alpha = (k_t_g[columns] * self.group_correlation.T).sum(axis=1)
 
         log_det = 2.0 * np.log(np.diag(chol)).sum()
@@ -578,6 +581,8 @@ def _fit_lirl(
     max_iterations: int = 500,
     tight_ftol: float = 1e-6,
     warm_ftol: float = 1e-5,
+    estimate_proficiency: bool = False,
+    proficiency_prior: float = 1.0,
 ) -> FitResult:
     """Fit LIRL to all proficiency groups (how the defaults were chosen: docs/lirl.md,
     'Fit schedule').
@@ -604,6 +609,10 @@ def _fit_lirl(
         max_iterations: L-BFGS iterations of the final run (500).
         tight_ftol: L-BFGS ftol of the final run of a cold fit (1e-6).
         warm_ftol: L-BFGS ftol of the one run of a warm fit (1e-5).
+        estimate_proficiency: learn each demonstrator's proficiency with the reward (groups by
+            demonstrator id, else by label; NaN labels allowed); info["proficiency_estimates"]
+            (core.proficiency, docs/lirl.md 'Estimated proficiencies') (False: the paper).
+        proficiency_prior: strength of the prior holding estimates near their labels (1.0).
 
     With init (an earlier LIRLModel result on features as wide) the fit continues from it: the
     old inducing states are kept, new visited states join, u starts at the old model's
@@ -612,6 +621,7 @@ def _fit_lirl(
     mdp, features, counts, init = problem.mdp, problem.features, problem.counts, problem.init
     if counts.total == 0:
         raise ValueError(f"{problem.algorithm} needs at least one demonstration")
+    _check_proficiency_options(counts, estimate_proficiency, proficiency_prior, inducing_leverage)
     if not isinstance(random_inducing, int | np.integer) or random_inducing < 0:
         raise ValueError(f"random_inducing must be a whole number >= 0, got {random_inducing!r}")
     if inducing_rows not in ("auto", "states", "distinct", "pivoted"):
@@ -651,12 +661,19 @@ def _fit_lirl(
         inducing = select_inducing_states(
             counts, features, rng, n_inducing, max_inducing, random_inducing, distinct
         )
-    objective = LIRLObjective(mdp, features, counts, inducing, inducing_leverage, solver_tol)
+    if estimate_proficiency:
+        from .proficiency import ProficiencyObjective  # it builds on this module
+
+        estimates = None if init is None else init.info.get("proficiency_estimates")
+        objective = ProficiencyObjective(mdp, features, counts.by_demonstrator(), inducing,
+                                         solver_tol, proficiency_prior, estimates)  # fmt: skip
+    else:
+        objective = LIRLObjective(mdp, features, counts, inducing, inducing_leverage, solver_tol)
 
     if previous is not None:
         u0 = previous.predict(features[inducing], float(inducing_leverage))
         x0 = np.concatenate([u0, previous.theta])
-        runs = [x0]
+        runs = [objective.complete(x0) if estimate_proficiency else x0]
     elif scheme == "single" or restarts <= 0:
         runs = [objective.initial_params(np.zeros(len(inducing)))]
     else:
@@ -680,7 +697,10 @@ def _fit_lirl(
     final = _minimize(objective, start, max_iterations, final_ftol, 1e-6)
     iterations += int(final.nit)
 
-    u, theta = objective.split(final.x)
+    final_x, value, estimated = final.x, float(-final.fun), {}
+    if estimate_proficiency:
+        final_x, value, estimated = objective.finish(final.x, value)
+    u, theta = objective.split(final_x)
     model = LIRLModel(inducing, features[inducing], objective.inducing_leverage, u, theta)
     reward = model.predict(features)
     if not np.all(np.isfinite(reward)):
@@ -688,7 +708,7 @@ def _fit_lirl(
     return problem.result(
         reward,
         iterations=iterations,
-        objective=float(-final.fun),
+        objective=value,
         converged=bool(final.success),
         model=model,
         variance=model.variance(features),
@@ -700,6 +720,7 @@ def _fit_lirl(
             "proficiency_groups": len(objective.proficiencies),
             "warm_start": previous is not None,
             "message": str(final.message),
+            **estimated,
         },
     )
 
@@ -742,7 +763,27 @@ OPTIONS = {
 fit = irl_algorithm("lirl", options=OPTIONS)(_fit_lirl)
 
 
-@irl_algorithm("gpirl", extends=fit, without=("inducing_leverage",))
+def _check_proficiency_options(
+    counts: DemonstrationCounts, estimate: object, prior: object, inducing_leverage: float
+) -> None:
+    """ValueError for bad estimate_proficiency options, or unlabelled demos without it."""
+    if not isinstance(estimate, bool):
+        raise ValueError(f"estimate_proficiency must be true or false, got {estimate!r}")
+    if isinstance(prior, bool) or not isinstance(prior, int | float) or not 0 <= prior < np.inf:
+        raise ValueError(f"proficiency_prior must be a finite number >= 0, got {prior!r}")
+    if estimate and inducing_leverage != 1.0:
+        raise ValueError("estimate_proficiency needs inducing_leverage 1 (the expert's)")
+    if not estimate and counts.unlabelled:
+        raise ValueError(
+            f"{counts.unlabelled} demonstration(s) have no proficiency label (NaN); only "
+            "lirl with estimate_proficiency=true can use them"
+        )
+
+
+@irl_algorithm(
+    "gpirl", extends=fit,
+    without=("inducing_leverage", "estimate_proficiency", "proficiency_prior"),
+)  # fmt: skip
 def fit_gpirl(problem: IRLProblem, **options: object) -> FitResult:
     """GPIRL: LIRL (its options but the leverage, fixed at +1) on the proficiency-1
     demonstrations only: the same code path."""

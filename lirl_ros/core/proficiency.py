@@ -1,0 +1,177 @@
+"""Learning the demonstrators' proficiencies with the reward: LIRL's estimate_proficiency (issue 14).
+
+Each group (a demonstrator; a label where demonstrations carry no id) gets a reward scale
+s_g = sin(pi l_g / 2) in [-1, 1], one more bounded L-BFGS-B variable beside (u, log beta,
+log lambda). With the inducing outputs at leverage +1 the leveraged kernel gives the group the
+reward K_F(l_g),u K_uu^-1 u = s_g r_expert, so
+
+    d objective / d s_g = (group g's likelihood gradient in its reward) . r_expert
+                        = sum_j h_jg alpha_j,   h = K_ru^T G (what the objective forms anyway),
+
+and d/dl_g = (pi/2) cos(pi l_g / 2) times that: no extra soft-Bellman solve. s, not l, is the
+variable because ds/dl = 0 at l = +-1, where every labelled demonstrator starts: in l (or in
+l = sin(theta), or tanh) that start would be a stationary point the optimiser never leaves.
+
+Prior: -1/2 proficiency_prior (s_g - sin(pi label_g / 2))^2 for labelled groups (0 leaves them
+free, large keeps them fixed); flat for unlabelled ones (NaN), which start at s = 0.
+Symmetry: (u, s) -> (-u, -s) leaves the likelihood and the GP term unchanged; after the fit the
+sign the prior prefers is kept, and with a zero prior the one whose demonstration-weighted
+agreement with the labels is positive (docs/lirl.md, 'Estimated proficiencies').
+Uncertainty: each group's likelihood depends on its own s_g only, so the objective's Hessian in
+the proficiencies, the reward held fixed, is diagonal; one more gradient evaluation gives it by
+a difference, and std_g = 1 / sqrt(-d^2 objective / d l_g^2) (None where not concave).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .demos import DemonstrationCounts, proficiency_reward_scale
+from .lirl import LIRLObjective
+from .mdp import MDP
+
+__all__ = [
+    "DEFAULT_PROFICIENCY_PRIOR",
+    "ProficiencyObjective",
+    "group_name",
+    "proficiency_of_scale",
+]
+
+#: Default proficiency_prior: moving a label from +1 to -1 costs 2 nats, which the
+#: demonstrations of a wrongly labelled demonstrator outweigh (docs/results/proficiency).
+DEFAULT_PROFICIENCY_PRIOR = 1.0
+#: Step of the curvature difference in s (toward 0, so it stays inside [-1, 1]).
+_CURVATURE_STEP = 1e-3
+
+
+def proficiency_of_scale(scale: np.ndarray | float) -> np.ndarray:
+    """l = (2 / pi) arcsin(s): the proficiency whose reward scale sin(pi l / 2) is s."""
+    return (2.0 / np.pi) * np.arcsin(np.clip(np.asarray(scale, dtype=np.float64), -1.0, 1.0))
+
+
+def group_name(demonstrator: Any, label: float) -> str:
+    """How a group is named in fit results: its demonstrator id, else its label."""
+    if demonstrator is not None:
+        return str(demonstrator)
+    return "unlabelled" if math.isnan(label) else f"label {label:g}"
+
+
+class ProficiencyObjective(LIRLObjective):
+    """Objective (6) with each group's reward scale s_g a parameter, plus its prior.
+
+    params = (u, log beta, log lambda, s); inducing leverage +1 throughout.
+    """
+
+    def __init__(
+        self,
+        mdp: MDP,
+        features: np.ndarray,
+        counts: DemonstrationCounts,
+        inducing_states: np.ndarray,
+        solver_tol: float = 1e-6,
+        prior: float = DEFAULT_PROFICIENCY_PRIOR,
+        previous: dict[str, dict[str, Any]] | None = None,
+    ) -> None:
+        super().__init__(mdp, features, counts, inducing_states, 1.0, solver_tol)
+        keep = counts.n_demonstrations > 0
+        self.given = counts.proficiencies[keep]
+        self.labelled = np.isfinite(self.given)
+        self.demonstrations = counts.n_demonstrations[keep]
+        ids = [d for d, k in zip(counts.demonstrators, keep) if k]
+        self.names = [group_name(d, g) for d, g in zip(ids, self.given)]
+        self.prior_strength = float(prior)
+        self.target = np.where(self.labelled, proficiency_reward_scale(np.nan_to_num(self.given)), 0)
+        self.start_scales = self.target.copy()
+        for g, name in enumerate(self.names):  # a warm refit starts where the last fit ended
+            estimate = (previous or {}).get(name, {}).get("estimated")
+            if estimate is not None and math.isfinite(estimate):
+                self.start_scales[g] = float(proficiency_reward_scale(estimate))
+        self.n_base = self.n_inducing + 1 + self.features.shape[1]
+
+    @property
+    def n_groups(self) -> int:
+        return len(self.given)
+
+    def split(self, params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return params[: self.n_inducing], params[self.n_inducing : self.n_base]
+
+    def scales(self, params: np.ndarray) -> np.ndarray:
+        """s_g = sin(pi l_g / 2) of each group."""
+        return np.asarray(params[self.n_base :], dtype=np.float64)
+
+    def bounds(self) -> list[tuple[float | None, float | None]]:
+        return super().bounds() + [(-1.0, 1.0)] * self.n_groups
+
+    def initial_params(self, u: np.ndarray, beta: float = 5.0, lam: float = 1.0) -> np.ndarray:
+        return self.complete(super().initial_params(u, beta, lam))
+
+    def complete(self, params: np.ndarray) -> np.ndarray:
+        """params with the starting scales appended if they have none (a warm start's x0)."""
+        if len(params) == self.n_base:
+            return np.concatenate([params, self.start_scales])
+        return params
+
+    def prior(self, scales: np.ndarray) -> tuple[float, np.ndarray]:
+        """The proficiency prior and its gradient in s (zero for unlabelled groups)."""
+        offset = np.where(self.labelled, scales - self.target, 0.0)
+        return -0.5 * self.prior_strength * float(offset @ offset), -self.prior_strength * offset
+
+    def evaluate(self, params: np.ndarray) -> tuple[float, np.ndarray, dict[str, float]]:
+        scales = self.scales(params)
+        # cos(pi/2 |l - 1|) = sin(pi l / 2) = s against every inducing output.
+        self.group_correlation = np.repeat(scales[:, None], self.n_inducing, axis=1)
+        value, gradient, parts = super().evaluate(params[: self.n_base])
+        h, alpha = self._leverage_terms
+        prior, prior_gradient = self.prior(scales)
+        parts["proficiency_prior"] = prior
+        return value + prior, np.concatenate([gradient, h.T @ alpha + prior_gradient]), parts
+
+    def finish(self, params: np.ndarray, value: float) -> tuple[np.ndarray, float, dict[str, Any]]:
+        """The fitted params with the sign anchored, the objective there, and the result info."""
+        params = np.array(params, dtype=np.float64)
+        scales = self.scales(params)
+        gain = self.prior(-scales)[0] - self.prior(scales)[0]
+        agreement = float(np.sum((self.demonstrations * scales * self.target)[self.labelled]))
+        flip = gain > 1e-12 or (abs(gain) <= 1e-12 and agreement < 0)
+        if flip:  # (u, s) -> (-u, -s): likelihood and GP term unchanged
+            params[: self.n_inducing] *= -1.0
+            params[self.n_base :] *= -1.0
+            value += gain
+        stds = self.proficiency_std(params)
+        levels = proficiency_of_scale(self.scales(params))
+        estimates = {
+            name: {
+                "given": float(given) if math.isfinite(given) else None,
+                "estimated": float(level),
+                "std": None if not math.isfinite(std) else float(std),
+                "demonstrations": int(n),
+            }
+            for name, given, level, std, n in zip(
+                self.names, self.given, levels, stds, self.demonstrations
+            )
+        }
+        info = {"proficiency_estimates": estimates, "proficiency_sign_flipped": bool(flip)}
+        return params, value, info
+
+    def proficiency_std(self, params: np.ndarray) -> np.ndarray:
+        """1 / sqrt(-d^2 J / d l_g^2) per group with the reward fixed (NaN if not concave)."""
+        try:
+            _, gradient, _ = self.evaluate(params)
+            scales = self.scales(params)
+            step = np.where(scales > 0, -_CURVATURE_STEP, _CURVATURE_STEP)
+            moved = params.copy()
+            moved[self.n_base :] = scales + step
+            _, moved_gradient, _ = self.evaluate(moved)
+        except (np.linalg.LinAlgError, FloatingPointError):
+            return np.full(self.n_groups, np.nan)
+        d_s = gradient[self.n_base :]
+        d_ss = (moved_gradient[self.n_base :] - d_s) / step
+        half_pi_l = 0.5 * np.pi * proficiency_of_scale(scales)
+        ds_dl = 0.5 * np.pi * np.cos(half_pi_l)
+        d2s_dl2 = -((0.5 * np.pi) ** 2) * np.sin(half_pi_l)
+        d_ll = d_ss * ds_dl**2 + d_s * d2s_dl2
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(d_ll < 0, 1.0 / np.sqrt(np.abs(d_ll)), np.nan)
