@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from lirl_ros.commands import CommandError, fit_options
+from lirl_ros.commands import CommandError, check_output_dir, fit_options, write_error
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -196,6 +196,11 @@ def _replay_offline(args: argparse.Namespace) -> int:
         map_spec=MapSpec((), args.determinism, args.discount, args.occupied_threshold,
                          args.unknown_is_free, max(1, args.min_path_steps)),
     )
+    bag_name = Path(args.bag).resolve().name
+    if bag_name.endswith(".mcap"):
+        bag_name = Path(args.bag).resolve().parent.name
+    out = args.out or Path("out") / f"replay-{bag_name}"
+    check_output_dir(out)  # before the replay, not after it
     progress = args.progress is not False
 
     def on_refit(row: EvdRow) -> None:
@@ -215,12 +220,15 @@ def _replay_offline(args: argparse.Namespace) -> int:
         raise CommandError(str(error)) from error
     if result.note:
         print(result.note, file=sys.stderr)
-    bag_name = Path(args.bag).resolve().name
-    if bag_name.endswith(".mcap"):
-        bag_name = Path(args.bag).resolve().parent.name
-    out = args.out or Path("out") / f"replay-{bag_name}"
-    written = write_outputs(result, out, args.algorithm, bag_name, plots=not args.no_plot)
+    try:
+        written = write_outputs(result, out, args.algorithm, bag_name, plots=not args.no_plot)
+    except OSError as error:
+        raise write_error(out, error) from error
     print(result.summary())
     for path in written:
         print(f"wrote {path}")
+    if result.rows and not any(row.ok for row in result.rows):
+        print(f"lirl: error: every refit failed ({len(result.rows)}): {result.rows[-1].message}",
+              file=sys.stderr)
+        return 1
     return 0

@@ -11,7 +11,13 @@ from typing import Any
 
 import numpy as np
 
-from lirl_ros.commands import CommandError, fit_options
+from lirl_ros.commands import (
+    CommandError,
+    check_output_dir,
+    check_output_file,
+    fit_options,
+    write_error,
+)
 from lirl_ros.core import (
     ALGORITHMS,
     DemonstrationCounts,
@@ -25,6 +31,11 @@ from lirl_ros.core import io as lio
 from lirl_ros.core.mapgen import MAP_KINDS, generate_map
 from lirl_ros.core.mapworld import DEFAULT_DISTANCE_BINS
 from lirl_ros.core.world import start_distribution
+
+#: The largest objectworld side `lirl world objectworld` builds (65,536 states; larger
+#: ones need more memory than their features are worth) and the most colours.
+MAX_OBJECTWORLD_SIZE = 256
+MAX_COLORS = 16
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -104,6 +115,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     fitp.add_argument("--out", type=Path, required=True)
     fitp.add_argument("--json", action="store_true", help="print a JSON summary")
+    fitp.add_argument(
+        "--summary", type=Path, metavar="FILE.json",
+        help="write the fit's summary (EVD with a true reward, seconds, iterations, estimated "
+        "proficiencies by demonstrator) as JSON",
+    )  # fmt: skip
     fitp.set_defaults(handler=cmd_fit)
 
     evd = subparsers.add_parser("evd", help="expected value difference of a REWARD.npy")
@@ -113,14 +129,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     evd.set_defaults(handler=cmd_evd)
 
 
+def _save_world(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    try:
+        lio.save_world(path, arrays)
+    except OSError as error:
+        raise write_error(path, error) from error
+
+
 def cmd_world(args: argparse.Namespace) -> int:
+    if not 2 <= args.size <= MAX_OBJECTWORLD_SIZE:
+        raise CommandError(f"--size must lie in 2..{MAX_OBJECTWORLD_SIZE}, got {args.size}")
+    if not 1 <= args.colors <= MAX_COLORS:
+        raise CommandError(f"--colors must lie in 1..{MAX_COLORS}, got {args.colors}")
+    check_output_file(args.out)
     try:
         world = ObjectWorld.generate(
             args.size, args.colors, args.seed, args.determinism, args.discount
         )
     except ValueError as error:
         raise CommandError(str(error)) from error
-    lio.save_world(args.out, lio.world_arrays(world, args.features))
+    _save_world(args.out, lio.world_arrays(world, args.features))
     print(
         f"wrote {args.out}: {args.size}x{args.size} objectworld, {len(world.objects)} objects, "
         f"{world.features(args.features).shape[1]} {args.features} features"
@@ -151,6 +179,7 @@ def cmd_world_map(args: argparse.Namespace) -> int:
         if name in layers:
             raise CommandError(f"--layer {name!r} given twice")
         layers[name] = Path(image)
+    check_output_file(args.out)
     try:
         world = mapio.load_map_world(
             args.map, layers, determinism=args.determinism, discount=args.discount,
@@ -159,12 +188,13 @@ def cmd_world_map(args: argparse.Namespace) -> int:
         )
     except ValueError as error:  # FileFormatError included
         raise CommandError(str(error)) from error
-    lio.save_world(args.out, lio.world_arrays(world))
+    _save_world(args.out, lio.world_arrays(world))
     print(f"wrote {args.out}: {_describe(world)}")
     return 0
 
 
 def cmd_world_mapgen(args: argparse.Namespace) -> int:
+    check_output_file(args.out)
     try:
         world = generate_map(
             args.width, args.height, args.seed, args.kind, args.resolution,
@@ -173,12 +203,13 @@ def cmd_world_mapgen(args: argparse.Namespace) -> int:
         )
     except ValueError as error:
         raise CommandError(str(error)) from error
-    lio.save_world(args.out, lio.world_arrays(world))
+    _save_world(args.out, lio.world_arrays(world))
     print(f"wrote {args.out}: {args.kind} {_describe(world)}, true reward included")
     return 0
 
 
 def cmd_export(args: argparse.Namespace) -> int:
+    check_output_dir(args.out)
     problem = _load_world(args.world)
     try:
         reward = lio.load_reward(args.reward, problem.n_states)
@@ -199,6 +230,7 @@ def cmd_demos(args: argparse.Namespace) -> int:
         raise CommandError("--negative-fraction must lie in [0, 1]")
     if not -1.0 <= args.proficiency <= 1.0:
         raise CommandError("--proficiency must lie in [-1, 1]")
+    check_output_file(args.out)
     problem = _load_world(args.world, need_true_reward=True)
     rng = np.random.default_rng(args.seed)
     negatives = int(round(args.negative_fraction * args.count))
@@ -211,7 +243,10 @@ def cmd_demos(args: argparse.Namespace) -> int:
     ) + sample_demonstrations(
         problem.mdp, problem.true_reward, negatives, args.length, -1.0, rng, start=start
     )
-    lio.save_demonstrations(args.out, demos)
+    try:
+        lio.save_demonstrations(args.out, demos)
+    except OSError as error:
+        raise write_error(args.out, error) from error
     print(
         f"wrote {args.out}: {len(demos)} demonstrations of {args.length} steps "
         f"({args.count - negatives} at proficiency {args.proficiency:g}, {negatives} at -1)"
@@ -227,22 +262,30 @@ def _load_world(path: Path, need_true_reward: bool = False) -> lio.TabularProble
 
 
 def cmd_fit(args: argparse.Namespace) -> int:
+    check_output_file(args.out)
+    if args.summary is not None:
+        check_output_file(args.summary, "--summary")
+    options = fit_options(args.option, args.algorithm)
     problem = _load_world(args.world)
     try:
-        demos = lio.load_demonstrations(args.demos, problem.mdp)
+        demos = lio.load_demonstrations(
+            args.demos, problem.mdp, allow_unlabelled=options.get("estimate_proficiency") is True
+        )
     except lio.FileFormatError as error:
         raise CommandError(str(error)) from error
     counts = DemonstrationCounts.from_demonstrations(
         demos, problem.mdp.n_states, problem.mdp.n_actions, problem.mdp.discount
     )
-    options = fit_options(args.option, args.algorithm)
     try:
         result = fit(
             args.algorithm, problem.mdp, problem.features, counts, seed=args.seed, **options
         )
     except (ValueError, TypeError, FloatingPointError) as error:
         raise CommandError(f"{args.algorithm}: {error}") from error
-    np.save(args.out, result.reward)
+    try:
+        np.save(args.out, result.reward)
+    except OSError as error:
+        raise write_error(args.out, error) from error
     used = int(result.info.get("demonstrations_used", counts.total))
     summary: dict[str, Any] = {
         "algorithm": result.algorithm,
@@ -258,6 +301,13 @@ def cmd_fit(args: argparse.Namespace) -> int:
         summary["evd"] = expected_value_difference(
             problem.mdp, problem.true_reward, result.reward, start=start_distribution(problem)
         ).hard
+    if "proficiency_estimates" in result.info:
+        summary["proficiency_estimates"] = result.info["proficiency_estimates"]
+    if args.summary is not None:
+        try:
+            args.summary.write_text(json.dumps(summary, indent=1) + "\n")
+        except OSError as error:
+            raise write_error(args.summary, error, "--summary") from error
     if args.json:
         print(json.dumps(summary))
         return 0

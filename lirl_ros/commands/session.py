@@ -15,7 +15,7 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-from lirl_ros.commands import CommandError, fit_options
+from lirl_ros.commands import CommandError, check_output_dir, fit_options, write_error
 from lirl_ros.runs.outputs import format_number
 
 DEFAULT_DEMOS = 80
@@ -221,6 +221,9 @@ def _interrupt() -> None:
 def cmd_session(args: argparse.Namespace) -> int:
     out = args.out = args.out or Path("out") / f"session-{datetime.now():%Y%m%d-%H%M%S}"
     config = _config(args)
+    check_output_dir(out)  # before the session, not after it
+    if config.record is not None:
+        check_output_dir(config.record, "--record")
     from rclpy.exceptions import ParameterException
 
     from lirl_ros.nodes.runner import on_stop_signals
@@ -241,7 +244,10 @@ def cmd_session(args: argparse.Namespace) -> int:
             result = session.run(progress)
     finally:
         progress.close()
-    written = write_outputs(result, out)
+    try:
+        written = write_outputs(result, out)
+    except OSError as error:
+        raise write_error(out, error) from error
     final = result.final
     groups = ", ".join(f"{n} at {p:+g}" for p, n in sorted(result.by_proficiency.items(),
                                                            reverse=True))
@@ -255,4 +261,10 @@ def cmd_session(args: argparse.Namespace) -> int:
     )
     for path in written.values():
         print(f"wrote {path}")
-    return 130 if result.interrupted else 0
+    if result.interrupted:
+        return 130
+    if result.reports and not any(r.ok for r in result.reports):
+        print(f"lirl: error: every refit failed ({len(result.reports)}): "
+              f"{result.reports[-1].message}", file=sys.stderr)
+        return 1
+    return 0

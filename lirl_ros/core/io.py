@@ -5,7 +5,8 @@ rows summing to 1, discount float, features float (S, F), true_reward float (S,)
 optional: width, height (the grid, width * height = S; without them a S x 1 strip, or an
 objectworld's grid_size square), resolution, origin (3,) x, y, yaw, feature_names str (F,),
 blocked bool (S,), world_id str. A loaded world meets core.world.World.
-DEMOS.npz: states int (T,), actions int (T,), lengths int (N,), proficiency float (N,);
+DEMOS.npz: states int (T,), actions int (T,), lengths int (N,), proficiency float (N,) (NaN:
+unlabelled, loaded only with allow_unlabelled); optional demonstrator int (N,), who gave each;
 demonstration i is the i-th slice of states/actions by lengths.
 
 Every problem raises FileFormatError naming the file, the array and what is wrong.
@@ -14,9 +15,12 @@ Every problem raises FileFormatError naming the file, the array and what is wron
 from __future__ import annotations
 
 import hashlib
+import math
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -38,6 +42,10 @@ __all__ = [
 
 WORLD_ARRAYS = ("transition_successors", "transition_probabilities", "discount", "features")
 DEMO_ARRAYS = ("states", "actions", "lengths", "proficiency")
+#: Optional DEMOS arrays (issue 14: who gave each demonstration).
+DEMO_OPTIONAL = ("demonstrator",)
+#: The longest string (feature name, world id) a file may hold, in bytes (1024 characters).
+MAX_STRING_BYTES = 4096
 
 
 class FileFormatError(ValueError):
@@ -79,6 +87,21 @@ class TabularProblem:
         return self.mdp.n_states
 
 
+def _read_header(member: Any) -> tuple[tuple[int, ...], np.dtype, int]:
+    """The declared shape and dtype of an open .npy stream, and where its data begins."""
+    version = np.lib.format.read_magic(member)
+    if version == (1, 0):
+        shape, _, dtype = np.lib.format.read_array_header_1_0(member)
+    else:
+        shape, _, dtype = np.lib.format.read_array_header_2_0(member)
+    return tuple(int(n) for n in shape), dtype, member.tell()
+
+
+def _declared_bytes(shape: tuple[int, ...], dtype: np.dtype) -> int:
+    """Bytes the shape needs, in Python integers (no overflow for hostile headers)."""
+    return math.prod(shape) * dtype.itemsize
+
+
 def _headers(path: Path, archive: zipfile.ZipFile) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
     """Each member's declared shape and dtype, read from its .npy header alone; a declared
     size that the member's own (uncompressed) size cannot hold is refused before any load."""
@@ -89,46 +112,107 @@ def _headers(path: Path, archive: zipfile.ZipFile) -> dict[str, tuple[tuple[int,
         name = info.filename[:-4]
         try:
             with archive.open(info) as member:
-                version = np.lib.format.read_magic(member)
-                if version == (1, 0):
-                    shape, _, dtype = np.lib.format.read_array_header_1_0(member)
-                else:
-                    shape, _, dtype = np.lib.format.read_array_header_2_0(member)
-                offset = member.tell()
+                shape, dtype, offset = _read_header(member)
         except (OSError, ValueError, zipfile.BadZipFile, EOFError) as error:
             raise FileFormatError(f"{path}: array {name} has a bad header ({error})") from error
         if dtype.hasobject:
             raise FileFormatError(f"{path}: array {name} holds Python objects (not allowed)")
-        declared = int(np.prod(shape, dtype=np.float64)) * dtype.itemsize
+        declared = _declared_bytes(shape, dtype)
         if declared != info.file_size - offset:
             raise FileFormatError(
                 f"{path}: array {name} declares shape {shape} ({declared} bytes) but holds "
                 f"{info.file_size - offset} bytes"
             )
-        headers[name] = (tuple(shape), dtype)
+        headers[name] = (shape, dtype)
     return headers
 
 
+#: WORLD arrays besides the big four, each a function of (S, F) to its expected shape (F is
+#: S without features); true_reward and blocked must match, the others (checked by name after
+#: loading) must not be larger. Anything else in a WORLD is never decompressed.
+_WORLD_SHAPES: dict[str, Callable[[int, int], tuple[int, ...]]] = {
+    "true_reward": lambda s, f: (s,),
+    "blocked": lambda s, f: (s,),
+    "discount": lambda s, f: (),
+    "feature_names": lambda s, f: (f,),
+    "width": lambda s, f: (),
+    "height": lambda s, f: (),
+    "grid_size": lambda s, f: (),
+    "resolution": lambda s, f: (),
+    "origin": lambda s, f: (3,),
+    "world_id": lambda s, f: (),
+    "objects": lambda s, f: (s, 4),
+}
+_EXACT_SHAPES = ("true_reward", "blocked")
+
+
 def _check_world_shapes(path: Path, shapes: dict[str, tuple[int, ...]]) -> None:
-    """The WORLD arrays' declared shapes agree, checked before the big ones are loaded."""
+    """Every WORLD array's declared shape agrees with the world the transitions declare,
+    checked before anything is decompressed (a deflate bomb is refused by its header)."""
     successors = shapes.get("transition_successors")
-    if successors is None or len(successors) != 3:
-        return  # the full checks after loading name the problem
+    if successors is None:
+        return  # missing: _require names it
+    if len(successors) != 3:
+        raise FileFormatError(
+            f"{path}: transition_successors must have 3 dimension(s), has shape {successors}"
+        )
+    if 0 in successors:
+        raise FileFormatError(
+            f"{path}: transition_successors has no states, actions or successors "
+            f"(shape {successors})"
+        )
     n_states = successors[0]
-    expected = {
-        "transition_probabilities": successors,
-        "true_reward": (n_states,),
-        "blocked": (n_states,),
-    }
-    for name, shape in expected.items():
-        if name in shapes and shapes[name] != shape:
-            raise FileFormatError(f"{path}: {name} has shape {shapes[name]}, expected {shape}")
+    if shapes.get("transition_probabilities", successors) != successors:
+        raise FileFormatError(
+            f"{path}: transition_probabilities has shape {shapes['transition_probabilities']}, "
+            f"transition_successors {successors}; they must be equal (S, A, K)"
+        )
     features = shapes.get("features")
     if features is not None and (len(features) != 2 or features[0] != n_states):
         raise FileFormatError(f"{path}: features must have shape ({n_states}, F), has {features}")
+    n_features = features[1] if features is not None else n_states
+    for name, expect in _WORLD_SHAPES.items():
+        if name not in shapes:
+            continue
+        shape, expected = shapes[name], expect(n_states, n_features)
+        if shape == expected or (
+            name not in _EXACT_SHAPES and math.prod(shape) <= math.prod(expected)
+        ):
+            continue
+        raise FileFormatError(f"{path}: {name} has shape {shape}, expected {expected}")
 
 
-def _open_npz(path: Path, world: bool = False) -> dict[str, np.ndarray]:
+def _check_demo_shapes(path: Path, shapes: dict[str, tuple[int, ...]]) -> None:
+    """The DEMOS arrays' declared shapes agree with each other, before any is decompressed."""
+    for name in DEMO_ARRAYS:
+        if name in shapes and len(shapes[name]) != 1:
+            raise FileFormatError(
+                f"{path}: {name} must have 1 dimension(s), has shape {shapes[name]}"
+            )
+    steps = {shapes[n][0] for n in ("states", "actions") if n in shapes}
+    if len(steps) > 1:
+        raise FileFormatError(
+            f"{path}: states ({shapes['states'][0]}) and actions ({shapes['actions'][0]}) differ"
+        )
+    if {"lengths", "demonstrator"} <= set(shapes) and shapes["demonstrator"] != shapes["lengths"]:
+        raise FileFormatError(
+            f"{path}: demonstrator has shape {shapes['demonstrator']}, lengths "
+            f"{shapes['lengths']}; one per demonstration"
+        )
+    if {"lengths", "proficiency"} <= set(shapes) and shapes["lengths"] != shapes["proficiency"]:
+        raise FileFormatError(
+            f"{path}: proficiency has {shapes['proficiency'][0]} entries, lengths "
+            f"{shapes['lengths'][0]}; one per demonstration"
+        )
+    if steps and "lengths" in shapes and shapes["lengths"][0] > min(steps):
+        raise FileFormatError(
+            f"{path}: {shapes['lengths'][0]} demonstrations cannot share {min(steps)} steps"
+        )
+
+
+def _open_npz(path: Path, names: tuple[str, ...], world: bool = False) -> dict[str, np.ndarray]:
+    """The arrays `names` of an .npz (others are never decompressed), their declared shapes
+    checked first (against the world the transitions declare, for a WORLD)."""
     if not path.exists():
         raise FileFormatError(f"{path}: no such file")
     try:
@@ -140,10 +224,16 @@ def _open_npz(path: Path, world: bool = False) -> dict[str, np.ndarray]:
     try:
         with data:
             headers = _headers(path, data.zip)
-            if world:
-                _check_world_shapes(path, {n: shape for n, (shape, _) in headers.items()})
-            return {name: data[name] for name in data.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as error:
+            shapes = {n: shape for n, (shape, _) in headers.items()}
+            for name, (_, dtype) in headers.items():
+                if name in names and dtype.kind in "SU" and dtype.itemsize > MAX_STRING_BYTES:
+                    raise FileFormatError(
+                        f"{path}: {name} holds strings of {dtype.itemsize} bytes "
+                        f"(at most {MAX_STRING_BYTES})"
+                    )
+            (_check_world_shapes if world else _check_demo_shapes)(path, shapes)
+            return {name: data[name] for name in data.files if name in names}
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError, MemoryError) as error:
         if isinstance(error, FileFormatError):
             raise
         raise FileFormatError(f"{path}: cannot read as .npz ({error})") from error
@@ -183,7 +273,7 @@ def _finite(path: Path, name: str, array: np.ndarray) -> np.ndarray:
 def load_world(path: str | Path, need_true_reward: bool = False) -> TabularProblem:
     """Load and check a WORLD.npz."""
     path = Path(path)
-    arrays = _open_npz(path, world=True)
+    arrays = _open_npz(path, WORLD_ARRAYS + tuple(_WORLD_SHAPES), world=True)
     _require(arrays, WORLD_ARRAYS + (("true_reward",) if need_true_reward else ()), path)
     successors = _integer(path, "transition_successors", arrays["transition_successors"], 3)
     probabilities = _finite(path, "transition_probabilities", arrays["transition_probabilities"])
@@ -193,8 +283,11 @@ def load_world(path: str | Path, need_true_reward: bool = False) -> TabularProbl
             f"transition_successors {successors.shape}; they must be equal (S, A, K)"
         )
     n_states = successors.shape[0]
-    if n_states == 0 or successors.shape[1] == 0:
-        raise FileFormatError(f"{path}: transition_successors has no states or no actions")
+    if 0 in successors.shape:
+        raise FileFormatError(
+            f"{path}: transition_successors has no states, actions or successors "
+            f"(shape {successors.shape})"
+        )
     if successors.min() < 0 or successors.max() >= n_states:
         raise FileFormatError(f"{path}: transition_successors has indices outside [0, {n_states})")
     if probabilities.min() < 0:
@@ -317,15 +410,26 @@ def save_world(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
     np.savez_compressed(path, **arrays)
 
 
-def load_demonstrations(path: str | Path, mdp: MDP | None = None) -> list[Demonstration]:
-    """Load and check a DEMOS.npz (against an MDP's sizes when given)."""
+def load_demonstrations(
+    path: str | Path, mdp: MDP | None = None, allow_unlabelled: bool = False
+) -> list[Demonstration]:
+    """Load and check a DEMOS.npz (against an MDP's sizes when given); NaN proficiencies
+    (unlabelled) only with allow_unlabelled (LIRL's estimate_proficiency)."""
     path = Path(path)
-    arrays = _open_npz(path)
+    arrays = _open_npz(path, DEMO_ARRAYS + DEMO_OPTIONAL)
     _require(arrays, DEMO_ARRAYS, path)
     states = _integer(path, "states", arrays["states"], 1)
     actions = _integer(path, "actions", arrays["actions"], 1)
     lengths = _integer(path, "lengths", arrays["lengths"], 1)
-    proficiency = _finite(path, "proficiency", arrays["proficiency"])
+    proficiency = _proficiency(path, arrays["proficiency"], allow_unlabelled)
+    demonstrator = None
+    if "demonstrator" in arrays:
+        demonstrator = _integer(path, "demonstrator", arrays["demonstrator"], 1)
+        if demonstrator.shape != lengths.shape:
+            raise FileFormatError(
+                f"{path}: demonstrator has {demonstrator.size} entries, lengths {lengths.size}; "
+                "one per demonstration"
+            )
     if proficiency.shape != lengths.shape:
         raise FileFormatError(
             f"{path}: proficiency has {proficiency.size} entries, lengths {lengths.size}; "
@@ -335,18 +439,35 @@ def load_demonstrations(path: str | Path, mdp: MDP | None = None) -> list[Demons
         raise FileFormatError(f"{path}: states ({states.size}) and actions ({actions.size}) differ")
     if lengths.size and lengths.min() <= 0:
         raise FileFormatError(f"{path}: lengths must be positive")
-    if int(lengths.sum()) != states.size:
+    total = sum(int(n) for n in lengths)  # Python integers: a sum that overflows int64 fails
+    if total != states.size:
         raise FileFormatError(
-            f"{path}: lengths sum to {int(lengths.sum())} but states has {states.size} entries"
+            f"{path}: lengths sum to {total} but states has {states.size} entries"
         )
-    if proficiency.size and (proficiency.min() < -1.0 or proficiency.max() > 1.0):
+    labels = proficiency[~np.isnan(proficiency)]
+    if labels.size and (labels.min() < -1.0 or labels.max() > 1.0):
         raise FileFormatError(f"{path}: proficiency must lie in [-1, 1]")
     if mdp is not None and states.size:
         if states.min() < 0 or states.max() >= mdp.n_states:
             raise FileFormatError(f"{path}: states has indices outside [0, {mdp.n_states})")
         if actions.min() < 0 or actions.max() >= mdp.n_actions:
             raise FileFormatError(f"{path}: actions has indices outside [0, {mdp.n_actions})")
-    return unpack_demonstrations(states, actions, lengths, proficiency)
+    return unpack_demonstrations(states, actions, lengths, proficiency, demonstrator)
+
+
+def _proficiency(path: Path, raw: np.ndarray, allow_unlabelled: bool) -> np.ndarray:
+    """The proficiency array: finite, or NaN (unlabelled) where allowed, never infinite."""
+    if raw.dtype.kind not in "iuf":
+        raise FileFormatError(f"{path}: proficiency must be numeric, has dtype {raw.dtype}")
+    values = raw.astype(np.float64)
+    if np.isinf(values).any():
+        raise FileFormatError(f"{path}: proficiency contains infinite values")
+    if np.isnan(values).any() and not allow_unlabelled:
+        raise FileFormatError(
+            f"{path}: proficiency contains NaN (unlabelled demonstrations): only lirl with "
+            "--option estimate_proficiency=true can use them"
+        )
+    return values
 
 
 def save_demonstrations(path: str | Path, demos: list[Demonstration]) -> None:
@@ -359,11 +480,21 @@ def load_reward(path: str | Path, n_states: int) -> np.ndarray:
     if not path.exists():
         raise FileFormatError(f"{path}: no such file")
     try:
+        with path.open("rb") as stream:
+            shape, dtype, offset = _read_header(stream)
+    except (OSError, ValueError, EOFError) as error:
+        raise FileFormatError(f"{path}: cannot read as .npy ({error})") from error
+    if shape != (n_states,) or dtype.hasobject:
+        raise FileFormatError(f"{path}: reward must have shape ({n_states},), has {shape}")
+    declared, held = _declared_bytes(shape, dtype), path.stat().st_size - offset
+    if declared != held:
+        raise FileFormatError(
+            f"{path}: reward declares shape {shape} ({declared} bytes) but holds {held} bytes"
+        )
+    try:
         reward = np.load(path, allow_pickle=False)
     except (OSError, ValueError) as error:
         raise FileFormatError(f"{path}: cannot read as .npy ({error})") from error
-    if not isinstance(reward, np.ndarray):
-        raise FileFormatError(f"{path}: not a single .npy array")
     reward = _finite(path, "reward", reward)
     if reward.shape != (n_states,):
         raise FileFormatError(f"{path}: reward must have shape ({n_states},), has {reward.shape}")

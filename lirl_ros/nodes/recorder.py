@@ -45,6 +45,7 @@ from rclpy.subscription import Subscription
 from lirl_ros.bags import (
     DEMONSTRATION,
     LEARNER_STATUS,
+    MARKER_ARRAY,
     NAV_PATH,
     OBJECT_WORLD,
     OCCUPANCY_GRID,
@@ -56,7 +57,7 @@ from lirl_ros.bags import (
 )
 from lirl_ros.nodes import qos
 from lirl_ros.nodes.params import declare
-from lirl_ros.nodes.runner import on_stop_signals
+from lirl_ros.nodes.runner import RosInitError, init_rclpy, on_stop_signals
 
 __all__ = [
     "DEFAULT_TOPICS",
@@ -67,13 +68,18 @@ __all__ = [
     "message_class",
 ]
 
-#: What `recorder` and `lirl session --record` record unless told otherwise.
+#: What `recorder` and `lirl session --record` record unless told otherwise: the inputs and
+#: what the learner learned, plus the viewer topics RViz and Foxglove draw natively (the reward
+#: as a map, the demonstrations as paths, the objects as markers).
 DEFAULT_TOPICS = [
     qos.WORLD_TOPIC,
     qos.TRUE_REWARD_TOPIC,
     qos.DEMONSTRATIONS_TOPIC,
     qos.REWARD_TOPIC,
     qos.STATUS_TOPIC,
+    qos.REWARD_MAP_TOPIC,
+    qos.PATH_TOPIC,
+    qos.MARKERS_TOPIC,
 ]
 
 
@@ -93,6 +99,7 @@ KNOWN_TOPICS: dict[str, KnownTopic] = {
     qos.REWARD_TOPIC: KnownTopic(REWARD_GRID, qos.LATCHED),
     qos.REWARD_MAP_TOPIC: KnownTopic(OCCUPANCY_GRID, qos.LATCHED),
     qos.STATUS_TOPIC: KnownTopic(LEARNER_STATUS, qos.STATUS),
+    qos.MARKERS_TOPIC: KnownTopic(MARKER_ARRAY, qos.LATCHED),
     # map worlds (nodes/map_sim.py, nodes/driver.py): the generator's layers by name
     qos.MAP_TOPIC: KnownTopic(OCCUPANCY_GRID, qos.LATCHED),
     qos.MAP_LAYER_PREFIX + "roughness": KnownTopic(OCCUPANCY_GRID, qos.LATCHED),
@@ -330,14 +337,17 @@ def main(args: Sequence[str] | None = None) -> int:
     down first, and messages still queued in the readers could then no longer be taken.
     """
     stop = threading.Event()
-    with on_stop_signals(stop.set), rclpy.init(
-        args=list(args) if args is not None else None,
-        signal_handler_options=SignalHandlerOptions.NO,
-    ):
+    try:
+        initialized = init_rclpy(args=list(args) if args is not None else None,
+                                 signal_handler_options=SignalHandlerOptions.NO)
+    except RosInitError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    with on_stop_signals(stop.set), initialized:
         context = rclpy.get_default_context()
         try:
             node = Recorder()
-        except (ParameterException, ValueError) as error:
+        except (ParameterException, ValueError, OSError) as error:  # OSError: output unusable
             print(f"error: {error}", file=sys.stderr)
             return 2
         executor = SingleThreadedExecutor()

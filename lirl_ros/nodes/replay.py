@@ -28,7 +28,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import rclpy
 from rclpy.context import Context
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -40,6 +39,7 @@ from lirl_ros.bags import OBJECT_WORLD, OCCUPANCY_GRID, REWARD_GRID, BagError, T
 from lirl_ros.bags.playback import OpenedBag, Pacer, open_for_replay
 from lirl_ros.nodes.recorder import KNOWN_TOPICS, message_class
 from lirl_ros.nodes.replay_options import add_replay_arguments
+from lirl_ros.nodes.runner import RosInitError, init_rclpy
 
 #: Types whose topics are state, not a stream (worlds, maps and layers, reward grids): played
 #: latched, as their publishers offer them, even from a bag without QoS metadata.
@@ -395,7 +395,7 @@ def stop_on_signals(player: BagPlayer) -> Iterator[None]:
 
 def play_with_rclpy(player: BagPlayer, ros_args: Sequence[str] | None = None) -> ReplayReport:
     """rclpy.init (without its signal handlers), play, shut down; BagError for bad bags."""
-    with rclpy.init(args=["replay", *(ros_args or [])],
+    with init_rclpy(args=["replay", *(ros_args or [])],
                     signal_handler_options=SignalHandlerOptions.NO), stop_on_signals(player):
         return player.play()
 
@@ -415,7 +415,7 @@ def run_replay(
         return 2
     try:
         report = play_with_rclpy(player, ros_args)
-    except BagError as error:
+    except (BagError, RosInitError) as error:
         print(f"{prog}: error: {error}", file=sys.stderr)
         return 2
     if report.note:

@@ -10,10 +10,12 @@ one place that stops its threads.
 from __future__ import annotations
 
 import contextlib
+import re
 import signal
 import sys
 import threading
 from collections.abc import Callable, Iterator, Sequence
+from typing import Any
 
 import rclpy
 from rclpy.exceptions import ParameterException
@@ -23,12 +25,29 @@ from rclpy.executors import (
     MultiThreadedExecutor,
     SingleThreadedExecutor,
 )
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
-__all__ = ["on_stop_signals", "run_node", "spin_until_shutdown"]
+__all__ = ["RosInitError", "init_rclpy", "on_stop_signals", "run_node", "spin_until_shutdown"]
 
 #: The signals that ask a process to stop: Ctrl-C and kill's default.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+class RosInitError(ValueError):
+    """rclpy.init refused the process arguments (malformed --ros-args, a missing or garbage
+    --params-file): one line saying which, instead of rcl's traceback."""
+
+
+def init_rclpy(**kwargs: Any) -> Any:
+    """rclpy.init(**kwargs) (its context manager), with rcl's argument errors as RosInitError
+    (their source locations stripped: they name rcl's C files, not the user's mistake)."""
+    try:
+        return rclpy.init(**kwargs)
+    except (_rclpy.RCLError, _rclpy.UnknownROSArgsError) as error:
+        text = re.sub(r", at /\S+:\d+", "", str(error)).strip()
+        text = text.removeprefix("failed to initialize rcl: ")
+        raise RosInitError(f"bad ROS arguments: {text}") from error
 
 
 @contextlib.contextmanager
@@ -64,10 +83,15 @@ def run_node(
     """Run one node until shutdown; the exit status (0, or 2 for bad parameters).
 
     ``args`` are the process arguments (sys.argv when None): ``--ros-args -p name:=value``
-    reaches the node's parameters as usual.
+    reaches the node's parameters as usual; arguments rcl cannot parse exit 2 with one line.
     """
     try:
-        with rclpy.init(args=list(args) if args is not None else None):
+        initialized = init_rclpy(args=list(args) if args is not None else None)
+    except RosInitError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    try:
+        with initialized:
             try:
                 node = factory()
             except (ParameterException, ValueError) as error:

@@ -321,7 +321,7 @@ class Session:
                 overrides.append(Parameter("topics", value=self.topics()))
             try:
                 self.add_node(Recorder(context=ctx, parameter_overrides=overrides))
-            except ValueError as error:  # the directory exists already
+            except (ValueError, OSError) as error:  # it exists already, or cannot be made
                 raise ValueError(f"--record: {error}") from error
 
     def _build_objectworld_nodes(self) -> None:

@@ -1,0 +1,209 @@
+"""Issue 13, item 11: hostile or careless files, paths and ROS arguments end in one clean line
+(exit 2), never a traceback, and nothing large is decompressed before its shape is checked."""
+
+from __future__ import annotations
+
+import io
+import os
+import subprocess
+import sys
+import tracemalloc
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lirl_ros.cli import main as lirl
+from lirl_ros.core import io as lio
+from lirl_ros.core.objectworld import ObjectWorld
+
+ENV = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+
+
+def npy_header(shape: tuple[int, ...], descr: str = "<f8") -> bytes:
+    """A version 1.0 .npy header declaring `shape`, without any data."""
+    stream = io.BytesIO()
+    np.lib.format.write_array_header_1_0(
+        stream, {"descr": descr, "fortran_order": False, "shape": shape}
+    )
+    return stream.getvalue()
+
+
+def npy(array: np.ndarray) -> bytes:
+    stream = io.BytesIO()
+    np.save(stream, array)
+    return stream.getvalue()
+
+
+@pytest.fixture(scope="module")
+def arrays() -> dict[str, np.ndarray]:
+    return lio.world_arrays(ObjectWorld.generate(6, 2, seed=0), "binary")
+
+
+def write_npz(path: Path, members: dict[str, bytes], deflate: bool = False) -> Path:
+    method = zipfile.ZIP_DEFLATED if deflate else zipfile.ZIP_STORED
+    with zipfile.ZipFile(path, "w", method) as archive:
+        for name, data in members.items():
+            archive.writestr(f"{name}.npy", data)
+    return path
+
+
+def cli(capsys: pytest.CaptureFixture, *args: object) -> tuple[int, str]:
+    code = lirl([str(a) for a in args])
+    out, err = capsys.readouterr()
+    assert "Traceback" not in out + err
+    return code, err
+
+
+def test_reward_npy_declaring_2_to_the_40_elements_is_refused_by_its_header(tmp_path, arrays):
+    reward = tmp_path / "reward.npy"
+    reward.write_bytes(npy_header((2**40,)) + b"\0" * 800)
+    with pytest.raises(lio.FileFormatError, match=r"reward must have shape \(36,\)"):
+        lio.load_reward(reward, 36)
+    reward.write_bytes(npy_header((36,)) + b"\0" * 8)  # the right shape, too few bytes
+    with pytest.raises(lio.FileFormatError, match="declares shape"):
+        lio.load_reward(reward, 36)
+
+
+def test_world_member_declaring_2_to_the_40_elements(tmp_path, arrays):
+    members = {name: npy(value) for name, value in arrays.items()}
+    members["features"] = npy_header((2**40, 4)) + b"\0" * 64
+    path = write_npz(tmp_path / "world.npz", members)
+    with pytest.raises(lio.FileFormatError, match="declares shape"):
+        lio.load_world(path)
+
+
+def test_successors_without_successors_is_a_clean_error(tmp_path, arrays, capsys):
+    changed = dict(arrays)
+    n_states, n_actions, _ = arrays["transition_successors"].shape
+    changed["transition_successors"] = np.zeros((n_states, n_actions, 0), dtype=np.int64)
+    changed["transition_probabilities"] = np.zeros((n_states, n_actions, 0))
+    path = tmp_path / "world.npz"
+    np.savez(path, **changed)
+    with pytest.raises(lio.FileFormatError, match="no states, actions or successors"):
+        lio.load_world(path)
+    reward = tmp_path / "r.npy"
+    np.save(reward, np.zeros(n_states))
+    code, err = cli(capsys, "evd", "--world", path, "--reward", reward)
+    assert code == 2 and "no states, actions or successors" in err
+
+
+def test_lengths_whose_sum_overflows_are_refused(tmp_path):
+    lengths = np.full(20, 10, dtype=np.int64)
+    lengths[:4] = 2**62  # four of them wrap int64 to 0: the sum "is" 160
+    path = tmp_path / "demos.npz"
+    np.savez(path, states=np.zeros(160, np.int64), actions=np.zeros(160, np.int64),
+             lengths=lengths, proficiency=np.ones(20))
+    with pytest.raises(lio.FileFormatError, match="lengths sum to 18446744073709551776"):
+        lio.load_demonstrations(path)
+
+
+def test_deflate_bomb_is_refused_or_skipped_before_it_is_decompressed(tmp_path, arrays):
+    """A member that decompresses to 256 MB: one the world's shape forbids is refused by its
+    header; one a WORLD does not use is never decompressed."""
+    big = 8 * 2**22 * 4  # objects (2^22, 4) int64: 128 MiB of zeros
+    members = {name: npy(value) for name, value in arrays.items()}
+    bomb = npy_header((2**22, 4), "<i8") + bytes(big)
+    path = write_npz(tmp_path / "bomb.npz", {**members, "objects": bomb}, deflate=True)
+    assert path.stat().st_size < 2**20
+    tracemalloc.start()
+    try:
+        with pytest.raises(lio.FileFormatError, match=r"objects has shape \(4194304, 4\)"):
+            lio.load_world(path)
+        path = write_npz(tmp_path / "junk.npz", {**members, "junk": bomb}, deflate=True)
+        tracemalloc.reset_peak()
+        world = lio.load_world(path)
+        assert world.n_states == 36
+        assert tracemalloc.get_traced_memory()[1] < 32 * 2**20
+    finally:
+        tracemalloc.stop()
+
+
+def test_demos_bomb_is_refused_by_its_declared_shapes(tmp_path):
+    bomb = npy_header((2**24,), "<i8") + bytes(8 * 2**24)
+    path = write_npz(tmp_path / "demos.npz", {
+        "states": bomb, "actions": npy(np.zeros(8, np.int64)),
+        "lengths": npy(np.array([8])), "proficiency": npy(np.ones(1)),
+    }, deflate=True)
+    with pytest.raises(lio.FileFormatError, match="states .* and actions .* differ"):
+        lio.load_demonstrations(path)
+
+
+def test_huge_string_in_a_world_is_refused_by_its_header(tmp_path, arrays):
+    members = {name: npy(value) for name, value in arrays.items()}
+    members["world_id"] = npy_header((), "<U100000000") + bytes(400_000_000)
+    path = write_npz(tmp_path / "world.npz", members, deflate=True)
+    with pytest.raises(lio.FileFormatError, match="world_id holds strings"):
+        lio.load_world(path)
+
+
+# ------------------------------------------------------------------------- output paths
+@pytest.fixture(scope="module")
+def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("hostile")
+    world, demos = root / "world.npz", root / "demos.npz"
+    assert lirl(["world", "objectworld", "--size", "6", "--out", str(world)]) == 0
+    assert lirl(["demos", "--world", str(world), "--count", "8", "--out", str(demos)]) == 0
+    return {"root": root, "world": world, "demos": demos}
+
+
+@pytest.mark.parametrize("command", ["world", "mapgen", "demos", "fit", "export"])
+def test_output_in_a_missing_directory_is_refused_before_the_work(files, capsys, command):
+    missing = files["root"] / "missing" / "out.npz"
+    args = {
+        "world": ["world", "objectworld", "--size", "6", "--out", missing],
+        "mapgen": ["world", "mapgen", "--width", "8", "--height", "8", "--out", missing],
+        "demos": ["demos", "--world", files["world"], "--out", missing],
+        "fit": ["fit", "--world", files["world"], "--demos", files["demos"], "--algorithm",
+                "maxent", "--out", missing],
+        "export": ["export", files["root"] / "r.npy", "--world", files["world"], "--out",
+                   files["world"] / "maps"],
+    }[command]
+    code, err = cli(capsys, *args)
+    assert code == 2, err
+    assert err.startswith("lirl: error: --out") and err.count("\n") == 1, err
+    assert not missing.exists()
+
+
+def test_objectworld_size_is_bounded(files, capsys):
+    code, err = cli(capsys, "world", "objectworld", "--size", "100000", "--out",
+                    files["root"] / "big.npz")
+    assert code == 2 and "--size must lie in 2..256" in err
+
+
+def test_replay_and_session_outputs_are_checked_before_they_run(files, capsys):
+    blocked = files["world"] / "sub"  # under a file: can never be made
+    code, err = cli(capsys, "replay", files["root"], "--offline", "--out", blocked)
+    assert code == 2 and f"--out {blocked}: not a directory" in err, err
+    code, err = cli(capsys, "session", "--demos", "4", "--out", blocked)
+    assert code == 2 and f"--out {blocked}: not a directory" in err, err
+    code, err = cli(capsys, "session", "--demos", "4", "--out", files["root"] / "s",
+                    "--record", blocked)
+    assert code == 2 and f"--record {blocked}: not a directory" in err, err
+
+
+# --------------------------------------------------------------------------- ROS arguments
+def node(module: str, *ros_args: str) -> subprocess.CompletedProcess[str]:
+    code = f"import sys; from lirl_ros.nodes.{module} import main; sys.exit(main())"
+    return subprocess.run([sys.executable, "-c", code, "--ros-args", *ros_args],
+                          capture_output=True, text=True, timeout=60, env=ENV)
+
+
+@pytest.mark.parametrize("ros_args", [
+    ["-p", "size"], ["-p", "options:="], ["--params-file", "/nonexistent/params.yaml"],
+    ["--params-file", __file__],
+])
+def test_malformed_ros_args_exit_2_with_one_error_line(ros_args):
+    result = node("objectworld_sim", *ros_args)
+    assert result.returncode == 2, result.stderr
+    assert "Traceback" not in result.stderr
+    errors = [line for line in result.stderr.splitlines() if line.startswith("error: ")]
+    assert len(errors) == 1 and "bad ROS arguments" in errors[0], result.stderr
+
+
+def test_recorder_and_replay_refuse_bad_ros_args_and_outputs(files):
+    for result in (node("recorder", "-p", "size"), node("replay", "-p", "size")):
+        assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+    result = node("recorder", "-p", f"output:={files['world'] / 'bag'}")
+    assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
