@@ -1,6 +1,6 @@
 """LIRL at the size of a real map (issue 17): 200x200 cells, 300 drives of 40 steps.
 
-Run: .venv/bin/python bench/bench_scale.py [--quick] [--out docs/results/scale]
+Run: .venv/bin/python bench/bench_scale.py [--quick] [--only SECTION] [--out docs/results/scale]
 
 Prints, all measured in this run (2-core shared machine, one BLAS thread):
 1. the 200x200 map world: a full LIRL fit (toolkit restart scheme) on 210 good and 90 bad
@@ -16,13 +16,18 @@ Prints, all measured in this run (2-core shared machine, one BLAS thread):
 4. cost per objective evaluation against cells (64^2 .. 256^2, 300 drives) and against visited
    cells (200x200, 50 .. 1200 drives), split into the soft-Bellman likelihood (solves and
    occupancies of both proficiency groups) and the GP algebra (kernel, K_uu algebra, gradient
-   contraction), with the dominant term; a plot of both tables (--out).
+   contraction), with the dominant term; a plot of both tables (--out);
+5. core.mapgen's 200x200 terrain and rooms maps (continuous roughness, NaN unknowns): 210 good +
+   90 bad drives of 40 steps from start_distribution, full fit (default: pivoted-Cholesky
+   inducing rows), warm refit after 20 more, peak memory, EVD against the zero reward's; a plot
+   of truth and learned reward (--out, maps_reward.png); and at 64x64 (--compare-drives
+   drives, seeds 0..2) pivoted against the exact model. --only runs one section.
 
-The world is built from arrays here (the pinned map-world motion model: stay / y+1 / x+1 / y-1 /
+Sections 1-4 build their world from arrays (the pinned map-world motion model: stay / y+1 / x+1 / y-1 /
 x-1, determinism 0.7 with (1-p)/4 slips, moves into blocked cells or off the map stay, blocked
 cells absorbing; 8 features: two layers, a blocked indicator, five distance-to-obstacle
-indicators), because core.mapgen's maps carry continuous layers (tens of thousands of distinct
-feature rows; docs/lirl.md, 'Large maps').
+indicators): the issue's world with few distinct feature rows; section 5 the continuous maps
+(docs/lirl.md, 'Large maps').
 """
 
 from __future__ import annotations
@@ -153,7 +158,7 @@ def child_fit(n: int) -> dict:
     }  # fmt: skip
 
 
-def child_map(kind: str, n: int, seed: int, options: dict) -> dict:
+def child_map(kind: str, n: int, seed: int, options: dict, save: str = "") -> dict:
     """Section 5's fit in a fresh process: a generated map, full fit, warm refit, EVDs, peak."""
     world = generate_map(n, n, seed, kind=kind)
     counts = counts_of(world, drives(world, 210, 90, seed=1))
@@ -162,6 +167,9 @@ def child_map(kind: str, n: int, seed: int, options: dict) -> dict:
     for demo in drives(world, 14, 6, seed=11):
         more.add(demo)
     warm = fit("lirl", world.mdp, world.feature_matrix, more, init=first, **options)
+    if save:  # truth, learned reward, blocked cells, inducing states for the plot
+        np.savez(save, truth=world.true_reward, reward=warm.reward, blocked=world.blocked,
+                 inducing=warm.model.inducing_states)  # fmt: skip
     return {
         "cells": world.n_states, "visited": visited(counts), "rows": int(len(np.unique(
             world.feature_matrix[counts.state_action.sum(axis=(0, 2)) > 0], axis=0))),
@@ -174,19 +182,26 @@ def child_map(kind: str, n: int, seed: int, options: dict) -> dict:
     }  # fmt: skip
 
 
-def section_maps(kinds: tuple[str, ...], n: int, options: dict) -> list[dict]:
+def section_maps(
+    kinds: tuple[str, ...], n: int, options: dict, out: Path | None = None
+) -> list[dict]:
     print(f"\n== core.mapgen {n}x{n} maps, seed 0, 210 good + 90 bad drives of 40 steps, then 20 "
           f"more (child process each; options {options or 'default'}) ==")  # fmt: skip
     print(f"{'kind':<8}{'visited':>8}{'rows':>6}{'mode':>9}{'m':>5}{'fit s':>7}{'ev.':>5}"
           f"{'warm s':>7}{'ev.':>4}{'peak GB':>8}{'EVD':>8}{'warm EVD':>9}{'zero EVD':>9}"
           "  verdict (60 s, 5 s, 2 GB)")  # fmt: skip
     rows = []
+    saved = {}
     for kind in kinds:
-        out = subprocess.run(
-            [sys.executable, __file__, "--child-map", kind, str(n), json.dumps(options)],
+        save = f"/tmp/bench_scale_{os.getpid()}_{kind}.npz" if out is not None else ""
+        child = subprocess.run(
+            [sys.executable, __file__, "--child-map", kind, str(n), json.dumps(options), save],
             capture_output=True, text=True, check=True,
         )  # fmt: skip
-        r = json.loads(out.stdout.strip().splitlines()[-1])
+        r = json.loads(child.stdout.strip().splitlines()[-1])
+        if save:
+            saved[kind] = dict(np.load(save))
+            os.remove(save)
         met = [r["fit_s"] <= TARGETS["fit"], r["warm_s"] <= TARGETS["warm"],
                r["peak_gb"] <= TARGETS["memory_gb"]]  # fmt: skip
         verdict = ", ".join("met" if ok else "MISSED" for ok in met)
@@ -195,7 +210,35 @@ def section_maps(kinds: tuple[str, ...], n: int, options: dict) -> list[dict]:
               f"{r['warm_evaluations']:>4}{r['peak_gb']:>8.2f}{r['fit_evd']:>8.3f}"
               f"{r['warm_evd']:>9.3f}{r['zero_evd']:>9.3f}  {verdict}")  # fmt: skip
         rows.append({"kind": kind, **r})
+    if out is not None:
+        plot_maps(saved, n, out / "maps_reward.png")
     return rows
+
+
+def plot_maps(saved: dict, n: int, path: Path) -> None:
+    """Truth beside the warm refit's reward (blocked cells grey, inducing states dots)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(len(saved), 2, figsize=(9, 4.2 * len(saved)), squeeze=False)
+    for row, (kind, data) in enumerate(saved.items()):
+        for col, key in enumerate(("truth", "reward")):
+            image = np.ma.masked_where(data["blocked"], data[key]).reshape(n, n)
+            axis = axes[row, col]
+            shown = axis.imshow(image, origin="lower", cmap="viridis")
+            figure.colorbar(shown, ax=axis, fraction=0.046)
+            if key == "reward":
+                ys, xs = np.divmod(data["inducing"], n)
+                axis.plot(xs, ys, "r.", markersize=2)
+            m = len(data["inducing"])
+            axis.set_title(f"{kind}: true reward" if key == "truth"
+                           else f"{kind}: LIRL warm refit, {m} inducing (red)")  # fmt: skip
+            axis.set_facecolor("0.6")
+    figure.tight_layout()
+    figure.savefig(path, dpi=90)
+    print(f"plot: {path}")
 
 
 def section_maps_exact(n: int, n_drives: int, seeds: tuple[int, ...] = (0, 1, 2)) -> list[dict]:
@@ -403,7 +446,7 @@ def main() -> None:
     parser.add_argument("--compare-drives", type=int, default=50)
     parser.add_argument("--out", type=Path, default=None, help="folder for the plot")
     parser.add_argument("--child", type=int, default=None, help=argparse.SUPPRESS)
-    parser.add_argument("--child-map", nargs=3, default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--child-map", nargs=4, default=None, help=argparse.SUPPRESS)
     parser.add_argument("--only", choices=("maps", "maps-exact", "objectworld", "exact"),
                         default=None, help="run one section only")  # fmt: skip
     parser.add_argument("--map-options", default="{}", help="JSON fit options for section 5")
@@ -412,14 +455,14 @@ def main() -> None:
         print(json.dumps(child_fit(args.child)))
         return
     if args.child_map is not None:
-        kind, n, options = args.child_map
-        print(json.dumps(child_map(kind, int(n), 0, json.loads(options))))
+        kind, n, options, save = args.child_map
+        print(json.dumps(child_map(kind, int(n), 0, json.loads(options), save)))
         return
     map_options = json.loads(args.map_options)
     if args.only is not None:
         print(f"# bench/bench_scale.py --only {args.only}, {time.strftime('%Y-%m-%d %H:%M')}, "
               f"load {os.getloadavg()[0]:.2f}")  # fmt: skip
-        {"maps": lambda: section_maps(("terrain", "rooms"), 200, map_options),
+        {"maps": lambda: section_maps(("terrain", "rooms"), 200, map_options, args.out),
          "maps-exact": lambda: section_maps_exact(64, args.compare_drives),
          "objectworld": lambda: section_objectworld(exact=True),
          "exact": lambda: section_exact((64, 100), args.compare_drives)}[args.only]()
@@ -433,6 +476,8 @@ def main() -> None:
         section_full(200)
         section_exact((64, 100), args.compare_drives)
         section_objectworld(exact=True)
+        section_maps(("terrain", "rooms"), 200, {}, args.out)
+        section_maps_exact(64, args.compare_drives)
         costs = section_cost((64, 100, 128, 200, 256), (50, 150, 300, 600, 1200), 64)
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)

@@ -67,7 +67,7 @@ InducingRows = Literal["auto", "states", "distinct", "pivoted"]
 DISTINCT_ROWS_FROM = 1024
 #: inducing_rows "auto" (past DISTINCT_ROWS_FROM) selects inducing rows by pivoted Cholesky once
 #: more distinct rows than this are visited, and "pivoted" never takes more (docs/lirl.md).
-INDUCING_BUDGET = 256
+INDUCING_BUDGET = 512
 #: Pivoted Cholesky stops once no visited row keeps more than this fraction of its prior
 #: variance unexplained by the inducing rows (docs/lirl.md, 'Large maps').
 PIVOT_TOLERANCE = 1e-3
@@ -600,7 +600,7 @@ def _fit_lirl(
             more than DISTINCT_ROWS_FROM states are visited, and "pivoted" once more than
             inducing_budget distinct rows are; "pivoted": at most inducing_budget visited rows
             by pivoted Cholesky of the initial kernel ("auto").
-        inducing_budget: most inducing rows "pivoted" selects (256).
+        inducing_budget: most inducing rows "pivoted" selects (512).
         inducing_tolerance: "pivoted" stops once every visited row's residual prior variance
             is at most this fraction of beta (1e-3).
         solver_tol: soft-Bellman residual of the final run (1e-6).
