@@ -20,6 +20,7 @@
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>lirl_interfaces</exec_depend>
 
   <!-- Python libraries (rosdep keys; test/test_package_deps.py checks them against the

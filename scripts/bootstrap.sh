@@ -24,7 +24,8 @@ PYTHON="${PYTHON:-python3}"
 
 # Top-level requirements; requirements.lock pins them and everything they pull in.
 TOP_LEVEL=(
-  ros-rclpy ros-std-msgs ros-std-srvs ros-geometry-msgs ros-nav-msgs ros-builtin-interfaces
+  ros-rclpy ros-std-msgs ros-std-srvs ros-geometry-msgs ros-nav-msgs ros-visualization-msgs
+  ros-builtin-interfaces
   ros-rmw-fastrtps-cpp ros-ament-index-python
   "rosbags>=0.11.9" mcap mcap-ros2-support
   numpy scipy matplotlib tqdm

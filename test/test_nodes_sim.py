@@ -14,6 +14,7 @@ from lirl_interfaces.msg import RewardGrid  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from test_nodes_helpers import Collector, Spinner, wait_for  # noqa: E402
+from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
 from lirl_ros.core import ObjectWorld  # noqa: E402
 from lirl_ros.nodes import qos  # noqa: E402
@@ -45,6 +46,7 @@ def test_sim_latches_the_generated_world_and_republishes_on_parameter_change(rcl
     probe = rclpy.create_node("probe", context=rclpy_context)
     worlds = Collector(probe, ObjectWorldMsg, qos.WORLD_TOPIC, qos.LATCHED)
     truths = Collector(probe, RewardGrid, qos.TRUE_REWARD_TOPIC, qos.LATCHED)
+    markers = Collector(probe, MarkerArray, qos.MARKERS_TOPIC, qos.LATCHED)
     client = AsyncParameterClient(probe, "objectworld_sim")
     with Spinner(rclpy_context, sim, probe, threads=2):
         first = worlds.wait(10.0)
@@ -52,6 +54,16 @@ def test_sim_latches_the_generated_world_and_republishes_on_parameter_change(rcl
         assert first is not None and truth is not None, "latched world/truth never arrived"
         assert first.header.frame_id == "odom"
         _assert_world_matches(first, truth, 8, 2, 4, "binary")
+        # the objects as markers: a DELETEALL, then an outer disc and an inner ball each
+        drawn = markers.wait(10.0)
+        assert drawn is not None, "latched markers never arrived"
+        expected = ObjectWorld.generate(8, 2, 4)
+        assert drawn.markers[0].action == Marker.DELETEALL
+        assert len(drawn.markers) == 1 + 2 * len(expected.objects)
+        outer = [m for m in drawn.markers if m.ns == "objects/outer"]
+        assert [(m.pose.position.x, m.pose.position.y) for m in outer] == [
+            (x + 0.5, y + 0.5) for x, y, _, _ in expected.objects]
+        assert all(m.header.frame_id == "odom" for m in drawn.markers)
 
         assert client.wait_for_services(10.0)
         results = _set(probe, client, Parameter("seed", value=5))

@@ -124,6 +124,14 @@ def test_session_command_records_by_default_and_replays(ros_domain_id, tmp_path,
               "scheme=single", "--domain-id", str(ros_domain_id)]
     assert cli.main([*common, "--out", str(tmp_path / "a")]) == 0
     assert "recording to" in capsys.readouterr().err
+    # viewer-ready: the topics RViz and Foxglove draw natively are in it, and its distro
+    with BagReader(tmp_path / "a" / "bag") as reader:
+        recorded = reader.topics()
+        distro = reader.info().ros_distro
+    for topic in (qos.REWARD_MAP_TOPIC, qos.PATH_TOPIC, qos.MARKERS_TOPIC):
+        assert recorded[qos.absolute(topic)].count >= 1, (topic, sorted(recorded))
+    assert recorded[qos.absolute(qos.MARKERS_TOPIC)].msgtype == "visualization_msgs/msg/MarkerArray"
+    assert distro == "kilted"
     assert cli.main(["replay", str(tmp_path / "a" / "bag"), "--offline", "--refit-every", "0",
                      "--no-progress", "--no-plot", "--out", str(tmp_path / "r")]) == 0
     assert "12 demonstrations, 12 accepted (9 at +1, 3 at -1), 0 rejected" in (

@@ -15,6 +15,7 @@ from .repair import RepairReport, repair_bag
 from .typestore import (
     DEMONSTRATION,
     LEARNER_STATUS,
+    MARKER_ARRAY,
     NAV_PATH,
     OBJECT_WORLD,
     OCCUPANCY_GRID,
@@ -31,6 +32,7 @@ __all__ = [
     "DEMONSTRATION",
     "LATCHED",
     "LEARNER_STATUS",
+    "MARKER_ARRAY",
     "NAV_PATH",
     "OBJECT_WORLD",
     "OCCUPANCY_GRID",

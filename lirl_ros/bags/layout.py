@@ -34,6 +34,7 @@ __all__ = [
     "mcap_is_finished",
     "resolve_bag_dir",
     "rosbag2_writer",
+    "stamp_distro",
     "write_lock",
 ]
 
@@ -117,6 +118,27 @@ def rosbag2_writer(path: Path, custom_data: Mapping[str, str] | None = None) -> 
     for key, value in (custom_data or {}).items():
         writer.set_custom_data(key, str(value))
     return writer
+
+
+#: What metadata.yaml's ros_distro names: the distribution of the message definitions inside
+#: (the typestore's); rosbags' writer itself writes "rosbags".
+ROS_DISTRO = "kilted"
+
+
+def stamp_distro(bag: Path) -> None:
+    """Set metadata.yaml's ros_distro to ROS_DISTRO after rosbags wrote it (atomic replace)."""
+    path = bag / METADATA_NAME
+    yaml = YAML(typ="safe")
+    yaml.default_flow_style = False
+    document = yaml.load(path.read_text(encoding="utf-8"))
+    info = document.get("rosbag2_bagfile_information") if isinstance(document, dict) else None
+    if not isinstance(info, dict) or info.get("ros_distro") == ROS_DISTRO:
+        return
+    info["ros_distro"] = ROS_DISTRO
+    scratch = path.with_name(path.name + ".tmp")
+    with scratch.open("w", encoding="utf-8") as handle:
+        yaml.dump(document, handle)
+    scratch.replace(path)
 
 
 def fsync_path(path: Path) -> None:

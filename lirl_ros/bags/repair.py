@@ -52,6 +52,7 @@ from .layout import (
     clear_lock,
     fsync_path,
     rosbag2_writer,
+    stamp_distro,
 )
 from .typestore import definition_and_hash, get_lirl_typestore, hash_from_definition
 
@@ -371,6 +372,7 @@ def _write_repaired(
             stops.append(f"{source.name}: {result.stop_reason}")
         report.stop_reason = "; ".join(stops)
         writer.close()
+        stamp_distro(dest)
     except BaseException:
         writer.abort()
         raise

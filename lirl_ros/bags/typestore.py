@@ -33,6 +33,7 @@ LEARNER_STATUS = f"{PACKAGE}/msg/LearnerStatus"
 PATH_DEMONSTRATION = f"{PACKAGE}/msg/PathDemonstration"
 NAV_PATH = "nav_msgs/msg/Path"
 OCCUPANCY_GRID = "nav_msgs/msg/OccupancyGrid"
+MARKER_ARRAY = "visualization_msgs/msg/MarkerArray"
 
 _SOURCE_MSG_DIR = Path(__file__).resolve().parents[2] / "msg_defs" / "msg"
 

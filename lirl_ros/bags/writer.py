@@ -23,7 +23,14 @@ from rosbags.rosbag2 import Writer, WriterError
 
 from .chunks import enable_chunk_crcs
 from .errors import BagError
-from .layout import METADATA_NAME, clear_lock, fsync_path, rosbag2_writer, write_lock
+from .layout import (
+    METADATA_NAME,
+    clear_lock,
+    fsync_path,
+    rosbag2_writer,
+    stamp_distro,
+    write_lock,
+)
 from .qos import QosSpec, to_qos_list
 from .typestore import definition_and_hash, get_lirl_typestore, hash_from_definition, serialize
 
@@ -133,6 +140,7 @@ class BagWriter:
             mcap_path = Path(storage.path)
             try:
                 writer.close()
+                stamp_distro(self.path)
             except (WriterError, OSError) as err:
                 raise BagError(self.path, f"cannot finalise bag: {err}") from err
             if self.fsync:

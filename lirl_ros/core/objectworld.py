@@ -24,8 +24,10 @@ __all__ = [
     "FEATURE_KINDS",
     "NO_SEED",
     "OBJECT_DENSITY",
+    "OBJECT_PALETTE",
     "REWARD_SCALE",
     "ObjectWorld",
+    "object_colour",
     "objectworld_id",
 ]
 
@@ -33,6 +35,14 @@ __all__ = [
 ACTION_OFFSETS = np.array([[0, 0], [0, 1], [1, 0], [0, -1], [-1, 0]], dtype=np.int64)
 REWARD_SCALE = 5.0
 OBJECT_DENSITY = 0.05
+#: How objects of colours 1..C are drawn (plots and viewer markers): distinct hues, cycled.
+OBJECT_PALETTE = ("#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf",
+                  "#bcbd22", "#7f7f7f")
+
+
+def object_colour(colour: int) -> str:
+    """The hex colour an object colour (1-based) is drawn in."""
+    return OBJECT_PALETTE[(int(colour) - 1) % len(OBJECT_PALETTE)]
 FeatureKind = Literal["binary", "continuous"]
 FEATURE_KINDS: tuple[FeatureKind, ...] = ("binary", "continuous")
 #: The seed a hand-made world (seed None) carries in messages and in its id.

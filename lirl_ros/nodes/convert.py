@@ -20,14 +20,16 @@ from lirl_interfaces.msg import ObjectPlacement, RewardGrid
 from lirl_interfaces.msg import ObjectWorld as ObjectWorldMsg
 from nav_msgs.msg import MapMetaData, OccupancyGrid, Path
 from std_msgs.msg import Header
+from visualization_msgs.msg import Marker, MarkerArray
 
 from lirl_ros.core import GridGeometry, ObjectWorld
-from lirl_ros.core.objectworld import NO_SEED
+from lirl_ros.core.objectworld import NO_SEED, object_colour
 
 __all__ = [
     "demonstration_to_msg",
     "grid_to_msg",
     "header",
+    "object_markers",
     "occupancy_grid",
     "path_msg",
     "poses_to_path",
@@ -73,6 +75,31 @@ def world_to_msg(
         feature_kind=world.feature_kind,
         objects=objects,
     )
+
+
+def object_markers(
+    world: ObjectWorld, stamp: Time | None = None, frame_id: str = "map"
+) -> MarkerArray:
+    """The world's objects for viewers: a disc of the outer colour with a ball of the inner
+    colour on it, at the cell centre; a DELETEALL first, so a new world replaces the old."""
+    markers = MarkerArray()
+    markers.markers.append(Marker(header=header(stamp, frame_id), action=Marker.DELETEALL))
+    for i, (x, y, inner, outer) in enumerate(np.asarray(world.objects, dtype=np.int64)):
+        for kind, colour, size, z, ns in ((Marker.CYLINDER, outer, 0.9, 0.05, "outer"),
+                                          (Marker.SPHERE, inner, 0.5, 0.35, "inner")):
+            marker = Marker(header=header(stamp, frame_id), ns=f"objects/{ns}", id=i,
+                            type=kind, action=Marker.ADD)
+            marker.pose.position.x, marker.pose.position.y = float(x) + 0.5, float(y) + 0.5
+            marker.pose.position.z = z
+            marker.pose.orientation.w = 1.0
+            marker.scale.x = marker.scale.y = size
+            marker.scale.z = 0.1 if kind == Marker.CYLINDER else size
+            rgb = object_colour(int(colour)).lstrip("#")
+            marker.color.r, marker.color.g, marker.color.b = (
+                int(rgb[k:k + 2], 16) / 255.0 for k in (0, 2, 4))
+            marker.color.a = 1.0
+            markers.markers.append(marker)
+    return markers
 
 
 # --------------------------------------------------------------------------------- rewards

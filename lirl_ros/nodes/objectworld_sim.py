@@ -3,8 +3,9 @@
 Parameters (all validated; a rejected set says why):
   size (int, 16), colors (int, 2), determinism (double, 0.7), discount (double, 0.9),
   seed (int, 0), feature_kind ("binary" | "continuous"), frame_id (string, "map").
-Publishes /objectworld/world (lirl_interfaces/ObjectWorld) and /objectworld/true_reward
-(lirl_interfaces/RewardGrid, source "true"), both KeepLast(1) RELIABLE TRANSIENT_LOCAL.
+Publishes objectworld/world (lirl_interfaces/ObjectWorld), objectworld/true_reward
+(lirl_interfaces/RewardGrid, source "true") and objectworld/markers (visualization_msgs/
+MarkerArray: the objects, for RViz and Foxglove), all KeepLast(1) RELIABLE TRANSIENT_LOCAL.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from lirl_interfaces.msg import RewardGrid
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from visualization_msgs.msg import MarkerArray
 
 from lirl_ros.core import ObjectWorld
 from lirl_ros.nodes import convert, qos
@@ -48,6 +50,7 @@ class ObjectWorldSim(Node):
 
         self._world_pub = self.create_publisher(ObjectWorldMsg, qos.WORLD_TOPIC, qos.LATCHED)
         self._truth_pub = self.create_publisher(RewardGrid, qos.TRUE_REWARD_TOPIC, qos.LATCHED)
+        self._markers_pub = self.create_publisher(MarkerArray, qos.MARKERS_TOPIC, qos.LATCHED)
         self.world: ObjectWorld | None = None
         self.world_id = ""
         self.worlds_published = 0
@@ -99,6 +102,7 @@ class ObjectWorldSim(Node):
         self.world, self.world_id = world, msg.world_id
         self._world_pub.publish(msg)
         self._truth_pub.publish(truth)
+        self._markers_pub.publish(convert.object_markers(world, stamp, frame_id))
         self.worlds_published += 1
         self.get_logger().info(
             f"world {msg.world_id}: {world.size}x{world.size}, {len(world.objects)} objects, "

@@ -22,6 +22,7 @@ __all__ = [
     "DEMONSTRATIONS_TOPIC",
     "LATCHED",
     "MAP_LAYER_PREFIX",
+    "MARKERS_TOPIC",
     "MAP_TOPIC",
     "MAP_TRUE_REWARD_TOPIC",
     "PATH_DEMONSTRATIONS_TOPIC",
@@ -39,6 +40,7 @@ __all__ = [
 #: Relative names: a node's namespace (``--ros-args -r __ns:=/robot1``) moves all of them.
 WORLD_TOPIC = "objectworld/world"
 TRUE_REWARD_TOPIC = "objectworld/true_reward"
+MARKERS_TOPIC = "objectworld/markers"
 DEMONSTRATIONS_TOPIC = "demonstrations"
 PATH_TOPIC = "demonstrations/path"
 PATH_DEMONSTRATIONS_TOPIC = "path_demonstrations"

@@ -19,12 +19,10 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from lirl_ros.core import ObjectWorld, World
+from lirl_ros.core.objectworld import object_colour
 
 __all__ = ["demonstration_color", "plot_evd_curve", "plot_reward_comparison", "save"]
 
-#: Object colours 1..C (the toolkit's objectworld figures use distinct hues per colour).
-OBJECT_PALETTE = ["#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf",
-                  "#bcbd22", "#7f7f7f"]
 POSITIVE, NEGATIVE, NEUTRAL = "#1f4fff", "#e0201b", "#777777"
 #: Blocked cells (walls, obstacles) are drawn over the reward in this flat colour.
 BLOCKED = "#8c9bb0"
@@ -41,7 +39,7 @@ def demonstration_color(proficiency: float) -> str:
 
 
 def _object_color(colour: int) -> str:
-    return OBJECT_PALETTE[(int(colour) - 1) % len(OBJECT_PALETTE)]
+    return object_colour(colour)
 
 
 def _draw_grid(
