@@ -138,3 +138,18 @@ def test_a_long_drive_is_cut_where_it_leaves_the_map(world):
     core.receive_path(convert.poses_to_path(poses), 1.0, "x")
     assert core.path_cuts["off the map"] >= 1
     assert core.n_demonstrations >= 1  # the parts on the map are kept
+
+
+def test_a_layer_of_a_new_size_before_its_map_is_kept(world):
+    core = learner()
+    grid, layers = map_messages(world)
+    core.receive_map(grid)
+    for name in LAYERS:
+        core.receive_layer(name, layers[name])
+    bigger = quantised(generate_map(24, 24, seed=4, kind="rooms", resolution=0.5))
+    big_grid, big_layers = map_messages(bigger)
+    for name in LAYERS:  # the layers of the new map overtake it
+        update = core.receive_layer(name, big_layers[name])
+        assert "kept until a map of its geometry" in update.problem
+    update = core.receive_map(big_grid)
+    assert update.new and core.world_id == bigger.world_id

@@ -112,20 +112,23 @@ class MapAssembler:
         except (ValueError, TypeError, AttributeError, MemoryError) as error:
             return Assembly(problem=f"{what}: {error}")
         with self._lock:
+            # The latest of each is kept whatever its geometry: a layer of a new size may come
+            # before its new map (topics are not ordered with each other).
             if name is None:
                 self._map = grid
-                for stale in [n for n, g in self._layers.items() if g.geometry != grid.geometry]:
-                    del self._layers[stale]  # a layer of another geometry waits for its update
-            elif self._map is not None and grid.geometry != self._map.geometry:
-                have, want = grid.geometry, self._map.geometry
-                return Assembly(problem=(
-                    f"{what}: {have.width}x{have.height} at {have.resolution} m, the map is "
-                    f"{want.width}x{want.height} at {want.resolution} m"))
             else:
                 self._layers[name] = grid
             base, layers = self._map, dict(self._layers)
+        if name is not None and base is not None and grid.geometry != base.geometry:
+            have, want = grid.geometry, base.geometry
+            return Assembly(problem=(
+                f"{what}: {have.width}x{have.height} at {have.resolution} m, the map is "
+                f"{want.width}x{want.height} at {want.resolution} m (kept until a map of its "
+                "geometry comes)"))
         if base is None or set(layers) != set(self.spec.layers):
             return Assembly()
+        if any(layer.geometry != base.geometry for layer in layers.values()):
+            return Assembly()  # a layer of the old geometry: wait for its update
         if any(layers[n].frame_id and layers[n].frame_id != base.frame_id for n in layers):
             frames = {n: layers[n].frame_id for n in layers}
             return Assembly(problem=f"layers in frames {frames}, the map in {base.frame_id!r}")
