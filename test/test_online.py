@@ -169,3 +169,28 @@ def test_a_running_fit_stops_when_the_world_changes_and_on_cancel() -> None:
     quick.set_world(world)
     quick.add([0, 1], [2, 0], 1.0, world.world_id)
     assert quick.refit().ok
+
+
+def test_with_estimate_proficiency_labels_may_be_missing_and_demonstrators_are_bounded() -> None:
+    world = ObjectWorld.generate(8, 2, 0)
+    plain = OnlineLearner(algorithm="lirl")
+    plain.set_world(world)
+    reason = plain.receive_demonstration(demo_message([0, 1], [2, 0], float("nan"),
+                                                      world.world_id)).reason
+    assert "estimate_proficiency" in reason
+    learner = OnlineLearner(algorithm="lirl", max_proficiency_groups=3,
+                            options={"estimate_proficiency": True, "scheme": "single"})
+    learner.set_world(world)
+    demos = sample_demonstrations(world.mdp, world.true_reward, 12, 8, 1.0, rng=4)
+    for i, demo in enumerate(demos):
+        who = ("alice", "bob", "carol")[i % 3]
+        label = float("nan") if who == "carol" else 1.0
+        assert learner.receive_demonstration(
+            demo_message(demo.states, demo.actions, label, world.world_id, who, i)) is None
+    assert "too many demonstrators" in learner.receive_demonstration(
+        demo_message([0, 1], [2, 0], 1.0, world.world_id, "dave", 99)).reason
+    report = learner.refit()
+    assert report.ok, report.message
+    estimates = learner.proficiency_estimates()
+    assert set(estimates) == {"alice", "bob", "carol"}
+    assert estimates["carol"]["given"] is None and estimates["alice"]["given"] == 1.0

@@ -188,3 +188,26 @@ def test_session_reports_values_the_node_descriptors_refuse(ros_domain_id, tmp_p
                      "--out", str(tmp_path / "session")])
     err = capsys.readouterr().err
     assert code == 2 and err.startswith("lirl: error:") and name in err
+
+
+def test_a_session_with_a_mislabelled_demonstrator_finds_it_out(ros_domain_id, tmp_path):
+    """--estimate-proficiency --mislabelled N: a third demonstrator optimises the inverted
+    reward but labels itself +1; the learner's estimate of it comes out negative."""
+    config = _small(ros_domain_id, size=10, demos=32, estimate_proficiency=True, mislabelled=12)
+    with Session(config) as session:
+        result = session.run()
+        status = session.learner.status()
+    estimates = result.extra["proficiency_estimates"]
+    assert set(estimates) == {"expert_demonstrator", "inverted_demonstrator",
+                              "mislabelled_demonstrator"}
+    wrong = estimates["mislabelled_demonstrator"]
+    assert wrong["given"] == 1.0 and wrong["estimated"] < 0.0, estimates
+    assert estimates["expert_demonstrator"]["estimated"] > 0.0
+    # LearnerStatus carries them, id by id
+    by_id = dict(zip(status.demonstrator_ids, status.estimated_proficiencies))
+    assert by_id["mislabelled_demonstrator"] == pytest.approx(wrong["estimated"])
+    given = dict(zip(status.demonstrator_ids, status.given_proficiencies))
+    assert given["mislabelled_demonstrator"] == 1.0
+    write_outputs(result, tmp_path)
+    saved = json.loads((tmp_path / "summary.json").read_text())
+    assert saved["proficiency_estimates"]["mislabelled_demonstrator"]["estimated"] < 0.0

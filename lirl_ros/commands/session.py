@@ -80,6 +80,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help=f"steps per demonstration (default {OBJECTWORLD_DEFAULTS['length']}, "
                    f"map {MAP_DEFAULTS['length']})")
     p.add_argument("--algorithm", choices=list(ALGORITHMS), default="lirl")
+    p.add_argument("--estimate-proficiency", action="store_true",
+                   help="LIRL learns each demonstrator's proficiency with the reward (the "
+                   "option estimate_proficiency=true)")
+    p.add_argument("--mislabelled", type=int, default=0, metavar="N",
+                   help="add a third demonstrator: N demonstrations of the inverted reward "
+                   "labelled +1 (objectworld); with --estimate-proficiency the learner finds "
+                   "it out")
     p.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
                    help="algorithm option, e.g. scheme=single (repeatable)")
     p.add_argument("--refit-every", type=int, default=None, metavar="N",
@@ -139,7 +146,12 @@ def _config(args: argparse.Namespace) -> Any:
         refit_every_n=given("refit_every"), refit_period=given("refit_period"),
         feature_kind=args.features, domain_id=args.domain_id, quiet_nodes=not args.verbose,
         record=_record_dir(args), world=args.world, map_kind=args.map_kind,
+        estimate_proficiency=args.estimate_proficiency, mislabelled=args.mislabelled,
     )
+    if args.mislabelled < 0 or (args.mislabelled and args.world == "map"):
+        raise CommandError("--mislabelled takes a count >= 0, in the objectworld session")
+    if args.estimate_proficiency and args.algorithm != "lirl":
+        raise CommandError("--estimate-proficiency is a LIRL option (--algorithm lirl)")
     try:
         config.validate()
     except ValueError as error:
@@ -259,6 +271,12 @@ def cmd_session(args: argparse.Namespace) -> int:
            f"(zero reward: {result.zero_reward_evd:.4g})")
         + (" [interrupted]" if result.interrupted else "")
     )
+    for name, estimate in result.extra.get("proficiency_estimates", {}).items():
+        given = estimate.get("given")
+        std = estimate.get("std")
+        print(f"  proficiency of {name}: estimated {estimate['estimated']:+.2f}"
+              + ("" if std is None else f" +- {std:.2f}")
+              + (" (unlabelled)" if given is None else f" (labelled {given:+g})"))
     for path in written.values():
         print(f"wrote {path}")
     if result.interrupted:

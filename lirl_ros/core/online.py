@@ -150,6 +150,9 @@ class OnlineLearner:
         self.unusable_worlds: list[str] = []  # why each refused world message was refused
         self.ignored_worlds: Counter[str] = Counter()  # world id -> messages world_policy skipped
         self._seen: set[tuple[str, int]] = set()  # (demonstrator, sequence) of this world
+        self._demonstrators: set[str] = set()  # with estimate_proficiency: this world's groups
+        #: LIRL learns each demonstrator's proficiency: groups by demonstrator id, NaN labels
+        self.estimating = bool(self.options.get("estimate_proficiency", False))
         self.last_rejection = ""
         self.accepted_since_fit = 0
         self.history: list[RefitReport] = []
@@ -336,6 +339,7 @@ class OnlineLearner:
             self.accepted_since_fit = 0
             self.history = []
             self._seen = set()
+            self._demonstrators = set()
             pending_truth, self._pending_truth = self._pending_truth, None
             held, self._pending = self._pending, []
             self.path_cuts = Counter()
@@ -396,18 +400,34 @@ class OnlineLearner:
                 proficiency = float(proficiency)
             except (TypeError, ValueError):
                 return self._reject(f"bad proficiency: {str(proficiency)[:32]!r} is not a number")
-            if not math.isfinite(proficiency) or not -1.0 <= proficiency <= 1.0:
+            unlabelled = math.isnan(proficiency) and self.estimating
+            if not unlabelled and (not math.isfinite(proficiency)
+                                   or not -1.0 <= proficiency <= 1.0):
                 return self._reject(
                     f"bad proficiency: {proficiency} is not a finite value in [-1, 1]"
+                    + ("" if self.estimating else " (unlabelled demonstrations, NaN, need the "
+                       "LIRL option estimate_proficiency)")
                 )
-            proficiency = self.quantise_proficiency(proficiency)
-            levels = self.counts.proficiencies
-            if (len(levels) >= self.max_proficiency_groups
-                    and not np.any(np.abs(levels - proficiency) < PROFICIENCY_RESOLUTION)):
-                return self._reject(
-                    f"too many proficiency groups: {proficiency:g} would be group "
-                    f"{len(levels) + 1}, max_proficiency_groups is {self.max_proficiency_groups}"
-                )
+            if not unlabelled:
+                proficiency = self.quantise_proficiency(proficiency)
+            if self.estimating:  # a group per demonstrator: bound their number
+                who = key[0] if key is not None else f"label {proficiency:g}"
+                if (who not in self._demonstrators
+                        and len(self._demonstrators) >= self.max_proficiency_groups):
+                    return self._reject(
+                        f"too many demonstrators: {who[:64]!r} would be number "
+                        f"{len(self._demonstrators) + 1}, max_proficiency_groups is "
+                        f"{self.max_proficiency_groups}"
+                    )
+            else:
+                levels = self.counts.proficiencies
+                if (len(levels) >= self.max_proficiency_groups
+                        and not np.any(np.abs(levels - proficiency) < PROFICIENCY_RESOLUTION)):
+                    return self._reject(
+                        f"too many proficiency groups: {proficiency:g} would be group "
+                        f"{len(levels) + 1}, max_proficiency_groups is "
+                        f"{self.max_proficiency_groups}"
+                    )
             states = np.asarray(states)
             actions = np.asarray(actions)
             if states.ndim != 1 or actions.ndim != 1 or len(states) != len(actions):
@@ -421,8 +441,10 @@ class OnlineLearner:
                 )
             if states.dtype.kind not in "iu" or actions.dtype.kind not in "iu":
                 return self._reject("bad indices: states and actions must be integers")
+            demonstrator = key[0] if self.estimating and key is not None else None
             try:
-                demo = Demonstration(states, actions, proficiency)
+                demo = (Demonstration.unlabelled(states, actions, demonstrator) if unlabelled
+                        else Demonstration(states, actions, proficiency, demonstrator))
             except ValueError as error:
                 return self._reject(f"bad indices: {error}")
             problem = validate_demonstration(demo, self.counts.n_states, self.counts.n_actions)
@@ -432,6 +454,8 @@ class OnlineLearner:
                 return self._reject(f"duplicate: {key[0][:64]!r} #{key[1]} was received "
                                     "already")
             self.counts.add(demo)
+            if self.estimating:
+                self._demonstrators.add(key[0] if key is not None else f"label {proficiency:g}")
             if key is not None:
                 self._seen.add(key)
             self.accepted_since_fit += 1
@@ -464,6 +488,7 @@ class OnlineLearner:
             forgotten = self.counts.total
             self._new_problem()
             self._seen = set()
+            self._demonstrators = set()
             mdp = self.world.mdp
             self.counts = DemonstrationCounts(mdp.n_states, mdp.n_actions, mdp.discount)
             self.last_fit = None
@@ -486,6 +511,12 @@ class OnlineLearner:
     def n_pending(self) -> int:
         """Demonstrations held until the first world arrives."""
         return len(self._pending)
+
+    def proficiency_estimates(self) -> dict[str, dict[str, Any]]:
+        """The last fit's estimated proficiency per demonstrator (given label, estimate, std,
+        demonstrations), with estimate_proficiency; empty otherwise."""
+        last = self.last_fit
+        return dict(last.info.get("proficiency_estimates") or {}) if last is not None else {}
 
     def demonstrations_by_proficiency(self) -> tuple[np.ndarray, np.ndarray]:
         if self.counts is None:

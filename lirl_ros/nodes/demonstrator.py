@@ -3,9 +3,11 @@
 Parameters:
   proficiency (double, 1.0, in [-1, 1]): 1 expert, -1 optimises the inverted reward, 0 random.
   rate (double, 5.0 Hz), length (int, 8 steps), count (int, 0 = unlimited, per world),
-  seed (int, 0), id (string, "" = the node's name).
-Subscribes /objectworld/world (latched). Publishes /demonstrations (lirl_interfaces/
-Demonstration, RELIABLE KeepLast(1000)) and /demonstrations/path (nav_msgs/Path).
+  seed (int, 0), id (string, "" = the node's name), label (string, "": the proficiency the
+  messages claim; a number for a mislabelled demonstrator, "nan" for an unlabelled one),
+  max_world_size (int, 128).
+Subscribes objectworld/world (latched). Publishes demonstrations (lirl_interfaces/
+Demonstration, RELIABLE KeepLast(1000)) and demonstrations/path (nav_msgs/Path).
 
 Sampling is the core's sample_demonstrations on the received world's true reward, in blocks
 (one soft-Bellman solve per block, not per demonstration). A new world, or a new seed,
@@ -14,6 +16,7 @@ restarts the sequence: the same world and seed always give the same demonstratio
 
 from __future__ import annotations
 
+import math
 import threading
 from collections import deque
 from typing import Any
@@ -22,6 +25,7 @@ import numpy as np
 from lirl_interfaces.msg import Demonstration as DemonstrationMsg
 from lirl_interfaces.msg import ObjectWorld as ObjectWorldMsg
 from nav_msgs.msg import Path
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.timer import Timer
@@ -42,6 +46,21 @@ MIN_RATE, MAX_RATE = 0.001, 10000.0
 MAX_LENGTH = 10_000
 
 
+def parse_label(text: str) -> float | None:
+    """The `label` parameter: None (the true proficiency), NaN (unlabelled) or a number in
+    [-1, 1]; ValueError otherwise."""
+    text = text.strip()
+    if not text:
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        raise ValueError(f"label must be '', 'nan' or a number in [-1, 1], got {text!r}") from None
+    if not (math.isnan(value) or -1.0 <= value <= 1.0):
+        raise ValueError(f"label must lie in [-1, 1] (or be 'nan'), got {value}")
+    return value
+
+
 class Demonstrator(Node):
     """Publishes `rate` demonstrations a second until `count` (per world) are out."""
 
@@ -60,6 +79,9 @@ class Demonstrator(Node):
                 "random seed (>= 0); the sequence restarts from it in every new world",
                 low=0, high=2**63 - 1)
         declare(self, "id", "", "demonstrator_id in the messages ('' = node name)")
+        declare(self, "label", "", "the proficiency the messages claim: '' = the true one, a "
+                "number in [-1, 1] (a mislabelled demonstrator), 'nan' = unlabelled")
+        self._label = parse_label(str(self._param("label")))  # ValueError: the node won't start
         declare(self, "max_world_size", MAX_OBJECTWORLD_SIZE, "largest objectworld side built",
                 low=2, high=INT32_MAX, read_only=True)
 
@@ -79,6 +101,7 @@ class Demonstrator(Node):
         self.create_subscription(ObjectWorldMsg, qos.WORLD_TOPIC, self._on_world, qos.LATCHED)
         self._timer: Timer | None = None
         self._make_timer()
+        self.add_on_set_parameters_callback(self._check)
         self.add_post_set_parameters_callback(self._apply)
 
     # ------------------------------------------------------------------ parameters
@@ -95,7 +118,18 @@ class Demonstrator(Node):
         count = int(self._param("count"))
         return count > 0 and self.published >= count
 
+    def _check(self, parameters: list[Parameter]) -> SetParametersResult:
+        for parameter in parameters:
+            if parameter.name == "label":
+                try:
+                    parse_label(str(parameter.value))
+                except ValueError as error:
+                    return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
     def _apply(self, parameters: list[Parameter]) -> None:
+        if any(p.name == "label" for p in parameters):
+            self._label = parse_label(str(self._param("label")))
         names = {p.name for p in parameters}
         if "rate" in names:
             self._make_timer()
@@ -178,7 +212,9 @@ class Demonstrator(Node):
         demo = self._next()
         stamp = self.get_clock().now().to_msg()
         self._demo_pub.publish(convert.demonstration_to_msg(
-            demo.states, demo.actions, demo.proficiency, self.world_id, self.demonstrator_id,
+            demo.states, demo.actions,
+            demo.proficiency if self._label is None else self._label,
+            self.world_id, self.demonstrator_id,
             self.published, stamp, self.frame_id,
         ))
         self._path_pub.publish(convert.path_msg(demo.states, self.world.geometry, stamp,

@@ -78,6 +78,11 @@ LOG_THROTTLE = 5.0
 WORLD_SOURCES = ("objectworld", "map")
 
 
+def _number(value: Any) -> float:
+    """A float for a message field; NaN for none."""
+    return math.nan if value is None else float(value)
+
+
 def _reward_map_range(values: Any) -> tuple[float, float]:
     """(low, high) of reward_map's scale; ValueError unless two finite numbers, low < high."""
     span = [float(v) for v in values]
@@ -528,6 +533,11 @@ class Learner(Node):
             converged=bool(good.converged) if good is not None else False,
             message=message,
         )
+        estimates = core.proficiency_estimates()
+        msg.demonstrator_ids = [str(name)[:64] for name in estimates]
+        msg.given_proficiencies = [_number(e.get("given")) for e in estimates.values()]
+        msg.estimated_proficiencies = [_number(e.get("estimated")) for e in estimates.values()]
+        msg.proficiency_std = [_number(e.get("std")) for e in estimates.values()]
         return msg
 
     def publish_status(self) -> None:

@@ -136,6 +136,7 @@ class OfflineResult:
     variance: np.ndarray | None = None
     true_reward: np.ndarray | None = None
     path_cuts: dict[str, int] = field(default_factory=dict)  # why parts of drives were cut
+    proficiency_estimates: dict[str, Any] = field(default_factory=dict)  # estimate_proficiency
 
     @property
     def rejected_total(self) -> int:
@@ -259,6 +260,7 @@ class ReplayLoop:
         result.variance = None if learner.variance is None else learner.variance.copy()
         result.true_reward = learner.true_reward
         result.path_cuts = dict(learner.path_cuts)
+        result.proficiency_estimates = learner.proficiency_estimates()
         if learner.world is not None and learner.true_reward is not None:
             result.zero_reward_evd = float(evd(learner.world.mdp, learner.true_reward,
                                                np.zeros(learner.world.n_states),
@@ -439,6 +441,7 @@ def write_outputs(result: OfflineResult, out: Path, label: str, bag_name: str,
         "demonstrations_seen": result.demonstrations_seen, "accepted": result.accepted,
         "by_proficiency": {f"{p:g}": n for p, n in result.by_proficiency.items()},
         "rejected": dict(result.rejected), "drives_cut": result.path_cuts,
+        "proficiency_estimates": result.proficiency_estimates,
         "unreadable": result.unreadable, "refits": len(good),
         "final_evd": good[-1].evd if good else None,
         "zero_reward_evd": result.zero_reward_evd,

@@ -71,7 +71,8 @@ __all__ = [
     "write_outputs",
 ]
 
-NODE_NAMES = ("objectworld_sim", "expert_demonstrator", "inverted_demonstrator", "learner",
+NODE_NAMES = ("objectworld_sim", "expert_demonstrator", "inverted_demonstrator",
+              "mislabelled_demonstrator", "learner",
               "session_monitor", "map_sim", "good_driver", "bad_driver")
 WORLDS = ("objectworld", "map")
 #: The good driver's Path topic in a map session (a path topic of the learner's, at +1).
@@ -114,6 +115,8 @@ class SessionConfig:
     world: str = "objectworld"  # or "map": map_sim and drivers (MAP_DEFAULTS, map_defaults())
     map_kind: str = "rooms"  # generated map kind (world "map")
     resolution: float = 0.1  # metres per map cell (world "map")
+    estimate_proficiency: bool = False  # LIRL learns each demonstrator's proficiency
+    mislabelled: int = 0  # demonstrations of a third demonstrator: proficiency -1, labelled +1
 
     @classmethod
     def map_defaults(cls, **values: Any) -> SessionConfig:
@@ -123,6 +126,13 @@ class SessionConfig:
     @property
     def is_map(self) -> bool:
         return self.world == "map"
+
+    def learner_options(self) -> str:
+        """The learner's options parameter: --option pairs, estimate_proficiency if asked."""
+        pairs = [self.options] if self.options else []
+        if self.estimate_proficiency:
+            pairs.append("estimate_proficiency=true")
+        return " ".join(pairs)
 
     def validate(self) -> None:
         """ValueError with the reason when the configuration cannot run."""
@@ -332,19 +342,27 @@ class Session:
             Parameter("seed", value=c.seed), Parameter("feature_kind", value=c.feature_kind),
         ])
         self.demonstrators: list[Demonstrator] = []
-        for name, proficiency, (count, rate), seed in (
-            ("expert_demonstrator", 1.0, c.expert_count_rate(), c.seed + 1),
-            ("inverted_demonstrator", -1.0, c.inverted_count_rate(), c.seed + 2),
-        ):
+        # (name, proficiency, (count, rate), seed, the label its messages claim)
+        plan = [
+            ("expert_demonstrator", 1.0, c.expert_count_rate(), c.seed + 1, ""),
+            ("inverted_demonstrator", -1.0, c.inverted_count_rate(), c.seed + 2, ""),
+        ]
+        if c.mislabelled:  # optimises the inverted reward, claims to be an expert
+            plan.append(("mislabelled_demonstrator", -1.0,
+                         (c.mislabelled, max(1.0, c.rate * c.negative_fraction)), c.seed + 3,
+                         "1.0"))
+        for name, proficiency, (count, rate), seed, label in plan:
             if rate > 0:
                 demonstrator = Demonstrator(name, proficiency, context=ctx, parameter_overrides=[
                     Parameter("rate", value=float(rate)), Parameter("count", value=count),
                     Parameter("length", value=c.length), Parameter("seed", value=seed),
+                    Parameter("label", value=label),
                 ])
                 demonstrator.stop()  # run() starts them once the learner has the world
                 self.demonstrators.append(demonstrator)
         self.learner = Learner(context=ctx, parameter_overrides=[
-            Parameter("algorithm", value=c.algorithm), Parameter("options", value=c.options),
+            Parameter("algorithm", value=c.algorithm),
+            Parameter("options", value=c.learner_options()),
             Parameter("seed", value=c.seed), Parameter("refit_every_n", value=c.refit_every_n),
             Parameter("refit_period", value=float(c.refit_period)),
         ])
@@ -423,7 +441,7 @@ class Session:
                         or time.monotonic() - self._all_sent_at > IN_FLIGHT_TIMEOUT):
                     return True, f"{c.demos} drives sent"
         elif c.demos is not None:
-            if self.learner.core.n_demonstrations >= c.demos:
+            if self.learner.core.n_demonstrations >= c.demos + c.mislabelled:
                 return True, f"{c.demos} demonstrations received"
             if all(d.finished for d in self.demonstrators):
                 # Every demonstration is out; allow delivery, then stop (reliable QoS: no loss).
@@ -515,13 +533,15 @@ class Session:
         else:  # a map the learner rebuilt, its truth never delivered: the simulator's
             truth = self.sim.world.true_reward
         extra: dict[str, Any] = {}
+        if estimates := core.proficiency_estimates():
+            extra["proficiency_estimates"] = estimates
         start = None
         if self.config.is_map:
             start = start_distribution(world)  # EVD from the free cells, as the learner's
-            extra = {
+            extra.update({
                 "drives": {d.get_name(): int(d.published) for d in self.demonstrators},
                 "path_cuts": dict(core.path_cuts),
-            }
+            })
         return SessionResult(
             config=self.config,
             world=world,
@@ -582,6 +602,7 @@ def summary(result: SessionResult) -> dict[str, Any]:
         "demonstrations": result.n_demonstrations,
         "demonstrations_by_proficiency": {f"{p:g}": n for p, n in result.by_proficiency.items()},
         "rejected": result.rejected,
+        "proficiency_estimates": result.extra.get("proficiency_estimates", {}),
         "refits": sum(1 for r in result.reports if r.ok),
         "final_evd": None if final is None else final.evd,
         "final_evd_soft": None if final is None else final.evd_soft,

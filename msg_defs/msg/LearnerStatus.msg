@@ -19,3 +19,10 @@ float64 objective
 bool converged
 # Free text: the last failure, or "ok".
 string message
+# With the LIRL option estimate_proficiency: each demonstrator's id, its given label (NaN when
+# unlabelled), the estimate and its standard deviation (NaN where the objective has no
+# curvature to give one); empty otherwise.
+string[] demonstrator_ids
+float64[] given_proficiencies
+float64[] estimated_proficiencies
+float64[] proficiency_std
