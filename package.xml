@@ -33,6 +33,8 @@
   <exec_depend>python3-pil</exec_depend>
   <exec_depend>python3-ruamel.yaml</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- pip-only (no rosdep keys; scripts/bootstrap.sh installs them from requirements.lock):
+       foxglove-sdk (nodes/foxglove_bridge.py), dask and distributed (cluster sweeps of lirl bench) -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>ament_index_python</test_depend>

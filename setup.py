@@ -42,6 +42,7 @@ EXECUTABLES = {
     "bad_driver": "lirl_ros.nodes.driver:main_bad",
     "recorder": "lirl_ros.nodes.recorder:main",
     "replay": "lirl_ros.nodes.replay:main",
+    "foxglove_bridge": "lirl_ros.nodes.foxglove_bridge:main",
 }
 
 # Where the generated wrappers are written before installation (relative to this file, as

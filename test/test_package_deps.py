@@ -9,7 +9,10 @@ from pathlib import Path
 from xml.etree import ElementTree
 
 ROOT = Path(__file__).resolve().parents[1]
-#: Import name -> the package.xml key that provides it (rosdep key or ROS package).
+#: What has no rosdep key (neither a system package nor a "-pip" key): installed with pip only
+#: (requirements.lock, scripts/bootstrap.sh), never declared in package.xml.
+PIP_ONLY = "pip-only"
+#: Import name -> the package.xml key that provides it (rosdep key or ROS package), or PIP_ONLY.
 PROVIDERS = {
     "rclpy": "rclpy", "rcl_interfaces": "rcl_interfaces", "rosgraph_msgs": "rosgraph_msgs",
     "builtin_interfaces": "builtin_interfaces", "std_msgs": "std_msgs",
@@ -22,6 +25,8 @@ PROVIDERS = {
     # rosbags' own dependencies: installed with it, imported only to read compressed chunks
     "lz4": "python3-rosbags-pip", "backports": "python3-rosbags-pip",
     "compression": "python3-rosbags-pip",
+    # the Foxglove bridge (foxglove-sdk) and cluster sweeps (Dask distributed)
+    "foxglove": PIP_ONLY, "dask": PIP_ONLY, "distributed": PIP_ONLY,
 }
 
 
@@ -46,7 +51,7 @@ def test_every_third_party_import_is_declared_in_package_xml():
     imported = _imported_modules()
     unknown = sorted(imported - set(PROVIDERS))
     assert not unknown, f"imports with no known provider (add them to PROVIDERS): {unknown}"
-    missing = sorted({PROVIDERS[name] for name in imported} - _declared())
+    missing = sorted({PROVIDERS[name] for name in imported} - _declared() - {PIP_ONLY})
     assert not missing, f"package.xml does not declare {missing}"
 
 
@@ -55,3 +60,4 @@ def test_nothing_declared_is_unused():
     tools = {"python3-pytest", "ament_index_python"}  # what the tests need besides the package
     unused = sorted(_declared() - used - tools)
     assert not unused, f"package.xml declares what nothing imports: {unused}"
+    assert PIP_ONLY not in _declared(), f"{PIP_ONLY!r} is a marker, not a package.xml key"

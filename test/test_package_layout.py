@@ -62,6 +62,7 @@ def test_entry_points_are_the_expected_set():
         "bad_driver": "lirl_ros.nodes.driver:main_bad",
         "recorder": "lirl_ros.nodes.recorder:main",
         "replay": "lirl_ros.nodes.replay:main",
+        "foxglove_bridge": "lirl_ros.nodes.foxglove_bridge:main",
     }
 
 
