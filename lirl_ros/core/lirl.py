@@ -38,7 +38,7 @@ from .kernels import (
 )
 from .likelihood import pseudo_start, soft_log_likelihood
 from .mdp import MDP, WarmSoftSolver
-from .results import FitResult, IRLProblem, choice, irl_algorithm, number, whole
+from .results import FitResult, IRLProblem, choice, flag, irl_algorithm, number, whole
 
 __all__ = [
     "LIRLModel",
@@ -422,19 +422,7 @@ class LIRLObjective:
         # IRL likelihood of every proficiency group, r_i = K_ru diag(d_i) alpha.
         scaled_alpha = self.group_correlation * alpha  # (groups, m)
         rewards = (base_ru @ scaled_alpha.T)[self.feature_group]  # (S, groups)
-        likelihood = 0.0
-        reward_gradients = np.empty_like(rewards)
-        for i in range(len(self.proficiencies)):
-            lik = soft_log_likelihood(
-                self.mdp,
-                rewards[:, i],
-                self.state_action[i],
-                solver=self.solvers[i],
-                start=self._pseudo_starts[i],
-            )
-            likelihood += lik.value
-            reward_gradients[:, i] = lik.gradient
-        distinct_gradients = self._group_sum @ reward_gradients  # (distinct rows, groups)
+        likelihood, distinct_gradients = self._likelihood(rewards)  # (distinct rows, groups)
         leverage_terms = base_ru.T @ distinct_gradients  # (m, groups): d J / d group scale
         self._leverage_terms = (leverage_terms, alpha)  # for core.proficiency
         d_alpha = (leverage_terms * self.group_correlation.T).sum(axis=1)
@@ -759,6 +747,8 @@ OPTIONS = {
     "max_iterations": whole(1, 100_000),
     "tight_ftol": number(0.0, 1.0, open_low=True),
     "warm_ftol": number(0.0, 1.0, open_low=True),
+    "estimate_proficiency": flag(),
+    "proficiency_prior": number(0.0, 1e6),
 }
 fit = irl_algorithm("lirl", options=OPTIONS)(_fit_lirl)
 

@@ -324,22 +324,12 @@ class OnlineLearner:
             self.world = world
             self.world_id = world.world_id
             self.frame_id = frame_id
-            self._new_problem()
             self.features = world.feature_matrix
             truth = world.true_reward
             self.true_reward = None if truth is None else np.array(truth, dtype=np.float64)
             self.true_reward_given = False
             self._evd_reference = None
-            mdp = world.mdp
-            self.counts = DemonstrationCounts(mdp.n_states, mdp.n_actions, mdp.discount)
-            self.last_fit = None
-            self.last_cold_demonstrations = 0
-            self.reward = None
-            self.variance = None
-            self.accepted_since_fit = 0
-            self.history = []
-            self._seen = set()
-            self._demonstrators = set()
+            self._forget_demonstrations()
             pending_truth, self._pending_truth = self._pending_truth, None
             held, self._pending = self._pending, []
             self.path_cuts = Counter()
@@ -486,18 +476,23 @@ class OnlineLearner:
             if self.world is None or self.counts is None:
                 return 0
             forgotten = self.counts.total
-            self._new_problem()
-            self._seen = set()
-            self._demonstrators = set()
-            mdp = self.world.mdp
-            self.counts = DemonstrationCounts(mdp.n_states, mdp.n_actions, mdp.discount)
-            self.last_fit = None
-            self.last_cold_demonstrations = 0
-            self.reward = None
-            self.variance = None
-            self.accepted_since_fit = 0
-            self.history = []
+            self._forget_demonstrations()
             return forgotten
+
+    def _forget_demonstrations(self) -> None:
+        """A fresh problem in the current world: no demonstrations, fits or reward (its
+        running fits stop); the caller holds the lock."""
+        self._new_problem()
+        mdp = self.world.mdp
+        self.counts = DemonstrationCounts(mdp.n_states, mdp.n_actions, mdp.discount)
+        self.last_fit = None
+        self.last_cold_demonstrations = 0
+        self.reward = None
+        self.variance = None
+        self.accepted_since_fit = 0
+        self.history = []
+        self._seen = set()
+        self._demonstrators = set()
 
     @property
     def rejected_total(self) -> int:

@@ -35,7 +35,7 @@ from lirl_ros.core.demos import demonstrator_policy
 from lirl_ros.core.messages import MAX_OBJECTWORLD_SIZE, world_from_msg
 from lirl_ros.nodes import convert, qos
 from lirl_ros.nodes.params import INT32_MAX, declare, value
-from lirl_ros.nodes.runner import run_node
+from lirl_ros.nodes.runner import preset, run_node
 
 __all__ = ["Demonstrator", "main", "main_expert", "main_inverted"]
 
@@ -228,11 +228,6 @@ def main(args: list[str] | None = None) -> int:
     return run_node(Demonstrator, args)
 
 
-def main_expert(args: list[str] | None = None) -> int:
-    """The expert preset: proficiency 1.0 unless overridden."""
-    return run_node(lambda: Demonstrator("expert_demonstrator", 1.0), args)
-
-
-def main_inverted(args: list[str] | None = None) -> int:
-    """The inverted preset: proficiency -1.0 (optimises -r) unless overridden."""
-    return run_node(lambda: Demonstrator("inverted_demonstrator", -1.0), args)
+#: The expert (proficiency 1) and the inverted-reward demonstrator (-1), unless overridden.
+main_expert = preset(Demonstrator, "expert_demonstrator", 1.0)
+main_inverted = preset(Demonstrator, "inverted_demonstrator", -1.0)

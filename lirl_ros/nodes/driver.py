@@ -50,7 +50,7 @@ from lirl_ros.core.world import start_distribution
 from lirl_ros.nodes import convert, qos
 from lirl_ros.nodes.map_sim import LAYER_TOPICS
 from lirl_ros.nodes.params import INT32_MAX, declare, value
-from lirl_ros.nodes.runner import run_node
+from lirl_ros.nodes.runner import preset, run_node
 
 __all__ = ["DRIVES_TOPIC", "Driver", "main", "main_bad", "main_good", "pose_steps"]
 
@@ -327,11 +327,6 @@ def main(args: list[str] | None = None) -> int:
     return run_node(Driver, args)
 
 
-def main_good(args: list[str] | None = None) -> int:
-    """The good driver preset: proficiency 1.0 unless overridden."""
-    return run_node(lambda: Driver("good_driver", 1.0), args)
-
-
-def main_bad(args: list[str] | None = None) -> int:
-    """The bad driver preset: proficiency -1.0 (optimises -r) unless overridden."""
-    return run_node(lambda: Driver("bad_driver", -1.0), args)
+#: The good (proficiency 1) and the bad driver (-1, optimises -r), unless overridden.
+main_good = preset(Driver, "good_driver", 1.0)
+main_bad = preset(Driver, "bad_driver", -1.0)

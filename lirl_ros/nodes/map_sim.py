@@ -19,9 +19,6 @@ from typing import Any
 
 from lirl_interfaces.msg import RewardGrid
 from nav_msgs.msg import OccupancyGrid
-from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 
 from lirl_ros.core.mapgen import MAP_KINDS, generate_map
@@ -30,6 +27,7 @@ from lirl_ros.core.mapworld import MapWorld
 from lirl_ros.nodes import convert, qos
 from lirl_ros.nodes.params import INT32_MAX, declare
 from lirl_ros.nodes.runner import run_node
+from lirl_ros.nodes.simulator import WorldSimulator
 
 __all__ = ["LAYER_TOPICS", "MapSim", "main"]
 
@@ -41,8 +39,10 @@ WORLD_PARAMETERS = ("width", "height", "kind", "seed", "resolution", "determinis
 LAYER_TOPICS = (qos.MAP_LAYER_PREFIX + "roughness", qos.MAP_LAYER_PREFIX + "preferred_lane")
 
 
-class MapSim(Node):
+class MapSim(WorldSimulator):
     """Generates the map world once per parameter set and latches its messages."""
+
+    world_parameters = WORLD_PARAMETERS
 
     def __init__(self, node_name: str = "map_sim", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
@@ -64,12 +64,7 @@ class MapSim(Node):
         self.world_id = ""
         self.worlds_published = 0
 
-        values = {name: self.get_parameter(name).value for name in WORLD_PARAMETERS}
-        self._pending = self._build(values)  # a bad override raises: the node does not start
-        self._publish_pending()
-        # Registered after declaring: rclpy also calls post-set callbacks on declaration.
-        self.add_on_set_parameters_callback(self._validate)
-        self.add_post_set_parameters_callback(self._apply)
+        self.start_publishing()
 
     @staticmethod
     def _build(values: dict[str, Any]) -> MapWorld:
@@ -83,24 +78,6 @@ class MapSim(Node):
             str(values["kind"]), float(values["resolution"]),
             determinism=float(values["determinism"]), discount=float(values["discount"]),
         ))
-
-    def _validate(self, parameters: list[Parameter]) -> SetParametersResult:
-        """Build the would-be world now, so a bad combination is refused with the reason."""
-        changed = {p.name: p.value for p in parameters if p.name in WORLD_PARAMETERS}
-        if not changed:
-            return SetParametersResult(successful=True)
-        values = {name: self.get_parameter(name).value for name in WORLD_PARAMETERS}
-        values.update(changed)
-        try:
-            self._pending = self._build(values)
-        except (ValueError, TypeError) as error:
-            return SetParametersResult(successful=False, reason=str(error))
-        return SetParametersResult(successful=True)
-
-    def _apply(self, parameters: list[Parameter]) -> None:
-        if any(p.name in WORLD_PARAMETERS or p.name == "frame_id" for p in parameters):
-            # _validate (the only on-set callback) built the world from exactly these values.
-            self._publish_pending()
 
     def _layer_publisher(self, name: str) -> Publisher:
         if name not in self._layer_pubs:

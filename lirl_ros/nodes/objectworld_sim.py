@@ -14,15 +14,13 @@ from typing import Any
 
 from lirl_interfaces.msg import ObjectWorld as ObjectWorldMsg
 from lirl_interfaces.msg import RewardGrid
-from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
-from rclpy.parameter import Parameter
 from visualization_msgs.msg import MarkerArray
 
 from lirl_ros.core import ObjectWorld
 from lirl_ros.nodes import convert, qos
 from lirl_ros.nodes.params import INT32_MAX, declare
 from lirl_ros.nodes.runner import run_node
+from lirl_ros.nodes.simulator import WorldSimulator
 
 __all__ = ["ObjectWorldSim", "main"]
 
@@ -31,8 +29,10 @@ MAX_SIZE = 128
 WORLD_PARAMETERS = ("size", "colors", "determinism", "discount", "seed", "feature_kind")
 
 
-class ObjectWorldSim(Node):
+class ObjectWorldSim(WorldSimulator):
     """Generates the world from its parameters with ObjectWorld.generate and latches it."""
+
+    world_parameters = WORLD_PARAMETERS
 
     def __init__(self, node_name: str = "objectworld_sim", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
@@ -55,12 +55,7 @@ class ObjectWorldSim(Node):
         self.world_id = ""
         self.worlds_published = 0
 
-        values = {name: self.get_parameter(name).value for name in WORLD_PARAMETERS}
-        self._pending = self._build(values)  # a bad override raises: the node does not start
-        self._publish_pending()
-        # Registered after declaring: rclpy also calls post-set callbacks on declaration.
-        self.add_on_set_parameters_callback(self._validate)
-        self.add_post_set_parameters_callback(self._apply)
+        self.start_publishing()
 
     def _build(self, values: dict[str, Any]) -> ObjectWorld:
         """The world for these parameter values; ValueError says why they are unusable."""
@@ -71,24 +66,6 @@ class ObjectWorldSim(Node):
             float(values["determinism"]), float(values["discount"]),
             str(values["feature_kind"]),
         )
-
-    def _validate(self, parameters: list[Parameter]) -> SetParametersResult:
-        """Build the would-be world now, so a bad combination is refused with the reason."""
-        changed = {p.name: p.value for p in parameters if p.name in WORLD_PARAMETERS}
-        if not changed:
-            return SetParametersResult(successful=True)
-        values = {name: self.get_parameter(name).value for name in WORLD_PARAMETERS}
-        values.update(changed)
-        try:
-            self._pending = self._build(values)
-        except (ValueError, TypeError) as error:
-            return SetParametersResult(successful=False, reason=str(error))
-        return SetParametersResult(successful=True)
-
-    def _apply(self, parameters: list[Parameter]) -> None:
-        if any(p.name in WORLD_PARAMETERS or p.name == "frame_id" for p in parameters):
-            # _validate (the only on-set callback) built the world from exactly these values.
-            self._publish_pending()
 
     def _publish_pending(self) -> None:
         world = self._pending

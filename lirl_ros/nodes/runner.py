@@ -28,7 +28,14 @@ from rclpy.executors import (
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
-__all__ = ["RosInitError", "init_rclpy", "on_stop_signals", "run_node", "spin_until_shutdown"]
+__all__ = [
+    "RosInitError",
+    "init_rclpy",
+    "on_stop_signals",
+    "preset",
+    "run_node",
+    "spin_until_shutdown",
+]
 
 #: The signals that ask a process to stop: Ctrl-C and kill's default.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -75,6 +82,19 @@ def spin_until_shutdown(executor: Executor) -> None:
     """Spin until the context or the executor shuts down; shutdown is not an error here."""
     with contextlib.suppress(ExternalShutdownException):
         executor.spin()
+
+
+def preset(
+    factory: Callable[..., Node], node_name: str, proficiency: float
+) -> Callable[[Sequence[str] | None], int]:
+    """A console script's main for a node preset (an expert demonstrator, a bad driver, ...):
+    the node under its own name with its proficiency, unless overridden by parameters."""
+
+    def main(args: Sequence[str] | None = None) -> int:
+        return run_node(lambda: factory(node_name, proficiency), args)
+
+    main.__doc__ = f"{node_name}: proficiency {proficiency:+g} unless overridden."
+    return main
 
 
 def run_node(
