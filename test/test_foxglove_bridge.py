@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import contextlib
 import json
+import re
 import struct
+import threading
 import time
 from collections.abc import Callable
 from typing import Any
@@ -25,16 +27,19 @@ websockets_client = pytest.importorskip("websockets.sync.client",
 import numpy as np  # noqa: E402
 from lirl_interfaces.msg import ObjectWorld as ObjectWorldMsg  # noqa: E402
 from lirl_interfaces.msg import RewardGrid  # noqa: E402
-from nav_msgs.msg import Path  # noqa: E402
+from nav_msgs.msg import OccupancyGrid, Path  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
 from test_nodes_helpers import Spinner, wait_for  # noqa: E402
+from visualization_msgs.msg import MarkerArray  # noqa: E402
 
+from lirl_ros import cli  # noqa: E402
 from lirl_ros.bags.typestore import definition_and_hash  # noqa: E402
 from lirl_ros.core import GridGeometry  # noqa: E402
 from lirl_ros.nodes import convert, qos  # noqa: E402
 from lirl_ros.nodes.foxglove_bridge import FoxgloveBridge, loopback_host, main  # noqa: E402
 from lirl_ros.nodes.objectworld_sim import ObjectWorldSim  # noqa: E402
+from lirl_ros.runs.session import Session, SessionConfig  # noqa: E402
 
 SUBPROTOCOL = "foxglove.sdk.v1"
 MESSAGE_DATA = 0x01
@@ -186,3 +191,37 @@ def test_bridge_serves_topics_and_latches_for_late_joiners(rclpy_context):
         bridge.destroy_node()
     with pytest.raises(OSError), contextlib.ExitStack() as stack:  # stopped with the node
         _connect(stack, bridge.url)
+
+
+def test_session_serves_its_topics_to_a_late_client(ros_domain_id):
+    config = SessionConfig(size=8, demos=16, rate=40.0, options="scheme=single", refit_every_n=8,
+                           domain_id=ros_domain_id, foxglove_port=0)
+    with Session(config) as session, contextlib.ExitStack() as stack:
+        assert session.foxglove is not None and session.foxglove in session.extra_nodes
+        runner = threading.Thread(target=session.run, args=(lambda *a: None,), daemon=True)
+        runner.start()
+        # a client that comes while the session runs: the world was published before it
+        assert wait_for(lambda: session.foxglove.message_counts.get("/objectworld/world"), 10.0)
+        client = _connect(stack, session.foxglove.url)
+        client.subscribe("/objectworld/world", "/objectworld/markers", "/lirl/reward_map")
+        assert client.wait(lambda: client.received("/lirl/reward_map", OccupancyGrid), 60.0)
+        runner.join(120.0)
+        assert not runner.is_alive()
+        world = client.received("/objectworld/world", ObjectWorldMsg)[0]
+        assert world.world_id == session.sim.world_id
+        assert client.received("/objectworld/markers", MarkerArray)[0].markers
+        grid = client.received("/lirl/reward_map", OccupancyGrid)[-1]
+        assert (grid.info.width, grid.info.height) == (8, 8)
+
+
+def test_session_command_prints_where_to_connect(ros_domain_id, tmp_path, capsys):
+    assert cli.main(["session", "--foxglove", "70000"]) == 2
+    assert "--foxglove port must lie in 0..65535" in capsys.readouterr().err
+    code = cli.main(["session", "--size", "8", "--demos", "8", "--rate", "40", "--option",
+                     "scheme=single", "--domain-id", str(ros_domain_id), "--no-record",
+                     "--out", str(tmp_path / "out"), "--foxglove", "0"])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    line = next(x for x in captured.err.splitlines() if x.startswith("Foxglove:"))
+    assert re.fullmatch(r"Foxglove: open ws://127\.0\.0\.1:\d+ in the Foxglove app "
+                        r"\(Open connection -> Foxglove WebSocket\)", line), line

@@ -23,6 +23,8 @@ DEFAULT_DEMOS = 80
 #: (runs.session.MAP_DEFAULTS holds those).
 OBJECTWORLD_DEFAULTS = {"size": 16, "demos": DEFAULT_DEMOS, "length": 8, "rate": 8.0,
                         "refit_every": 8, "refit_period": 2.0}
+#: nodes.foxglove_bridge.DEFAULT_PORT (not imported: rclpy loads only when a session runs).
+FOXGLOVE_PORT = 8765
 MAP_DEFAULTS = {"size": 32, "demos": 60, "length": 40, "rate": 6.0, "refit_every": 10,
                 "refit_period": 0.0}
 
@@ -103,6 +105,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=None,
                    help="output directory (default out/session-<timestamp>)")
     p.add_argument("--verbose", action="store_true", help="show the nodes' INFO logs")
+    p.add_argument("--foxglove", type=int, nargs="?", const=FOXGLOVE_PORT, default=None,
+                   metavar="PORT", help="serve the live session to the Foxglove app on "
+                   f"ws://127.0.0.1:PORT (default {FOXGLOVE_PORT}; 0 = a free port; loopback "
+                   "only)")
     record = p.add_mutually_exclusive_group()
     record.add_argument("--record", type=Path, default=None, metavar="DIR",
                         help="record the session into this bag directory (default: on, into "
@@ -147,6 +153,7 @@ def _config(args: argparse.Namespace) -> Any:
         feature_kind=args.features, domain_id=args.domain_id, quiet_nodes=not args.verbose,
         record=_record_dir(args), world=args.world, map_kind=args.map_kind,
         estimate_proficiency=args.estimate_proficiency, mislabelled=args.mislabelled,
+        foxglove_port=args.foxglove,
     )
     if args.mislabelled < 0 or (args.mislabelled and args.world == "map"):
         raise CommandError("--mislabelled takes a count >= 0, in the objectworld session")
@@ -249,6 +256,9 @@ def cmd_session(args: argparse.Namespace) -> int:
     if config.record is not None:
         print(f"recording to {config.record} (replay: lirl replay {config.record} [--offline])",
               file=sys.stderr)
+    if session.foxglove is not None:
+        print(f"Foxglove: open {session.foxglove.url} in the Foxglove app (Open connection -> "
+              "Foxglove WebSocket)", file=sys.stderr, flush=True)
     progress = Progress(config.demos)
     # SIGINT and SIGTERM end the session cleanly: figures of what was learned, exit 130.
     try:

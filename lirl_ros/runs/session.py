@@ -11,7 +11,8 @@ the learner with world_source=map.
         result = session.run(progress)
     write_outputs(result, out_dir)
 
-With ``record`` the session records itself (a Recorder node). Extra nodes (a viewer bridge)
+With ``record`` the session records itself (a Recorder node); with ``foxglove_port`` it serves
+its topics to the Foxglove app (a FoxgloveBridge node, ``session.foxglove``, on loopback). Extra nodes (a viewer bridge)
 must be created with ``session.context`` and added before ``run()``; the session spins them
 with its own nodes and destroys them at the end. ``Session.topics()`` lists the topics the
 session's nodes use.
@@ -54,6 +55,8 @@ from lirl_ros.core.world import start_distribution
 from lirl_ros.nodes import qos
 from lirl_ros.nodes.demonstrator import Demonstrator
 from lirl_ros.nodes.driver import DRIVES_TOPIC, Driver
+from lirl_ros.nodes.foxglove_bridge import DEFAULT_TOPICS as FOXGLOVE_TOPICS
+from lirl_ros.nodes.foxglove_bridge import FoxgloveBridge
 from lirl_ros.nodes.learner import Learner
 from lirl_ros.nodes.map_sim import LAYER_TOPICS, MapSim
 from lirl_ros.nodes.map_sim import MAX_SIDE as MAX_MAP_SIDE
@@ -117,6 +120,7 @@ class SessionConfig:
     resolution: float = 0.1  # metres per map cell (world "map")
     estimate_proficiency: bool = False  # LIRL learns each demonstrator's proficiency
     mislabelled: int = 0  # demonstrations of a third demonstrator: proficiency -1, labelled +1
+    foxglove_port: int | None = None  # serve the topics to the Foxglove app (0: a free port)
 
     @classmethod
     def map_defaults(cls, **values: Any) -> SessionConfig:
@@ -171,6 +175,8 @@ class SessionConfig:
             raise ValueError("--length must be positive and --colors at least 2")
         if self.refit_every_n < 0 or self.refit_period < 0:
             raise ValueError("--refit-every and --refit-period must not be negative")
+        if self.foxglove_port is not None and not 0 <= self.foxglove_port <= 65535:
+            raise ValueError(f"--foxglove port must lie in 0..65535, got {self.foxglove_port}")
         if not 0 <= self.domain_id <= 232:
             raise ValueError(f"--domain-id must lie in 0..232, got {self.domain_id}")
 
@@ -333,6 +339,17 @@ class Session:
                 self.add_node(Recorder(context=ctx, parameter_overrides=overrides))
             except (ValueError, OSError) as error:  # it exists already, or cannot be made
                 raise ValueError(f"--record: {error}") from error
+        self.foxglove: FoxgloveBridge | None = None
+        if c.foxglove_port is not None:
+            if c.quiet_nodes:
+                rclpy.logging.set_logger_level("foxglove_bridge", LoggingSeverity.WARN)
+            # the drivers' own paths besides drives/ (viewers draw those, not PathDemonstration)
+            topics = FOXGLOVE_TOPICS + (["good_driver/path", "bad_driver/path"] if c.is_map else [])
+            try:
+                self.foxglove = self.add_node(FoxgloveBridge(context=ctx, parameter_overrides=[
+                    Parameter("port", value=c.foxglove_port), Parameter("topics", value=topics)]))
+            except ValueError as error:  # the port is taken
+                raise ValueError(f"--foxglove: {error}") from error
 
     def _build_objectworld_nodes(self) -> None:
         c = self.config
