@@ -171,3 +171,20 @@ def test_linear_baselines_warm_start_from_a_matching_linear_fit(
     first = get_algorithm("mmp")(world.mdp, features, positive_counts)
     again = get_algorithm("mmp")(world.mdp, features, positive_counts, init=first, max_iterations=0)
     np.testing.assert_array_equal(again.model.weights, first.model.weights)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_bnpfirl_beats_the_zero_reward_on_every_seed(seed) -> None:
+    """Issue 13: from r = 0 the chain's births are single random proposals, and on some seeds
+    it kept (almost) nothing (EVD 32.5 of the zero reward's 42.4 for seed 2 on this world);
+    the greedy start gives it features to work from. Full default chains, 45 positive demos."""
+    world = ObjectWorld.generate(16, 2, seed=2)
+    mdp = world.mdp
+    demos = sample_demonstrations(mdp, world.true_reward, 45, 8, 1.0, np.random.default_rng(3))
+    counts = DemonstrationCounts.from_demonstrations(
+        demos, mdp.n_states, mdp.n_actions, mdp.discount
+    )
+    zero = evd(mdp, world.true_reward, np.zeros(world.n_states))
+    result = get_algorithm("bnpfirl")(mdp, world.features("binary"), counts, seed=seed)
+    assert result.info["n_composite"] > 0
+    assert evd(mdp, world.true_reward, result.reward) < 0.25 * zero

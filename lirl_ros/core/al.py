@@ -36,13 +36,23 @@ from __future__ import annotations
 import numpy as np
 
 from .planning import (
+    HORIZONS,
     PolicySolution,
     demonstration_statistics,
     policy_iteration,
     policy_visits,
     simplex_least_squares,
 )
-from .results import FitResult, IRLProblem, LinearRewardModel, irl_algorithm, warm_linear_weights
+from .results import (
+    FitResult,
+    IRLProblem,
+    LinearRewardModel,
+    choice,
+    irl_algorithm,
+    number,
+    warm_linear_weights,
+    whole,
+)
 
 __all__ = ["fit", "fit_supervised"]
 
@@ -189,7 +199,17 @@ def _apprenticeship(
     )
 
 
-@irl_algorithm("al")
+#: The values each option takes (docs/algorithms.md lists them); SAL's add negative_margin.
+OPTIONS = {
+    "max_iterations": whole(1, 10_000),
+    "epsilon": number(0.0, 1e6, open_low=True),
+    "tol": number(0.0, 1e6),
+    "select": choice("max_weight", "last", "closest"),
+    "horizon": choice(*HORIZONS),
+}
+
+
+@irl_algorithm("al", options=OPTIONS)
 def fit(
     problem: IRLProblem,
     *,
@@ -210,7 +230,8 @@ def fit(
     )
 
 
-@irl_algorithm("sal", extends=fit, without=("epsilon",))
+@irl_algorithm("sal", extends=fit, without=("epsilon",),
+               options={"negative_margin": number(0.0, 1e6)})
 def fit_supervised(
     problem: IRLProblem, *, negative_margin: float = 1.0, **options: object
 ) -> FitResult:

@@ -18,7 +18,7 @@ import numpy as np
 
 from .demos import DemonstrationCounts
 from .mdp import MDP
-from .results import INPUT_NAMES, FitFunction, FitResult
+from .results import INPUT_NAMES, FitFunction, FitResult, option_specs
 
 __all__ = [
     "ALGORITHMS",
@@ -73,21 +73,48 @@ def fit(
 
 
 def validate_algorithm(name: str, options: dict[str, Any]) -> dict[str, Any]:
-    """The options of a fit of `name` (a copy), after checking both: the one place a name and
-    its options are validated (ValueError naming an unknown algorithm or option)."""
-    parameters = inspect.signature(get_algorithm(name)).parameters.values()
-    known = {
-        p.name
-        for p in parameters
+    """The options of a fit of `name` (a copy, values as the fit takes them), after checking
+    both: the one place a name and its options are validated (ValueError naming an unknown
+    algorithm or option, or a value of the wrong type or out of range, before any fit runs)."""
+    function = get_algorithm(name)
+    parameters = {
+        p.name: p
+        for p in inspect.signature(function).parameters.values()
         if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and p.name not in INPUT_NAMES
     }
-    unknown = sorted(set(options) - known)
+    unknown = sorted(set(options) - set(parameters))
     if unknown:
         raise ValueError(
             f"{name} has no option {', '.join(map(repr, unknown))}; "
-            f"its options: {', '.join(sorted(known))}"
+            f"its options: {', '.join(sorted(parameters))}"
         )
-    return dict(options)
+    specs = option_specs(function)
+    checked = {}
+    for key, value in options.items():
+        spec = specs.get(key)
+        checked[key] = (
+            spec.check(name, key, value) if spec is not None
+            else _like_default(name, key, value, parameters[key].default)
+        )
+    check = getattr(function, "option_check", None)
+    if check is not None:
+        check({**{k: p.default for k, p in parameters.items()}, **checked})
+    return checked
+
+
+def _like_default(name: str, key: str, value: Any, default: Any) -> Any:
+    """An option without an OptionSpec: at least of its default's type (an int for a float)."""
+    if default is None or default is inspect.Parameter.empty:
+        return value
+    kind = type(default)
+    if kind is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if type(value) is not kind:
+        raise ValueError(
+            f"{name} option {key} must be {kind.__name__} like its default {default!r}, "
+            f"got {value!r}"
+        )
+    return value
 
 
 def check_options(name: str, options: dict[str, Any]) -> None:
@@ -102,7 +129,7 @@ def parse_options(pairs: str | Iterable[str], algorithm: str | None = None) -> d
     ``scheme=single restarts=3`` gives {"scheme": "single", "restarts": 3}. Every user-facing
     entry point (``lirl fit --option``, the learner's ``options`` parameter, ``lirl replay``,
     ``lirl bench table2``) reads options through here. With `algorithm`, keys it does not
-    take are an error (check_options).
+    take and values out of their range are an error (validate_algorithm).
     """
     items = pairs.replace(",", " ").split() if isinstance(pairs, str) else list(pairs)
     options: dict[str, Any] = {}
@@ -115,5 +142,5 @@ def parse_options(pairs: str | Iterable[str], algorithm: str | None = None) -> d
         except json.JSONDecodeError:
             options[key] = text
     if algorithm is not None:
-        check_options(algorithm, options)
+        options = validate_algorithm(algorithm, options)
     return options

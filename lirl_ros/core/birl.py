@@ -34,7 +34,16 @@ import numpy as np
 
 from .mdp import MDP
 from .planning import PolicySolution, _Factor, boltzmann_log_likelihood, policy_iteration
-from .results import FitResult, IRLProblem, LinearRewardModel, irl_algorithm, warm_linear_weights
+from .results import (
+    FitResult,
+    IRLProblem,
+    LinearRewardModel,
+    choice,
+    irl_algorithm,
+    number,
+    warm_linear_weights,
+    whole,
+)
 
 __all__ = ["fit", "BoltzmannLikelihood"]
 
@@ -66,7 +75,20 @@ def _log_prior(theta: np.ndarray | float, prior: str, scale: float) -> np.ndarra
     return -np.abs(theta) / scale
 
 
-@irl_algorithm("birl")
+#: The values each option takes (docs/algorithms.md lists them).
+OPTIONS = {
+    "basis": choice("states", "features"),
+    "confidence": number(0.0, 1e6, open_low=True),
+    "prior": choice("gaussian", "laplace"),
+    "prior_scale": number(0.0, 1e6, open_low=True),
+    "bound": number(0.0, 1e6, open_low=True),
+    "step": number(0.0, 1e6, open_low=True),
+    "n_samples": whole(1, 1_000_000),
+    "burn_in": whole(0, 1_000_000),
+}
+
+
+@irl_algorithm("birl", options=OPTIONS)
 def fit(
     problem: IRLProblem,
     *,

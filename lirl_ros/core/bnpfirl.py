@@ -42,7 +42,7 @@ from scipy.special import gammaln
 
 from .birl import BoltzmannLikelihood
 from .planning import PolicySolution
-from .results import FitResult, IRLProblem, irl_algorithm
+from .results import FitResult, IRLProblem, choice, irl_algorithm, number, whole
 
 __all__ = ["fit", "CompositeRewardModel", "ibp_log_prior"]
 
@@ -242,7 +242,79 @@ def _log_posterior(chain: _Chain, alpha: float, sigma: float) -> float:
     )
 
 
-@irl_algorithm("bnpfirl")
+#: Weights the greedy start tries for each singleton, as multiples of weight_scale.
+GREEDY_WEIGHTS = (-1.0, -0.4, -0.2, 0.2, 0.4, 1.0)
+
+
+def _greedy_start(
+    chain: _Chain, rounds: int, alpha: float, sigma: float
+) -> CompositeRewardModel | None:
+    """A better first state than r = 0: up to `rounds` singletons (an atom or its negation
+    with one of GREEDY_WEIGHTS), each the one that raises the log posterior most, while it
+    rises. The empty chain's births are single random proposals, and on some seeds none of
+    its 12 sweeps is accepted: it then returns the zero reward (issue 13)."""
+    n_atoms = chain.atoms.shape[1]
+    model = chain.model()
+    value = _log_posterior(chain, alpha, sigma)
+    for _ in range(rounds):
+        best: tuple[float, int, bool, float] | None = None
+        for m in range(n_atoms):
+            for negated in (False, True):
+                column = (chain.atoms[:, m] ^ negated).astype(np.float64)
+                if not column.any() or column.all():
+                    continue  # a constant: no reward difference between states
+                for scale in GREEDY_WEIGHTS:
+                    w = scale * sigma
+                    log_lik, _ = chain.evaluate(chain.reward + w * column)
+                    score = log_lik - 0.5 * w * w / sigma**2
+                    if best is None or score > best[0]:
+                        best = (score, m, negated, w)
+        if best is None:
+            break
+        _, m, negated, w = best
+        z = np.zeros((n_atoms, 1), dtype=bool)
+        z[m] = True
+        u = np.zeros((n_atoms, 1), dtype=bool)
+        u[m] = negated
+        candidate = CompositeRewardModel(
+            np.hstack([model.members, z]), np.hstack([model.negations, u]),
+            np.concatenate([model.weights, [w]]),
+        )
+        trial = _Chain(chain.atoms, chain.likelihood, candidate)
+        chain.solves += trial.solves
+        trial_value = _log_posterior(trial, alpha, sigma)
+        if trial_value <= value:
+            break
+        model, value = candidate, trial_value
+        chain.z, chain.u, chain.w = trial.z, trial.u, trial.w
+        chain.psi, chain.reward = trial.psi, trial.reward
+        chain.log_lik, chain.solution = trial.log_lik, trial.solution
+    return model
+
+
+def _check_options(options: dict[str, object]) -> None:
+    """burn_in must leave samples to keep."""
+    if not int(options["burn_in"]) < int(options["n_sweeps"]):  # type: ignore[call-overload]
+        raise ValueError(
+            f"bnpfirl needs burn_in < n_sweeps, got {options['burn_in']} and {options['n_sweeps']}"
+        )
+
+
+#: The values each option takes (docs/algorithms.md lists them), checked before any fit.
+OPTIONS = {
+    "alpha": number(0.0, 1e6, open_low=True),
+    "weight_scale": number(0.0, 1e6, open_low=True),
+    "confidence": number(0.0, 1e6, open_low=True),
+    "n_sweeps": whole(1, 10_000),
+    "burn_in": whole(0, 10_000),
+    "weight_step": number(0.0, 1e6, open_low=True),
+    "weight_moves": whole(0, 1_000),
+    "estimate": choice("map", "mean"),
+    "greedy_features": whole(0, 20),
+}
+
+
+@irl_algorithm("bnpfirl", options=OPTIONS, check=_check_options)
 def fit(
     problem: IRLProblem,
     *,
@@ -254,6 +326,7 @@ def fit(
     weight_step: float = 1.0,
     weight_moves: int = 2,
     estimate: str = "map",
+    greedy_features: int = 3,
 ) -> FitResult:
     """BNP-FIRL on binary atomic features and the positive demonstrations."""
     if estimate not in ("map", "mean"):
@@ -276,6 +349,8 @@ def fit(
     if isinstance(model, CompositeRewardModel) and model.members.shape[0] == n_atoms:
         start_model = model
     chain = _Chain(atoms, likelihood, start_model)
+    if chain.n_composite == 0:  # not a warm start from features found before
+        _greedy_start(chain, greedy_features, alpha, weight_scale)
     rng = np.random.default_rng(problem.seed)
 
     best_model, best_value, best_reward = None, -np.inf, chain.reward.copy()

@@ -12,7 +12,15 @@ from scipy.optimize import minimize
 
 from .likelihood import pseudo_start, soft_log_likelihood
 from .mdp import MDP, WarmSoftSolver
-from .results import FitResult, IRLProblem, LinearRewardModel, irl_algorithm, warm_linear_weights
+from .results import (
+    FitResult,
+    IRLProblem,
+    LinearRewardModel,
+    irl_algorithm,
+    number,
+    warm_linear_weights,
+    whole,
+)
 
 __all__ = ["fit", "objective"]
 
@@ -42,7 +50,15 @@ def objective(
     return -lik.value + penalty, grad
 
 
-@irl_algorithm("maxent")
+#: The values each option takes (docs/algorithms.md lists them).
+OPTIONS = {
+    "l2": number(0.0, 1e6),
+    "max_iterations": whole(1, 100_000),
+    "tol": number(0.0, 1.0, open_low=True),
+}
+
+
+@irl_algorithm("maxent", options=OPTIONS)
 def fit(
     problem: IRLProblem, *, l2: float = 0.0, max_iterations: int = 200, tol: float = 1e-8
 ) -> FitResult:

@@ -39,8 +39,23 @@ from __future__ import annotations
 
 import numpy as np
 
-from .planning import PolicySolution, demonstration_statistics, policy_iteration, policy_visits
-from .results import FitResult, IRLProblem, LinearRewardModel, irl_algorithm, warm_linear_weights
+from .planning import (
+    HORIZONS,
+    PolicySolution,
+    demonstration_statistics,
+    policy_iteration,
+    policy_visits,
+)
+from .results import (
+    FitResult,
+    IRLProblem,
+    LinearRewardModel,
+    choice,
+    irl_algorithm,
+    number,
+    warm_linear_weights,
+    whole,
+)
 
 __all__ = ["fit", "fit_supervised", "loss_matrix"]
 
@@ -111,7 +126,17 @@ def _subgradient(
     )
 
 
-@irl_algorithm("mmp")
+#: The values each option takes (docs/algorithms.md lists them).
+OPTIONS = {
+    "l2": number(0.0, 1e6),
+    "step_size": number(0.0, 1e6, open_low=True),
+    "max_iterations": whole(1, 100_000),
+    "loss": choice("action", "state"),
+    "horizon": choice(*HORIZONS),
+}
+
+
+@irl_algorithm("mmp", options=OPTIONS)
 def fit(
     problem: IRLProblem,
     *,
@@ -133,7 +158,8 @@ def fit(
     )
 
 
-@irl_algorithm("smmp", extends=fit)
+@irl_algorithm("smmp", extends=fit, options={
+    "negative_weight": number(0.0, 1e6), "negative_margin": number(0.0, 1e6)})
 def fit_supervised(
     problem: IRLProblem,
     *,
