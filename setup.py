@@ -13,6 +13,7 @@ Works two ways:
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 from xml.etree import ElementTree
@@ -112,6 +113,56 @@ class editable_wheel_with_data(editable_wheel or object):
         elif self.distribution.has_data_files():
             self.run_command("install_data")
 
+
+# The message package lirl_ros's nodes import; it lives nested in msg_defs/.
+INTERFACES = "lirl_interfaces"
+# Commands that install lirl_ros into a prefix for colcon (ament_python build tasks).
+COLCON_INSTALL_COMMANDS = {"install", "develop"}
+
+
+def interfaces_prefix(prefixes: list[str]) -> str | None:
+    """The first prefix whose ament index has lirl_interfaces, or None."""
+    marker = Path("share", "ament_index", "resource_index", "packages", INTERFACES)
+    for prefix in prefixes:
+        if prefix and (Path(prefix) / marker).is_file():
+            return prefix
+    return None
+
+
+def missing_interfaces_message(source: Path) -> str:
+    """What to do when colcon builds lirl_ros without lirl_interfaces (docs/colcon.md)."""
+    nested = source / "msg_defs"
+    return (
+        f"lirl_ros: {INTERFACES} is not in this workspace, nor in an underlay on"
+        " AMENT_PREFIX_PATH, nor in this Python's prefix: the nodes would fail to import it.\n"
+        f"It is the package in {nested}, which colcon does not find by itself (colcon does not"
+        " look inside a package for another one). Build both, from the workspace root:\n"
+        "    colcon build --base-paths src/lirl_ros src/lirl_ros/msg_defs\n"
+        f"(the repository at src/lirl_ros; anywhere: --base-paths {source} {nested}; add"
+        " --symlink-install if you like), and install their dependencies with\n"
+        "    rosdep install --from-paths src/lirl_ros src/lirl_ros/msg_defs --ignore-src -y\n"
+        "Set LIRL_ROS_SKIP_INTERFACES_CHECK=1 to build lirl_ros alone anyway."
+    )
+
+
+def check_interfaces_for_colcon(argv: list[str]) -> None:
+    """Fail a colcon build of lirl_ros loudly when lirl_interfaces cannot be found.
+
+    colcon sets COLCON=1 and runs ``setup.py ... install`` (or ``develop`` for
+    --symlink-install) with the environment of the workspace's and underlays' packages that
+    lirl_ros depends on; lirl_interfaces, when built alongside, is on AMENT_PREFIX_PATH then.
+    A venv with the PyPI ROS wheels may hold it in its own prefix (scripts/bootstrap.sh).
+    """
+    if os.environ.get("COLCON") != "1" or os.environ.get("LIRL_ROS_SKIP_INTERFACES_CHECK"):
+        return
+    if not COLCON_INSTALL_COMMANDS.intersection(argv) or "--uninstall" in argv:
+        return
+    prefixes = os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) + [sys.prefix]
+    if interfaces_prefix(prefixes) is None:
+        sys.exit(missing_interfaces_message(HERE))
+
+
+check_interfaces_for_colcon(sys.argv[1:])
 
 data_files = [
     ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
