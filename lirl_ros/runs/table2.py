@@ -7,22 +7,24 @@ For every world the demonstrations are prefixes of one seeded pool of positives 
 negatives, so sample sizes are nested and every row sees the same positives (common random
 numbers). World r uses seed r - 1 as in the toolkit (seeds 0..7 here).
 
-Runs go to a CSV as they finish; a rerun skips finished runs (resumable). The summary is a
+Runs go to a CSV as they finish; a rerun skips finished runs (resumable). They run in a process
+pool (the default), or with ``cluster`` on an existing Dask distributed cluster (``completed``:
+the same jobs, CSV, progress and resume; other sweeps can use it too). The summary is a
 markdown table of means in the paper's layout beside the paper's numbers and a PNG like the
 paper's Figure 3.
 """
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import time
 from collections import defaultdict
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Generator, Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -30,9 +32,12 @@ from lirl_ros.core import DemonstrationCounts, ObjectWorld, fit, sample_demonstr
 from lirl_ros.core.evd import expected_value_difference
 
 __all__ = [
+    "CLUSTER_TIMEOUT",
     "PAPER_TABLE",
     "SAMPLE_SIZES",
+    "ClusterError",
     "Row",
+    "completed",
     "parse_rows",
     "run_sweep",
     "summarise",
@@ -43,6 +48,8 @@ __all__ = [
 SAMPLE_SIZES = (10, 20, 40, 80, 160, 320, 640)
 WORLD_SIZE, N_COLORS, LENGTH = 32, 2, 8
 POOL_SEED_OFFSET = 1000
+#: Seconds to reach a Dask scheduler before a cluster sweep gives up.
+CLUSTER_TIMEOUT = 30.0
 
 #: Table II of the paper (mean EVD over 8 worlds), row label -> values at SAMPLE_SIZES.
 PAPER_TABLE: dict[str, tuple[float, ...]] = {
@@ -176,6 +183,46 @@ def _job(args: tuple) -> dict:
     return run_one(*args)
 
 
+class ClusterError(RuntimeError):
+    """The Dask scheduler at the given address could not be reached."""
+
+
+def completed(
+    job: Callable[[Any], dict], jobs: Sequence[Any], workers: int = 2, cluster: str | None = None
+) -> Generator[dict, None, None]:
+    """job(j) for each of `jobs`, yielded as they finish: here (workers <= 1), in a process pool
+    of `workers`, or with `cluster` on the Dask distributed scheduler at that address (its
+    workers import `job` by name, so they need the same lirl_ros; `workers` is then unused).
+    Jobs start in their order on every engine."""
+    if cluster is not None:
+        yield from _on_cluster(job, jobs, cluster)
+    elif workers <= 1:
+        yield from map(job, jobs)
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            for future in as_completed([pool.submit(job, j) for j in jobs]):
+                yield future.result()
+
+
+def _on_cluster(job: Callable[[Any], dict], jobs: Sequence[Any], address: str) -> Iterator[dict]:
+    """The jobs as tasks of an existing Dask cluster; unfinished ones cancelled on the way out
+    (an interrupted sweep), the cluster itself left running."""
+    from distributed import Client
+    from distributed import as_completed as as_finished
+
+    try:
+        client = Client(address, timeout=CLUSTER_TIMEOUT, set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as error:
+        raise ClusterError(f"cannot reach the Dask scheduler at {address}: {error}") from error
+    with client:
+        futures = client.map(job, list(jobs), pure=False)
+        try:
+            for future in as_finished(futures, loop=client.loop):
+                yield future.result()
+        finally:
+            client.cancel(futures)
+
+
 def read_results(path: Path) -> list[dict]:
     """Finished runs of an earlier (possibly interrupted) sweep."""
     if not path.exists():
@@ -192,8 +239,10 @@ def run_sweep(
     workers: int = 2,
     options: dict | None = None,
     progress: Callable[[int], object] | None = None,
+    cluster: str | None = None,
 ) -> list[dict]:
-    """Run every (row, size, seed) not yet in csv_path, appending each result as it finishes."""
+    """Run every (row, size, seed) not yet in csv_path, appending each result as it finishes
+    (on the Dask scheduler at `cluster` if given, else in a pool of `workers` processes)."""
     sizes, seeds = list(sizes), list(seeds)
     options = options or {}
     done = {(r["row"], int(r["sample_size"]), int(r["seed"])) for r in read_results(csv_path)}
@@ -218,18 +267,16 @@ def run_sweep(
             progress(len(todo))
         if not todo:
             return finished
-        with contextlib.ExitStack() as stack:
-            if workers <= 1:
-                outcomes: Iterable[dict] = map(_job, todo)
-            else:
-                pool = stack.enter_context(ProcessPoolExecutor(max_workers=workers))
-                outcomes = (f.result() for f in as_completed([pool.submit(_job, j) for j in todo]))
+        outcomes = completed(_job, todo, workers, cluster)
+        try:
             for record in outcomes:
                 writer.writerow(record)
                 handle.flush()
                 finished.append(record)
                 if progress is not None:
                     progress(-1)
+        finally:
+            outcomes.close()  # a pool or cluster client shut down even on an error or Ctrl-C
     return finished
 
 
