@@ -87,6 +87,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/RewardGrid.msg"
   "msg/LearnerStatus.msg"
   "msg/PathDemonstration.msg"
+  "msg/DemonstrationRequest.msg"
   "srv/SaveReward.srv"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs nav_msgs
 )

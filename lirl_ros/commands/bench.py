@@ -35,6 +35,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="first world seed (default 0; e.g. 8 with --runs 16 for worlds held out of Table II)",
     )
     table.add_argument("--workers", type=int, default=2, help="processes (default: both cores)")
+    table.add_argument("--cluster", default=None, metavar="ADDRESS",
+                       help="run the fits on an existing Dask distributed cluster instead of a "
+                       "process pool, e.g. tcp://127.0.0.1:8786 (its workers need lirl_ros; "
+                       "--workers is then unused)")
     table.add_argument("--out", type=Path, default=Path("docs/results"))
     table.add_argument(
         "--option",
@@ -45,6 +49,34 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     table.add_argument("--fresh", action="store_true", help="ignore finished runs in the CSV")
     table.set_defaults(handler=cmd_table2)
+    active = kinds.add_parser(
+        "active",
+        help="active demonstration requests against random starts (EVD against demonstrations)",
+        description=(
+            "Runs the learner's core loop without DDS: OnlineLearner refits every --refit-every "
+            "demonstrations and the request policy picks where the next ones start. Every "
+            "(world, policy) not already in OUT/active_<world>.csv runs; then OUT/"
+            "active_<world>.md (mean EVD with 95%% bands, the target check, the request's cost "
+            "per refit) and OUT/active_<world>.png."
+        ),
+    )
+    active.add_argument("--world", choices=("objectworld", "map"), default="objectworld")
+    active.add_argument("--size", type=int, default=32)
+    active.add_argument("--map-kind", default="rooms")
+    active.add_argument("--runs", type=int, default=16, help="worlds (seeds 0..runs-1)")
+    active.add_argument("--policies", default="visit,random",
+                        help="comma-separated request policies: visit, start, random")
+    active.add_argument("--negative-fraction", type=float, default=0.3)
+    active.add_argument("--length", type=int, default=None,
+                        help="steps per demonstration (default 8; 40 on a map)")
+    active.add_argument("--refit-every", type=int, default=4)
+    active.add_argument("--max-demos", type=int, default=80)
+    active.add_argument("--spread", type=int, default=3)
+    active.add_argument("--horizon", type=int, default=0)
+    active.add_argument("--workers", type=int, default=2)
+    active.add_argument("--out", type=Path, default=Path("docs/results/active"))
+    active.add_argument("--fresh", action="store_true", help="ignore finished runs in the CSV")
+    active.set_defaults(handler=cmd_active)
 
 
 def _options(pairs: list[str]) -> dict[str, dict]:
@@ -56,6 +88,19 @@ def _options(pairs: list[str]) -> dict[str, dict]:
             raise CommandError(f"--option expects ALGORITHM.KEY=VALUE, got {pair!r}")
         options.setdefault(algorithm, {}).update(fit_options([rest], algorithm))
     return options
+
+
+def check_cluster(address: str | None) -> None:
+    """CommandError unless Dask distributed is importable (only asked with --cluster)."""
+    if address is None:
+        return
+    try:
+        import distributed  # noqa: F401
+    except ImportError as error:
+        raise CommandError(
+            "--cluster needs Dask distributed: pip install dask distributed (the pinned "
+            "versions: pip install -r requirements.lock, or bash scripts/bootstrap.sh)"
+        ) from error
 
 
 def cmd_table2(args: argparse.Namespace) -> int:
@@ -78,6 +123,7 @@ def cmd_table2(args: argparse.Namespace) -> int:
     if args.first_seed < 0:
         raise CommandError("--first-seed must be non-negative")
     seeds = range(args.first_seed, args.first_seed + args.runs)
+    check_cluster(args.cluster)
     csv_path = args.out / "table2.csv"
     if args.fresh and csv_path.exists():
         csv_path.unlink()
@@ -89,9 +135,13 @@ def cmd_table2(args: argparse.Namespace) -> int:
         else:
             bar[0].update(1)
 
-    table2.run_sweep(
-        rows, sizes, seeds, csv_path, args.workers, _options(args.option), progress
-    )
+    try:
+        table2.run_sweep(
+            rows, sizes, seeds, csv_path, args.workers, _options(args.option), progress,
+            cluster=args.cluster,
+        )
+    except table2.ClusterError as error:
+        raise CommandError(str(error)) from error
     if bar:
         bar[0].close()
     wanted = {row.key for row in rows}
@@ -108,4 +158,42 @@ def cmd_table2(args: argparse.Namespace) -> int:
         f"{len(records)} runs for these rows; wrote {csv_path}, {args.out / 'table2.md'}, "
         f"{args.out / 'figure3.png'}"
     )
+    return 0
+
+
+def cmd_active(args: argparse.Namespace) -> int:
+    from lirl_ros.core.requests import POLICIES
+    from lirl_ros.runs import active
+
+    policies = [p.strip() for p in args.policies.split(",") if p.strip()]
+    if not policies or any(p not in POLICIES for p in policies):
+        raise CommandError(f"--policies takes {', '.join(POLICIES)}, got {args.policies!r}")
+    if min(args.runs, args.refit_every, args.max_demos, args.workers) <= 0:
+        raise CommandError("--runs, --refit-every, --max-demos and --workers must be positive")
+    if not 0.0 <= args.negative_fraction < 1.0:
+        raise CommandError("--negative-fraction must lie in [0, 1)")
+    length = args.length if args.length is not None else (40 if args.world == "map" else 8)
+    config = active.ActiveConfig(
+        world=args.world, size=args.size, map_kind=args.map_kind,
+        negative_fraction=args.negative_fraction, length=length,
+        refit_every=args.refit_every, max_demos=args.max_demos, spread=args.spread,
+        horizon=args.horizon,
+    )
+    name = f"active_{args.world}"
+    csv_path = args.out / f"{name}.csv"
+    if args.fresh and csv_path.exists():
+        csv_path.unlink()
+
+    def progress(done: int, total: int) -> None:
+        print(f"\r{name}: {done}/{total} runs", end="" if done < total else "\n",
+              file=sys.stderr, flush=True)
+
+    rows = active.run_active(config, range(args.runs), policies, csv_path, args.workers,
+                             progress)
+    command = "lirl bench active " + " ".join(shlex.quote(a) for a in sys.argv[3:])
+    text = active.write_markdown(rows, args.out / f"{name}.md", config, command.strip())
+    active.write_plot(rows, args.out / f"{name}.png",
+                      f"Active requests, {args.size}x{args.size} {args.world}")
+    print(text)
+    print(f"wrote {csv_path}, {args.out / (name + '.md')}, {args.out / (name + '.png')}")
     return 0

@@ -25,6 +25,7 @@ __all__ = [
     "ReceivedDemonstration",
     "ReceivedGrid",
     "ReceivedPath",
+    "ReceivedRequest",
     "ReceivedReward",
     "demonstration_from_msg",
     "geometry_from_info",
@@ -32,6 +33,7 @@ __all__ = [
     "int_array",
     "path_demonstration_from_msg",
     "path_from_msg",
+    "request_from_msg",
     "reward_from_msg",
     "world_from_msg",
 ]
@@ -54,6 +56,19 @@ class ReceivedDemonstration(NamedTuple):
     world_id: str
     demonstrator_id: str
     sequence: int
+    #: The DemonstrationRequest it answers ("" = none; a bag of older definitions has none).
+    request_id: str = ""
+
+
+class ReceivedRequest(NamedTuple):
+    """A DemonstrationRequest's content: where a learner asks the next demonstrations to
+    start (cells, best first), for which world, under which id."""
+
+    world_id: str
+    request_id: str
+    cells: np.ndarray
+    scores: np.ndarray
+    proficiency: float
 
 
 class ReceivedReward(NamedTuple):
@@ -108,7 +123,18 @@ def demonstration_from_msg(msg: Any) -> ReceivedDemonstration:
     return ReceivedDemonstration(
         int_array(msg.states), int_array(msg.actions), float(msg.proficiency),
         str(msg.world_id), str(msg.demonstrator_id), int(msg.sequence),
+        str(getattr(msg, "request_id", "")),
     )
+
+
+def request_from_msg(msg: Any) -> ReceivedRequest:
+    """A DemonstrationRequest's fields; ValueError if cells and scores disagree in length."""
+    cells = int_array(msg.start_cells).astype(np.int64)
+    scores = np.asarray(msg.scores, dtype=np.float64)
+    if scores.size and scores.shape != cells.shape:
+        raise ValueError(f"{cells.size} start cells but {scores.size} scores")
+    return ReceivedRequest(str(msg.world_id), str(msg.request_id), cells, scores,
+                           float(msg.proficiency))
 
 
 class ReceivedGrid(NamedTuple):

@@ -14,8 +14,9 @@ from collections.abc import Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import Pose, PoseStamped
 from lirl_interfaces.msg import Demonstration as DemonstrationMsg
+from lirl_interfaces.msg import DemonstrationRequest as DemonstrationRequestMsg
 from lirl_interfaces.msg import ObjectPlacement, RewardGrid
 from lirl_interfaces.msg import ObjectWorld as ObjectWorldMsg
 from nav_msgs.msg import MapMetaData, OccupancyGrid, Path
@@ -33,6 +34,7 @@ __all__ = [
     "occupancy_grid",
     "path_msg",
     "poses_to_path",
+    "request_to_msg",
     "reward_to_msg",
     "world_to_msg",
 ]
@@ -214,6 +216,7 @@ def demonstration_to_msg(
     sequence: int,
     stamp: Time | None = None,
     frame_id: str = "map",
+    request_id: str = "",
 ) -> DemonstrationMsg:
     return DemonstrationMsg(
         header=header(stamp, frame_id),
@@ -223,6 +226,33 @@ def demonstration_to_msg(
         proficiency=float(proficiency),
         states=_int32(states),
         actions=_int32(actions),
+        request_id=request_id,
+    )
+
+
+def request_to_msg(
+    cells: np.ndarray,
+    scores: np.ndarray,
+    geometry: GridGeometry,
+    world_id: str,
+    request_id: str,
+    policy: str,
+    demonstrations: int = 0,
+    proficiency: float = math.nan,
+    stamp: Time | None = None,
+    frame_id: str = "map",
+) -> DemonstrationRequestMsg:
+    """A DemonstrationRequest: start cells, their centres in the map frame and their scores."""
+    poses = []
+    for x, y in geometry.cell_centres(np.asarray(cells, dtype=np.int64)):
+        pose = Pose()
+        pose.position.x, pose.position.y = float(x), float(y)
+        pose.orientation.w = 1.0
+        poses.append(pose)
+    return DemonstrationRequestMsg(
+        header=header(stamp, frame_id), world_id=world_id, request_id=request_id,
+        demonstrations=int(demonstrations), start_cells=_int32(cells), start_poses=poses,
+        scores=[float(s) for s in scores], policy=policy, proficiency=float(proficiency),
     )
 
 

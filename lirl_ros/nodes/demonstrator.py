@@ -5,8 +5,10 @@ Parameters:
   rate (double, 5.0 Hz), length (int, 8 steps), count (int, 0 = unlimited, per world),
   seed (int, 0), id (string, "" = the node's name), label (string, "": the proficiency the
   messages claim; a number for a mislabelled demonstrator, "nan" for an unlabelled one),
-  max_world_size (int, 128).
-Subscribes objectworld/world (latched). Publishes demonstrations (lirl_interfaces/
+  max_world_size (int, 128), follow_requests (bool, false).
+Subscribes objectworld/world (latched) and, with follow_requests, demonstration_requests
+(latched DemonstrationRequest): the next demonstrations start at the requested cells in turn,
+each naming the request_id it answers, until the next request. Publishes demonstrations (lirl_interfaces/
 Demonstration, RELIABLE KeepLast(1000)) and demonstrations/path (nav_msgs/Path).
 
 Sampling is the core's sample_demonstrations on the received world's true reward, in blocks
@@ -23,6 +25,7 @@ from typing import Any
 
 import numpy as np
 from lirl_interfaces.msg import Demonstration as DemonstrationMsg
+from lirl_interfaces.msg import DemonstrationRequest as DemonstrationRequestMsg
 from lirl_interfaces.msg import ObjectWorld as ObjectWorldMsg
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import SetParametersResult
@@ -32,7 +35,7 @@ from rclpy.timer import Timer
 
 from lirl_ros.core import Demonstration, ObjectWorld, sample_demonstrations
 from lirl_ros.core.demos import demonstrator_policy
-from lirl_ros.core.messages import MAX_OBJECTWORLD_SIZE, world_from_msg
+from lirl_ros.core.messages import MAX_OBJECTWORLD_SIZE, request_from_msg, world_from_msg
 from lirl_ros.nodes import convert, qos
 from lirl_ros.nodes.params import INT32_MAX, declare, value
 from lirl_ros.nodes.runner import preset, run_node
@@ -84,6 +87,8 @@ class Demonstrator(Node):
         self._label = parse_label(str(self._param("label")))  # ValueError: the node won't start
         declare(self, "max_world_size", MAX_OBJECTWORLD_SIZE, "largest objectworld side built",
                 low=2, high=INT32_MAX, read_only=True)
+        declare(self, "follow_requests", False, "start at the cells a learner's "
+                "DemonstrationRequest asks for")
 
         self.world: ObjectWorld | None = None
         self.world_id = ""
@@ -99,6 +104,9 @@ class Demonstrator(Node):
         )
         self._path_pub = self.create_publisher(Path, qos.PATH_TOPIC, qos.VIEWER)
         self.create_subscription(ObjectWorldMsg, qos.WORLD_TOPIC, self._on_world, qos.LATCHED)
+        self.requests = RequestFollower()
+        self.create_subscription(DemonstrationRequestMsg, qos.REQUESTS_TOPIC, self._on_request,
+                                 qos.LATCHED)
         self._timer: Timer | None = None
         self._make_timer()
         self.add_on_set_parameters_callback(self._check)
@@ -182,6 +190,12 @@ class Demonstrator(Node):
             f"world {world.world_id}: sampling at proficiency {float(self._param('proficiency')):g}"
         )
 
+    def _on_request(self, msg: DemonstrationRequestMsg) -> None:
+        problem = self.requests.receive(msg, self.world_id, None if self.world is None
+                                        else self.world.n_states)
+        if problem:
+            self.get_logger().warning(f"ignoring demonstration request: {problem}")
+
     def _policy(self, proficiency: float) -> np.ndarray:
         """The soft policy for this world and proficiency, solved once and kept."""
         key = (self.world_id, proficiency)
@@ -209,19 +223,69 @@ class Demonstrator(Node):
     def _publish_next(self) -> None:
         if self.world is None or self.finished:
             return
-        demo = self._next()
+        request_id = ""
+        answer = self.requests.next_start(self.world_id) if self._param("follow_requests") else None
+        if answer is None:
+            demo = self._next()
+        else:
+            request_id, cell = answer
+            proficiency = float(self._param("proficiency"))
+            start = np.zeros(self.world.n_states)
+            start[cell] = 1.0
+            demo = sample_demonstrations(
+                self.world.mdp, self.world.true_reward, 1, int(self._param("length")),
+                proficiency, self._rng, start=start, policy=self._policy(proficiency))[0]
         stamp = self.get_clock().now().to_msg()
         self._demo_pub.publish(convert.demonstration_to_msg(
             demo.states, demo.actions,
             demo.proficiency if self._label is None else self._label,
             self.world_id, self.demonstrator_id,
-            self.published, stamp, self.frame_id,
+            self.published, stamp, self.frame_id, request_id,
         ))
         self._path_pub.publish(convert.path_msg(demo.states, self.world.geometry, stamp,
                                                self.frame_id))
         self.published += 1
         if self.finished:
             self.get_logger().info(f"published all {self.published} demonstrations")
+
+
+class RequestFollower:
+    """The latest DemonstrationRequest for a world, handed out one start cell at a time (in
+    turn, round and round until the next request). Shared by the demonstrator and the driver;
+    thread-safe."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self.world_id = ""
+        self.request_id = ""
+        self.cells = np.zeros(0, dtype=np.int64)
+        self.answered = 0  # demonstrations that answered the current request
+        self.received = 0  # requests taken
+
+    def receive(self, msg: Any, world_id: str, n_states: int | None) -> str:
+        """Take a request message; returns why it was refused ('' when taken)."""
+        try:
+            request = request_from_msg(msg)
+        except (ValueError, TypeError) as error:
+            return f"unusable: {error}"
+        if n_states is not None and request.cells.size and (
+                request.cells.min() < 0 or request.cells.max() >= n_states):
+            return f"{request.request_id[:64]!r} names a cell outside the world"
+        with self._lock:
+            self.world_id, self.request_id = request.world_id, request.request_id
+            self.cells = request.cells
+            self.answered = 0
+            self.received += 1
+        return ""
+
+    def next_start(self, world_id: str) -> tuple[str, int] | None:
+        """(request id, start cell) for the next demonstration in world_id, or None."""
+        with self._lock:
+            if not self.cells.size or self.world_id != world_id:
+                return None
+            cell = int(self.cells[self.answered % len(self.cells)])
+            self.answered += 1
+            return self.request_id, cell
 
 
 def main(args: list[str] | None = None) -> int:

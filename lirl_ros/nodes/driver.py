@@ -15,6 +15,9 @@ Parameters:
       in the simulator's order (they define the world, as the learner's feature_topics do).
   determinism (0.7), discount (0.9), occupied_threshold (65): the motion model, read-only;
       they must match the simulator's for the true reward's world_id to match.
+  follow_requests (bool, false): take a learner's DemonstrationRequests (demonstration_requests,
+      latched): the next drives start at the requested cells in turn; in path_demonstration
+      mode each names the request_id it answers (a nav_msgs/Path has no field for it).
 Subscribes map, the layers and map_sim/true_reward (latched). Publishes the drives (RELIABLE
 KeepLast(1000)) and every drive again on ~/path (nav_msgs/Path, for viewers) in both modes.
 
@@ -34,6 +37,7 @@ from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
+from lirl_interfaces.msg import DemonstrationRequest as DemonstrationRequestMsg
 from lirl_interfaces.msg import PathDemonstration, RewardGrid
 from nav_msgs.msg import OccupancyGrid, Path
 from rclpy.node import Node
@@ -48,6 +52,7 @@ from lirl_ros.core.mapworld import MapWorld, positions_to_cells
 from lirl_ros.core.messages import reward_from_msg
 from lirl_ros.core.world import start_distribution
 from lirl_ros.nodes import convert, qos
+from lirl_ros.nodes.demonstrator import RequestFollower
 from lirl_ros.nodes.map_sim import LAYER_TOPICS
 from lirl_ros.nodes.params import INT32_MAX, declare, value
 from lirl_ros.nodes.runner import preset, run_node
@@ -124,6 +129,8 @@ class Driver(Node):
                            low=0.0, high=0.999999, read_only=True)
         threshold = declare(self, "occupied_threshold", 65, "occupancy from which a cell is "
                             "blocked", low=0, high=101, read_only=True)
+        declare(self, "follow_requests", False, "start at the cells a learner's "
+                "DemonstrationRequest asks for")
         layers = [str(t) for t in layers if str(t)]
         if len(set(layers)) != len(layers):
             raise ValueError(f"layers has a topic twice: {layers}")
@@ -162,6 +169,10 @@ class Driver(Node):
                 lambda msg, name=layer: self._on_assembly(self._assembler.layer(name, msg)),
                 qos.LATCHED)
         self.create_subscription(RewardGrid, qos.MAP_TRUE_REWARD_TOPIC, self._on_truth,
+                                 qos.LATCHED)
+        self.requests = RequestFollower()
+        self._request_id = ""  # the request the drive being published answers
+        self.create_subscription(DemonstrationRequestMsg, qos.REQUESTS_TOPIC, self._on_request,
                                  qos.LATCHED)
         self._timer: Timer | None = None
         self._make_timer()
@@ -267,6 +278,13 @@ class Driver(Node):
             f"map {world.world_id}: driving at proficiency "
             f"{float(value(self, 'proficiency')):g}")
 
+    def _on_request(self, msg: DemonstrationRequestMsg) -> None:
+        world = self.world
+        problem = self.requests.receive(msg, self.world_id,
+                                        None if world is None else world.n_states)
+        if problem:
+            self.get_logger().warning(f"ignoring demonstration request: {problem}")
+
     # ---------------------------------------------------------------------- sampling
     def _restart(self) -> None:
         self._rng = np.random.default_rng(int(value(self, "seed")))
@@ -293,9 +311,22 @@ class Driver(Node):
         return self._buffer.popleft()
 
     def drive(self, stamp: Time) -> Path:
-        """The next drive as a stamped nav_msgs/Path in the map's frame."""
-        demo = self._next()
+        """The next drive as a stamped nav_msgs/Path in the map's frame (from a requested
+        start with follow_requests and a request for this map)."""
         world = self.world
+        answer = (self.requests.next_start(self.world_id)
+                  if value(self, "follow_requests") else None)
+        self._request_id = ""
+        if answer is None or world.blocked is not None and world.blocked[answer[1]]:
+            demo = self._next()
+        else:
+            self._request_id, cell = answer
+            proficiency = float(value(self, "proficiency"))
+            start = np.zeros(world.n_states)
+            start[cell] = 1.0
+            demo = sample_demonstrations(
+                world.mdp, self._truth, 1, int(value(self, "length")), proficiency, self._rng,
+                start=start, policy=self._policy(proficiency))[0]
         poses = world.states_to_poses(demo.states, self._rng, noise=float(value(self, "noise")))
         steps = pose_steps(demo.states, positions_to_cells(world.geometry, poses[:, :2]))
         start_ns = RclpyTime.from_msg(stamp).nanoseconds
@@ -316,7 +347,8 @@ class Driver(Node):
             self._drive_pub.publish(PathDemonstration(
                 header=convert.header(stamp, self.frame_id),
                 demonstrator_id=self.demonstrator_id, sequence=self.published,
-                proficiency=float(value(self, "proficiency")), path=path))
+                proficiency=float(value(self, "proficiency")), path=path,
+                request_id=self._request_id))
         self._viewer_pub.publish(path)
         self.published += 1
         if self.finished:

@@ -29,6 +29,12 @@ Parameters:
       "" = none), occupied_threshold (65), unknown_is_free (false),
       determinism (0.7), discount (0.9), min_path_steps (2); PathDemonstration messages on
       path_demonstrations carry their own proficiency.
+  active_requests (bool, false): after each refit, publish a DemonstrationRequest on
+      demonstration_requests (latched): where the next demonstrations should start
+      (lirl_ros.core.requests); requests_per_refit (int, 4) cells each, request_policy
+      ("visit" | "start" | "random"), request_spread (int, 3: least Chebyshev distance
+      between two requested cells), request_horizon (int, 0: discounted to infinity),
+      request_proficiency (double, NaN = any; the policy scores with the expert's when NaN).
 Every topic name is relative, so ``--ros-args -r __ns:=/robot1`` moves the learner with its
 pipeline. Subscribes objectworld/world and objectworld/true_reward (latched) and
 demonstrations (RELIABLE, KEEP_ALL), or the map inputs above. Publishes lirl/reward
@@ -53,6 +59,7 @@ from typing import Any
 
 import numpy as np
 from lirl_interfaces.msg import Demonstration as DemonstrationMsg
+from lirl_interfaces.msg import DemonstrationRequest as DemonstrationRequestMsg
 from lirl_interfaces.msg import LearnerStatus, PathDemonstration, RewardGrid
 from lirl_interfaces.msg import ObjectWorld as ObjectWorldMsg
 from lirl_interfaces.srv import SaveReward
@@ -64,6 +71,7 @@ from std_srvs.srv import Trigger
 
 from lirl_ros.core.algorithms import parse_options
 from lirl_ros.core.online import MapSpec, OnlineLearner, RefitReport
+from lirl_ros.core.requests import POLICIES, RequestPlan, plan_requests
 from lirl_ros.core.storage import save_learner
 from lirl_ros.nodes import convert, qos
 from lirl_ros.nodes.params import INT32_MAX, declare, value
@@ -118,6 +126,18 @@ class Learner(Node):
                 "to finish", low=0.0, high=3600.0)
         declare(self, "reward_map_range", [-10.0, 5.0], "rewards drawn as 0 and 99 in "
                 "reward_map (clipped)")
+        declare(self, "active_requests", False, "after each refit, publish where the next "
+                "demonstrations should start (demonstration_requests)")
+        declare(self, "requests_per_refit", 4, "start cells per request", low=1, high=10_000)
+        policy = declare(self, "request_policy", "visit", f"how starts are scored: one of "
+                         f"{list(POLICIES)}", read_only=True)
+        if policy not in POLICIES:
+            raise ValueError(f"request_policy must be one of {POLICIES}, got {policy!r}")
+        declare(self, "request_spread", 3, "least Chebyshev distance (cells) between two "
+                "requested starts", low=1, high=INT32_MAX)
+        declare(self, "request_horizon", 0, "steps the visit score looks ahead (0 = "
+                "discounted to infinity)", low=0, high=100_000)
+        declare(self, "request_proficiency", math.nan, "the proficiency requested (NaN = any)")
         source = declare(self, "world_source", "objectworld", "where the world comes from: "
                          "'objectworld' (ObjectWorld messages) or 'map' (OccupancyGrid map, "
                          "layers and Path drives)", read_only=True)
@@ -174,6 +194,9 @@ class Learner(Node):
         self._reward_pub = self.create_publisher(RewardGrid, qos.REWARD_TOPIC, qos.LATCHED)
         self._map_pub = self.create_publisher(OccupancyGrid, qos.REWARD_MAP_TOPIC, qos.LATCHED)
         self._status_pub = self.create_publisher(LearnerStatus, qos.STATUS_TOPIC, qos.STATUS)
+        self._request_pub = self.create_publisher(DemonstrationRequestMsg, qos.REQUESTS_TOPIC,
+                                                  qos.LATCHED)
+        self.requests: list[tuple[str, RequestPlan, float]] = []  # (id, plan, seconds), world
         if map_spec is None:
             self.create_subscription(ObjectWorldMsg, qos.WORLD_TOPIC, self._on_world,
                                      qos.LATCHED)
@@ -269,6 +292,11 @@ class Learner(Node):
         self._refit_timeout = 600.0  # how long ~/refit waits for its fit before answering
         low, high = _reward_map_range(value(self, "reward_map_range"))
         self._reward_map_range = (low, high)
+        self._active = bool(value(self, "active_requests"))
+        self._requests_per_refit = int(value(self, "requests_per_refit"))
+        self._request_spread = int(value(self, "request_spread"))
+        self._request_horizon = int(value(self, "request_horizon"))
+        self._request_proficiency = float(value(self, "request_proficiency"))
 
     def _check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """Refuse a runtime value the descriptors cannot express (a [low, high] pair)."""
@@ -305,6 +333,7 @@ class Learner(Node):
             return
         world = update.world
         self.last_report = self.last_good = None
+        self.requests = []
         geometry = world.geometry
         self.get_logger().info(
             f"world {world.world_id}: {geometry.width}x{geometry.height}, learning with "
@@ -454,6 +483,8 @@ class Learner(Node):
             self.last_good = report
             self.refits += 1
             self._publish_reward(report)
+            if self._active:
+                self._publish_request(report)
         else:
             self.get_logger().warning(
                 f"refit failed: {report.message}", throttle_duration_sec=LOG_THROTTLE
@@ -485,6 +516,37 @@ class Learner(Node):
                                            low=low, high=high, blocked=world.blocked)
         self._publish(self._reward_pub, grid)
         self._publish(self._map_pub, occupancy)
+
+    def _publish_request(self, report: RefitReport) -> None:
+        """Plan where the next demonstrations should start and publish it (latched)."""
+        core = self.core
+        world, world_id = core.world, core.world_id
+        if world is None:
+            return
+        asked = self._request_proficiency
+        began = time.perf_counter()
+        try:
+            plan = plan_requests(
+                world, core.reward, core.variance, self._requests_per_refit,
+                str(value(self, "request_policy")), spread=self._request_spread,
+                proficiency=1.0 if math.isnan(asked) else asked,
+                horizon=self._request_horizon, seed=core.seed + len(self.requests),
+            )
+        except (ValueError, np.linalg.LinAlgError, ArithmeticError) as error:
+            self.get_logger().warning(f"no demonstration request: {error}",
+                                      throttle_duration_sec=LOG_THROTTLE)
+            return
+        seconds = time.perf_counter() - began
+        if plan.note:
+            self.get_logger().warning(f"request fell back to random: {plan.note}",
+                                      throttle_duration_sec=LOG_THROTTLE)
+        request_id = f"{world_id[:48]}#{len(self.requests) + 1}"
+        self.requests.append((request_id, plan, seconds))
+        msg = convert.request_to_msg(
+            plan.cells, plan.scores, world.geometry, world_id, request_id, plan.policy,
+            report.n_demonstrations, asked, self.get_clock().now().to_msg(),
+            core.frame_id or "map")
+        self._publish(self._request_pub, msg)
 
     def _publish(self, publisher: Any, msg: Any) -> None:
         """Publish unless the node is being destroyed (the worker may outlive a fit)."""

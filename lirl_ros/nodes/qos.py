@@ -27,6 +27,7 @@ __all__ = [
     "MAP_TRUE_REWARD_TOPIC",
     "PATH_DEMONSTRATIONS_TOPIC",
     "PATH_TOPIC",
+    "REQUESTS_TOPIC",
     "REWARD_MAP_TOPIC",
     "REWARD_TOPIC",
     "STATUS",
@@ -51,6 +52,8 @@ MAP_TRUE_REWARD_TOPIC = "map_sim/true_reward"
 REWARD_TOPIC = "lirl/reward"
 REWARD_MAP_TOPIC = "lirl/reward_map"
 STATUS_TOPIC = "lirl/status"
+#: An active learner's DemonstrationRequest (latched): where the next demonstrations start.
+REQUESTS_TOPIC = "demonstration_requests"
 
 
 def absolute(topic: str, namespace: str = "/") -> str:

@@ -55,6 +55,7 @@ from lirl_ros.bags import (
     FlushInfo,
     TopicQos,
 )
+from lirl_ros.bags.typestore import DEMONSTRATION_REQUEST
 from lirl_ros.nodes import qos
 from lirl_ros.nodes.params import declare
 from lirl_ros.nodes.runner import RosInitError, init_rclpy, on_stop_signals
@@ -106,6 +107,8 @@ KNOWN_TOPICS: dict[str, KnownTopic] = {
     qos.MAP_LAYER_PREFIX + "preferred_lane": KnownTopic(OCCUPANCY_GRID, qos.LATCHED),
     qos.MAP_TRUE_REWARD_TOPIC: KnownTopic(REWARD_GRID, qos.LATCHED),
     qos.PATH_DEMONSTRATIONS_TOPIC: KnownTopic(PATH_DEMONSTRATION, qos.DEMONSTRATIONS_PUBLISHER),
+    # an active learner's requests (learner active_requests; lirl session --active)
+    qos.REQUESTS_TOPIC: KnownTopic(DEMONSTRATION_REQUEST, qos.LATCHED),
 }
 
 

@@ -21,11 +21,14 @@ from matplotlib.lines import Line2D
 from lirl_ros.core import ObjectWorld, World
 from lirl_ros.core.objectworld import object_colour
 
-__all__ = ["demonstration_color", "plot_evd_curve", "plot_reward_comparison", "save"]
+__all__ = ["demonstration_color", "plot_evd_bands", "plot_evd_curve", "plot_reward_comparison",
+           "save"]
 
 POSITIVE, NEGATIVE, NEUTRAL = "#1f4fff", "#e0201b", "#777777"
 #: Blocked cells (walls, obstacles) are drawn over the reward in this flat colour.
 BLOCKED = "#8c9bb0"
+#: Requested start cells of an active session.
+REQUESTED = "#ffb000"
 DemonstrationList = Sequence[tuple[np.ndarray, float]]
 
 
@@ -103,11 +106,13 @@ def plot_reward_comparison(
     learned_title: str = "learned reward",
     max_demonstrations: int = 120,
     alpha: float = 0.55,
+    requested: Sequence[int] | np.ndarray | None = None,
 ) -> Figure:
     """Two panels, learned | true, demonstrations on the learned one (an objectworld's
     objects on both).
 
     demonstrations: (states, proficiency) pairs; the last `max_demonstrations` are drawn.
+    requested: start cells a learner asked for (an active session), drawn as stars on both.
     """
     width, height = world.geometry.width, world.geometry.height
     figure = Figure(figsize=(11, 5.4), layout="constrained")
@@ -135,9 +140,42 @@ def plot_reward_comparison(
                    label=f"outer colour {c}")
             for c in range(1, world.n_colors + 1)
         ]
+    if requested is not None and len(requested):
+        cells = np.asarray(requested, dtype=np.int64)
+        for ax in (left, right):
+            ax.scatter(cells % width, cells // width, marker="*", s=110, c=REQUESTED,
+                       edgecolors="black", linewidths=0.6, zorder=5)
+        handles.append(Line2D([], [], marker="*", linestyle="", markersize=10,
+                              markerfacecolor=REQUESTED, markeredgecolor="black",
+                              label="requested start"))
     figure.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=8)
     if title:
         figure.suptitle(title)
+    return figure
+
+
+def plot_evd_bands(
+    curves: dict[str, dict[int, tuple[float, float, int]]],
+    title: str = "EVD against demonstrations",
+    xlabel: str = "demonstrations",
+) -> Figure:
+    """Mean EVD per named curve (name -> demonstrations -> (mean, 95% half-width, runs))
+    with its band shaded."""
+    figure = Figure(figsize=(6.4, 4.2), layout="constrained")
+    FigureCanvasAgg(figure)
+    ax = figure.subplots()
+    for name, curve in curves.items():
+        xs = np.array(sorted(curve), dtype=np.float64)
+        mean = np.array([curve[int(x)][0] for x in xs])
+        half = np.nan_to_num(np.array([curve[int(x)][1] for x in xs]))
+        ax.plot(xs, mean, marker="o", markersize=3, label=name)
+        ax.fill_between(xs, np.maximum(mean - half, 0.0), mean + half, alpha=0.2)
+    ax.set_yscale("log")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("expected value difference (mean, 95% band)")
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    ax.legend()
     return figure
 
 

@@ -10,3 +10,5 @@ float64 proficiency
 # State index s = y * width + x, and action index (0 stay, 1 y+1, 2 x+1, 3 y-1, 4 x-1).
 int32[] states
 int32[] actions
+# The DemonstrationRequest.request_id this demonstration answers ("" = none).
+string request_id

@@ -7,3 +7,5 @@ uint32 sequence
 float64 proficiency
 # Poses in the map's frame (path.header.frame_id), in driving order.
 nav_msgs/Path path
+# The DemonstrationRequest.request_id this drive answers ("" = none).
+string request_id

@@ -1,0 +1,230 @@
+"""`lirl bench active`: the active-request loop without DDS, on the learner's own core path.
+
+Each run is (world, policy). An OnlineLearner (the class the learner node drives) takes the
+first `refit_every` demonstrations from uniform starts, refits, and from then on every block of
+demonstrations starts at the cells core.requests.plan_requests asked for after the last refit
+(the demonstrator's answer: sample_demonstrations from a start concentrated on each cell),
+until `max_demos`. The proficiencies (a `negative_fraction` of -1) and the first block are the
+same for every policy of a world (common random numbers), so the curves differ only by where
+the demonstrations started. Rows go to a CSV as they finish (resumable); the summary is a
+markdown table of mean EVD with 95% bands and a plot of EVD against demonstrations.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+from collections import defaultdict
+from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lirl_ros.core import ObjectWorld, World, sample_demonstrations
+from lirl_ros.core.demos import demonstrator_policy
+from lirl_ros.core.mapgen import generate_map
+from lirl_ros.core.mapinput import quantised
+from lirl_ros.core.online import OnlineLearner
+from lirl_ros.core.requests import DEFAULT_SPREAD, POLICIES, plan_requests
+from lirl_ros.core.world import start_distribution
+
+__all__ = ["ActiveConfig", "make_world", "run_active", "run_loop", "summarise", "write_markdown",
+           "write_plot"]
+
+CSV_FIELDS = ("world", "seed", "policy", "demonstrations", "evd", "evd_soft", "refit_seconds",
+              "request_seconds", "ok")
+#: Seed offset of the demonstration streams (apart from the world seeds).
+STREAM_OFFSET = 7919
+
+
+@dataclass(frozen=True)
+class ActiveConfig:
+    """One bench: the world kind and size, the demonstrations and the request policy's knobs."""
+
+    world: str = "objectworld"  # or "map"
+    size: int = 32
+    colors: int = 2
+    map_kind: str = "rooms"
+    negative_fraction: float = 0.3
+    length: int = 8
+    refit_every: int = 4  # demonstrations per block = requests per refit
+    max_demos: int = 80
+    spread: int = DEFAULT_SPREAD
+    horizon: int = 0
+    options: dict[str, Any] = field(default_factory=dict)
+
+
+def make_world(config: ActiveConfig, seed: int) -> World:
+    """The bench's world for a seed: an objectworld, or a generated map as map_sim sends it."""
+    if config.world == "map":
+        return quantised(generate_map(config.size, config.size, seed, config.map_kind))
+    return ObjectWorld.generate(config.size, config.colors, seed)
+
+
+def _proficiencies(config: ActiveConfig, seed: int) -> np.ndarray:
+    """Each demonstration's proficiency: a seeded negative_fraction of them -1."""
+    n = config.max_demos
+    negatives = int(round(config.negative_fraction * n))
+    labels = np.ones(n)
+    labels[np.random.default_rng(STREAM_OFFSET + seed).permutation(n)[:negatives]] = -1.0
+    return labels
+
+
+def run_loop(
+    world: World, policy: str, config: ActiveConfig, seed: int,
+    on_refit: Callable[[dict[str, Any]], None] | None = None,
+) -> list[dict[str, Any]]:
+    """One run: rows of (demonstrations, EVD, refit and request seconds) after every refit."""
+    learner = OnlineLearner(algorithm="lirl", seed=seed, options=dict(config.options))
+    learner.set_world(world)
+    truth = np.asarray(world.true_reward, dtype=np.float64)
+    mdp = world.mdp
+    labels = _proficiencies(config, seed)
+    policies = {p: demonstrator_policy(mdp, truth, p) for p in np.unique(labels)}
+    first = np.random.default_rng(STREAM_OFFSET + 1 + seed)  # the first block, every policy
+    stream = np.random.default_rng([STREAM_OFFSET + 2 + seed, POLICIES.index(policy)])
+    uniform = start_distribution(world)
+    requested: np.ndarray | None = None
+    rows: list[dict[str, Any]] = []
+    given = 0
+    while given < config.max_demos:
+        block = min(config.refit_every, config.max_demos - given)
+        for i in range(block):
+            proficiency = float(labels[given])
+            if requested is None or len(requested) == 0:
+                start, rng = uniform, first
+            else:
+                start = np.zeros(world.n_states)
+                start[requested[i % len(requested)]] = 1.0
+                rng = stream
+            demo = sample_demonstrations(mdp, truth, 1, config.length, proficiency, rng,
+                                         start=start, policy=policies[proficiency])[0]
+            learner.add(demo.states, demo.actions, proficiency)
+            given += 1
+        report = learner.refit()
+        began = time.perf_counter()
+        plan = plan_requests(world, learner.reward, learner.variance, config.refit_every,
+                             policy, spread=config.spread, horizon=config.horizon,
+                             seed=seed * 1000 + given)
+        request_seconds = time.perf_counter() - began
+        requested = plan.cells
+        row = {"world": world.world_id, "seed": seed, "policy": policy, "demonstrations": given,
+               "evd": report.evd, "evd_soft": report.evd_soft, "refit_seconds": report.seconds,
+               "request_seconds": request_seconds, "ok": report.ok}
+        rows.append(row)
+        if on_refit is not None:
+            on_refit(row)
+    return rows
+
+
+def _run(config: ActiveConfig, seed: int, policy: str) -> list[dict[str, Any]]:
+    return run_loop(make_world(config, seed), policy, config, seed)
+
+
+def read_rows(path: Path) -> list[dict[str, Any]]:
+    if not path.exists():
+        return []
+    with path.open(newline="", encoding="utf-8") as handle:
+        rows = list(csv.DictReader(handle))
+    for row in rows:
+        row["seed"], row["demonstrations"] = int(row["seed"]), int(row["demonstrations"])
+        for key in ("evd", "evd_soft", "refit_seconds", "request_seconds"):
+            row[key] = float(row[key])
+    return rows
+
+
+def run_active(
+    config: ActiveConfig, seeds: Iterable[int], policies: Iterable[str], csv_path: Path,
+    workers: int = 2, progress: Callable[[int, int], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Every (seed, policy) not yet in the CSV, in a process pool; returns all rows."""
+    done = {(r["seed"], r["policy"]) for r in read_rows(csv_path)}
+    todo = [(s, p) for s in seeds for p in policies if (s, p) not in done]
+    csv_path.parent.mkdir(parents=True, exist_ok=True)
+    new_file = not csv_path.exists()
+    with csv_path.open("a", newline="", encoding="utf-8") as handle:
+        writer = csv.DictWriter(handle, fieldnames=CSV_FIELDS)
+        if new_file:
+            writer.writeheader()
+        with ProcessPoolExecutor(max_workers=max(1, workers)) as pool:
+            futures = [pool.submit(_run, config, s, p) for s, p in todo]
+            for finished, future in enumerate(as_completed(futures), 1):
+                for row in future.result():
+                    writer.writerow({k: row[k] for k in CSV_FIELDS})
+                handle.flush()
+                if progress is not None:
+                    progress(finished, len(todo))
+    return read_rows(csv_path)
+
+
+def summarise(rows: list[dict[str, Any]]) -> dict[str, dict[int, tuple[float, float, int]]]:
+    """policy -> demonstrations -> (mean EVD, 95% half-width, runs)."""
+    groups: dict[tuple[str, int], list[float]] = defaultdict(list)
+    for row in rows:
+        groups[(row["policy"], row["demonstrations"])].append(row["evd"])
+    out: dict[str, dict[int, tuple[float, float, int]]] = defaultdict(dict)
+    for (policy, n), values in sorted(groups.items()):
+        v = np.asarray(values, dtype=np.float64)
+        half = 1.96 * v.std(ddof=1) / math.sqrt(len(v)) if len(v) > 1 else math.nan
+        out[policy][n] = (float(v.mean()), float(half), len(v))
+    return dict(out)
+
+
+def demonstrations_to_reach(curve: dict[int, tuple[float, float, int]], target: float) -> int | None:
+    """The fewest demonstrations whose mean EVD is at or below target (None: never)."""
+    for n in sorted(curve):
+        if curve[n][0] <= target:
+            return n
+    return None
+
+
+def write_markdown(rows: list[dict[str, Any]], path: Path, config: ActiveConfig,
+                   command: str, reference: int = 40) -> str:
+    """The table of mean EVD (95% band) per policy and demonstrations, the target check and
+    the request's cost against the refit's."""
+    table = summarise(rows)
+    policies = sorted(table)
+    sizes = sorted({n for curve in table.values() for n in curve})
+    lines = [f"# Active demonstration requests ({config.world}, {config.size}x{config.size})",
+             "", f"`{command}`", "", f"Config: `{asdict(config)}`", "",
+             "Mean EVD (95% band) against demonstrations:", "",
+             "| demonstrations | " + " | ".join(policies) + " |",
+             "|---" * (len(policies) + 1) + "|"]
+    for n in sizes:
+        cells = []
+        for p in policies:
+            mean, half, runs = table[p].get(n, (math.nan, math.nan, 0))
+            cells.append(f"{mean:.3g} ± {half:.2g} ({runs})")
+        lines.append(f"| {n} | " + " | ".join(cells) + " |")
+    lines.append("")
+    if "random" in table and reference in table["random"]:
+        target = table["random"][reference][0]
+        lines.append(f"Random starts at {reference} demonstrations: mean EVD {target:.3g}.")
+        for p in policies:
+            reach = demonstrations_to_reach(table[p], target)
+            lines.append(f"- {p} reaches it at: {reach if reach is not None else 'never'}"
+                         f"{' (target: at most ' + str(reference // 2) + ')' if p == 'visit' else ''}")
+        lines.append("")
+    for p in policies:
+        these = [r for r in rows if r["policy"] == p]
+        refit = np.array([r["refit_seconds"] for r in these])
+        request = np.array([r["request_seconds"] for r in these])
+        if len(these):
+            share = request / np.maximum(refit, 1e-12)
+            lines.append(f"- {p}: request {1000 * request.mean():.2f} ms mean per refit, "
+                         f"refit {refit.mean():.2f} s mean; request/refit median "
+                         f"{100 * np.median(share):.2f}%, max {100 * share.max():.2f}%")
+    text = "\n".join(lines) + "\n"
+    path.write_text(text, encoding="utf-8")
+    return text
+
+
+def write_plot(rows: list[dict[str, Any]], path: Path, title: str) -> Path:
+    """EVD against demonstrations per policy, with 95% bands."""
+    from lirl_ros.runs import plots
+
+    return plots.save(plots.plot_evd_bands(summarise(rows), title), path)
