@@ -29,7 +29,8 @@ TOP_LEVEL=(
   ros-rmw-fastrtps-cpp ros-ament-index-python
   "rosbags>=0.11.9" mcap mcap-ros2-support
   numpy scipy matplotlib tqdm
-  pytest ruff
+  foxglove-sdk dask distributed
+  pytest ruff websockets
   # building msg_defs/ (lirl_interfaces) and lirl_ros without build isolation; setuptools
   # stays below 80, which dropped `setup.py develop` (colcon build --symlink-install runs it;
   # colcon-core 0.21 requires < 80, docs/colcon.md)
