@@ -1,8 +1,17 @@
 """The installed layout is what `ros2 run` and the ament index expect.
 
 `ros2 run PKG EXE` finds PKG's prefix through the ament index on AMENT_PREFIX_PATH
-(share/ament_index/resource_index/packages/PKG) and runs <prefix>/lib/PKG/EXE. In the venv
-the prefix is sys.prefix; these tests look things up exactly that way. They check files, not
+(share/ament_index/resource_index/packages/PKG) and runs <prefix>/lib/PKG/EXE; these tests
+look things up exactly that way. Two layouts pass:
+
+* the venv (scripts/bootstrap.sh): the prefix is sys.prefix, the lib/ executables are
+  setup.py's generated wrappers, the console scripts are in bin/;
+* a colcon install (``colcon build`` with or without --symlink-install, then ``colcon test``
+  or a sourced install/setup.sh): AMENT_PREFIX_PATH leads to install/lirl_ros, marked by
+  colcon (share/colcon-core/packages/lirl_ros), whose lib/ holds setuptools' entry-point
+  scripts.
+
+The layout is detected from AMENT_PREFIX_PATH, not assumed. The tests check files, not
 imports, so they pass before every entry point's module exists.
 """
 
@@ -40,12 +49,40 @@ def declared_executables() -> dict[str, str]:
 
 EXECUTABLES = declared_executables()
 
+VENV, COLCON = "venv", "colcon"
+
+
+def colcon_prefix() -> Path | None:
+    """lirl_ros's prefix when AMENT_PREFIX_PATH leads to a colcon install of it, else None."""
+    if not os.environ.get("AMENT_PREFIX_PATH"):
+        return None
+    try:
+        prefix = Path(ament_index_python.get_package_prefix(PACKAGE))
+    except ament_index_python.PackageNotFoundError:
+        return None
+    if (prefix / "share" / "colcon-core" / "packages" / PACKAGE).is_file():
+        return prefix
+    return None
+
 
 @pytest.fixture
-def venv_ament_prefix(monkeypatch: pytest.MonkeyPatch) -> Path:
-    """AMENT_PREFIX_PATH set to the venv prefix, as a sourced ROS workspace would set it."""
+def layout(monkeypatch: pytest.MonkeyPatch) -> tuple[str, Path]:
+    """(layout, lirl_ros's prefix): a colcon install on AMENT_PREFIX_PATH, else the venv.
+
+    In the venv AMENT_PREFIX_PATH is set to the venv prefix, as a sourced ROS workspace would
+    set it.
+    """
+    prefix = colcon_prefix()
+    if prefix is not None:
+        return COLCON, prefix
     monkeypatch.setenv("AMENT_PREFIX_PATH", sys.prefix)
-    return Path(sys.prefix)
+    return VENV, Path(sys.prefix)
+
+
+def is_under(path: Path, prefix: Path) -> bool:
+    """path lies in prefix, as spelt or with symlinks resolved."""
+    path, prefix = Path(os.path.abspath(path)), Path(os.path.abspath(prefix))
+    return path.is_relative_to(prefix) or path.resolve().is_relative_to(prefix.resolve())
 
 
 def test_entry_points_are_the_expected_set():
@@ -66,21 +103,37 @@ def test_entry_points_are_the_expected_set():
     }
 
 
-def test_package_prefix_is_the_venv(venv_ament_prefix):
-    prefix = ament_index_python.get_package_prefix(PACKAGE)
-    assert Path(prefix).resolve() == venv_ament_prefix.resolve()
+def test_package_prefix_is_the_install(layout):
+    kind, expected = layout
+    prefix = Path(ament_index_python.get_package_prefix(PACKAGE))
+    assert prefix.resolve() == expected.resolve()
+    if kind == VENV:
+        assert prefix.resolve() == Path(sys.prefix).resolve()
+    else:
+        assert (prefix / "share" / "colcon-core" / "packages" / PACKAGE).is_file()
 
 
 @pytest.mark.parametrize("exe", sorted(EXECUTABLES))
-def test_ros2_run_executable(venv_ament_prefix, exe):
-    """<prefix>/lib/lirl_ros/<exe> exists, is executable, and runs the declared entry point."""
+def test_ros2_run_executable(layout, exe):
+    """<prefix>/lib/lirl_ros/<exe> exists, is executable, and runs the declared entry point.
+
+    In the venv it is setup.py's wrapper importing the function; in a colcon install the
+    script setuptools writes, which loads the console-script entry point of that name.
+    """
+    kind, _ = layout
     prefix = Path(ament_index_python.get_package_prefix(PACKAGE))
     path = prefix / "lib" / PACKAGE / exe
-    assert path.is_file(), f"{path} missing: run scripts/bootstrap.sh"
+    fix = "run scripts/bootstrap.sh" if kind == VENV else "rebuild with colcon"
+    assert path.is_file(), f"{path} missing: {fix}"
     assert os.access(path, os.X_OK), f"{path} is not executable"
     text = path.read_text()
     module, _, func = EXECUTABLES[exe].partition(":")
-    assert f"from {module} import {func}" in text, f"{path} is stale: run scripts/bootstrap.sh"
+    if kind == VENV:
+        assert f"from {module} import {func}" in text, f"{path} is stale: {fix}"
+    else:
+        assert re.search(rf"load_entry_point\(.*'console_scripts', '{exe}'\)", text), (
+            f"{path} does not load the console script {exe}: {fix}"
+        )
     first = text.splitlines()[0]
     assert first.startswith("#!")
     interpreter = first[2:].strip()
@@ -89,16 +142,18 @@ def test_ros2_run_executable(venv_ament_prefix, exe):
         assert Path(interpreter).resolve() == Path(sys.executable).resolve()
 
 
-def test_console_scripts_match(venv_ament_prefix):
+def test_console_scripts_match(layout):
+    kind, prefix = layout
     dist = importlib.metadata.distribution(PACKAGE)
     scripts = {ep.name: ep.value for ep in dist.entry_points if ep.group == "console_scripts"}
     assert scripts == EXECUTABLES
-    bindir = Path(sys.executable).parent
+    # colcon's setup.cfg sends the console scripts themselves to lib/lirl_ros/
+    bindir = Path(sys.executable).parent if kind == VENV else prefix / "lib" / PACKAGE
     for name in EXECUTABLES:
         assert os.access(bindir / name, os.X_OK), f"console script {name} missing in {bindir}"
 
 
-def test_share_package_xml(venv_ament_prefix):
+def test_share_package_xml(layout):
     share = Path(ament_index_python.get_package_share_directory(PACKAGE))
     installed = share / "package.xml"
     assert installed.is_file()
@@ -137,10 +192,23 @@ def test_package_xml_dependencies():
     assert "python3-pytest" in {e.text for e in root.iter("test_depend")}
 
 
-def test_interfaces_in_ament_index(venv_ament_prefix):
+def test_interfaces_in_ament_index(layout):
+    """lirl_interfaces is in the ament index, and Python imports it from that prefix.
+
+    In the venv that is the venv; in a colcon install its own install/lirl_interfaces (or
+    an underlay's prefix).
+    """
+    kind, _ = layout
     packages = ament_index_python.get_packages_with_prefixes()
     assert "lirl_interfaces" in packages
-    assert Path(packages["lirl_interfaces"]).resolve() == venv_ament_prefix.resolve()
+    interfaces_prefix = Path(packages["lirl_interfaces"])
+    if kind == VENV:
+        assert interfaces_prefix.resolve() == Path(sys.prefix).resolve()
+    spec = importlib.util.find_spec("lirl_interfaces")
+    assert spec is not None and spec.origin, "lirl_interfaces does not import"
+    assert is_under(Path(spec.origin).parent, interfaces_prefix), (
+        f"lirl_interfaces imports from {spec.origin}, not from {interfaces_prefix}"
+    )
     content, _ = ament_index_python.get_resource("rosidl_interfaces", "lirl_interfaces")
     interfaces = set(content.split())
     for name in ("ObjectPlacement", "ObjectWorld", "Demonstration", "RewardGrid", "LearnerStatus"):
@@ -149,7 +217,7 @@ def test_interfaces_in_ament_index(venv_ament_prefix):
     assert (share / "package.xml").is_file()
 
 
-def test_interface_definitions_installed_match_sources(venv_ament_prefix):
+def test_interface_definitions_installed_match_sources(layout):
     share = Path(ament_index_python.get_package_share_directory("lirl_interfaces"))
     for source in sorted((ROOT / "msg_defs" / "msg").glob("*.msg")):
         installed = share / "msg" / source.name
@@ -179,14 +247,17 @@ def _fake_package(root: Path) -> None:
         path.write_text(body)
 
 
-def test_wrappers_run_their_entry_points(venv_ament_prefix, tmp_path):
-    """Each lib/ wrapper starts the venv's Python and calls its function (exit code kept).
+def test_wrappers_run_their_entry_points(layout, tmp_path):
+    """Each lib/ executable starts this Python and calls its function (exit code kept).
 
-    A stand-in lirl_ros on PYTHONPATH (ahead of the installed one) keeps this independent of
-    the real modules' state.
+    A stand-in lirl_ros on PYTHONPATH (ahead of the installed one, whose metadata a colcon
+    install's scripts read their entry points from) keeps this independent of the real
+    modules' state.
     """
+    kind, _ = layout
     _fake_package(tmp_path)
-    env = dict(os.environ, PYTHONPATH=str(tmp_path))
+    path = os.pathsep.join(filter(None, [str(tmp_path), os.environ.get("PYTHONPATH")]))
+    env = dict(os.environ, PYTHONPATH=path)
     lib = Path(ament_index_python.get_package_prefix(PACKAGE)) / "lib" / PACKAGE
     for exe, target in sorted(EXECUTABLES.items()):
         result = subprocess.run(
@@ -196,6 +267,8 @@ def test_wrappers_run_their_entry_points(venv_ament_prefix, tmp_path):
         name, interpreter, bootstrapped = result.stdout.split()
         assert name == target
         assert Path(interpreter).parent.resolve() == Path(sys.executable).parent.resolve()
-        # ros-wheels-bootstrapper is pinned in requirements.lock: the re-exec must happen.
-        assert importlib.util.find_spec("ros_wheels_bootstrapper") is not None
-        assert bootstrapped == "1", "the ROS wheels' library path re-exec did not happen"
+        # ros-wheels-bootstrapper is pinned in requirements.lock: in the venv the re-exec must
+        # happen (a ROS install's Python has no bootstrapper and needs none).
+        if kind == VENV or importlib.util.find_spec("ros_wheels_bootstrapper") is not None:
+            assert importlib.util.find_spec("ros_wheels_bootstrapper") is not None
+            assert bootstrapped == "1", "the ROS wheels' library path re-exec did not happen"
