@@ -109,6 +109,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    metavar="PORT", help="serve the live session to the Foxglove app on "
                    f"ws://127.0.0.1:PORT (default {FOXGLOVE_PORT}; 0 = a free port; loopback "
                    "only)")
+    p.add_argument("--active", action="store_true",
+                   help="the learner requests where the next demonstrations start after each "
+                   "refit (demonstration_requests) and the demonstrators follow; recorded, "
+                   "drawn on reward.png")
+    p.add_argument("--requests-per-refit", type=int, default=4, metavar="K",
+                   help="start cells per request with --active (default 4)")
     record = p.add_mutually_exclusive_group()
     record.add_argument("--record", type=Path, default=None, metavar="DIR",
                         help="record the session into this bag directory (default: on, into "
@@ -153,8 +159,11 @@ def _config(args: argparse.Namespace) -> Any:
         feature_kind=args.features, domain_id=args.domain_id, quiet_nodes=not args.verbose,
         record=_record_dir(args), world=args.world, map_kind=args.map_kind,
         estimate_proficiency=args.estimate_proficiency, mislabelled=args.mislabelled,
-        foxglove_port=args.foxglove,
+        foxglove_port=args.foxglove, active=args.active,
+        requests_per_refit=args.requests_per_refit,
     )
+    if args.requests_per_refit < 1:
+        raise CommandError("--requests-per-refit must be at least 1")
     if args.mislabelled < 0 or (args.mislabelled and args.world == "map"):
         raise CommandError("--mislabelled takes a count >= 0, in the objectworld session")
     if args.estimate_proficiency and args.algorithm != "lirl":

@@ -23,7 +23,7 @@ from __future__ import annotations
 import os
 import threading
 import time
-from collections import deque
+from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -62,6 +62,7 @@ from lirl_ros.nodes.map_sim import LAYER_TOPICS, MapSim
 from lirl_ros.nodes.map_sim import MAX_SIDE as MAX_MAP_SIDE
 from lirl_ros.nodes.map_sim import MIN_SIDE as MIN_MAP_SIDE
 from lirl_ros.nodes.objectworld_sim import MAX_SIZE, ObjectWorldSim
+from lirl_ros.nodes.recorder import DEFAULT_TOPICS as RECORDED_TOPICS
 from lirl_ros.nodes.recorder import Recorder
 from lirl_ros.nodes.runner import spin_until_shutdown
 from lirl_ros.runs.outputs import write_json
@@ -121,6 +122,8 @@ class SessionConfig:
     estimate_proficiency: bool = False  # LIRL learns each demonstrator's proficiency
     mislabelled: int = 0  # demonstrations of a third demonstrator: proficiency -1, labelled +1
     foxglove_port: int | None = None  # serve the topics to the Foxglove app (0: a free port)
+    active: bool = False  # the learner requests starts, the demonstrators follow (issue 16)
+    requests_per_refit: int = 4  # start cells per request (with active)
 
     @classmethod
     def map_defaults(cls, **values: Any) -> SessionConfig:
@@ -243,6 +246,7 @@ class SessionMonitor(Node):
         self.status: LearnerStatus | None = None
         self.demonstrations: deque[tuple[np.ndarray, float, str]] = deque(maxlen=MAX_DRAWN)
         self.drives: deque[tuple[np.ndarray, float]] = deque(maxlen=MAX_DRAWN)
+        self.answers: Counter[str] = Counter()  # request id -> demonstrations answering it
         self._lock = threading.Lock()
         self.create_subscription(LearnerStatus, qos.STATUS_TOPIC, self._on_status, qos.STATUS)
         if path_topics is None:
@@ -265,6 +269,8 @@ class SessionMonitor(Node):
     def _on_demonstration(self, msg: DemonstrationMsg) -> None:
         received = demonstration_from_msg(msg)
         with self._lock:
+            if received.request_id:
+                self.answers[received.request_id] += 1
             self.demonstrations.append(
                 (received.states.astype(np.int64), received.proficiency, received.world_id)
             )
@@ -275,6 +281,9 @@ class SessionMonitor(Node):
 
     def _on_path_demonstration(self, msg: PathDemonstration) -> None:
         path, proficiency, _, _ = path_demonstration_from_msg(msg)
+        if request_id := str(getattr(msg, "request_id", "")):
+            with self._lock:
+                self.answers[request_id] += 1
         self._on_drive(path.xy, proficiency)
 
     def _on_drive(self, xy: np.ndarray, proficiency: float) -> None:
@@ -335,6 +344,9 @@ class Session:
             overrides = [Parameter("output", value=str(c.record))]
             if c.is_map:  # the objectworld session records the recorder's DEFAULT_TOPICS
                 overrides.append(Parameter("topics", value=self.topics()))
+            elif c.active:  # and the learner's requests
+                overrides.append(Parameter("topics", value=[*RECORDED_TOPICS,
+                                                            qos.REQUESTS_TOPIC]))
             try:
                 self.add_node(Recorder(context=ctx, parameter_overrides=overrides))
             except (ValueError, OSError) as error:  # it exists already, or cannot be made
@@ -374,6 +386,7 @@ class Session:
                     Parameter("rate", value=float(rate)), Parameter("count", value=count),
                     Parameter("length", value=c.length), Parameter("seed", value=seed),
                     Parameter("label", value=label),
+                    Parameter("follow_requests", value=c.active),
                 ])
                 demonstrator.stop()  # run() starts them once the learner has the world
                 self.demonstrators.append(demonstrator)
@@ -382,6 +395,8 @@ class Session:
             Parameter("options", value=c.learner_options()),
             Parameter("seed", value=c.seed), Parameter("refit_every_n", value=c.refit_every_n),
             Parameter("refit_period", value=float(c.refit_period)),
+            Parameter("active_requests", value=c.active),
+            Parameter("requests_per_refit", value=c.requests_per_refit),
         ])
         self.monitor = SessionMonitor(context=ctx)
 
@@ -397,7 +412,9 @@ class Session:
         ])
         self.demonstrators: list[Demonstrator | Driver] = []
         for name, proficiency, (count, rate), seed, mode in (
-            ("good_driver", 1.0, c.expert_count_rate(), c.seed + 1, "path"),
+            # active: the good driver's drives name the request they answer (PathDemonstration)
+            ("good_driver", 1.0, c.expert_count_rate(), c.seed + 1,
+             "path_demonstration" if c.active else "path"),
             ("bad_driver", -1.0, c.inverted_count_rate(), c.seed + 2, "path_demonstration"),
         ):
             if rate > 0:
@@ -409,7 +426,8 @@ class Session:
                                     Parameter("count", value=count),
                                     Parameter("length", value=c.length),
                                     Parameter("seed", value=seed),
-                                    Parameter("mode", value=mode)])
+                                    Parameter("mode", value=mode),
+                                    Parameter("follow_requests", value=c.active)])
                 driver.stop()  # run() starts them once the learner has the map
                 self.demonstrators.append(driver)
         self.learner = Learner(context=ctx, parameter_overrides=[
@@ -420,6 +438,8 @@ class Session:
             Parameter("feature_topics", value=list(LAYER_TOPICS)),
             Parameter("path_topics", value=[GOOD_DRIVES_TOPIC]),
             Parameter("path_proficiencies", value=[1.0]),
+            Parameter("active_requests", value=c.active),
+            Parameter("requests_per_refit", value=c.requests_per_refit),
         ])
         self.monitor = SessionMonitor(context=ctx, path_topics={GOOD_DRIVES_TOPIC: 1.0})
 
@@ -440,7 +460,7 @@ class Session:
         if self.config.is_map:
             return [qos.MAP_TOPIC, *LAYER_TOPICS, qos.MAP_TRUE_REWARD_TOPIC, GOOD_DRIVES_TOPIC,
                     qos.PATH_DEMONSTRATIONS_TOPIC, qos.REWARD_TOPIC, qos.REWARD_MAP_TOPIC,
-                    qos.STATUS_TOPIC]
+                    qos.STATUS_TOPIC, *([qos.REQUESTS_TOPIC] if self.config.active else [])]
         return [qos.WORLD_TOPIC, qos.TRUE_REWARD_TOPIC, qos.DEMONSTRATIONS_TOPIC, qos.PATH_TOPIC,
                 qos.REWARD_TOPIC, qos.REWARD_MAP_TOPIC, qos.STATUS_TOPIC]
 
@@ -550,6 +570,12 @@ class Session:
         else:  # a map the learner rebuilt, its truth never delivered: the simulator's
             truth = self.sim.world.true_reward
         extra: dict[str, Any] = {}
+        if self.config.active:
+            extra["requests"] = [
+                {"request_id": rid, "policy": plan.policy, "cells": [int(c) for c in plan.cells],
+                 "scores": [float(s) for s in plan.scores], "seconds": seconds,
+                 "answered": int(self.monitor.answers.get(rid, 0))}
+                for rid, plan, seconds in self.learner.requests]
         if estimates := core.proficiency_estimates():
             extra["proficiency_estimates"] = estimates
         start = None
@@ -620,6 +646,7 @@ def summary(result: SessionResult) -> dict[str, Any]:
         "demonstrations_by_proficiency": {f"{p:g}": n for p, n in result.by_proficiency.items()},
         "rejected": result.rejected,
         "proficiency_estimates": result.extra.get("proficiency_estimates", {}),
+        **({"requests": result.extra["requests"]} if "requests" in result.extra else {}),
         "refits": sum(1 for r in result.reports if r.ok),
         "final_evd": None if final is None else final.evd,
         "final_evd_soft": None if final is None else final.evd_soft,
@@ -651,6 +678,7 @@ def write_outputs(result: SessionResult, out_dir: Path) -> dict[str, Path]:
         learned, result.true_reward, result.world, result.demonstrations,
         title=f"{result.config.algorithm} on {result.world_id}: {evd_text}",
         learned_title=f"learned reward ({result.config.algorithm})",
+        requested=sorted({c for r in result.extra.get("requests", []) for c in r["cells"]}),
     )
     written["reward"] = plots.save(figure, out_dir / "reward.png")
     good = [r for r in result.reports if r.ok]
