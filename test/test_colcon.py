@@ -82,7 +82,7 @@ def copy_repository(dest: Path) -> None:
 def colcon(ws: Path, *args: str, env: dict[str, str] | None = None) -> str:
     """Run colcon in ws; fail with the end of its output when it fails."""
     result = subprocess.run(
-        [COLCON, "--log-base", str(ws / "log"), *args, "--event-handlers", "console_cohesion+"],
+        [COLCON, "--log-base", str(ws / "log"), *args, "--event-handlers", "console_direct+"],
         cwd=ws,
         env=env or build_env(),
         capture_output=True,
@@ -195,6 +195,17 @@ def test_colcon_test_on_the_install(symlink_ws):
         "no:cacheprovider",
     )
     assert " passed" in output and " failed" not in output, output[-4000:]
+    # ... and they took it for a colcon install, not the venv.
+    detected = subprocess.run(
+        [sys.executable, "-c", "import test_package_layout as t; print(t.colcon_prefix())"],
+        cwd=symlink_ws / "src" / "lirl_ros" / "test",
+        env=sourced(symlink_ws, build_env()),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert detected.returncode == 0, detected.stderr
+    assert Path(detected.stdout.strip()) == symlink_ws / "install" / "lirl_ros"
 
 
 def test_plain_build_over_an_underlay(symlink_ws, tmp_path, ros_domain_id):
