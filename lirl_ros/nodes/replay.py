@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import logging
 import signal
+import struct
 import sys
 import threading
 import time
@@ -35,8 +36,17 @@ from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from lirl_ros.bags import OBJECT_WORLD, OCCUPANCY_GRID, REWARD_GRID, BagError, TopicQos
+from lirl_ros.bags import (
+    DEMONSTRATION,
+    OBJECT_WORLD,
+    OCCUPANCY_GRID,
+    PATH_DEMONSTRATION,
+    REWARD_GRID,
+    BagError,
+    TopicQos,
+)
 from lirl_ros.bags.playback import OpenedBag, Pacer, open_for_replay
+from lirl_ros.bags.typestore import get_lirl_typestore
 from lirl_ros.nodes.recorder import KNOWN_TOPICS, message_class
 from lirl_ros.nodes.replay_options import add_replay_arguments
 from lirl_ros.nodes.runner import RosInitError, init_rclpy
@@ -55,6 +65,31 @@ MAX_SLEEP = 0.05
 #: Every CDR payload starts with a 4-byte encapsulation header; anything shorter is not a
 #: message. Published, an empty payload silences the Fast DDS writer for everything after it.
 MIN_PAYLOAD = 4
+#: Types that gained a trailing `string request_id` (issue 16): a bag recorded before carries
+#: CDR without it, which today's readers cannot take; replay appends an empty one.
+GAINED_REQUEST_ID = {DEMONSTRATION, PATH_DEMONSTRATION}
+
+
+def with_empty_request_id(raw: bytes) -> bytes:
+    """CDR of a message recorded without its trailing string request_id, with an empty one:
+    padding to 4 bytes, the length 1 (the terminating NUL) and the NUL."""
+    order = "<" if raw[1] & 1 else ">"
+    body = len(raw) - 4 - (raw[3] & 3)  # the encapsulation options' low bits: end padding
+    pad = (-body) % 4
+    return raw[: 4 + body] + b"\0" * pad + struct.pack(f"{order}I", 1) + b"\0"
+
+
+def _lacks_request_id(msgtype: str, raw: bytes) -> bool:
+    """Whether today's definition cannot read this recorded message (an older bag)."""
+    try:
+        get_lirl_typestore().deserialize_cdr(raw, msgtype)
+    except Exception:  # noqa: BLE001 - any decode failure: try the upgraded bytes
+        try:
+            get_lirl_typestore().deserialize_cdr(with_empty_request_id(raw), msgtype)
+        except Exception:  # noqa: BLE001 - not that either: send as recorded
+            return False
+        return True
+    return False
 #: Shortest wait for acknowledgements that can tell loss from slowness: Fast DDS's reliable
 #: writers announce their last samples in a heartbeat every 3 s, and subscribers acknowledge
 #: them only then (docs/bags.md: 3.0 s measured for the sample into a learner).
@@ -260,6 +295,7 @@ class BagPlayer:
                                                if t in publishers))
         started = time.monotonic()
         next_clock = 0.0
+        upgrade: dict[str, bool] = {}  # topic -> its messages lack request_id (an older bag)
         try:
             for message in opened.reader.messages(list(publishers), decode=False):
                 if self.stop_event.is_set():
@@ -287,7 +323,13 @@ class BagPlayer:
                     if bar is not None:
                         bar.update(1)
                     continue
-                publisher.publish(message.raw)
+                raw = message.raw
+                if message.msgtype in GAINED_REQUEST_ID:
+                    if message.topic not in upgrade:
+                        upgrade[message.topic] = _lacks_request_id(message.msgtype, raw)
+                    if upgrade[message.topic]:
+                        raw = with_empty_request_id(raw)
+                publisher.publish(raw)
                 report.published[publisher.topic_name] += 1
                 if message.topic in latched:  # delivered before what refers to it
                     publisher.wait_for_all_acked(Duration(seconds=min(1.0, self.ack_timeout)))
