@@ -161,6 +161,15 @@ def run_active(
     return read_rows(csv_path)
 
 
+def complete(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The rows of worlds every policy finished (a stopped bench leaves some half done)."""
+    policies = {r["policy"] for r in rows}
+    runs: dict[int, set[str]] = defaultdict(set)
+    for r in rows:
+        runs[r["seed"]].add(r["policy"])
+    return [r for r in rows if runs[r["seed"]] == policies]
+
+
 def summarise(rows: list[dict[str, Any]]) -> dict[str, dict[int, tuple[float, float, int]]]:
     """policy -> demonstrations -> (mean EVD, 95% half-width, runs)."""
     groups: dict[tuple[str, int], list[float]] = defaultdict(list)
@@ -186,12 +195,14 @@ def write_markdown(rows: list[dict[str, Any]], path: Path, config: ActiveConfig,
                    command: str, reference: int = 40) -> str:
     """The table of mean EVD (95% band) per policy and demonstrations, the target check and
     the request's cost against the refit's."""
+    rows = complete(rows)
     table = summarise(rows)
     policies = sorted(table)
     sizes = sorted({n for curve in table.values() for n in curve})
     lines = [f"# Active demonstration requests ({config.world}, {config.size}x{config.size})",
              "", f"`{command}`", "", f"Config: `{asdict(config)}`", "",
-             "Mean EVD (95% band) against demonstrations:", "",
+             f"Worlds (seeds) every policy finished: {sorted({r['seed'] for r in rows})}", "",
+             "Mean EVD (95% band over worlds, runs in brackets) against demonstrations:", "",
              "| demonstrations | " + " | ".join(policies) + " |",
              "|---" * (len(policies) + 1) + "|"]
     for n in sizes:
@@ -227,4 +238,4 @@ def write_plot(rows: list[dict[str, Any]], path: Path, title: str) -> Path:
     """EVD against demonstrations per policy, with 95% bands."""
     from lirl_ros.runs import plots
 
-    return plots.save(plots.plot_evd_bands(summarise(rows), title), path)
+    return plots.save(plots.plot_evd_bands(summarise(complete(rows)), title), path)
