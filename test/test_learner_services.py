@@ -63,7 +63,7 @@ def test_refit_save_and_reset_from_a_client(rclpy_context, tmp_path, capsys):
         answer = call(probe, save, SaveReward.Request(path=str(out)))
         assert answer.success, answer.message
         assert {p.rsplit("/", 1)[-1] for p in answer.files} == {
-            "reward.npy", "variance.npy", "world.npz", "summary.json"}
+            "reward.npy", "variance.npy", "world.npz", "model.npz", "summary.json"}
         np.testing.assert_array_equal(np.load(out / "reward.npy"), learner.core.reward)
         answer = call(probe, save, SaveReward.Request(path=str(out)))  # never overwrites
         assert not answer.success and "not an empty directory" in answer.message
@@ -93,3 +93,37 @@ def test_a_namespaced_learner_hears_only_its_namespace(rclpy_context):
         services = {name for name, _ in here.get_service_names_and_types()}
         assert {"/robot1/learner/refit", "/robot1/learner/save",
                 "/robot1/learner/reset"} <= services
+
+
+def test_a_saved_fit_warm_starts_lirl_fit(tmp_path, capsys):
+    """What ~/save writes (model.npz) continues in `lirl fit --init`, checked for fit."""
+    from lirl_ros.core import DemonstrationCounts, fit
+    from lirl_ros.core import io as lio
+    from lirl_ros.core.online import OnlineLearner
+    from lirl_ros.core.storage import load_fit, save_learner
+
+    world = ObjectWorld.generate(8, 2, 1)
+    learner = OnlineLearner(options={"scheme": "single"})
+    learner.set_world(world)
+    demos = sample_demonstrations(world.mdp, world.true_reward, 16, 8, 1.0, rng=3)
+    for demo in demos:
+        learner.add(demo.states, demo.actions, 1.0, world.world_id)
+    assert learner.refit().ok
+    files = save_learner(learner, tmp_path / "saved")
+    assert tmp_path / "saved" / "model.npz" in files
+    init = load_fit(tmp_path / "saved")
+    np.testing.assert_array_equal(init.model.predict(world.feature_matrix), learner.reward)
+    counts = DemonstrationCounts.from_demonstrations(demos, world.n_states, 5, 0.9)
+    warm = fit("lirl", world.mdp, world.feature_matrix, counts, init=init, scheme="single")
+    assert warm.info["warm_start"]
+    lio.save_demonstrations(tmp_path / "demos.npz", demos)
+    args = ["fit", "--world", str(tmp_path / "saved" / "world.npz"), "--demos",
+            str(tmp_path / "demos.npz")]
+    assert lirl([*args, "--option", "scheme=single", "--init", str(tmp_path / "saved"),
+                 "--out", str(tmp_path / "r.npy")]) == 0
+    assert lirl([*args, "--algorithm", "maxent", "--init", str(tmp_path / "saved"),
+                 "--out", str(tmp_path / "m.npy")]) == 2
+    assert "cannot start maxent" in capsys.readouterr().err
+    (tmp_path / "junk.npz").write_bytes(b"not a model")
+    assert lirl([*args, "--init", str(tmp_path / "junk.npz"), "--out", str(tmp_path / "j.npy")]) == 2
+    assert "not a model file" in capsys.readouterr().err

@@ -106,6 +106,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     fitp.add_argument("--demos", type=Path, required=True)
     fitp.add_argument("--algorithm", choices=list(ALGORITHMS), default="lirl")
     fitp.add_argument("--seed", type=int, default=0)
+    fitp.add_argument("--init", type=Path, default=None, metavar="MODEL",
+                      help="continue from a saved fit: a model.npz (or the directory the "
+                      "learner's ~/save wrote) of the same algorithm family and features")
     fitp.add_argument(
         "--option",
         action="append",
@@ -261,6 +264,26 @@ def _load_world(path: Path, need_true_reward: bool = False) -> lio.TabularProble
         raise CommandError(str(error)) from error
 
 
+def _initial_fit(path: Path, algorithm: str, n_features: int) -> Any:
+    """The saved fit --init names, checked against the algorithm and the world's features."""
+    from lirl_ros.core.lirl import LIRLModel
+    from lirl_ros.core.storage import load_fit
+
+    try:
+        init = load_fit(path)
+    except lio.FileFormatError as error:
+        raise CommandError(f"--init: {error}") from error
+    gp = isinstance(init.model, LIRLModel)
+    if gp != (algorithm in ("lirl", "gpirl")):
+        raise CommandError(f"--init: {path} holds a {init.algorithm} fit, which cannot start "
+                           f"{algorithm}")
+    have = init.model.inducing_features.shape[1] if gp else init.model.weights.shape[0]
+    if have != n_features:
+        raise CommandError(f"--init: {path} was fitted on {have} features, the world has "
+                           f"{n_features}")
+    return init
+
+
 def cmd_fit(args: argparse.Namespace) -> int:
     check_output_file(args.out)
     if args.summary is not None:
@@ -276,6 +299,8 @@ def cmd_fit(args: argparse.Namespace) -> int:
     counts = DemonstrationCounts.from_demonstrations(
         demos, problem.mdp.n_states, problem.mdp.n_actions, problem.mdp.discount
     )
+    if args.init is not None:
+        options["init"] = _initial_fit(args.init, args.algorithm, problem.features.shape[1])
     try:
         result = fit(
             args.algorithm, problem.mdp, problem.features, counts, seed=args.seed, **options

@@ -1,8 +1,9 @@
 """What a learner saves: its reward, variance and world as files the `lirl` commands read.
 
 A directory with reward.npy (row-major, y * width + x; `lirl evd --reward`), variance.npy
-(when the model has one), world.npz (a WORLD.npz: `lirl evd --world`, `lirl export --world`)
-and summary.json (how the last refit went). The learner node's ~/save service writes it.
+(when the model has one), world.npz (a WORLD.npz: `lirl evd --world`, `lirl export --world`),
+model.npz (the fitted model: `lirl fit --init` continues from it) and summary.json (how the
+last refit went). The learner node's ~/save service writes it.
 """
 
 from __future__ import annotations
@@ -15,11 +16,64 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from . import io as lio
+from .lirl import LIRLModel
+from .results import FitResult, LinearRewardModel
 
 if TYPE_CHECKING:
     from .online import OnlineLearner
 
-__all__ = ["save_learner"]
+__all__ = ["load_fit", "save_fit", "save_learner"]
+
+#: The arrays of each model kind model.npz can hold (what rebuilds it exactly).
+_LIRL_FIELDS = ("inducing_states", "inducing_features", "inducing_leverage", "u", "theta")
+
+
+def save_fit(result: FitResult, path: Path) -> bool:
+    """Write a fit's reward and model as model.npz (for `lirl fit --init`); False when the
+    model is of a kind that is not saved (per-state rewards of MMP, BIRL, ...)."""
+    arrays: dict[str, np.ndarray] = {"algorithm": np.array(result.algorithm),
+                                     "reward": np.asarray(result.reward, dtype=np.float64)}
+    model = result.model
+    if isinstance(model, LIRLModel):
+        arrays["kind"] = np.array("lirl")
+        arrays.update({name: np.asarray(getattr(model, name)) for name in _LIRL_FIELDS})
+        arrays["position_noise"] = np.array(model.position_noise)
+    elif isinstance(model, LinearRewardModel):
+        arrays.update(kind=np.array("linear"), weights=np.asarray(model.weights),
+                      bias=np.array(model.bias))
+    else:
+        return False
+    np.savez(path, **arrays)
+    return True
+
+
+def load_fit(path: str | Path) -> FitResult:
+    """The FitResult a model.npz holds (reward, model, algorithm): a warm start for fit(...,
+    init=); FileFormatError (naming the file) when it is not one."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "model.npz"
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {name: data[name] for name in data.files}
+    except (OSError, ValueError) as error:
+        raise lio.FileFormatError(f"{path}: not a model file ({error})") from error
+    try:
+        kind, algorithm = str(arrays["kind"]), str(arrays["algorithm"])
+        reward = np.asarray(arrays["reward"], dtype=np.float64)
+        if kind == "lirl":
+            model: Any = LIRLModel(*(np.asarray(arrays[name]) for name in _LIRL_FIELDS),
+                                   position_noise=float(arrays["position_noise"]))
+        elif kind == "linear":
+            model = LinearRewardModel(np.asarray(arrays["weights"], dtype=np.float64),
+                                      float(arrays["bias"]))
+        else:
+            raise lio.FileFormatError(f"{path}: unknown model kind {kind!r}")
+    except KeyError as error:
+        raise lio.FileFormatError(f"{path}: missing array {error}") from error
+    except (ValueError, np.linalg.LinAlgError) as error:
+        raise lio.FileFormatError(f"{path}: unusable model ({error})") from error
+    return FitResult(reward=reward, algorithm=algorithm, model=model)
 
 
 def _finite(value: Any) -> Any:
@@ -47,6 +101,9 @@ def save_learner(learner: OnlineLearner, path: str | Path) -> list[Path]:
         np.save(written[-1], np.asarray(variance, dtype=np.float64))
     written.append(directory / "world.npz")
     lio.save_world(written[-1], lio.world_arrays(world))
+    last_fit = learner.last_fit
+    if last_fit is not None and save_fit(last_fit, directory / "model.npz"):
+        written.append(directory / "model.npz")
     proficiencies, counts = learner.demonstrations_by_proficiency()
     summary = {
         "world_id": learner.world_id,

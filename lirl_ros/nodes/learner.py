@@ -41,8 +41,8 @@ demonstrations (RELIABLE, KEEP_ALL), or the map inputs above. Publishes lirl/rew
 (RewardGrid with the grid's geometry) and lirl/reward_map (nav_msgs/OccupancyGrid in the world's
 frame and geometry, blocked cells -1), both latched, and lirl/status (LearnerStatus).
 Services: ~/reset (std_srvs/Trigger: forget the demonstrations), ~/refit (std_srvs/Trigger:
-refit now, answered when done), ~/save (lirl_interfaces/SaveReward: write reward, variance and
-world into a new directory).
+refit now, answered when done), ~/save (lirl_interfaces/SaveReward: write reward, variance,
+world and model into a new directory; `lirl fit --init DIR` continues from the model).
 
 Validation, aggregation, warm starts and the keep-the-last-good-reward rule live in the core;
 this node adds a worker thread so that fits never run in a callback (callbacks only fold a
