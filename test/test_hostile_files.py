@@ -126,8 +126,13 @@ def test_demos_bomb_is_refused_by_its_declared_shapes(tmp_path):
         "states": bomb, "actions": npy(np.zeros(8, np.int64)),
         "lengths": npy(np.array([8])), "proficiency": npy(np.ones(1)),
     }, deflate=True)
-    with pytest.raises(lio.FileFormatError, match="states .* and actions .* differ"):
-        lio.load_demonstrations(path)
+    tracemalloc.start()
+    try:
+        with pytest.raises(lio.FileFormatError, match="states .* and actions .* differ"):
+            lio.load_demonstrations(path)
+        assert tracemalloc.get_traced_memory()[1] < 32 * 2**20  # 128 MiB never decompressed
+    finally:
+        tracemalloc.stop()
 
 
 def test_huge_string_in_a_world_is_refused_by_its_header(tmp_path, arrays):
