@@ -16,7 +16,8 @@ the same problem are run once: (c)'s fixed LIRL and GPIRL are (a)'s GPIRL (the +
 
 Usage: python bench/bench_proficiency.py [--sizes 20,40,80,160] [--worlds 16] [--jobs 2]
     [--out docs/results/proficiency] [--budget SECONDS]
-Runs go to OUT/runs.csv as they finish (a rerun skips them); OUT/README-table.md and
+Runs go to OUT/runs.csv as they finish (a rerun skips them; `flipped`: the groups
+core.proficiency's flip_signs moved to the other side); OUT/README-table.md and
 OUT/proficiency.png summarise whatever is complete. Worlds run in order, every size of world r
 before world r + 1, so a stopped run leaves whole worlds.
 """
@@ -58,7 +59,7 @@ SAME_FIT = {("c", "fixed"): ("a", "gpirl"), ("c", "gpirl"): ("a", "gpirl"),
 ROWS = (("fixed", "LIRL, labels fixed"), ("estimating", "LIRL, estimating"),
         ("gpirl", "GPIRL (labelled +1)"))  # fmt: skip
 FIELDS = ("scenario", "kind", "size", "seed", "evd", "seconds", "iterations", "proficiency_mae",
-          "estimates")  # fmt: skip
+          "estimates", "flipped")  # fmt: skip
 
 
 @lru_cache(maxsize=4)
@@ -108,6 +109,7 @@ def run_one(scenario: str, kind: str, size: int, seed: int) -> dict:
         "seconds": round(seconds, 3), "iterations": result.iterations,
         "proficiency_mae": float(np.mean(errors)) if errors else "",
         "estimates": json.dumps({k: round(v["estimated"], 4) for k, v in estimates.items()}),
+        "flipped": json.dumps(result.info.get("proficiency_groups_flipped", [])),
     }  # fmt: skip
 
 

@@ -669,7 +669,7 @@ def _fit_lirl(
             objective.initial_params(rng.uniform(0.0, 1.0, len(inducing))) for _ in range(restarts)
         ]
 
-    iterations = 0
+    iterations, flipped = 0, []
     if len(runs) > 1:
         objective.set_solver_tol(max(restart_solver_tol, solver_tol))
         loose = [_minimize(objective, x0, restart_iterations, 1e-5, 1e-4) for x0 in runs]
@@ -678,6 +678,12 @@ def _fit_lirl(
         again = _minimize(objective, best.x, restart_iterations, 1e-5, 1e-4)
         iterations += int(again.nit)
         start = again.x if again.fun <= best.fun else best.x
+        if estimate_proficiency:  # each group once more from the other side (core.proficiency)
+            start, _, more, flipped = objective.flip_signs(
+                lambda x0: _minimize(objective, x0, restart_iterations, 1e-5, 1e-4),
+                start, min(again.fun, best.fun),
+            )  # fmt: skip
+            iterations += more
         objective.set_solver_tol(solver_tol)
     else:
         start = runs[0]
@@ -688,6 +694,7 @@ def _fit_lirl(
     final_x, value, estimated = final.x, float(-final.fun), {}
     if estimate_proficiency:
         final_x, value, estimated = objective.finish(final.x, value)
+        estimated["proficiency_groups_flipped"] = flipped
     u, theta = objective.split(final_x)
     model = LIRLModel(inducing, features[inducing], objective.inducing_leverage, u, theta)
     reward = model.predict(features)

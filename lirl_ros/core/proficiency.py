@@ -25,6 +25,7 @@ a difference, and std_g = 1 / sqrt(-d^2 objective / d l_g^2) (None where not con
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -43,6 +44,8 @@ __all__ = [
 #: Default proficiency_prior: moving a label from +1 to -1 costs 2 nats, which the
 #: demonstrations of a wrongly labelled demonstrator outweigh (docs/results/proficiency).
 DEFAULT_PROFICIENCY_PRIOR = 1.0
+#: Least decrease of the negated objective (nats) for which flip_signs keeps a flipped run.
+FLIP_GAIN = 1e-6
 #: Step of the curvature difference in s (toward 0, so it stays inside [-1, 1]).
 _CURVATURE_STEP = 1e-3
 
@@ -103,7 +106,10 @@ class ProficiencyObjective(LIRLObjective):
         return np.asarray(params[self.n_base :], dtype=np.float64)
 
     def bounds(self) -> list[tuple[float | None, float | None]]:
-        return super().bounds() + [(-1.0, 1.0)] * self.n_groups
+        """(-1, 1) per scale; (s, s) for a group flip_signs holds."""
+        held = getattr(self, "_held", {})
+        scales = [(held[g], held[g]) if g in held else (-1.0, 1.0) for g in range(self.n_groups)]
+        return super().bounds() + scales
 
     def initial_params(self, u: np.ndarray, beta: float = 5.0, lam: float = 1.0) -> np.ndarray:
         return self.complete(super().initial_params(u, beta, lam))
@@ -128,6 +134,39 @@ class ProficiencyObjective(LIRLObjective):
         prior, prior_gradient = self.prior(scales)
         parts["proficiency_prior"] = prior
         return value + prior, np.concatenate([gradient, h.T @ alpha + prior_gradient]), parts
+
+    def flip_signs(
+        self, minimize: Callable[[np.ndarray], Any], params: np.ndarray, value: float
+    ) -> tuple[np.ndarray, float, int, list[str]]:
+        """Each group's other side: one loose run from `params` with that group's scale held at
+        the opposite bound, kept where objective (6) (negated: `value`) comes out lower there.
+
+        A demonstrator whose label (or first guess) is wrong starts the fit in the basin where
+        the reward explains it as labelled; at that reward its own gradient pushes its scale
+        back to the bound, so a free run started at the other sign returns. Held there, the
+        reward refits to the group on the other side; the final run then frees it again.
+        Groups are tried one after another from the best point so far; `minimize` is the loose
+        run (x0 -> scipy result, with this objective's bounds). Returns the params, the value,
+        the iterations of the runs and the names of the groups flipped.
+        """
+        params, value = np.asarray(params, dtype=np.float64), float(value)
+        iterations, flipped = 0, []
+        for g in range(self.n_groups):
+            scale = float(params[self.n_base + g])
+            if scale == 0.0:
+                continue  # no side to leave
+            start = params.copy()
+            start[self.n_base + g] = -1.0 if scale > 0 else 1.0
+            self._held = {g: float(start[self.n_base + g])}
+            try:
+                run = minimize(start)
+            finally:
+                self._held = {}
+            iterations += int(run.nit)
+            if float(run.fun) < value - FLIP_GAIN:
+                params, value = np.asarray(run.x, dtype=np.float64), float(run.fun)
+                flipped.append(self.names[g])
+        return params, value, iterations, flipped
 
     def finish(self, params: np.ndarray, value: float) -> tuple[np.ndarray, float, dict[str, Any]]:
         """The fitted params with the sign anchored, the objective there, and the result info."""
