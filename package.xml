@@ -22,6 +22,9 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>lirl_interfaces</exec_depend>
+  <!-- a colcon build of lirl_ros checks that lirl_interfaces is there (setup.py,
+       docs/colcon.md): built first, or installed by rosdep, before lirl_ros -->
+  <build_depend>lirl_interfaces</build_depend>
 
   <!-- Python libraries (rosdep keys; test/test_package_deps.py checks them against the
        imports). rosbags brings its own decompressors (lz4, zstd). -->
