@@ -41,8 +41,10 @@ def demonstration_message(
     actions: Sequence[int] | np.ndarray,
     stamp_ns: int = 0,
     frame_id: str = "",
+    request_id: str = "",
 ) -> object:
-    """A lirl_interfaces/msg/Demonstration (states and actions int32 on the wire)."""
+    """A lirl_interfaces/msg/Demonstration (states and actions int32 on the wire); request_id
+    names the demonstration request it answers, if any."""
     return new_message(
         DEMONSTRATION,
         header=_header(stamp_ns, frame_id),
@@ -52,6 +54,7 @@ def demonstration_message(
         proficiency=float(proficiency),
         states=np.asarray(states, dtype=np.int32),
         actions=np.asarray(actions, dtype=np.int32),
+        request_id=request_id,
     )
 
 
