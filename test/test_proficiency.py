@@ -80,6 +80,56 @@ def test_a_wrong_label_is_corrected_and_the_sign_is_right(world) -> None:
     assert np.corrcoef(result.reward, truth)[0, 1] > np.corrcoef(fixed.reward, truth)[0, 1]
 
 
+def test_a_label_the_restarts_keep_is_flipped_by_objective(monkeypatch) -> None:
+    """A world where every loose restart leaves the wrongly labelled demonstrator on its label
+    (the code before flip_signs: stuck, estimate > 0); held at the other side for one loose
+    run the reward refits, objective (6) is higher there, and the estimate comes out -1."""
+    world = ObjectWorld.generate(10, 2, 11)
+    demos = []
+    for i in range(3):
+        demos += demonstrator(world, 6, 1.0, 1.0, i, 50 + i)
+    counts = counts_of(world, demos + demonstrator(world, 6, -1.0, 1.0, 3, 60))
+    features = world.features("binary")
+    new = fit("lirl", world.mdp, features, counts, estimate_proficiency=True)
+    with monkeypatch.context() as patch:  # the fit without the flips
+        patch.setattr(ProficiencyObjective, "flip_signs", lambda self, run, x, v: (x, v, 0, []))
+        old = fit("lirl", world.mdp, features, counts, estimate_proficiency=True)
+    assert old.info["proficiency_estimates"]["3"]["estimated"] > 0.0
+    assert old.info["proficiency_groups_flipped"] == []
+    assert new.info["proficiency_groups_flipped"] == ["3"]
+    assert new.info["proficiency_estimates"]["3"]["estimated"] < -0.5
+    assert all(new.info["proficiency_estimates"][k]["estimated"] > 0.3 for k in "012")
+    assert new.objective > old.objective + 1.0  # chosen by the objective, not the truth
+    truth = world.true_reward
+    assert np.corrcoef(new.reward, truth)[0, 1] > np.corrcoef(old.reward, truth)[0, 1]
+
+
+def test_flip_signs_keeps_only_what_improves_the_objective(world) -> None:
+    """flip_signs holds the tried group at the opposite bound during its run, frees it after,
+    and keeps a run only where the (negated) objective is lower."""
+    features = world.features("binary")
+    counts = counts_of(world, mislabelled(world, 4)).by_demonstrator()
+    inducing = select_inducing_states(counts, features, np.random.default_rng(0))
+    objective = ProficiencyObjective(world.mdp, features, counts, inducing, 1e-6)
+    x = objective.initial_params(np.zeros(len(inducing)))
+    seen = []
+
+    class Run:
+        def __init__(self, x0, fun):
+            self.x, self.fun, self.nit = x0, fun, 3
+
+    def run(x0):
+        held = [g for g, b in enumerate(objective.bounds()[objective.n_base :]) if b[0] == b[1]]
+        seen.append((held, float(x0[objective.n_base + held[0]])))
+        return Run(x0, -1.0 if held == [3] else 5.0)  # only group 3's other side is better
+
+    params, value, iterations, flipped = objective.flip_signs(run, x, 0.0)
+    assert seen == [([0], -1.0), ([1], -1.0), ([2], -1.0), ([3], -1.0)]
+    assert flipped == ["3"] and value == -1.0 and iterations == 12
+    assert params[objective.n_base + 3] == -1.0 and np.all(params[objective.n_base : -1] == 1.0)
+    assert objective.bounds()[objective.n_base :] == [(-1.0, 1.0)] * 4
+
+
 def test_the_symmetric_solution_is_flipped_to_the_labels(world) -> None:
     """(u, s) -> (-u, -s) has the same likelihood: finish() keeps the one the labels prefer."""
     features = world.features("binary")
