@@ -36,6 +36,7 @@ from .demos import (
 from .evd import EVDReference
 from .mapinput import MapAssembler, MapSpec
 from .results import FitResult
+from .sequences import SeenSequences
 from .world import World, check_world, start_distribution
 
 __all__ = ["MapSpec", "OnlineLearner", "RefitReport", "Rejection", "WorldUpdate"]
@@ -149,7 +150,7 @@ class OnlineLearner:
         self.rejected: Counter[str] = Counter()
         self.unusable_worlds: list[str] = []  # why each refused world message was refused
         self.ignored_worlds: Counter[str] = Counter()  # world id -> messages world_policy skipped
-        self._seen: set[tuple[str, int]] = set()  # (demonstrator, sequence) of this world
+        self._seen = SeenSequences()  # (demonstrator, sequence) pairs of this world
         self._demonstrators: set[str] = set()  # with estimate_proficiency: this world's groups
         #: LIRL learns each demonstrator's proficiency: groups by demonstrator id, NaN labels
         self.estimating = bool(self.options.get("estimate_proficiency", False))
@@ -491,7 +492,7 @@ class OnlineLearner:
         self.variance = None
         self.accepted_since_fit = 0
         self.history = []
-        self._seen = set()
+        self._seen = SeenSequences()
         self._demonstrators = set()
 
     @property
