@@ -179,7 +179,10 @@ def cells(runs: list[dict]) -> dict:
 
 def summarise(out: Path) -> str:
     """The markdown tables (mean EVD, fit seconds, proficiency MAE) and the targets' verdicts."""
-    table = cells(read_runs(out / "runs.csv"))
+    runs = read_runs(out / "runs.csv")
+    table = cells(runs)
+    flipped = {(r["scenario"], int(r["size"]), int(r["seed"])): json.loads(r.get("flipped") or "[]")
+               != [] for r in runs if r["kind"] == "estimating"}  # fmt: skip
     sizes = sorted({k[2] for k in table})
     lines = []
     for scenario, title in SCENARIOS.items():
@@ -196,6 +199,10 @@ def summarise(out: Path) -> str:
             lines.append(f"| {label}: mean s | " + " | ".join(f"{s:.1f}" for s in secs) + " |")
         mae = [np.mean([v[3] for v in table[(scenario, "estimating", n)]]) for n in sizes]
         lines.append("| estimated proficiency MAE | " + " | ".join(f"{m:.3f}" for m in mae) + " |")
+        moved = [sum(flipped.get((scenario, n, v[0]), False)
+                     for v in table[(scenario, "estimating", n)]) for n in sizes]  # fmt: skip
+        lines.append("| estimating fits with a group flipped | "
+                     + " | ".join(f"{m} of {w}" for m, w in zip(moved, worlds)) + " |")  # fmt: skip
         lines.append("")
     lines += ["### Targets", ""]
     for n in sizes:
