@@ -15,7 +15,8 @@ import pytest
 from lirl_ros import cli
 from lirl_ros.core import online
 from lirl_ros.core.algorithms import ALGORITHMS, get_algorithm, parse_options, validate_algorithm
-from lirl_ros.core.results import INPUT_NAMES, option_specs
+from lirl_ros.core.options import option_specs
+from lirl_ros.core.results import INPUT_NAMES
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_bags import write_session  # noqa: E402

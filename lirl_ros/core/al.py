@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .options import choice, number, whole
 from .planning import (
     HORIZONS,
     PolicySolution,
@@ -43,16 +44,7 @@ from .planning import (
     policy_visits,
     simplex_least_squares,
 )
-from .results import (
-    FitResult,
-    IRLProblem,
-    LinearRewardModel,
-    choice,
-    irl_algorithm,
-    number,
-    warm_linear_weights,
-    whole,
-)
+from .results import FitResult, IRLProblem, LinearRewardModel, irl_algorithm, warm_linear_weights
 
 __all__ = ["fit", "fit_supervised"]
 

@@ -18,7 +18,8 @@ import numpy as np
 
 from .demos import DemonstrationCounts
 from .mdp import MDP
-from .results import INPUT_NAMES, FitFunction, FitResult, option_specs
+from .options import option_specs
+from .results import INPUT_NAMES, FitFunction, FitResult
 
 __all__ = [
     "ALGORITHMS",

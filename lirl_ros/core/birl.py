@@ -33,17 +33,9 @@ from __future__ import annotations
 import numpy as np
 
 from .mdp import MDP
+from .options import choice, number, whole
 from .planning import PolicySolution, _Factor, boltzmann_log_likelihood, policy_iteration
-from .results import (
-    FitResult,
-    IRLProblem,
-    LinearRewardModel,
-    choice,
-    irl_algorithm,
-    number,
-    warm_linear_weights,
-    whole,
-)
+from .results import FitResult, IRLProblem, LinearRewardModel, irl_algorithm, warm_linear_weights
 
 __all__ = ["fit", "BoltzmannLikelihood"]
 

@@ -41,8 +41,9 @@ import numpy as np
 from scipy.special import gammaln
 
 from .birl import BoltzmannLikelihood
+from .options import choice, number, whole
 from .planning import PolicySolution
-from .results import FitResult, IRLProblem, choice, irl_algorithm, number, whole
+from .results import FitResult, IRLProblem, irl_algorithm
 
 __all__ = ["fit", "CompositeRewardModel", "ibp_log_prior"]
 

@@ -38,7 +38,8 @@ from .kernels import (
 )
 from .likelihood import pseudo_start, soft_log_likelihood
 from .mdp import MDP, WarmSoftSolver
-from .results import FitResult, IRLProblem, choice, flag, irl_algorithm, number, whole
+from .options import choice, flag, number, whole
+from .results import FitResult, IRLProblem, irl_algorithm
 
 __all__ = [
     "LIRLModel",

@@ -12,15 +12,8 @@ from scipy.optimize import minimize
 
 from .likelihood import pseudo_start, soft_log_likelihood
 from .mdp import MDP, WarmSoftSolver
-from .results import (
-    FitResult,
-    IRLProblem,
-    LinearRewardModel,
-    irl_algorithm,
-    number,
-    warm_linear_weights,
-    whole,
-)
+from .options import number, whole
+from .results import FitResult, IRLProblem, LinearRewardModel, irl_algorithm, warm_linear_weights
 
 __all__ = ["fit", "objective"]
 

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .options import choice, number, whole
 from .planning import (
     HORIZONS,
     PolicySolution,
@@ -46,16 +47,7 @@ from .planning import (
     policy_iteration,
     policy_visits,
 )
-from .results import (
-    FitResult,
-    IRLProblem,
-    LinearRewardModel,
-    choice,
-    irl_algorithm,
-    number,
-    warm_linear_weights,
-    whole,
-)
+from .results import FitResult, IRLProblem, LinearRewardModel, irl_algorithm, warm_linear_weights
 
 __all__ = ["fit", "fit_supervised", "loss_matrix"]
 
