@@ -29,24 +29,20 @@ from lirl_interfaces.msg import DemonstrationRequest as DemonstrationRequestMsg
 from lirl_interfaces.msg import ObjectWorld as ObjectWorldMsg
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.timer import Timer
 
 from lirl_ros.core import Demonstration, ObjectWorld, sample_demonstrations
 from lirl_ros.core.demos import demonstrator_policy
 from lirl_ros.core.messages import MAX_OBJECTWORLD_SIZE, request_from_msg, world_from_msg
 from lirl_ros.nodes import convert, qos
-from lirl_ros.nodes.params import INT32_MAX, declare, value
+from lirl_ros.nodes.pacing import Paced
+from lirl_ros.nodes.params import INT32_MAX, declare, declare_demonstrator, value
 from lirl_ros.nodes.runner import preset, run_node
 
 __all__ = ["Demonstrator", "main", "main_expert", "main_inverted"]
 
 #: Demonstrations sampled per soft-Bellman solve.
 BLOCK = 32
-MIN_RATE, MAX_RATE = 0.001, 10000.0
-#: Longest demonstration a demonstrator samples.
-MAX_LENGTH = 10_000
 
 
 def parse_label(text: str) -> float | None:
@@ -64,24 +60,15 @@ def parse_label(text: str) -> float | None:
     return value
 
 
-class Demonstrator(Node):
+class Demonstrator(Paced):
     """Publishes `rate` demonstrations a second until `count` (per world) are out."""
 
     def __init__(
         self, node_name: str = "demonstrator", default_proficiency: float = 1.0, **kwargs: Any
     ) -> None:
         super().__init__(node_name, **kwargs)
-        declare(self, "proficiency", float(default_proficiency),
-                "demonstrator proficiency: 1 expert, -1 inverted reward, 0 random",
-                low=-1.0, high=1.0)
-        declare(self, "rate", 5.0, "demonstrations per second", low=MIN_RATE, high=MAX_RATE)
-        declare(self, "length", 8, "steps per demonstration", low=1, high=MAX_LENGTH)
-        declare(self, "count", 0, "demonstrations per world, then stop (0 = unlimited)",
-                low=0, high=INT32_MAX)
-        declare(self, "seed", 0,
-                "random seed (>= 0); the sequence restarts from it in every new world",
-                low=0, high=2**63 - 1)
-        declare(self, "id", "", "demonstrator_id in the messages ('' = node name)")
+        declare_demonstrator(self, default_proficiency, item="demonstration", per="world",
+                             rate=5.0, length=8)
         declare(self, "label", "", "the proficiency the messages claim: '' = the true one, a "
                 "number in [-1, 1] (a mislabelled demonstrator), 'nan' = unlabelled")
         self._label = parse_label(str(self._param("label")))  # ValueError: the node won't start
@@ -97,8 +84,7 @@ class Demonstrator(Node):
         self._rng = np.random.default_rng(0)
         self._buffer: deque[Demonstration] = deque()
         self._cached_policy: tuple[tuple[str, float], np.ndarray] | None = None
-        self._stopped = False
-        self._tick_lock = threading.Lock()
+        self._tick_lock = self._pace_lock = threading.Lock()
         self._demo_pub = self.create_publisher(
             DemonstrationMsg, qos.DEMONSTRATIONS_TOPIC, qos.DEMONSTRATIONS_PUBLISHER
         )
@@ -107,7 +93,6 @@ class Demonstrator(Node):
         self.requests = RequestFollower()
         self.create_subscription(DemonstrationRequestMsg, qos.REQUESTS_TOPIC, self._on_request,
                                  qos.LATCHED)
-        self._timer: Timer | None = None
         self._make_timer()
         self.add_on_set_parameters_callback(self._check)
         self.add_post_set_parameters_callback(self._apply)
@@ -145,29 +130,6 @@ class Demonstrator(Node):
             self._restart()
         elif names & {"proficiency", "length"}:
             self._buffer.clear()  # already sampled with the old values
-
-    def _make_timer(self) -> None:
-        if self._timer is not None:
-            self.destroy_timer(self._timer)
-            self._timer = None
-        if not self._stopped:
-            self._timer = self.create_timer(1.0 / float(self._param("rate")), self._tick)
-
-    def stop(self) -> None:
-        """Publish no more until start(); the node stays up (a session's start and end).
-
-        Safe from another thread: once it returns no tick publishes, so `published` is final.
-        """
-        with self._tick_lock:
-            self._stopped = True
-        if self._timer is not None:
-            self.destroy_timer(self._timer)
-            self._timer = None
-
-    def start(self) -> None:
-        """Resume publishing after stop()."""
-        self._stopped = False
-        self._make_timer()
 
     # --------------------------------------------------------------------- sampling
     def _restart(self) -> None:

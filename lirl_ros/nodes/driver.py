@@ -40,10 +40,8 @@ from builtin_interfaces.msg import Time
 from lirl_interfaces.msg import DemonstrationRequest as DemonstrationRequestMsg
 from lirl_interfaces.msg import PathDemonstration, RewardGrid
 from nav_msgs.msg import OccupancyGrid, Path
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.time import Time as RclpyTime
-from rclpy.timer import Timer
 
 from lirl_ros.core import Demonstration, sample_demonstrations
 from lirl_ros.core.demos import demonstrator_policy
@@ -54,7 +52,8 @@ from lirl_ros.core.world import start_distribution
 from lirl_ros.nodes import convert, qos
 from lirl_ros.nodes.demonstrator import RequestFollower
 from lirl_ros.nodes.map_sim import LAYER_TOPICS
-from lirl_ros.nodes.params import INT32_MAX, declare, value
+from lirl_ros.nodes.pacing import Paced
+from lirl_ros.nodes.params import declare, declare_demonstrator, value
 from lirl_ros.nodes.runner import preset, run_node
 
 __all__ = ["DRIVES_TOPIC", "Driver", "main", "main_bad", "main_good", "pose_steps"]
@@ -65,8 +64,6 @@ VIEWER_TOPIC = "~/path"
 MODES = ("path", "path_demonstration")
 #: Drives sampled per batch (the policy is solved once per map and proficiency).
 BLOCK = 32
-MIN_RATE, MAX_RATE = 0.001, 10000.0
-MAX_LENGTH = 10_000
 LOG_THROTTLE = 5.0
 
 
@@ -95,23 +92,15 @@ def pose_stamps_ns(steps: np.ndarray, start_ns: int, step_period: float) -> np.n
     return start_ns + steps * period_ns + (within * period_ns) // share
 
 
-class Driver(Node):
+class Driver(Paced):
     """Publishes `rate` drives a second on the current map until `count` are out."""
 
     def __init__(
         self, node_name: str = "driver", default_proficiency: float = 1.0, **kwargs: Any
     ) -> None:
         super().__init__(node_name, **kwargs)
-        declare(self, "proficiency", float(default_proficiency),
-                "driver proficiency: 1 good, -1 optimises the inverted reward, 0 random",
-                low=-1.0, high=1.0)
-        declare(self, "rate", 2.0, "drives per second", low=MIN_RATE, high=MAX_RATE)
-        declare(self, "length", 40, "steps per drive", low=2, high=MAX_LENGTH)
-        declare(self, "count", 0, "drives per map, then stop (0 = unlimited)",
-                low=0, high=INT32_MAX)
-        declare(self, "seed", 0, "random seed (>= 0); the sequence restarts from it on every "
-                "new map", low=0, high=2**63 - 1)
-        declare(self, "id", "", "demonstrator_id of the drives ('' = node name)")
+        declare_demonstrator(self, default_proficiency, item="drive", per="map", rate=2.0,
+                             length=40, min_length=2)
         declare(self, "noise", 0.25, "pose offset from the cell centre, cells per axis",
                 low=0.0, high=0.49)
         declare(self, "step_period", 0.2, "seconds of drive time per step (pose stamps)",
@@ -150,8 +139,8 @@ class Driver(Node):
         self._rng = np.random.default_rng(0)
         self._buffer: deque[Demonstration] = deque()
         self._cached_policy: tuple[tuple[str, float], np.ndarray] | None = None
-        self._stopped = False
-        self._lock = threading.Lock()  # world changes against ticks (parallel callbacks)
+        # World changes against ticks (callbacks may run in parallel).
+        self._lock = self._pace_lock = threading.Lock()
 
         if self.mode == "path":
             self._drive_pub = self.create_publisher(Path, DRIVES_TOPIC,
@@ -174,7 +163,6 @@ class Driver(Node):
         self._request_id = ""  # the request the drive being published answers
         self.create_subscription(DemonstrationRequestMsg, qos.REQUESTS_TOPIC, self._on_request,
                                  qos.LATCHED)
-        self._timer: Timer | None = None
         self._make_timer()
         self.add_post_set_parameters_callback(self._apply)
 
@@ -203,26 +191,6 @@ class Driver(Node):
                 self._restart()
             elif names & {"proficiency", "length"}:
                 self._buffer.clear()  # sampled with the old values
-
-    def _make_timer(self) -> None:
-        if self._timer is not None:
-            self.destroy_timer(self._timer)
-            self._timer = None
-        if not self._stopped:
-            self._timer = self.create_timer(1.0 / float(value(self, "rate")), self._tick)
-
-    def stop(self) -> None:
-        """Publish no more until start(); once it returns `published` is final."""
-        with self._lock:
-            self._stopped = True
-        if self._timer is not None:
-            self.destroy_timer(self._timer)
-            self._timer = None
-
-    def start(self) -> None:
-        """Resume publishing after stop()."""
-        self._stopped = False
-        self._make_timer()
 
     # ------------------------------------------------------------------------ inputs
     def _on_assembly(self, assembly: Assembly) -> None:

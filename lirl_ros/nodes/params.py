@@ -13,9 +13,13 @@ from typing import Any
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 
-__all__ = ["INT32_MAX", "declare", "descriptor", "value"]
+__all__ = ["INT32_MAX", "MAX_LENGTH", "MAX_RATE", "MIN_RATE", "declare",
+           "declare_demonstrator", "descriptor", "value"]
 
 INT32_MAX = 2**31 - 1
+#: What a demonstrator (or driver) may be asked for: items a second, steps an item.
+MIN_RATE, MAX_RATE = 0.001, 10000.0
+MAX_LENGTH = 10_000
 
 
 def descriptor(
@@ -57,6 +61,25 @@ def declare(
         descriptor(description, low=low, high=high, integer=integer, read_only=read_only),
     )
     return value(node, name)
+
+
+def declare_demonstrator(
+    node: Node, default_proficiency: float, *, item: str, per: str, rate: float,
+    length: int, min_length: int = 1,
+) -> None:
+    """The parameters every demonstrator of a proficiency shares (objectworld demonstrators
+    and map drivers): proficiency, rate, length, count, seed and id, in the words of its
+    `item` ("demonstration", "drive") and of the world it restarts in (`per`)."""
+    declare(node, "proficiency", float(default_proficiency),
+            "proficiency: 1 expert, -1 optimises the inverted reward, 0 random",
+            low=-1.0, high=1.0)
+    declare(node, "rate", rate, f"{item}s per second", low=MIN_RATE, high=MAX_RATE)
+    declare(node, "length", length, f"steps per {item}", low=min_length, high=MAX_LENGTH)
+    declare(node, "count", 0, f"{item}s per {per}, then stop (0 = unlimited)",
+            low=0, high=INT32_MAX)
+    declare(node, "seed", 0, f"random seed (>= 0); the sequence restarts from it in every new "
+            f"{per}", low=0, high=2**63 - 1)
+    declare(node, "id", "", f"demonstrator_id of the {item}s ('' = node name)")
 
 
 def value(node: Node, name: str) -> Any:

@@ -14,10 +14,16 @@ still bounds a demonstrator's memory if nobody reads (measured: docs/architectur
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from lirl_ros.bags import typestore as types
 
 __all__ = [
     "DEMONSTRATIONS_PUBLISHER",
+    "KNOWN_TOPICS",
+    "KnownTopic",
     "DEMONSTRATIONS_SUBSCRIBER",
     "DEMONSTRATIONS_TOPIC",
     "LATCHED",
@@ -80,3 +86,31 @@ DEMONSTRATIONS_SUBSCRIBER = _profile(HistoryPolicy.KEEP_ALL, 1000, DurabilityPol
 STATUS = _profile(HistoryPolicy.KEEP_LAST, 10, DurabilityPolicy.VOLATILE)
 #: /demonstrations/path: for viewers (RViz, Foxglove) only.
 VIEWER = _profile(HistoryPolicy.KEEP_LAST, 10, DurabilityPolicy.VOLATILE)
+
+
+@dataclass(frozen=True)
+class KnownTopic:
+    """A package topic: its type and the QoS its publishers offer (Fast DDS hides depth)."""
+
+    msgtype: str
+    offered: QoSProfile
+
+
+KNOWN_TOPICS: dict[str, KnownTopic] = {
+    WORLD_TOPIC: KnownTopic(types.OBJECT_WORLD, LATCHED),
+    TRUE_REWARD_TOPIC: KnownTopic(types.REWARD_GRID, LATCHED),
+    DEMONSTRATIONS_TOPIC: KnownTopic(types.DEMONSTRATION, DEMONSTRATIONS_PUBLISHER),
+    PATH_TOPIC: KnownTopic(types.NAV_PATH, VIEWER),
+    REWARD_TOPIC: KnownTopic(types.REWARD_GRID, LATCHED),
+    REWARD_MAP_TOPIC: KnownTopic(types.OCCUPANCY_GRID, LATCHED),
+    STATUS_TOPIC: KnownTopic(types.LEARNER_STATUS, STATUS),
+    MARKERS_TOPIC: KnownTopic(types.MARKER_ARRAY, LATCHED),
+    # map worlds (nodes/map_sim.py, nodes/driver.py): the generator's layers by name
+    MAP_TOPIC: KnownTopic(types.OCCUPANCY_GRID, LATCHED),
+    MAP_LAYER_PREFIX + "roughness": KnownTopic(types.OCCUPANCY_GRID, LATCHED),
+    MAP_LAYER_PREFIX + "preferred_lane": KnownTopic(types.OCCUPANCY_GRID, LATCHED),
+    MAP_TRUE_REWARD_TOPIC: KnownTopic(types.REWARD_GRID, LATCHED),
+    PATH_DEMONSTRATIONS_TOPIC: KnownTopic(types.PATH_DEMONSTRATION, DEMONSTRATIONS_PUBLISHER),
+    # an active learner's requests (learner active_requests; lirl session --active)
+    REQUESTS_TOPIC: KnownTopic(types.DEMONSTRATION_REQUEST, LATCHED),
+}

@@ -25,7 +25,6 @@ import sys
 import threading
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -42,20 +41,7 @@ from rclpy.qos import (
 from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 
-from lirl_ros.bags import (
-    DEMONSTRATION,
-    LEARNER_STATUS,
-    MARKER_ARRAY,
-    NAV_PATH,
-    OBJECT_WORLD,
-    OCCUPANCY_GRID,
-    PATH_DEMONSTRATION,
-    REWARD_GRID,
-    BagWriter,
-    FlushInfo,
-    TopicQos,
-)
-from lirl_ros.bags.typestore import DEMONSTRATION_REQUEST
+from lirl_ros.bags import BagWriter, FlushInfo, TopicQos
 from lirl_ros.nodes import qos
 from lirl_ros.nodes.params import declare
 from lirl_ros.nodes.runner import RosInitError, init_rclpy, on_stop_signals
@@ -84,32 +70,8 @@ DEFAULT_TOPICS = [
 ]
 
 
-@dataclass(frozen=True)
-class KnownTopic:
-    """A package topic: its type and the QoS its publishers offer (Fast DDS hides depth)."""
-
-    msgtype: str
-    offered: QoSProfile
-
-
-KNOWN_TOPICS: dict[str, KnownTopic] = {
-    qos.WORLD_TOPIC: KnownTopic(OBJECT_WORLD, qos.LATCHED),
-    qos.TRUE_REWARD_TOPIC: KnownTopic(REWARD_GRID, qos.LATCHED),
-    qos.DEMONSTRATIONS_TOPIC: KnownTopic(DEMONSTRATION, qos.DEMONSTRATIONS_PUBLISHER),
-    qos.PATH_TOPIC: KnownTopic(NAV_PATH, qos.VIEWER),
-    qos.REWARD_TOPIC: KnownTopic(REWARD_GRID, qos.LATCHED),
-    qos.REWARD_MAP_TOPIC: KnownTopic(OCCUPANCY_GRID, qos.LATCHED),
-    qos.STATUS_TOPIC: KnownTopic(LEARNER_STATUS, qos.STATUS),
-    qos.MARKERS_TOPIC: KnownTopic(MARKER_ARRAY, qos.LATCHED),
-    # map worlds (nodes/map_sim.py, nodes/driver.py): the generator's layers by name
-    qos.MAP_TOPIC: KnownTopic(OCCUPANCY_GRID, qos.LATCHED),
-    qos.MAP_LAYER_PREFIX + "roughness": KnownTopic(OCCUPANCY_GRID, qos.LATCHED),
-    qos.MAP_LAYER_PREFIX + "preferred_lane": KnownTopic(OCCUPANCY_GRID, qos.LATCHED),
-    qos.MAP_TRUE_REWARD_TOPIC: KnownTopic(REWARD_GRID, qos.LATCHED),
-    qos.PATH_DEMONSTRATIONS_TOPIC: KnownTopic(PATH_DEMONSTRATION, qos.DEMONSTRATIONS_PUBLISHER),
-    # an active learner's requests (learner active_requests; lirl session --active)
-    qos.REQUESTS_TOPIC: KnownTopic(DEMONSTRATION_REQUEST, qos.LATCHED),
-}
+#: The package topics with their types and offered QoS (nodes.qos.KNOWN_TOPICS).
+KNOWN_TOPICS = qos.KNOWN_TOPICS
 
 
 def message_class(msgtype: str) -> type:
