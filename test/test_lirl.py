@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from finite_differences import central_gradient
 
 from lirl_ros.core import DemonstrationCounts, ObjectWorld, fit, sample_demonstrations
 from lirl_ros.core.evd import evd
@@ -37,13 +38,7 @@ def test_full_objective_gradient_matches_finite_differences() -> None:
         [rng.normal(size=len(inducing)), [np.log(2.0)], rng.normal(-1.0, 0.5, features.shape[1])]
     )
     _, gradient, _ = objective.evaluate(params)
-    numeric = np.zeros_like(params)
-    for i in range(len(params)):
-        step = np.zeros_like(params)
-        step[i] = 1e-6
-        numeric[i] = (
-            objective.evaluate(params + step)[0] - objective.evaluate(params - step)[0]
-        ) / 2e-6
+    numeric = central_gradient(lambda x: objective.evaluate(x)[0], params)
     m = len(inducing)
     for block in (slice(0, m), slice(m, m + 1), slice(m + 1, None)):  # u, beta, every lambda
         np.testing.assert_allclose(gradient[block], numeric[block], rtol=1e-5, atol=1e-5)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.sparse.linalg as spla
+from finite_differences import central_gradient
 
 from lirl_ros.core import DemonstrationCounts, ObjectWorld, fit, sample_demonstrations
 from lirl_ros.core import lirl as lirl_module
@@ -106,13 +107,7 @@ def test_objective_gradient_with_distinct_inducing_rows_matches_finite_differenc
         [rng.normal(size=len(inducing)), [np.log(2.0)], rng.normal(-1.0, 0.5, features.shape[1])]
     )
     _, gradient, _ = objective.evaluate(params)
-    numeric = np.zeros_like(params)
-    for i in range(len(params)):
-        step = np.zeros_like(params)
-        step[i] = 1e-6
-        numeric[i] = (
-            objective.evaluate(params + step)[0] - objective.evaluate(params - step)[0]
-        ) / 2e-6
+    numeric = central_gradient(lambda x: objective.evaluate(x)[0], params)
     np.testing.assert_allclose(gradient, numeric, rtol=1e-5, atol=1e-5)
 
 
@@ -236,13 +231,7 @@ def test_objective_gradient_with_pivoted_inducing_rows_matches_finite_difference
         [rng.normal(size=len(inducing)), [np.log(2.0)], rng.normal(-1.0, 0.5, features.shape[1])]
     )
     _, gradient, _ = objective.evaluate(params)
-    numeric = np.zeros_like(params)
-    for i in range(len(params)):
-        step = np.zeros_like(params)
-        step[i] = 1e-6
-        numeric[i] = (
-            objective.evaluate(params + step)[0] - objective.evaluate(params - step)[0]
-        ) / 2e-6
+    numeric = central_gradient(lambda x: objective.evaluate(x)[0], params)
     np.testing.assert_allclose(gradient, numeric, rtol=1e-5, atol=1e-5)
 
 
