@@ -43,6 +43,16 @@ def _start(script: str, ros_domain_id: int, *parameters: str) -> subprocess.Pope
                             text=True)
 
 
+def _learner_probe(context) -> tuple:
+    """A node that plays simulator and demonstrators to a learner process and hears its status."""
+    probe = rclpy.create_node("probe", context=context)
+    world_pub = probe.create_publisher(ObjectWorldMsg, qos.WORLD_TOPIC, qos.LATCHED)
+    demo_pub = probe.create_publisher(DemonstrationMsg, qos.DEMONSTRATIONS_TOPIC,
+                                      qos.DEMONSTRATIONS_PUBLISHER)
+    return probe, world_pub, demo_pub, Collector(probe, LearnerStatus, qos.STATUS_TOPIC,
+                                                 qos.STATUS)
+
+
 def _stop(proc: subprocess.Popen, sig: int = signal.SIGINT, timeout: float = 20.0) -> tuple[int, str]:
     """Send `sig`, wait for the exit; kill (and fail) if it hangs. (returncode, output)."""
     try:
@@ -92,11 +102,7 @@ def test_learner_process_learns_from_this_process_and_exits_cleanly_on_sigint(
     proc = _start("learner", ros_domain_id, "refit_every_n:=8", "refit_period:=0.5",
                   "status_period:=0.2", "options:=scheme=single")
     try:
-        probe = rclpy.create_node("probe", context=rclpy_context)
-        world_pub = probe.create_publisher(ObjectWorldMsg, qos.WORLD_TOPIC, qos.LATCHED)
-        demo_pub = probe.create_publisher(DemonstrationMsg, qos.DEMONSTRATIONS_TOPIC,
-                                          qos.DEMONSTRATIONS_PUBLISHER)
-        statuses = Collector(probe, LearnerStatus, qos.STATUS_TOPIC, qos.STATUS)
+        probe, world_pub, demo_pub, statuses = _learner_probe(rclpy_context)
         rewards = Collector(probe, RewardGrid, qos.REWARD_TOPIC, qos.LATCHED)
         world_pub.publish(world_msg)
         with Spinner(rclpy_context, probe):
@@ -154,11 +160,7 @@ def test_learner_process_stops_a_long_fit_on_sigint_and_exits_0(rclpy_context, r
     proc = _start("learner", ros_domain_id, "refit_every_n:=200", "refit_period:=0.0",
                   "status_period:=0.1")
     try:
-        probe = rclpy.create_node("probe", context=rclpy_context)
-        world_pub = probe.create_publisher(ObjectWorldMsg, qos.WORLD_TOPIC, qos.LATCHED)
-        demo_pub = probe.create_publisher(DemonstrationMsg, qos.DEMONSTRATIONS_TOPIC,
-                                          qos.DEMONSTRATIONS_PUBLISHER)
-        statuses = Collector(probe, LearnerStatus, qos.STATUS_TOPIC, qos.STATUS)
+        probe, world_pub, demo_pub, statuses = _learner_probe(rclpy_context)
         with Spinner(rclpy_context, probe):
             world_pub.publish(convert.world_to_msg(world))
             assert statuses.wait(20.0, lambda s: s.world_id == world.world_id) is not None
