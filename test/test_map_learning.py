@@ -42,6 +42,16 @@ def world():
     return quantised(generate_map(20, 20, seed=4, kind="rooms", resolution=0.5))
 
 
+def learner_on(world) -> OnlineLearner:
+    """A learner that has received the world's map and layers."""
+    core = learner()
+    grid, layers = map_messages(world)
+    core.receive_map(grid)
+    for name in LAYERS:
+        core.receive_layer(name, layers[name])
+    return core
+
+
 def learner() -> OnlineLearner:
     return OnlineLearner(algorithm="lirl", options={"scheme": "single"},
                          map_spec=MapSpec(LAYERS))
@@ -122,11 +132,7 @@ def test_bad_map_inputs_are_refused_with_a_reason_and_counted(world):
 
 
 def test_a_long_drive_is_cut_where_it_leaves_the_map(world):
-    core = learner()
-    grid, layers = map_messages(world)
-    core.receive_map(grid)
-    for name in LAYERS:
-        core.receive_layer(name, layers[name])
+    core = learner_on(world)
     free = np.flatnonzero(~world.blocked)
     xy = world.geometry.cell_centres(free[:1])
     row = int(free[0] // world.geometry.width)
@@ -141,11 +147,7 @@ def test_a_long_drive_is_cut_where_it_leaves_the_map(world):
 
 
 def test_a_layer_of_a_new_size_before_its_map_is_kept(world):
-    core = learner()
-    grid, layers = map_messages(world)
-    core.receive_map(grid)
-    for name in LAYERS:
-        core.receive_layer(name, layers[name])
+    core = learner_on(world)
     bigger = quantised(generate_map(24, 24, seed=4, kind="rooms", resolution=0.5))
     big_grid, big_layers = map_messages(bigger)
     for name in LAYERS:  # the layers of the new map overtake it
