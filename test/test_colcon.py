@@ -1,8 +1,8 @@
 """lirl_ros and lirl_interfaces build with colcon in a workspace, and the nodes run from it.
 
-A copy of the repository's tracked files goes to <tmp>/ws/src/lirl_ros, the layout of a ROS
-workspace, and the venv's colcon (colcon-core, colcon-ros from requirements.lock) builds it
-as README shows (docs/colcon.md says why each step is as it is):
+A copy of the repository's files (git's view: tracked and untracked, not ignored) goes to
+<tmp>/ws/src/lirl_ros, the layout of a ROS workspace, and the venv's colcon (colcon-core,
+colcon-ros from requirements.lock) builds it as README shows (docs/colcon.md says why each step is as it is):
 
 * ``colcon build --symlink-install --base-paths src/lirl_ros src/lirl_ros/msg_defs``: both
   packages, lirl_ros through ``setup.py develop`` (which setuptools >= 80 no longer has);
@@ -66,9 +66,12 @@ def build_env() -> dict[str, str]:
 
 
 def copy_repository(dest: Path) -> None:
-    """The repository's tracked files (as they are in the work tree) under dest."""
+    """The repository's files as git sees them (tracked and untracked, not ignored) under dest."""
     listed = subprocess.run(
-        ["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True
+        ["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
+        cwd=ROOT,
+        capture_output=True,
+        check=True,
     ).stdout
     for name in filter(None, listed.decode().split("\0")):
         source = ROOT / name
