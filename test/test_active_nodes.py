@@ -106,3 +106,45 @@ def test_a_recorded_active_session_replays_offline_to_the_same_reward(tmp_path, 
                                                   warm_start=False, refit_every=0))
     assert replayed.accepted == 40
     assert replayed.reward.tobytes() == result.reward.tobytes()
+
+
+def test_the_map_driver_answers_requests_with_path_demonstrations(rclpy_context):
+    """A driver with follow_requests starts its drives at a requested cell of its map and
+    names the request; a request for another world is not followed."""
+    from lirl_interfaces.msg import PathDemonstration
+
+    from lirl_ros.core.mapworld import positions_to_cells
+    from lirl_ros.nodes.driver import Driver
+    from lirl_ros.nodes.map_sim import MapSim
+
+    ctx = rclpy_context
+    sim = MapSim(context=ctx, parameter_overrides=_params(width=16, height=16, seed=3))
+    driver = Driver("good", 1.0, context=ctx, parameter_overrides=_params(
+        rate=20.0, count=30, seed=1, follow_requests=True, mode="path_demonstration",
+        noise=0.0))
+    driver.stop()
+    probe = rclpy.create_node("probe", context=ctx)
+    requests = probe.create_publisher(DemonstrationRequest, qos.REQUESTS_TOPIC, qos.LATCHED)
+    drives = Collector(probe, PathDemonstration, qos.PATH_DEMONSTRATIONS_TOPIC,
+                       qos.DEMONSTRATIONS_SUBSCRIBER)
+    world = sim.world
+    free = np.flatnonzero(~world.blocked)
+    cells = [int(free[5]), int(free[-5])]
+    with Spinner(ctx, sim, driver, probe, threads=2):
+        assert wait_for(lambda: driver.world_id == world.world_id, 15.0)
+        stranger = DemonstrationRequest(world_id="another world", request_id="r0",
+                                        start_cells=cells)
+        requests.publish(stranger)
+        request = DemonstrationRequest(world_id=world.world_id, request_id="r1",
+                                       start_cells=cells)
+        request.header.frame_id = "map"
+        requests.publish(request)
+        assert wait_for(lambda: driver.requests.request_id == "r1", 10.0)
+        driver.start()
+        assert wait_for(lambda: len(drives) >= 6, 20.0), len(drives)
+    answered = [m for m in drives.messages if m.request_id == "r1"]
+    assert answered and not any(m.request_id == "r0" for m in drives.messages)
+    for msg in answered:
+        first = msg.path.poses[0].pose.position
+        cell = positions_to_cells(world.geometry, np.array([[first.x, first.y]]))[0]
+        assert int(cell) in cells, (cell, cells)
