@@ -413,15 +413,10 @@ class LIRLObjective:
         distinct_inducing = self.distinct_features[self.inducing_distinct]
         base_rd = kernel(self.distinct_features, distinct_inducing)  # distinct rows and columns
         base_ru = base_rd[:, self.inducing_column]
-        base_uu = base_ru[self.inducing_rows]
-        np.fill_diagonal(base_uu, kernel.beta)
-        k_uu = self.uu_correlation * base_uu
-        chol, _ = robust_cholesky(k_uu)
-        k_inv, k_inv_cubed = inverse_powers(chol)
-        alpha = k_inv @ u
+        chol, k_inv, k_inv_cubed, alpha, scaled_alpha = self._inducing_terms(
+            base_ru[self.inducing_rows], kernel, u)
 
         # IRL likelihood of every proficiency group, r_i = K_ru diag(d_i) alpha.
-        scaled_alpha = self.group_correlation * alpha  # (groups, m)
         rewards = (base_ru @ scaled_alpha.T)[self.feature_group]  # (S, groups)
         likelihood, distinct_gradients = self._likelihood(rewards)  # (distinct rows, groups)
         leverage_terms = base_ru.T @ distinct_gradients  # (m, groups): d J / d group scale
@@ -451,6 +446,17 @@ class LIRLObjective:
         grad_theta[1:] -= lambdas / (lambdas + 1.0)
         parts = {"likelihood": likelihood, "gp": float(gp), "prior": prior}
         return float(objective), np.concatenate([grad_u, grad_theta]), parts
+
+    def _inducing_terms(
+        self, base_uu: np.ndarray, kernel: SquaredExponentialARD, u: np.ndarray
+    ) -> tuple[np.ndarray, ...]:
+        """What both evaluation paths need of K_uu: its Cholesky factor, K^-1, K^-3, alpha =
+        K^-1 u and alpha scaled by each group's leverage correlation ((groups, m))."""
+        np.fill_diagonal(base_uu, kernel.beta)
+        chol, _ = robust_cholesky(self.uu_correlation * base_uu)
+        k_inv, k_inv_cubed = inverse_powers(chol)
+        alpha = k_inv @ u
+        return chol, k_inv, k_inv_cubed, alpha, self.group_correlation * alpha
 
     def _row_blocks(self) -> list[slice]:
         """Slices of the distinct rows, each at most _DENSE_ENTRIES kernel entries."""
@@ -482,13 +488,8 @@ class LIRLObjective:
         y = x[self.inducing_distinct]
         fold, columns = self._inducing_fold, self.inducing_column
         base_yy = kernel(y, y)  # all entries noised, as K_ru's rows at the inducing rows
-        base_uu = base_yy[np.ix_(columns, columns)]
-        np.fill_diagonal(base_uu, kernel.beta)
-        k_uu = self.uu_correlation * base_uu
-        chol, _ = robust_cholesky(k_uu)
-        k_inv, k_inv_cubed = inverse_powers(chol)
-        alpha = k_inv @ u
-        scaled_alpha = self.group_correlation * alpha  # (groups, m)
+        chol, k_inv, k_inv_cubed, alpha, scaled_alpha = self._inducing_terms(
+            base_yy[np.ix_(columns, columns)], kernel, u)
         folded_alpha = np.asarray(fold @ scaled_alpha.T)  # (distinct inducing, groups)
         blocks = self._row_blocks()
         distinct_rewards = np.concatenate([kernel(x[b], y) @ folded_alpha for b in blocks])
