@@ -212,3 +212,9 @@ def test_recorder_and_replay_refuse_bad_ros_args_and_outputs(files):
         assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
     result = node("recorder", "-p", f"output:={files['world'] / 'bag'}")
     assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+
+
+def test_generated_map_size_is_bounded(files, capsys):
+    code, err = cli(capsys, "world", "mapgen", "--width", "100000", "--height", "100000",
+                    "--out", files["root"] / "huge.npz")
+    assert code == 2 and "larger than any receiver takes" in err

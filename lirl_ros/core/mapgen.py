@@ -16,6 +16,7 @@ import numpy as np
 from scipy import ndimage
 
 from .mapworld import DEFAULT_DISTANCE_BINS, MapWorld, obstacle_distance
+from .messages import MAX_GRID_CELLS
 from .world import GridGeometry
 
 __all__ = ["MAP_KINDS", "generate_map", "map_true_reward"]
@@ -47,6 +48,9 @@ def generate_map(
         raise ValueError(f"kind must be one of {MAP_KINDS}, got {kind!r}")
     if width < 8 or height < 8:
         raise ValueError(f"a generated map needs at least 8x8 cells, got {width}x{height}")
+    if width * height > MAX_GRID_CELLS:
+        raise ValueError(f"a generated map of {width}x{height} cells is larger than any receiver "
+                         f"takes ({MAX_GRID_CELLS} cells)")
     rng = np.random.default_rng(seed)
     roughness = _smooth_field(rng, height, width, max(1.5, min(width, height) / 8))
     if kind == "rooms":
