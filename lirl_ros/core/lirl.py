@@ -213,7 +213,7 @@ def pivoted_cholesky(
     picked: list[int] = []
     for j in range(limit):
         pivot = j if j < forced else int(np.argmax(residual))
-        if j >= forced and residual[pivot] <= tolerance * kernel.beta:
+        if j >= max(forced, 1) and residual[pivot] <= tolerance * kernel.beta:  # one at least
             break
         column = kernel(rows, rows[pivot : pivot + 1])[:, 0] - factor[:j].T @ factor[:j, pivot]
         factor[j] = column / np.sqrt(max(residual[pivot], 1e-300))
@@ -620,8 +620,8 @@ def _fit_lirl(
         )
     if not isinstance(inducing_budget, int | np.integer) or inducing_budget < 1:
         raise ValueError(f"inducing_budget must be a whole number >= 1, got {inducing_budget!r}")
-    if not 0.0 <= inducing_tolerance < 1.0:
-        raise ValueError(f"inducing_tolerance must lie in [0, 1), got {inducing_tolerance!r}")
+    if not 0.0 < inducing_tolerance <= 1.0:  # as OPTIONS says (checked there for callers)
+        raise ValueError(f"inducing_tolerance must lie in (0, 1], got {inducing_tolerance!r}")
     rng = np.random.default_rng(problem.seed)
     previous = init.model if init is not None and isinstance(init.model, LIRLModel) else None
     if previous is not None and previous.inducing_features.shape[1] != features.shape[1]:

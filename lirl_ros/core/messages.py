@@ -38,8 +38,8 @@ __all__ = [
     "world_from_msg",
 ]
 
-#: Largest map a receiver takes unless told otherwise (cells): 1000 x 1000 builds in seconds;
-#: its MDP alone is about 0.4 GB.
+#: Largest map a receiver takes unless told otherwise, in cells (docs/architecture.md, "Input
+#: limits").
 MAX_GRID_CELLS = 1_000_000
 #: Largest objectworld side a receiver takes unless told otherwise (objectworld_sim's limit).
 MAX_OBJECTWORLD_SIZE = 128
@@ -180,15 +180,15 @@ def grid_from_msg(msg: Any, max_cells: int = MAX_GRID_CELLS) -> ReceivedGrid:
         values = np.frombuffer(data, dtype=np.int8) if len(data) else np.zeros(0, np.int8)
     elif isinstance(data, (bytes, bytearray, memoryview)):
         values = np.frombuffer(data, dtype=np.int8)
-    else:
-        values = np.asarray(data).astype(np.int8)
+    else:  # checked before the cast, which would wrap 255 to -1
+        values = np.asarray(data)
     if values.shape != (geometry.n_cells,):
         raise ValueError(
             f"occupancy grid has {values.size} cells for {geometry.width}x{geometry.height}"
         )
     if values.size and (values.min() < -1 or values.max() > 100):
         raise ValueError("occupancy values must lie in -1..100")
-    return ReceivedGrid(geometry, values, str(msg.header.frame_id))
+    return ReceivedGrid(geometry, values.astype(np.int8, copy=False), str(msg.header.frame_id))
 
 
 def path_from_msg(msg: Any) -> ReceivedPath:

@@ -292,7 +292,8 @@ class OnlineLearner:
             self.path_cuts.update(conversion.cuts)
         rejection = None
         for states, actions in conversion.demonstrations:
-            rejection = self.add(states, actions, proficiency, None) or rejection
+            rejection = self.add(states, actions, proficiency, None,
+                                 demonstrator=demonstrator_id) or rejection
         if not conversion.demonstrations:
             reasons = ", ".join(f"{n} {r}" for r, n in sorted(conversion.cuts.items()))
             with self._lock:
@@ -372,13 +373,16 @@ class OnlineLearner:
 
     def add(
         self, states: Any, actions: Any, proficiency: float, world_id: str | None = None,
-        key: tuple[str, int] | None = None,
+        key: tuple[str, int] | None = None, demonstrator: str | None = None,
     ) -> Rejection | None:
         """Validate and fold in one demonstration; a Rejection says why it was refused.
 
         key (demonstrator id, sequence) names it: a valid one whose key was seen in this world
-        is a duplicate, rejected and counted.
+        is a duplicate, rejected and counted. demonstrator names who gave it where no key does
+        (the pieces of one drive): estimate_proficiency groups by it.
         """
+        if demonstrator is None and key is not None:
+            demonstrator = key[0]
         with self._lock:
             if self.world is None or self.counts is None:
                 return self._reject("no world: demonstration arrived before any world")
@@ -402,7 +406,7 @@ class OnlineLearner:
             if not unlabelled:
                 proficiency = self.quantise_proficiency(proficiency)
             if self.estimating:  # a group per demonstrator: bound their number
-                who = key[0] if key is not None else f"label {proficiency:g}"
+                who = demonstrator if demonstrator is not None else f"label {proficiency:g}"
                 if (who not in self._demonstrators
                         and len(self._demonstrators) >= self.max_proficiency_groups):
                     return self._reject(
@@ -432,7 +436,7 @@ class OnlineLearner:
                 )
             if states.dtype.kind not in "iu" or actions.dtype.kind not in "iu":
                 return self._reject("bad indices: states and actions must be integers")
-            demonstrator = key[0] if self.estimating and key is not None else None
+            demonstrator = demonstrator if self.estimating else None
             try:
                 demo = (Demonstration.unlabelled(states, actions, demonstrator) if unlabelled
                         else Demonstration(states, actions, proficiency, demonstrator))
@@ -446,7 +450,8 @@ class OnlineLearner:
                                     "already")
             self.counts.add(demo)
             if self.estimating:
-                self._demonstrators.add(key[0] if key is not None else f"label {proficiency:g}")
+                self._demonstrators.add(demonstrator if demonstrator is not None
+                                        else f"label {proficiency:g}")
             if key is not None:
                 self._seen.add(key)
             self.accepted_since_fit += 1
@@ -507,6 +512,17 @@ class OnlineLearner:
     def n_pending(self) -> int:
         """Demonstrations held until the first world arrives."""
         return len(self._pending)
+
+    def fitted_state(self) -> dict[str, Any]:
+        """World, reward, variance, last fit, history and counts taken together under the
+        lock, so what is saved belongs to one refit (core.storage.save_learner)."""
+        with self._lock:
+            levels = (np.zeros(0), np.zeros(0, dtype=np.int64)) if self.counts is None else (
+                self.counts.proficiencies, self.counts.n_demonstrations)
+            return {"world": self.world, "world_id": self.world_id, "frame_id": self.frame_id,
+                    "reward": self.reward, "variance": self.variance, "last_fit": self.last_fit,
+                    "history": list(self.history), "proficiencies": levels[0],
+                    "counts": np.asarray(levels[1]), "rejected": dict(self.rejected)}
 
     def proficiency_estimates(self) -> dict[str, dict[str, Any]]:
         """The last fit's estimated proficiency per demonstrator (given label, estimate, std,

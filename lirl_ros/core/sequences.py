@@ -1,7 +1,7 @@
 """Which (demonstrator, sequence) pairs were received: the learner's duplicate check.
 
 Demonstrators number their demonstrations 0, 1, 2, ...; a set of every pair grows with the
-stream (10,000 demonstrations retained ~1 MB in the learner). Kept as disjoint runs of
+stream (test/test_nodes_load.py holds the learner's memory flat). Kept as disjoint runs of
 sequences per demonstrator instead, memory grows with the gaps, not the count: one run per
 demonstrator that sends in order.
 """

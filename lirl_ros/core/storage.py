@@ -88,11 +88,12 @@ def save_learner(learner: OnlineLearner, path: str | Path) -> list[Path]:
         raise ValueError("give a directory to save into")
     if directory.exists() and (not directory.is_dir() or any(directory.iterdir())):
         raise ValueError(f"{directory} exists and is not an empty directory; nothing written")
-    world, reward, variance = learner.world, learner.reward, learner.variance
+    state = learner.fitted_state()  # one consistent copy: a refit may finish meanwhile
+    world, reward, variance, last_fit = (state["world"], state["reward"], state["variance"],
+                                         state["last_fit"])
     if world is None or reward is None:
         raise ValueError("no reward yet: the learner has not fitted")
-    history = list(learner.history)
-    last = next((r for r in reversed(history) if r.ok), None)
+    last = next((r for r in reversed(state["history"]) if r.ok), None)
     directory.mkdir(parents=True, exist_ok=True)
     written = [directory / "reward.npy"]
     np.save(written[0], np.asarray(reward, dtype=np.float64))
@@ -101,19 +102,18 @@ def save_learner(learner: OnlineLearner, path: str | Path) -> list[Path]:
         np.save(written[-1], np.asarray(variance, dtype=np.float64))
     written.append(directory / "world.npz")
     lio.save_world(written[-1], lio.world_arrays(world))
-    last_fit = learner.last_fit
     if last_fit is not None and save_fit(last_fit, directory / "model.npz"):
         written.append(directory / "model.npz")
-    proficiencies, counts = learner.demonstrations_by_proficiency()
+    proficiencies, counts = state["proficiencies"], state["counts"]
     summary = {
-        "world_id": learner.world_id,
-        "frame_id": learner.frame_id,
+        "world_id": state["world_id"],
+        "frame_id": state["frame_id"],
         "algorithm": learner.algorithm,
         "options": learner.options,
-        "demonstrations": int(learner.n_demonstrations),
+        "demonstrations": int(counts.sum()),
         "demonstrations_by_proficiency": {f"{p:g}": int(n) for p, n in zip(proficiencies,
                                                                             counts)},
-        "rejected": dict(learner.rejected),
+        "rejected": state["rejected"],
         "last_refit": None if last is None else {
             "demonstrations": last.n_demonstrations, "seconds": last.seconds,
             "iterations": last.iterations, "objective": _finite(last.objective),

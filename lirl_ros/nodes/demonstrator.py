@@ -186,7 +186,8 @@ class Demonstrator(Paced):
         if self.world is None or self.finished:
             return
         request_id = ""
-        answer = self.requests.next_start(self.world_id) if self._param("follow_requests") else None
+        answer = (self.requests.next_start(self.world_id, self.world.n_states)
+                  if self._param("follow_requests") else None)
         if answer is None:
             demo = self._next()
         else:
@@ -240,10 +241,14 @@ class RequestFollower:
             self.received += 1
         return ""
 
-    def next_start(self, world_id: str) -> tuple[str, int] | None:
-        """(request id, start cell) for the next demonstration in world_id, or None."""
+    def next_start(self, world_id: str, n_states: int) -> tuple[str, int] | None:
+        """(request id, start cell) for the next demonstration in world_id, or None. A request
+        whose cells do not fit this world (it came before the world) is dropped here."""
         with self._lock:
             if not self.cells.size or self.world_id != world_id:
+                return None
+            if self.cells.min() < 0 or self.cells.max() >= n_states:
+                self.cells = np.zeros(0, dtype=np.int64)
                 return None
             cell = int(self.cells[self.answered % len(self.cells)])
             self.answered += 1

@@ -208,6 +208,9 @@ class Driver(Paced):
         except (ValueError, TypeError) as error:
             self.get_logger().error(f"ignoring unusable true reward: {error}")
             return
+        if not np.all(np.isfinite(received.reward)):
+            self.get_logger().error("ignoring a true reward with non-finite values")
+            return
         with self._lock:
             self._truths[received.world_id] = received.reward
             while len(self._truths) > 4:  # a truth waits for its map; old ones go
@@ -282,7 +285,7 @@ class Driver(Paced):
         """The next drive as a stamped nav_msgs/Path in the map's frame (from a requested
         start with follow_requests and a request for this map)."""
         world = self.world
-        answer = (self.requests.next_start(self.world_id)
+        answer = (self.requests.next_start(self.world_id, world.n_states)
                   if value(self, "follow_requests") else None)
         self._request_id = ""
         if answer is None or world.blocked is not None and world.blocked[answer[1]]:

@@ -65,6 +65,7 @@ from lirl_interfaces.msg import ObjectWorld as ObjectWorldMsg
 from lirl_interfaces.srv import SaveReward
 from nav_msgs.msg import OccupancyGrid, Path
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
@@ -120,7 +121,7 @@ class Learner(Node):
                 "(0 = never)", low=0.0, high=1e6)
         declare(self, "min_demonstrations", 1, "no fit before this many accepted demonstrations",
                 low=1, high=INT32_MAX)
-        declare(self, "status_period", 1.0, "seconds between periodic /lirl/status messages",
+        declare(self, "status_period", 1.0, "seconds between periodic lirl/status messages",
                 low=0.01, high=3600.0)
         declare(self, "shutdown_timeout", 10.0, "seconds destroy_node waits for a running fit "
                 "to finish", low=0.0, high=3600.0)
@@ -207,7 +208,9 @@ class Learner(Node):
         else:
             self._subscribe_map_inputs(map_spec)
         self.create_service(Trigger, "~/reset", self._on_reset)
-        self.create_service(Trigger, "~/refit", self._on_refit)
+        # Its own group: waiting for the fit must not hold up the inputs (multithreaded spin).
+        self.create_service(Trigger, "~/refit", self._on_refit,
+                            callback_group=MutuallyExclusiveCallbackGroup())
         self.create_service(SaveReward, "~/save", self._on_save)
         self._status_timer = self.create_timer(self._status_period, self.publish_status)
         self.add_on_set_parameters_callback(self._check_parameters)
@@ -295,6 +298,7 @@ class Learner(Node):
         self._active = bool(value(self, "active_requests"))
         self._requests_per_refit = int(value(self, "requests_per_refit"))
         self._request_spread = int(value(self, "request_spread"))
+        self._request_policy = str(value(self, "request_policy"))  # read-only: the worker's copy
         self._request_horizon = int(value(self, "request_horizon"))
         self._request_proficiency = float(value(self, "request_proficiency"))
 
@@ -423,7 +427,8 @@ class Learner(Node):
     def wait_for_refit(self, ticket: int, timeout: float | None = None) -> bool:
         """Wait until the refit asked for with `ticket` (or a later one) has finished."""
         with self._done:
-            return self._done.wait_for(lambda: self._completed >= ticket, timeout)
+            return self._done.wait_for(
+                lambda: self._completed >= ticket or self._stop.is_set(), timeout)
 
     def _can_fit(self) -> bool:
         return self.core.world is not None and (
@@ -528,7 +533,7 @@ class Learner(Node):
         try:
             plan = plan_requests(
                 world, core.reward, core.variance, self._requests_per_refit,
-                str(value(self, "request_policy")), spread=self._request_spread,
+                self._request_policy, spread=self._request_spread,
                 proficiency=1.0 if math.isnan(asked) else asked,
                 horizon=self._request_horizon, seed=core.seed + len(self.requests),
             )
@@ -635,4 +640,4 @@ class Learner(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(Learner, args)
+    return run_node(Learner, args, multithreaded=True)  # ~/refit waits beside the inputs

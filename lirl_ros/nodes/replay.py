@@ -92,7 +92,7 @@ def _lacks_request_id(msgtype: str, raw: bytes) -> bool:
     return False
 #: Shortest wait for acknowledgements that can tell loss from slowness: Fast DDS's reliable
 #: writers announce their last samples in a heartbeat every 3 s, and subscribers acknowledge
-#: them only then (docs/bags.md: 3.0 s measured for the sample into a learner).
+#: them only then (measured: docs/bags.md).
 ACK_FLOOR = 3.5
 
 

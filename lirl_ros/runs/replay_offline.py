@@ -40,7 +40,7 @@ from lirl_ros.core import evd
 from lirl_ros.core.mapinput import MapSpec
 from lirl_ros.core.online import OnlineLearner, RefitReport
 from lirl_ros.core.world import start_distribution
-from lirl_ros.nodes.qos import TRUE_REWARD_TOPIC
+from lirl_ros.nodes.qos import MAP_TRUE_REWARD_TOPIC, TRUE_REWARD_TOPIC
 from lirl_ros.runs.outputs import format_number, write_json
 
 __all__ = [
@@ -54,6 +54,9 @@ __all__ = [
     "write_plot",
 ]
 
+#: Topics whose RewardGrids are the truth (as bags name them in the root namespace), besides
+#: any RewardGrid whose source is "true".
+TRUE_REWARD_TOPICS = (TRUE_REWARD_TOPIC, MAP_TRUE_REWARD_TOPIC)
 CSV_COLUMNS = [
     "world_id", "demonstrations", "evd", "evd_soft", "ok", "fit_seconds", "iterations",
     "objective", "converged", "message",
@@ -167,7 +170,8 @@ class OfflineResult:
 
 
 def _is_truth(topic: str, msg: Any) -> bool:
-    return topic == TRUE_REWARD_TOPIC or str(getattr(msg, "source", "")) == "true"
+    return (topic in TRUE_REWARD_TOPICS or topic.lstrip("/") in TRUE_REWARD_TOPICS
+            or str(getattr(msg, "source", "")) == "true")
 
 
 class ReplayLoop:

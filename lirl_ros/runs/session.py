@@ -431,7 +431,8 @@ class Session:
                 driver.stop()  # run() starts them once the learner has the map
                 self.demonstrators.append(driver)
         self.learner = Learner(context=ctx, parameter_overrides=[
-            Parameter("algorithm", value=c.algorithm), Parameter("options", value=c.options),
+            Parameter("algorithm", value=c.algorithm),
+            Parameter("options", value=c.learner_options()),
             Parameter("seed", value=c.seed), Parameter("refit_every_n", value=c.refit_every_n),
             Parameter("refit_period", value=float(c.refit_period)),
             Parameter("world_source", value="map"),
