@@ -194,3 +194,27 @@ def test_with_estimate_proficiency_labels_may_be_missing_and_demonstrators_are_b
     estimates = learner.proficiency_estimates()
     assert set(estimates) == {"alice", "bob", "carol"}
     assert estimates["carol"]["given"] is None and estimates["alice"]["given"] == 1.0
+
+
+def test_occupancy_values_out_of_range_are_refused_before_any_cast() -> None:
+    from lirl_ros.core import messages
+
+    origin = SimpleNamespace(position=SimpleNamespace(x=0.0, y=0.0),
+                             orientation=SimpleNamespace(x=0.0, y=0.0, z=0.0, w=1.0))
+    info = SimpleNamespace(width=2, height=1, resolution=1.0, origin=origin)
+    with pytest.raises(ValueError, match="-1..100"):  # 255 and 356 would wrap to -1 and 100
+        messages.grid_from_msg(SimpleNamespace(info=info, data=[255, 356],
+                                               header=SimpleNamespace(frame_id="map")))
+
+
+def test_a_request_naming_cells_past_the_world_is_dropped_not_followed() -> None:
+    pytest.importorskip("rclpy")
+    from lirl_ros.nodes.demonstrator import RequestFollower
+
+    follower = RequestFollower()
+    request = SimpleNamespace(world_id="w", request_id="r", start_cells=[3, 999],
+                              scores=[1.0, 0.5], proficiency=float("nan"),
+                              header=SimpleNamespace(frame_id="map"))
+    assert follower.receive(request, "", None) == ""  # before any world: not checkable
+    assert follower.next_start("w", 64) is None  # 999 is outside a 64-cell world
+    assert follower.next_start("w", 64) is None
