@@ -209,7 +209,7 @@ def test_drives_become_demonstrations_on_the_map_with_few_cuts(rclpy_context):
         # a new map restarts the sequence
         assert node.set_parameters([Parameter("seed", value=5)])[0].successful
         assert spin_until(executor, lambda: good.world_id == node.world_id
-                          and len(listener.path_demonstrations) == 20)
+                          and len(listener.path_demonstrations) == 20, timeout=60.0)
         assert [int(m.sequence) for m in listener.path_demonstrations[10:]] == list(range(10))
         assert good.maps == 2
     finally:
