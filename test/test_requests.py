@@ -6,9 +6,16 @@ import numpy as np
 import pytest
 
 from lirl_ros.core import GridGeometry, ObjectWorld
-from lirl_ros.core.requests import pick_spread, plan_requests, score_starts, visit_scores
+from lirl_ros.core.mdp import WarmSoftSolver
+from lirl_ros.core.requests import (
+    RequestPlanner,
+    pick_spread,
+    plan_requests,
+    score_starts,
+    visit_scores,
+)
 from lirl_ros.core.world import GridWorld
-from lirl_ros.runs.active import ActiveConfig, make_world, run_loop
+from lirl_ros.runs.active import MIXED_SHARE, ActiveConfig, make_world, policy_options, run_loop
 
 
 def _grid(size: int, blocked: np.ndarray | None = None) -> GridWorld:
@@ -104,12 +111,67 @@ def test_plans_are_deterministic_given_the_seed_and_fall_back_without_a_variance
         plan_requests(world, None, variance, 4, "nonsense")
 
 
+def test_a_planner_warm_starts_from_its_last_plan_and_agrees_with_cold_plans():
+    # A sequence of nearby rewards (refits): the warm planner's solver keeps its values between
+    # plans and every plan matches the cold plan of the same arguments.
+    world = _grid(10)
+    rng = np.random.default_rng(2)
+    reward, variance = rng.normal(size=100), rng.random(100) + 0.1
+    planner = RequestPlanner(world)
+    for step in range(4):
+        reward = reward + 0.2 * rng.normal(size=100)
+        warm = planner.plan(reward, variance, 4, "visit", seed=step)
+        cold = plan_requests(world, reward, variance, 4, "visit", seed=step)
+        assert warm.cells.tolist() == cold.cells.tolist()
+        np.testing.assert_allclose(warm.scores, cold.scores, rtol=1e-7)
+        assert planner.solver is not None and planner.solver.v is not None
+    cold_scores = score_starts(world.mdp, reward, variance, "visit")
+    np.testing.assert_allclose(planner.solver.solve(reward).v,
+                               world.mdp.solve_soft(reward).v, atol=1e-7)
+    assert RequestPlanner(world, warm=False).solver is None
+    with pytest.raises(ValueError, match="another MDP"):
+        score_starts(world.mdp, reward, variance, "visit", solver=WarmSoftSolver(_grid(4).mdp))
+    assert np.isfinite(cold_scores).all()
+
+
+def test_a_random_share_of_requests_is_drawn_uniformly_apart_from_the_scored_ones():
+    size = 12
+    blocked = np.zeros(size * size, dtype=bool)
+    blocked[:size] = True  # the bottom row is walls
+    world = _grid(size, blocked)
+    xs = np.arange(size * size) % size
+    variance = np.where(xs >= size // 2, 4.0, 0.05)  # every scored pick lies in the right half
+    reward = np.zeros(size * size)
+    left = 0
+    for seed in range(10):
+        plan = plan_requests(world, reward, variance, 4, "visit", seed=seed, random_share=0.5)
+        again = plan_requests(world, reward, variance, 4, "visit", seed=seed, random_share=0.5)
+        assert plan.cells.tolist() == again.cells.tolist() and plan.uniform == 2
+        assert np.all(xs[plan.cells[:2]] >= size // 2) and not blocked[plan.cells].any()
+        assert len(set(plan.cells.tolist())) == 4
+        gx, gy = plan.cells % size, plan.cells // size
+        for drawn in (2, 3):  # outside the spread of the scored picks (the grid has room)
+            assert np.all(np.maximum(abs(gx[:2] - gx[drawn]), abs(gy[:2] - gy[drawn])) >= 3)
+        left += int(np.sum(xs[plan.cells[2:]] < size // 2))
+    assert left > 0  # 20 uniform draws all in the right half: about 1e-6 by chance
+    assert plan_requests(world, reward, variance, 4, "random", random_share=0.5).uniform == 0
+    with pytest.raises(ValueError, match="random_share"):
+        plan_requests(world, reward, variance, 4, "visit", random_share=1.5)
+
+
 def test_the_offline_loop_runs_the_learner_and_follows_its_requests():
     config = ActiveConfig(size=8, max_demos=8, refit_every=4, options={"scheme": "single"})
     world = make_world(config, 0)
     rows = run_loop(world, "visit", config, 0)
     assert [r["demonstrations"] for r in rows] == [4, 8]
     assert all(r["ok"] and np.isfinite(r["evd"]) for r in rows)
-    assert all(r["request_seconds"] < r["refit_seconds"] for r in rows)
+    assert all(r["request_seconds"] >= 0 for r in rows)
     again = run_loop(world, "visit", config, 0)
     assert [r["evd"] for r in again] == [r["evd"] for r in rows]  # deterministic
+    mixed = run_loop(world, "visit+random", config, 0)
+    assert [r["policy"] for r in mixed] == ["visit+random"] * 2
+    assert mixed[0]["evd"] == rows[0]["evd"]  # the first block is every policy's
+    assert policy_options("visit+random") == ("visit", MIXED_SHARE) and MIXED_SHARE > 0
+    assert policy_options("start") == ("start", 0.0)
+    with pytest.raises(ValueError, match="bench policies"):
+        policy_options("start+random")

@@ -64,8 +64,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     active.add_argument("--size", type=int, default=32)
     active.add_argument("--map-kind", default="rooms")
     active.add_argument("--runs", type=int, default=16, help="worlds (seeds 0..runs-1)")
-    active.add_argument("--policies", default="visit,random",
-                        help="comma-separated request policies: visit, start, random")
+    active.add_argument("--policies", default="visit,start,random",
+                        help="comma-separated request policies: visit, start, random, "
+                             "visit+random (visit with half its requests uniform)")
     active.add_argument("--negative-fraction", type=float, default=0.3)
     active.add_argument("--length", type=int, default=None,
                         help="steps per demonstration (default 8; 40 on a map)")
@@ -162,12 +163,12 @@ def cmd_table2(args: argparse.Namespace) -> int:
 
 
 def cmd_active(args: argparse.Namespace) -> int:
-    from lirl_ros.core.requests import POLICIES
     from lirl_ros.runs import active
 
     policies = [p.strip() for p in args.policies.split(",") if p.strip()]
-    if not policies or any(p not in POLICIES for p in policies):
-        raise CommandError(f"--policies takes {', '.join(POLICIES)}, got {args.policies!r}")
+    if not policies or any(p not in active.BENCH_POLICIES for p in policies):
+        raise CommandError(f"--policies takes {', '.join(active.BENCH_POLICIES)}, "
+                           f"got {args.policies!r}")
     if min(args.runs, args.refit_every, args.max_demos, args.workers) <= 0:
         raise CommandError("--runs, --refit-every, --max-demos and --workers must be positive")
     if not 0.0 <= args.negative_fraction < 1.0:

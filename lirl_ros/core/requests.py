@@ -27,10 +27,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from .demos import proficiency_reward_scale
-from .mdp import MDP
+from .mdp import MDP, WarmSoftSolver
 from .world import GridGeometry, World
 
-__all__ = ["POLICIES", "RequestPlan", "pick_spread", "plan_requests", "score_starts"]
+__all__ = ["POLICIES", "RequestPlan", "RequestPlanner", "pick_spread", "plan_requests",
+           "score_starts", "visit_scores"]
 
 #: Request policies: variance along the visits, variance at the start, uniform random.
 POLICIES = ("visit", "start", "random")
@@ -40,7 +41,8 @@ DEFAULT_SPREAD = 3
 
 @dataclass(frozen=True)
 class RequestPlan:
-    """Requested start cells (best first), their scores and the policy that chose them."""
+    """Requested start cells (the policy's best first, then any uniform draws), their scores
+    under the policy and the policy that chose them."""
 
     cells: np.ndarray
     scores: np.ndarray
@@ -48,6 +50,8 @@ class RequestPlan:
     proficiency: float = 1.0
     #: Why the plan fell back to another policy ("" when it did not).
     note: str = ""
+    #: How many of the cells (the last ones) were drawn uniformly (random_share).
+    uniform: int = 0
 
     def __len__(self) -> int:
         return len(self.cells)
@@ -73,10 +77,12 @@ def score_starts(
     horizon: int = 0,
     rng: np.random.Generator | int | None = 0,
     tol: float = 1e-8,
+    solver: WarmSoftSolver | None = None,
 ) -> np.ndarray:
     """(S,) scores of every start state under `policy`; blocked states score -inf.
 
     "visit" needs the reward and variance, "start" the variance; ValueError otherwise.
+    `solver` (for this mdp) warm-starts the visit policy's soft solve from its last one.
     """
     if policy not in POLICIES:
         raise ValueError(f"request policy must be one of {POLICIES}, got {policy!r}")
@@ -101,7 +107,13 @@ def score_starts(
             r = np.asarray(reward, dtype=np.float64)
             if r.shape != (n,):
                 raise ValueError(f"reward must be {n} values, got {r.shape}")
-            pi = mdp.solve_soft(float(proficiency_reward_scale(proficiency)) * r, tol=tol).policy
+            scaled = float(proficiency_reward_scale(proficiency)) * r
+            if solver is None:
+                pi = mdp.solve_soft(scaled, tol=tol).policy
+            else:
+                if solver.mdp is not mdp:
+                    raise ValueError("the warm solver belongs to another MDP")
+                pi = solver.solve(scaled).policy
             scores = visit_scores(mdp, pi, var, horizon)
     scores = np.where(free, scores, -np.inf)
     return scores
@@ -154,9 +166,75 @@ def pick_spread(
             near = (np.abs(xs - xs[i]) < spread) & (np.abs(ys - ys[i]) < spread)
             open_ &= ~near
     if len(picked) < k:  # the spread ran out of room: fill with the best remaining cells
-        rest = [i for i in range(len(order)) if i not in set(picked)]
-        picked.extend(rest[: k - len(picked)])
+        left = np.ones(len(order), dtype=bool)
+        left[picked] = False
+        picked.extend(np.flatnonzero(left)[: k - len(picked)].tolist())
     return order[np.array(picked, dtype=np.int64)] if picked else np.zeros(0, np.int64)
+
+
+class RequestPlanner:
+    """Plans for one world, warm-starting each visit solve from the last plan's (see above);
+    with warm=False every plan solves cold (MDP.solve_soft), as plan_requests does."""
+
+    def __init__(self, world: World, warm: bool = True, tol: float = 1e-8) -> None:
+        self.world = world
+        self.tol = tol
+        self.solver = WarmSoftSolver(world.mdp, tol=tol) if warm else None
+
+    def plan(
+        self,
+        reward: np.ndarray | None,
+        variance: np.ndarray | None,
+        k: int,
+        policy: str = "visit",
+        *,
+        spread: int = DEFAULT_SPREAD,
+        proficiency: float = 1.0,
+        horizon: int = 0,
+        seed: int = 0,
+        random_share: float = 0.0,
+    ) -> RequestPlan:
+        """The k requested starts under the current model (reward, variance); the last
+        round(random_share k) of them uniform draws (see above).
+
+        Without a variance (an algorithm that gives none) or a reward (no fit yet) the plan
+        falls back to "random" and says so in ``note``.
+        """
+        if not 0.0 <= random_share <= 1.0:
+            raise ValueError(f"random_share must lie in [0, 1], got {random_share}")
+        world = self.world
+        note = ""
+        if policy != "random" and (variance is None or (policy == "visit" and reward is None)):
+            note = f"{policy!r} needs the model's {'variance' if variance is None else 'reward'}"
+            policy_used = "random"
+        else:
+            policy_used = policy
+        rng = np.random.default_rng(seed)
+        scores = score_starts(world.mdp, reward, variance, policy_used, blocked=world.blocked,
+                              proficiency=proficiency, horizon=horizon, rng=rng,
+                              tol=self.tol, solver=self.solver)
+        uniform = int(round(random_share * k)) if policy_used != "random" else 0
+        cells = pick_spread(scores, world.geometry, k - uniform, spread, rng)
+        if uniform:
+            cells = np.concatenate([cells, _uniform_picks(scores, world.geometry, cells, uniform,
+                                                          spread, rng)])
+        return RequestPlan(cells, scores[cells], policy_used, float(proficiency), note, uniform)
+
+
+def _uniform_picks(
+    scores: np.ndarray, geometry: GridGeometry, taken: np.ndarray, k: int, spread: int,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """k uniform draws among the allowed (finite-score) cells not taken, those outside the
+    spread of `taken` first; the same spread among the draws."""
+    allowed = np.isfinite(scores)
+    allowed[taken] = False
+    xs, ys = np.arange(len(scores)) % geometry.width, np.arange(len(scores)) // geometry.width
+    near = np.zeros(len(scores), dtype=bool)
+    for cell in taken:
+        near |= (np.abs(xs - xs[cell]) < spread) & (np.abs(ys - ys[cell]) < spread)
+    draw = rng.random(len(scores))  # in [0, 1): a cell near a taken one ranks below every other
+    return pick_spread(np.where(allowed, draw - near, -np.inf), geometry, k, spread, rng)
 
 
 def plan_requests(
@@ -170,20 +248,10 @@ def plan_requests(
     proficiency: float = 1.0,
     horizon: int = 0,
     seed: int = 0,
+    random_share: float = 0.0,
 ) -> RequestPlan:
-    """The k requested starts for `world` under the current model (reward, variance).
-
-    Without a variance (an algorithm that gives none) or a reward (no fit yet) the plan falls
-    back to "random" and says so in ``note``.
-    """
-    note = ""
-    if policy != "random" and (variance is None or (policy == "visit" and reward is None)):
-        note = f"{policy!r} needs the model's {'variance' if variance is None else 'reward'}"
-        policy_used = "random"
-    else:
-        policy_used = policy
-    rng = np.random.default_rng(seed)
-    scores = score_starts(world.mdp, reward, variance, policy_used, blocked=world.blocked,
-                          proficiency=proficiency, horizon=horizon, rng=rng)
-    cells = pick_spread(scores, world.geometry, k, spread, rng)
-    return RequestPlan(cells, scores[cells], policy_used, float(proficiency), note)
+    """One cold plan for `world`: the same cells and scores for the same arguments whatever was
+    planned before."""
+    return RequestPlanner(world, warm=False).plan(
+        reward, variance, k, policy, spread=spread, proficiency=proficiency, horizon=horizon,
+        seed=seed, random_share=random_share)

@@ -72,7 +72,7 @@ from std_srvs.srv import Trigger
 
 from lirl_ros.core.algorithms import parse_options
 from lirl_ros.core.online import MapSpec, OnlineLearner, RefitReport
-from lirl_ros.core.requests import POLICIES, RequestPlan, plan_requests
+from lirl_ros.core.requests import POLICIES, RequestPlan, RequestPlanner
 from lirl_ros.core.storage import save_learner
 from lirl_ros.nodes import convert, qos
 from lirl_ros.nodes.params import INT32_MAX, declare, value
@@ -198,6 +198,7 @@ class Learner(Node):
         self._request_pub = self.create_publisher(DemonstrationRequestMsg, qos.REQUESTS_TOPIC,
                                                   qos.LATCHED)
         self.requests: list[tuple[str, RequestPlan, float]] = []  # (id, plan, seconds), world
+        self._planner: RequestPlanner | None = None  # the worker's, for the current world
         if map_spec is None:
             self.create_subscription(ObjectWorldMsg, qos.WORLD_TOPIC, self._on_world,
                                      qos.LATCHED)
@@ -530,9 +531,11 @@ class Learner(Node):
             return
         asked = self._request_proficiency
         began = time.perf_counter()
+        if self._planner is None or self._planner.world is not world:
+            self._planner = RequestPlanner(world)  # warm request solves within one world
         try:
-            plan = plan_requests(
-                world, core.reward, core.variance, self._requests_per_refit,
+            plan = self._planner.plan(
+                core.reward, core.variance, self._requests_per_refit,
                 self._request_policy, spread=self._request_spread,
                 proficiency=1.0 if math.isnan(asked) else asked,
                 horizon=self._request_horizon, seed=core.seed + len(self.requests),

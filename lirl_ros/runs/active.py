@@ -2,7 +2,7 @@
 
 Each run is (world, policy). An OnlineLearner (the class the learner node drives) takes the
 first `refit_every` demonstrations from uniform starts, refits, and from then on every block of
-demonstrations starts at the cells core.requests.plan_requests asked for after the last refit
+demonstrations starts at the cells a core.requests.RequestPlanner asked for after the last refit
 (the demonstrator's answer: sample_demonstrations from a start concentrated on each cell),
 until `max_demos`. The proficiencies (a `negative_fraction` of -1) and the first block are the
 same for every policy of a world (common random numbers), so the curves differ only by where
@@ -29,16 +29,28 @@ from lirl_ros.core.demos import demonstrator_policy
 from lirl_ros.core.mapgen import generate_map
 from lirl_ros.core.mapinput import quantised
 from lirl_ros.core.online import OnlineLearner
-from lirl_ros.core.requests import DEFAULT_SPREAD, POLICIES, plan_requests
+from lirl_ros.core.requests import DEFAULT_SPREAD, POLICIES, RequestPlanner
 from lirl_ros.core.world import start_distribution
 
-__all__ = ["ActiveConfig", "make_world", "run_active", "run_loop", "summarise", "write_markdown",
-           "write_plot"]
+__all__ = ["BENCH_POLICIES", "ActiveConfig", "make_world", "policy_options", "run_active",
+           "run_loop", "summarise", "write_markdown", "write_plot"]
 
 CSV_FIELDS = ("world", "seed", "policy", "demonstrations", "evd", "evd_soft", "refit_seconds",
               "request_seconds", "ok")
 #: Seed offset of the demonstration streams (apart from the world seeds).
 STREAM_OFFSET = 7919
+#: The share of uniform starts in a "<policy>+random" plan (core.requests' random_share).
+MIXED_SHARE = 0.5
+#: The bench's policies: core's, and visit with MIXED_SHARE of its requests uniform.
+BENCH_POLICIES = (*POLICIES, "visit+random")
+
+
+def policy_options(label: str) -> tuple[str, float]:
+    """(core policy, random_share) of a bench policy label."""
+    if label not in BENCH_POLICIES:
+        raise ValueError(f"bench policies are {BENCH_POLICIES}, got {label!r}")
+    base, mixed, _ = label.partition("+")
+    return base, MIXED_SHARE if mixed else 0.0
 
 
 @dataclass(frozen=True)
@@ -78,7 +90,8 @@ def run_loop(
     world: World, policy: str, config: ActiveConfig, seed: int,
     on_refit: Callable[[dict[str, Any]], None] | None = None,
 ) -> list[dict[str, Any]]:
-    """One run: rows of (demonstrations, EVD, refit and request seconds) after every refit."""
+    """One run of a bench policy (BENCH_POLICIES): rows of (demonstrations, EVD, refit and
+    request seconds) after every refit."""
     learner = OnlineLearner(algorithm="lirl", seed=seed, options=dict(config.options))
     learner.set_world(world)
     truth = np.asarray(world.true_reward, dtype=np.float64)
@@ -86,8 +99,10 @@ def run_loop(
     labels = _proficiencies(config, seed)
     policies = {p: demonstrator_policy(mdp, truth, p) for p in np.unique(labels)}
     first = np.random.default_rng(STREAM_OFFSET + 1 + seed)  # the first block, every policy
-    stream = np.random.default_rng([STREAM_OFFSET + 2 + seed, POLICIES.index(policy)])
+    stream = np.random.default_rng([STREAM_OFFSET + 2 + seed, BENCH_POLICIES.index(policy)])
+    base, random_share = policy_options(policy)
     uniform = start_distribution(world)
+    planner = RequestPlanner(world)  # the node keeps one per world too: warm request solves
     requested: np.ndarray | None = None
     rows: list[dict[str, Any]] = []
     given = 0
@@ -107,9 +122,9 @@ def run_loop(
             given += 1
         report = learner.refit()
         began = time.perf_counter()
-        plan = plan_requests(world, learner.reward, learner.variance, config.refit_every,
-                             policy, spread=config.spread, horizon=config.horizon,
-                             seed=seed * 1000 + given)
+        plan = planner.plan(learner.reward, learner.variance, config.refit_every, base,
+                            spread=config.spread, horizon=config.horizon,
+                            seed=seed * 1000 + given, random_share=random_share)
         request_seconds = time.perf_counter() - began
         requested = plan.cells
         row = {"world": world.world_id, "seed": seed, "policy": policy, "demonstrations": given,
@@ -218,7 +233,7 @@ def write_markdown(rows: list[dict[str, Any]], path: Path, config: ActiveConfig,
         for p in policies:
             reach = demonstrations_to_reach(table[p], target)
             lines.append(f"- {p} reaches it at: {reach if reach is not None else 'never'}"
-                         f"{' (target: at most ' + str(reference // 2) + ')' if p == 'visit' else ''}")
+                         f"{' (target: at most ' + str(reference // 2) + ')' if p != 'random' else ''}")
         lines.append("")
     for p in policies:
         these = [r for r in rows if r["policy"] == p]
