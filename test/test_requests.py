@@ -15,7 +15,16 @@ from lirl_ros.core.requests import (
     visit_scores,
 )
 from lirl_ros.core.world import GridWorld
-from lirl_ros.runs.active import MIXED_SHARE, ActiveConfig, make_world, policy_options, run_loop
+from lirl_ros.runs.active import (
+    MIXED_SHARE,
+    ActiveConfig,
+    demonstrations_to_reach,
+    make_world,
+    median_curves,
+    policy_options,
+    run_loop,
+    write_markdown,
+)
 
 
 def _grid(size: int, blocked: np.ndarray | None = None) -> GridWorld:
@@ -175,3 +184,22 @@ def test_the_offline_loop_runs_the_learner_and_follows_its_requests():
     assert policy_options("start") == ("start", 0.0)
     with pytest.raises(ValueError, match="bench policies"):
         policy_options("start+random")
+
+
+def test_the_bench_summary_reports_means_and_medians(tmp_path):
+    # Three worlds, one of them bad: the mean of "visit" never reaches random's at 8, the
+    # median does at 4; both lines land in the markdown.
+    rows = []
+    for seed, (r4, r8, v4, v8) in enumerate([(1.0, 0.5, 0.4, 0.3), (1.0, 0.5, 0.4, 0.3),
+                                              (1.0, 0.5, 9.0, 9.0)]):
+        for policy, values in (("random", (r4, r8)), ("visit", (v4, v8))):
+            for n, evd in zip((4, 8), values):
+                rows.append({"world": "w", "seed": seed, "policy": policy, "demonstrations": n,
+                             "evd": evd, "evd_soft": evd, "refit_seconds": 1.0,
+                             "request_seconds": 0.01, "ok": True})
+    medians = median_curves(rows)
+    assert medians["visit"][4][0] == 0.4 and medians["random"][8][0] == 0.5
+    assert demonstrations_to_reach(medians["visit"], 0.5) == 4
+    text = write_markdown(rows, tmp_path / "a.md", ActiveConfig(), "bench", reference=8)
+    assert "- visit reaches it at: never" in text
+    assert "random 8, visit 4." in text

@@ -198,8 +198,20 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, dict[int, tuple[float, fl
     return dict(out)
 
 
+def median_curves(rows: list[dict[str, Any]]) -> dict[str, dict[int, tuple[float, float, int]]]:
+    """policy -> demonstrations -> (median EVD over worlds, nan, runs): summarise's shape."""
+    groups: dict[tuple[str, int], list[float]] = defaultdict(list)
+    for row in rows:
+        groups[(row["policy"], row["demonstrations"])].append(row["evd"])
+    out: dict[str, dict[int, tuple[float, float, int]]] = defaultdict(dict)
+    for (policy, n), values in sorted(groups.items()):
+        out[policy][n] = (float(np.median(values)), math.nan, len(values))
+    return dict(out)
+
+
 def demonstrations_to_reach(curve: dict[int, tuple[float, float, int]], target: float) -> int | None:
-    """The fewest demonstrations whose mean EVD is at or below target (None: never)."""
+    """The fewest demonstrations whose curve value (mean or median) is at or below target
+    (None: never)."""
     for n in sorted(curve):
         if curve[n][0] <= target:
             return n
@@ -234,6 +246,13 @@ def write_markdown(rows: list[dict[str, Any]], path: Path, config: ActiveConfig,
             reach = demonstrations_to_reach(table[p], target)
             lines.append(f"- {p} reaches it at: {reach if reach is not None else 'never'}"
                          f"{' (target: at most ' + str(reference // 2) + ')' if p != 'random' else ''}")
+        lines.append("")
+        medians = median_curves(rows)
+        target = medians["random"][reference][0]
+        lines.append(f"By the median over worlds (a few worlds weigh heavily in the means), "
+                     f"random's at {reference} is {target:.3g}; each policy's median reaches it at: "
+                     + ", ".join(f"{p} {demonstrations_to_reach(medians[p], target) or 'never'}"
+                                 for p in policies) + ".")
         lines.append("")
     for p in policies:
         these = [r for r in rows if r["policy"] == p]
