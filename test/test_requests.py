@@ -171,8 +171,9 @@ def test_a_random_share_of_requests_is_drawn_uniformly_apart_from_the_scored_one
 def test_the_offline_loop_runs_the_learner_and_follows_its_requests():
     config = ActiveConfig(size=8, max_demos=8, refit_every=4, options={"scheme": "single"})
     world = make_world(config, 0)
-    rows = run_loop(world, "visit", config, 0)
-    assert [r["demonstrations"] for r in rows] == [4, 8]
+    seen = []
+    rows = run_loop(world, "visit", config, 0, on_demonstration=seen.append)
+    assert [r["demonstrations"] for r in rows] == [4, 8] and len(seen) == 8
     assert all(r["ok"] and np.isfinite(r["evd"]) for r in rows)
     assert all(r["request_seconds"] >= 0 for r in rows)
     again = run_loop(world, "visit", config, 0)

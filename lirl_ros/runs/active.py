@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from lirl_ros.core import ObjectWorld, World, sample_demonstrations
-from lirl_ros.core.demos import demonstrator_policy
+from lirl_ros.core.demos import Demonstration, demonstrator_policy
 from lirl_ros.core.mapgen import generate_map
 from lirl_ros.core.mapinput import quantised
 from lirl_ros.core.online import OnlineLearner
@@ -89,9 +89,11 @@ def _proficiencies(config: ActiveConfig, seed: int) -> np.ndarray:
 def run_loop(
     world: World, policy: str, config: ActiveConfig, seed: int,
     on_refit: Callable[[dict[str, Any]], None] | None = None,
+    on_demonstration: Callable[[Demonstration], None] | None = None,
 ) -> list[dict[str, Any]]:
     """One run of a bench policy (BENCH_POLICIES): rows of (demonstrations, EVD, refit and
-    request seconds) after every refit."""
+    request seconds) after every refit; on_demonstration sees each demonstration as it is
+    given (bench/active_coverage.py)."""
     learner = OnlineLearner(algorithm="lirl", seed=seed, options=dict(config.options))
     learner.set_world(world)
     truth = np.asarray(world.true_reward, dtype=np.float64)
@@ -119,6 +121,8 @@ def run_loop(
             demo = sample_demonstrations(mdp, truth, 1, config.length, proficiency, rng,
                                          start=start, policy=policies[proficiency])[0]
             learner.add(demo.states, demo.actions, proficiency)
+            if on_demonstration is not None:
+                on_demonstration(demo)
             given += 1
         report = learner.refit()
         began = time.perf_counter()
