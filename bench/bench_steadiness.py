@@ -37,15 +37,23 @@ def stream(world: ObjectWorld, n: int, seed: int) -> list:
     return out[:n]
 
 
-def session(world: ObjectWorld, demos: list, every: int, warm: bool) -> list[tuple]:
-    learner = OnlineLearner(algorithm="lirl", warm_start=warm)
+#: The warm-start rules compared: name -> OnlineLearner keywords.
+RULES = {
+    "default": {},
+    "cold_at_doubling": {"cold_refits_until": 0},
+    "always_cold": {"warm_start": False},
+}
+
+
+def session(world: ObjectWorld, demos: list, every: int, rule: dict, early: bool) -> list[tuple]:
+    learner = OnlineLearner(algorithm="lirl", **rule)
     learner.set_world(world)
     rows = []
-    for i, demo in enumerate(demos, 1):
+    for demo in demos:
         learner.add(demo.states, demo.actions, demo.proficiency, world.world_id)
-        if i % every == 0:
+        if learner.count_due(every, early):
             report = learner.refit()
-            rows.append((i, report.evd, report.seconds))
+            rows.append((learner.n_demonstrations, report.evd, report.seconds))
     return rows
 
 
@@ -65,28 +73,33 @@ def main() -> int:
     parser.add_argument("--demos", type=int, default=80)
     parser.add_argument("--every", type=int, default=8)
     parser.add_argument("--floor", type=float, default=0.05)
+    parser.add_argument("--rules", default=",".join(RULES), help="which of " + ", ".join(RULES))
+    parser.add_argument("--no-early", action="store_true", help="refit every N only")
     args = parser.parse_args()
     print(f"# {args.worlds} worlds per size, {args.demos} demonstrations (a quarter inverted), "
           f"LIRL refit every {args.every}; 'much worse' = EVD > 2x the best before and "
           f"> best + {args.floor}")
-    print("size  warm_start  refits  much_worse  final_evd_mean  final_evd_median  "
-          "fit_s_total")
+    print(f"# early refits: {not args.no_early}")
+    print("size  rule              refits  much_worse  mean_evd  final_evd_mean  "
+          "final_evd_median  fit_s_total")
     for size in (int(s) for s in args.sizes.split(",")):
-        for keep in (True, False):
+        for name in args.rules.split(","):
             refits = worse = 0
-            finals, seconds = [], 0.0
+            finals, every_evd, seconds = [], [], 0.0
             started = time.perf_counter()
             for seed in range(args.worlds):
                 world = ObjectWorld.generate(size, 2, seed)
-                rows = session(world, stream(world, args.demos, seed + 1), args.every, keep)
+                rows = session(world, stream(world, args.demos, seed + 1), args.every,
+                               RULES[name], not args.no_early)
                 evds = [e for _, e, _ in rows]
+                every_evd += evds
                 refits += len(evds)
                 worse += much_worse(evds, args.floor)
                 finals.append(evds[-1])
                 seconds += sum(s for _, _, s in rows)
-                print(f"#   {size} {keep} world {seed}: " +
+                print(f"#   {size} {name} world {seed}: " +
                       " ".join(f"{e:.3g}" for e in evds), file=sys.stderr, flush=True)
-            print(f"{size:4d}  {str(keep):10s}  {refits:6d}  {worse:10d}  "
+            print(f"{size:4d}  {name:16s}  {refits:6d}  {worse:10d}  {np.mean(every_evd):8.4g}  "
                   f"{np.mean(finals):14.4g}  {np.median(finals):16.4g}  {seconds:11.1f}"
                   f"   ({time.perf_counter() - started:.0f} s wall)", flush=True)
     return 0

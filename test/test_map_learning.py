@@ -155,3 +155,25 @@ def test_a_layer_of_a_new_size_before_its_map_is_kept(world):
         assert "kept until a map of its geometry" in update.problem
     update = core.receive_map(big_grid)
     assert update.new and core.world_id == bigger.world_id
+
+
+def test_a_drive_held_before_the_map_enters_the_duplicate_record(world):
+    """A PathDemonstration held until the map arrives is still known when it comes again."""
+    from types import SimpleNamespace
+
+    core = learner()
+    path = drives(world, 1, 1.0, seed=7)[0]
+    drive = SimpleNamespace(path=path, proficiency=1.0, demonstrator_id="robot", sequence=3)
+    assert core.receive_path_demonstration(drive) is None and core.n_pending == 1
+    grid, layers = map_messages(world)
+    core.receive_map(grid)
+    for name in LAYERS:
+        core.receive_layer(name, layers[name])
+    learned = core.n_demonstrations
+    assert learned > 0 and core.n_pending == 0
+    rejection = core.receive_path_demonstration(drive)  # the same drive again
+    assert rejection is not None and rejection.reason.startswith("duplicate")
+    assert core.n_demonstrations == learned and core.rejected["duplicate"] == 1
+    fresh = SimpleNamespace(path=path, proficiency=1.0, demonstrator_id="robot", sequence=4)
+    assert core.receive_path_demonstration(fresh) is None  # a new sequence is learned
+    assert core.n_demonstrations > learned

@@ -57,6 +57,65 @@ def test_a_refit_after_the_data_doubled_since_the_last_cold_fit_starts_afresh() 
     np.testing.assert_array_equal(learner.history[0].evd, unlimited.history[0].evd)
 
 
+
+def test_no_cold_refit_once_cold_refits_until_demonstrations_were_fitted_cold() -> None:
+    learner = OnlineLearner(algorithm="lirl", cold_refits_until=16)
+    assert not learner.warm_start_allowed(18, 9)  # 9 < 16: still cold at a doubling
+    assert learner.warm_start_allowed(36, 18) and learner.warm_start_allowed(10**6, 16)
+    assert not OnlineLearner(algorithm="lirl", cold_refits_until=0).warm_start_allowed(36, 18)
+    with pytest.raises(ValueError, match="cold_refits_until"):
+        OnlineLearner(algorithm="lirl", cold_refits_until=-1)
+    # In a stream: cold at 1, 2, 4, 8, 16 (each doubling), then warm however much more comes.
+    world = ObjectWorld.generate(8, 2, 0)
+    demos = stream(world)
+    learner.set_world(world)
+    colds = []
+    for demo in demos[:40]:
+        feed(learner, [demo])
+        if learner.count_due(8):
+            learner.refit()
+            if not learner.last_fit.info["warm_start"]:
+                colds.append(learner.n_demonstrations)
+    assert colds == [1, 2, 4, 8, 16]
+    assert [r.n_demonstrations for r in learner.history] == [1, 2, 4, 8, 16, 24, 32, 40]
+
+
+def test_refits_are_due_every_n_and_early_at_powers_of_two() -> None:
+    world = ObjectWorld.generate(8, 2, 0)
+    demos = stream(world)
+
+    def due_at(early: bool) -> list[int]:
+        learner = OnlineLearner(algorithm="lirl")
+        learner.set_world(world)
+        out = []
+        for demo in demos[:20]:
+            feed(learner, [demo])
+            if learner.count_due(8, early):
+                out.append(learner.n_demonstrations)
+                learner.accepted_since_fit = 0  # as a refit does, without fitting
+        assert not learner.count_due(0)  # 0 = no count trigger at all
+        return out
+
+    assert due_at(True) == [1, 2, 4, 8, 16]
+    assert due_at(False) == [8, 16]
+
+
+def test_inputs_held_before_any_world_are_bounded_by_size_too() -> None:
+    """A few huge demonstrations before any world cannot fill memory: the held values are
+    bounded (MAX_PENDING_VALUES) besides their count, and the refusal is counted."""
+    from lirl_ros.core import online
+
+    learner = OnlineLearner(algorithm="lirl")
+    half = online.MAX_PENDING_VALUES // 4  # states and actions: half the budget per message
+    big = demo_message(np.zeros(half, np.int32), np.zeros(half, np.int32), sequence=0)
+    assert learner.receive_demonstration(big) is None
+    assert learner.receive_demonstration(demo_message(np.zeros(half, np.int32),
+                                         np.zeros(half, np.int32), sequence=1)) is None
+    rejection = learner.receive_demonstration(demo_message([0, 1], [0], sequence=2))
+    assert rejection is not None and "held values" in rejection.reason
+    assert learner.n_pending == 2 and learner.rejected["no world"] == 1
+
+
 # ------------------------------------------------------------------ hostile or careless input
 def world_message(size: int, world_id: str = "") -> SimpleNamespace:
     """An ObjectWorld message as any reader decodes it (attributes only)."""

@@ -148,7 +148,8 @@ def test_offline_replay_of_the_sample_is_deterministic(tmp_path, capsys):
     assert a.tobytes() == b.tobytes() and np.all(np.isfinite(a))
     rows = [[line.split(",") for line in (o / "evd.csv").read_text().splitlines()] for o in outs]
     assert rows[0][0][:4] == ["world_id", "demonstrations", "evd", "evd_soft"]
-    assert [r[1] for r in rows[0][1:]] == ["40", "80"]  # every 40 accepted, and the end
+    # early refits at 1, 2, 4, ... up to 40, then 40 accepted after the last fit, and the end
+    assert [r[1] for r in rows[0][1:]] == ["1", "2", "4", "8", "16", "32", "72", "80"]
     strip = [[r[:5] + r[6:] for r in table] for table in rows]  # all but fit_seconds
     assert strip[0] == strip[1]
     assert (outs[0] / "evd.png").stat().st_size > 1000

@@ -140,7 +140,7 @@ def test_replay_loop_and_reward_plot_take_any_world(tmp_path):
     for msg in demonstration_messages(world, 16, 1.0, seed=5):
         loop.demonstration(msg)
     loop.finish_world()
-    assert [r.demonstrations for r in rows] == [8, 16] and all(r.ok for r in rows)
+    assert [r.demonstrations for r in rows] == [1, 2, 4, 8, 16] and all(r.ok for r in rows)
     assert result.world_id == "corridor-12" and result.reward.shape == (12,)
     assert result.by_proficiency == {1.0: 16}
     figure = plots.plot_reward_comparison(result.reward, world.true_reward, world,

@@ -66,6 +66,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     offline.add_argument("--refit-every", type=int, default=16, metavar="N",
                          help="refit after N accepted demonstrations (default 16; 0 = only at "
                          "the end)")
+    offline.add_argument("--no-early-refits", action="store_true",
+                         help="no refits at 1, 2, 4, ... demonstrations up to --refit-every "
+                         "(the learner node's early_refits:=false)")
     offline.add_argument("--no-refit", action="store_true",
                          help="no fits at all: validate and count only (ingestion speed)")
     offline.add_argument("--no-warm-start", action="store_true",
@@ -191,6 +194,7 @@ def _replay_offline(args: argparse.Namespace) -> int:
         algorithm=args.algorithm, options=fit_options(args.option, args.algorithm), seed=args.seed,
         warm_start=not args.no_warm_start, topics=args.topics,
         refit_every=0 if args.no_refit else args.refit_every, final_refit=not args.no_refit,
+        early_refits=not args.no_early_refits,
         world=args.world, map_topic=args.map_topic,
         feature_topics=tuple(args.feature_topics), path_topics=_path_topics(args.path_topic),
         map_spec=MapSpec((), args.determinism, args.discount, args.occupied_threshold,

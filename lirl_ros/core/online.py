@@ -43,6 +43,9 @@ __all__ = ["MapSpec", "OnlineLearner", "RefitReport", "Rejection", "WorldUpdate"
 
 #: Demonstrations held while no world has arrived; more are rejected ("no world").
 MAX_PENDING = 10_000
+#: And their size: held states, actions and path poses together (about 80 MB as int32 and
+#: float64 pairs), so a few huge inputs cannot fill memory either.
+MAX_PENDING_VALUES = 10_000_000
 
 
 @dataclass(frozen=True)
@@ -95,6 +98,11 @@ class OnlineLearner:
     #: since the last cold fit; 0 = always warm after the first fit (docs/lirl.md, "Warm
     #: starts in the online learner").
     cold_refit_growth: float = 2.0
+    #: No cold refit once this many demonstrations were fitted cold: from then on every refit
+    #: continues the last fit, so the estimate follows one posterior mode as data arrive
+    #: instead of jumping between modes that restarts find; 0 = no limit (docs/lirl.md,
+    #: "A steadier live estimate").
+    cold_refits_until: int = 16
     #: Called with the learner just before a new world replaces the current one (offline
     #: replay's final refit of the old world).
     on_world_change: Callable[[OnlineLearner], None] | None = None
@@ -118,6 +126,9 @@ class OnlineLearner:
     def __post_init__(self) -> None:
         """ValueError for an unknown algorithm, an option it does not take or a bad limit."""
         check_options(self.algorithm, self.options)
+        if int(self.cold_refits_until) < 0:
+            raise ValueError(f"cold_refits_until must be at least 0, got "
+                             f"{self.cold_refits_until}")
         for name in ("max_world_size", "max_map_cells", "max_demonstration_length",
                      "max_proficiency_groups"):
             if int(getattr(self, name)) < 1:
@@ -137,6 +148,7 @@ class OnlineLearner:
         # Inputs before the first world, in order: ("demo", ReceivedDemonstration) or
         # ("path", (ReceivedPath, proficiency, demonstrator_id)).
         self._pending: list[tuple[str, Any]] = []
+        self._pending_values = 0  # their size (see MAX_PENDING_VALUES)
         self.frame_id = ""  # the current world's frame (a map's header.frame_id)
         self._assembler = (None if self.map_spec is None
                            else MapAssembler(self.map_spec, self.max_map_cells))
@@ -188,7 +200,7 @@ class OnlineLearner:
         """
         try:
             received = messages.demonstration_from_msg(msg)
-            if self._hold("demo", received):
+            if self._hold("demo", received, received.states.size + received.actions.size):
                 return None
             return self.add(received.states, received.actions, received.proficiency,
                             received.world_id, key=(received.demonstrator_id, received.sequence))
@@ -198,8 +210,9 @@ class OnlineLearner:
             with self._lock:
                 return self._reject(f"unusable message ({type(error).__name__}): {error}")
 
-    def _hold(self, kind: str, item: Any) -> bool:
-        """Keep an input that came before any world; False once there is one."""
+    def _hold(self, kind: str, item: Any, values: int) -> bool:
+        """Keep an input of `values` numbers that came before any world; False once there is
+        one."""
         with self._lock:
             if self.world is not None:
                 return False
@@ -208,7 +221,13 @@ class OnlineLearner:
                     f"no world: input arrived before any world and {MAX_PENDING} are held "
                     "already"
                 ))
+            if self._pending_values + values > MAX_PENDING_VALUES:
+                raise _Refused(self._reject(
+                    f"no world: input arrived before any world and holding its {values} "
+                    f"values would pass the {MAX_PENDING_VALUES} held values allowed"
+                ))
             self._pending.append((kind, item))
+            self._pending_values += values
             return True
 
     # ------------------------------------------------------------------ map worlds in
@@ -254,15 +273,7 @@ class OnlineLearner:
         try:
             received, proficiency, demonstrator_id, sequence = (
                 messages.path_demonstration_from_msg(msg))
-            with self._lock:
-                if (demonstrator_id, sequence) in self._seen:
-                    return self._reject(f"duplicate: {demonstrator_id[:64]!r} #{sequence} was "
-                                        "received already")
-            rejection = self._path(received, proficiency, demonstrator_id)
-            with self._lock:
-                if self.world is not None:
-                    self._seen.add((demonstrator_id, sequence))
-            return rejection
+            return self._path(received, proficiency, demonstrator_id, (demonstrator_id, sequence))
         except _Refused as refused:
             return refused.rejection
         except Exception as error:  # noqa: BLE001 - input never takes the learner down
@@ -270,10 +281,19 @@ class OnlineLearner:
                 return self._reject(f"unusable path ({type(error).__name__}): {error}")
 
     def _path(
-        self, received: messages.ReceivedPath, proficiency: float, demonstrator_id: str
+        self, received: messages.ReceivedPath, proficiency: float, demonstrator_id: str,
+        key: tuple[str, int] | None = None,
     ) -> Rejection | None:
-        if self._hold("path", (received, proficiency, demonstrator_id)):
+        """Cut a drive into demonstrations; a PathDemonstration's key enters the duplicate
+        record once the drive met a world (held or not), whatever its pieces' fate."""
+        if self._hold("path", (received, proficiency, demonstrator_id, key), received.xy.size):
             return None
+        if key is not None:
+            with self._lock:
+                if key in self._seen:
+                    return self._reject(f"duplicate: {key[0][:64]!r} #{key[1]} was received "
+                                        "already")
+                self._seen.add(key)
         world = self.world
         convert = getattr(world, "path_to_demonstrations", None)
         with self._lock:
@@ -333,7 +353,7 @@ class OnlineLearner:
             self._evd_reference = None
             self._forget_demonstrations()
             pending_truth, self._pending_truth = self._pending_truth, None
-            held, self._pending = self._pending, []
+            held, self._pending, self._pending_values = self._pending, [], 0
             self.path_cuts = Counter()
         if pending_truth is not None:
             if pending_truth[0] == world.world_id:
@@ -536,11 +556,24 @@ class OnlineLearner:
         return self.counts.proficiencies, self.counts.n_demonstrations
 
     # ------------------------------------------------------------------ refit
+    def count_due(self, every: int, early: bool = True) -> bool:
+        """Whether the demonstrations accepted since the last fit call for a refit: `every`
+        of them (0 = never), or with `early` the total reaching 1, 2, 4, ... up to `every`, so
+        the first estimates come at once and the curve shows learning. The live learner and
+        offline replay share this rule."""
+        new, total = self.accepted_since_fit, self.n_demonstrations
+        if new <= 0 or every <= 0:
+            return False
+        if every <= new:
+            return True
+        return early and total <= every and total & (total - 1) == 0
+
     def warm_start_allowed(self, n_demonstrations: int, last_cold: int) -> bool:
         """Whether a refit on n demonstrations may continue from the last fit, given the
-        demonstrations of the last cold fit (see cold_refit_growth)."""
-        growth = self.cold_refit_growth
-        return growth <= 0 or n_demonstrations < growth * max(last_cold, 1)
+        demonstrations of the last cold fit (see cold_refit_growth, cold_refits_until)."""
+        growth, until = self.cold_refit_growth, self.cold_refits_until
+        return (growth <= 0 or n_demonstrations < growth * max(last_cold, 1)
+                or 0 < until <= last_cold)
 
     def snapshot(
         self,

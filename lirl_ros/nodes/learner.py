@@ -9,10 +9,16 @@ Parameters:
       demonstrations arrived; 0 disables.
   refit_every_n (int, 16): refit as soon as this many new demonstrations arrived; 0 disables.
       With both 0 the learner only counts (ingest tests, benches).
+  early_refits (bool, true): also refit when the demonstrations reach 1, 2, 4, ... up to
+      refit_every_n, so the first estimates come at once (OnlineLearner.count_due).
   cold_refit_growth (double, 2.0): refit cold (no warm start) whenever the demonstrations
       grew by this factor since the last cold fit, so that an early fit on one or two
       demonstrations never becomes the basin of all later ones; 0 = always warm after the first
       fit (OnlineLearner.cold_refit_growth).
+  cold_refits_until (int, 16): no cold refit once this many demonstrations were fitted cold;
+      later refits follow one posterior mode instead of jumping between the modes restarts
+      find (0 = no limit; OnlineLearner.cold_refits_until, docs/lirl.md "A steadier live
+      estimate").
   min_demonstrations (int, 1): no fit before this many accepted demonstrations.
   status_period (double, 1.0 s): how often lirl/status is published besides after each fit.
   shutdown_timeout (double, 10.0 s): how long destroy_node waits for a running fit.
@@ -119,6 +125,10 @@ class Learner(Node):
         declare(self, "cold_refit_growth", 2.0, "refit cold (the first fit's restarts, no warm "
                 "start) whenever the demonstrations grew by this factor since the last cold fit "
                 "(0 = never)", low=0.0, high=1e6)
+        declare(self, "cold_refits_until", 16, "no cold refit once this many demonstrations "
+                "were fitted cold (0 = no limit)", low=0, high=INT32_MAX)
+        declare(self, "early_refits", True, "also refit at 1, 2, 4, ... demonstrations up to "
+                "refit_every_n")
         declare(self, "min_demonstrations", 1, "no fit before this many accepted demonstrations",
                 low=1, high=INT32_MAX)
         declare(self, "status_period", 1.0, "seconds between periodic lirl/status messages",
@@ -291,6 +301,8 @@ class Learner(Node):
         self._refit_every_n = int(value(self, "refit_every_n"))
         self._min_demonstrations = int(value(self, "min_demonstrations"))
         self.core.cold_refit_growth = float(value(self, "cold_refit_growth"))
+        self.core.cold_refits_until = int(value(self, "cold_refits_until"))
+        self._early_refits = bool(value(self, "early_refits"))
         self._status_period = float(value(self, "status_period"))
         self._shutdown_timeout = float(value(self, "shutdown_timeout"))
         self._refit_timeout = 600.0  # how long ~/refit waits for its fit before answering
@@ -363,7 +375,7 @@ class Learner(Node):
                 f"({self.core.rejected_total} rejected so far)",
                 throttle_duration_sec=LOG_THROTTLE,
             )
-        elif 0 < self._refit_every_n <= self.core.accepted_since_fit:
+        elif self.core.count_due(self._refit_every_n, self._early_refits):
             self._wake.set()
 
     # -------------------------------------------------------------------- services
@@ -445,7 +457,7 @@ class Learner(Node):
             return new > 0 or self.last_report is None
         if new == 0:
             return False
-        if 0 < self._refit_every_n <= new:
+        if self.core.count_due(self._refit_every_n, self._early_refits):
             return True
         return (
             self._refit_period > 0 and time.monotonic() - self._last_fit_end >= self._refit_period

@@ -76,6 +76,7 @@ class OfflineOptions:
     seed: int = 0
     warm_start: bool = True
     refit_every: int = 16  # accepted demonstrations between refits; 0 = only at the end
+    early_refits: bool = True  # also refit at 1, 2, 4, ... demonstrations up to refit_every
     final_refit: bool = True  # False with refit_every 0: only count (ingestion benchmarks)
     topics: Sequence[str] | None = None  # restrict to these topics (default: all)
     world: str = "objectworld"  # or "map": the world from map_topic and feature_topics
@@ -228,8 +229,7 @@ class ReplayLoop:
 
     # ---------------------------------------------------------------------- refits
     def refit_if_due(self) -> None:
-        every = self.options.refit_every
-        if 0 < every <= self.learner.accepted_since_fit:
+        if self.learner.count_due(self.options.refit_every, self.options.early_refits):
             self.refit()
 
     def refit(self) -> None:
