@@ -177,3 +177,18 @@ def test_a_drive_held_before_the_map_enters_the_duplicate_record(world):
     fresh = SimpleNamespace(path=path, proficiency=1.0, demonstrator_id="robot", sequence=4)
     assert core.receive_path_demonstration(fresh) is None  # a new sequence is learned
     assert core.n_demonstrations > learned
+
+
+def test_a_map_republished_unchanged_is_not_built_again(world):
+    """map_server and latched topics resend the same map: the world built from it is reused
+    (building a large MapWorld takes seconds); a changed cell builds a new one."""
+    core = learner_on(world)
+    built = core.world
+    grid, layers = map_messages(world)
+    again = core.receive_map(grid)
+    assert again.world is built and not again.new
+    assert core.receive_layer("roughness", layers["roughness"]).world is built
+    changed = layer_to_grid(world.layers["roughness"])
+    changed[0] = 100 if changed[0] != 100 else 0
+    update = core.receive_layer("roughness", convert.grid_to_msg(changed, world.geometry))
+    assert update.world is not built and update.new

@@ -9,6 +9,7 @@ gives a new world (its world_id hashes everything).
 
 from __future__ import annotations
 
+import hashlib
 import threading
 from dataclasses import dataclass
 from typing import Any
@@ -96,6 +97,9 @@ class MapAssembler:
         self._lock = threading.Lock()
         self._map: messages.ReceivedGrid | None = None
         self._layers: dict[str, messages.ReceivedGrid] = {}
+        #: The last world built and the digest of what it was built from: a map or layer
+        #: republished unchanged (latched topics, a map_server's periodic send) reuses it.
+        self._built: tuple[bytes, Assembly] | None = None
 
     def map(self, msg: Any) -> Assembly:
         return self._receive(None, msg)
@@ -132,7 +136,25 @@ class MapAssembler:
         if any(layers[n].frame_id and layers[n].frame_id != base.frame_id for n in layers):
             frames = {n: layers[n].frame_id for n in layers}
             return Assembly(problem=f"layers in frames {frames}, the map in {base.frame_id!r}")
+        key = _digest(base, [layers[n] for n in self.spec.layers])
+        with self._lock:
+            built = self._built
+        if built is not None and built[0] == key:
+            return built[1]
         try:
-            return Assembly(self.spec.world(base, layers), base.frame_id)
+            assembly = Assembly(self.spec.world(base, layers), base.frame_id)
         except (ValueError, MemoryError) as error:
             return Assembly(problem=f"map: {error}")
+        with self._lock:
+            self._built = (key, assembly)
+        return assembly
+
+
+def _digest(base: messages.ReceivedGrid, layers: list[messages.ReceivedGrid]) -> bytes:
+    """What a MapWorld is built from, as one digest: geometry, frame and every cell value."""
+    digest = hashlib.blake2b(digest_size=16)
+    for grid in (base, *layers):
+        digest.update(repr((grid.geometry, grid.frame_id, grid.values.dtype.str,
+                            grid.values.shape)).encode())
+        digest.update(np.ascontiguousarray(grid.values).tobytes())
+    return digest.digest()
