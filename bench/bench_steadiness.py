@@ -41,6 +41,7 @@ def stream(world: ObjectWorld, n: int, seed: int) -> list:
 RULES = {
     "default": {},
     "cold_at_doubling": {"cold_refits_until": 0},
+    "cold_until_8": {"cold_refits_until": 8},
     "always_cold": {"warm_start": False},
 }
 
