@@ -8,8 +8,8 @@ this prints, after the first N demonstrations, averaged over worlds:
 - occupancy covered: the share of the true optimal policy's discounted occupancy (uniform
   start) on cells some demonstration visited;
 - start weight: the optimal occupancy at the demonstrations' start cells, in units of its
-  mean (1 for uniform starts on average, below 1 for starts where the optimal policy rarely
-  goes);
+  mean over the free cells (1 for uniform starts on average, above 1 for starts where the
+  optimal policy goes more than on average);
 - distinct cells the demonstrations visited, and their states' mean true reward.
 
     .venv/bin/python bench/active_coverage.py --world objectworld --seeds 0,1,2,3 --max-demos 40
@@ -45,8 +45,10 @@ def main() -> None:
         world = make_world(config, seed)
         truth = np.asarray(world.true_reward, dtype=np.float64)
         optimal = world.mdp.solve_hard(truth).policy
-        occupancy = world.mdp.occupancy(optimal, start_distribution(world))
+        uniform = start_distribution(world)
+        occupancy = world.mdp.occupancy(optimal, uniform)
         occupancy = occupancy / occupancy.sum()
+        mean_free = float(occupancy[uniform > 0].mean())
         for policy in args.policies.split(","):
             paths: list[np.ndarray] = []
             run_loop(world, policy, config, seed,
@@ -57,7 +59,7 @@ def main() -> None:
                 states = np.concatenate(paths[:n])
                 found[(policy, n)].append((
                     float(occupancy[visited].sum()),
-                    float(occupancy[starts].mean() * len(occupancy)),
+                    float(occupancy[starts].mean() / mean_free),
                     float(len(visited)),
                     float(truth[states].mean()),
                 ))
