@@ -17,7 +17,8 @@ the same problem are run once: (c)'s fixed LIRL and GPIRL are (a)'s GPIRL (the +
 Usage: python bench/bench_proficiency.py [--sizes 20,40,80,160] [--worlds 16] [--jobs 2]
     [--out docs/results/proficiency] [--budget SECONDS]
 Runs go to OUT/runs.csv as they finish (a rerun skips them; `flipped`: the groups
-core.proficiency's flip_signs moved to the other side); OUT/README-table.md and
+core.proficiency's flip_signs moved to the other side, `given_up`: the groups whose flip run
+its screen stopped early); OUT/README-table.md and
 OUT/proficiency.png summarise whatever is complete. Worlds run in order, every size of world r
 before world r + 1, so a stopped run leaves whole worlds.
 """
@@ -59,7 +60,7 @@ SAME_FIT = {("c", "fixed"): ("a", "gpirl"), ("c", "gpirl"): ("a", "gpirl"),
 ROWS = (("fixed", "LIRL, labels fixed"), ("estimating", "LIRL, estimating"),
         ("gpirl", "GPIRL (labelled +1)"))  # fmt: skip
 FIELDS = ("scenario", "kind", "size", "seed", "evd", "seconds", "iterations", "proficiency_mae",
-          "estimates", "flipped")  # fmt: skip
+          "estimates", "flipped", "given_up")  # fmt: skip
 
 
 @lru_cache(maxsize=4)
@@ -110,6 +111,7 @@ def run_one(scenario: str, kind: str, size: int, seed: int) -> dict:
         "proficiency_mae": float(np.mean(errors)) if errors else "",
         "estimates": json.dumps({k: round(v["estimated"], 4) for k, v in estimates.items()}),
         "flipped": json.dumps(result.info.get("proficiency_groups_flipped", [])),
+        "given_up": json.dumps(result.info.get("proficiency_flips_given_up", [])),
     }  # fmt: skip
 
 
@@ -183,6 +185,8 @@ def summarise(out: Path) -> str:
     table = cells(runs)
     flipped = {(r["scenario"], int(r["size"]), int(r["seed"])): json.loads(r.get("flipped") or "[]")
                != [] for r in runs if r["kind"] == "estimating"}  # fmt: skip
+    negative = {(r["scenario"], int(r["size"]), int(r["seed"])): json.loads(r["estimates"])
+                .get("3", 0.0) < 0 for r in runs if r["kind"] == "estimating"}  # fmt: skip
     sizes = sorted({k[2] for k in table})
     lines = []
     for scenario, title in SCENARIOS.items():
@@ -203,6 +207,11 @@ def summarise(out: Path) -> str:
                      for v in table[(scenario, "estimating", n)]) for n in sizes]  # fmt: skip
         lines.append("| estimating fits with a group flipped | "
                      + " | ".join(f"{m} of {w}" for m, w in zip(moved, worlds)) + " |")  # fmt: skip
+        if scenario in "bc":  # demonstrator 3 is -1, labelled +1 or not at all
+            found = [sum(negative.get((scenario, n, v[0]), False)
+                         for v in table[(scenario, "estimating", n)]) for n in sizes]  # fmt: skip
+            lines.append("| demonstrator 3 estimated negative | "
+                         + " | ".join(f"{m} of {w}" for m, w in zip(found, worlds)) + " |")  # fmt: skip
         lines.append("")
     lines += ["### Targets", ""]
     for n in sizes:
@@ -217,10 +226,14 @@ def summarise(out: Path) -> str:
         est = np.mean([v[1] for v in table[("a", "estimating", n)]])
         t_est = np.mean([v[2] for v in table[("a", "estimating", n)]])
         t_fix = np.mean([v[2] for v in table[("a", "fixed", n)]])
+        paired = [e[2] / f[2] for e, f in zip(table[("a", "estimating", n)],
+                                              table[("a", "fixed", n)])]  # fmt: skip
         ok = est <= 1.1 * right and t_est <= 1.5 * t_fix
         lines.append(f"- (a) N = {n}: EVD {est:.3f} against {right:.3f} (ratio {est / right:.2f}, "
                      f"target <= 1.1), time {t_est:.1f} s against {t_fix:.1f} s (ratio "
-                     f"{t_est / t_fix:.2f}, target <= 1.5): {'met' if ok else 'missed'}")  # fmt: skip
+                     f"{t_est / t_fix:.2f}, target <= 1.5; per world median "
+                     f"{np.median(paired):.2f}, range {min(paired):.2f}-{max(paired):.2f}): "
+                     f"{'met' if ok else 'missed'}")  # fmt: skip
     text = "\n".join(lines) + "\n"
     (out / "README-table.md").write_text(text)
     plot(table, sizes, out / "proficiency.png")

@@ -15,8 +15,14 @@ import pytest
 from lirl_ros.core import DemonstrationCounts, ObjectWorld, fit, sample_demonstrations
 from lirl_ros.core import io as lio
 from lirl_ros.core.demos import Demonstration
-from lirl_ros.core.lirl import select_inducing_states
-from lirl_ros.core.proficiency import ProficiencyObjective, proficiency_of_scale
+from lirl_ros.core.lirl import LIRLObjective, select_inducing_states
+from lirl_ros.core.proficiency import (
+    SCREEN_FROM,
+    ProficiencyObjective,
+    _GiveUp,
+    _Screen,
+    proficiency_of_scale,
+)
 
 
 def demonstrator(world, count: int, true: float, label: float, ident, seed: int):
@@ -92,7 +98,7 @@ def test_a_label_the_restarts_keep_is_flipped_by_objective(monkeypatch) -> None:
     features = world.features("binary")
     new = fit("lirl", world.mdp, features, counts, estimate_proficiency=True)
     with monkeypatch.context() as patch:  # the fit without the flips
-        patch.setattr(ProficiencyObjective, "flip_signs", lambda self, run, x, v: (x, v, 0, []))
+        patch.setattr(ProficiencyObjective, "flip_signs", lambda self, run, x, v, n=None: (x, v, 0, []))
         old = fit("lirl", world.mdp, features, counts, estimate_proficiency=True)
     assert old.info["proficiency_estimates"]["3"]["estimated"] > 0.0
     assert old.info["proficiency_groups_flipped"] == []
@@ -128,6 +134,70 @@ def test_flip_signs_keeps_only_what_improves_the_objective(world) -> None:
     assert flipped == ["3"] and value == -1.0 and iterations == 12
     assert params[objective.n_base + 3] == -1.0 and np.all(params[objective.n_base : -1] == 1.0)
     assert objective.bounds()[objective.n_base :] == [(-1.0, 1.0)] * 4
+
+
+def test_groups_with_equal_scales_share_a_solve_and_match_the_separate_solves(world) -> None:
+    """One soft-Bellman solve per distinct scale gives the objective and gradient of one solve
+    per group (to the solver tolerance), with fewer solves."""
+    features = world.features("binary")
+    counts = counts_of(world, mislabelled(world, 5)).by_demonstrator()
+    inducing = select_inducing_states(counts, features, np.random.default_rng(0))
+    shared = ProficiencyObjective(world.mdp, features, counts, inducing, 1e-11)
+    separate = ProficiencyObjective(world.mdp, features, counts, inducing, 1e-11)
+    separate._likelihood = LIRLObjective._likelihood.__get__(separate)  # one solve per group
+    solves = {"shared": 0, "separate": 0}
+    for name, objective in (("shared", shared), ("separate", separate)):
+        for solver in objective.solvers:
+            original = solver.solve
+
+            def counted(reward, original=original, name=name):
+                solves[name] += 1
+                return original(reward)
+
+            solver.solve = counted
+    x = shared.initial_params(np.random.default_rng(2).normal(size=len(inducing)))
+    for scales in ([1.0, 1.0, 0.4, 1.0], [1.0, -1.0, 1.0, -1.0], [0.3, 0.3, 0.3, 0.3]):
+        x[shared.n_base :] = scales
+        value, gradient, _ = shared.evaluate(x)
+        value_separate, gradient_separate, _ = separate.evaluate(x)
+        assert value == pytest.approx(value_separate, rel=1e-9)
+        np.testing.assert_allclose(gradient, gradient_separate, rtol=1e-6, atol=1e-7)
+    assert (solves["shared"], solves["separate"]) == (2 + 2 + 1, 12)
+
+
+def test_the_screen_gives_up_only_runs_that_cannot_win() -> None:
+    """A held run is stopped once even twice its mean rate of improvement over the rest of
+    its evaluations would leave it above the value to beat; a fast or close one goes on."""
+    slow = _Screen(target=0.0, budget=11)
+    with pytest.raises(_GiveUp):
+        for value in (300.0, 290.0, 280.0, 270.0, 260.0):
+            slow.see(value)
+    assert len(slow.values) == SCREEN_FROM  # judged from the SCREEN_FROM-th evaluation
+    for values in ((100.0, 90.0, 50.0, 30.0, 15.0, 14.0, 12.0, 9.0, 6.0, 1.0, -5.0),
+                   (40.0, 60.0, 36.0, 34.0, 9.0, -19.0)):  # fmt: skip
+        screen = _Screen(target=0.0, budget=11)
+        for value in values:
+            screen.see(value)  # no _GiveUp
+
+
+def test_a_rejected_flip_run_leaves_the_solvers_as_they_were(world) -> None:
+    """The runs after a rejected flip start from the best point, so the warm solvers are put
+    back to their state there (values and factor), not left at the rejected run's end."""
+    features = world.features("binary")
+    counts = counts_of(world, mislabelled(world, 4)).by_demonstrator()
+    inducing = select_inducing_states(counts, features, np.random.default_rng(0))
+    objective = ProficiencyObjective(world.mdp, features, counts, inducing, 1e-6)
+    x = objective.initial_params(np.zeros(len(inducing)))
+    objective(x)
+    before = [solver.v for solver in objective.solvers]
+
+    class Run:
+        def __init__(self, x0):
+            objective(x0)  # moves the solvers to the flipped reward
+            self.x, self.fun, self.nit = x0, 5.0, 1
+
+    objective.flip_signs(Run, x, 0.0)
+    assert all(a is b for a, b in zip(before, [solver.v for solver in objective.solvers]))
 
 
 def test_the_symmetric_solution_is_flipped_to_the_labels(world) -> None:

@@ -17,6 +17,9 @@ free, large keeps them fixed); flat for unlabelled ones (NaN), which start at s 
 Symmetry: (u, s) -> (-u, -s) leaves the likelihood and the GP term unchanged; after the fit the
 sign the prior prefers is kept, and with a zero prior the one whose demonstration-weighted
 agreement with the labels is positive (docs/lirl.md, 'Estimated proficiencies').
+Shared solves: groups whose scales are equal (labelled demonstrators start at +-1 and the bounds
+hold many there) have the same reward, so one soft-Bellman solve serves them all; each keeps its
+own occupancy solve (its pseudo start), which its s_g gradient needs.
 Uncertainty: each group's likelihood depends on its own s_g only, so the objective's Hessian in
 the proficiencies, the reward held fixed, is diagonal; one more gradient evaluation gives it by
 a difference, and std_g = 1 / sqrt(-d^2 objective / d l_g^2) (None where not concave).
@@ -24,6 +27,7 @@ a difference, and std_g = 1 / sqrt(-d^2 objective / d l_g^2) (None where not con
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Callable
 from typing import Any
@@ -31,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from .demos import DemonstrationCounts, proficiency_reward_scale
+from .likelihood import soft_log_likelihood
 from .lirl import LIRLObjective
 from .mdp import MDP
 
@@ -46,6 +51,11 @@ __all__ = [
 DEFAULT_PROFICIENCY_PRIOR = 1.0
 #: Least decrease of the negated objective (nats) for which flip_signs keeps a flipped run.
 FLIP_GAIN = 1e-6
+#: flip_signs' screen: a held run is given up once it has had SCREEN_FROM evaluations and its best
+#: value, improving for the rest of its budget (iterations + 1 evaluations) at SCREEN_SAFETY
+#: times its mean rate so far, would still not beat the best objective (docs/lirl.md).
+SCREEN_FROM = 5
+SCREEN_SAFETY = 2.0
 #: Step of the curvature difference in s (toward 0, so it stays inside [-1, 1]).
 _CURVATURE_STEP = 1e-3
 
@@ -60,6 +70,28 @@ def group_name(demonstrator: Any, label: float) -> str:
     if demonstrator is not None:
         return str(demonstrator)
     return "unlabelled" if math.isnan(label) else f"label {label:g}"
+
+
+class _GiveUp(Exception):
+    """Raised inside a held flip run that the screen says cannot beat the best objective."""
+
+
+class _Screen:
+    """The values one held flip run has reached, against the value it has to beat."""
+
+    def __init__(self, target: float, budget: int) -> None:
+        self.target, self.budget, self.values = target, budget, []
+
+    def see(self, value: float) -> None:
+        """Record an evaluation; _GiveUp if even SCREEN_SAFETY x the mean rate cannot win."""
+        self.values.append(value)
+        done = len(self.values)
+        if done < SCREEN_FROM:
+            return
+        best = min(self.values)
+        rate = (self.values[0] - best) / (done - 1)
+        if best - self.target > SCREEN_SAFETY * rate * max(self.budget - done, 0):
+            raise _GiveUp
 
 
 class ProficiencyObjective(LIRLObjective):
@@ -93,6 +125,10 @@ class ProficiencyObjective(LIRLObjective):
             if estimate is not None and math.isfinite(estimate):
                 self.start_scales[g] = float(proficiency_reward_scale(estimate))
         self.n_base = self.n_inducing + 1 + self.features.shape[1]
+        self._held: dict[int, float] = {}
+        self._evaluated_scales = self.start_scales  # the scales of the evaluation under way
+        self._screen: _Screen | None = None
+        self.given_up: list[str] = []  # groups whose flip run the screen stopped
 
     @property
     def n_groups(self) -> int:
@@ -107,7 +143,7 @@ class ProficiencyObjective(LIRLObjective):
 
     def bounds(self) -> list[tuple[float | None, float | None]]:
         """(-1, 1) per scale; (s, s) for a group flip_signs holds."""
-        held = getattr(self, "_held", {})
+        held = self._held
         scales = [(held[g], held[g]) if g in held else (-1.0, 1.0) for g in range(self.n_groups)]
         return super().bounds() + scales
 
@@ -127,6 +163,7 @@ class ProficiencyObjective(LIRLObjective):
 
     def evaluate(self, params: np.ndarray) -> tuple[float, np.ndarray, dict[str, float]]:
         scales = self.scales(params)
+        self._evaluated_scales = scales
         # cos(pi/2 |l - 1|) = sin(pi l / 2) = s against every inducing output.
         self.group_correlation = np.repeat(scales[:, None], self.n_inducing, axis=1)
         value, gradient, parts = super().evaluate(params[: self.n_base])
@@ -135,8 +172,44 @@ class ProficiencyObjective(LIRLObjective):
         parts["proficiency_prior"] = prior
         return value + prior, np.concatenate([gradient, h.T @ alpha + prior_gradient]), parts
 
+    def __call__(self, params: np.ndarray) -> tuple[float, np.ndarray]:
+        value, gradient = super().__call__(params)
+        if self._screen is not None:  # a held flip run (flip_signs)
+            self._screen.see(value)
+        return value, gradient
+
+    def _likelihood(self, rewards: np.ndarray) -> tuple[float, np.ndarray]:
+        """LIRLObjective._likelihood with one soft-Bellman solve per distinct scale: equal
+        scales make equal reward columns, so the first such group's solution serves the rest
+        (each still solves its own occupancy, warm from its last one)."""
+        likelihood = 0.0
+        reward_gradients = np.empty_like(rewards)
+        solved: dict[float, tuple[int, Any]] = {}  # scale -> (group solved, its solution)
+        for i, scale in enumerate(self._evaluated_scales.tolist()):
+            counts, start = self.state_action[i], self._pseudo_starts[i]
+            solver = self.solvers[i]
+            if scale in solved:
+                first, solution = solved[scale]
+                # The solving group's warm state: its values, and its LU of I - gamma P_pi^T
+                # (current or nearly) preconditions this group's occupancy solve.
+                solver.v, solver._factor = solution.v, self.solvers[first]._factor
+                log_policy = solution.q - solution.v[:, None]
+                likelihood += float(np.sum(counts * log_policy))
+                visitation = solver.occupancy(solution.policy, start)
+                reward_gradients[:, i] = counts.sum(axis=1) - visitation
+                continue
+            lik = soft_log_likelihood(self.mdp, rewards[:, i], counts, solver=solver, start=start)
+            solved[scale] = (i, lik.solution)
+            likelihood += lik.value
+            reward_gradients[:, i] = lik.gradient
+        return likelihood, self._group_sum @ reward_gradients
+
     def flip_signs(
-        self, minimize: Callable[[np.ndarray], Any], params: np.ndarray, value: float
+        self,
+        minimize: Callable[[np.ndarray], Any],
+        params: np.ndarray,
+        value: float,
+        screen_iterations: int | None = None,
     ) -> tuple[np.ndarray, float, int, list[str]]:
         """Each group's other side: one loose run from `params` with that group's scale held at
         the opposite bound, kept where objective (6) (negated: `value`) comes out lower there.
@@ -146,8 +219,10 @@ class ProficiencyObjective(LIRLObjective):
         back to the bound, so a free run started at the other sign returns. Held there, the
         reward refits to the group on the other side; the final run then frees it again.
         Groups are tried one after another from the best point so far; `minimize` is the loose
-        run (x0 -> scipy result, with this objective's bounds). Returns the params, the value,
-        the iterations of the runs and the names of the groups flipped.
+        run (x0 -> scipy result, with this objective's bounds). With screen_iterations (the
+        loose run's iteration limit) a run is given up early once it cannot win (_Screen; it
+        counts its evaluations as iterations). Returns the params, the value, the iterations of
+        the runs and the names of the groups flipped.
         """
         params, value = np.asarray(params, dtype=np.float64), float(value)
         iterations, flipped = 0, []
@@ -158,14 +233,24 @@ class ProficiencyObjective(LIRLObjective):
             start = params.copy()
             start[self.n_base + g] = -1.0 if scale > 0 else 1.0
             self._held = {g: float(start[self.n_base + g])}
+            warm = [copy.copy(solver) for solver in self.solvers]  # their state near `params`
+            screen = None
+            if screen_iterations is not None:
+                screen = _Screen(value - FLIP_GAIN, screen_iterations + 1)
+            self._screen = screen
             try:
                 run = minimize(start)
+            except _GiveUp:
+                run = None
+                self.given_up.append(self.names[g])
             finally:
-                self._held = {}
-            iterations += int(run.nit)
-            if float(run.fun) < value - FLIP_GAIN:
+                self._held, self._screen = {}, None
+            iterations += len(screen.values) - 1 if run is None else int(run.nit)
+            if run is not None and float(run.fun) < value - FLIP_GAIN:
                 params, value = np.asarray(run.x, dtype=np.float64), float(run.fun)
                 flipped.append(self.names[g])
+            else:  # the next run starts near `params` again: so do the solvers
+                self.solvers = warm
         return params, value, iterations, flipped
 
     def finish(self, params: np.ndarray, value: float) -> tuple[np.ndarray, float, dict[str, Any]]:
@@ -192,7 +277,11 @@ class ProficiencyObjective(LIRLObjective):
                 self.names, self.given, levels, stds, self.demonstrations
             )
         }
-        info = {"proficiency_estimates": estimates, "proficiency_sign_flipped": bool(flip)}
+        info = {
+            "proficiency_estimates": estimates,
+            "proficiency_sign_flipped": bool(flip),
+            "proficiency_flips_given_up": list(self.given_up),
+        }
         return params, value, info
 
     def proficiency_std(self, params: np.ndarray) -> np.ndarray:
