@@ -230,15 +230,13 @@ def pivoted_inducing_states(
     budget: int = INDUCING_BUDGET,
     tolerance: float = PIVOT_TOLERANCE,
     keep: np.ndarray | None = None,
-    theta: np.ndarray | None = None,
 ) -> np.ndarray:
     """At most `budget` visited states on distinct, well-spread feature rows (sorted).
 
-    Pivoted Cholesky of the SE-ARD kernel at log hyperparameters theta (None: the initial
-    ones), without the position noise, over the distinct visited rows (each stood for by its
-    most visited state, which breaks ties): the rows that explain the others' prior variance
-    best. States in keep (a warm refit's old set, one per row) are taken first and always
-    kept (docs/lirl.md).
+    Pivoted Cholesky of the SE-ARD kernel at the initial hyperparameters, without the position
+    noise, over the distinct visited rows (each stood for by its most visited state, which
+    breaks ties): the rows that explain the others' prior variance best. States in keep (a
+    warm refit's old set, one per row) are taken first and always kept (docs/lirl.md).
     """
     n_states, width = features.shape
     visits = counts.state_action.sum(axis=(0, 2)) if counts.total else np.zeros(n_states)
@@ -252,11 +250,8 @@ def pivoted_inducing_states(
         candidates = candidates[~np.isin(rows[candidates], rows[keep])]
         candidates = np.concatenate([keep, candidates])
         forced = len(keep)
-    if theta is None:
-        kernel = SquaredExponentialARD(INITIAL_BETA, np.full(width, INITIAL_LAMBDA), 0.0)
-    else:
-        kernel = SquaredExponentialARD.from_theta(theta, 0.0)
-    picked = pivoted_cholesky(features[candidates], kernel, budget, tolerance, forced)
+    initial = SquaredExponentialARD(INITIAL_BETA, np.full(width, INITIAL_LAMBDA), 0.0)
+    picked = pivoted_cholesky(features[candidates], initial, budget, tolerance, forced)
     return np.sort(candidates[picked])
 
 
@@ -282,9 +277,6 @@ class LIRLModel:
     u: np.ndarray
     theta: np.ndarray
     position_noise: float = POSITION_NOISE
-    #: Each proficiency level's last soft value function (in memory, not saved): a warm refit's
-    #: soft-Bellman solves start there instead of at zero.
-    soft_values: dict[float, np.ndarray] | None = field(default=None, repr=False, compare=False)
     _cholesky: np.ndarray = field(init=False, repr=False)
     _alpha: np.ndarray = field(init=False, repr=False)
 
@@ -638,9 +630,8 @@ def _fit_lirl(
     distinct = mode == "distinct"
     if mode == "pivoted":
         keep = None if previous is None else distinct_rows_of(previous.inducing_states, features)
-        theta = None if previous is None else previous.theta  # the last fit's kernel
         inducing = pivoted_inducing_states(
-            counts, features, inducing_budget, inducing_tolerance, keep, theta
+            counts, features, inducing_budget, inducing_tolerance, keep
         )
         if random_inducing and previous is None:
             inducing = _distinct_inducing(inducing, np.zeros(len(features)), features, rng, 0,
@@ -669,11 +660,6 @@ def _fit_lirl(
     else:
         objective = LIRLObjective(mdp, features, counts, inducing, inducing_leverage, solver_tol)
 
-    if previous is not None and previous.soft_values and not estimate_proficiency:
-        for solver, level in zip(objective.solvers, objective.proficiencies, strict=True):
-            values = previous.soft_values.get(float(level))
-            if values is not None and len(values) == mdp.n_states:
-                solver.v = values.copy()
     if previous is not None:
         u0 = previous.predict(features[inducing], float(inducing_leverage))
         x0 = np.concatenate([u0, previous.theta])
@@ -700,10 +686,6 @@ def _fit_lirl(
                 start, min(again.fun, best.fun), restart_iterations,
             )  # fmt: skip
             iterations += more
-        if mode == "pivoted" and not estimate_proficiency:  # rows for the fitted kernel
-            objective, start, inducing = _repivot(
-                objective, start, counts, inducing_budget, inducing_tolerance
-            )
         objective.set_solver_tol(solver_tol)
     else:
         start = runs[0]
@@ -716,10 +698,7 @@ def _fit_lirl(
         final_x, value, estimated = objective.finish(final.x, value)
         estimated["proficiency_groups_flipped"] = flipped
     u, theta = objective.split(final_x)
-    soft_values = {float(level): solver.v for level, solver in
-                   zip(objective.proficiencies, objective.solvers, strict=True)}  # fmt: skip
-    model = LIRLModel(inducing, features[inducing], objective.inducing_leverage, u, theta,
-                      soft_values=None if estimate_proficiency else soft_values)  # fmt: skip
+    model = LIRLModel(inducing, features[inducing], objective.inducing_leverage, u, theta)
     reward = model.predict(features)
     if not np.all(np.isfinite(reward)):
         raise FloatingPointError(f"{problem.algorithm} produced a non-finite reward")
@@ -741,33 +720,6 @@ def _fit_lirl(
             **estimated,
         },
     )
-
-
-def _repivot(
-    objective: LIRLObjective,
-    params: np.ndarray,
-    counts: DemonstrationCounts,
-    budget: int,
-    tolerance: float,
-) -> tuple[LIRLObjective, np.ndarray, np.ndarray]:
-    """More pivoted rows at the restarts' hyperparameters, the old ones kept, and params moved
-    onto them with the same reward (docs/lirl.md, 'Large maps')."""
-    features, old = objective.features, objective.inducing_states
-    u, theta = objective.split(params)
-    inducing = pivoted_inducing_states(counts, features, budget, tolerance, old, theta)
-    if len(inducing) == len(old):
-        return objective, params, old
-    leverage = float(objective.inducing_leverage[0])
-    restarts = LIRLModel(old, features[old], objective.inducing_leverage, u, theta)
-    moved = LIRLModel(inducing, features[inducing], np.full(len(inducing), leverage),
-                      np.zeros(len(inducing)), theta)  # fmt: skip
-    # u = K_nn[:, old] K_oo^-1 u_old: the new set's reward k_xn K_nn^-1 u is the old one.
-    u_moved = moved._kernel_uu()[:, np.searchsorted(inducing, old)] @ restarts._alpha
-    objective_moved = LIRLObjective(objective.mdp, features, counts, inducing, leverage,
-                                    objective.solvers[0].tol)  # fmt: skip
-    objective_moved.solvers = objective.solvers  # their last values and factors
-    objective_moved.evaluations = objective.evaluations
-    return objective_moved, np.concatenate([u_moved, theta]), inducing
 
 
 def _inducing_mode(
