@@ -187,7 +187,7 @@ def summarise(out: Path) -> str:
                != [] for r in runs if r["kind"] == "estimating"}  # fmt: skip
     negative = {(r["scenario"], int(r["size"]), int(r["seed"])): json.loads(r["estimates"])
                 .get("3", 0.0) < 0 for r in runs if r["kind"] == "estimating"}  # fmt: skip
-    sizes = sorted({k[2] for k in table})
+    sizes = sorted({k[2] for k in table if table[k]})  # sizes with a whole world
     lines = []
     for scenario, title in SCENARIOS.items():
         worlds = [len(table[(scenario, "fixed", n)]) for n in sizes]
