@@ -13,6 +13,7 @@ from lirl_ros.core import lirl as lirl_module
 from lirl_ros.core.evd import evd
 from lirl_ros.core.kernels import SquaredExponentialARD
 from lirl_ros.core.lirl import (
+    LIRLModel,
     LIRLObjective,
     distinct_rows_of,
     pivoted_inducing_states,
@@ -214,6 +215,42 @@ def test_auto_stays_distinct_within_the_budget_and_pivots_past_it(monkeypatch) -
         fit("lirl", world.mdp, features, counts, inducing_budget=0)
 
 
+def test_pivoting_at_fitted_hyperparameters_adds_rows_and_keeps_the_reward() -> None:
+    world = generate_map(20, 20, 3, kind="terrain")
+    counts = _counts(world, positive=21, negative=0)
+    features = world.feature_matrix
+    first = pivoted_inducing_states(counts, features, 512, 1e-3)
+    objective = LIRLObjective(world.mdp, features, counts, first, 1.0)
+    rng = np.random.default_rng(0)
+    sizes = []
+    for lam in (1.0, 3.0, 10.0):  # shorter length scales than the initial kernel's
+        theta = np.r_[np.log(5.0), np.full(features.shape[1], np.log(lam))]
+        params = np.r_[rng.normal(size=len(first)), theta]
+        moved, start, inducing = lirl_module._repivot(objective, params, counts, 512, 1e-3)
+        expected = pivoted_inducing_states(counts, features, 512, 1e-3, first, theta)
+        np.testing.assert_array_equal(inducing, expected)
+        assert set(first) <= set(inducing)
+        old = LIRLModel(first, features[first], np.ones(len(first)), params[: len(first)], theta)
+        new = LIRLModel(inducing, features[inducing], np.ones(len(inducing)),
+                        start[: len(inducing)], theta)  # fmt: skip
+        np.testing.assert_allclose(new.predict(features), old.predict(features), atol=1e-10)
+        np.testing.assert_array_equal(start[len(inducing) :], theta)
+        assert moved.solvers is objective.solvers
+        sizes.append(len(inducing))
+    assert sizes[0] == len(first) and sizes[0] < sizes[1] < sizes[2]
+
+
+def test_a_pivoted_fit_with_restarts_ends_on_rows_pivoted_at_its_hyperparameters() -> None:
+    world = generate_map(20, 20, 3, kind="terrain")
+    counts = _counts(world, positive=21, negative=9)
+    features = world.feature_matrix
+    result = fit("lirl", world.mdp, features, counts, inducing_rows="pivoted", restarts=2)
+    first = pivoted_inducing_states(counts, features)
+    chosen = result.model.inducing_states
+    assert set(first) < set(chosen)  # more rows than the initial kernel's selection
+    assert result.info["inducing_points"] == len(chosen)
+
+
 @pytest.mark.parametrize("blocked", [False, True])
 def test_objective_gradient_with_pivoted_inducing_rows_matches_finite_differences(
     monkeypatch, blocked: bool
@@ -247,6 +284,10 @@ def test_blocked_objective_is_the_dense_one(monkeypatch) -> None:
     blocked = objective.evaluate(params)
     assert blocked[0] == pytest.approx(dense[0], rel=1e-12)
     np.testing.assert_allclose(blocked[1], dense[1], rtol=1e-9, atol=1e-9)
+    monkeypatch.setattr(lirl_module, "_KEPT_ENTRIES", 0)  # blocks formed again, not kept
+    formed_again = objective.evaluate(params)
+    assert formed_again[0] == blocked[0]
+    np.testing.assert_array_equal(formed_again[1], blocked[1])
 
 
 def test_small_map_fit_with_pivoted_rows_beats_the_zero_reward_and_refits_warm() -> None:
@@ -273,3 +314,30 @@ def test_small_map_fit_with_pivoted_rows_beats_the_zero_reward_and_refits_warm()
     assert len(np.unique(features[warm.model.inducing_states], axis=0)) == warm.info[
         "inducing_points"
     ]
+
+
+def test_a_warm_refit_starts_its_soft_solves_at_the_last_fits_values(monkeypatch) -> None:
+    world = ObjectWorld.generate(10, 2, 4)
+    features = world.features("continuous")
+    counts = _counts(world)
+    first = fit("lirl", world.mdp, features, counts, scheme="single")
+    values = first.model.soft_values
+    assert set(values) == {1.0, -1.0}
+    for level in (1.0, -1.0):  # each group's reward is the model's at its leverage
+        exact = world.mdp.solve_soft(first.model.predict(features, level), tol=1e-10).v
+        np.testing.assert_allclose(values[level], exact, atol=1e-4)
+    starts = []
+    solve = lirl_module.WarmSoftSolver.solve
+
+    def recording(self, reward):
+        starts.append(None if self.v is None else self.v.copy())
+        return solve(self, reward)
+
+    monkeypatch.setattr(lirl_module.WarmSoftSolver, "solve", recording)
+    more = counts.copy()
+    for demo in sample_demonstrations(world.mdp, world.true_reward, 2, 8, 1.0, rng=9):
+        more.add(demo)
+    warm = fit("lirl", world.mdp, features, more, init=first, scheme="single")
+    assert warm.info["warm_start"]
+    np.testing.assert_array_equal(starts[0], values[1.0])  # group order: +1 then -1
+    np.testing.assert_array_equal(starts[1], values[-1.0])

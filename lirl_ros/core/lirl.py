@@ -230,13 +230,15 @@ def pivoted_inducing_states(
     budget: int = INDUCING_BUDGET,
     tolerance: float = PIVOT_TOLERANCE,
     keep: np.ndarray | None = None,
+    theta: np.ndarray | None = None,
 ) -> np.ndarray:
     """At most `budget` visited states on distinct, well-spread feature rows (sorted).
 
-    Pivoted Cholesky of the SE-ARD kernel at the initial hyperparameters, without the position
-    noise, over the distinct visited rows (each stood for by its most visited state, which
-    breaks ties): the rows that explain the others' prior variance best. States in keep (a
-    warm refit's old set, one per row) are taken first and always kept (docs/lirl.md).
+    Pivoted Cholesky of the SE-ARD kernel at log hyperparameters theta (None: the initial
+    ones), without the position noise, over the distinct visited rows (each stood for by its
+    most visited state, which breaks ties): the rows that explain the others' prior variance
+    best. States in keep (a warm refit's old set, one per row) are taken first and always
+    kept (docs/lirl.md).
     """
     n_states, width = features.shape
     visits = counts.state_action.sum(axis=(0, 2)) if counts.total else np.zeros(n_states)
@@ -250,8 +252,11 @@ def pivoted_inducing_states(
         candidates = candidates[~np.isin(rows[candidates], rows[keep])]
         candidates = np.concatenate([keep, candidates])
         forced = len(keep)
-    initial = SquaredExponentialARD(INITIAL_BETA, np.full(width, INITIAL_LAMBDA), 0.0)
-    picked = pivoted_cholesky(features[candidates], initial, budget, tolerance, forced)
+    if theta is None:
+        kernel = SquaredExponentialARD(INITIAL_BETA, np.full(width, INITIAL_LAMBDA), 0.0)
+    else:
+        kernel = SquaredExponentialARD.from_theta(theta, 0.0)
+    picked = pivoted_cholesky(features[candidates], kernel, budget, tolerance, forced)
     return np.sort(candidates[picked])
 
 
@@ -265,6 +270,9 @@ def distinct_rows_of(states: np.ndarray, features: np.ndarray) -> np.ndarray:
 #: Largest features x inducing array LIRLModel forms at once (32 MiB); larger inputs are taken
 #: on distinct rows in blocks (docs/lirl.md, 'Large maps').
 _DENSE_ENTRIES = 1 << 22
+#: Up to this many rows x inducing entries (128 MiB) the blocked objective keeps its kernel
+#: blocks for the gradient pass instead of forming them again.
+_KEPT_ENTRIES = 1 << 24
 
 
 @dataclass
@@ -277,6 +285,9 @@ class LIRLModel:
     u: np.ndarray
     theta: np.ndarray
     position_noise: float = POSITION_NOISE
+    #: Each proficiency level's last soft value function (in memory, not saved): a warm refit's
+    #: soft-Bellman solves start there instead of at zero.
+    soft_values: dict[float, np.ndarray] | None = field(default=None, repr=False, compare=False)
     _cholesky: np.ndarray = field(init=False, repr=False)
     _alpha: np.ndarray = field(init=False, repr=False)
 
@@ -482,8 +493,9 @@ class LIRLObjective:
     def _evaluate_blocked(
         self, u: np.ndarray, theta: np.ndarray, kernel: SquaredExponentialARD
     ) -> tuple[float, np.ndarray, dict[str, float]]:
-        """evaluate() without a distinct rows x inducing array: the kernel is formed in row
-        blocks twice (rewards, then gradients); the same terms (docs/lirl.md, 'Large maps')."""
+        """evaluate() without one distinct rows x inducing array: the kernel in row blocks,
+        kept for the gradient pass up to _KEPT_ENTRIES, else formed again; the same terms
+        (docs/lirl.md, 'Large maps')."""
         x = self.distinct_features
         y = x[self.inducing_distinct]
         fold, columns = self._inducing_fold, self.inducing_column
@@ -492,13 +504,17 @@ class LIRLObjective:
             base_yy[np.ix_(columns, columns)], kernel, u)
         folded_alpha = np.asarray(fold @ scaled_alpha.T)  # (distinct inducing, groups)
         blocks = self._row_blocks()
-        distinct_rewards = np.concatenate([kernel(x[b], y) @ folded_alpha for b in blocks])
+        kept = [kernel(x[b], y) for b in blocks] if len(x) * len(y) <= _KEPT_ENTRIES else None
+        distinct_rewards = np.concatenate([
+            (kernel(x[b], y) if kept is None else kept[i]) @ folded_alpha
+            for i, b in enumerate(blocks)
+        ])  # fmt: skip
         likelihood, gradients = self._likelihood(distinct_rewards[self.feature_group])
 
         grad_theta = np.zeros(len(theta))
         k_t_g = np.zeros((len(y), gradients.shape[1]))
-        for b in blocks:  # sum over rows of C * dK_ru, C = G alpha^T folded onto y
-            base = kernel(x[b], y)
+        for i, b in enumerate(blocks):  # sum over rows of C * dK_ru, C = G alpha^T folded onto y
+            base = kernel(x[b], y) if kept is None else kept[i]
             k_t_g += base.T @ gradients[b]
             grad_theta += kernel.contract_gradient(gradients[b] @ folded_alpha.T, base, x[b], y)
         self._leverage_terms = (k_t_g[columns], alpha)  # for core.proficiency
@@ -630,8 +646,9 @@ def _fit_lirl(
     distinct = mode == "distinct"
     if mode == "pivoted":
         keep = None if previous is None else distinct_rows_of(previous.inducing_states, features)
+        theta = None if previous is None else previous.theta  # the last fit's kernel
         inducing = pivoted_inducing_states(
-            counts, features, inducing_budget, inducing_tolerance, keep
+            counts, features, inducing_budget, inducing_tolerance, keep, theta
         )
         if random_inducing and previous is None:
             inducing = _distinct_inducing(inducing, np.zeros(len(features)), features, rng, 0,
@@ -660,6 +677,11 @@ def _fit_lirl(
     else:
         objective = LIRLObjective(mdp, features, counts, inducing, inducing_leverage, solver_tol)
 
+    if previous is not None and previous.soft_values and not estimate_proficiency:
+        for solver, level in zip(objective.solvers, objective.proficiencies, strict=True):
+            values = previous.soft_values.get(float(level))
+            if values is not None and len(values) == mdp.n_states:
+                solver.v = values.copy()
     if previous is not None:
         u0 = previous.predict(features[inducing], float(inducing_leverage))
         x0 = np.concatenate([u0, previous.theta])
@@ -686,6 +708,10 @@ def _fit_lirl(
                 start, min(again.fun, best.fun), restart_iterations,
             )  # fmt: skip
             iterations += more
+        if mode == "pivoted" and not estimate_proficiency:  # rows for the fitted kernel
+            objective, start, inducing = _repivot(
+                objective, start, counts, inducing_budget, inducing_tolerance
+            )
         objective.set_solver_tol(solver_tol)
     else:
         start = runs[0]
@@ -698,7 +724,10 @@ def _fit_lirl(
         final_x, value, estimated = objective.finish(final.x, value)
         estimated["proficiency_groups_flipped"] = flipped
     u, theta = objective.split(final_x)
-    model = LIRLModel(inducing, features[inducing], objective.inducing_leverage, u, theta)
+    soft_values = {float(level): solver.v for level, solver in
+                   zip(objective.proficiencies, objective.solvers, strict=True)}  # fmt: skip
+    model = LIRLModel(inducing, features[inducing], objective.inducing_leverage, u, theta,
+                      soft_values=None if estimate_proficiency else soft_values)  # fmt: skip
     reward = model.predict(features)
     if not np.all(np.isfinite(reward)):
         raise FloatingPointError(f"{problem.algorithm} produced a non-finite reward")
@@ -720,6 +749,33 @@ def _fit_lirl(
             **estimated,
         },
     )
+
+
+def _repivot(
+    objective: LIRLObjective,
+    params: np.ndarray,
+    counts: DemonstrationCounts,
+    budget: int,
+    tolerance: float,
+) -> tuple[LIRLObjective, np.ndarray, np.ndarray]:
+    """More pivoted rows at the restarts' hyperparameters, the old ones kept, and params moved
+    onto them with the same reward (docs/lirl.md, 'Large maps')."""
+    features, old = objective.features, objective.inducing_states
+    u, theta = objective.split(params)
+    inducing = pivoted_inducing_states(counts, features, budget, tolerance, old, theta)
+    if len(inducing) == len(old):
+        return objective, params, old
+    leverage = float(objective.inducing_leverage[0])
+    restarts = LIRLModel(old, features[old], objective.inducing_leverage, u, theta)
+    moved = LIRLModel(inducing, features[inducing], np.full(len(inducing), leverage),
+                      np.zeros(len(inducing)), theta)  # fmt: skip
+    # u = K_nn[:, old] K_oo^-1 u_old: the new set's reward k_xn K_nn^-1 u is the old one.
+    u_moved = moved._kernel_uu()[:, np.searchsorted(inducing, old)] @ restarts._alpha
+    objective_moved = LIRLObjective(objective.mdp, features, counts, inducing, leverage,
+                                    objective.solvers[0].tol)  # fmt: skip
+    objective_moved.solvers = objective.solvers  # their last values and factors
+    objective_moved.evaluations = objective.evaluations
+    return objective_moved, np.concatenate([u_moved, theta]), inducing
 
 
 def _inducing_mode(
