@@ -290,7 +290,7 @@ def test_blocked_objective_is_the_dense_one(monkeypatch) -> None:
     np.testing.assert_array_equal(formed_again[1], blocked[1])
 
 
-def test_small_map_fit_with_pivoted_rows_beats_the_zero_reward_and_refits_warm() -> None:
+def test_small_map_fit_with_pivoted_rows_beats_the_zero_reward_and_refits_warm(monkeypatch) -> None:
     world = generate_map(20, 20, 3, kind="terrain")
     start = np.where(world.blocked, 0.0, 1.0)
     start /= start.sum()
@@ -309,7 +309,17 @@ def test_small_map_fit_with_pivoted_rows_beats_the_zero_reward_and_refits_warm()
     for demo in sample_demonstrations(world.mdp, world.true_reward, 6, 20, 1.0, rng=5,
                                       start=start):  # fmt: skip
         more.add(demo)
+    rewards = []
+    solve = lirl_module.WarmSoftSolver.solve
+
+    def recording(self, reward):
+        rewards.append(reward.copy())
+        return solve(self, reward)
+
+    monkeypatch.setattr(lirl_module.WarmSoftSolver, "solve", recording)
     warm = fit("lirl", world.mdp, features, more, init=result, **options)
+    # It starts at the last fit's reward exactly, on a larger set of inducing rows.
+    np.testing.assert_allclose(rewards[0], result.model.predict(features), atol=1e-9)
     assert set(result.model.inducing_states) <= set(warm.model.inducing_states)
     assert len(np.unique(features[warm.model.inducing_states], axis=0)) == warm.info[
         "inducing_points"

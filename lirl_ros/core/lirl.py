@@ -683,7 +683,11 @@ def _fit_lirl(
             if values is not None and len(values) == mdp.n_states:
                 solver.v = values.copy()
     if previous is not None:
-        u0 = previous.predict(features[inducing], float(inducing_leverage))
+        same_leverage = np.all(previous.inducing_leverage == inducing_leverage)
+        u0 = (_same_reward_outputs(previous, inducing, features)
+              if mode == "pivoted" and same_leverage else None)  # fmt: skip
+        if u0 is None:
+            u0 = previous.predict(features[inducing], float(inducing_leverage))
         x0 = np.concatenate([u0, previous.theta])
         runs = [objective.complete(x0) if estimate_proficiency else x0]
     elif scheme == "single" or restarts <= 0:
@@ -767,15 +771,28 @@ def _repivot(
         return objective, params, old
     leverage = float(objective.inducing_leverage[0])
     restarts = LIRLModel(old, features[old], objective.inducing_leverage, u, theta)
-    moved = LIRLModel(inducing, features[inducing], np.full(len(inducing), leverage),
-                      np.zeros(len(inducing)), theta)  # fmt: skip
-    # u = K_nn[:, old] K_oo^-1 u_old: the new set's reward k_xn K_nn^-1 u is the old one.
-    u_moved = moved._kernel_uu()[:, np.searchsorted(inducing, old)] @ restarts._alpha
+    u_moved = _same_reward_outputs(restarts, inducing, features)
     objective_moved = LIRLObjective(objective.mdp, features, counts, inducing, leverage,
                                     objective.solvers[0].tol)  # fmt: skip
     objective_moved.solvers = objective.solvers  # their last values and factors
     objective_moved.evaluations = objective.evaluations
     return objective_moved, np.concatenate([u_moved, theta]), inducing
+
+
+def _same_reward_outputs(
+    model: LIRLModel, inducing: np.ndarray, features: np.ndarray
+) -> np.ndarray | None:
+    """Outputs at `inducing` (sorted states, holding all of model's, at its leverage) whose
+    reward is model's exactly, u = K_nn[:, old] K_oo^-1 u_old; None if they do not hold it."""
+    old, leverage = model.inducing_states, model.inducing_leverage
+    positions = np.searchsorted(inducing, old)
+    if np.any(positions >= len(inducing)) or not np.array_equal(inducing[positions], old):
+        return None
+    if not np.all(leverage == leverage[0]):
+        return None
+    grown = LIRLModel(inducing, features[inducing], np.full(len(inducing), leverage[0]),
+                      np.zeros(len(inducing)), model.theta, model.position_noise)  # fmt: skip
+    return grown._kernel_uu()[:, positions] @ model._alpha
 
 
 def _inducing_mode(
