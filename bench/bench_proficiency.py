@@ -255,6 +255,7 @@ def plot(table: dict, sizes: list[int], path: Path) -> None:
         axis.set(xscale="log", yscale="log", xlabel="demonstrations", ylabel="mean EVD",
                  title=f"({scenario}) {title}"[:48])  # fmt: skip
         axis.set_xticks(sizes, [str(n) for n in sizes])
+        axis.minorticks_off()
     axes[0].legend(fontsize=8)
     for scenario in SCENARIOS:
         axes[4].plot(sizes, [np.nanmean([v[3] for v in table[(scenario, "estimating", n)]])
@@ -262,6 +263,7 @@ def plot(table: dict, sizes: list[int], path: Path) -> None:
     axes[4].set(xscale="log", xlabel="demonstrations", ylabel="mean |l estimated - l true|",
                 title="estimated proficiency error")  # fmt: skip
     axes[4].set_xticks(sizes, [str(n) for n in sizes])
+    axes[4].minorticks_off()
     axes[4].legend(fontsize=8)
     figure.tight_layout()
     figure.savefig(path, dpi=110)
