@@ -605,7 +605,7 @@ def _fit_lirl(
             state per distinct feature row (max_inducing then unused); "auto": distinct once
             more than DISTINCT_ROWS_FROM states are visited, and "pivoted" once more than
             inducing_budget distinct rows are; "pivoted": at most inducing_budget visited rows
-            by pivoted Cholesky of the initial kernel ("auto").
+            by pivoted Cholesky of the initial kernel, continued at the restarts' ("auto").
         inducing_budget: most inducing rows "pivoted" selects (512).
         inducing_tolerance: "pivoted" stops once every visited row's residual prior variance
             is at most this fraction of beta (1e-3).
@@ -622,7 +622,8 @@ def _fit_lirl(
 
     With init (an earlier LIRLModel result on features as wide) the fit continues from it: the
     old inducing states are kept, new visited states join, u starts at the old model's
-    prediction and one run to warm_ftol follows.
+    prediction (pivoted: at outputs giving the old reward exactly) and one run to warm_ftol
+    follows.
     """
     mdp, features, counts, init = problem.mdp, problem.features, problem.counts, problem.init
     if counts.total == 0:
