@@ -36,17 +36,17 @@ def soft_log_likelihood(
     tol: float = 1e-8,
     solver: WarmSoftSolver | None = None,
     start: np.ndarray | None = None,
+    solution: SoftSolution | None = None,
 ) -> SoftLikelihood:
     """Log-likelihood of (state, action) counts under the soft policy of `reward`, and d/dr.
 
     A WarmSoftSolver (one per proficiency group in an optimiser) makes repeated calls cheap.
     start is pseudo_start(mdp, counts) when the caller has it already (it depends only on the
-    counts).
+    counts). solution is this reward's soft solution when one was solved already (another
+    group with the same reward): then only the occupancy is solved.
     """
-    if solver is not None:
-        solution = solver.solve(reward)
-    else:
-        solution = mdp.solve_soft(reward, tol=tol)
+    if solution is None:
+        solution = solver.solve(reward) if solver is not None else mdp.solve_soft(reward, tol=tol)
     log_policy = solution.q - solution.v[:, None]
     value = float(np.sum(state_action_counts * log_policy))
     if start is None:

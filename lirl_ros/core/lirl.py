@@ -37,7 +37,7 @@ from .kernels import (
     leverage_correlation,
 )
 from .likelihood import pseudo_start, soft_log_likelihood
-from .mdp import MDP, WarmSoftSolver
+from .mdp import MDP, SoftSolution, WarmSoftSolver
 from .options import choice, flag, number, whole
 from .results import FitResult, IRLProblem, irl_algorithm
 
@@ -474,18 +474,32 @@ class LIRLObjective:
         block = max(1, _DENSE_ENTRIES // len(self.inducing_distinct))
         return [slice(i, i + block) for i in range(0, len(self.distinct_features), block)]
 
-    def _likelihood(self, rewards: np.ndarray) -> tuple[float, np.ndarray]:
-        """Sum of the groups' soft-Bellman log likelihoods, and d/d reward on distinct rows."""
+    def _likelihood(
+        self, rewards: np.ndarray, same: list[float] | None = None
+    ) -> tuple[float, np.ndarray]:
+        """Sum of the groups' soft-Bellman log likelihoods, and d/d reward on distinct rows.
+
+        Groups with equal keys in `same` have equal reward columns: the first one's soft solve
+        serves the others (each adopts its solver's state and solves its own occupancy).
+        """
         likelihood = 0.0
         reward_gradients = np.empty_like(rewards)
+        solved: dict[float, tuple[int, SoftSolution]] = {}  # key -> (group solved, its solution)
         for i in range(len(self.proficiencies)):
+            key = i if same is None else same[i]
+            first = solved.get(key)
+            if first is not None:
+                self.solvers[i].adopt(self.solvers[first[0]])
             lik = soft_log_likelihood(
                 self.mdp,
                 rewards[:, i],
                 self.state_action[i],
                 solver=self.solvers[i],
                 start=self._pseudo_starts[i],
+                solution=None if first is None else first[1],
             )
+            if first is None:
+                solved[key] = (i, lik.solution)
             likelihood += lik.value
             reward_gradients[:, i] = lik.gradient
         return likelihood, self._group_sum @ reward_gradients

@@ -530,6 +530,11 @@ class WarmSoftSolver:
         self._factor = self.mdp.occupancy_solver(policy)
         return self._factor
 
+    def adopt(self, other: WarmSoftSolver) -> None:
+        """Continue from another solver's state on the same MDP (its values and its LU):
+        a group whose reward equals the other's reuses its solution (core.proficiency)."""
+        self.v, self._factor = other.v, other._factor
+
     def solve(self, reward: np.ndarray) -> SoftSolution:
         mdp = self.mdp
         reward = np.asarray(reward, dtype=np.float64)

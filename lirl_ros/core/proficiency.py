@@ -35,7 +35,6 @@ from typing import Any
 import numpy as np
 
 from .demos import DemonstrationCounts, proficiency_reward_scale
-from .likelihood import soft_log_likelihood
 from .lirl import LIRLObjective
 from .mdp import MDP
 
@@ -178,31 +177,12 @@ class ProficiencyObjective(LIRLObjective):
             self._screen.see(value)
         return value, gradient
 
-    def _likelihood(self, rewards: np.ndarray) -> tuple[float, np.ndarray]:
-        """LIRLObjective._likelihood with one soft-Bellman solve per distinct scale: equal
-        scales make equal reward columns, so the first such group's solution serves the rest
-        (each still solves its own occupancy, warm from its last one)."""
-        likelihood = 0.0
-        reward_gradients = np.empty_like(rewards)
-        solved: dict[float, tuple[int, Any]] = {}  # scale -> (group solved, its solution)
-        for i, scale in enumerate(self._evaluated_scales.tolist()):
-            counts, start = self.state_action[i], self._pseudo_starts[i]
-            solver = self.solvers[i]
-            if scale in solved:
-                first, solution = solved[scale]
-                # The solving group's warm state: its values, and its LU of I - gamma P_pi^T
-                # (current or nearly) preconditions this group's occupancy solve.
-                solver.v, solver._factor = solution.v, self.solvers[first]._factor
-                log_policy = solution.q - solution.v[:, None]
-                likelihood += float(np.sum(counts * log_policy))
-                visitation = solver.occupancy(solution.policy, start)
-                reward_gradients[:, i] = counts.sum(axis=1) - visitation
-                continue
-            lik = soft_log_likelihood(self.mdp, rewards[:, i], counts, solver=solver, start=start)
-            solved[scale] = (i, lik.solution)
-            likelihood += lik.value
-            reward_gradients[:, i] = lik.gradient
-        return likelihood, self._group_sum @ reward_gradients
+    def _likelihood(
+        self, rewards: np.ndarray, same: list[float] | None = None
+    ) -> tuple[float, np.ndarray]:
+        """One soft-Bellman solve per distinct scale: equal scales make equal reward columns
+        (LIRLObjective._likelihood shares the solve; each group keeps its occupancy solve)."""
+        return super()._likelihood(rewards, self._evaluated_scales.tolist())
 
     def flip_signs(
         self,
