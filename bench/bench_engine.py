@@ -11,7 +11,12 @@ Prints, all measured in this run on objectworlds (C = 2):
    the fixed per-MDP order that PermutedLU uses (factorisation and triangular solve, ms);
 2. the row logsumexp of an S x 5 array: numpy's axis-1 reductions against the engine's;
 3. K^-1 and K^-3 from a Cholesky factor: two matrix products against trtri/lauum/trmm/syrk,
-   at m = 290 and 940 inducing points (the engine switches at 512).
+   at m = 290 and 940 inducing points (the engine switches at 512);
+4. the sparse path's two fill-reducing orders, COLAMD against nested dissection, on the 64 x 64
+   and 128 x 128 objectworlds and 200 x 200 generated maps: fill, factorisation and triangular
+   solve (timed alternately), the ordering's time and which one the engine keeps; and the
+   whole world (MDP and layout included) build times (docs/maps.md, 'Build time').
+   --quick: section 4 only.
 """
 
 from __future__ import annotations
@@ -171,7 +176,52 @@ def inverse_powers_at(m: int, rng: np.random.Generator) -> None:
           f"engine (switch at {lirl._TRIANGULAR_POWERS_FROM}) {engine:.1f} ms")
 
 
+def orderings() -> None:
+    from lirl_ros.core.mapgen import generate_map
+    from lirl_ros.core.mapworld import MapWorld
+
+    print("\n== sparse LU orders: COLAMD against nested dissection, timed alternately ==")
+    print(f"{'world':<14}{'states':>7}  {'fill colamd / nd':>19}  {'factor ms':>15}  "
+          f"{'solve T ms':>13}  {'nd order s':>10}  {'engine':>7}  {'world s':>8}")
+    maps = {kind: generate_map(200, 200, 0, kind) for kind in ("terrain", "rooms")}
+    worlds = [("objectworld 64", lambda: ObjectWorld.generate(64, 2, 0).mdp),
+              ("objectworld128", lambda: ObjectWorld.generate(128, 2, 0).mdp)]
+    worlds += [(f"{kind} 200", lambda w=w: MapWorld(w.geometry, w.occupancy, w.layers).mdp)
+               for kind, w in maps.items()]  # fmt: skip
+    for name, make in worlds:
+        started = time.perf_counter()
+        mdp = make()
+        built = time.perf_counter() - started
+        layout = mdp._system
+        uniform = np.full((mdp.n_states, mdp.n_actions), 1.0 / mdp.n_actions)
+        natural = layout.assemble(uniform, mdp.probabilities, 0.5)
+        inverse = np.argsort(layout.order)
+        natural = natural[inverse][:, inverse].tocsc()
+        started = time.perf_counter()
+        dissection = engine.nested_dissection_order((natural + natural.T).tocsr())
+        order_s = time.perf_counter() - started
+        colamd = spla.splu(natural, permc_spec="COLAMD").perm_c.argsort()
+        policy = np.random.default_rng(0).dirichlet(np.ones(mdp.n_actions), size=mdp.n_states)
+        system = layout.assemble(policy, mdp.probabilities, mdp.discount)[inverse][:, inverse]
+        by_order = [system[o][:, o].tocsc() for o in (colamd, dissection)]
+        factors = [spla.splu(matrix, permc_spec="NATURAL") for matrix in by_order]
+        fills = [f.L.nnz + f.U.nnz for f in factors]
+        b = np.random.default_rng(1).random(mdp.n_states)
+        factor = interleaved(*(lambda m=m: spla.splu(m, permc_spec="NATURAL")
+                               for m in by_order), 10)  # fmt: skip
+        solve = interleaved(*(lambda f=f, b=b: f.solve(b, trans="T") for f in factors), 40)
+        kept = "nd" if np.array_equal(layout.order, dissection) else "colamd"
+        print(f"{name:<14}{mdp.n_states:>7}  {fills[0]:>9} / {fills[1]:<8}  "
+              f"{factor[0]:>6.1f} / {factor[1]:<6.1f}  {solve[0]:>5.2f} / {solve[1]:<5.2f}  "
+              f"{order_s:>10.2f}  {kept:>7}  {built:>8.2f}")
+
+
 def main() -> None:
+    import sys
+
+    if "--quick" in sys.argv:
+        orderings()
+        return
     world = ObjectWorld.generate(32, 2, 0)
     band_against_sparse()
     factorisations(world)
@@ -180,6 +230,7 @@ def main() -> None:
     rng = np.random.default_rng(3)
     for m in (290, 940):
         inverse_powers_at(m, rng)
+    orderings()
 
 
 if __name__ == "__main__":

@@ -183,6 +183,51 @@ def test_grid_layouts_follow_the_bandwidth(layout: str, monkeypatch: pytest.Monk
         assert isinstance(mdp.occupancy_solver(uniform), kind), size
 
 
+@pytest.mark.parametrize("layout", ["sparse"], indirect=True)
+def test_nested_dissection_orders_every_state_and_splits_a_grid(layout: str) -> None:
+    """A permutation of all states; on a grid the separator comes last and the two sides
+    before it share no edge; the layout keeps the order with less fill."""
+    import scipy.sparse as sp
+
+    from lirl_ros.core.objectworld import _grid_mdp
+
+    mdp = _grid_mdp(40, 0.7, 0.9)
+    n = mdp.n_states
+    rows = np.repeat(np.arange(n), mdp.successors.shape[1] * mdp.successors.shape[2])
+    pattern = sp.csr_matrix((np.ones(rows.size), (rows, mdp.successors.ravel())), shape=(n, n))
+    pattern = (pattern + pattern.T).tocsr()
+    order = mdp_module.nested_dissection_order(pattern, leaf=16)
+    np.testing.assert_array_equal(np.sort(order), np.arange(n))
+    # The top separator: a cut of at most a grid side (40) that disconnects the rest.
+    from scipy.sparse.csgraph import connected_components
+
+    for cut in range(20, 90):
+        rest = order[: n - cut]
+        parts, _ = connected_components(pattern[rest][:, rest], directed=False)
+        if parts > 1:
+            break
+    assert parts > 1 and cut <= 41, cut
+    # Disconnected graphs: each component dissected on its own, every state placed once.
+    double = sp.block_diag([pattern, pattern, sp.csr_matrix((3, 3))]).tocsr()
+    order = mdp_module.nested_dissection_order(double, leaf=16)
+    np.testing.assert_array_equal(np.sort(order), np.arange(2 * n + 3))
+    # The layout's fill is the lesser of the two candidates'.
+    layout_fill = mdp._system.fill(np.full((n, 5), 0.2), mdp.probabilities)
+    assert layout_fill <= _colamd_fill(mdp)
+
+
+def _colamd_fill(mdp: MDP) -> int:
+    """Fill of SuperLU's COLAMD ordering of the uniform policy's system."""
+    import scipy.sparse.linalg as spla
+
+    layout = mdp._system
+    inverse = np.argsort(layout.order)
+    uniform = np.full((mdp.n_states, mdp.n_actions), 1.0 / mdp.n_actions)
+    matrix = layout.assemble(uniform, mdp.probabilities, 0.5)[inverse][:, inverse].tocsc()
+    lu = spla.splu(matrix, permc_spec="COLAMD")
+    return int(lu.L.nnz + lu.U.nnz)
+
+
 def test_bad_transitions_are_rejected() -> None:
     good = random_mdp(0)
     with pytest.raises(ValueError, match="sum to 1"):

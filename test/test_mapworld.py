@@ -275,11 +275,15 @@ def test_generated_maps(kind):
         generate_map(48, 32, 7, "caves")
 
 
-def test_build_time_at_200_by_200():
+def test_a_200_by_200_map_builds_with_a_sparse_layout():
+    """Build time is measured in bench/bench_engine.py (docs/maps.md, 'Build time')."""
     world = generate_map(200, 200, 0, "rooms")
-    start = time.perf_counter()
-    MapWorld(world.geometry, world.occupancy, world.layers)
-    assert time.perf_counter() - start < 2.0  # docs/maps.md has the measurement
+    again = MapWorld(world.geometry, world.occupancy, world.layers)
+    assert again.n_states == 40_000 and again.world_id == world.world_id
+    layout = again.mdp._system
+    np.testing.assert_array_equal(np.sort(layout.order), np.arange(40_000))
+    uniform = np.full((40_000, again.mdp.n_actions), 1.0 / again.mdp.n_actions)
+    assert np.all(np.isfinite(again.mdp.occupancy(uniform, np.full(40_000, 1 / 40_000))))
 
 
 def test_lirl_learns_a_generated_map():

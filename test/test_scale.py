@@ -18,6 +18,7 @@ from lirl_ros.core.lirl import (
     distinct_rows_of,
     pivoted_inducing_states,
     select_inducing_states,
+    unique_rows,
 )
 from lirl_ros.core.mapgen import generate_map
 from lirl_ros.core.mdp import PermutedLU, _SparseLayout
@@ -35,6 +36,19 @@ def _coarse(world: ObjectWorld) -> np.ndarray:
     return (world.distances[:, :, None] < np.array([1.0, 2.0, 4.0])).reshape(
         world.n_states, -1
     ).astype(np.float64)
+
+
+@pytest.mark.parametrize("shape", [(200, 5), (300, 1), (1, 4), (0, 3), (50, 0)])
+def test_unique_rows_is_numpys_unique_over_rows(shape: tuple[int, int]) -> None:
+    rng = np.random.default_rng(3)
+    values = rng.integers(-1, 2, size=shape).astype(np.float64)  # many repeated rows
+    values[values == 0] = rng.choice([0.0, -0.0, 0.5], size=int((values == 0).sum()))
+    expected = np.unique(values, axis=0, return_index=True, return_inverse=True)
+    distinct, first, inverse = unique_rows(values)
+    np.testing.assert_array_equal(distinct, expected[0])
+    np.testing.assert_array_equal(first, expected[1])
+    np.testing.assert_array_equal(inverse, expected[2].ravel())
+    np.testing.assert_array_equal(distinct[inverse], values)
 
 
 def test_distinct_inducing_has_one_state_per_visited_row_and_random_new_rows() -> None:
@@ -139,7 +153,7 @@ def test_model_predicts_large_inputs_on_distinct_rows_as_the_dense_path(monkeypa
 
 
 def test_sparse_lu_path_solves_the_exact_system() -> None:
-    mdp = _grid_mdp(52, 0.7, 0.9)  # bandwidth 52 > 48: SuperLU, COLAMD order
+    mdp = _grid_mdp(52, 0.7, 0.9)  # bandwidth 52 > 48: SuperLU, the lesser-fill order
     assert isinstance(mdp._system, _SparseLayout)
     rng = np.random.default_rng(0)
     policy = rng.dirichlet(np.ones(5), size=mdp.n_states)

@@ -49,6 +49,7 @@ __all__ = [
     "inverse_powers",
     "robust_cholesky",
     "distinct_rows_of",
+    "unique_rows",
     "select_inducing_states",
     "pivoted_inducing_states",
     "pivoted_cholesky",
@@ -144,7 +145,7 @@ def select_inducing_states(
         return _distinct_inducing(visited, visits, features, rng, target, random_inducing)
     if max_inducing is not None and len(visited) > max_inducing:
         by_visits = visited[np.argsort(-visits[visited], kind="stable")]
-        _, first = np.unique(features[by_visits], axis=0, return_index=True)
+        _, first, _ = unique_rows(features[by_visits])
         distinct_states = by_visits[np.sort(first)]
         rest = np.setdiff1d(by_visits, distinct_states, assume_unique=True)
         rest = rest[np.argsort(-visits[rest], kind="stable")]
@@ -155,6 +156,29 @@ def select_inducing_states(
     unvisited = np.setdiff1d(np.arange(n_states), visited)
     extra = rng.choice(unvisited, size=min(target, n_states) - len(visited), replace=False)
     return np.sort(np.concatenate([visited, extra]))
+
+
+def unique_rows(values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """np.unique(values, axis=0, return_index=True, return_inverse=True), exactly, and fast.
+
+    numpy sorts rows as structured records, compared field by field in Python-level loops
+    (4.9 s for a 16,384 x 508 objectworld matrix); a lexsort over the columns gives the same
+    order, the same first indices and the same labels in 0.17 s (docs/lirl.md, 'Large maps').
+    """
+    values = np.asarray(values)
+    if values.ndim != 2 or len(values) == 0 or values.shape[1] == 0:
+        distinct, first, inverse = np.unique(
+            values, axis=0, return_index=True, return_inverse=True
+        )
+        return distinct, first, inverse.ravel()
+    order = np.lexsort(values.T[::-1])  # stable: each group's first is its earliest row
+    ordered = values[order]
+    starts = np.empty(len(values), dtype=bool)
+    starts[0] = True
+    np.any(ordered[1:] != ordered[:-1], axis=1, out=starts[1:])
+    inverse = np.empty(len(values), dtype=np.int64)
+    inverse[order] = np.cumsum(starts) - 1
+    return ordered[starts], order[starts], inverse
 
 
 def _first_per_row(states: np.ndarray, rows: np.ndarray) -> np.ndarray:
@@ -172,8 +196,7 @@ def _distinct_inducing(
     random_inducing: int,
 ) -> np.ndarray:
     """One inducing state per distinct visited feature row, plus random unrepresented rows."""
-    _, rows = np.unique(features, axis=0, return_inverse=True)
-    rows = rows.ravel()
+    rows = unique_rows(features)[2]
     by_visits = visited[np.argsort(-visits[visited], kind="stable")]
     chosen = _first_per_row(by_visits, rows)
     wanted = min(max(target, len(chosen) + random_inducing), len(features)) - len(chosen)
@@ -243,8 +266,7 @@ def pivoted_inducing_states(
     n_states, width = features.shape
     visits = counts.state_action.sum(axis=(0, 2)) if counts.total else np.zeros(n_states)
     visited = np.flatnonzero(visits > 0)
-    _, rows = np.unique(features, axis=0, return_inverse=True)
-    rows = rows.ravel()
+    rows = unique_rows(features)[2]
     candidates = _first_per_row(visited[np.argsort(-visits[visited], kind="stable")], rows)
     forced = 0
     if keep is not None and len(keep):
@@ -263,8 +285,8 @@ def pivoted_inducing_states(
 def distinct_rows_of(states: np.ndarray, features: np.ndarray) -> np.ndarray:
     """`states` cut to the first of each feature row (a warm refit keeps its old states first)."""
     states = np.asarray(states, dtype=np.int64)
-    _, rows = np.unique(features[states], axis=0, return_inverse=True)
-    return np.sort(states[_first_per_row(np.arange(len(states)), rows.ravel())])
+    rows = unique_rows(features[states])[2]
+    return np.sort(states[_first_per_row(np.arange(len(states)), rows)])
 
 
 #: Largest features x inducing array LIRLModel forms at once (32 MiB); larger inputs are taken
@@ -330,7 +352,7 @@ class LIRLModel:
         m = len(self.inducing_states)
         if len(features) * m <= _DENSE_ENTRIES:
             return function(features)
-        distinct, group = np.unique(features, axis=0, return_inverse=True)
+        distinct, _, group = unique_rows(features)
         block = max(1, _DENSE_ENTRIES // m)
         values = np.concatenate(
             [function(distinct[i : i + block]) for i in range(0, len(distinct), block)]
@@ -366,10 +388,7 @@ class LIRLObjective:
         self.features = np.asarray(features, dtype=np.float64)
         self.inducing_states = np.asarray(inducing_states, dtype=np.int64)
         # States sharing a feature vector share every kernel row: work on the distinct rows.
-        self.distinct_features, self.feature_group = np.unique(
-            self.features, axis=0, return_inverse=True
-        )
-        self.feature_group = self.feature_group.ravel()
+        self.distinct_features, _, self.feature_group = unique_rows(self.features)
         n_distinct = len(self.distinct_features)
         self._group_sum = sp.csr_matrix(
             (np.ones(len(self.features)), (self.feature_group, np.arange(len(self.features)))),
@@ -819,7 +838,7 @@ def _inducing_mode(
     if _visited_count(counts) <= DISTINCT_ROWS_FROM:
         return "states"
     visited = np.flatnonzero(counts.state_action.sum(axis=(0, 2)))
-    rows = len(np.unique(features[visited], axis=0))
+    rows = len(unique_rows(features[visited])[0])
     return "pivoted" if rows > budget else "distinct"
 
 

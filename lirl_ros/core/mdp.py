@@ -14,7 +14,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
-from scipy.sparse.csgraph import reverse_cuthill_mckee
+from scipy.sparse.csgraph import connected_components, reverse_cuthill_mckee, shortest_path
 
 from .cancel import check_cancelled
 
@@ -29,9 +29,12 @@ __all__ = [
     "one_hot",
 ]
 
-#: SuperLU column ordering: minimum degree on A^T + A gives the least fill on grid-like MDPs.
-#: It depends only on the sparsity, which no policy changes, so it is computed once per MDP.
+#: SuperLU's own fill-reducing ordering, one of the two candidates _SparseLayout measures (the
+#: other is nested_dissection_order); both depend only on the sparsity, so once per MDP.
 _ORDERING = "COLAMD"
+#: Nested dissection stops splitting parts of at most this many states (docs/lirl.md,
+#: 'Large maps': smaller leaves gave less fill on the 128 x 128 and 200 x 200 grids).
+DISSECTION_LEAF = 16
 
 #: Largest bandwidth (in natural or reverse Cuthill-McKee order, whichever is narrower) for
 #: which I - gamma P_pi^T is factorised as a band (LAPACK gbtrf) instead of by SuperLU
@@ -326,23 +329,41 @@ class _SparseLayout:
         )
         uniform = np.full((n_states, n_actions), 1.0 / n_actions)
         matrix = natural.assemble(uniform, probabilities, 0.5)
-        order = spla.splu(matrix, permc_spec=_ORDERING).perm_c.argsort().astype(np.int64)
+        colamd = spla.splu(matrix, permc_spec=_ORDERING)
+        dissected = natural._permuted(
+            columns, matrix_rows, nested_dissection_order((matrix + matrix.T).tocsr())
+        )
+        # The order whose LU has less fill: its factorisations and solves are that much faster.
+        if dissected.fill(uniform, probabilities) < colamd.L.nnz + colamd.U.nnz:
+            return dissected
+        return natural._permuted(columns, matrix_rows, colamd.perm_c.argsort().astype(np.int64))
+
+    def _permuted(
+        self, columns: np.ndarray, matrix_rows: np.ndarray, order: np.ndarray
+    ) -> _SparseLayout:
+        """This (natural) layout symmetrically permuted: entries at (columns, matrix_rows)."""
+        n_states = self.n_states
         # Entry (row r, column c) of A sits at (rank[r], rank[c]) of A[order][:, order].
         rank = np.empty(n_states, dtype=np.int64)
         rank[order] = np.arange(n_states)
         keys = rank[columns] * n_states + rank[matrix_rows]
         sorted_keys = np.sort(keys)
         to_permuted = np.searchsorted(sorted_keys, keys)
-        return cls(
+        return _SparseLayout(
             indptr=np.searchsorted(sorted_keys // n_states, np.arange(n_states + 1)).astype(
                 np.int32
             ),
             indices=(sorted_keys % n_states).astype(np.int32),
-            slot=to_permuted[slot],
-            diagonal=to_permuted[diagonal],
+            slot=to_permuted[self.slot],
+            diagonal=to_permuted[self.diagonal],
             n_states=n_states,
             order=order,
         )
+
+    def fill(self, policy: np.ndarray, probabilities: np.ndarray) -> int:
+        """Entries of L and U in this layout's LU (the same for every policy: no pivoting)."""
+        lu = spla.splu(self.assemble(policy, probabilities, 0.5), permc_spec="NATURAL")
+        return int(lu.L.nnz + lu.U.nnz)
 
     def assemble(
         self, policy: np.ndarray, probabilities: np.ndarray, discount: float
@@ -461,6 +482,100 @@ class _BandLayout:
         data[self.diagonal] += 1.0
         band = data.reshape(self.n_states, height).T  # Fortran-ordered view
         return BandedLU(band, self.lower, self.upper, self.order)
+
+
+def nested_dissection_order(pattern: sp.csr_matrix, leaf: int = DISSECTION_LEAF) -> np.ndarray:
+    """A fill-reducing symmetric order by level-set nested dissection (George, 1973).
+
+    Each connected part larger than `leaf` is split by the middle breadth-first level from a
+    pseudo-peripheral state (its members touching only the near side join the near side); the
+    two sides come first, the separator last, recursively. All parts of one depth are split
+    together (one breadth-first search from a source joined to every part), so the cost is a
+    few graph passes per depth. pattern: symmetric sparsity (values unused).
+    """
+    graph = sp.csr_matrix(pattern, copy=True)
+    graph.setdiag(0)
+    graph.eliminate_zeros()
+    graph.data = np.ones(len(graph.data))
+    n_states = graph.shape[0]
+    rows = np.repeat(np.arange(n_states), np.diff(graph.indptr))
+    active = np.ones(n_states, dtype=bool)
+    keys: list[np.ndarray] = []  # per depth: component, then side (0 near, 1 beyond, 2 separator)
+    while active.any():
+        inside = active[rows] & active[graph.indices]
+        within = sp.csr_matrix(
+            (np.ones(int(inside.sum())), (rows[inside], graph.indices[inside])),
+            shape=graph.shape,
+        )
+        _, part = connected_components(within, directed=False)
+        part = np.where(active, part, -1)
+        size = np.bincount(part[active], minlength=part.max() + 1)
+        active &= size[np.maximum(part, 0)] > leaf
+        keys.append(np.where(part >= 0, part, 0))
+        if not active.any():
+            break
+        seeds = _first_per_part(np.flatnonzero(active), part)
+        far = _farthest_per_part(within, part, active, seeds)
+        far = _farthest_per_part(within, part, active, far)
+        level = _levels_from(within, part, active, far)
+        middle = _middle_level(level, part, active)
+        top = np.zeros(part.max() + 1, dtype=np.int64)
+        np.maximum.at(top, part[active], level[active])
+        splits = active & (middle[part] > 0) & (middle[part] < top[part])
+        near = splits & (level < middle[part])
+        beyond = splits & (level > middle[part])
+        separator = splits & (level == middle[part])
+        touches_beyond = within @ beyond.astype(np.float64) > 0
+        near |= separator & ~touches_beyond
+        separator &= touches_beyond
+        keys.append(np.where(beyond, 1, 0) + np.where(separator, 2, 0))
+        active &= splits & ~separator  # parts that cannot be split stay whole, as leaves
+    keys.append(np.arange(n_states))
+    return np.lexsort(keys[::-1]).astype(np.int64)
+
+
+def _first_per_part(states: np.ndarray, part: np.ndarray) -> np.ndarray:
+    """The lowest-numbered state of each part among `states` (sorted)."""
+    _, first = np.unique(part[states], return_index=True)
+    return states[first]
+
+
+def _levels_from(
+    within: sp.csr_matrix, part: np.ndarray, active: np.ndarray, sources: np.ndarray
+) -> np.ndarray:
+    """Breadth-first level of each active state from its part's source (parts unlinked)."""
+    n_states = within.shape[0]
+    rows = np.repeat(np.arange(n_states), np.diff(within.indptr))
+    joined = sp.csr_matrix(  # state n_states: the joint source, linked to every part's source
+        (np.ones(within.nnz + len(sources)),
+         (np.r_[rows, np.full(len(sources), n_states)], np.r_[within.indices, sources])),
+        shape=(n_states + 1, n_states + 1),
+    )  # fmt: skip
+    distance = shortest_path(joined, unweighted=True, indices=n_states, directed=False)
+    level = np.where(active, distance[:n_states] - 1.0, 0.0)
+    return np.nan_to_num(level, posinf=0.0).astype(np.int64)
+
+
+def _farthest_per_part(
+    within: sp.csr_matrix, part: np.ndarray, active: np.ndarray, sources: np.ndarray
+) -> np.ndarray:
+    """For each part, the active state farthest from its source (the lowest on ties)."""
+    level = _levels_from(within, part, active, sources)
+    states = np.flatnonzero(active)
+    by_distance = states[np.lexsort((states, -level[states], part[states]))]
+    return _first_per_part(by_distance, part)
+
+
+def _middle_level(level: np.ndarray, part: np.ndarray, active: np.ndarray) -> np.ndarray:
+    """Per part, the first level by which half its states are reached."""
+    states = np.flatnonzero(active)
+    ordered = states[np.lexsort((level[states], part[states]))]
+    labels = part[ordered]
+    starts = np.flatnonzero(np.r_[True, labels[1:] != labels[:-1]])
+    sizes = np.diff(np.r_[starts, len(ordered)])
+    middle = np.zeros(part.max() + 1, dtype=np.int64)
+    middle[labels[starts]] = level[ordered[starts + (sizes + 1) // 2 - 1]]
+    return middle
 
 
 def _permuted_entries(
