@@ -365,3 +365,82 @@ def test_a_warm_refit_starts_its_soft_solves_at_the_last_fits_values(monkeypatch
     assert warm.info["warm_start"]
     np.testing.assert_array_equal(starts[0], values[1.0])  # group order: +1 then -1
     np.testing.assert_array_equal(starts[1], values[-1.0])
+
+
+def _exact_and_collapsed(world: ObjectWorld, features: np.ndarray, counts):
+    """The exact model's objective (every visited state inducing) and the collapsed one (one
+    state per visited row, with the row's number of visited states as its multiplicity)."""
+    visited = np.flatnonzero(counts.state_action.sum(axis=(0, 2)))
+    exact = LIRLObjective(world.mdp, features, counts, visited, 1.0, solver_tol=1e-12)
+    rows = distinct_rows_of(visited, features)
+    multiplicity = lirl_module.visited_multiplicity(rows, counts, features)
+    collapsed = LIRLObjective(world.mdp, features, counts, rows, 1.0, solver_tol=1e-12,
+                              inducing_multiplicity=multiplicity)  # fmt: skip
+    assert multiplicity.sum() == len(visited) and multiplicity.max() > 1
+    # Which collapsed row each exact inducing state falls on.
+    row_of = unique_rows(features)[2]
+    position = np.searchsorted(row_of[rows], row_of[visited], sorter=np.argsort(row_of[rows]))
+    position = np.argsort(row_of[rows])[position]
+    return exact, collapsed, position
+
+
+def test_collapsed_duplicates_are_the_exact_model() -> None:
+    """At u = F a (equal outputs on each row: the exact model's optimum has them), the
+    collapsed objective's value and gradients are the exact model's, dJ/da = F^T dJ/du."""
+    world = ObjectWorld.generate(10, 2, 6)
+    features = _coarse(world)
+    counts = _counts(world, positive=10, negative=5)
+    exact, collapsed, position = _exact_and_collapsed(world, features, counts)
+    rng = np.random.default_rng(4)
+    a = rng.normal(size=collapsed.n_inducing)
+    theta = np.concatenate([[np.log(3.0)], rng.normal(-0.5, 0.4, features.shape[1])])
+    value, gradient, parts = collapsed.evaluate(np.concatenate([a, theta]))
+    value_exact, gradient_exact, parts_exact = exact.evaluate(np.concatenate([a[position], theta]))
+    assert value == pytest.approx(value_exact, rel=1e-10)
+    for name in ("likelihood", "gp", "prior"):
+        assert parts[name] == pytest.approx(parts_exact[name], rel=1e-9), name
+    m = collapsed.n_inducing
+    folded = np.bincount(position, weights=gradient_exact[: exact.n_inducing], minlength=m)
+    np.testing.assert_allclose(gradient[:m], folded, rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(gradient[m:], gradient_exact[exact.n_inducing :], rtol=1e-7,
+                               atol=1e-8)  # fmt: skip
+    # And the reward is the exact model's.
+    model = LIRLModel(collapsed.inducing_states, features[collapsed.inducing_states],
+                      np.ones(m), a, theta, inducing_multiplicity=collapsed.multiplicity)
+    model_exact = LIRLModel(exact.inducing_states, features[exact.inducing_states],
+                            np.ones(exact.n_inducing), a[position], theta)  # fmt: skip
+    np.testing.assert_allclose(model.predict(features), model_exact.predict(features),
+                               rtol=1e-8, atol=1e-10)  # fmt: skip
+
+
+def test_collapsed_objective_gradient_matches_finite_differences(monkeypatch) -> None:
+    world = ObjectWorld.generate(8, 2, 3)
+    features = _coarse(world)
+    counts = _counts(world, positive=8, negative=4)
+    _, collapsed, _ = _exact_and_collapsed(world, features, counts)
+    rng = np.random.default_rng(5)
+    params = np.concatenate([rng.normal(size=collapsed.n_inducing), [np.log(2.0)],
+                             rng.normal(-1.0, 0.5, features.shape[1])])  # fmt: skip
+    dense_value, gradient, _ = collapsed.evaluate(params)
+    numeric = central_gradient(lambda x: collapsed.evaluate(x)[0], params)
+    np.testing.assert_allclose(gradient, numeric, rtol=1e-5, atol=1e-5)
+    monkeypatch.setattr(lirl_module, "_DENSE_ENTRIES", 3 * len(collapsed.inducing_distinct))
+    blocked_value, blocked, _ = collapsed.evaluate(params)
+    assert blocked_value == pytest.approx(dense_value, rel=1e-12)
+    np.testing.assert_allclose(blocked, gradient, rtol=1e-9, atol=1e-9)
+
+
+def test_a_collapsed_model_saves_and_loads_with_its_multiplicities(tmp_path) -> None:
+    from lirl_ros.core.storage import load_fit, save_fit
+
+    world = ObjectWorld.generate(10, 2, 6)
+    features = _coarse(world)
+    counts = _counts(world, positive=10, negative=5)
+    result = fit("lirl", world.mdp, features, counts, inducing_rows="distinct", restarts=1)
+    multiplicity = result.model.inducing_multiplicity
+    assert multiplicity is not None and multiplicity.max() > 1
+    assert save_fit(result, tmp_path / "model.npz")
+    loaded = load_fit(tmp_path / "model.npz")
+    np.testing.assert_array_equal(loaded.model.inducing_multiplicity, multiplicity)
+    np.testing.assert_allclose(loaded.model.predict(features), result.reward, rtol=1e-12,
+                               atol=1e-12)  # fmt: skip

@@ -50,6 +50,7 @@ __all__ = [
     "robust_cholesky",
     "distinct_rows_of",
     "unique_rows",
+    "visited_multiplicity",
     "select_inducing_states",
     "pivoted_inducing_states",
     "pivoted_cholesky",
@@ -282,6 +283,17 @@ def pivoted_inducing_states(
     return np.sort(candidates[picked])
 
 
+def visited_multiplicity(
+    inducing: np.ndarray, counts: DemonstrationCounts, features: np.ndarray
+) -> np.ndarray:
+    """How many visited states share each inducing state's feature row (at least 1): the
+    duplicates the exact model would hold, one inducing state per visited state."""
+    visited = np.flatnonzero(counts.state_action.sum(axis=(0, 2))) if counts.total else []
+    rows = unique_rows(features)[2]
+    per_row = np.bincount(rows[visited], minlength=rows.max() + 1)
+    return np.maximum(per_row[rows[inducing]], 1).astype(np.float64)
+
+
 def distinct_rows_of(states: np.ndarray, features: np.ndarray) -> np.ndarray:
     """`states` cut to the first of each feature row (a warm refit keeps its old states first)."""
     states = np.asarray(states, dtype=np.int64)
@@ -297,6 +309,12 @@ _DENSE_ENTRIES = 1 << 22
 _KEPT_ENTRIES = 1 << 24
 
 
+def duplicate_diagonal(kernel: SquaredExponentialARD, multiplicity: np.ndarray) -> np.ndarray:
+    """What K_uu's diagonal loses when each inducing row stands for n duplicated states:
+    beta (1 - c) (1 - 1/n), c the position-noise factor (docs/lirl.md, 'Large maps')."""
+    return kernel.beta * (1.0 - kernel.noise_factor()) * (1.0 - 1.0 / multiplicity)
+
+
 @dataclass
 class LIRLModel:
     """A fitted leveraged GP reward: inducing inputs and outputs, and kernel hyperparameters."""
@@ -307,6 +325,9 @@ class LIRLModel:
     u: np.ndarray
     theta: np.ndarray
     position_noise: float = POSITION_NOISE
+    #: How many visited states each inducing row stands for ("distinct" rows: the exact
+    #: model's duplicates, collapsed); None: one each (docs/lirl.md, 'Large maps').
+    inducing_multiplicity: np.ndarray | None = None
     #: Each proficiency level's last soft value function (in memory, not saved): a warm refit's
     #: soft-Bellman solves start there instead of at zero.
     soft_values: dict[float, np.ndarray] | None = field(default=None, repr=False, compare=False)
@@ -324,7 +345,11 @@ class LIRLModel:
         return LeveragedKernel(SquaredExponentialARD.from_theta(self.theta, self.position_noise))
 
     def _kernel_uu(self) -> np.ndarray:
-        return self.kernel(self.inducing_features, self.inducing_leverage)
+        k_uu = self.kernel(self.inducing_features, self.inducing_leverage)
+        if self.inducing_multiplicity is not None:
+            base = self.kernel.base
+            k_uu[np.diag_indices_from(k_uu)] -= duplicate_diagonal(base, self.inducing_multiplicity)
+        return k_uu
 
     def _cross(self, features: np.ndarray, proficiency: float) -> np.ndarray:
         features = np.asarray(features, dtype=np.float64)
@@ -383,6 +408,7 @@ class LIRLObjective:
         inducing_leverage: np.ndarray | float = 1.0,
         solver_tol: float = 1e-6,
         position_noise: float = POSITION_NOISE,
+        inducing_multiplicity: np.ndarray | None = None,
     ) -> None:
         self.mdp = mdp
         self.features = np.asarray(features, dtype=np.float64)
@@ -414,6 +440,15 @@ class LIRLObjective:
         self.group_correlation = leverage_correlation(self.proficiencies, self.inducing_leverage)
         self.uu_correlation = leverage_correlation(self.inducing_leverage, self.inducing_leverage)
         self.position_noise = position_noise
+        # The exact model's duplicated inducing states, collapsed onto their rows: n_i states
+        # per inducing row (None: one each, the plain objective).
+        self.multiplicity = None
+        if inducing_multiplicity is not None:
+            multiplicity = np.asarray(inducing_multiplicity, dtype=np.float64)
+            if multiplicity.shape != (m,) or np.any(multiplicity < 1):
+                raise ValueError(f"inducing_multiplicity must be {m} counts >= 1")
+            if np.any(multiplicity > 1):
+                self.multiplicity = multiplicity
         self.solvers = [WarmSoftSolver(mdp, solver_tol) for _ in self.proficiencies]
         self.evaluations = 0
 
@@ -454,28 +489,79 @@ class LIRLObjective:
         d_alpha = (leverage_terms * self.group_correlation.T).sum(axis=1)
         grad_ru = distinct_gradients @ scaled_alpha  # dJ/d base K over distinct rows
 
-        log_det = 2.0 * np.log(np.diag(chol)).sum()
-        gp = -0.5 * u @ alpha - 0.5 * log_det - 0.5 * self.n_inducing * np.log(2.0 * np.pi)
-        lambdas = np.exp(theta[1:])
-        # tr(K^-2) = ||K^-1||_F^2 for symmetric K^-1.
-        prior = -0.5 * float(np.sum(k_inv * k_inv)) - float(np.log(lambdas + 1.0).sum())
-        objective = likelihood + gp + prior
-
-        b = k_inv @ d_alpha
-        grad_u = b - alpha
-        grad_uu = -np.outer(b, alpha) + 0.5 * np.outer(alpha, alpha) - 0.5 * k_inv + k_inv_cubed
+        gp, prior, grad_u, grad_uu, grad_duplicates = self._gp_terms(
+            u, kernel, chol, k_inv, k_inv_cubed, alpha, d_alpha)
         grad_theta = kernel.contract_gradient_nested(
             grad_ru,
-            grad_uu * self.uu_correlation,  # K_uu = correlation * base: chain rule
+            grad_uu,
             base_rd,
             self.distinct_features,
             distinct_inducing,
             self.inducing_distinct,
             self._inducing_fold,
         )
+        grad_theta += grad_duplicates
+        parts = {"likelihood": likelihood, "gp": gp, "prior": prior}
+        return likelihood + gp + prior, np.concatenate([grad_u, grad_theta]), parts
+
+    def _gp_terms(
+        self,
+        u: np.ndarray,
+        kernel: SquaredExponentialARD,
+        chol: np.ndarray,
+        k_inv: np.ndarray,
+        k_inv_cubed: np.ndarray,
+        alpha: np.ndarray,
+        d_alpha: np.ndarray,
+    ) -> tuple[float, float, np.ndarray, np.ndarray, np.ndarray]:
+        """The GP and prior terms of objective (6), the gradient in u, the weights of dK_uu
+        (correlation included) and the rest of the theta gradient (hyperprior, duplicates).
+
+        With multiplicities n (W = diag 1/n), the terms are the exact model's with its n_i
+        duplicates of each row: log|K| and tr(K^-2) gain sum log n + E log s and E / s^2
+        (E = sum n - m duplicates, s = beta (1 - c)), and tr(K^-2) is tr(K^-1 W K^-1 W)
+        (docs/lirl.md, 'Large maps')."""
+        m = self.n_inducing
+        log_det = 2.0 * np.log(np.diag(chol)).sum()
+        gp = -0.5 * u @ alpha - 0.5 * log_det - 0.5 * m * np.log(2.0 * np.pi)
+        lambdas = kernel.lambdas
+        grad_theta = np.zeros(1 + len(lambdas))
+        if self.multiplicity is None:
+            prior = -0.5 * float(np.sum(k_inv * k_inv))  # tr(K^-2) = ||K^-1||_F^2
+        else:
+            weight = 1.0 / self.multiplicity
+            weighted = k_inv * weight
+            prior = -0.5 * float(np.sum(weighted * weighted.T))
+            k_inv_cubed = weighted @ weighted @ k_inv  # K^-1 W K^-1 W K^-1
+            extra_gp, extra_prior, grad_theta = self._duplicate_terms(kernel)
+            gp += extra_gp
+            prior += extra_prior
+        prior -= float(np.log(lambdas + 1.0).sum())
+        b = k_inv @ d_alpha
+        grad_u = b - alpha
+        grad_uu = -np.outer(b, alpha) + 0.5 * np.outer(alpha, alpha) - 0.5 * k_inv + k_inv_cubed
+        grad_uu *= self.uu_correlation  # K_uu = correlation * base: chain rule
+        if self.multiplicity is not None:  # the diagonal's share, -beta (1 - c)(1 - 1/n)
+            lost = float(np.diag(grad_uu) @ (1.0 - 1.0 / self.multiplicity))
+            c = kernel.noise_factor()
+            grad_theta[0] -= kernel.beta * (1.0 - c) * lost
+            grad_theta[1:] -= 0.5 * kernel.position_noise * lambdas * c * kernel.beta * lost
         grad_theta[1:] -= lambdas / (lambdas + 1.0)
-        parts = {"likelihood": likelihood, "gp": float(gp), "prior": prior}
-        return float(objective), np.concatenate([grad_u, grad_theta]), parts
+        return float(gp), prior, grad_u, grad_uu, grad_theta
+
+    def _duplicate_terms(self, kernel: SquaredExponentialARD) -> tuple[float, float, np.ndarray]:
+        """-1/2 (sum log n + E log s + E log 2 pi) and -1/2 E / s^2, and their theta gradient."""
+        duplicates = float(self.multiplicity.sum() - self.n_inducing)
+        c = kernel.noise_factor()
+        s = kernel.beta * (1.0 - c)
+        log_s = np.log(s)
+        gp = -0.5 * (np.log(self.multiplicity).sum() + duplicates * (log_s + np.log(2 * np.pi)))
+        prior = -0.5 * duplicates / s**2
+        # d log s / d log beta = 1; d log s / d log lambda_k = (position_noise / 2) lambda_k c/(1-c)
+        d_log_s = np.concatenate(
+            [[1.0], 0.5 * kernel.position_noise * kernel.lambdas * c / (1.0 - c)]
+        )
+        return float(gp), float(prior), (-0.5 * duplicates + duplicates / s**2) * d_log_s
 
     def _inducing_terms(
         self, base_uu: np.ndarray, kernel: SquaredExponentialARD, u: np.ndarray
@@ -483,8 +569,16 @@ class LIRLObjective:
         """What both evaluation paths need of K_uu: its Cholesky factor, K^-1, K^-3, alpha =
         K^-1 u and alpha scaled by each group's leverage correlation ((groups, m))."""
         np.fill_diagonal(base_uu, kernel.beta)
+        if self.multiplicity is not None:
+            base_uu[np.diag_indices_from(base_uu)] -= duplicate_diagonal(kernel, self.multiplicity)
         chol, _ = robust_cholesky(self.uu_correlation * base_uu)
-        k_inv, k_inv_cubed = inverse_powers(chol)
+        if self.multiplicity is None:
+            k_inv, k_inv_cubed = inverse_powers(chol)
+        else:  # _gp_terms forms the weighted power
+            inverse, info = sla.lapack.dpotri(chol, lower=1)
+            if info != 0:
+                raise np.linalg.LinAlgError(f"potri failed (info {info})")
+            k_inv = k_inv_cubed = _symmetric(inverse, lower=True)
         alpha = k_inv @ u
         return chol, k_inv, k_inv_cubed, alpha, self.group_correlation * alpha
 
@@ -553,20 +647,12 @@ class LIRLObjective:
         self._leverage_terms = (k_t_g[columns], alpha)  # for core.proficiency
         d_alpha = (k_t_g[columns] * self.group_correlation.T).sum(axis=1)
 
-        log_det = 2.0 * np.log(np.diag(chol)).sum()
-        gp = -0.5 * u @ alpha - 0.5 * log_det - 0.5 * self.n_inducing * np.log(2.0 * np.pi)
-        lambdas = np.exp(theta[1:])
-        prior = -0.5 * float(np.sum(k_inv * k_inv)) - float(np.log(lambdas + 1.0).sum())
-        b_vec = k_inv @ d_alpha
-        grad_u = b_vec - alpha
-        grad_uu = -np.outer(b_vec, alpha) + 0.5 * np.outer(alpha, alpha) - 0.5 * k_inv
-        grad_uu += k_inv_cubed
-        grad_theta += kernel.contract_gradient_inducing(
-            grad_uu * self.uu_correlation, base_yy, y, fold
-        )
-        grad_theta[1:] -= lambdas / (lambdas + 1.0)
-        parts = {"likelihood": likelihood, "gp": float(gp), "prior": prior}
-        return float(likelihood + gp + prior), np.concatenate([grad_u, grad_theta]), parts
+        gp, prior, grad_u, grad_uu, grad_duplicates = self._gp_terms(
+            u, kernel, chol, k_inv, k_inv_cubed, alpha, d_alpha)
+        grad_theta += kernel.contract_gradient_inducing(grad_uu, base_yy, y, fold)
+        grad_theta += grad_duplicates
+        parts = {"likelihood": likelihood, "gp": gp, "prior": prior}
+        return likelihood + gp + prior, np.concatenate([grad_u, grad_theta]), parts
 
     def __call__(self, params: np.ndarray) -> tuple[float, np.ndarray]:
         """Negated for minimisation; non-finite values become a large finite penalty."""
@@ -702,14 +788,17 @@ def _fit_lirl(
         inducing = select_inducing_states(
             counts, features, rng, n_inducing, max_inducing, random_inducing, distinct
         )
+    multiplicity = visited_multiplicity(inducing, counts, features) if distinct else None
     if estimate_proficiency:
         from .proficiency import ProficiencyObjective  # it builds on this module
 
         estimates = None if init is None else init.info.get("proficiency_estimates")
         objective = ProficiencyObjective(mdp, features, counts.by_demonstrator(), inducing,
-                                         solver_tol, proficiency_prior, estimates)  # fmt: skip
+                                         solver_tol, proficiency_prior, estimates,
+                                         inducing_multiplicity=multiplicity)  # fmt: skip
     else:
-        objective = LIRLObjective(mdp, features, counts, inducing, inducing_leverage, solver_tol)
+        objective = LIRLObjective(mdp, features, counts, inducing, inducing_leverage, solver_tol,
+                                  inducing_multiplicity=multiplicity)  # fmt: skip
 
     if previous is not None and previous.soft_values and not estimate_proficiency:
         for solver, level in zip(objective.solvers, objective.proficiencies, strict=True):
@@ -765,6 +854,7 @@ def _fit_lirl(
     soft_values = {float(level): solver.v for level, solver in
                    zip(objective.proficiencies, objective.solvers, strict=True)}  # fmt: skip
     model = LIRLModel(inducing, features[inducing], objective.inducing_leverage, u, theta,
+                      inducing_multiplicity=objective.multiplicity,
                       soft_values=None if estimate_proficiency else soft_values)  # fmt: skip
     reward = model.predict(features)
     if not np.all(np.isfinite(reward)):

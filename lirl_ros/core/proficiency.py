@@ -108,8 +108,10 @@ class ProficiencyObjective(LIRLObjective):
         solver_tol: float = 1e-6,
         prior: float = DEFAULT_PROFICIENCY_PRIOR,
         previous: dict[str, dict[str, Any]] | None = None,
+        inducing_multiplicity: np.ndarray | None = None,
     ) -> None:
-        super().__init__(mdp, features, counts, inducing_states, 1.0, solver_tol)
+        super().__init__(mdp, features, counts, inducing_states, 1.0, solver_tol,
+                         inducing_multiplicity=inducing_multiplicity)  # fmt: skip
         keep = counts.n_demonstrations > 0
         self.given = counts.proficiencies[keep]
         self.labelled = np.isfinite(self.given)

@@ -38,6 +38,8 @@ def save_fit(result: FitResult, path: Path) -> bool:
         arrays["kind"] = np.array("lirl")
         arrays.update({name: np.asarray(getattr(model, name)) for name in _LIRL_FIELDS})
         arrays["position_noise"] = np.array(model.position_noise)
+        if model.inducing_multiplicity is not None:
+            arrays["inducing_multiplicity"] = np.asarray(model.inducing_multiplicity)
     elif isinstance(model, LinearRewardModel):
         arrays.update(kind=np.array("linear"), weights=np.asarray(model.weights),
                       bias=np.array(model.bias))
@@ -62,8 +64,11 @@ def load_fit(path: str | Path) -> FitResult:
         kind, algorithm = str(arrays["kind"]), str(arrays["algorithm"])
         reward = np.asarray(arrays["reward"], dtype=np.float64)
         if kind == "lirl":
+            multiplicity = arrays.get("inducing_multiplicity")  # absent: one state each
             model: Any = LIRLModel(*(np.asarray(arrays[name]) for name in _LIRL_FIELDS),
-                                   position_noise=float(arrays["position_noise"]))
+                                   position_noise=float(arrays["position_noise"]),
+                                   inducing_multiplicity=None if multiplicity is None
+                                   else np.asarray(multiplicity, dtype=np.float64))  # fmt: skip
         elif kind == "linear":
             model = LinearRewardModel(np.asarray(arrays["weights"], dtype=np.float64),
                                       float(arrays["bias"]))
