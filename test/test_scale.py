@@ -444,3 +444,27 @@ def test_a_collapsed_model_saves_and_loads_with_its_multiplicities(tmp_path) -> 
     np.testing.assert_array_equal(loaded.model.inducing_multiplicity, multiplicity)
     np.testing.assert_allclose(loaded.model.predict(features), result.reward, rtol=1e-12,
                                atol=1e-12)  # fmt: skip
+
+
+def test_repivoting_a_collapsed_objective_keeps_the_reward() -> None:
+    """With multiplicities (visited rows left out counted on their nearest pivot), the moved
+    outputs give the restarts' reward exactly, under the new rows' multiplicities."""
+    world = generate_map(20, 20, 3, kind="terrain")
+    counts = _counts(world, positive=21, negative=0)
+    features = world.feature_matrix
+    first = pivoted_inducing_states(counts, features, 512, 1e-3)
+    multiplicity = lirl_module.visited_multiplicity(first, counts, features)
+    visited = np.count_nonzero(counts.state_action.sum(axis=(0, 2)))
+    assert multiplicity.sum() == visited and multiplicity.max() > 1  # every visited state counted
+    objective = LIRLObjective(world.mdp, features, counts, first, 1.0,
+                              inducing_multiplicity=multiplicity)  # fmt: skip
+    theta = np.r_[np.log(5.0), np.full(features.shape[1], np.log(10.0))]
+    params = np.r_[np.random.default_rng(1).normal(size=len(first)), theta]
+    moved, start, inducing = lirl_module._repivot(objective, params, counts, 512, 1e-3)
+    assert len(inducing) > len(first) and moved.multiplicity is not None
+    assert moved.multiplicity.sum() == visited
+    old = LIRLModel(first, features[first], np.ones(len(first)), params[: len(first)], theta,
+                    inducing_multiplicity=multiplicity)  # fmt: skip
+    new = LIRLModel(inducing, features[inducing], np.ones(len(inducing)), start[: len(inducing)],
+                    theta, inducing_multiplicity=moved.multiplicity)  # fmt: skip
+    np.testing.assert_allclose(new.predict(features), old.predict(features), atol=1e-10)

@@ -284,14 +284,34 @@ def pivoted_inducing_states(
 
 
 def visited_multiplicity(
-    inducing: np.ndarray, counts: DemonstrationCounts, features: np.ndarray
+    inducing: np.ndarray,
+    counts: DemonstrationCounts,
+    features: np.ndarray,
+    theta: np.ndarray | None = None,
 ) -> np.ndarray:
-    """How many visited states share each inducing state's feature row (at least 1): the
-    duplicates the exact model would hold, one inducing state per visited state."""
+    """How many of the exact model's inducing states (one per visited state) each inducing
+    state stands for, at least 1: the visited states on its row, and those on visited rows
+    left out (pivoted) whose row it correlates with most, under SE-ARD at log hyperparameters
+    theta (None: the initial ones) without position noise (docs/lirl.md, 'Large maps')."""
+    inducing = np.asarray(inducing, dtype=np.int64)
     visited = np.flatnonzero(counts.state_action.sum(axis=(0, 2))) if counts.total else []
     rows = unique_rows(features)[2]
     per_row = np.bincount(rows[visited], minlength=rows.max() + 1)
-    return np.maximum(per_row[rows[inducing]], 1).astype(np.float64)
+    multiplicity = per_row[rows[inducing]].astype(np.float64)
+    left_out = np.setdiff1d(np.unique(rows[visited]), rows[inducing])
+    if len(left_out):
+        stand_ins = _first_per_row(np.asarray(visited), rows)  # one visited state per row
+        stand_ins = stand_ins[np.isin(rows[stand_ins], left_out)]
+        width = features.shape[1]
+        kernel = (SquaredExponentialARD(INITIAL_BETA, np.full(width, INITIAL_LAMBDA), 0.0)
+                  if theta is None else SquaredExponentialARD.from_theta(theta, 0.0))  # fmt: skip
+        block = max(1, _DENSE_ENTRIES // len(inducing))
+        for i in range(0, len(stand_ins), block):
+            part = stand_ins[i : i + block]
+            nearest = np.argmax(kernel(features[part], features[inducing]), axis=1)
+            multiplicity += np.bincount(nearest, weights=per_row[rows[part]],
+                                        minlength=len(inducing))  # fmt: skip
+    return np.maximum(multiplicity, 1.0)
 
 
 def distinct_rows_of(states: np.ndarray, features: np.ndarray) -> np.ndarray:
@@ -788,7 +808,10 @@ def _fit_lirl(
         inducing = select_inducing_states(
             counts, features, rng, n_inducing, max_inducing, random_inducing, distinct
         )
-    multiplicity = visited_multiplicity(inducing, counts, features) if distinct else None
+    multiplicity = None
+    if mode in ("distinct", "pivoted"):  # the exact model's duplicates, collapsed
+        pivot_theta = None if previous is None else previous.theta
+        multiplicity = visited_multiplicity(inducing, counts, features, pivot_theta)
     if estimate_proficiency:
         from .proficiency import ProficiencyObjective  # it builds on this module
 
@@ -807,7 +830,7 @@ def _fit_lirl(
                 solver.v = values.copy()
     if previous is not None:
         same_leverage = np.all(previous.inducing_leverage == inducing_leverage)
-        u0 = (_same_reward_outputs(previous, inducing, features)
+        u0 = (_same_reward_outputs(previous, inducing, features, objective.multiplicity)
               if mode == "pivoted" and same_leverage else None)  # fmt: skip
         if u0 is None:
             u0 = previous.predict(features[inducing], float(inducing_leverage))
@@ -894,20 +917,29 @@ def _repivot(
     if len(inducing) == len(old):
         return objective, params, old
     leverage = float(objective.inducing_leverage[0])
-    restarts = LIRLModel(old, features[old], objective.inducing_leverage, u, theta)
-    u_moved = _same_reward_outputs(restarts, inducing, features)
+    restarts = LIRLModel(old, features[old], objective.inducing_leverage, u, theta,
+                         inducing_multiplicity=objective.multiplicity)  # fmt: skip
+    multiplicity = None
+    if objective.multiplicity is not None:
+        multiplicity = visited_multiplicity(inducing, counts, features, theta)
+    u_moved = _same_reward_outputs(restarts, inducing, features, multiplicity)
     objective_moved = LIRLObjective(objective.mdp, features, counts, inducing, leverage,
-                                    objective.solvers[0].tol)  # fmt: skip
+                                    objective.solvers[0].tol,
+                                    inducing_multiplicity=multiplicity)  # fmt: skip
     objective_moved.solvers = objective.solvers  # their last values and factors
     objective_moved.evaluations = objective.evaluations
     return objective_moved, np.concatenate([u_moved, theta]), inducing
 
 
 def _same_reward_outputs(
-    model: LIRLModel, inducing: np.ndarray, features: np.ndarray
+    model: LIRLModel,
+    inducing: np.ndarray,
+    features: np.ndarray,
+    multiplicity: np.ndarray | None = None,
 ) -> np.ndarray | None:
-    """Outputs at `inducing` (sorted states, holding all of model's, at its leverage) whose
-    reward is model's exactly, u = K_nn[:, old] K_oo^-1 u_old; None if they do not hold it."""
+    """Outputs at `inducing` (sorted states, holding all of model's, at its leverage, with
+    these multiplicities) whose reward is model's exactly, u = K_nn[:, old] K_oo^-1 u_old;
+    None if they do not hold it."""
     old, leverage = model.inducing_states, model.inducing_leverage
     positions = np.searchsorted(inducing, old)
     if np.any(positions >= len(inducing)) or not np.array_equal(inducing[positions], old):
@@ -915,7 +947,8 @@ def _same_reward_outputs(
     if not np.all(leverage == leverage[0]):
         return None
     grown = LIRLModel(inducing, features[inducing], np.full(len(inducing), leverage[0]),
-                      np.zeros(len(inducing)), model.theta, model.position_noise)  # fmt: skip
+                      np.zeros(len(inducing)), model.theta, model.position_noise,
+                      inducing_multiplicity=multiplicity)  # fmt: skip
     return grown._kernel_uu()[:, positions] @ model._alpha
 
 
