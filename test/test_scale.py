@@ -468,3 +468,25 @@ def test_repivoting_a_collapsed_objective_keeps_the_reward() -> None:
     new = LIRLModel(inducing, features[inducing], np.ones(len(inducing)), start[: len(inducing)],
                     theta, inducing_multiplicity=moved.multiplicity)  # fmt: skip
     np.testing.assert_allclose(new.predict(features), old.predict(features), atol=1e-10)
+
+
+def test_a_distinct_warm_refit_starts_at_the_last_reward_exactly(monkeypatch) -> None:
+    world = ObjectWorld.generate(10, 2, 6)
+    features = _coarse(world)
+    counts = _counts(world, positive=10, negative=5)
+    first = fit("lirl", world.mdp, features, counts, inducing_rows="distinct", restarts=1)
+    more = counts.copy()
+    for demo in sample_demonstrations(world.mdp, world.true_reward, 6, 8, 1.0, rng=9):
+        more.add(demo)
+    rewards = []
+    solve = lirl_module.WarmSoftSolver.solve
+
+    def recording(self, reward):
+        rewards.append(reward.copy())
+        return solve(self, reward)
+
+    monkeypatch.setattr(lirl_module.WarmSoftSolver, "solve", recording)
+    warm = fit("lirl", world.mdp, features, more, init=first, inducing_rows="distinct")
+    np.testing.assert_allclose(rewards[0], first.model.predict(features), atol=1e-9)
+    assert set(first.model.inducing_states) <= set(warm.model.inducing_states)
+    assert warm.model.inducing_multiplicity.sum() >= first.model.inducing_multiplicity.sum()

@@ -761,8 +761,8 @@ def _fit_lirl(
 
     With init (an earlier LIRLModel result on features as wide) the fit continues from it: the
     old inducing states are kept, new visited states join, u starts at the old model's
-    prediction (pivoted: at outputs giving the old reward exactly) and one run to warm_ftol
-    follows.
+    prediction (pivoted and distinct: at outputs giving the old reward exactly) and one run to
+    warm_ftol follows.
     """
     mdp, features, counts, init = problem.mdp, problem.features, problem.counts, problem.init
     if counts.total == 0:
@@ -831,7 +831,7 @@ def _fit_lirl(
     if previous is not None:
         same_leverage = np.all(previous.inducing_leverage == inducing_leverage)
         u0 = (_same_reward_outputs(previous, inducing, features, objective.multiplicity)
-              if mode == "pivoted" and same_leverage else None)  # fmt: skip
+              if mode in ("pivoted", "distinct") and same_leverage else None)  # fmt: skip
         if u0 is None:
             u0 = previous.predict(features[inducing], float(inducing_leverage))
         x0 = np.concatenate([u0, previous.theta])
