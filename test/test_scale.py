@@ -126,7 +126,7 @@ def test_objective_gradient_with_distinct_inducing_rows_matches_finite_differenc
     np.testing.assert_allclose(gradient, numeric, rtol=1e-5, atol=1e-5)
 
 
-def test_warm_refit_on_distinct_rows_keeps_old_states_and_adds_new_rows() -> None:
+def test_warm_refit_on_distinct_rows_keeps_old_states_and_adds_new_rows(monkeypatch) -> None:
     world = ObjectWorld.generate(12, 2, 4)
     features = _coarse(world)
     counts = _counts(world, positive=4, negative=2)
@@ -134,7 +134,11 @@ def test_warm_refit_on_distinct_rows_keeps_old_states_and_adds_new_rows() -> Non
     more = counts.copy()
     for demo in sample_demonstrations(world.mdp, world.true_reward, 8, 8, 1.0, rng=9):
         more.add(demo)
-    warm = fit("lirl", world.mdp, features, more, inducing_rows="distinct", init=first)
+    warm, first_reward = _refit_recording_first_reward(
+        monkeypatch, world, features, more, first, inducing_rows="distinct")
+    # It starts at the last fit's reward exactly, with the grown rows' multiplicities.
+    np.testing.assert_allclose(first_reward, first.model.predict(features), atol=1e-9)
+    assert warm.model.inducing_multiplicity.sum() > first.model.inducing_multiplicity.sum()
     old, new = first.model.inducing_states, warm.model.inducing_states
     assert set(old) <= set(new)
     assert len(np.unique(features[new], axis=0)) == len(new)
@@ -323,17 +327,10 @@ def test_small_map_fit_with_pivoted_rows_beats_the_zero_reward_and_refits_warm(m
     for demo in sample_demonstrations(world.mdp, world.true_reward, 6, 20, 1.0, rng=5,
                                       start=start):  # fmt: skip
         more.add(demo)
-    rewards = []
-    solve = lirl_module.WarmSoftSolver.solve
-
-    def recording(self, reward):
-        rewards.append(reward.copy())
-        return solve(self, reward)
-
-    monkeypatch.setattr(lirl_module.WarmSoftSolver, "solve", recording)
-    warm = fit("lirl", world.mdp, features, more, init=result, **options)
+    warm, first_reward = _refit_recording_first_reward(
+        monkeypatch, world, features, more, result, **options)
     # It starts at the last fit's reward exactly, on a larger set of inducing rows.
-    np.testing.assert_allclose(rewards[0], result.model.predict(features), atol=1e-9)
+    np.testing.assert_allclose(first_reward, result.model.predict(features), atol=1e-9)
     assert set(result.model.inducing_states) <= set(warm.model.inducing_states)
     assert len(np.unique(features[warm.model.inducing_states], axis=0)) == warm.info[
         "inducing_points"
@@ -470,14 +467,8 @@ def test_repivoting_a_collapsed_objective_keeps_the_reward() -> None:
     np.testing.assert_allclose(new.predict(features), old.predict(features), atol=1e-10)
 
 
-def test_a_distinct_warm_refit_starts_at_the_last_reward_exactly(monkeypatch) -> None:
-    world = ObjectWorld.generate(10, 2, 6)
-    features = _coarse(world)
-    counts = _counts(world, positive=10, negative=5)
-    first = fit("lirl", world.mdp, features, counts, inducing_rows="distinct", restarts=1)
-    more = counts.copy()
-    for demo in sample_demonstrations(world.mdp, world.true_reward, 6, 8, 1.0, rng=9):
-        more.add(demo)
+def _refit_recording_first_reward(monkeypatch, world, features, counts, init, **options):
+    """A warm refit, and the reward of its first soft-Bellman solve (where it started)."""
     rewards = []
     solve = lirl_module.WarmSoftSolver.solve
 
@@ -486,7 +477,5 @@ def test_a_distinct_warm_refit_starts_at_the_last_reward_exactly(monkeypatch) ->
         return solve(self, reward)
 
     monkeypatch.setattr(lirl_module.WarmSoftSolver, "solve", recording)
-    warm = fit("lirl", world.mdp, features, more, init=first, inducing_rows="distinct")
-    np.testing.assert_allclose(rewards[0], first.model.predict(features), atol=1e-9)
-    assert set(first.model.inducing_states) <= set(warm.model.inducing_states)
-    assert warm.model.inducing_multiplicity.sum() >= first.model.inducing_multiplicity.sum()
+    warm = fit("lirl", world.mdp, features, counts, init=init, **options)
+    return warm, rewards[0]
