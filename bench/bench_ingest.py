@@ -4,8 +4,10 @@ Not a test: prints the rates measured in this run. A publisher process (this scr
 --publisher) sends --n demonstrations as fast as it can (RELIABLE, KEEP_ALL, so nothing is
 lost); the learner node runs here with refits off and counts them. Also printed: the same
 demonstrations through OnlineLearner.add alone (no ROS), which bounds what the node can do.
+--paths instead times MapWorld.path_to_demonstrations on about 10^5 simulated poses of a
+40 x 40 terrain map (the drive converter every nav_msgs/Path goes through; no ROS).
 Usage:
-    python bench/bench_ingest.py [--n 10000] [--size 8] [--domain-id N]
+    python bench/bench_ingest.py [--n 10000] [--size 8] [--domain-id N] [--paths]
 Discovery stays on localhost (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST is forced).
 """
 
@@ -141,6 +143,26 @@ def node_rate(n: int, size: int, seed: int, domain_id: int, timeout: float) -> d
         rclpy.try_shutdown(context=context)
 
 
+def path_rate(repeats: int = 5) -> None:
+    """Poses a second through MapWorld.path_to_demonstrations (median of `repeats` runs)."""
+    from lirl_ros.core.mapgen import generate_map
+    from lirl_ros.core.world import start_distribution
+
+    world = generate_map(40, 40, 3, "terrain")
+    rng = np.random.default_rng(0)
+    demos = sample_demonstrations(world.mdp, world.true_reward, 400, 250, 1.0, rng,
+                                  start=start_distribution(world))  # fmt: skip
+    poses = world.states_to_poses(np.concatenate([d.states for d in demos]), rng)
+    seconds = []
+    for _ in range(repeats):
+        started = time.perf_counter()
+        world.path_to_demonstrations(poses, min_steps=1)
+        seconds.append(time.perf_counter() - started)
+    median = float(np.median(seconds))
+    print(f"path_to_demonstrations, {len(poses):,} poses of a 40x40 terrain map: "
+          f"{median:.2f} s median of {repeats} ({len(poses) / median:,.0f} poses/s)")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=10_000)
@@ -150,7 +172,11 @@ def main() -> int:
                         default=int(os.environ.get("ROS_DOMAIN_ID", "0") or 0))
     parser.add_argument("--timeout", type=float, default=120.0)
     parser.add_argument("--publisher", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--paths", action="store_true", help="time the Path converter only")
     args = parser.parse_args()
+    if args.paths:
+        path_rate()
+        return 0
     if args.publisher:
         return publisher(args.n, args.size, args.seed, args.domain_id, args.timeout)
 

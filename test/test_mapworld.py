@@ -6,7 +6,6 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -218,7 +217,8 @@ def test_empty_and_degenerate_paths():
         world.path_to_demonstrations(np.zeros((3, 2)), min_steps=0)
 
 
-def test_simulated_poses_come_back_as_the_same_moves_and_fast():
+def test_simulated_poses_come_back_as_the_same_moves():
+    """Its speed: bench/bench_ingest.py --paths."""
     world = generate_map(40, 40, 3, "terrain")
     rng = np.random.default_rng(0)
     demos = sample_demonstrations(world.mdp, world.true_reward, 400, 250, 1.0, rng,
@@ -227,10 +227,7 @@ def test_simulated_poses_come_back_as_the_same_moves_and_fast():
     poses = world.states_to_poses(states, rng)
     assert poses.shape[1] == 3 and len(poses) > 10**5 * 0.9
     assert np.all(np.isfinite(poses))
-    start = time.perf_counter()
     result = world.path_to_demonstrations(poses, min_steps=1)
-    elapsed = time.perf_counter() - start
-    assert elapsed < 2.0, elapsed
     # Demonstrations join end to start here, so a jump between two of them is filled in (or
     # cut); everywhere else the moves are the sampled ones with stays dropped.
     moved = states[np.concatenate([[True], np.diff(states) != 0])]

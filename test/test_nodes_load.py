@@ -109,7 +109,7 @@ def test_ten_thousand_demonstrations_are_all_counted_and_memory_stays_flat(rclpy
     learner = Learner(context=rclpy_context, parameter_overrides=[
         Parameter("refit_every_n", value=0), Parameter("refit_period", value=0.0),
         Parameter("status_period", value=0.2)])
-    proc = start_publisher(TOTAL, 8, 0, 50.0)
+    proc = start_publisher(TOTAL, 8, 0, 130.0)  # outlasts the three 40 s waits below
 
     def received(n: int, timeout: float) -> None:
         assert wait_for(lambda: learner.core.n_demonstrations >= n, timeout, 0.005), (
