@@ -479,3 +479,18 @@ def _refit_recording_first_reward(monkeypatch, world, features, counts, init, **
     monkeypatch.setattr(lirl_module.WarmSoftSolver, "solve", recording)
     warm = fit("lirl", world.mdp, features, counts, init=init, **options)
     return warm, rewards[0]
+
+
+def test_pivoting_keeps_forced_rows_the_others_already_explain() -> None:
+    """A warm refit forces its old rows; at the new kernel two of them can be one row to
+    rounding. The second is kept and the pivoting goes on exactly as without it (it used to
+    divide by a rounding-level residual and stop, or turn NaN)."""
+    rng = np.random.default_rng(0)
+    rows = rng.normal(size=(40, 3))
+    kernel = SquaredExponentialARD(5.0, np.array([2.0, 1.0, 0.5]), 0.0)
+    twin = np.vstack([rows[:1], rows[:1] + [1e-9, 0.0, 0.0], rows[1:]])  # rows 0 and 1 alike
+    with np.errstate(all="raise"):
+        picked = lirl_module.pivoted_cholesky(twin, kernel, 20, 1e-3, forced=2)
+    alone = lirl_module.pivoted_cholesky(rows, kernel, 19, 1e-3, forced=1)
+    assert list(picked[:2]) == [0, 1] and len(picked) == 20
+    np.testing.assert_array_equal(picked[2:] - 1, alone[1:])

@@ -217,6 +217,10 @@ def _distinct_inducing(
     return np.sort(chosen)
 
 
+#: A residual prior variance at most this fraction of beta is rounding: the row is explained.
+_EXPLAINED = 1e-12
+
+
 def pivoted_cholesky(
     rows: np.ndarray,
     kernel: SquaredExponentialARD,
@@ -239,12 +243,15 @@ def pivoted_cholesky(
         pivot = j if j < forced else int(np.argmax(residual))
         if j >= max(forced, 1) and residual[pivot] <= tolerance * kernel.beta:  # one at least
             break
+        picked.append(pivot)
+        if residual[pivot] <= _EXPLAINED * kernel.beta:  # a forced row the others explain:
+            residual[pivot] = 0.0  # kept, with nothing left to add to the factor
+            continue
         column = kernel(rows, rows[pivot : pivot + 1])[:, 0] - factor[:j].T @ factor[:j, pivot]
-        factor[j] = column / np.sqrt(max(residual[pivot], 1e-300))
+        factor[j] = column / np.sqrt(residual[pivot])
         residual -= factor[j] ** 2
         residual[pivot] = 0.0
         np.maximum(residual, 0.0, out=residual)
-        picked.append(pivot)
     return np.asarray(picked, dtype=np.int64)
 
 
