@@ -494,3 +494,15 @@ def test_pivoting_keeps_forced_rows_the_others_already_explain() -> None:
     alone = lirl_module.pivoted_cholesky(rows, kernel, 19, 1e-3, forced=1)
     assert list(picked[:2]) == [0, 1] and len(picked) == 20
     np.testing.assert_array_equal(picked[2:] - 1, alone[1:])
+
+
+def test_collapsed_restarts_start_where_the_exact_models_do() -> None:
+    """A restart of the exact model draws u ~ U(0, 1) for each of a row's n states; on the
+    rows that start is the mean of n draws. Without multiplicities: the toolkit's draw."""
+    plain = lirl_module._restart_outputs(np.random.default_rng(3), None, 5)
+    np.testing.assert_array_equal(plain, np.random.default_rng(3).uniform(0.0, 1.0, 5))
+    multiplicity = np.array([1.0, 2.0, 400.0])
+    collapsed = lirl_module._restart_outputs(np.random.default_rng(3), multiplicity, 3)
+    draws = np.random.default_rng(3).uniform(0.0, 1.0, 403)
+    np.testing.assert_allclose(collapsed, [draws[0], draws[1:3].mean(), draws[3:].mean()])
+    assert abs(collapsed[2] - 0.5) < 4 * np.sqrt(1 / (12 * 400))  # a mean of 400 is near 1/2

@@ -846,9 +846,9 @@ def _fit_lirl(
     elif scheme == "single" or restarts <= 0:
         runs = [objective.initial_params(np.zeros(len(inducing)))]
     else:
-        runs = [
-            objective.initial_params(rng.uniform(0.0, 1.0, len(inducing))) for _ in range(restarts)
-        ]
+        runs = [objective.initial_params(_restart_outputs(rng, objective.multiplicity,
+                                                          len(inducing)))
+                for _ in range(restarts)]  # fmt: skip
 
     iterations, flipped = 0, []
     if len(runs) > 1:
@@ -907,6 +907,18 @@ def _fit_lirl(
             **estimated,
         },
     )
+
+
+def _restart_outputs(
+    rng: np.random.Generator, multiplicity: np.ndarray | None, m: int
+) -> np.ndarray:
+    """A toolkit restart's u ~ U(0, 1) per inducing state; collapsed, the exact model's start
+    seen on the rows: each row's output the mean of its n states' draws (docs/lirl.md)."""
+    if multiplicity is None:
+        return rng.uniform(0.0, 1.0, m)
+    counts = multiplicity.astype(np.int64)
+    draws = rng.uniform(0.0, 1.0, int(counts.sum()))
+    return np.add.reduceat(draws, np.r_[0, np.cumsum(counts)[:-1]]) / counts
 
 
 def _repivot(
