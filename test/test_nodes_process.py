@@ -179,3 +179,52 @@ def test_learner_process_stops_a_long_fit_on_sigint_and_exits_0(rclpy_context, r
             _stop(proc, signal.SIGKILL)
     assert returncode == 0, output
     assert "Traceback" not in output and "still running" not in output, output
+
+
+def test_a_callback_cut_short_by_shutdown_ends_the_spin_quietly(rclpy_context):
+    """SIGTERM can shut the context down inside a callback, between two publishes: the rcl
+    error (or invalid handle) of the second one is that shutdown, so the node exits 0. With the context still
+    up, the same error is a real one and comes out."""
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import String
+
+    from lirl_ros.nodes.runner import spin_until_shutdown
+
+    node = rclpy.create_node("cut_short", context=rclpy_context)
+    publisher = node.create_publisher(String, "cut_short", 1)
+    published_after = []
+
+    def tick() -> None:
+        rclpy.shutdown(context=rclpy_context)  # what the signal handler does, mid-callback
+        publisher.publish(String(data="after"))
+        published_after.append(True)
+
+    node.create_timer(0.01, tick)
+    executor = SingleThreadedExecutor(context=rclpy_context)
+    executor.add_node(node)
+    spin_until_shutdown(executor)  # returns, no error
+    assert not published_after and not rclpy_context.ok()
+
+
+def test_an_rcl_error_while_running_is_not_swallowed(ros_domain_id):
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+    from lirl_ros.nodes.runner import spin_until_shutdown
+
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain_id)
+    try:
+        node = rclpy.create_node("failing", context=context)
+
+        def tick() -> None:
+            raise _rclpy.RCLError("a real failure")
+
+        node.create_timer(0.01, tick)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        with pytest.raises(_rclpy.RCLError, match="a real failure"):
+            spin_until_shutdown(executor)
+    finally:
+        rclpy.try_shutdown(context=context)

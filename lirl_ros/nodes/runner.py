@@ -79,9 +79,19 @@ def on_stop_signals(handler: Callable[[], None]) -> Iterator[None]:
 
 
 def spin_until_shutdown(executor: Executor) -> None:
-    """Spin until the context or the executor shuts down; shutdown is not an error here."""
-    with contextlib.suppress(ExternalShutdownException):
+    """Spin until the context or the executor shuts down; shutdown is not an error here.
+
+    A signal can shut the context down while a callback runs (between two publishes of a
+    demonstrator's tick): the rcl error or invalid handle that callback then meets is that
+    shutdown too, and ends the spin like it.
+    """
+    try:
         executor.spin()
+    except ExternalShutdownException:
+        pass
+    except (_rclpy.RCLError, _rclpy.InvalidHandle):
+        if executor.context.ok():
+            raise
 
 
 def preset(
