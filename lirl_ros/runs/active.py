@@ -189,14 +189,18 @@ def complete(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return [r for r in rows if runs[r["seed"]] == policies]
 
 
-def summarise(rows: list[dict[str, Any]]) -> dict[str, dict[int, tuple[float, float, int]]]:
-    """policy -> demonstrations -> (mean EVD, 95% half-width, runs)."""
+def _evd_by_point(rows: list[dict[str, Any]]) -> list[tuple[str, int, np.ndarray]]:
+    """(policy, demonstrations, the EVDs of every run there), sorted."""
     groups: dict[tuple[str, int], list[float]] = defaultdict(list)
     for row in rows:
         groups[(row["policy"], row["demonstrations"])].append(row["evd"])
+    return [(p, n, np.asarray(v, dtype=np.float64)) for (p, n), v in sorted(groups.items())]
+
+
+def summarise(rows: list[dict[str, Any]]) -> dict[str, dict[int, tuple[float, float, int]]]:
+    """policy -> demonstrations -> (mean EVD, 95% half-width, runs)."""
     out: dict[str, dict[int, tuple[float, float, int]]] = defaultdict(dict)
-    for (policy, n), values in sorted(groups.items()):
-        v = np.asarray(values, dtype=np.float64)
+    for policy, n, v in _evd_by_point(rows):
         half = 1.96 * v.std(ddof=1) / math.sqrt(len(v)) if len(v) > 1 else math.nan
         out[policy][n] = (float(v.mean()), float(half), len(v))
     return dict(out)
@@ -204,12 +208,9 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, dict[int, tuple[float, fl
 
 def median_curves(rows: list[dict[str, Any]]) -> dict[str, dict[int, tuple[float, float, int]]]:
     """policy -> demonstrations -> (median EVD over worlds, nan, runs): summarise's shape."""
-    groups: dict[tuple[str, int], list[float]] = defaultdict(list)
-    for row in rows:
-        groups[(row["policy"], row["demonstrations"])].append(row["evd"])
     out: dict[str, dict[int, tuple[float, float, int]]] = defaultdict(dict)
-    for (policy, n), values in sorted(groups.items()):
-        out[policy][n] = (float(np.median(values)), math.nan, len(values))
+    for policy, n, v in _evd_by_point(rows):
+        out[policy][n] = (float(np.median(v)), math.nan, len(v))
     return dict(out)
 
 
