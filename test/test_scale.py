@@ -441,6 +441,16 @@ def test_a_collapsed_model_saves_and_loads_with_its_multiplicities(tmp_path) -> 
     np.testing.assert_array_equal(loaded.model.inducing_multiplicity, multiplicity)
     np.testing.assert_allclose(loaded.model.predict(features), result.reward, rtol=1e-12,
                                atol=1e-12)  # fmt: skip
+    # A damaged or hostile file: multiplicities NaN, below 1, infinite or of the wrong length.
+    from lirl_ros.core.io import FileFormatError
+
+    with np.load(tmp_path / "model.npz") as data:
+        arrays = {name: data[name] for name in data.files}
+    for bad in (np.full_like(multiplicity, np.nan), np.zeros_like(multiplicity),
+                np.full_like(multiplicity, np.inf), multiplicity[:-1]):  # fmt: skip
+        np.savez(tmp_path / "bad.npz", **{**arrays, "inducing_multiplicity": bad})
+        with pytest.raises(FileFormatError, match=r"bad\.npz.*inducing_multiplicity"):
+            load_fit(tmp_path / "bad.npz")
 
 
 def test_repivoting_a_collapsed_objective_keeps_the_reward() -> None:

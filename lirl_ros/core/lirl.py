@@ -160,12 +160,9 @@ def select_inducing_states(
 
 
 def unique_rows(values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """np.unique(values, axis=0, return_index=True, return_inverse=True), exactly, and fast.
-
-    numpy sorts rows as structured records, compared field by field in Python-level loops
-    (4.9 s for a 16,384 x 508 objectworld matrix); a lexsort over the columns gives the same
-    order, the same first indices and the same labels in 0.17 s (docs/lirl.md, 'Large maps').
-    """
+    """np.unique(values, axis=0, return_index=True, return_inverse=True), exactly, and fast:
+    numpy sorts rows as structured records, a lexsort over the columns is far quicker
+    (measured in docs/lirl.md, 'Large maps')."""
     values = np.asarray(values)
     if values.ndim != 2 or len(values) == 0 or values.shape[1] == 0:
         distinct, first, inverse = np.unique(
@@ -282,12 +279,30 @@ def pivoted_inducing_states(
         candidates = candidates[~np.isin(rows[candidates], rows[keep])]
         candidates = np.concatenate([keep, candidates])
         forced = len(keep)
-    if theta is None:
-        kernel = SquaredExponentialARD(INITIAL_BETA, np.full(width, INITIAL_LAMBDA), 0.0)
-    else:
-        kernel = SquaredExponentialARD.from_theta(theta, 0.0)
+    kernel = _pivoting_kernel(theta, width)
     picked = pivoted_cholesky(features[candidates], kernel, budget, tolerance, forced)
     return np.sort(candidates[picked])
+
+
+def _pivoting_kernel(theta: np.ndarray | None, width: int) -> SquaredExponentialARD:
+    """SE-ARD at log hyperparameters theta (None: the initial ones), without position noise:
+    the kernel rows are pivoted and assigned in."""
+    if theta is None:
+        return SquaredExponentialARD(INITIAL_BETA, np.full(width, INITIAL_LAMBDA), 0.0)
+    return SquaredExponentialARD.from_theta(theta, 0.0)
+
+
+def checked_multiplicity(values: np.ndarray | None, m: int) -> np.ndarray | None:
+    """Inducing multiplicities as float counts, None where all are 1; ValueError unless m
+    finite numbers >= 1 (a model file's as much as a fit's)."""
+    if values is None:
+        return None
+    multiplicity = np.asarray(values, dtype=np.float64)
+    if multiplicity.shape != (m,) or not np.all(np.isfinite(multiplicity)) or np.any(
+        multiplicity < 1
+    ):
+        raise ValueError(f"inducing_multiplicity must be {m} finite counts >= 1")
+    return multiplicity if np.any(multiplicity > 1) else None
 
 
 def visited_multiplicity(
@@ -309,9 +324,7 @@ def visited_multiplicity(
     if len(left_out):
         stand_ins = _first_per_row(np.asarray(visited), rows)  # one visited state per row
         stand_ins = stand_ins[np.isin(rows[stand_ins], left_out)]
-        width = features.shape[1]
-        kernel = (SquaredExponentialARD(INITIAL_BETA, np.full(width, INITIAL_LAMBDA), 0.0)
-                  if theta is None else SquaredExponentialARD.from_theta(theta, 0.0))  # fmt: skip
+        kernel = _pivoting_kernel(theta, features.shape[1])
         block = max(1, _DENSE_ENTRIES // len(inducing))
         for i in range(0, len(stand_ins), block):
             part = stand_ins[i : i + block]
@@ -362,6 +375,8 @@ class LIRLModel:
     _alpha: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
+        self.inducing_multiplicity = checked_multiplicity(
+            self.inducing_multiplicity, len(self.inducing_states))
         k_uu = self._kernel_uu()
         self._cholesky, _ = robust_cholesky(k_uu)
         self._alpha = sla.cho_solve((self._cholesky, True), self.u)
@@ -469,13 +484,7 @@ class LIRLObjective:
         self.position_noise = position_noise
         # The exact model's duplicated inducing states, collapsed onto their rows: n_i states
         # per inducing row (None: one each, the plain objective).
-        self.multiplicity = None
-        if inducing_multiplicity is not None:
-            multiplicity = np.asarray(inducing_multiplicity, dtype=np.float64)
-            if multiplicity.shape != (m,) or np.any(multiplicity < 1):
-                raise ValueError(f"inducing_multiplicity must be {m} counts >= 1")
-            if np.any(multiplicity > 1):
-                self.multiplicity = multiplicity
+        self.multiplicity = checked_multiplicity(inducing_multiplicity, m)
         self.solvers = [WarmSoftSolver(mdp, solver_tol) for _ in self.proficiencies]
         self.evaluations = 0
 

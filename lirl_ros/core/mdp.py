@@ -32,8 +32,8 @@ __all__ = [
 #: SuperLU's own fill-reducing ordering, one of the two candidates _SparseLayout measures (the
 #: other is nested_dissection_order); both depend only on the sparsity, so once per MDP.
 _ORDERING = "COLAMD"
-#: Nested dissection stops splitting parts of at most this many states (docs/lirl.md,
-#: 'Large maps': smaller leaves gave less fill on the 128 x 128 and 200 x 200 grids).
+#: Nested dissection stops splitting parts of at most this many states (how it was chosen:
+#: docs/lirl.md, 'Large maps').
 DISSECTION_LEAF = 16
 
 #: Largest bandwidth (in natural or reverse Cuthill-McKee order, whichever is narrower) for
