@@ -25,7 +25,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from lirl_ros.core.world import start_distribution  # noqa: E402
+from lirl_ros.core.worlds.world import start_distribution  # noqa: E402
 from lirl_ros.runs.active import BENCH_POLICIES, ActiveConfig, make_world, run_loop  # noqa: E402
 
 CHECKPOINTS = (8, 12, 16, 20, 28, 40, 60, 80)

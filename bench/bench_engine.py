@@ -33,11 +33,11 @@ import scipy.linalg as sla  # noqa: E402
 import scipy.sparse.linalg as spla  # noqa: E402
 
 from lirl_ros.core import (
-    ObjectWorld,  # noqa: E402
-    lirl,  # noqa: E402
+    ObjectWorld,  # noqa: E402  # noqa: E402
 )
-from lirl_ros.core import mdp as engine  # noqa: E402
-from lirl_ros.core.mdp import logsumexp_rows  # noqa: E402
+from lirl_ros.core.algorithms import lirl
+from lirl_ros.core.engine import mdp as engine  # noqa: E402
+from lirl_ros.core.engine.mdp import logsumexp_rows  # noqa: E402
 
 
 def ms(fn: Callable[[], object], seconds: float = 0.5) -> float:
@@ -177,8 +177,8 @@ def inverse_powers_at(m: int, rng: np.random.Generator) -> None:
 
 
 def orderings() -> None:
-    from lirl_ros.core.mapgen import generate_map
-    from lirl_ros.core.mapworld import MapWorld
+    from lirl_ros.core.worlds.mapgen import generate_map
+    from lirl_ros.core.worlds.mapworld import MapWorld
 
     print("\n== sparse LU orders: COLAMD against nested dissection, timed alternately ==")
     print(f"{'world':<14}{'states':>7}  {'fill colamd / nd':>19}  {'factor ms':>15}  "

@@ -28,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 from lirl_ros.core import ObjectWorld, sample_demonstrations  # noqa: E402
-from lirl_ros.core.online import OnlineLearner  # noqa: E402
+from lirl_ros.core.online.learner import OnlineLearner  # noqa: E402
 from lirl_ros.nodes import convert  # noqa: E402
 
 
@@ -145,8 +145,8 @@ def node_rate(n: int, size: int, seed: int, domain_id: int, timeout: float) -> d
 
 def path_rate(repeats: int = 5) -> None:
     """Poses a second through MapWorld.path_to_demonstrations (median of `repeats` runs)."""
-    from lirl_ros.core.mapgen import generate_map
-    from lirl_ros.core.world import start_distribution
+    from lirl_ros.core.worlds.mapgen import generate_map
+    from lirl_ros.core.worlds.world import start_distribution
 
     world = generate_map(40, 40, 3, "terrain")
     rng = np.random.default_rng(0)

@@ -28,8 +28,8 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # no DDS here; projec
 import numpy as np  # noqa: E402
 
 from lirl_ros.core import DemonstrationCounts, ObjectWorld, fit, sample_demonstrations  # noqa: E402
-from lirl_ros.core.evd import evd  # noqa: E402
-from lirl_ros.core.lirl import LIRLObjective, select_inducing_states  # noqa: E402
+from lirl_ros.core.algorithms.lirl import LIRLObjective, select_inducing_states  # noqa: E402
+from lirl_ros.core.engine.evd import evd  # noqa: E402
 
 TOOLKIT_SECONDS = {16: 42.9, 64: 329.5}
 TOOLKIT_EVD = {16: 0.12, 64: 0.11}

@@ -38,8 +38,8 @@ from pathlib import Path
 import numpy as np
 
 from lirl_ros.core import DemonstrationCounts, ObjectWorld, fit, sample_demonstrations
-from lirl_ros.core.demos import Demonstration
-from lirl_ros.core.evd import expected_value_difference
+from lirl_ros.core.engine.demos import Demonstration
+from lirl_ros.core.engine.evd import expected_value_difference
 
 SIZES = (20, 40, 80, 160)
 TRUE = {"a": (1, 1, 1, -1), "b": (1, 1, 1, -1), "c": (1, 1, 1, -1), "d": (1, 1, 0.5, -0.5)}

@@ -21,9 +21,9 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 from lirl_ros.core import sample_demonstrations  # noqa: E402
-from lirl_ros.core.online import OnlineLearner  # noqa: E402
-from lirl_ros.core.requests import RequestPlanner, plan_requests  # noqa: E402
-from lirl_ros.core.world import start_distribution  # noqa: E402
+from lirl_ros.core.online.learner import OnlineLearner  # noqa: E402
+from lirl_ros.core.online.requests import RequestPlanner, plan_requests  # noqa: E402
+from lirl_ros.core.worlds.world import start_distribution  # noqa: E402
 from lirl_ros.runs.active import ActiveConfig, make_world  # noqa: E402
 
 

@@ -53,12 +53,12 @@ from lirl_ros.core import (  # noqa: E402
     fit,
     sample_demonstrations,
 )
-from lirl_ros.core import lirl as lirl_module  # noqa: E402
-from lirl_ros.core.evd import evd  # noqa: E402
-from lirl_ros.core.lirl import LIRLObjective, select_inducing_states  # noqa: E402
-from lirl_ros.core.mapgen import generate_map  # noqa: E402
-from lirl_ros.core.mdp import MDP  # noqa: E402
-from lirl_ros.core.world import GridGeometry, GridWorld, start_distribution  # noqa: E402
+from lirl_ros.core.algorithms import lirl as lirl_module  # noqa: E402
+from lirl_ros.core.algorithms.lirl import LIRLObjective, select_inducing_states  # noqa: E402
+from lirl_ros.core.engine.evd import evd  # noqa: E402
+from lirl_ros.core.engine.mdp import MDP  # noqa: E402
+from lirl_ros.core.worlds.mapgen import generate_map  # noqa: E402
+from lirl_ros.core.worlds.world import GridGeometry, GridWorld, start_distribution  # noqa: E402
 
 OFFSETS = np.array([[0, 0], [0, 1], [1, 0], [0, -1], [-1, 0]])
 DISTANCES = (1.0, 2.0, 3.0, 5.0, 8.0)

@@ -22,7 +22,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 from lirl_ros.core import ObjectWorld, sample_demonstrations  # noqa: E402
-from lirl_ros.core.online import OnlineLearner  # noqa: E402
+from lirl_ros.core.online.learner import OnlineLearner  # noqa: E402
 
 
 def stream(world: ObjectWorld, n: int, seed: int) -> list:

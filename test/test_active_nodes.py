@@ -113,7 +113,7 @@ def test_the_map_driver_answers_requests_with_path_demonstrations(rclpy_context)
     names the request; a request for another world is not followed."""
     from lirl_interfaces.msg import PathDemonstration
 
-    from lirl_ros.core.mapworld import positions_to_cells
+    from lirl_ros.core.worlds.mapworld import positions_to_cells
     from lirl_ros.nodes.driver import Driver
     from lirl_ros.nodes.map_sim import MapSim
 

@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lirl_ros.core import io as lio
-from lirl_ros.core import mapio
+from lirl_ros.core.io import files as lio
+from lirl_ros.core.worlds import mapio
 
 LIRL = [sys.executable, "-m", "lirl_ros"]
 

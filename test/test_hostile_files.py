@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from lirl_ros.cli import main as lirl
-from lirl_ros.core import io as lio
-from lirl_ros.core.objectworld import ObjectWorld
+from lirl_ros.core.io import files as lio
+from lirl_ros.core.worlds.objectworld import ObjectWorld
 
 ENV = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
 

@@ -98,9 +98,9 @@ def test_a_namespaced_learner_hears_only_its_namespace(rclpy_context):
 def test_a_saved_fit_warm_starts_lirl_fit(tmp_path, capsys):
     """What ~/save writes (model.npz) continues in `lirl fit --init`, checked for fit."""
     from lirl_ros.core import DemonstrationCounts, fit
-    from lirl_ros.core import io as lio
-    from lirl_ros.core.online import OnlineLearner
-    from lirl_ros.core.storage import load_fit, save_learner
+    from lirl_ros.core.io import files as lio
+    from lirl_ros.core.online.learner import OnlineLearner
+    from lirl_ros.core.online.storage import load_fit, save_learner
 
     world = ObjectWorld.generate(8, 2, 1)
     learner = OnlineLearner(options={"scheme": "single"})

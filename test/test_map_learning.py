@@ -11,10 +11,10 @@ import pytest
 pytest.importorskip("rclpy", reason="builds real nav_msgs messages")
 
 from lirl_ros.core import GridGeometry, evd, sample_demonstrations  # noqa: E402
-from lirl_ros.core.mapgen import generate_map  # noqa: E402
-from lirl_ros.core.mapinput import MapSpec, layer_to_grid, quantised  # noqa: E402
-from lirl_ros.core.online import OnlineLearner  # noqa: E402
-from lirl_ros.core.world import start_distribution  # noqa: E402
+from lirl_ros.core.online.learner import OnlineLearner  # noqa: E402
+from lirl_ros.core.worlds.mapgen import generate_map  # noqa: E402
+from lirl_ros.core.worlds.mapinput import MapSpec, layer_to_grid, quantised  # noqa: E402
+from lirl_ros.core.worlds.world import start_distribution  # noqa: E402
 from lirl_ros.nodes import convert  # noqa: E402
 
 LAYERS = ("roughness", "preferred_lane")

@@ -17,11 +17,11 @@ from nav_msgs.msg import OccupancyGrid, Path  # noqa: E402
 from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
-from lirl_ros.core import evd  # noqa: E402
-from lirl_ros.core.mapgen import generate_map  # noqa: E402
-from lirl_ros.core.mapinput import MapAssembler, MapSpec, layer_to_grid, quantised  # noqa: E402
-from lirl_ros.core.messages import path_from_msg, reward_from_msg  # noqa: E402
-from lirl_ros.core.world import start_distribution  # noqa: E402
+from lirl_ros.core.engine.evd import evd  # noqa: E402
+from lirl_ros.core.io.messages import path_from_msg, reward_from_msg  # noqa: E402
+from lirl_ros.core.worlds.mapgen import generate_map  # noqa: E402
+from lirl_ros.core.worlds.mapinput import MapAssembler, MapSpec, layer_to_grid, quantised  # noqa: E402
+from lirl_ros.core.worlds.world import start_distribution  # noqa: E402
 from lirl_ros.nodes import qos  # noqa: E402
 from lirl_ros.nodes.driver import Driver, pose_stamps_ns, pose_steps  # noqa: E402
 from lirl_ros.nodes.learner import Learner  # noqa: E402
@@ -98,7 +98,7 @@ def test_pose_steps_recover_each_poses_step_and_stamps_increase():
                    if 0 <= c < SIDE * SIDE and abs(c % SIDE - x) + abs(c // SIDE - y) == 1
                    and not world.blocked[c]]
         path = np.append(path, rng.choice(options + [path[-1]]))
-    from lirl_ros.core.mapworld import positions_to_cells
+    from lirl_ros.core.worlds.mapworld import positions_to_cells
     for sequence in (states, path):
         poses = world.states_to_poses(sequence, rng)
         steps = pose_steps(sequence, positions_to_cells(world.geometry, poses[:, :2]))

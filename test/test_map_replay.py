@@ -23,9 +23,9 @@ from lirl_ros.bags import NAV_PATH, OCCUPANCY_GRID, REWARD_GRID  # noqa: E402
 from lirl_ros.bags.typestore import definition_and_hash, get_lirl_typestore  # noqa: E402
 from lirl_ros.cli import main as lirl  # noqa: E402
 from lirl_ros.core import evd, sample_demonstrations  # noqa: E402
-from lirl_ros.core.mapgen import generate_map  # noqa: E402
-from lirl_ros.core.mapinput import layer_to_grid, quantised  # noqa: E402
-from lirl_ros.core.world import start_distribution  # noqa: E402
+from lirl_ros.core.worlds.mapgen import generate_map  # noqa: E402
+from lirl_ros.core.worlds.mapinput import layer_to_grid, quantised  # noqa: E402
+from lirl_ros.core.worlds.world import start_distribution  # noqa: E402
 from lirl_ros.nodes import convert  # noqa: E402
 from lirl_ros.nodes.learner import Learner  # noqa: E402
 from lirl_ros.nodes.replay import BagPlayer  # noqa: E402

@@ -1,6 +1,6 @@
 """Message <-> core conversions (no DDS): ids, round trips, map scaling, paths.
 
-Builders are lirl_ros.nodes.convert; the way back is lirl_ros.core.messages, the converters the
+Builders are lirl_ros.nodes.convert; the way back is lirl_ros.core.io.messages, the converters the
 learner node and offline replay share.
 """
 
@@ -13,10 +13,10 @@ pytest.importorskip("rclpy", reason="needs the ROS 2 wheels (scripts/bootstrap.s
 
 from lirl_ros.core import (  # noqa: E402
     GridGeometry,
-    ObjectWorld,
-    messages,  # noqa: E402
+    ObjectWorld,  # noqa: E402
 )
-from lirl_ros.core.objectworld import NO_SEED  # noqa: E402
+from lirl_ros.core.io import messages
+from lirl_ros.core.worlds.objectworld import NO_SEED  # noqa: E402
 from lirl_ros.nodes import convert  # noqa: E402
 
 

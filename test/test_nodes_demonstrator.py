@@ -14,7 +14,7 @@ from rclpy.parameter import Parameter  # noqa: E402
 from test_nodes_helpers import Collector, Spinner, wait_for  # noqa: E402
 
 from lirl_ros.core import ObjectWorld  # noqa: E402
-from lirl_ros.core.objectworld import ACTION_OFFSETS  # noqa: E402
+from lirl_ros.core.worlds.objectworld import ACTION_OFFSETS  # noqa: E402
 from lirl_ros.nodes import convert, qos  # noqa: E402
 from lirl_ros.nodes.demonstrator import Demonstrator  # noqa: E402
 

@@ -24,15 +24,15 @@ from test_nodes_helpers import Collector, Spinner, wait_for  # noqa: E402
 
 from lirl_ros.core import (  # noqa: E402
     ObjectWorld,
-    evd,
-    messages,  # noqa: E402
+    evd,  # noqa: E402
     sample_demonstrations,
 )
-from lirl_ros.core.algorithms import (  # noqa: E402
+from lirl_ros.core.algorithms.registry import (  # noqa: E402
     ALGORITHMS,
     FitResult,
     parse_options,  # noqa: E402
 )
+from lirl_ros.core.io import messages  # noqa: E402
 from lirl_ros.nodes import convert, qos  # noqa: E402
 from lirl_ros.nodes.learner import Learner  # noqa: E402
 

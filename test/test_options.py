@@ -13,10 +13,15 @@ from pathlib import Path
 import pytest
 
 from lirl_ros import cli
-from lirl_ros.core import online
-from lirl_ros.core.algorithms import ALGORITHMS, get_algorithm, parse_options, validate_algorithm
-from lirl_ros.core.options import option_specs
-from lirl_ros.core.results import INPUT_NAMES
+from lirl_ros.core.algorithms.options import option_specs
+from lirl_ros.core.algorithms.registry import (
+    ALGORITHMS,
+    get_algorithm,
+    parse_options,
+    validate_algorithm,
+)
+from lirl_ros.core.algorithms.results import INPUT_NAMES
+from lirl_ros.core.online import learner as online
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_bags import write_session  # noqa: E402

@@ -37,7 +37,7 @@ from lirl_ros.bags.layout import LOCK_NAME
 from lirl_ros.bags.typestore import definition_and_hash
 from lirl_ros.cli import main as lirl
 from lirl_ros.core import ObjectWorld, sample_demonstrations
-from lirl_ros.core.online import OnlineLearner
+from lirl_ros.core.online.learner import OnlineLearner
 from lirl_ros.nodes import convert, qos
 from lirl_ros.nodes.learner import Learner
 from lirl_ros.nodes.replay import BagPlayer

@@ -6,15 +6,15 @@ import numpy as np
 import pytest
 
 from lirl_ros.core import GridGeometry, ObjectWorld
-from lirl_ros.core.mdp import WarmSoftSolver
-from lirl_ros.core.requests import (
+from lirl_ros.core.engine.mdp import WarmSoftSolver
+from lirl_ros.core.online.requests import (
     RequestPlanner,
     pick_spread,
     plan_requests,
     score_starts,
     visit_scores,
 )
-from lirl_ros.core.world import GridWorld
+from lirl_ros.core.worlds.world import GridWorld
 from lirl_ros.runs.active import (
     MIXED_SHARE,
     ActiveConfig,

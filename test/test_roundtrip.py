@@ -23,7 +23,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from lirl_ros.bags import BagReader
-from lirl_ros.core.online import OnlineLearner
+from lirl_ros.core.online.learner import OnlineLearner
 from lirl_ros.nodes import qos
 from lirl_ros.nodes.recorder import Recorder
 from lirl_ros.runs.replay_offline import OfflineOptions, replay_offline

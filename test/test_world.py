@@ -17,8 +17,8 @@ from lirl_ros.core import (
     evd,
     sample_demonstrations,
 )
-from lirl_ros.core.online import OnlineLearner
-from lirl_ros.core.world import check_world, start_distribution
+from lirl_ros.core.online.learner import OnlineLearner
+from lirl_ros.core.worlds.world import check_world, start_distribution
 
 
 def corridor(length: int = 12, goal: int = 9) -> GridWorld:

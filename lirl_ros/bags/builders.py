@@ -1,7 +1,7 @@
 """rosbags messages of the lirl_interfaces types from plain fields, to write bags without rclpy.
 
 Tests and benches build the package's messages here and write them with BagWriter; decoding is
-no business of the bag layer (decoded messages are read by attribute, see core/messages.py and
+no business of the bag layer (decoded messages are read by attribute, see core/io/messages.py and
 nodes/convert.py). Stamps are nanoseconds; arrays take anything np.asarray does.
 """
 

@@ -13,7 +13,7 @@ class CommandError(Exception):
 
 def fit_options(pairs: list[str], algorithm: str) -> dict[str, Any]:
     """--option KEY=VALUE pairs for an algorithm, checked against its own options."""
-    from lirl_ros.core.algorithms import parse_options
+    from lirl_ros.core.algorithms.registry import parse_options
 
     try:
         return parse_options(pairs, algorithm)

@@ -40,7 +40,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     repair.add_argument("--force", action="store_true", help="rewrite even a finished bag")
     repair.set_defaults(handler=cmd_repair)
 
-    from lirl_ros.core.algorithms import ALGORITHMS
+    from lirl_ros.core.algorithms.registry import ALGORITHMS
 
     replay = subparsers.add_parser(
         "replay",
@@ -175,7 +175,7 @@ def _path_topics(pairs: list[str]) -> dict[str, float]:
 
 def _replay_offline(args: argparse.Namespace) -> int:
     from lirl_ros.bags import BagError
-    from lirl_ros.core.mapinput import MapSpec
+    from lirl_ros.core.worlds.mapinput import MapSpec
     from lirl_ros.runs.replay_offline import (
         EvdRow,
         OfflineOptions,

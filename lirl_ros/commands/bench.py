@@ -107,7 +107,7 @@ def check_cluster(address: str | None) -> None:
 def cmd_table2(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from lirl_ros.core.algorithms import ALGORITHMS
+    from lirl_ros.core.algorithms.registry import ALGORITHMS
     from lirl_ros.runs import table2
 
     specs = table2.DEFAULT_ROWS if args.rows == "all" else args.rows.split(",")

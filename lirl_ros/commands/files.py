@@ -24,13 +24,13 @@ from lirl_ros.core import (
     ObjectWorld,
     expected_value_difference,
     fit,
-    mapio,
     sample_demonstrations,
 )
-from lirl_ros.core import io as lio
-from lirl_ros.core.mapgen import MAP_KINDS, generate_map
-from lirl_ros.core.mapworld import DEFAULT_DISTANCE_BINS
-from lirl_ros.core.world import start_distribution
+from lirl_ros.core.io import files as lio
+from lirl_ros.core.worlds import mapio
+from lirl_ros.core.worlds.mapgen import MAP_KINDS, generate_map
+from lirl_ros.core.worlds.mapworld import DEFAULT_DISTANCE_BINS
+from lirl_ros.core.worlds.world import start_distribution
 
 #: The largest objectworld side `lirl world objectworld` builds (65,536 states; larger
 #: ones need more memory than their features are worth) and the most colours.
@@ -266,8 +266,8 @@ def _load_world(path: Path, need_true_reward: bool = False) -> lio.TabularProble
 
 def _initial_fit(path: Path, algorithm: str, n_features: int) -> Any:
     """The saved fit --init names, checked against the algorithm and the world's features."""
-    from lirl_ros.core.lirl import LIRLModel
-    from lirl_ros.core.storage import load_fit
+    from lirl_ros.core.algorithms.lirl import LIRLModel
+    from lirl_ros.core.online.storage import load_fit
 
     try:
         init = load_fit(path)

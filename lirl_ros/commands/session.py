@@ -37,7 +37,7 @@ def _default_domain() -> int:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from lirl_ros.core.algorithms import ALGORITHMS
+    from lirl_ros.core.algorithms.registry import ALGORITHMS
 
     p = subparsers.add_parser(
         "session",

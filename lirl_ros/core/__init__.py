@@ -3,8 +3,9 @@
 Nothing here imports rclpy; ``from lirl_ros.core import ...`` works in any Python.
 """
 
-from .algorithms import ALGORITHMS, fit, get_algorithm
-from .demos import (
+from lirl_ros.core.algorithms.registry import ALGORITHMS, fit, get_algorithm
+from lirl_ros.core.algorithms.results import FitResult, LinearRewardModel
+from lirl_ros.core.engine.demos import (
     Demonstration,
     DemonstrationCounts,
     pack_demonstrations,
@@ -13,14 +14,13 @@ from .demos import (
     unpack_demonstrations,
     validate_demonstration,
 )
-from .evd import EVDReference, EVDResult, evd, expected_value_difference
-from .likelihood import soft_log_likelihood
-from .mapgen import generate_map
-from .mapworld import MapWorld, PathConversion
-from .mdp import MDP, HardSolution, SoftSolution
-from .objectworld import ObjectWorld
-from .results import FitResult, LinearRewardModel
-from .world import GridGeometry, GridWorld, World
+from lirl_ros.core.engine.evd import EVDReference, EVDResult, evd, expected_value_difference
+from lirl_ros.core.engine.likelihood import soft_log_likelihood
+from lirl_ros.core.engine.mdp import MDP, HardSolution, SoftSolution
+from lirl_ros.core.worlds.mapgen import generate_map
+from lirl_ros.core.worlds.mapworld import MapWorld, PathConversion
+from lirl_ros.core.worlds.objectworld import ObjectWorld
+from lirl_ros.core.worlds.world import GridGeometry, GridWorld, World
 
 __all__ = [
     "ALGORITHMS",

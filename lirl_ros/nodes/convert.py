@@ -1,6 +1,6 @@
 """Builders of lirl_interfaces / nav_msgs messages from the core's types, for the nodes. No math.
 
-Messages back to core types go through lirl_ros.core.messages (attribute access only, shared
+Messages back to core types go through lirl_ros.core.io.messages (attribute access only, shared
 with offline replay). Arrays travel as ``array.array`` built from raw bytes: the generated
 setters otherwise range-check every element in Python, which dominates the cost of a small
 message.
@@ -24,7 +24,7 @@ from std_msgs.msg import Header
 from visualization_msgs.msg import Marker, MarkerArray
 
 from lirl_ros.core import GridGeometry, ObjectWorld
-from lirl_ros.core.objectworld import NO_SEED, object_colour
+from lirl_ros.core.worlds.objectworld import NO_SEED, object_colour
 
 __all__ = [
     "demonstration_to_msg",

@@ -32,8 +32,9 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.parameter import Parameter
 
 from lirl_ros.core import Demonstration, ObjectWorld, sample_demonstrations
-from lirl_ros.core.demos import demonstrator_policy
-from lirl_ros.core.messages import MAX_OBJECTWORLD_SIZE, request_from_msg, world_from_msg
+from lirl_ros.core.engine.demos import demonstrator_policy
+from lirl_ros.core.io.messages import request_from_msg, world_from_msg
+from lirl_ros.core.worlds.limits import MAX_OBJECTWORLD_SIDE
 from lirl_ros.nodes import convert, qos
 from lirl_ros.nodes.pacing import Paced
 from lirl_ros.nodes.params import INT32_MAX, declare, declare_demonstrator, value
@@ -72,7 +73,7 @@ class Demonstrator(Paced):
         declare(self, "label", "", "the proficiency the messages claim: '' = the true one, a "
                 "number in [-1, 1] (a mislabelled demonstrator), 'nan' = unlabelled")
         self._label = parse_label(str(self._param("label")))  # ValueError: the node won't start
-        declare(self, "max_world_size", MAX_OBJECTWORLD_SIZE, "largest objectworld side built",
+        declare(self, "max_world_size", MAX_OBJECTWORLD_SIDE, "largest objectworld side built",
                 low=2, high=INT32_MAX, read_only=True)
         declare(self, "follow_requests", False, "start at the cells a learner's "
                 "DemonstrationRequest asks for")

@@ -44,11 +44,11 @@ from rclpy.parameter import Parameter
 from rclpy.time import Time as RclpyTime
 
 from lirl_ros.core import Demonstration, sample_demonstrations
-from lirl_ros.core.demos import demonstrator_policy
-from lirl_ros.core.mapinput import Assembly, MapAssembler, MapSpec
-from lirl_ros.core.mapworld import MapWorld, positions_to_cells
-from lirl_ros.core.messages import reward_from_msg
-from lirl_ros.core.world import start_distribution
+from lirl_ros.core.engine.demos import demonstrator_policy
+from lirl_ros.core.io.messages import reward_from_msg
+from lirl_ros.core.worlds.mapinput import Assembly, MapAssembler, MapSpec
+from lirl_ros.core.worlds.mapworld import MapWorld, positions_to_cells
+from lirl_ros.core.worlds.world import start_distribution
 from lirl_ros.nodes import convert, qos
 from lirl_ros.nodes.demonstrator import RequestFollower
 from lirl_ros.nodes.map_sim import LAYER_TOPICS

@@ -37,7 +37,7 @@ Parameters:
       path_demonstrations carry their own proficiency.
   active_requests (bool, false): after each refit, publish a DemonstrationRequest on
       demonstration_requests (latched): where the next demonstrations should start
-      (lirl_ros.core.requests); requests_per_refit (int, 4) cells each, request_policy
+      (lirl_ros.core.online.requests); requests_per_refit (int, 4) cells each, request_policy
       ("visit" | "start" | "random"), request_spread (int, 3: least Chebyshev distance
       between two requested cells), request_horizon (int, 0: discounted to infinity),
       request_proficiency (double, NaN = any; the policy scores with the expert's when NaN).
@@ -76,10 +76,10 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
-from lirl_ros.core.algorithms import parse_options
-from lirl_ros.core.online import MapSpec, OnlineLearner, RefitReport
-from lirl_ros.core.requests import POLICIES, RequestPlan, RequestPlanner
-from lirl_ros.core.storage import save_learner
+from lirl_ros.core.algorithms.registry import parse_options
+from lirl_ros.core.online.learner import MapSpec, OnlineLearner, RefitReport
+from lirl_ros.core.online.requests import POLICIES, RequestPlan, RequestPlanner
+from lirl_ros.core.online.storage import save_learner
 from lirl_ros.nodes import convert, qos
 from lirl_ros.nodes.params import INT32_MAX, declare, value
 from lirl_ros.nodes.runner import run_node

@@ -21,9 +21,9 @@ from lirl_interfaces.msg import RewardGrid
 from nav_msgs.msg import OccupancyGrid
 from rclpy.publisher import Publisher
 
-from lirl_ros.core.mapgen import MAP_KINDS, generate_map
-from lirl_ros.core.mapinput import layer_to_grid, quantised
-from lirl_ros.core.mapworld import MapWorld
+from lirl_ros.core.worlds.mapgen import MAP_KINDS, generate_map
+from lirl_ros.core.worlds.mapinput import layer_to_grid, quantised
+from lirl_ros.core.worlds.mapworld import MapWorld
 from lirl_ros.nodes import convert, qos
 from lirl_ros.nodes.params import INT32_MAX, declare
 from lirl_ros.nodes.runner import run_node

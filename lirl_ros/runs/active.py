@@ -25,12 +25,12 @@ from typing import Any
 import numpy as np
 
 from lirl_ros.core import ObjectWorld, World, sample_demonstrations
-from lirl_ros.core.demos import Demonstration, demonstrator_policy
-from lirl_ros.core.mapgen import generate_map
-from lirl_ros.core.mapinput import quantised
-from lirl_ros.core.online import OnlineLearner
-from lirl_ros.core.requests import DEFAULT_SPREAD, POLICIES, RequestPlanner
-from lirl_ros.core.world import start_distribution
+from lirl_ros.core.engine.demos import Demonstration, demonstrator_policy
+from lirl_ros.core.online.learner import OnlineLearner
+from lirl_ros.core.online.requests import DEFAULT_SPREAD, POLICIES, RequestPlanner
+from lirl_ros.core.worlds.mapgen import generate_map
+from lirl_ros.core.worlds.mapinput import quantised
+from lirl_ros.core.worlds.world import start_distribution
 
 __all__ = ["BENCH_POLICIES", "ActiveConfig", "make_world", "policy_options", "run_active",
            "run_loop", "summarise", "write_markdown", "write_plot"]

@@ -19,7 +19,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from lirl_ros.core import ObjectWorld, World
-from lirl_ros.core.objectworld import object_colour
+from lirl_ros.core.worlds.objectworld import object_colour
 
 __all__ = ["demonstration_color", "plot_evd_bands", "plot_evd_curve", "plot_reward_comparison",
            "save"]

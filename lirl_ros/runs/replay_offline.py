@@ -36,10 +36,10 @@ from lirl_ros.bags import (
     BagError,
 )
 from lirl_ros.bags.playback import open_for_replay
-from lirl_ros.core import evd
-from lirl_ros.core.mapinput import MapSpec
-from lirl_ros.core.online import OnlineLearner, RefitReport
-from lirl_ros.core.world import start_distribution
+from lirl_ros.core.engine.evd import evd
+from lirl_ros.core.online.learner import OnlineLearner, RefitReport
+from lirl_ros.core.worlds.mapinput import MapSpec
+from lirl_ros.core.worlds.world import start_distribution
 from lirl_ros.nodes.qos import MAP_TRUE_REWARD_TOPIC, TRUE_REWARD_TOPIC
 from lirl_ros.runs.outputs import format_number, write_json
 

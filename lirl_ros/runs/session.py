@@ -43,15 +43,15 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
 from lirl_ros.core import GridGeometry, ObjectWorld, World, evd
-from lirl_ros.core.mapgen import MAP_KINDS
-from lirl_ros.core.mapworld import positions_to_cells
-from lirl_ros.core.messages import (
+from lirl_ros.core.io.messages import (
     demonstration_from_msg,
     path_demonstration_from_msg,
     path_from_msg,
 )
-from lirl_ros.core.online import RefitReport
-from lirl_ros.core.world import start_distribution
+from lirl_ros.core.online.learner import RefitReport
+from lirl_ros.core.worlds.mapgen import MAP_KINDS
+from lirl_ros.core.worlds.mapworld import positions_to_cells
+from lirl_ros.core.worlds.world import start_distribution
 from lirl_ros.nodes import qos
 from lirl_ros.nodes.demonstrator import Demonstrator
 from lirl_ros.nodes.driver import DRIVES_TOPIC, Driver

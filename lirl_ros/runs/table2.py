@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from lirl_ros.core import DemonstrationCounts, ObjectWorld, fit, sample_demonstrations
-from lirl_ros.core.evd import expected_value_difference
+from lirl_ros.core.engine.evd import expected_value_difference
 
 __all__ = [
     "CLUSTER_TIMEOUT",

@@ -1,0 +1,1 @@
+"""The IRL algorithms, their registry, options and shared results."""

@@ -1,0 +1,88 @@
+"""MaxEnt IRL (Ziebart et al. 2008): a linear reward w . phi(s) + b fitted by L-BFGS.
+
+Maximises the soft-Bellman log-likelihood of the positive demonstrations (proficiency > 0), the
+analytic gradient being features^T (empirical counts - expected visitation). A small L2 penalty
+(``l2``, default 0) is available; the toolkit's MaxEnt uses none.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import minimize
+
+from lirl_ros.core.algorithms.options import number, whole
+from lirl_ros.core.algorithms.results import (
+    FitResult,
+    IRLProblem,
+    LinearRewardModel,
+    irl_algorithm,
+    warm_linear_weights,
+)
+from lirl_ros.core.engine.likelihood import pseudo_start, soft_log_likelihood
+from lirl_ros.core.engine.mdp import MDP, WarmSoftSolver
+
+__all__ = ["fit", "objective"]
+
+
+def _design(features: np.ndarray) -> np.ndarray:
+    return np.column_stack([features, np.ones(len(features))])
+
+
+def objective(
+    params: np.ndarray,
+    mdp: MDP,
+    design: np.ndarray,
+    state_action: np.ndarray,
+    l2: float = 0.0,
+    solver: WarmSoftSolver | None = None,
+    start: np.ndarray | None = None,
+) -> tuple[float, np.ndarray]:
+    """Negative log-likelihood (plus l2 |w|^2 / 2) of the counts and its gradient in (w, b).
+
+    start: pseudo_start(mdp, state_action), computed once by the caller (it needs only counts).
+    """
+    reward = design @ params
+    lik = soft_log_likelihood(mdp, reward, state_action, solver=solver, start=start)
+    penalty = 0.5 * l2 * float(params[:-1] @ params[:-1])
+    grad = -(design.T @ lik.gradient)
+    grad[:-1] += l2 * params[:-1]
+    return -lik.value + penalty, grad
+
+
+#: The values each option takes (docs/algorithms.md lists them).
+OPTIONS = {
+    "l2": number(0.0, 1e6),
+    "max_iterations": whole(1, 100_000),
+    "tol": number(0.0, 1.0, open_low=True),
+}
+
+
+@irl_algorithm("maxent", options=OPTIONS)
+def fit(
+    problem: IRLProblem, *, l2: float = 0.0, max_iterations: int = 200, tol: float = 1e-8
+) -> FitResult:
+    """MaxEnt over the positive demonstrations; init warm-starts from a previous linear fit."""
+    positive = problem.positive("MaxEnt")
+    state_action = positive.state_action.sum(axis=0)
+    design = _design(problem.features)
+    mdp = problem.mdp
+    start = pseudo_start(mdp, state_action)
+    x0 = np.zeros(design.shape[1])
+    warm = warm_linear_weights(problem.init, problem.n_features)
+    if warm is not None:
+        x0 = np.append(warm, problem.init.model.bias)
+    result = minimize(
+        objective,
+        x0,
+        args=(mdp, design, state_action, l2, WarmSoftSolver(mdp, tol), start),
+        jac=True,
+        method="L-BFGS-B",
+        options={"maxiter": max_iterations},
+    )
+    return problem.linear_result(
+        LinearRewardModel(result.x[:-1].copy(), float(result.x[-1])),
+        iterations=int(result.nit),
+        objective=float(-result.fun),
+        converged=bool(result.success),
+        info={"demonstrations_used": positive.total},
+    )

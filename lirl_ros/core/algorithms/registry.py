@@ -1,0 +1,147 @@
+"""The algorithm registry: user-facing names to fit functions, and the one check of options.
+
+Every algorithm is a module exposing ``fit(mdp, features, counts, *, seed=0, init=None,
+**options) -> FitResult`` (``results.irl_algorithm`` gives it that signature); this registry
+maps user-facing names (``lirl fit --algorithm``, the learner's ``algorithm`` parameter,
+``lirl bench table2``) to them, imported lazily. Nothing imports this module back.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import json
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
+
+from lirl_ros.core.algorithms.options import option_specs
+from lirl_ros.core.algorithms.results import INPUT_NAMES, FitFunction, FitResult
+from lirl_ros.core.engine.demos import DemonstrationCounts
+from lirl_ros.core.engine.mdp import MDP
+
+__all__ = [
+    "ALGORITHMS",
+    "check_options",
+    "fit",
+    "get_algorithm",
+    "parse_options",
+    "validate_algorithm",
+]
+
+
+#: name -> (module, function). GPIRL is LIRL restricted to positive demonstrations.
+ALGORITHMS: dict[str, tuple[str, str]] = {
+    "lirl": ("lirl_ros.core.algorithms.lirl", "fit"),
+    "gpirl": ("lirl_ros.core.algorithms.lirl", "fit_gpirl"),
+    "maxent": ("lirl_ros.core.algorithms.maxent", "fit"),
+    "al": ("lirl_ros.core.algorithms.al", "fit"),
+    "sal": ("lirl_ros.core.algorithms.al", "fit_supervised"),
+    "mmp": ("lirl_ros.core.algorithms.mmp", "fit"),
+    "smmp": ("lirl_ros.core.algorithms.mmp", "fit_supervised"),
+    "birl": ("lirl_ros.core.algorithms.birl", "fit"),
+    "bnpfirl": ("lirl_ros.core.algorithms.bnpfirl", "fit"),
+}
+
+
+def get_algorithm(name: str) -> FitFunction:
+    """The fit function of an algorithm by name, with a clear error for unknown names."""
+    if name not in ALGORITHMS:
+        raise ValueError(f"unknown algorithm {name!r}; choose from {', '.join(ALGORITHMS)}")
+    module, function = ALGORITHMS[name]
+    try:
+        return getattr(importlib.import_module(module), function)
+    except (ImportError, AttributeError) as error:
+        raise ValueError(f"algorithm {name!r} is not available: {error}") from error
+
+
+def fit(
+    name: str,
+    mdp: MDP,
+    features: np.ndarray,
+    counts: DemonstrationCounts,
+    **options: Any,
+) -> FitResult:
+    """Fit the named algorithm; every entry point (CLI, learner, bench) goes through here.
+
+    seed and init are the fit's inputs; the other options are checked first
+    (validate_algorithm): a misspelt one is a ValueError, not ignored.
+    """
+    inputs = {key: options.pop(key) for key in list(options) if key in INPUT_NAMES}
+    checked = validate_algorithm(name, options)
+    return get_algorithm(name)(mdp, features, counts, **inputs, **checked)
+
+
+def validate_algorithm(name: str, options: dict[str, Any]) -> dict[str, Any]:
+    """The options of a fit of `name` (a copy, values as the fit takes them), after checking
+    both: the one place a name and its options are validated (ValueError naming an unknown
+    algorithm or option, or a value of the wrong type or out of range, before any fit runs)."""
+    function = get_algorithm(name)
+    parameters = {
+        p.name: p
+        for p in inspect.signature(function).parameters.values()
+        if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and p.name not in INPUT_NAMES
+    }
+    unknown = sorted(set(options) - set(parameters))
+    if unknown:
+        raise ValueError(
+            f"{name} has no option {', '.join(map(repr, unknown))}; "
+            f"its options: {', '.join(sorted(parameters))}"
+        )
+    specs = option_specs(function)
+    checked = {}
+    for key, value in options.items():
+        spec = specs.get(key)
+        checked[key] = (
+            spec.check(f"{name} option", key, value) if spec is not None
+            else _like_default(name, key, value, parameters[key].default)
+        )
+    check = getattr(function, "option_check", None)
+    if check is not None:
+        check({**{k: p.default for k, p in parameters.items()}, **checked})
+    return checked
+
+
+def _like_default(name: str, key: str, value: Any, default: Any) -> Any:
+    """An option without an OptionSpec: at least of its default's type (an int for a float)."""
+    if default is None or default is inspect.Parameter.empty:
+        return value
+    kind = type(default)
+    if kind is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if type(value) is not kind:
+        raise ValueError(
+            f"{name} option {key} must be {kind.__name__} like its default {default!r}, "
+            f"got {value!r}"
+        )
+    return value
+
+
+def check_options(name: str, options: dict[str, Any]) -> None:
+    """ValueError naming an unknown algorithm or any option it does not take (validate_algorithm)."""
+    validate_algorithm(name, options)
+
+
+def parse_options(pairs: str | Iterable[str], algorithm: str | None = None) -> dict[str, Any]:
+    """KEY=VALUE pairs (a list, or one string split on spaces and commas) to fit options.
+
+    Values are JSON where they parse (3, 1e-6, true, "single") and strings otherwise, so
+    ``scheme=single restarts=3`` gives {"scheme": "single", "restarts": 3}. Every user-facing
+    entry point (``lirl fit --option``, the learner's ``options`` parameter, ``lirl replay``,
+    ``lirl bench table2``) reads options through here. With `algorithm`, keys it does not
+    take and values out of their range are an error (validate_algorithm).
+    """
+    items = pairs.replace(",", " ").split() if isinstance(pairs, str) else list(pairs)
+    options: dict[str, Any] = {}
+    for pair in items:
+        key, sep, text = pair.partition("=")
+        if not sep or not key:
+            raise ValueError(f"options are KEY=VALUE pairs, got {pair!r}")
+        try:
+            options[key] = json.loads(text)
+        except json.JSONDecodeError:
+            options[key] = text
+    if algorithm is not None:
+        options = validate_algorithm(algorithm, options)
+    return options

@@ -1,0 +1,211 @@
+"""What every IRL algorithm takes and returns, and the preamble they share.
+
+An algorithm module writes ``fit(problem, *, option=default, ...)`` and decorates it with
+``irl_algorithm(name)``, which gives it the registry's signature ``fit(mdp, features, counts, *,
+seed=0, init=None, **options) -> FitResult``: the inputs are gathered into one ``IRLProblem``
+once, here, instead of at the top of every fit. The registry (``algorithms``) only maps names
+to these functions; nothing here imports it.
+"""
+
+from __future__ import annotations
+
+import functools
+import inspect
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Any, Protocol
+
+import numpy as np
+
+from lirl_ros.core.algorithms.options import OptionSpec, option_specs
+from lirl_ros.core.engine.demos import DemonstrationCounts
+from lirl_ros.core.engine.mdp import MDP
+
+__all__ = [
+    "FitFunction",
+    "FitResult",
+    "INPUT_NAMES",
+    "IRLProblem",
+    "LinearRewardModel",
+    "RewardModel",
+    "irl_algorithm",
+    "warm_linear_weights",
+]
+
+
+class RewardModel(Protocol):
+    """Anything that maps a feature matrix (S x F) to a reward (S,)."""
+
+    def predict(self, features: np.ndarray) -> np.ndarray: ...
+
+
+@dataclass
+class LinearRewardModel:
+    """r = features @ weights + bias: the model of every linear baseline."""
+
+    weights: np.ndarray
+    bias: float = 0.0
+
+    def predict(self, features: np.ndarray) -> np.ndarray:
+        return np.asarray(features, dtype=np.float64) @ self.weights + self.bias
+
+
+@dataclass
+class FitResult:
+    """A learned reward over the training MDP's states, and how the fit went."""
+
+    reward: np.ndarray
+    algorithm: str
+    seconds: float = 0.0
+    iterations: int = 0
+    objective: float = float("nan")
+    converged: bool = True
+    model: Any = None
+    variance: np.ndarray | None = None
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def predict(self, features: np.ndarray) -> np.ndarray:
+        """Reward for another feature matrix (transfer to a new world)."""
+        if self.model is None:
+            raise ValueError(f"{self.algorithm} learned a per-state reward; it cannot transfer")
+        return self.model.predict(features)
+
+
+FitFunction = Callable[..., FitResult]
+
+
+def warm_linear_weights(init: FitResult | None, n_features: int) -> np.ndarray | None:
+    """A copy of an earlier linear fit's weights when it has n_features of them, else None."""
+    model = None if init is None else init.model
+    if isinstance(model, LinearRewardModel) and model.weights.shape == (n_features,):
+        return np.array(model.weights, dtype=np.float64)
+    return None
+
+
+@dataclass(frozen=True)
+class IRLProblem:
+    """One fit's inputs: the MDP, float64 state features, the demonstrations, seed and warm start.
+
+    ``started`` is when the fit began, so that ``result`` can report its wall time.
+    """
+
+    algorithm: str
+    mdp: MDP
+    features: np.ndarray
+    counts: DemonstrationCounts
+    seed: int = 0
+    init: FitResult | None = None
+    started: float = field(default_factory=time.perf_counter)
+
+    @property
+    def n_features(self) -> int:
+        return int(self.features.shape[1])
+
+    def positive(self, label: str) -> DemonstrationCounts:
+        """The proficiency > 0 groups, which positive-only baselines learn from; none is an error."""
+        positive = self.counts.subset(lambda level: level > 0)
+        if positive.total == 0:
+            raise ValueError(f"{label} needs demonstrations with proficiency > 0")
+        return positive
+
+    def negative(self) -> DemonstrationCounts:
+        """The proficiency < 0 groups, which the supervised baselines (SAL, SMMP) push away from."""
+        return self.counts.subset(lambda level: level < 0)
+
+    def with_counts(self, counts: DemonstrationCounts) -> IRLProblem:
+        """The same problem on a subset of the demonstrations (GPIRL's experts)."""
+        return replace(self, counts=counts)
+
+    def result(self, reward: np.ndarray, **fields: Any) -> FitResult:
+        """The FitResult of this fit: its algorithm's name and the wall seconds since started."""
+        seconds = time.perf_counter() - self.started
+        return FitResult(reward=reward, algorithm=self.algorithm, seconds=seconds, **fields)
+
+    def linear_result(self, model: LinearRewardModel, **fields: Any) -> FitResult:
+        """The FitResult of a linear baseline: its model's reward on the training features."""
+        return self.result(model.predict(self.features), model=model, **fields)
+
+
+#: The parameters of every registered fit before its own options (the registry's contract).
+_INPUTS: list[inspect.Parameter] = [
+    inspect.Parameter(name, inspect.Parameter.POSITIONAL_OR_KEYWORD, annotation=annotation)
+    for name, annotation in (
+        ("mdp", "MDP"),
+        ("features", "np.ndarray"),
+        ("counts", "DemonstrationCounts"),
+    )
+] + [
+    inspect.Parameter("seed", inspect.Parameter.KEYWORD_ONLY, default=0, annotation="int"),
+    inspect.Parameter(
+        "init", inspect.Parameter.KEYWORD_ONLY, default=None, annotation="FitResult | None"
+    ),
+]
+#: Their names: a fit's inputs, never options (callers pass seed and init themselves).
+INPUT_NAMES = frozenset(p.name for p in _INPUTS)
+
+
+def _options(function: Callable[..., Any]) -> list[inspect.Parameter]:
+    """The keyword-only options of a fit, in order (seed and init are inputs, not options)."""
+    return [
+        p
+        for p in inspect.signature(function).parameters.values()
+        if p.kind is p.KEYWORD_ONLY and p.name not in INPUT_NAMES
+    ]
+
+
+def irl_algorithm(
+    name: str,
+    *,
+    extends: FitFunction | None = None,
+    without: tuple[str, ...] = (),
+    options: dict[str, OptionSpec] | None = None,
+    check: Callable[[dict[str, Any]], None] | None = None,
+) -> Callable[[Callable[..., FitResult]], FitFunction]:
+    """Make ``fit(problem, **options)`` the registry's ``fit(mdp, features, counts, *, seed=0,
+    init=None, **options)``, reporting under `name`.
+
+    A variant that takes the options of another fit (SAL of AL, SMMP of MMP, GPIRL of LIRL)
+    says so with `extends` (its own keyword options come first) and names the ones it does not
+    take in `without`; it receives the rest, with the other fit's defaults, as ``**options``.
+    The public signature lists them all, so help() and ``algorithms.check_options`` see
+    exactly what the fit accepts. `options` declares what values each option takes (an
+    OptionSpec; a variant inherits those of the fit it extends), kept as ``fit.option_specs``;
+    `check` (``fit.option_check``) is a ValueError for combinations no single spec sees, given
+    every option with the defaults filled in.
+    """
+
+    def register(inner: Callable[..., FitResult]) -> FitFunction:
+        own = _options(inner)
+        inherited = [] if extends is None else _options(extends)
+        inherited = [p for p in inherited if p.name not in without]
+        signature = own + inherited
+        specs = {} if extends is None else option_specs(extends)
+        specs.update(options or {})
+        specs = {p.name: specs[p.name] for p in signature if p.name in specs}
+        defaults = {p.name: p.default for p in inherited}
+
+        @functools.wraps(inner)
+        def fit(
+            mdp: MDP,
+            features: np.ndarray,
+            counts: DemonstrationCounts,
+            *,
+            seed: int = 0,
+            init: FitResult | None = None,
+            **given: Any,
+        ) -> FitResult:
+            features = np.asarray(features, dtype=np.float64)
+            problem = IRLProblem(name, mdp, features, counts, seed, init)
+            return inner(problem, **{**defaults, **given})
+
+        fit.__signature__ = inspect.Signature(  # type: ignore[attr-defined]
+            _INPUTS + signature, return_annotation="FitResult"
+        )
+        fit.option_specs = specs  # type: ignore[attr-defined]
+        fit.option_check = check if check is not None else getattr(  # type: ignore[attr-defined]
+            extends, "option_check", None
+        )
+        return fit
+
+    return register

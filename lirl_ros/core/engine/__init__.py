@@ -1,0 +1,1 @@
+"""The one MDP/soft-Bellman engine: solvers, likelihood, planning, EVD, demonstrations."""

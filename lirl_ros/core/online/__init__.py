@@ -1,0 +1,1 @@
+"""The online learner: input rules, refits, requests, what a learner saves."""

@@ -1,0 +1,1 @@
+"""Worlds: the World protocol, objectworld, maps (files, messages, generated)."""

@@ -1,0 +1,161 @@
+"""Map messages in, a MapWorld out: the one assembly every map consumer uses (learner, driver).
+
+A map world is defined by several messages that arrive in any order: the map
+(nav_msgs/OccupancyGrid) and one OccupancyGrid per feature layer, of the map's geometry
+(layer value = cell value / 100, unknown = NaN). A MapAssembler keeps the latest of each and
+builds the world once all are there and agree; a new map (other geometry or content) or layer
+gives a new world (its world_id hashes everything).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import threading
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from lirl_ros.core.io import messages
+from lirl_ros.core.worlds.limits import MAX_GRID_CELLS
+from lirl_ros.core.worlds.mapworld import MapWorld, layer_from_occupancy
+from lirl_ros.core.worlds.world import GridGeometry
+
+__all__ = ["Assembly", "MapAssembler", "MapSpec", "layer_name", "layer_to_grid", "quantised"]
+
+
+def layer_to_grid(values: np.ndarray) -> np.ndarray:
+    """A layer's values in [0, 1] as OccupancyGrid cells (0..100, NaN -> -1 unknown)."""
+    values = np.asarray(values, dtype=np.float64)
+    cells = np.rint(np.clip(np.nan_to_num(values, nan=0.0), 0.0, 1.0) * 100.0)
+    return np.where(np.isnan(values), -1, cells).astype(np.int8)
+
+
+def quantised(world: MapWorld) -> MapWorld:
+    """The world a receiver of its map and layer messages rebuilds (layers at 1/100 steps,
+    the resolution as MapMetaData's float32 carries it): a publisher uses it so its world_id,
+    features and truth are what learners see."""
+    layers = {name: layer_from_occupancy(layer_to_grid(values))
+              for name, values in (world.layers or {}).items()}
+    g = world.geometry
+    geometry = GridGeometry(g.width, g.height, float(np.float32(g.resolution)), g.origin)
+    return MapWorld(geometry, np.asarray(world.occupancy, dtype=np.int64), layers,
+                    determinism=world.determinism, discount=world.discount,
+                    occupied_threshold=world.occupied_threshold,
+                    unknown_is_free=world.unknown_is_free, distance_bins=world.distance_bins,
+                    true_reward=world.true_reward)
+
+
+def layer_name(topic: str, topics: tuple[str, ...] = ()) -> str:
+    """A layer's feature name from its topic: the last part ('map_layers/roughness' ->
+    'roughness'), or the whole topic where two layers' last parts agree."""
+    short = topic.rstrip("/").rsplit("/", 1)[-1] or topic
+    clashes = [t for t in topics if t.rstrip("/").rsplit("/", 1)[-1] == short]
+    return topic if len(clashes) > 1 else short
+
+
+@dataclass(frozen=True)
+class MapSpec:
+    """How map messages become a MapWorld: the feature layers to wait for (by name) and the
+    pinned motion model's parameters (docs/maps.md)."""
+
+    layers: tuple[str, ...] = ()
+    determinism: float = 0.7
+    discount: float = 0.9
+    occupied_threshold: int = 65
+    unknown_is_free: bool = False
+    min_steps: int = 2  # shorter pieces of a cut path are dropped
+
+    def world(self, grid: messages.ReceivedGrid, layers: dict[str, messages.ReceivedGrid],
+              true_reward: np.ndarray | None = None) -> MapWorld:
+        """The MapWorld of a map and its layers (ValueError if they do not make one)."""
+        return MapWorld(
+            grid.geometry, grid.values.astype(np.int64),
+            {layer_name(name, self.layers): layer_from_occupancy(layers[name].values)
+             for name in self.layers},
+            determinism=self.determinism, discount=self.discount,
+            occupied_threshold=self.occupied_threshold, unknown_is_free=self.unknown_is_free,
+            true_reward=true_reward,
+        )
+
+
+@dataclass(frozen=True)
+class Assembly:
+    """What one map or layer message did: built a world (``world``, with the map's frame),
+    is waiting for the rest (neither set), or was refused (``problem``)."""
+
+    world: MapWorld | None = None
+    frame_id: str = ""
+    problem: str = ""
+
+
+class MapAssembler:
+    """Keeps the latest map and layers; thread-safe (callbacks may run in parallel)."""
+
+    def __init__(self, spec: MapSpec, max_cells: int = MAX_GRID_CELLS) -> None:
+        self.spec = spec
+        self.max_cells = max_cells
+        self._lock = threading.Lock()
+        self._map: messages.ReceivedGrid | None = None
+        self._layers: dict[str, messages.ReceivedGrid] = {}
+        #: The last world built and the digest of what it was built from: a map or layer
+        #: republished unchanged (latched topics, a map_server's periodic send) reuses it.
+        self._built: tuple[bytes, Assembly] | None = None
+
+    def map(self, msg: Any) -> Assembly:
+        return self._receive(None, msg)
+
+    def layer(self, name: str, msg: Any) -> Assembly:
+        return self._receive(name, msg)
+
+    def _receive(self, name: str | None, msg: Any) -> Assembly:
+        what = "map" if name is None else f"layer {name!r}"
+        if name is not None and name not in self.spec.layers:
+            return Assembly(problem=f"{what}: not one of the layers {list(self.spec.layers)}")
+        try:
+            grid = messages.grid_from_msg(msg, self.max_cells)
+        except (ValueError, TypeError, AttributeError, MemoryError) as error:
+            return Assembly(problem=f"{what}: {error}")
+        with self._lock:
+            # The latest of each is kept whatever its geometry: a layer of a new size may come
+            # before its new map (topics are not ordered with each other).
+            if name is None:
+                self._map = grid
+            else:
+                self._layers[name] = grid
+            base, layers = self._map, dict(self._layers)
+        if name is not None and base is not None and grid.geometry != base.geometry:
+            have, want = grid.geometry, base.geometry
+            return Assembly(problem=(
+                f"{what}: {have.width}x{have.height} at {have.resolution} m, the map is "
+                f"{want.width}x{want.height} at {want.resolution} m (kept until a map of its "
+                "geometry comes)"))
+        if base is None or set(layers) != set(self.spec.layers):
+            return Assembly()
+        if any(layer.geometry != base.geometry for layer in layers.values()):
+            return Assembly()  # a layer of the old geometry: wait for its update
+        if any(layers[n].frame_id and layers[n].frame_id != base.frame_id for n in layers):
+            frames = {n: layers[n].frame_id for n in layers}
+            return Assembly(problem=f"layers in frames {frames}, the map in {base.frame_id!r}")
+        key = _digest(base, [layers[n] for n in self.spec.layers])
+        with self._lock:
+            built = self._built
+        if built is not None and built[0] == key:
+            return built[1]
+        try:
+            assembly = Assembly(self.spec.world(base, layers), base.frame_id)
+        except (ValueError, MemoryError) as error:
+            return Assembly(problem=f"map: {error}")
+        with self._lock:
+            self._built = (key, assembly)
+        return assembly
+
+
+def _digest(base: messages.ReceivedGrid, layers: list[messages.ReceivedGrid]) -> bytes:
+    """What a MapWorld is built from, as one digest: geometry, frame and every cell value."""
+    digest = hashlib.blake2b(digest_size=16)
+    for grid in (base, *layers):
+        digest.update(repr((grid.geometry, grid.frame_id, grid.values.dtype.str,
+                            grid.values.shape)).encode())
+        digest.update(np.ascontiguousarray(grid.values).tobytes())
+    return digest.digest()

@@ -1,0 +1,106 @@
+"""Kernels: values, hyperparameter gradients against finite differences, PSD leverage."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lirl_ros.core.algorithms.kernels import (
+    LeveragedKernel,
+    SquaredExponentialARD,
+    fold_matrix,
+    leverage_correlation,
+)
+
+
+def kernel_and_points(seed: int = 0):
+    rng = np.random.default_rng(seed)
+    kernel = SquaredExponentialARD(2.5, rng.uniform(0.2, 2.0, 4))
+    return kernel, rng.normal(size=(7, 4)), rng.normal(size=(5, 4))
+
+
+def test_value_matches_the_definition() -> None:
+    kernel, x, y = kernel_and_points()
+    noise = np.exp(-0.5 * 1e-2 * kernel.lambdas.sum())
+    expected = kernel.beta * np.exp(-0.5 * (((x[2] - y[3]) ** 2) * kernel.lambdas).sum()) * noise
+    assert np.isclose(kernel(x, y)[2, 3], expected)
+    square = kernel(x)
+    np.testing.assert_allclose(np.diag(square), kernel.beta)  # no position noise on the diagonal
+    assert np.isclose(square[1, 2], kernel(x[1:2], x[2:3])[0, 0])
+
+
+def test_dense_gradient_matches_finite_differences() -> None:
+    kernel, x, y = kernel_and_points(1)
+    for second in (None, y):
+        _, gradient = kernel(x, second, eval_gradient=True)
+        theta = kernel.theta
+        for i in range(len(theta)):
+            step = np.zeros_like(theta)
+            step[i] = 1e-6
+            plus = SquaredExponentialARD.from_theta(theta + step)(x, second)
+            minus = SquaredExponentialARD.from_theta(theta - step)(x, second)
+            np.testing.assert_allclose(gradient[:, :, i], (plus - minus) / 2e-6, atol=1e-7)
+
+
+def test_contracted_gradient_equals_dense_contraction() -> None:
+    kernel, x, y = kernel_and_points(2)
+    weights = np.random.default_rng(3).normal(size=(7, 5))
+    k, dense = kernel(x, y, eval_gradient=True)
+    np.testing.assert_allclose(
+        kernel.contract_gradient(weights, k, x, y), np.einsum("ij,ijp->p", weights, dense)
+    )
+    square_weights = np.random.default_rng(4).normal(size=(7, 7))
+    k, dense = kernel(x, eval_gradient=True)
+    np.testing.assert_allclose(
+        kernel.contract_gradient(square_weights, k, x),
+        np.einsum("ij,ijp->p", square_weights, dense),
+    )
+
+
+def test_nested_contraction_equals_the_two_contractions() -> None:
+    """K(x, u) and K(u, u) with u among the rows of x (repeats included) contract via K(x, y)."""
+    kernel, x, _ = kernel_and_points(6)
+    y_rows = np.array([4, 0, 2])  # y = the distinct inputs of u, rows of x
+    columns = np.array([0, 1, 0, 2])  # u = y[columns]: a repeated input, noised off the diagonal
+    y, u = x[y_rows], x[y_rows][columns]
+    rng = np.random.default_rng(7)
+    cross_weights, block_weights = rng.normal(size=(7, 4)), rng.normal(size=(4, 4))
+    expected = kernel.contract_gradient(cross_weights, kernel(x, u), x, u)
+    expected += kernel.contract_gradient(block_weights, kernel(u), u)
+    nested = kernel.contract_gradient_nested(
+        cross_weights, block_weights, kernel(x, y), x, y, y_rows, fold_matrix(columns, 3)
+    )
+    np.testing.assert_allclose(nested, expected, rtol=1e-12, atol=1e-12)
+
+
+def test_leveraged_kernel_gradient_matches_finite_differences() -> None:
+    kernel, x, y = kernel_and_points(8)
+    rng = np.random.default_rng(9)
+    leverage_x, leverage_y = rng.uniform(-1, 1, len(x)), rng.uniform(-1, 1, len(y))
+    value, gradient = LeveragedKernel(kernel)(x, leverage_x, y, leverage_y, eval_gradient=True)
+    np.testing.assert_allclose(value, leverage_correlation(leverage_x, leverage_y) * kernel(x, y))
+    theta = kernel.theta
+    for i in range(len(theta)):
+        step = np.zeros_like(theta)
+        step[i] = 1e-6
+        plus = LeveragedKernel(SquaredExponentialARD.from_theta(theta + step))
+        minus = LeveragedKernel(SquaredExponentialARD.from_theta(theta - step))
+        difference = plus(x, leverage_x, y, leverage_y) - minus(x, leverage_x, y, leverage_y)
+        np.testing.assert_allclose(gradient[:, :, i], difference / 2e-6, atol=1e-7)
+
+
+def test_leveraged_kernel_is_positive_semidefinite_for_random_leverages() -> None:
+    rng = np.random.default_rng(5)
+    base = SquaredExponentialARD(1.0, np.ones(3))
+    leveraged = LeveragedKernel(base)
+    for _ in range(20):
+        x = rng.normal(size=(30, 3))
+        leverage = rng.uniform(-1, 1, 30)
+        eigenvalues = np.linalg.eigvalsh(leveraged(x, leverage))
+        assert eigenvalues.min() > -1e-10
+    # The correlation alone is rank two: cos(pi/2 (l - l')) = phi(l) . phi(l').
+    correlation = leverage_correlation(leverage, leverage)
+    assert np.linalg.matrix_rank(correlation, tol=1e-9) == 2
+    # Opposite leverages are perfectly anti-correlated; l = 0 is uncorrelated with l = 1.
+    np.testing.assert_allclose(
+        leverage_correlation([1.0, 0.0], [-1.0, 1.0]), [[-1.0, 1.0], [0.0, 0.0]], atol=1e-12
+    )
