@@ -1,0 +1,107 @@
+"""A map pooled onto learning cells of the user's size, and what is learned there brought back.
+
+A robot's map has 3-5 cm cells; learning on every one of them is rarely what a user wants. A
+learning cell is a square block of k x k map cells sharing the map's origin (k = cell_size /
+resolution, a whole number). The rule for a block (docs/maps.md, "Learning cells"):
+
+- **occupied** when any of its map cells is occupied (its value is the block's highest), so a
+  wall thinner than a learning cell stays a wall (with 4-connected moves a chain of blocked
+  blocks that touch only at corners still separates the two sides);
+- else **unknown** when more than half of its map cells are unknown (a block past the map's
+  edge counts only the map cells it covers);
+- else **free**, with the highest known value of its map cells.
+
+A feature layer is averaged over the known map cells of each block (NaN where none is known).
+What is learned on the blocks goes back block by block (``to_map``): every map cell takes its
+block's value, so the cost map has the map's own resolution, origin and size.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from lirl_ros.core.worlds.world import GridGeometry
+
+__all__ = ["Pooling"]
+
+#: Padding past the map's edge in a block (below every occupancy value, unknown's -1 included).
+_OUTSIDE = -2.0
+#: How close cell_size / resolution must be to a whole number (relative), for decimal sizes.
+FACTOR_TOLERANCE = 1e-6
+
+
+@dataclass(frozen=True)
+class Pooling:
+    """k x k map cells per learning cell; ``map`` is the input's geometry, ``cells`` the
+    learning grid's (same origin, resolution k times the map's)."""
+
+    factor: int
+    map: GridGeometry
+    cells: GridGeometry
+
+    @staticmethod
+    def for_cell_size(geometry: GridGeometry, cell_size: float | None) -> Pooling:
+        """The pooling that gives learning cells of `cell_size` metres (None or 0: the map's
+        own); ValueError unless it is a whole multiple of the map's resolution."""
+        if cell_size is None or cell_size == 0:
+            return Pooling(1, geometry, geometry)
+        if not (math.isfinite(cell_size) and cell_size > 0):
+            raise ValueError(f"cell_size must be a positive number of metres, got {cell_size}")
+        ratio = cell_size / geometry.resolution
+        factor = round(ratio)
+        if factor < 1 or abs(ratio - factor) > FACTOR_TOLERANCE * max(1.0, ratio):
+            raise ValueError(
+                f"cell_size {cell_size:g} m is not a whole multiple of the map's resolution "
+                f"{geometry.resolution:g} m (try {max(1, factor) * geometry.resolution:g})")
+        cells = GridGeometry(-(-geometry.width // factor), -(-geometry.height // factor),
+                             geometry.resolution * factor, geometry.origin)
+        return Pooling(factor, geometry, cells)
+
+    def _blocks(self, values: np.ndarray, fill: float) -> np.ndarray:
+        """(cells.height, cells.width, k*k) view of the map's values, padded with `fill`."""
+        k, fine, coarse = self.factor, self.map, self.cells
+        grid = np.asarray(values, dtype=np.float64).reshape(fine.height, fine.width)
+        padded = np.full((coarse.height * k, coarse.width * k), fill)
+        padded[: fine.height, : fine.width] = grid
+        return (padded.reshape(coarse.height, k, coarse.width, k)
+                .transpose(0, 2, 1, 3).reshape(coarse.height, coarse.width, k * k))
+
+    def occupancy(self, values: np.ndarray, occupied_threshold: int) -> np.ndarray:
+        """The learning cells' occupancy (int16, -1..100) by the module's rule."""
+        if self.factor == 1:
+            return np.asarray(values).astype(np.int16).ravel()
+        blocks = self._blocks(values, _OUTSIDE)
+        known = blocks >= 0
+        inside = blocks > _OUTSIDE
+        occupied = blocks.max(axis=2) >= occupied_threshold
+        unknown = ~occupied & (known.sum(axis=2) * 2 < inside.sum(axis=2))
+        out = np.where(unknown, -1, np.where(known, blocks, -1).max(axis=2))
+        return out.astype(np.int16).ravel()
+
+    def layer(self, values: np.ndarray) -> np.ndarray:
+        """A feature layer's mean over each learning cell's known map cells (NaN: none)."""
+        if self.factor == 1:
+            return np.asarray(values, dtype=np.float64).ravel()
+        blocks = self._blocks(values, math.nan)
+        known = np.isfinite(blocks)
+        total = np.where(known, blocks, 0.0).sum(axis=2)
+        count = known.sum(axis=2)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(count > 0, total / count, math.nan).ravel()
+
+    def to_map(self, values: np.ndarray) -> np.ndarray:
+        """Values per learning cell as values per map cell (each takes its block's)."""
+        values = np.asarray(values)
+        if values.shape[0] != self.cells.n_cells:
+            raise ValueError(f"expected {self.cells.n_cells} learning-cell values, got "
+                             f"{values.shape[0]}")
+        if self.factor == 1:
+            return values.copy()
+        k = self.factor
+        rows = np.arange(self.map.height) // k
+        cols = np.arange(self.map.width) // k
+        index = (rows[:, None] * self.cells.width + cols[None, :]).ravel()
+        return values[index]

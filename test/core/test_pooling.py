@@ -1,0 +1,91 @@
+"""Learning cells coarser than the map: walls stay walls, layers average, costs come back."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lirl_ros.core.worlds.mapworld import MapWorld
+from lirl_ros.core.worlds.pooling import Pooling
+from lirl_ros.core.worlds.world import GridGeometry
+
+FINE = GridGeometry(20, 10, 0.05, (-1.0, 2.0, 0.0))
+
+
+def reachable(world: MapWorld, start: int) -> set[int]:
+    """States reachable from `start` under the world's MDP (any action, any successor)."""
+    successors = world.mdp.successors if hasattr(world.mdp, "successors") else None
+    seen, frontier = {start}, [start]
+    while frontier:
+        s = frontier.pop()
+        for a in range(successors.shape[1]):
+            for t, p in zip(successors[s, a], world.mdp.probabilities[s, a]):
+                if p > 0 and int(t) not in seen:
+                    seen.add(int(t))
+                    frontier.append(int(t))
+    return seen
+
+
+def test_cell_size_must_be_a_whole_multiple_of_the_resolution():
+    assert Pooling.for_cell_size(FINE, 0.25).factor == 5
+    assert Pooling.for_cell_size(FINE, None).factor == 1
+    pooled = Pooling.for_cell_size(FINE, 0.15)
+    cells = pooled.cells
+    assert (cells.width, cells.height, cells.origin) == (7, 4, FINE.origin)  # ceil(20 / 3)
+    assert cells.resolution == pytest.approx(0.15)
+    with pytest.raises(ValueError, match="whole multiple.*try 0.1"):
+        Pooling.for_cell_size(FINE, 0.12)
+    with pytest.raises(ValueError, match="positive"):
+        Pooling.for_cell_size(FINE, -0.25)
+
+
+def test_a_wall_thinner_than_a_learning_cell_stays_a_wall():
+    occupancy = np.zeros((10, 20), dtype=np.int16)
+    occupancy[:, 7] = 100  # one map cell (5 cm) thick, across the whole map
+    pooling = Pooling.for_cell_size(FINE, 0.25)
+    coarse = pooling.occupancy(occupancy.ravel(), occupied_threshold=65).reshape(2, 4)
+    assert (coarse[:, 1] == 100).all() and (coarse[:, [0, 2, 3]] == 0).all()
+    world = MapWorld(pooling.cells, coarse.ravel())
+    assert 2 not in reachable(world, 0)  # the left side cannot reach the right
+
+
+def test_a_diagonal_wall_is_not_crossed_at_its_corners():
+    fine = GridGeometry(20, 20, 0.05)
+    occupancy = np.zeros((20, 20), dtype=np.int16)
+    for i in range(20):
+        occupancy[i, i] = 100  # a one-cell diagonal: blocks meet only at corners
+    pooling = Pooling.for_cell_size(fine, 0.25)
+    coarse = pooling.occupancy(occupancy.ravel(), 65)
+    world = MapWorld(pooling.cells, coarse)
+    below = {s for s in range(16) if s % 4 > s // 4}  # x > y: under the diagonal
+    assert not reachable(world, 1) & ({s for s in range(16) if s % 4 < s // 4})
+    assert reachable(world, 1) <= below | {1}
+
+
+def test_unknown_majority_and_the_map_edge():
+    occupancy = np.full((10, 20), -1, dtype=np.int16)
+    occupancy[:, :12] = 0  # known free on the left 12 columns
+    pooling = Pooling.for_cell_size(FINE, 0.25)
+    coarse = pooling.occupancy(occupancy.ravel(), 65).reshape(2, 4)
+    # blocks cover columns 0-4, 5-9, 10-14 (2 of 5 known: unknown), 15-19
+    assert (coarse[:, :2] == 0).all() and (coarse[:, 2:] == -1).all()
+    edge = Pooling.for_cell_size(GridGeometry(7, 3, 0.05), 0.25)  # the second block: 6 map cells
+    assert edge.occupancy(np.zeros(21, dtype=np.int16), 65).tolist() == [0, 0]
+    half = np.zeros((3, 7), dtype=np.int16)
+    half[:2, 5:] = -1  # 4 of the second block's 6 map cells unknown
+    assert edge.occupancy(half.ravel(), 65).tolist() == [0, -1]
+
+
+def test_layers_average_known_cells_and_costs_come_back_in_the_map_geometry():
+    pooling = Pooling.for_cell_size(FINE, 0.25)
+    values = np.arange(200, dtype=float).reshape(10, 20)
+    values[0, 0] = np.nan
+    coarse = pooling.layer(values.ravel()).reshape(2, 4)
+    block = values[:5, :5].ravel()
+    assert coarse[0, 0] == pytest.approx(np.nanmean(block))
+    assert coarse[1, 3] == pytest.approx(values[5:, 15:].mean())
+    back = pooling.to_map(np.arange(8.0)).reshape(10, 20)
+    assert back.shape == (FINE.height, FINE.width)
+    assert back[0, 0] == 0 and back[4, 19] == 3 and back[5, 0] == 4 and back[9, 19] == 7
+    with pytest.raises(ValueError, match="learning-cell values"):
+        pooling.to_map(np.zeros(5))
