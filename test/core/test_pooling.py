@@ -14,7 +14,7 @@ FINE = GridGeometry(20, 10, 0.05, (-1.0, 2.0, 0.0))
 
 def reachable(world: MapWorld, start: int) -> set[int]:
     """States reachable from `start` under the world's MDP (any action, any successor)."""
-    successors = world.mdp.successors if hasattr(world.mdp, "successors") else None
+    successors = world.mdp.successors
     seen, frontier = {start}, [start]
     while frontier:
         s = frontier.pop()

@@ -1,0 +1,94 @@
+"""One demonstrator's pose stream, taken into the map's frame and cut into drives.
+
+A pose is looked up in the shared TransformBuffer at its own stamp. One whose transform has not
+arrived yet (asked past the newest sample of a chain that may still grow) is held, in order,
+so that the poses behind it wait too; held poses are let go as transforms arrive, and dropped
+(counted "no transform") when more than ``max_held`` wait or when the stream's newest stamp is
+``max_hold_seconds`` past them. Ages are measured in the log's own time, so offline replay is
+deterministic. A pose the buffer can never transform (an unknown past, no chain) is dropped at
+once under the same count.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter, deque
+
+from lirl_ros.core.io.poses import ReceivedPose
+from lirl_ros.core.robotlog.drives import Drive, DriveCutter
+from lirl_ros.core.robotlog.transforms import TransformBuffer, TransformUnavailable, frame_name
+
+__all__ = ["MAX_HELD", "MAX_HOLD_SECONDS", "PoseStream"]
+
+#: Poses one stream holds while their transforms are missing.
+MAX_HELD = 1_000
+#: How far (s, log time) the stream's newest pose may run ahead of a held one.
+MAX_HOLD_SECONDS = 5.0
+
+
+class PoseStream:
+    """Poses of one topic -> drives in the map frame (`target_frame`)."""
+
+    def __init__(self, target_frame: str, transforms: TransformBuffer, cutter: DriveCutter,
+                 max_held: int = MAX_HELD, max_hold_seconds: float = MAX_HOLD_SECONDS) -> None:
+        self.target_frame = frame_name(target_frame)
+        self.transforms = transforms
+        self.cutter = cutter
+        self.max_held = int(max_held)
+        self.max_hold_seconds = float(max_hold_seconds)
+        self.dropped: Counter[str] = Counter()
+        self._held: deque[ReceivedPose] = deque()
+        self._newest = -math.inf
+
+    @property
+    def held(self) -> int:
+        return len(self._held)
+
+    def pose(self, pose: ReceivedPose) -> list[Drive]:
+        """One received pose; the drives it (or the poses it let go) finished."""
+        self._newest = max(self._newest, pose.stamp)
+        self._held.append(pose)
+        while len(self._held) > self.max_held:
+            self._held.popleft()
+            self.dropped["no transform"] += 1
+        return self.release()
+
+    def release(self) -> list[Drive]:
+        """Let held poses go whose transforms are there now (call after new transforms)."""
+        done: list[Drive] = []
+        while self._held:
+            pose = self._held[0]
+            try:
+                x, y = self._in_target(pose)
+            except TransformUnavailable as missing:
+                if missing.pending and self._newest - pose.stamp <= self.max_hold_seconds:
+                    break  # may still come: it and everything behind it wait
+                self._held.popleft()
+                self.dropped["no transform"] += 1
+                continue
+            self._held.popleft()
+            done += self.cutter.push(pose.stamp, x, y, pose.position_std)
+        return done
+
+    def _in_target(self, pose: ReceivedPose) -> tuple[float, float]:
+        frame = frame_name(pose.frame_id) or self.target_frame
+        if frame == self.target_frame:
+            return float(pose.position[0]), float(pose.position[1])
+        point = self.transforms.lookup(self.target_frame, frame, pose.stamp).apply(pose.position)
+        return float(point[0]), float(point[1])
+
+    def goal(self, pose: ReceivedPose) -> list[Drive]:
+        """A goal (geometry_msgs/PoseStamped) for this stream's robot: the drive under way
+        ends; a goal that cannot be taken into the map frame is dropped and counted."""
+        try:
+            x, y = self._in_target(pose)
+        except TransformUnavailable:
+            self.dropped["goal without a transform"] += 1
+            return []
+        return self.cutter.goal(x, y)
+
+    def finish(self) -> list[Drive]:
+        """End of the log or shutdown: held poses that can go do; the drive under way ends."""
+        self._newest = math.inf  # nothing more will come: what still waits is dropped
+        done = self.release()
+        return done + self.cutter.finish()
