@@ -48,6 +48,7 @@ def publisher(n: int, size: int, seed: int, domain_id: int, timeout: float) -> i
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     from lirl_ros.nodes import qos
+    from lirl_ros.nodes.topics import DEMONSTRATIONS_TOPIC, STATUS_TOPIC, WORLD_TOPIC
 
     world, pool = _pool(size, seed)
     world_msg = convert.world_to_msg(world)
@@ -57,9 +58,9 @@ def publisher(n: int, size: int, seed: int, domain_id: int, timeout: float) -> i
     with rclpy.init(domain_id=domain_id):
         node = rclpy.create_node("bench_flood")
         latest: list = []
-        node.create_subscription(LearnerStatus, qos.STATUS_TOPIC, latest.append, qos.STATUS)
-        node.create_publisher(ObjectWorldMsg, qos.WORLD_TOPIC, qos.LATCHED).publish(world_msg)
-        demo_pub = node.create_publisher(DemonstrationMsg, qos.DEMONSTRATIONS_TOPIC, flood)
+        node.create_subscription(LearnerStatus, STATUS_TOPIC, latest.append, qos.STATUS)
+        node.create_publisher(ObjectWorldMsg, WORLD_TOPIC, qos.LATCHED).publish(world_msg)
+        demo_pub = node.create_publisher(DemonstrationMsg, DEMONSTRATIONS_TOPIC, flood)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         deadline = time.monotonic() + timeout

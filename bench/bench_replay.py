@@ -85,12 +85,13 @@ class Stream:
         from rclpy.node import Node
 
         from lirl_ros.nodes import convert, qos
+        from lirl_ros.nodes.topics import DEMONSTRATIONS_TOPIC
 
         self.node = Node("bench_stream", context=context)
-        self.pub = self.node.create_publisher(Demonstration, qos.DEMONSTRATIONS_TOPIC,
+        self.pub = self.node.create_publisher(Demonstration, DEMONSTRATIONS_TOPIC,
                                               qos.DEMONSTRATIONS_PUBLISHER)
         self.received = 0
-        self.node.create_subscription(Demonstration, qos.DEMONSTRATIONS_TOPIC, self._count,
+        self.node.create_subscription(Demonstration, DEMONSTRATIONS_TOPIC, self._count,
                                       qos.DEMONSTRATIONS_SUBSCRIBER)
         rng = np.random.default_rng(1)
         self.msgs = [convert.demonstration_to_msg(rng.integers(0, 1024, 8),

@@ -32,6 +32,7 @@ from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 
 from lirl_ros.core import ObjectWorld  # noqa: E402
 from lirl_ros.nodes import convert, qos  # noqa: E402
+from lirl_ros.nodes.topics import WORLD_TOPIC  # noqa: E402
 
 
 def one_run(domain: int, rng: random.Random) -> tuple[int, str]:
@@ -43,7 +44,7 @@ def one_run(domain: int, rng: random.Random) -> tuple[int, str]:
     rclpy.init(context=context, domain_id=domain)
     try:
         node = rclpy.create_node("stress", context=context)
-        pub = node.create_publisher(ObjectWorldMsg, qos.WORLD_TOPIC, qos.LATCHED)
+        pub = node.create_publisher(ObjectWorldMsg, WORLD_TOPIC, qos.LATCHED)
         pub.publish(convert.world_to_msg(ObjectWorld.generate(12, 2, rng.randrange(100))))
         client = AsyncParameterClient(node, "expert_demonstrator")
         executor = SingleThreadedExecutor(context=context)

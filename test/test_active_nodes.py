@@ -19,6 +19,12 @@ from lirl_ros.nodes import qos  # noqa: E402
 from lirl_ros.nodes.demonstrator import Demonstrator  # noqa: E402
 from lirl_ros.nodes.learner import Learner  # noqa: E402
 from lirl_ros.nodes.objectworld_sim import ObjectWorldSim  # noqa: E402
+from lirl_ros.nodes.topics import (  # noqa: E402
+    DEMONSTRATIONS_TOPIC,
+    PATH_DEMONSTRATIONS_TOPIC,
+    REQUESTS_TOPIC,
+    absolute,
+)
 from lirl_ros.runs.replay_offline import OfflineOptions, replay_offline  # noqa: E402
 from lirl_ros.runs.session import Session, SessionConfig  # noqa: E402
 
@@ -37,7 +43,7 @@ def test_requests_are_latched_and_answered_by_the_demonstrator(rclpy_context):
         requests_per_refit=3))
     demonstrator.stop()
     probe = rclpy.create_node("probe", context=ctx)
-    demos = Collector(probe, DemonstrationMsg, qos.DEMONSTRATIONS_TOPIC,
+    demos = Collector(probe, DemonstrationMsg, DEMONSTRATIONS_TOPIC,
                       qos.DEMONSTRATIONS_SUBSCRIBER)
     with Spinner(ctx, sim, demonstrator, learner, probe, threads=2) as spinner:
         assert wait_for(lambda: learner.core.world_id == sim.world_id != "", 10.0)
@@ -47,7 +53,7 @@ def test_requests_are_latched_and_answered_by_the_demonstrator(rclpy_context):
         # A late joiner still gets the latest request: the topic is latched.
         late = rclpy.create_node("late", context=ctx)
         spinner.add(late)
-        requests = Collector(late, DemonstrationRequest, qos.REQUESTS_TOPIC, qos.LATCHED)
+        requests = Collector(late, DemonstrationRequest, REQUESTS_TOPIC, qos.LATCHED)
         latest = requests.wait(5.0)
         assert latest is not None
     ids = [rid for rid, _, _ in learner.requests]
@@ -92,9 +98,9 @@ def test_a_recorded_active_session_replays_offline_to_the_same_reward(tmp_path, 
 
     with BagReader(bag) as reader:
         topics = reader.topics()
-        recorded = [m.msg for m in reader.messages([qos.absolute(qos.REQUESTS_TOPIC)])]
-        demos = [m.msg for m in reader.messages([qos.absolute(qos.DEMONSTRATIONS_TOPIC)])]
-    assert qos.absolute(qos.REQUESTS_TOPIC) in topics
+        recorded = [m.msg for m in reader.messages([absolute(REQUESTS_TOPIC)])]
+        demos = [m.msg for m in reader.messages([absolute(DEMONSTRATIONS_TOPIC)])]
+    assert absolute(REQUESTS_TOPIC) in topics
     asked = {str(m.request_id): set(np.asarray(m.start_cells).tolist()) for m in recorded}
     assert {r["request_id"] for r in requests} == set(asked)
     answers = [d for d in demos if str(d.request_id)]
@@ -124,8 +130,8 @@ def test_the_map_driver_answers_requests_with_path_demonstrations(rclpy_context)
         noise=0.0))
     driver.stop()
     probe = rclpy.create_node("probe", context=ctx)
-    requests = probe.create_publisher(DemonstrationRequest, qos.REQUESTS_TOPIC, qos.LATCHED)
-    drives = Collector(probe, PathDemonstration, qos.PATH_DEMONSTRATIONS_TOPIC,
+    requests = probe.create_publisher(DemonstrationRequest, REQUESTS_TOPIC, qos.LATCHED)
+    drives = Collector(probe, PathDemonstration, PATH_DEMONSTRATIONS_TOPIC,
                        qos.DEMONSTRATIONS_SUBSCRIBER)
     world = sim.world
     free = np.flatnonzero(~world.blocked)

@@ -39,6 +39,7 @@ from lirl_ros.core import GridGeometry  # noqa: E402
 from lirl_ros.nodes import convert, qos  # noqa: E402
 from lirl_ros.nodes.foxglove_bridge import FoxgloveBridge, loopback_host, main  # noqa: E402
 from lirl_ros.nodes.objectworld_sim import ObjectWorldSim  # noqa: E402
+from lirl_ros.nodes.topics import PATH_TOPIC, REWARD_TOPIC  # noqa: E402
 from lirl_ros.runs.session import Session, SessionConfig  # noqa: E402
 
 SUBPROTOCOL = "foxglove.sdk.v1"
@@ -130,8 +131,8 @@ def test_bridge_serves_topics_and_latches_for_late_joiners(rclpy_context):
     sim = ObjectWorldSim(context=rclpy_context, parameter_overrides=[
         Parameter("size", value=8), Parameter("seed", value=3)])
     publisher = rclpy.create_node("fake_learner", context=rclpy_context)
-    rewards = publisher.create_publisher(RewardGrid, qos.REWARD_TOPIC, qos.LATCHED)
-    paths = publisher.create_publisher(Path, qos.PATH_TOPIC, qos.VIEWER)
+    rewards = publisher.create_publisher(RewardGrid, REWARD_TOPIC, qos.LATCHED)
+    paths = publisher.create_publisher(Path, PATH_TOPIC, qos.VIEWER)
     drives = publisher.create_publisher(Path, "drives/good", qos.VIEWER)  # a prefix's topic
     bridge = FoxgloveBridge(context=rclpy_context, parameter_overrides=[
         Parameter("port", value=0), Parameter("discovery_period", value=0.1)])

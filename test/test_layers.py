@@ -8,6 +8,8 @@ Read with ast, so it checks every module, imported or not.
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -85,3 +87,42 @@ def test_imports_point_down(path: Path):
         top = module.split(".")[0]
         if own == "core" and top in ROS_MODULES or own == "bags" and top == "rclpy":
             pytest.fail(f"{name}:{line} imports {module}: the {own} layer runs without it")
+
+
+#: What runs without ROS must not load it on import: offline replay and the bench loops, the
+#: `lirl` parser (every subcommand registered), topic names; (module, function to call).
+ROS_FREE_IMPORTS = [
+    ("lirl_ros.runs.replay_offline", None),
+    ("lirl_ros.runs.active", None),
+    ("lirl_ros.runs.table2", None),
+    ("lirl_ros.cli", "build_parser"),
+    ("lirl_ros.nodes.topics", None),
+    ("lirl_ros.nodes.replay_options", None),
+]
+#: Run in a fresh interpreter: imports a module (and calls a function of it), then prints the
+#: stack of the first import of rclpy, if any (a finder first in sys.meta_path sees it).
+_RCLPY_PROBE = """
+import importlib, sys, traceback
+
+class Probe:
+    stack = ""
+
+    def find_spec(self, name, path=None, target=None):
+        if name == "rclpy" and not Probe.stack:
+            Probe.stack = "".join(traceback.format_stack())
+        return None
+
+sys.meta_path.insert(0, Probe())
+module = importlib.import_module(sys.argv[1])
+if len(sys.argv) > 2:
+    getattr(module, sys.argv[2])()
+print(Probe.stack if Probe.stack or "rclpy" not in sys.modules else "rclpy loaded")
+"""
+
+
+@pytest.mark.parametrize(("module", "call"), ROS_FREE_IMPORTS, ids=[m for m, _ in ROS_FREE_IMPORTS])
+def test_importing_leaves_rclpy_out(module: str, call: str | None):
+    args = [sys.executable, "-c", _RCLPY_PROBE, module, *([call] if call else [])]
+    done = subprocess.run(args, capture_output=True, text=True, cwd=PACKAGE.parent, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert not done.stdout.strip(), f"importing {module} loads rclpy:\n{done.stdout}"

@@ -19,6 +19,7 @@ from lirl_ros.cli import main as lirl  # noqa: E402
 from lirl_ros.core import ObjectWorld, sample_demonstrations  # noqa: E402
 from lirl_ros.nodes import convert, qos  # noqa: E402
 from lirl_ros.nodes.learner import Learner  # noqa: E402
+from lirl_ros.nodes.topics import DEMONSTRATIONS_TOPIC, WORLD_TOPIC  # noqa: E402
 
 
 def call(node, client, request, timeout: float = 60.0):
@@ -29,8 +30,8 @@ def call(node, client, request, timeout: float = 60.0):
 
 
 def publish_problem(node, world: ObjectWorld, count: int) -> None:
-    world_pub = node.create_publisher(ObjectWorldMsg, qos.WORLD_TOPIC, qos.LATCHED)
-    demo_pub = node.create_publisher(DemonstrationMsg, qos.DEMONSTRATIONS_TOPIC,
+    world_pub = node.create_publisher(ObjectWorldMsg, WORLD_TOPIC, qos.LATCHED)
+    demo_pub = node.create_publisher(DemonstrationMsg, DEMONSTRATIONS_TOPIC,
                                      qos.DEMONSTRATIONS_PUBLISHER)
     world_pub.publish(convert.world_to_msg(world))
     demos = sample_demonstrations(world.mdp, world.true_reward, count, 8, 1.0, rng=3)

@@ -26,6 +26,11 @@ from lirl_ros.nodes import qos  # noqa: E402
 from lirl_ros.nodes.driver import Driver, pose_stamps_ns, pose_steps  # noqa: E402
 from lirl_ros.nodes.learner import Learner  # noqa: E402
 from lirl_ros.nodes.map_sim import LAYER_TOPICS, MapSim  # noqa: E402
+from lirl_ros.nodes.topics import (  # noqa: E402
+    MAP_TOPIC,
+    MAP_TRUE_REWARD_TOPIC,
+    PATH_DEMONSTRATIONS_TOPIC,
+)
 
 SIDE = 16
 
@@ -49,19 +54,19 @@ class Listener:
         self.truths: list = []
         self.paths: list[Path] = []
         self.path_demonstrations: list[PathDemonstration] = []
-        self.node.create_subscription(OccupancyGrid, qos.MAP_TOPIC,
+        self.node.create_subscription(OccupancyGrid, MAP_TOPIC,
                                       lambda m: self._assembled(self.assembler.map(m)),
                                       qos.LATCHED)
         for topic in LAYER_TOPICS:
             self.node.create_subscription(
                 OccupancyGrid, topic,
                 lambda m, t=topic: self._assembled(self.assembler.layer(t, m)), qos.LATCHED)
-        self.node.create_subscription(RewardGrid, qos.MAP_TRUE_REWARD_TOPIC,
+        self.node.create_subscription(RewardGrid, MAP_TRUE_REWARD_TOPIC,
                                       lambda m: self.truths.append(reward_from_msg(m)),
                                       qos.LATCHED)
         self.node.create_subscription(Path, "drives/good", self.paths.append,
                                       qos.DEMONSTRATIONS_SUBSCRIBER)
-        self.node.create_subscription(PathDemonstration, qos.PATH_DEMONSTRATIONS_TOPIC,
+        self.node.create_subscription(PathDemonstration, PATH_DEMONSTRATIONS_TOPIC,
                                       self.path_demonstrations.append,
                                       qos.DEMONSTRATIONS_SUBSCRIBER)
 
@@ -255,7 +260,7 @@ def test_two_namespaced_map_pipelines_learn_separately(rclpy_context):
             assert core.true_reward_given and core.rejected_total == 0
             assert core.n_demonstrations == 32, (ns, core.n_demonstrations)  # none from the other
             assert dict(zip(*core.demonstrations_by_proficiency())) == {1.0: 24, -1.0: 8}
-            assert learner.resolve_topic_name(qos.MAP_TOPIC) == f"{ns}/map"
+            assert learner.resolve_topic_name(MAP_TOPIC) == f"{ns}/map"
         for ns, (map_sim, _, _, learner) in robots.items():
             ticket = learner.request_refit()
             assert spin_until(executor, lambda learner=learner, ticket=ticket:

@@ -15,7 +15,7 @@ pytest.importorskip("rclpy", reason="needs the ROS 2 wheels (scripts/bootstrap.s
 from lirl_ros import cli  # noqa: E402
 from lirl_ros.bags import BagReader  # noqa: E402
 from lirl_ros.commands import session as command  # noqa: E402
-from lirl_ros.nodes import qos  # noqa: E402
+from lirl_ros.nodes.topics import PATH_DEMONSTRATIONS_TOPIC  # noqa: E402
 from lirl_ros.runs.session import MAP_DEFAULTS, Session, SessionConfig  # noqa: E402
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -90,7 +90,7 @@ def test_map_session_draws_drives_on_the_learners_grid(ros_domain_id):
                                         options="scheme=single", domain_id=ros_domain_id,
                                         map_kind="terrain")
     with Session(config) as session:
-        assert qos.PATH_DEMONSTRATIONS_TOPIC in session.topics()
+        assert PATH_DEMONSTRATIONS_TOPIC in session.topics()
         assert [d.get_name() for d in session.demonstrators] == ["good_driver", "bad_driver"]
         result = session.run()
     assert not result.interrupted and result.n_demonstrations >= 8

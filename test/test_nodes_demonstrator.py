@@ -17,6 +17,7 @@ from lirl_ros.core import ObjectWorld  # noqa: E402
 from lirl_ros.core.worlds.objectworld import ACTION_OFFSETS  # noqa: E402
 from lirl_ros.nodes import convert, qos  # noqa: E402
 from lirl_ros.nodes.demonstrator import Demonstrator  # noqa: E402
+from lirl_ros.nodes.topics import DEMONSTRATIONS_TOPIC, PATH_TOPIC, WORLD_TOPIC  # noqa: E402
 
 
 def _assert_valid(msg: DemonstrationMsg, world: ObjectWorld, world_id: str, length: int) -> None:
@@ -34,11 +35,11 @@ def test_demonstrator_samples_the_received_world_and_restarts_on_a_new_one(rclpy
     world = ObjectWorld.generate(8, 2, 1)
     world_msg = convert.world_to_msg(world)
     probe = rclpy.create_node("probe", context=rclpy_context)
-    world_pub = probe.create_publisher(ObjectWorldMsg, qos.WORLD_TOPIC, qos.LATCHED)
+    world_pub = probe.create_publisher(ObjectWorldMsg, WORLD_TOPIC, qos.LATCHED)
     world_pub.publish(world_msg)  # before the demonstrator exists: latched
-    demos = Collector(probe, DemonstrationMsg, qos.DEMONSTRATIONS_TOPIC,
+    demos = Collector(probe, DemonstrationMsg, DEMONSTRATIONS_TOPIC,
                       qos.DEMONSTRATIONS_SUBSCRIBER)
-    paths = Collector(probe, Path, qos.PATH_TOPIC, qos.VIEWER)
+    paths = Collector(probe, Path, PATH_TOPIC, qos.VIEWER)
     node = Demonstrator("inverted", -1.0, context=rclpy_context, parameter_overrides=[
         Parameter("rate", value=200.0), Parameter("count", value=40),
         Parameter("length", value=6), Parameter("seed", value=3), Parameter("id", value="inv"),
@@ -76,9 +77,9 @@ def test_proficiency_shapes_behaviour_and_parameters_apply_live(rclpy_context):
     world = ObjectWorld.generate(8, 2, 0)
     world_msg = convert.world_to_msg(world)
     probe = rclpy.create_node("probe", context=rclpy_context)
-    world_pub = probe.create_publisher(ObjectWorldMsg, qos.WORLD_TOPIC, qos.LATCHED)
+    world_pub = probe.create_publisher(ObjectWorldMsg, WORLD_TOPIC, qos.LATCHED)
     world_pub.publish(world_msg)
-    demos = Collector(probe, DemonstrationMsg, qos.DEMONSTRATIONS_TOPIC,
+    demos = Collector(probe, DemonstrationMsg, DEMONSTRATIONS_TOPIC,
                       qos.DEMONSTRATIONS_SUBSCRIBER)
     expert = Demonstrator("expert", 1.0, context=rclpy_context, parameter_overrides=[
         Parameter("rate", value=300.0), Parameter("count", value=100), Parameter("seed", value=1)])

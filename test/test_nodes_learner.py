@@ -35,6 +35,14 @@ from lirl_ros.core.algorithms.registry import (  # noqa: E402
 from lirl_ros.core.io import messages  # noqa: E402
 from lirl_ros.nodes import convert, qos  # noqa: E402
 from lirl_ros.nodes.learner import Learner  # noqa: E402
+from lirl_ros.nodes.topics import (  # noqa: E402
+    DEMONSTRATIONS_TOPIC,
+    REWARD_MAP_TOPIC,
+    REWARD_TOPIC,
+    STATUS_TOPIC,
+    TRUE_REWARD_TOPIC,
+    WORLD_TOPIC,
+)
 
 
 class Inputs:
@@ -44,9 +52,9 @@ class Inputs:
         self.world = world
         self.world_msg = convert.world_to_msg(world)
         self.world_id = self.world_msg.world_id
-        self.world_pub = node.create_publisher(ObjectWorldMsg, qos.WORLD_TOPIC, qos.LATCHED)
-        self.truth_pub = node.create_publisher(RewardGrid, qos.TRUE_REWARD_TOPIC, qos.LATCHED)
-        self.demo_pub = node.create_publisher(DemonstrationMsg, qos.DEMONSTRATIONS_TOPIC,
+        self.world_pub = node.create_publisher(ObjectWorldMsg, WORLD_TOPIC, qos.LATCHED)
+        self.truth_pub = node.create_publisher(RewardGrid, TRUE_REWARD_TOPIC, qos.LATCHED)
+        self.demo_pub = node.create_publisher(DemonstrationMsg, DEMONSTRATIONS_TOPIC,
                                               qos.DEMONSTRATIONS_PUBLISHER)
         self.sequence = 0
 
@@ -99,9 +107,9 @@ def test_learner_publishes_a_finite_reward_map_and_status_with_evd(rclpy_context
                        refit_period=0.5, status_period=0.2)
     probe = rclpy.create_node("probe", context=rclpy_context)
     inputs = Inputs(probe, world)
-    rewards = Collector(probe, RewardGrid, qos.REWARD_TOPIC, qos.LATCHED)
-    maps = Collector(probe, OccupancyGrid, qos.REWARD_MAP_TOPIC, qos.LATCHED)
-    statuses = Collector(probe, LearnerStatus, qos.STATUS_TOPIC, qos.STATUS)
+    rewards = Collector(probe, RewardGrid, REWARD_TOPIC, qos.LATCHED)
+    maps = Collector(probe, OccupancyGrid, REWARD_MAP_TOPIC, qos.LATCHED)
+    statuses = Collector(probe, LearnerStatus, STATUS_TOPIC, qos.STATUS)
     with Spinner(rclpy_context, learner, probe, threads=2):
         inputs.publish_world()
         assert statuses.wait(10.0, lambda s: s.world_id == inputs.world_id) is not None
@@ -135,7 +143,7 @@ def test_learner_publishes_a_finite_reward_map_and_status_with_evd(rclpy_context
         np.testing.assert_allclose(data, learner.core.reward, rtol=1e-6, atol=1e-6)
         assert evd(world.mdp, world.true_reward, learner.core.reward) == pytest.approx(status.evd)
         # a late subscriber still gets the latest reward (latched)
-        late = Collector(probe, RewardGrid, qos.REWARD_TOPIC, qos.LATCHED)
+        late = Collector(probe, RewardGrid, REWARD_TOPIC, qos.LATCHED)
         assert late.wait(5.0) is not None
 
 
@@ -147,8 +155,8 @@ def test_every_malformed_demonstration_is_rejected_counted_and_the_learner_still
                        status_period=0.1)
     probe = rclpy.create_node("probe", context=rclpy_context)
     inputs = Inputs(probe, world)
-    rewards = Collector(probe, RewardGrid, qos.REWARD_TOPIC, qos.LATCHED)
-    statuses = Collector(probe, LearnerStatus, qos.STATUS_TOPIC, qos.STATUS)
+    rewards = Collector(probe, RewardGrid, REWARD_TOPIC, qos.LATCHED)
+    statuses = Collector(probe, LearnerStatus, STATUS_TOPIC, qos.STATUS)
     with Spinner(rclpy_context, learner, probe, threads=2):
         assert statuses.wait(10.0) is not None
         inputs.publish_raw([0, 1], [2, 0], world_id="")  # before any world: held, then judged
@@ -217,8 +225,8 @@ def test_failed_fits_keep_the_last_good_reward_and_demos_count_during_a_fit(
                        status_period=0.1)
     probe = rclpy.create_node("probe", context=rclpy_context)
     inputs = Inputs(probe, world)
-    rewards = Collector(probe, RewardGrid, qos.REWARD_TOPIC, qos.LATCHED)
-    statuses = Collector(probe, LearnerStatus, qos.STATUS_TOPIC, qos.STATUS)
+    rewards = Collector(probe, RewardGrid, REWARD_TOPIC, qos.LATCHED)
+    statuses = Collector(probe, LearnerStatus, STATUS_TOPIC, qos.STATUS)
 
     def refit() -> None:
         assert learner.wait_for_refit(learner.request_refit(), 10.0)

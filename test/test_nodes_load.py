@@ -50,6 +50,7 @@ def publish(count: int, size: int, seed: int, timeout: float) -> int:
 
     from lirl_ros.core import ObjectWorld, sample_demonstrations
     from lirl_ros.nodes import convert, qos
+    from lirl_ros.nodes.topics import DEMONSTRATIONS_TOPIC, STATUS_TOPIC, WORLD_TOPIC
 
     world = ObjectWorld.generate(size, 2, seed)
     world_msg = convert.world_to_msg(world)
@@ -61,9 +62,9 @@ def publish(count: int, size: int, seed: int, timeout: float) -> int:
     with rclpy.init():
         node = rclpy.create_node("flood")
         latest: list = []
-        node.create_subscription(LearnerStatus, qos.STATUS_TOPIC, latest.append, qos.STATUS)
-        world_pub = node.create_publisher(ObjectWorldMsg, qos.WORLD_TOPIC, qos.LATCHED)
-        demo_pub = node.create_publisher(DemonstrationMsg, qos.DEMONSTRATIONS_TOPIC, flood)
+        node.create_subscription(LearnerStatus, STATUS_TOPIC, latest.append, qos.STATUS)
+        world_pub = node.create_publisher(ObjectWorldMsg, WORLD_TOPIC, qos.LATCHED)
+        demo_pub = node.create_publisher(DemonstrationMsg, DEMONSTRATIONS_TOPIC, flood)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         world_pub.publish(world_msg)

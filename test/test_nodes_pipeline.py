@@ -17,6 +17,7 @@ from lirl_ros.nodes import qos  # noqa: E402
 from lirl_ros.nodes.demonstrator import Demonstrator  # noqa: E402
 from lirl_ros.nodes.learner import Learner  # noqa: E402
 from lirl_ros.nodes.objectworld_sim import ObjectWorldSim  # noqa: E402
+from lirl_ros.nodes.topics import STATUS_TOPIC  # noqa: E402
 
 SIZE, SEED = 16, 0
 EXPERT, INVERTED = 36, 12
@@ -47,7 +48,7 @@ def test_pipeline_evd_falls_as_demonstrations_arrive(rclpy_context):
     for demonstrator in demonstrators:
         demonstrator.stop()  # started once the learner has the world, or it rejects the first
     probe = rclpy.create_node("probe", context=ctx)
-    statuses = Collector(probe, LearnerStatus, qos.STATUS_TOPIC, qos.STATUS)
+    statuses = Collector(probe, LearnerStatus, STATUS_TOPIC, qos.STATUS)
     with Spinner(ctx, *nodes, probe, threads=2):
         assert wait_for(lambda: learner.core.world_id == nodes[0].world_id != "", 10.0)
         for demonstrator in demonstrators:

@@ -26,6 +26,12 @@ from test_nodes_helpers import Collector, Spinner, wait_for  # noqa: E402
 
 from lirl_ros.core import ObjectWorld, sample_demonstrations  # noqa: E402
 from lirl_ros.nodes import convert, qos  # noqa: E402
+from lirl_ros.nodes.topics import (  # noqa: E402
+    DEMONSTRATIONS_TOPIC,
+    REWARD_TOPIC,
+    STATUS_TOPIC,
+    WORLD_TOPIC,
+)
 
 BIN = Path(sys.prefix) / "bin"
 
@@ -46,10 +52,10 @@ def _start(script: str, ros_domain_id: int, *parameters: str) -> subprocess.Pope
 def _learner_probe(context) -> tuple:
     """A node that plays simulator and demonstrators to a learner process and hears its status."""
     probe = rclpy.create_node("probe", context=context)
-    world_pub = probe.create_publisher(ObjectWorldMsg, qos.WORLD_TOPIC, qos.LATCHED)
-    demo_pub = probe.create_publisher(DemonstrationMsg, qos.DEMONSTRATIONS_TOPIC,
+    world_pub = probe.create_publisher(ObjectWorldMsg, WORLD_TOPIC, qos.LATCHED)
+    demo_pub = probe.create_publisher(DemonstrationMsg, DEMONSTRATIONS_TOPIC,
                                       qos.DEMONSTRATIONS_PUBLISHER)
-    return probe, world_pub, demo_pub, Collector(probe, LearnerStatus, qos.STATUS_TOPIC,
+    return probe, world_pub, demo_pub, Collector(probe, LearnerStatus, STATUS_TOPIC,
                                                  qos.STATUS)
 
 
@@ -76,7 +82,7 @@ def test_objectworld_sim_process_publishes_and_exits_cleanly_on_sigint(
     proc = _start("objectworld_sim", ros_domain_id, "size:=8", "seed:=6")
     try:
         probe = rclpy.create_node("probe", context=rclpy_context)
-        worlds = Collector(probe, ObjectWorldMsg, qos.WORLD_TOPIC, qos.LATCHED)
+        worlds = Collector(probe, ObjectWorldMsg, WORLD_TOPIC, qos.LATCHED)
         client = AsyncParameterClient(probe, "objectworld_sim")
         with Spinner(rclpy_context, probe):
             msg = worlds.wait(20.0)
@@ -103,7 +109,7 @@ def test_learner_process_learns_from_this_process_and_exits_cleanly_on_sigint(
                   "status_period:=0.2", "options:=scheme=single")
     try:
         probe, world_pub, demo_pub, statuses = _learner_probe(rclpy_context)
-        rewards = Collector(probe, RewardGrid, qos.REWARD_TOPIC, qos.LATCHED)
+        rewards = Collector(probe, RewardGrid, REWARD_TOPIC, qos.LATCHED)
         world_pub.publish(world_msg)
         with Spinner(rclpy_context, probe):
             assert statuses.wait(20.0, lambda s: s.world_id == world_msg.world_id) is not None, (
@@ -136,8 +142,8 @@ def test_demonstrator_process_streams_for_this_world_and_exits_cleanly_on_sigter
     proc = _start("inverted_demonstrator", ros_domain_id, "rate:=50.0")
     try:
         probe = rclpy.create_node("probe", context=rclpy_context)
-        world_pub = probe.create_publisher(ObjectWorldMsg, qos.WORLD_TOPIC, qos.LATCHED)
-        demos = Collector(probe, DemonstrationMsg, qos.DEMONSTRATIONS_TOPIC,
+        world_pub = probe.create_publisher(ObjectWorldMsg, WORLD_TOPIC, qos.LATCHED)
+        demos = Collector(probe, DemonstrationMsg, DEMONSTRATIONS_TOPIC,
                           qos.DEMONSTRATIONS_SUBSCRIBER)
         world_pub.publish(world_msg)
         with Spinner(rclpy_context, probe):

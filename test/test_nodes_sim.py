@@ -19,6 +19,7 @@ from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 from lirl_ros.core import ObjectWorld  # noqa: E402
 from lirl_ros.nodes import qos  # noqa: E402
 from lirl_ros.nodes.objectworld_sim import ObjectWorldSim  # noqa: E402
+from lirl_ros.nodes.topics import MARKERS_TOPIC, TRUE_REWARD_TOPIC, WORLD_TOPIC  # noqa: E402
 
 
 def _set(node, client: AsyncParameterClient, *parameters: Parameter) -> list:
@@ -44,9 +45,9 @@ def test_sim_latches_the_generated_world_and_republishes_on_parameter_change(rcl
     ])
     # Subscribed after the sim published: only TRANSIENT_LOCAL on both sides delivers it.
     probe = rclpy.create_node("probe", context=rclpy_context)
-    worlds = Collector(probe, ObjectWorldMsg, qos.WORLD_TOPIC, qos.LATCHED)
-    truths = Collector(probe, RewardGrid, qos.TRUE_REWARD_TOPIC, qos.LATCHED)
-    markers = Collector(probe, MarkerArray, qos.MARKERS_TOPIC, qos.LATCHED)
+    worlds = Collector(probe, ObjectWorldMsg, WORLD_TOPIC, qos.LATCHED)
+    truths = Collector(probe, RewardGrid, TRUE_REWARD_TOPIC, qos.LATCHED)
+    markers = Collector(probe, MarkerArray, MARKERS_TOPIC, qos.LATCHED)
     client = AsyncParameterClient(probe, "objectworld_sim")
     with Spinner(rclpy_context, sim, probe, threads=2):
         first = worlds.wait(10.0)

@@ -26,11 +26,11 @@ from lirl_ros.bags import BagReader, UnfinishedBagError
 from lirl_ros.bags.layout import mcap_is_finished
 from lirl_ros.cli import main as lirl
 from lirl_ros.core import ObjectWorld
-from lirl_ros.nodes import convert, qos
+from lirl_ros.nodes import convert, qos, topics
 
 #: The package topics as they resolve in the root namespace (what bags hold).
-DEMONSTRATIONS_TOPIC = qos.absolute(qos.DEMONSTRATIONS_TOPIC)
-WORLD_TOPIC = qos.absolute(qos.WORLD_TOPIC)
+DEMONSTRATIONS_TOPIC = topics.absolute(topics.DEMONSTRATIONS_TOPIC)
+WORLD_TOPIC = topics.absolute(topics.WORLD_TOPIC)
 
 BIN = Path(sys.executable).parent
 TOPICS = [WORLD_TOPIC, DEMONSTRATIONS_TOPIC]

@@ -38,16 +38,16 @@ from lirl_ros.bags.typestore import definition_and_hash
 from lirl_ros.cli import main as lirl
 from lirl_ros.core import ObjectWorld, sample_demonstrations
 from lirl_ros.core.online.learner import OnlineLearner
-from lirl_ros.nodes import convert, qos
+from lirl_ros.nodes import convert, qos, topics
 from lirl_ros.nodes.learner import Learner
 from lirl_ros.nodes.replay import BagPlayer
 from lirl_ros.runs.replay_offline import OfflineOptions, replay_offline
 
 #: The package topics as they resolve in the root namespace (what bags hold).
-DEMONSTRATIONS_TOPIC = qos.absolute(qos.DEMONSTRATIONS_TOPIC)
-STATUS_TOPIC = qos.absolute(qos.STATUS_TOPIC)
-TRUE_REWARD_TOPIC = qos.absolute(qos.TRUE_REWARD_TOPIC)
-WORLD_TOPIC = qos.absolute(qos.WORLD_TOPIC)
+DEMONSTRATIONS_TOPIC = topics.absolute(topics.DEMONSTRATIONS_TOPIC)
+STATUS_TOPIC = topics.absolute(topics.STATUS_TOPIC)
+TRUE_REWARD_TOPIC = topics.absolute(topics.TRUE_REWARD_TOPIC)
+WORLD_TOPIC = topics.absolute(topics.WORLD_TOPIC)
 REPO = Path(__file__).resolve().parents[1]
 SAMPLE = REPO / "bags" / "sample_session"
 BIN = Path(sys.executable).parent

@@ -26,6 +26,15 @@ from lirl_ros.bags import BagReader
 from lirl_ros.core.online.learner import OnlineLearner
 from lirl_ros.nodes import qos
 from lirl_ros.nodes.recorder import Recorder
+from lirl_ros.nodes.topics import (
+    DEMONSTRATIONS_TOPIC,
+    MARKERS_TOPIC,
+    PATH_TOPIC,
+    REWARD_MAP_TOPIC,
+    TRUE_REWARD_TOPIC,
+    WORLD_TOPIC,
+    absolute,
+)
 from lirl_ros.runs.replay_offline import OfflineOptions, replay_offline
 from lirl_ros.runs.session import Session, SessionConfig
 
@@ -44,7 +53,7 @@ class Spy(Node):
         super().__init__("spy", **kwargs)
         self.lock = threading.Lock()
         self.demos: list[DemonstrationMsg] = []
-        self.create_subscription(DemonstrationMsg, qos.DEMONSTRATIONS_TOPIC, self._on_demo,
+        self.create_subscription(DemonstrationMsg, DEMONSTRATIONS_TOPIC, self._on_demo,
                                  qos.DEMONSTRATIONS_SUBSCRIBER)
 
     def _on_demo(self, msg: DemonstrationMsg) -> None:
@@ -79,11 +88,11 @@ def test_record_live_session_then_replay_offline_gives_the_same(tmp_path, ros_do
     # Same demonstrations: what went over the wire is what the bag holds, fields equal.
     with BagReader(bag) as reader:
         topics = reader.topics()
-        recorded = [m.msg for m in reader.messages([qos.absolute(qos.DEMONSTRATIONS_TOPIC)])]
-        world_msg = next(m.msg for m in reader.messages([qos.absolute(qos.WORLD_TOPIC)]))
-        assert reader.offered_qos(qos.absolute(qos.WORLD_TOPIC)).latched
-    assert topics[qos.absolute(qos.DEMONSTRATIONS_TOPIC)].count == 40
-    assert topics[qos.absolute(qos.WORLD_TOPIC)].count == 1 and topics[qos.absolute(qos.TRUE_REWARD_TOPIC)].count == 1
+        recorded = [m.msg for m in reader.messages([absolute(DEMONSTRATIONS_TOPIC)])]
+        world_msg = next(m.msg for m in reader.messages([absolute(WORLD_TOPIC)]))
+        assert reader.offered_qos(absolute(WORLD_TOPIC)).latched
+    assert topics[absolute(DEMONSTRATIONS_TOPIC)].count == 40
+    assert topics[absolute(WORLD_TOPIC)].count == 1 and topics[absolute(TRUE_REWARD_TOPIC)].count == 1
     wire = {key(m): m for m in spy.demos}
     assert len(wire) == 40 and sorted(wire) == sorted(key(m) for m in recorded)
     for msg in recorded:
@@ -128,9 +137,9 @@ def test_session_command_records_by_default_and_replays(ros_domain_id, tmp_path,
     with BagReader(tmp_path / "a" / "bag") as reader:
         recorded = reader.topics()
         distro = reader.info().ros_distro
-    for topic in (qos.REWARD_MAP_TOPIC, qos.PATH_TOPIC, qos.MARKERS_TOPIC):
-        assert recorded[qos.absolute(topic)].count >= 1, (topic, sorted(recorded))
-    assert recorded[qos.absolute(qos.MARKERS_TOPIC)].msgtype == "visualization_msgs/msg/MarkerArray"
+    for topic in (REWARD_MAP_TOPIC, PATH_TOPIC, MARKERS_TOPIC):
+        assert recorded[absolute(topic)].count >= 1, (topic, sorted(recorded))
+    assert recorded[absolute(MARKERS_TOPIC)].msgtype == "visualization_msgs/msg/MarkerArray"
     assert distro == "kilted"
     assert cli.main(["replay", str(tmp_path / "a" / "bag"), "--offline", "--refit-every", "0",
                      "--no-progress", "--no-plot", "--out", str(tmp_path / "r")]) == 0

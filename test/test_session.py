@@ -22,6 +22,7 @@ from rclpy.context import Context  # noqa: E402
 from lirl_ros import cli  # noqa: E402
 from lirl_ros.commands.session import Progress, status_line  # noqa: E402
 from lirl_ros.nodes import qos  # noqa: E402
+from lirl_ros.nodes.topics import DEMONSTRATIONS_TOPIC, STATUS_TOPIC  # noqa: E402
 from lirl_ros.runs.session import Session, SessionConfig, write_outputs  # noqa: E402
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -48,7 +49,7 @@ def test_session_runs_to_its_demo_count_with_an_extra_node_and_writes_outputs(
         # The recorder hook: any node made with the session's context spins with it.
         extra = rclpy.create_node("extra", context=session.context)
         seen: list[LearnerStatus] = []
-        extra.create_subscription(LearnerStatus, qos.STATUS_TOPIC, seen.append, qos.STATUS)
+        extra.create_subscription(LearnerStatus, STATUS_TOPIC, seen.append, qos.STATUS)
         session.add_node(extra)
         other = Context()
         rclpy.init(context=other, domain_id=ros_domain_id)
@@ -57,7 +58,7 @@ def test_session_runs_to_its_demo_count_with_an_extra_node_and_writes_outputs(
                 session.add_node(rclpy.create_node("stranger", context=other))
         finally:
             rclpy.try_shutdown(context=other)
-        assert qos.DEMONSTRATIONS_TOPIC in session.topics()
+        assert DEMONSTRATIONS_TOPIC in session.topics()
         result = session.run(lambda s, status, phase: lines.append((phase, status)))
     assert seen, "the extra node never ran"
     assert result.n_demonstrations == 24 and not result.interrupted

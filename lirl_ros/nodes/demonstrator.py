@@ -33,12 +33,14 @@ from rclpy.parameter import Parameter
 
 from lirl_ros.core import Demonstration, ObjectWorld, sample_demonstrations
 from lirl_ros.core.engine.demos import demonstrator_policy
-from lirl_ros.core.io.messages import request_from_msg, world_from_msg
+from lirl_ros.core.io.messages import world_from_msg
+from lirl_ros.core.online.follower import RequestFollower
 from lirl_ros.core.worlds.limits import MAX_OBJECTWORLD_SIDE
 from lirl_ros.nodes import convert, qos
 from lirl_ros.nodes.pacing import Paced
 from lirl_ros.nodes.params import INT32_MAX, declare, declare_demonstrator, value
 from lirl_ros.nodes.runner import preset, run_node
+from lirl_ros.nodes.topics import DEMONSTRATIONS_TOPIC, PATH_TOPIC, REQUESTS_TOPIC, WORLD_TOPIC
 
 __all__ = ["Demonstrator", "main", "main_expert", "main_inverted"]
 
@@ -87,12 +89,12 @@ class Demonstrator(Paced):
         self._cached_policy: tuple[tuple[str, float], np.ndarray] | None = None
         self._tick_lock = self._pace_lock = threading.Lock()
         self._demo_pub = self.create_publisher(
-            DemonstrationMsg, qos.DEMONSTRATIONS_TOPIC, qos.DEMONSTRATIONS_PUBLISHER
+            DemonstrationMsg, DEMONSTRATIONS_TOPIC, qos.DEMONSTRATIONS_PUBLISHER
         )
-        self._path_pub = self.create_publisher(Path, qos.PATH_TOPIC, qos.VIEWER)
-        self.create_subscription(ObjectWorldMsg, qos.WORLD_TOPIC, self._on_world, qos.LATCHED)
+        self._path_pub = self.create_publisher(Path, PATH_TOPIC, qos.VIEWER)
+        self.create_subscription(ObjectWorldMsg, WORLD_TOPIC, self._on_world, qos.LATCHED)
         self.requests = RequestFollower()
-        self.create_subscription(DemonstrationRequestMsg, qos.REQUESTS_TOPIC, self._on_request,
+        self.create_subscription(DemonstrationRequestMsg, REQUESTS_TOPIC, self._on_request,
                                  qos.LATCHED)
         self._make_timer()
         self.add_on_set_parameters_callback(self._check)
@@ -211,49 +213,6 @@ class Demonstrator(Paced):
         self.published += 1
         if self.finished:
             self.get_logger().info(f"published all {self.published} demonstrations")
-
-
-class RequestFollower:
-    """The latest DemonstrationRequest for a world, handed out one start cell at a time (in
-    turn, round and round until the next request). Shared by the demonstrator and the driver;
-    thread-safe."""
-
-    def __init__(self) -> None:
-        self._lock = threading.Lock()
-        self.world_id = ""
-        self.request_id = ""
-        self.cells = np.zeros(0, dtype=np.int64)
-        self.answered = 0  # demonstrations that answered the current request
-        self.received = 0  # requests taken
-
-    def receive(self, msg: Any, world_id: str, n_states: int | None) -> str:
-        """Take a request message; returns why it was refused ('' when taken)."""
-        try:
-            request = request_from_msg(msg)
-        except (ValueError, TypeError) as error:
-            return f"unusable: {error}"
-        if n_states is not None and request.cells.size and (
-                request.cells.min() < 0 or request.cells.max() >= n_states):
-            return f"{request.request_id[:64]!r} names a cell outside the world"
-        with self._lock:
-            self.world_id, self.request_id = request.world_id, request.request_id
-            self.cells = request.cells
-            self.answered = 0
-            self.received += 1
-        return ""
-
-    def next_start(self, world_id: str, n_states: int) -> tuple[str, int] | None:
-        """(request id, start cell) for the next demonstration in world_id, or None. A request
-        whose cells do not fit this world (it came before the world) is dropped here."""
-        with self._lock:
-            if not self.cells.size or self.world_id != world_id:
-                return None
-            if self.cells.min() < 0 or self.cells.max() >= n_states:
-                self.cells = np.zeros(0, dtype=np.int64)
-                return None
-            cell = int(self.cells[self.answered % len(self.cells)])
-            self.answered += 1
-            return self.request_id, cell
 
 
 def main(args: list[str] | None = None) -> int:

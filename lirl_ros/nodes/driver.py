@@ -46,15 +46,21 @@ from rclpy.time import Time as RclpyTime
 from lirl_ros.core import Demonstration, sample_demonstrations
 from lirl_ros.core.engine.demos import demonstrator_policy
 from lirl_ros.core.io.messages import reward_from_msg
+from lirl_ros.core.online.follower import RequestFollower
 from lirl_ros.core.worlds.mapinput import Assembly, MapAssembler, MapSpec
 from lirl_ros.core.worlds.mapworld import MapWorld, positions_to_cells
 from lirl_ros.core.worlds.world import start_distribution
 from lirl_ros.nodes import convert, qos
-from lirl_ros.nodes.demonstrator import RequestFollower
 from lirl_ros.nodes.map_sim import LAYER_TOPICS
 from lirl_ros.nodes.pacing import Paced
 from lirl_ros.nodes.params import declare, declare_demonstrator, value
 from lirl_ros.nodes.runner import preset, run_node
+from lirl_ros.nodes.topics import (
+    MAP_TOPIC,
+    MAP_TRUE_REWARD_TOPIC,
+    PATH_DEMONSTRATIONS_TOPIC,
+    REQUESTS_TOPIC,
+)
 
 __all__ = ["DRIVES_TOPIC", "Driver", "main", "main_bad", "main_good", "pose_steps"]
 
@@ -147,9 +153,9 @@ class Driver(Paced):
                                                     qos.DEMONSTRATIONS_PUBLISHER)
         else:
             self._drive_pub = self.create_publisher(
-                PathDemonstration, qos.PATH_DEMONSTRATIONS_TOPIC, qos.DEMONSTRATIONS_PUBLISHER)
+                PathDemonstration, PATH_DEMONSTRATIONS_TOPIC, qos.DEMONSTRATIONS_PUBLISHER)
         self._viewer_pub = self.create_publisher(Path, VIEWER_TOPIC, qos.VIEWER)
-        self.create_subscription(OccupancyGrid, qos.MAP_TOPIC,
+        self.create_subscription(OccupancyGrid, MAP_TOPIC,
                                  lambda msg: self._on_assembly(self._assembler.map(msg)),
                                  qos.LATCHED)
         for layer in layers:
@@ -157,11 +163,11 @@ class Driver(Paced):
                 OccupancyGrid, layer,
                 lambda msg, name=layer: self._on_assembly(self._assembler.layer(name, msg)),
                 qos.LATCHED)
-        self.create_subscription(RewardGrid, qos.MAP_TRUE_REWARD_TOPIC, self._on_truth,
+        self.create_subscription(RewardGrid, MAP_TRUE_REWARD_TOPIC, self._on_truth,
                                  qos.LATCHED)
         self.requests = RequestFollower()
         self._request_id = ""  # the request the drive being published answers
-        self.create_subscription(DemonstrationRequestMsg, qos.REQUESTS_TOPIC, self._on_request,
+        self.create_subscription(DemonstrationRequestMsg, REQUESTS_TOPIC, self._on_request,
                                  qos.LATCHED)
         self._make_timer()
         self.add_post_set_parameters_callback(self._apply)

@@ -39,25 +39,35 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from lirl_ros.bags.typestore import definition_and_hash
-from lirl_ros.nodes import qos
 from lirl_ros.nodes.params import declare
 from lirl_ros.nodes.recorder import KNOWN_TOPICS, message_class
 from lirl_ros.nodes.runner import run_node
+from lirl_ros.nodes.topics import (
+    MAP_LAYER_PREFIX,
+    MAP_TOPIC,
+    MARKERS_TOPIC,
+    PATH_TOPIC,
+    REWARD_MAP_TOPIC,
+    REWARD_TOPIC,
+    STATUS_TOPIC,
+    TRUE_REWARD_TOPIC,
+    WORLD_TOPIC,
+)
 
 __all__ = ["DEFAULT_PORT", "DEFAULT_TOPICS", "FoxgloveBridge", "loopback_host", "main"]
 
 DEFAULT_PORT = 8765
 #: The viewer and state topics of both worlds; names ending in "/" are prefixes.
 DEFAULT_TOPICS = [
-    qos.WORLD_TOPIC,
-    qos.MARKERS_TOPIC,
-    qos.TRUE_REWARD_TOPIC,
-    qos.REWARD_TOPIC,
-    qos.REWARD_MAP_TOPIC,
-    qos.STATUS_TOPIC,
-    qos.PATH_TOPIC,
-    qos.MAP_TOPIC,
-    qos.MAP_LAYER_PREFIX,
+    WORLD_TOPIC,
+    MARKERS_TOPIC,
+    TRUE_REWARD_TOPIC,
+    REWARD_TOPIC,
+    REWARD_MAP_TOPIC,
+    STATUS_TOPIC,
+    PATH_TOPIC,
+    MAP_TOPIC,
+    MAP_LAYER_PREFIX,
     "drives/",  # nodes.driver.DRIVES_TOPIC and its per-driver names (drives/good)
 ]
 

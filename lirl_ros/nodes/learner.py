@@ -83,6 +83,18 @@ from lirl_ros.core.online.storage import save_learner
 from lirl_ros.nodes import convert, qos
 from lirl_ros.nodes.params import INT32_MAX, declare, value
 from lirl_ros.nodes.runner import run_node
+from lirl_ros.nodes.topics import (
+    DEMONSTRATIONS_TOPIC,
+    MAP_TOPIC,
+    MAP_TRUE_REWARD_TOPIC,
+    PATH_DEMONSTRATIONS_TOPIC,
+    REQUESTS_TOPIC,
+    REWARD_MAP_TOPIC,
+    REWARD_TOPIC,
+    STATUS_TOPIC,
+    TRUE_REWARD_TOPIC,
+    WORLD_TOPIC,
+)
 
 __all__ = ["Learner", "main"]
 
@@ -202,19 +214,19 @@ class Learner(Node):
         self._publish_lock = threading.Lock()
         self._destroyed = False
 
-        self._reward_pub = self.create_publisher(RewardGrid, qos.REWARD_TOPIC, qos.LATCHED)
-        self._map_pub = self.create_publisher(OccupancyGrid, qos.REWARD_MAP_TOPIC, qos.LATCHED)
-        self._status_pub = self.create_publisher(LearnerStatus, qos.STATUS_TOPIC, qos.STATUS)
-        self._request_pub = self.create_publisher(DemonstrationRequestMsg, qos.REQUESTS_TOPIC,
+        self._reward_pub = self.create_publisher(RewardGrid, REWARD_TOPIC, qos.LATCHED)
+        self._map_pub = self.create_publisher(OccupancyGrid, REWARD_MAP_TOPIC, qos.LATCHED)
+        self._status_pub = self.create_publisher(LearnerStatus, STATUS_TOPIC, qos.STATUS)
+        self._request_pub = self.create_publisher(DemonstrationRequestMsg, REQUESTS_TOPIC,
                                                   qos.LATCHED)
         self.requests: list[tuple[str, RequestPlan, float]] = []  # (id, plan, seconds), world
         self._planner: RequestPlanner | None = None  # the worker's, for the current world
         if map_spec is None:
-            self.create_subscription(ObjectWorldMsg, qos.WORLD_TOPIC, self._on_world,
+            self.create_subscription(ObjectWorldMsg, WORLD_TOPIC, self._on_world,
                                      qos.LATCHED)
-            self.create_subscription(RewardGrid, qos.TRUE_REWARD_TOPIC, self._on_truth,
+            self.create_subscription(RewardGrid, TRUE_REWARD_TOPIC, self._on_truth,
                                      qos.LATCHED)
-            self.create_subscription(DemonstrationMsg, qos.DEMONSTRATIONS_TOPIC,
+            self.create_subscription(DemonstrationMsg, DEMONSTRATIONS_TOPIC,
                                      self._on_demonstration, qos.DEMONSTRATIONS_SUBSCRIBER)
         else:
             self._subscribe_map_inputs(map_spec)
@@ -240,9 +252,9 @@ class Learner(Node):
     # ------------------------------------------------------------------ parameters
     def _declare_map_inputs(self) -> MapSpec:
         """The map world's parameters (read-only: they define the problem)."""
-        declare(self, "map_topic", qos.MAP_TOPIC, "nav_msgs/OccupancyGrid map (latched)",
+        declare(self, "map_topic", MAP_TOPIC, "nav_msgs/OccupancyGrid map (latched)",
                 read_only=True)
-        declare(self, "true_reward_topic", qos.MAP_TRUE_REWARD_TOPIC, "RewardGrid of a known "
+        declare(self, "true_reward_topic", MAP_TRUE_REWARD_TOPIC, "RewardGrid of a known "
                 "true reward, for EVD only ('' = none)", read_only=True)
         layers = declare(self, "feature_topics", [""], "nav_msgs/OccupancyGrid feature layers "
                          "of the map's geometry", read_only=True)
@@ -290,7 +302,7 @@ class Learner(Node):
                     self.core.receive_path(msg, p, t), f"path on {t}"),
                 qos.DEMONSTRATIONS_SUBSCRIBER)
         self.create_subscription(
-            PathDemonstration, qos.PATH_DEMONSTRATIONS_TOPIC,
+            PathDemonstration, PATH_DEMONSTRATIONS_TOPIC,
             lambda msg: self._on_input(self.core.receive_path_demonstration(msg),
                                        f"drive {str(msg.demonstrator_id)[:64]}#{msg.sequence}"),
             qos.DEMONSTRATIONS_SUBSCRIBER)

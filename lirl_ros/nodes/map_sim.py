@@ -28,6 +28,7 @@ from lirl_ros.nodes import convert, qos
 from lirl_ros.nodes.params import INT32_MAX, declare
 from lirl_ros.nodes.runner import run_node
 from lirl_ros.nodes.simulator import WorldSimulator
+from lirl_ros.nodes.topics import MAP_LAYER_PREFIX, MAP_TOPIC, MAP_TRUE_REWARD_TOPIC
 
 __all__ = ["LAYER_TOPICS", "MapSim", "main"]
 
@@ -36,7 +37,7 @@ MIN_SIDE, MAX_SIDE = 8, 2048
 #: Parameters that define the world; frame_id only relabels it.
 WORLD_PARAMETERS = ("width", "height", "kind", "seed", "resolution", "determinism", "discount")
 #: The generator's layers as topics, in the generator's order (a learner's feature_topics).
-LAYER_TOPICS = (qos.MAP_LAYER_PREFIX + "roughness", qos.MAP_LAYER_PREFIX + "preferred_lane")
+LAYER_TOPICS = (MAP_LAYER_PREFIX + "roughness", MAP_LAYER_PREFIX + "preferred_lane")
 
 
 class MapSim(WorldSimulator):
@@ -56,8 +57,8 @@ class MapSim(WorldSimulator):
         declare(self, "discount", 0.9, "discount factor gamma, in [0, 1)", low=0.0, high=1.0)
         declare(self, "frame_id", "map", "frame of the map and its layers")
 
-        self._map_pub = self.create_publisher(OccupancyGrid, qos.MAP_TOPIC, qos.LATCHED)
-        self._truth_pub = self.create_publisher(RewardGrid, qos.MAP_TRUE_REWARD_TOPIC,
+        self._map_pub = self.create_publisher(OccupancyGrid, MAP_TOPIC, qos.LATCHED)
+        self._truth_pub = self.create_publisher(RewardGrid, MAP_TRUE_REWARD_TOPIC,
                                                 qos.LATCHED)
         self._layer_pubs: dict[str, Publisher] = {}
         self.world: MapWorld | None = None
@@ -82,7 +83,7 @@ class MapSim(WorldSimulator):
     def _layer_publisher(self, name: str) -> Publisher:
         if name not in self._layer_pubs:
             self._layer_pubs[name] = self.create_publisher(
-                OccupancyGrid, qos.MAP_LAYER_PREFIX + name, qos.LATCHED)
+                OccupancyGrid, MAP_LAYER_PREFIX + name, qos.LATCHED)
         return self._layer_pubs[name]
 
     def _publish_pending(self) -> None:

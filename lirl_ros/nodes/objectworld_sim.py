@@ -21,6 +21,7 @@ from lirl_ros.nodes import convert, qos
 from lirl_ros.nodes.params import INT32_MAX, declare
 from lirl_ros.nodes.runner import run_node
 from lirl_ros.nodes.simulator import WorldSimulator
+from lirl_ros.nodes.topics import MARKERS_TOPIC, TRUE_REWARD_TOPIC, WORLD_TOPIC
 
 __all__ = ["ObjectWorldSim", "main"]
 
@@ -48,9 +49,9 @@ class ObjectWorldSim(WorldSimulator):
                 "features learners use: 'binary' (distance indicators) or 'continuous'")
         declare(self, "frame_id", "map", "frame of the published grid (one unit per cell)")
 
-        self._world_pub = self.create_publisher(ObjectWorldMsg, qos.WORLD_TOPIC, qos.LATCHED)
-        self._truth_pub = self.create_publisher(RewardGrid, qos.TRUE_REWARD_TOPIC, qos.LATCHED)
-        self._markers_pub = self.create_publisher(MarkerArray, qos.MARKERS_TOPIC, qos.LATCHED)
+        self._world_pub = self.create_publisher(ObjectWorldMsg, WORLD_TOPIC, qos.LATCHED)
+        self._truth_pub = self.create_publisher(RewardGrid, TRUE_REWARD_TOPIC, qos.LATCHED)
+        self._markers_pub = self.create_publisher(MarkerArray, MARKERS_TOPIC, qos.LATCHED)
         self.world: ObjectWorld | None = None
         self.world_id = ""
         self.worlds_published = 0

@@ -45,6 +45,16 @@ from lirl_ros.bags import BagWriter, FlushInfo, TopicQos
 from lirl_ros.nodes import qos
 from lirl_ros.nodes.params import declare
 from lirl_ros.nodes.runner import RosInitError, init_rclpy, on_stop_signals
+from lirl_ros.nodes.topics import (
+    DEMONSTRATIONS_TOPIC,
+    MARKERS_TOPIC,
+    PATH_TOPIC,
+    REWARD_MAP_TOPIC,
+    REWARD_TOPIC,
+    STATUS_TOPIC,
+    TRUE_REWARD_TOPIC,
+    WORLD_TOPIC,
+)
 
 __all__ = [
     "DEFAULT_TOPICS",
@@ -59,14 +69,14 @@ __all__ = [
 #: what the learner learned, plus the viewer topics RViz and Foxglove draw natively (the reward
 #: as a map, the demonstrations as paths, the objects as markers).
 DEFAULT_TOPICS = [
-    qos.WORLD_TOPIC,
-    qos.TRUE_REWARD_TOPIC,
-    qos.DEMONSTRATIONS_TOPIC,
-    qos.REWARD_TOPIC,
-    qos.STATUS_TOPIC,
-    qos.REWARD_MAP_TOPIC,
-    qos.PATH_TOPIC,
-    qos.MARKERS_TOPIC,
+    WORLD_TOPIC,
+    TRUE_REWARD_TOPIC,
+    DEMONSTRATIONS_TOPIC,
+    REWARD_TOPIC,
+    STATUS_TOPIC,
+    REWARD_MAP_TOPIC,
+    PATH_TOPIC,
+    MARKERS_TOPIC,
 ]
 
 

@@ -40,7 +40,7 @@ from lirl_ros.core.engine.evd import evd
 from lirl_ros.core.online.learner import OnlineLearner, RefitReport
 from lirl_ros.core.worlds.mapinput import MapSpec
 from lirl_ros.core.worlds.world import start_distribution
-from lirl_ros.nodes.qos import MAP_TRUE_REWARD_TOPIC, TRUE_REWARD_TOPIC
+from lirl_ros.nodes.topics import MAP_TRUE_REWARD_TOPIC, TRUE_REWARD_TOPIC
 from lirl_ros.runs.outputs import format_number, write_json
 
 __all__ = [

@@ -65,6 +65,19 @@ from lirl_ros.nodes.objectworld_sim import MAX_SIZE, ObjectWorldSim
 from lirl_ros.nodes.recorder import DEFAULT_TOPICS as RECORDED_TOPICS
 from lirl_ros.nodes.recorder import Recorder
 from lirl_ros.nodes.runner import spin_until_shutdown
+from lirl_ros.nodes.topics import (
+    DEMONSTRATIONS_TOPIC,
+    MAP_TOPIC,
+    MAP_TRUE_REWARD_TOPIC,
+    PATH_DEMONSTRATIONS_TOPIC,
+    PATH_TOPIC,
+    REQUESTS_TOPIC,
+    REWARD_MAP_TOPIC,
+    REWARD_TOPIC,
+    STATUS_TOPIC,
+    TRUE_REWARD_TOPIC,
+    WORLD_TOPIC,
+)
 from lirl_ros.runs.outputs import write_json
 
 __all__ = [
@@ -248,10 +261,10 @@ class SessionMonitor(Node):
         self.drives: deque[tuple[np.ndarray, float]] = deque(maxlen=MAX_DRAWN)
         self.answers: Counter[str] = Counter()  # request id -> demonstrations answering it
         self._lock = threading.Lock()
-        self.create_subscription(LearnerStatus, qos.STATUS_TOPIC, self._on_status, qos.STATUS)
+        self.create_subscription(LearnerStatus, STATUS_TOPIC, self._on_status, qos.STATUS)
         if path_topics is None:
             self.create_subscription(
-                DemonstrationMsg, qos.DEMONSTRATIONS_TOPIC, self._on_demonstration,
+                DemonstrationMsg, DEMONSTRATIONS_TOPIC, self._on_demonstration,
                 qos.DEMONSTRATIONS_SUBSCRIBER,
             )
             return
@@ -260,7 +273,7 @@ class SessionMonitor(Node):
                 PathMsg, topic,
                 lambda msg, p=proficiency: self._on_drive(path_from_msg(msg).xy, p),
                 qos.DEMONSTRATIONS_SUBSCRIBER)
-        self.create_subscription(PathDemonstration, qos.PATH_DEMONSTRATIONS_TOPIC,
+        self.create_subscription(PathDemonstration, PATH_DEMONSTRATIONS_TOPIC,
                                  self._on_path_demonstration, qos.DEMONSTRATIONS_SUBSCRIBER)
 
     def _on_status(self, msg: LearnerStatus) -> None:
@@ -346,7 +359,7 @@ class Session:
                 overrides.append(Parameter("topics", value=self.topics()))
             elif c.active:  # and the learner's requests
                 overrides.append(Parameter("topics", value=[*RECORDED_TOPICS,
-                                                            qos.REQUESTS_TOPIC]))
+                                                            REQUESTS_TOPIC]))
             try:
                 self.add_node(Recorder(context=ctx, parameter_overrides=overrides))
             except (ValueError, OSError) as error:  # it exists already, or cannot be made
@@ -459,11 +472,11 @@ class Session:
     def topics(self) -> list[str]:
         """The topics the session's nodes publish (what it records, relative names)."""
         if self.config.is_map:
-            return [qos.MAP_TOPIC, *LAYER_TOPICS, qos.MAP_TRUE_REWARD_TOPIC, GOOD_DRIVES_TOPIC,
-                    qos.PATH_DEMONSTRATIONS_TOPIC, qos.REWARD_TOPIC, qos.REWARD_MAP_TOPIC,
-                    qos.STATUS_TOPIC, *([qos.REQUESTS_TOPIC] if self.config.active else [])]
-        return [qos.WORLD_TOPIC, qos.TRUE_REWARD_TOPIC, qos.DEMONSTRATIONS_TOPIC, qos.PATH_TOPIC,
-                qos.REWARD_TOPIC, qos.REWARD_MAP_TOPIC, qos.STATUS_TOPIC]
+            return [MAP_TOPIC, *LAYER_TOPICS, MAP_TRUE_REWARD_TOPIC, GOOD_DRIVES_TOPIC,
+                    PATH_DEMONSTRATIONS_TOPIC, REWARD_TOPIC, REWARD_MAP_TOPIC,
+                    STATUS_TOPIC, *([REQUESTS_TOPIC] if self.config.active else [])]
+        return [WORLD_TOPIC, TRUE_REWARD_TOPIC, DEMONSTRATIONS_TOPIC, PATH_TOPIC,
+                REWARD_TOPIC, REWARD_MAP_TOPIC, STATUS_TOPIC]
 
     # ------------------------------------------------------------------------ running
     def _should_stop(self, started: float) -> tuple[bool, str]:

@@ -264,16 +264,3 @@ def test_occupancy_values_out_of_range_are_refused_before_any_cast() -> None:
     with pytest.raises(ValueError, match="-1..100"):  # 255 and 356 would wrap to -1 and 100
         messages.grid_from_msg(SimpleNamespace(info=info, data=[255, 356],
                                                header=SimpleNamespace(frame_id="map")))
-
-
-def test_a_request_naming_cells_past_the_world_is_dropped_not_followed() -> None:
-    pytest.importorskip("rclpy")
-    from lirl_ros.nodes.demonstrator import RequestFollower
-
-    follower = RequestFollower()
-    request = SimpleNamespace(world_id="w", request_id="r", start_cells=[3, 999],
-                              scores=[1.0, 0.5], proficiency=float("nan"),
-                              header=SimpleNamespace(frame_id="map"))
-    assert follower.receive(request, "", None) == ""  # before any world: not checkable
-    assert follower.next_start("w", 64) is None  # 999 is outside a 64-cell world
-    assert follower.next_start("w", 64) is None
