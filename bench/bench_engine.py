@@ -1,4 +1,5 @@
-"""Engine micro-benchmarks behind docs/lirl.md "What makes it fast", items 5, 6 and 8.
+"""Engine micro-benchmarks behind docs/lirl.md "Band LU", "Sparse LU order and nested dissection",
+"Row logsumexp" and "GP algebra" (the runs: docs/journal/, the speed rounds).
 
 Run: .venv/bin/python bench/bench_engine.py
 

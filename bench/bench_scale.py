@@ -27,7 +27,7 @@ Sections 1-4 build their world from arrays (the pinned map-world motion model: s
 x-1, determinism 0.7 with (1-p)/4 slips, moves into blocked cells or off the map stay, blocked
 cells absorbing; 8 features: two layers, a blocked indicator, five distance-to-obstacle
 indicators): the issue's world with few distinct feature rows; section 5 the continuous maps
-(docs/lirl.md, 'Large maps').
+(docs/lirl.md, 'Large maps', 'Pivoted inducing rows').
 """
 
 from __future__ import annotations
@@ -63,7 +63,8 @@ from lirl_ros.core.worlds.world import GridGeometry, GridWorld, start_distributi
 OFFSETS = np.array([[0, 0], [0, 1], [1, 0], [0, -1], [-1, 0]])
 DISTANCES = (1.0, 2.0, 3.0, 5.0, 8.0)
 TARGETS = {"fit": 60.0, "warm": 5.0, "memory_gb": 2.0, "objectworld": 30.0}
-#: Measured on the code before issue 17 (commit bf2114f), this machine: docs/lirl.md.
+#: Measured on the code before issue 17 (commit bf2114f), this machine (docs/lirl.md's journal:
+#: docs/journal/2026-12-16-large-maps-distinct-rows-and-pivoted-cholesky.md).
 BEFORE = {"objectworld_s": 130.5, "objectworld_evd": 0.009}
 
 

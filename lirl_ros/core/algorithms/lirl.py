@@ -66,13 +66,14 @@ RestartScheme = Literal["toolkit", "single"]
 InducingRows = Literal["auto", "states", "distinct", "pivoted"]
 #: inducing_rows "auto" puts inducing points on distinct feature rows once more than this many
 #: states are visited; at most this many it keeps the toolkit's every-visited-state set, so no
-#: 32x32 fit changes (docs/lirl.md, 'Large maps').
+#: 32x32 fit changes (docs/lirl.md, 'Inducing rows').
 DISTINCT_ROWS_FROM = 1024
 #: inducing_rows "auto" (past DISTINCT_ROWS_FROM) selects inducing rows by pivoted Cholesky once
-#: more distinct rows than this are visited, and "pivoted" never takes more (docs/lirl.md).
+#: more distinct rows than this are visited, and "pivoted" never takes more (docs/lirl.md,
+#: 'Pivoted inducing rows').
 INDUCING_BUDGET = 512
 #: Pivoted Cholesky stops once no visited row keeps more than this fraction of its prior
-#: variance unexplained by the inducing rows (docs/lirl.md, 'Large maps').
+#: variance unexplained by the inducing rows (docs/lirl.md, 'Pivoted inducing rows').
 PIVOT_TOLERANCE = 1e-3
 
 
@@ -88,7 +89,7 @@ def robust_cholesky(matrix: np.ndarray, max_tries: int = 12) -> tuple[np.ndarray
 
 
 #: From this many inducing points on, inverse_powers forms K^-3 by trmm + syrk instead of two
-#: matrix products (docs/lirl.md, 'What makes it fast', item 8).
+#: matrix products (docs/lirl.md, 'GP algebra').
 _TRIANGULAR_POWERS_FROM = 512
 
 
@@ -137,7 +138,7 @@ def select_inducing_states(
     adds at least that many random unvisited states however many are visited (the toolkit
     adds none once the visited states reach `target`). With distinct, no two inducing states
     share a feature row: the most visited state stands for each visited row, and random ones
-    come from rows not yet represented (docs/lirl.md, 'Large maps').
+    come from rows not yet represented (docs/lirl.md, 'Inducing rows').
     """
     n_states = len(features)
     visits = counts.state_action.sum(axis=(0, 2)) if counts.total else np.zeros(n_states)
@@ -162,7 +163,7 @@ def select_inducing_states(
 def unique_rows(values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """np.unique(values, axis=0, return_index=True, return_inverse=True), exactly, and fast:
     numpy sorts rows as structured records, a lexsort over the columns is far quicker
-    (measured in docs/lirl.md, 'Large maps')."""
+    (docs/lirl.md, 'Fast distinct rows')."""
     values = np.asarray(values)
     if values.ndim != 2 or len(values) == 0 or values.shape[1] == 0:
         distinct, first, inverse = np.unique(
@@ -266,7 +267,7 @@ def pivoted_inducing_states(
     ones), without the position noise, over the distinct visited rows (each stood for by its
     most visited state, which breaks ties): the rows that explain the others' prior variance
     best. States in keep (a warm refit's old set, one per row) are taken first and always
-    kept (docs/lirl.md).
+    kept (docs/lirl.md, 'Pivoted inducing rows').
     """
     n_states, width = features.shape
     visits = counts.state_action.sum(axis=(0, 2)) if counts.total else np.zeros(n_states)
@@ -314,7 +315,8 @@ def visited_multiplicity(
     """How many of the exact model's inducing states (one per visited state) each inducing
     state stands for, at least 1: the visited states on its row, and those on visited rows
     left out (pivoted) whose row it correlates with most, under SE-ARD at log hyperparameters
-    theta (None: the initial ones) without position noise (docs/lirl.md, 'Large maps')."""
+    theta (None: the initial ones) without position noise (docs/lirl.md, 'The exact model,
+    collapsed')."""
     inducing = np.asarray(inducing, dtype=np.int64)
     visited = np.flatnonzero(counts.state_action.sum(axis=(0, 2))) if counts.total else []
     rows = unique_rows(features)[2]
@@ -342,7 +344,7 @@ def distinct_rows_of(states: np.ndarray, features: np.ndarray) -> np.ndarray:
 
 
 #: Largest features x inducing array LIRLModel forms at once (32 MiB); larger inputs are taken
-#: on distinct rows in blocks (docs/lirl.md, 'Large maps').
+#: on distinct rows in blocks (docs/lirl.md, 'Memory and the blocked objective').
 _DENSE_ENTRIES = 1 << 22
 #: Up to this many rows x inducing entries (128 MiB) the blocked objective keeps its kernel
 #: blocks for the gradient pass instead of forming them again.
@@ -351,7 +353,8 @@ _KEPT_ENTRIES = 1 << 24
 
 def duplicate_diagonal(kernel: SquaredExponentialARD, multiplicity: np.ndarray) -> np.ndarray:
     """What K_uu's diagonal loses when each inducing row stands for n duplicated states:
-    beta (1 - c) (1 - 1/n), c the position-noise factor (docs/lirl.md, 'Large maps')."""
+    beta (1 - c) (1 - 1/n), c the position-noise factor (docs/lirl.md, 'The exact model,
+    collapsed')."""
     return kernel.beta * (1.0 - kernel.noise_factor()) * (1.0 - 1.0 / multiplicity)
 
 
@@ -366,7 +369,7 @@ class LIRLModel:
     theta: np.ndarray
     position_noise: float = POSITION_NOISE
     #: How many visited states each inducing row stands for ("distinct" rows: the exact
-    #: model's duplicates, collapsed); None: one each (docs/lirl.md, 'Large maps').
+    #: model's duplicates, collapsed); None: one each (docs/lirl.md, 'The exact model, collapsed').
     inducing_multiplicity: np.ndarray | None = None
     #: Each proficiency level's last soft value function (in memory, not saved): a warm refit's
     #: soft-Bellman solves start there instead of at zero.
@@ -556,7 +559,7 @@ class LIRLObjective:
         With multiplicities n (W = diag 1/n), the terms are the exact model's with its n_i
         duplicates of each row: log|K| and tr(K^-2) gain sum log n + E log s and E / s^2
         (E = sum n - m duplicates, s = beta (1 - c)), and tr(K^-2) is tr(K^-1 W K^-1 W)
-        (docs/lirl.md, 'Large maps')."""
+        (docs/lirl.md, 'The exact model, collapsed')."""
         m = self.n_inducing
         log_det = 2.0 * np.log(np.diag(chol)).sum()
         gp = -0.5 * u @ alpha - 0.5 * log_det - 0.5 * m * np.log(2.0 * np.pi)
@@ -658,7 +661,7 @@ class LIRLObjective:
     ) -> tuple[float, np.ndarray, dict[str, float]]:
         """evaluate() without one distinct rows x inducing array: the kernel in row blocks,
         kept for the gradient pass up to _KEPT_ENTRIES, else formed again; the same terms
-        (docs/lirl.md, 'Large maps')."""
+        (docs/lirl.md, 'Memory and the blocked objective')."""
         x = self.distinct_features
         y = x[self.inducing_distinct]
         fold, columns = self._inducing_fold, self.inducing_column
@@ -707,7 +710,7 @@ class LIRLObjective:
         return np.concatenate([u, [np.log(beta)], np.full(n_lambda, np.log(lam))])
 
 
-#: L-BFGS memory: corrections kept (docs/lirl.md, 'What makes it fast', item 12).
+#: L-BFGS memory: corrections kept (docs/lirl.md, 'L-BFGS memory').
 LBFGS_MEMORY = 40
 
 
@@ -772,7 +775,8 @@ def _fit_lirl(
         warm_ftol: L-BFGS ftol of the one run of a warm fit (1e-5).
         estimate_proficiency: learn each demonstrator's proficiency with the reward (groups by
             demonstrator id, else by label; NaN labels allowed); info["proficiency_estimates"]
-            (core.proficiency, docs/lirl.md 'Estimated proficiencies') (False: the paper).
+            (core.algorithms.proficiency, docs/lirl.md 'Estimated proficiencies') (False: the
+            paper).
         proficiency_prior: strength of the prior holding estimates near their labels (1.0).
 
     With init (an earlier LIRLModel result on features as wide) the fit continues from it: the
@@ -924,7 +928,8 @@ def _restart_outputs(
     rng: np.random.Generator, multiplicity: np.ndarray | None, m: int
 ) -> np.ndarray:
     """A toolkit restart's u ~ U(0, 1) per inducing state; collapsed, the exact model's start
-    seen on the rows: each row's output the mean of its n states' draws (docs/lirl.md)."""
+    seen on the rows: each row's output the mean of its n states' draws (docs/lirl.md,
+    'Restarts where the exact model starts')."""
     if multiplicity is None:
         return rng.uniform(0.0, 1.0, m)
     counts = multiplicity.astype(np.int64)
@@ -940,7 +945,7 @@ def _repivot(
     tolerance: float,
 ) -> tuple[LIRLObjective, np.ndarray, np.ndarray]:
     """More pivoted rows at the restarts' hyperparameters, the old ones kept, and params moved
-    onto them with the same reward (docs/lirl.md, 'Large maps')."""
+    onto them with the same reward (docs/lirl.md, 'Re-pivoting at the fitted hyperparameters')."""
     features, old = objective.features, objective.inducing_states
     u, theta = objective.split(params)
     inducing = pivoted_inducing_states(counts, features, budget, tolerance, old, theta)
@@ -985,7 +990,8 @@ def _same_reward_outputs(
 def _inducing_mode(
     inducing_rows: InducingRows, counts: DemonstrationCounts, features: np.ndarray, budget: int
 ) -> str:
-    """What "auto" means for these counts: states, distinct or pivoted (docs/lirl.md)."""
+    """What "auto" means for these counts: states, distinct or pivoted (docs/lirl.md, 'Inducing
+    rows')."""
     if inducing_rows != "auto":
         return inducing_rows
     if _visited_count(counts) <= DISTINCT_ROWS_FROM:

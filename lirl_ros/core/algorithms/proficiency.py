@@ -52,7 +52,8 @@ DEFAULT_PROFICIENCY_PRIOR = 1.0
 FLIP_GAIN = 1e-6
 #: flip_signs' screen: a held run is given up once it has had SCREEN_FROM evaluations and its best
 #: value, improving for the rest of its budget (iterations + 1 evaluations) at SCREEN_SAFETY
-#: times its mean rate so far, would still not beat the best objective (docs/lirl.md).
+#: times its mean rate so far, would still not beat the best objective (docs/lirl.md, 'Flip
+#: runs and their screen').
 SCREEN_FROM = 5
 SCREEN_SAFETY = 2.0
 #: Step of the curvature difference in s (toward 0, so it stays inside [-1, 1]).

@@ -33,18 +33,19 @@ __all__ = [
 #: other is nested_dissection_order); both depend only on the sparsity, so once per MDP.
 _ORDERING = "COLAMD"
 #: Nested dissection stops splitting parts of at most this many states (how it was chosen:
-#: docs/lirl.md, 'Large maps').
+#: docs/lirl.md, 'Sparse LU order and nested dissection').
 DISSECTION_LEAF = 16
 
 #: Largest bandwidth (in natural or reverse Cuthill-McKee order, whichever is narrower) for
 #: which I - gamma P_pi^T is factorised as a band (LAPACK gbtrf) instead of by SuperLU
-#: (docs/lirl.md, 'What makes it fast', item 9: 'Band LU').
+#: (docs/lirl.md, 'Band LU').
 BANDED_MAX_BANDWIDTH = 48
 #: A chord step (stale factor) must shrink the soft-Bellman residual by this factor, or the
-#: system is refactorised at the current policy (docs/lirl.md, 'What makes it fast').
+#: system is refactorised at the current policy (docs/lirl.md, 'Soft-Bellman solves by
+#: chord-Newton steps').
 CHORD_CONTRACTION = 0.25
 #: The occupancy solve's relative residual, in units of the soft solve's tolerance
-#: (docs/lirl.md, 'What makes it fast', item 10).
+#: (docs/lirl.md, 'Occupancy refinement').
 OCCUPANCY_RTOL = 1.0
 
 
@@ -52,8 +53,7 @@ def logsumexp_rows(q: np.ndarray) -> np.ndarray:
     """log sum_a exp q[s, a], stabilised; faster than scipy's general version.
 
     numpy reduces along a short trailing axis slowly, so the row max is an elementwise maximum
-    of the columns and the row sum a matrix-vector product (docs/lirl.md, 'What makes it fast',
-    item 6).
+    of the columns and the row sum a matrix-vector product (docs/lirl.md, 'Row logsumexp').
     """
     peak = reduce(np.maximum, q.T)
     return peak + np.log(np.exp(q - peak[:, None]) @ np.ones(q.shape[1]))
