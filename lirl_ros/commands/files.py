@@ -28,14 +28,10 @@ from lirl_ros.core import (
 )
 from lirl_ros.core.io import files as lio
 from lirl_ros.core.worlds import mapio
+from lirl_ros.core.worlds.limits import MAX_OBJECTWORLD_COLORS, MAX_WORLD_FILE_OBJECTWORLD_SIDE
 from lirl_ros.core.worlds.mapgen import MAP_KINDS, generate_map
 from lirl_ros.core.worlds.mapworld import DEFAULT_DISTANCE_BINS
 from lirl_ros.core.worlds.world import start_distribution
-
-#: The largest objectworld side `lirl world objectworld` builds (65,536 states; larger
-#: ones need more memory than their features are worth) and the most colours.
-MAX_OBJECTWORLD_SIZE = 256
-MAX_COLORS = 16
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -140,10 +136,11 @@ def _save_world(path: Path, arrays: dict[str, np.ndarray]) -> None:
 
 
 def cmd_world(args: argparse.Namespace) -> int:
-    if not 2 <= args.size <= MAX_OBJECTWORLD_SIZE:
-        raise CommandError(f"--size must lie in 2..{MAX_OBJECTWORLD_SIZE}, got {args.size}")
-    if not 1 <= args.colors <= MAX_COLORS:
-        raise CommandError(f"--colors must lie in 1..{MAX_COLORS}, got {args.colors}")
+    if not 2 <= args.size <= MAX_WORLD_FILE_OBJECTWORLD_SIDE:
+        raise CommandError(f"--size must lie in 2..{MAX_WORLD_FILE_OBJECTWORLD_SIDE}, "
+                           f"got {args.size}")
+    if not 2 <= args.colors <= MAX_OBJECTWORLD_COLORS:
+        raise CommandError(f"--colors must lie in 2..{MAX_OBJECTWORLD_COLORS}, got {args.colors}")
     check_output_file(args.out)
     try:
         world = ObjectWorld.generate(

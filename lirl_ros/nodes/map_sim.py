@@ -21,6 +21,7 @@ from lirl_interfaces.msg import RewardGrid
 from nav_msgs.msg import OccupancyGrid
 from rclpy.publisher import Publisher
 
+from lirl_ros.core.worlds.limits import MAX_MAP_SIDE, MIN_MAP_SIDE
 from lirl_ros.core.worlds.mapgen import MAP_KINDS, generate_map
 from lirl_ros.core.worlds.mapinput import layer_to_grid, quantised
 from lirl_ros.core.worlds.mapworld import MapWorld
@@ -32,8 +33,6 @@ from lirl_ros.nodes.topics import MAP_LAYER_PREFIX, MAP_TOPIC, MAP_TRUE_REWARD_T
 
 __all__ = ["LAYER_TOPICS", "MapSim", "main"]
 
-#: generate_map's smallest map side, and this node's largest (a 2048 x 2048 map is 4M cells).
-MIN_SIDE, MAX_SIDE = 8, 2048
 #: Parameters that define the world; frame_id only relabels it.
 WORLD_PARAMETERS = ("width", "height", "kind", "seed", "resolution", "determinism", "discount")
 #: The generator's layers as topics, in the generator's order (a learner's feature_topics).
@@ -47,8 +46,10 @@ class MapSim(WorldSimulator):
 
     def __init__(self, node_name: str = "map_sim", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        declare(self, "width", 64, "map width in cells", low=MIN_SIDE, high=MAX_SIDE)
-        declare(self, "height", 64, "map height in cells", low=MIN_SIDE, high=MAX_SIDE)
+        declare(self, "width", 64, "map width in cells", low=MIN_MAP_SIDE,
+                high=MAX_MAP_SIDE)
+        declare(self, "height", 64, "map height in cells", low=MIN_MAP_SIDE,
+                high=MAX_MAP_SIDE)
         declare(self, "kind", "rooms", f"generated map kind, one of {list(MAP_KINDS)}")
         declare(self, "seed", 0, "random seed of the map (>= 0)", low=0, high=INT32_MAX)
         declare(self, "resolution", 0.1, "metres per cell", low=1e-4, high=1e4)

@@ -17,6 +17,7 @@ from lirl_interfaces.msg import RewardGrid
 from visualization_msgs.msg import MarkerArray
 
 from lirl_ros.core import ObjectWorld
+from lirl_ros.core.worlds.limits import MAX_OBJECTWORLD_COLORS, MAX_OBJECTWORLD_SIDE
 from lirl_ros.nodes import convert, qos
 from lirl_ros.nodes.params import INT32_MAX, declare
 from lirl_ros.nodes.runner import run_node
@@ -25,7 +26,6 @@ from lirl_ros.nodes.topics import MARKERS_TOPIC, TRUE_REWARD_TOPIC, WORLD_TOPIC
 
 __all__ = ["ObjectWorldSim", "main"]
 
-MAX_SIZE = 128
 #: Parameters that define the world; frame_id only relabels it.
 WORLD_PARAMETERS = ("size", "colors", "determinism", "discount", "seed", "feature_kind")
 
@@ -37,9 +37,10 @@ class ObjectWorldSim(WorldSimulator):
 
     def __init__(self, node_name: str = "objectworld_sim", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        declare(self, "size", 16, "grid side n (n x n states)", low=2, high=MAX_SIZE)
+        declare(self, "size", 16, "grid side n (n x n states)", low=2,
+                high=MAX_OBJECTWORLD_SIDE)
         declare(self, "colors", 2, "number of object colours C (features: 2C distances)",
-                low=2, high=16)
+                low=2, high=MAX_OBJECTWORLD_COLORS)
         declare(self, "determinism", 0.7, "probability that the intended move happens",
                 low=0.0, high=1.0)
         declare(self, "discount", 0.9, "discount factor gamma, in [0, 1)", low=0.0, high=1.0)

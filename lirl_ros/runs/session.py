@@ -49,6 +49,7 @@ from lirl_ros.core.io.messages import (
     path_from_msg,
 )
 from lirl_ros.core.online.learner import RefitReport
+from lirl_ros.core.worlds.limits import MAX_MAP_SIDE, MAX_OBJECTWORLD_SIDE, MIN_MAP_SIDE
 from lirl_ros.core.worlds.mapgen import MAP_KINDS
 from lirl_ros.core.worlds.mapworld import positions_to_cells
 from lirl_ros.core.worlds.world import start_distribution
@@ -59,9 +60,7 @@ from lirl_ros.nodes.foxglove_bridge import DEFAULT_TOPICS as FOXGLOVE_TOPICS
 from lirl_ros.nodes.foxglove_bridge import FoxgloveBridge
 from lirl_ros.nodes.learner import Learner
 from lirl_ros.nodes.map_sim import LAYER_TOPICS, MapSim
-from lirl_ros.nodes.map_sim import MAX_SIDE as MAX_MAP_SIDE
-from lirl_ros.nodes.map_sim import MIN_SIDE as MIN_MAP_SIDE
-from lirl_ros.nodes.objectworld_sim import MAX_SIZE, ObjectWorldSim
+from lirl_ros.nodes.objectworld_sim import ObjectWorldSim
 from lirl_ros.nodes.recorder import DEFAULT_TOPICS as RECORDED_TOPICS
 from lirl_ros.nodes.recorder import Recorder
 from lirl_ros.nodes.runner import spin_until_shutdown
@@ -183,8 +182,8 @@ class SessionConfig:
                 raise ValueError(f"--length of a drive must be at least 2, got {self.length}")
             if not self.resolution > 0:
                 raise ValueError(f"the map resolution must be positive, got {self.resolution}")
-        elif not 2 <= self.size <= MAX_SIZE:
-            raise ValueError(f"--size must lie in 2..{MAX_SIZE}, got {self.size}")
+        elif not 2 <= self.size <= MAX_OBJECTWORLD_SIDE:
+            raise ValueError(f"--size must lie in 2..{MAX_OBJECTWORLD_SIDE}, got {self.size}")
         if not 0 <= self.seed < 2**31 - 2:
             raise ValueError(f"--seed must lie in 0..{2**31 - 3}, got {self.seed}")
         if self.length <= 0 or self.colors < 2:

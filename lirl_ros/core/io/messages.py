@@ -15,7 +15,11 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from lirl_ros.core.worlds.limits import MAX_GRID_CELLS, MAX_OBJECTWORLD_SIDE
+from lirl_ros.core.worlds.limits import (
+    MAX_GRID_CELLS,
+    MAX_OBJECTWORLD_COLORS,
+    MAX_OBJECTWORLD_SIDE,
+)
 from lirl_ros.core.worlds.objectworld import FEATURE_KINDS, NO_SEED, ObjectWorld
 from lirl_ros.core.worlds.world import GridGeometry
 
@@ -82,7 +86,8 @@ def int_array(values: Any) -> np.ndarray:
 
 def world_from_msg(msg: Any, max_size: int = MAX_OBJECTWORLD_SIDE) -> ObjectWorld:
     """The ObjectWorld a lirl_interfaces/ObjectWorld message describes; ValueError if unusable
-    (one larger than max_size a side is refused before anything is built).
+    (one larger than max_size a side, or with more than MAX_OBJECTWORLD_COLORS colours, whose
+    features grow with them, is refused before anything is built).
 
     An empty world_id is filled in with the deterministic one (objectworld_id).
     """
@@ -91,6 +96,9 @@ def world_from_msg(msg: Any, max_size: int = MAX_OBJECTWORLD_SIDE) -> ObjectWorl
     if not 2 <= int(msg.width) <= max_size:
         raise ValueError(f"a {msg.width}x{msg.height} objectworld is outside this receiver's "
                          f"limit of 2..{max_size} a side")
+    if not 2 <= int(msg.n_colors) <= MAX_OBJECTWORLD_COLORS:
+        raise ValueError(f"an objectworld of {msg.n_colors} colours is outside this receiver's "
+                         f"limit of 2..{MAX_OBJECTWORLD_COLORS}")
     if len(msg.objects) > int(msg.width) * int(msg.height):
         raise ValueError(f"{len(msg.objects)} objects do not fit {msg.width}x{msg.height} cells")
     if msg.feature_kind not in FEATURE_KINDS:

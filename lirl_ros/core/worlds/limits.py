@@ -3,11 +3,27 @@
 
 from __future__ import annotations
 
-__all__ = ["MAX_GRID_CELLS", "MAX_LEARNER_MAP_CELLS", "MAX_OBJECTWORLD_SIDE"]
+__all__ = [
+    "MAX_GRID_CELLS",
+    "MAX_LEARNER_MAP_CELLS",
+    "MAX_MAP_SIDE",
+    "MAX_OBJECTWORLD_COLORS",
+    "MAX_OBJECTWORLD_SIDE",
+    "MAX_WORLD_FILE_OBJECTWORLD_SIDE",
+    "MIN_MAP_SIDE",
+]
 
 #: Largest objectworld side built or received (the simulator's own limit).
 MAX_OBJECTWORLD_SIDE = 128
-#: Largest grid a receiver decodes unless told otherwise, in cells.
+#: Most object colours an objectworld is built or received with (2C features grow with C).
+MAX_OBJECTWORLD_COLORS = 16
+#: Largest objectworld side `lirl world objectworld` writes to a WORLD file for offline fits
+#: (65,536 states); larger than the live limit, which guards a running learner.
+MAX_WORLD_FILE_OBJECTWORLD_SIDE = 256
+#: Smallest side generate_map builds, and the largest a map simulator (map_sim, lirl session
+#: --map) takes; a generated map also stays within MAX_GRID_CELLS.
+MIN_MAP_SIDE, MAX_MAP_SIDE = 8, 2048
+#: Largest grid a receiver decodes (and a generated map has) unless told otherwise, in cells.
 MAX_GRID_CELLS = 1_000_000
 #: Largest map the learner builds a world from by default, in cells.
 MAX_LEARNER_MAP_CELLS = 250_000

@@ -15,7 +15,7 @@ from typing import Literal
 import numpy as np
 from scipy import ndimage
 
-from lirl_ros.core.worlds.limits import MAX_GRID_CELLS
+from lirl_ros.core.worlds.limits import MAX_GRID_CELLS, MIN_MAP_SIDE
 from lirl_ros.core.worlds.mapworld import DEFAULT_DISTANCE_BINS, MapWorld, obstacle_distance
 from lirl_ros.core.worlds.world import GridGeometry
 
@@ -46,8 +46,9 @@ def generate_map(
     """A map of `kind` with its layers and hidden true reward; deterministic given the seed."""
     if kind not in MAP_KINDS:
         raise ValueError(f"kind must be one of {MAP_KINDS}, got {kind!r}")
-    if width < 8 or height < 8:
-        raise ValueError(f"a generated map needs at least 8x8 cells, got {width}x{height}")
+    if width < MIN_MAP_SIDE or height < MIN_MAP_SIDE:
+        raise ValueError(f"a generated map needs at least {MIN_MAP_SIDE}x{MIN_MAP_SIDE} cells, "
+                         f"got {width}x{height}")
     if width * height > MAX_GRID_CELLS:
         raise ValueError(f"a generated map of {width}x{height} cells is larger than any receiver "
                          f"takes ({MAX_GRID_CELLS} cells)")
