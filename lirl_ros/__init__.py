@@ -2,7 +2,7 @@
 
 Importing lirl_ros limits BLAS to one thread (unless OPENBLAS_NUM_THREADS / OMP_NUM_THREADS is
 already set, or numpy was imported first): the core's dense algebra is small, and on a
-two-core machine BLAS threads only contend (LIRL fits measured 2-13x slower with them).
+two-core machine BLAS threads only contend (docs/lirl.md, "The engine: what makes a fit fast").
 """
 
 import os as _os

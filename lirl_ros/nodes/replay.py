@@ -65,8 +65,8 @@ MAX_SLEEP = 0.05
 #: Every CDR payload starts with a 4-byte encapsulation header; anything shorter is not a
 #: message. Published, an empty payload silences the Fast DDS writer for everything after it.
 MIN_PAYLOAD = 4
-#: Types that gained a trailing `string request_id` (issue 16): a bag recorded before carries
-#: CDR without it, which today's readers cannot take; replay appends an empty one.
+#: Types that gained a trailing `string request_id` (with active requests): a bag recorded
+#: before carries CDR without it, which today's readers cannot take; replay appends an empty one.
 GAINED_REQUEST_ID = {DEMONSTRATION, PATH_DEMONSTRATION}
 
 
@@ -92,7 +92,7 @@ def _lacks_request_id(msgtype: str, raw: bytes) -> bool:
     return False
 #: Shortest wait for acknowledgements that can tell loss from slowness: Fast DDS's reliable
 #: writers announce their last samples in a heartbeat every 3 s, and subscribers acknowledge
-#: them only then (measured: docs/bags.md).
+#: them only then (docs/bags.md, "Damaged bags").
 ACK_FLOOR = 3.5
 
 

@@ -42,7 +42,7 @@ __all__ = [
 
 WORLD_ARRAYS = ("transition_successors", "transition_probabilities", "discount", "features")
 DEMO_ARRAYS = ("states", "actions", "lengths", "proficiency")
-#: Optional DEMOS arrays (issue 14: who gave each demonstration).
+#: Optional DEMOS arrays: who gave each demonstration (to estimate each one's proficiency).
 DEMO_OPTIONAL = ("demonstrator",)
 #: The longest string (feature name, world id) a file may hold, in bytes (1024 characters).
 MAX_STRING_BYTES = 4096
