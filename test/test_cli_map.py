@@ -86,6 +86,39 @@ def test_world_map_from_files(tmp_path: Path):
     assert missing.returncode == 2 and "true_reward" in missing.stderr
 
 
+def test_world_map_on_coarser_learning_cells_exports_in_the_maps_geometry(tmp_path: Path):
+    pixels = np.full((40, 60), 254, dtype=np.uint8)  # 3 m x 2 m at 5 cm
+    pixels[:30, 27] = 0  # a wall one map cell (5 cm) thick: grid rows 10-39, open below
+    mapio.write_pgm(tmp_path / "map.pgm", pixels)
+    (tmp_path / "map.yaml").write_text(
+        "image: map.pgm\nmode: trinary\nresolution: 0.05\norigin: [-1.0, 2.0, 0.0]\n"
+        "negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n"
+    )
+    out = tmp_path / "world.npz"
+    result = run("world", "map", "--map", tmp_path / "map.yaml", "--cell-size", "0.25",
+                 "--out", out)
+    assert result.returncode == 0, result.stderr
+    world = lio.load_world(out)
+    assert (world.geometry.width, world.geometry.height) == (12, 8)
+    assert world.geometry.resolution == pytest.approx(0.25)
+    wall = world.blocked.reshape(8, 12)[:, 5]  # map column 27 lies in learning column 5
+    assert wall[2:].all() and not wall[:2].any()  # the thin wall stays a wall
+    reward = tmp_path / "r.npy"
+    np.save(reward, np.linspace(-1.0, 1.0, world.n_states))
+    exported = run("export", reward, "--world", out, "--out", tmp_path / "nav2")
+    assert exported.returncode == 0, exported.stderr
+    read = mapio.read_map(tmp_path / "nav2" / "lirl_cost.yaml")
+    assert read.geometry.width == 60 and read.geometry.height == 40
+    assert read.geometry.resolution == 0.05 and read.geometry.origin == (-1.0, 2.0, 0.0)
+    cost = read.occupancy.reshape(40, 60)
+    assert (cost[10:, 27] == 100).all() and (cost[10:, 26] < 100).all()  # only the map's wall
+    # each map cell carries its learning cell's cost: the first 5 x 5 block is one value
+    assert len(np.unique(cost[:5, :5])) == 1 and cost[0, 0] != cost[0, 5]
+    refused = run("world", "map", "--map", tmp_path / "map.yaml", "--cell-size", "0.12",
+                  "--out", tmp_path / "bad.npz")
+    assert refused.returncode == 2 and "whole multiple" in refused.stderr
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [

@@ -58,6 +58,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     _motion_arguments(map_world)
     map_world.add_argument("--occupied-threshold", type=int, default=65)
     map_world.add_argument("--unknown-is-free", action="store_true")
+    map_world.add_argument(
+        "--cell-size", type=float, default=None, metavar="METRES",
+        help="learn on cells of this size, a whole multiple of the map's resolution (default "
+        "the map's own); `lirl export` writes the cost map back in the map's geometry",
+    )
     map_world.add_argument("--out", type=Path, required=True)
     map_world.set_defaults(handler=cmd_world_map)
 
@@ -182,7 +187,7 @@ def cmd_world_map(args: argparse.Namespace) -> int:
     check_output_file(args.out)
     try:
         world = mapio.load_map_world(
-            args.map, layers, determinism=args.determinism, discount=args.discount,
+            args.map, layers, args.cell_size, determinism=args.determinism, discount=args.discount,
             occupied_threshold=args.occupied_threshold, unknown_is_free=args.unknown_is_free,
             distance_bins=args.distance_bins,
         )

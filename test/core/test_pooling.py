@@ -89,3 +89,39 @@ def test_layers_average_known_cells_and_costs_come_back_in_the_map_geometry():
     assert back[0, 0] == 0 and back[4, 19] == 3 and back[5, 0] == 4 and back[9, 19] == 7
     with pytest.raises(ValueError, match="learning-cell values"):
         pooling.to_map(np.zeros(5))
+
+
+def test_free_map_cells_of_blocked_learning_cells_take_the_nearest_free_value():
+    pooling = Pooling.for_cell_size(GridGeometry(15, 5, 0.05), 0.25)  # 3 x 1 learning cells
+    filled = pooling.fill_blocked(np.array([1.0, 100.0, 3.0]), np.array([False, True, False]))
+    assert filled[1] in (1.0, 3.0) and filled[0] == 1.0 and filled[2] == 3.0
+    assert pooling.fill_blocked(np.array([5.0, 6.0, 7.0]), np.zeros(3, bool)).tolist() == [5, 6, 7]
+
+
+def test_a_pooled_world_file_keeps_its_map_and_refuses_one_that_does_not_pool(tmp_path):
+    from lirl_ros.core.io import files as lio
+    from lirl_ros.core.worlds.mapworld import pooled_map_world
+
+    occupancy = np.zeros((10, 20), dtype=np.int16)
+    occupancy[:, 7] = 100
+    world = pooled_map_world(FINE, occupancy.ravel(), None, 0.25)
+    arrays = lio.world_arrays(world)
+    lio.save_world(tmp_path / "w.npz", arrays)
+    loaded = lio.load_world(tmp_path / "w.npz")
+    assert loaded.map_cells.pooling == world.map_cells.pooling
+    assert np.array_equal(loaded.map_cells.map_blocked, occupancy.ravel() >= 65)
+    assert pooled_map_world(FINE, occupancy.ravel(), None, 0.05).map_cells is None
+    shifted = np.zeros((10, 20), dtype=np.int16)
+    shifted[:, 8] = 100  # the same learning cells, another map under them
+    twin = pooled_map_world(FINE, shifted.ravel(), None, 0.25)
+    assert np.array_equal(twin.occupancy, world.occupancy) and twin.world_id != world.world_id
+    for name, value, message in (("map_width", np.array(31), "pools onto"),
+                                 ("map_blocked", np.zeros(7, bool), "map_blocked must be"),
+                                 ("map_resolution", np.array(0.07), "whole multiple")):
+        lio.save_world(tmp_path / "bad.npz", {**arrays, name: value})
+        with pytest.raises(lio.FileFormatError, match=message):
+            lio.load_world(tmp_path / "bad.npz")
+    del arrays["map_height"]
+    lio.save_world(tmp_path / "bad.npz", arrays)
+    with pytest.raises(lio.FileFormatError, match="must come together"):
+        lio.load_world(tmp_path / "bad.npz")

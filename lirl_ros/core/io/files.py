@@ -27,6 +27,7 @@ import numpy as np
 from lirl_ros.core.engine.demos import Demonstration, pack_demonstrations, unpack_demonstrations
 from lirl_ros.core.engine.mdp import MDP
 from lirl_ros.core.worlds.objectworld import ObjectWorld
+from lirl_ros.core.worlds.pooling import MAX_FACTOR, MapCells, Pooling
 from lirl_ros.core.worlds.world import GridGeometry, World, check_world
 
 __all__ = [
@@ -64,6 +65,8 @@ class TabularProblem:
     feature_names: tuple[str, ...] = ()
     blocked: np.ndarray | None = None
     world_id: str = ""
+    #: Where the cells came from when they pool a finer map (core.worlds.pooling).
+    map_cells: MapCells | None = None
 
     def __post_init__(self) -> None:
         if self.geometry is None:
@@ -142,6 +145,11 @@ _WORLD_SHAPES: dict[str, Callable[[int, int], tuple[int, ...]]] = {
     "origin": lambda s, f: (3,),
     "world_id": lambda s, f: (),
     "objects": lambda s, f: (s, 4),
+    # a world pooled from a finer map: that map's grid and blocked cells (checked on loading)
+    "map_width": lambda s, f: (),
+    "map_height": lambda s, f: (),
+    "map_resolution": lambda s, f: (),
+    "map_blocked": lambda s, f: (s * MAX_FACTOR**2,),
 }
 _EXACT_SHAPES = ("true_reward", "blocked")
 
@@ -339,7 +347,37 @@ def load_world(path: str | Path, need_true_reward: bool = False) -> TabularProbl
             raise FileFormatError(f"{path}: world_id must be one string")
         world_id = str(raw)
     mdp = MDP(successors, probabilities, float(discount.ravel()[0]))
-    return TabularProblem(mdp, features, true_reward, geometry, names, blocked, world_id)
+    return TabularProblem(mdp, features, true_reward, geometry, names, blocked, world_id,
+                          _map_cells(path, arrays, geometry))
+
+
+def _map_cells(path: Path, arrays: dict[str, np.ndarray], geometry: GridGeometry
+               ) -> MapCells | None:
+    """The finer map a pooled world came from (map_width, map_height, map_resolution,
+    map_blocked: all or none), checked to pool onto this world's grid."""
+    names = ("map_width", "map_height", "map_resolution", "map_blocked")
+    present = [name in arrays for name in names]
+    if not any(present):
+        return None
+    if not all(present):
+        raise FileFormatError(f"{path}: {', '.join(names)} must come together")
+    width, height = (_scalar(path, arrays, n) for n in ("map_width", "map_height"))
+    if width != int(width) or height != int(height):
+        raise FileFormatError(f"{path}: map_width and map_height must be whole numbers")
+    try:
+        fine = GridGeometry(int(width), int(height), _scalar(path, arrays, "map_resolution"),
+                            geometry.origin)
+        pooling = Pooling.for_cell_size(fine, geometry.resolution)
+    except ValueError as error:
+        raise FileFormatError(f"{path}: {error}") from error
+    if pooling.cells != geometry:
+        raise FileFormatError(f"{path}: a {int(width)}x{int(height)} map pools onto "
+                              f"{pooling.cells.width}x{pooling.cells.height} cells, not the "
+                              f"world's {geometry.width}x{geometry.height}")
+    raw = arrays["map_blocked"]
+    if raw.shape != (fine.n_cells,) or raw.dtype.kind not in "biu" or not np.isin(raw, (0, 1)).all():
+        raise FileFormatError(f"{path}: map_blocked must be ({fine.n_cells},) booleans")
+    return MapCells(pooling, raw.astype(bool))
 
 
 def _scalar(path: Path, arrays: dict[str, np.ndarray], name: str) -> float:
@@ -400,6 +438,12 @@ def world_arrays(world: World, feature_kind: str | None = None) -> dict[str, np.
         arrays["blocked"] = world.blocked
     if world.world_id:
         arrays["world_id"] = np.array(world.world_id, dtype=str)
+    cells = getattr(world, "map_cells", None)
+    if cells is not None:
+        arrays["map_width"] = np.array(cells.pooling.map.width)
+        arrays["map_height"] = np.array(cells.pooling.map.height)
+        arrays["map_resolution"] = np.array(cells.pooling.map.resolution)
+        arrays["map_blocked"] = cells.map_blocked
     if isinstance(world, ObjectWorld):
         arrays["grid_size"] = np.array(world.size)
         arrays["objects"] = world.objects

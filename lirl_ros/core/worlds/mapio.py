@@ -21,7 +21,8 @@ from typing import Any, Literal
 import numpy as np
 
 from lirl_ros.core.io.files import FileFormatError
-from lirl_ros.core.worlds.mapworld import MapWorld
+from lirl_ros.core.worlds.mapworld import MapWorld, pooled_map_world
+from lirl_ros.core.worlds.pooling import map_cells_of
 from lirl_ros.core.worlds.world import GridGeometry, World
 
 __all__ = [
@@ -268,13 +269,16 @@ def read_layer(path: str | Path, geometry: GridGeometry) -> np.ndarray:
 
 
 def load_map_world(
-    path: str | Path, layers: Mapping[str, str | Path] | None = None, **options: Any
+    path: str | Path, layers: Mapping[str, str | Path] | None = None,
+    cell_size: float | None = None, **options: Any
 ) -> MapWorld:
-    """A MapWorld from a map_server YAML and layer images (options go to MapWorld)."""
+    """A MapWorld from a map_server YAML and layer images, on learning cells of `cell_size`
+    metres (None: the map's own; core.worlds.pooling); options go to MapWorld."""
     map_file = read_map(path)
     values = {name: read_layer(image, map_file.geometry) for name, image in (layers or {}).items()}
     try:
-        return MapWorld(map_file.geometry, map_file.occupancy, values, **options)
+        return pooled_map_world(map_file.geometry, map_file.occupancy, values, cell_size,
+                                **options)
     except ValueError as error:
         raise FileFormatError(f"{map_file.path}: {error}") from error
 
@@ -360,14 +364,20 @@ def cost_from_reward(reward: np.ndarray, blocked: np.ndarray | None) -> np.ndarr
 def export_costmap(
     reward: np.ndarray, world: World, out_dir: str | Path, name: str = "lirl_cost"
 ) -> Path:
-    """A learned reward as a Nav2 cost map (scale mode): low reward = high cost, blocked
-    cells lethal; the scale is written in the YAML's comment. Returns the YAML's path."""
+    """A learned reward as a Nav2 cost map (scale mode) in the map's own geometry (a world
+    pooled onto coarser learning cells goes back cell by cell): low reward = high cost, the
+    map's blocked cells lethal; the scale is written in the YAML's comment. Returns the
+    YAML's path."""
     reward = np.asarray(reward, dtype=np.float64)
     if reward.shape != (world.n_states,):
         raise ValueError(f"reward must have shape ({world.n_states},), got {reward.shape}")
-    cost = cost_from_reward(reward, world.blocked)
+    cells = map_cells_of(world)
     blocked = np.zeros(reward.shape, bool) if world.blocked is None else world.blocked
     free = reward[~blocked]
+    cost = cost_from_reward(reward, blocked)  # scaled over the learning cells
+    if cells.pooling.factor > 1:
+        cost = cells.pooling.to_map(cells.pooling.fill_blocked(cost, blocked))
+    cost = np.where(cells.map_blocked, COST_LETHAL, cost)
     high, low = float(free.max()), float(free.min())
     comment = (
         f"lirl cost map of world {world.world_id}: cost = rint({COST_FREE_MAX} * (r_max - r) / "
@@ -375,4 +385,5 @@ def export_costmap(
         f"r_min = {low!r});\n{COST_LETHAL} = blocked (lethal). Scale mode, thresholds "
         "1.0 / 0.0: the map's cell value is the cost."
     )
-    return write_map(out_dir, name, cost, world.geometry, mode="scale", comment=comment)
+    return write_map(out_dir, name, cost.astype(np.int16), cells.pooling.map, mode="scale",
+                     comment=comment)

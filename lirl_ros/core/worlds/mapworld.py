@@ -14,6 +14,7 @@ import hashlib
 import math
 from collections.abc import Mapping
 from dataclasses import KW_ONLY, dataclass, field
+from typing import Any
 
 import numpy as np
 from scipy import ndimage
@@ -21,6 +22,7 @@ from scipy import ndimage
 from lirl_ros.core.engine.demos import Demonstration
 from lirl_ros.core.engine.mdp import MDP
 from lirl_ros.core.worlds.objectworld import ACTION_OFFSETS
+from lirl_ros.core.worlds.pooling import MapCells, Pooling
 from lirl_ros.core.worlds.world import GridGeometry
 
 __all__ = [
@@ -28,8 +30,10 @@ __all__ = [
     "DEFAULT_DISTANCE_BINS",
     "MapWorld",
     "PathConversion",
+    "blocked_cells",
     "layer_from_occupancy",
     "local_cells",
+    "pooled_map_world",
     "positions_to_cells",
     "states_to_poses",
 ]
@@ -135,6 +139,8 @@ class MapWorld:
     distance_bins: int = DEFAULT_DISTANCE_BINS
     true_reward: np.ndarray | None = None
     world_id: str = ""
+    #: Where the cells came from when they pool a finer map (pooled_map_world); None: the map's.
+    map_cells: MapCells | None = None
     blocked: np.ndarray = field(init=False, repr=False)
     mdp: MDP = field(init=False, repr=False)
     feature_matrix: np.ndarray = field(init=False, repr=False)
@@ -163,9 +169,7 @@ class MapWorld:
             )
         if int(self.distance_bins) != self.distance_bins or self.distance_bins < 0:
             raise ValueError(f"distance_bins must be a whole number >= 0, got {self.distance_bins}")
-        blocked = occupancy >= self.occupied_threshold
-        if not self.unknown_is_free:
-            blocked |= occupancy < 0
+        blocked = blocked_cells(occupancy, self.occupied_threshold, self.unknown_is_free)
         if blocked.all():
             raise ValueError(f"every one of the {n} cells is blocked")
         truth = self.true_reward
@@ -184,6 +188,8 @@ class MapWorld:
         set_(self, "occupied_threshold", int(self.occupied_threshold))
         set_(self, "distance_bins", int(self.distance_bins))
         set_(self, "unknown_is_free", bool(self.unknown_is_free))
+        if self.map_cells is not None and self.map_cells.pooling.cells != geometry:
+            raise ValueError("map_cells' learning grid is not this world's geometry")
         set_(self, "mdp", map_mdp(geometry.width, geometry.height, blocked,
                                   self.determinism, self.discount))
         distance = obstacle_distance(geometry.width, geometry.height, blocked)
@@ -224,6 +230,37 @@ class MapWorld:
     ) -> np.ndarray:
         """A simulated driver's (N, 3) x, y, yaw poses along a state sequence (states_to_poses)."""
         return states_to_poses(self.geometry, states, rng, noise, repeat, skip)
+
+
+def blocked_cells(occupancy: np.ndarray, occupied_threshold: int,
+                  unknown_is_free: bool) -> np.ndarray:
+    """The one rule for blocked cells: occupied at or above the threshold, or unknown (-1)
+    unless unknown counts as free."""
+    occupancy = np.asarray(occupancy)
+    blocked = occupancy >= occupied_threshold
+    if not unknown_is_free:
+        blocked |= occupancy < 0
+    return blocked
+
+
+def pooled_map_world(geometry: GridGeometry, occupancy: np.ndarray,
+                     layers: Mapping[str, np.ndarray] | None, cell_size: float | None,
+                     **options: Any) -> MapWorld:
+    """A MapWorld on learning cells of `cell_size` metres pooled from a map (the rule:
+    core.worlds.pooling); at the map's own resolution (or None) the map's own MapWorld.
+    Options go to MapWorld; a truth must be given per learning cell."""
+    pooling = Pooling.for_cell_size(geometry, cell_size)
+    if pooling.factor == 1:
+        return MapWorld(geometry, occupancy, layers, **options)
+    threshold = int(options.get("occupied_threshold", 65))
+    fine = _occupancy(occupancy, geometry)
+    for name, values in (layers or {}).items():
+        _layer(_layer_name(name), values, geometry)  # the map's own shape, checked first
+    map_blocked = blocked_cells(fine, threshold, bool(options.get("unknown_is_free", False)))
+    pooled_layers = {name: pooling.layer(np.asarray(values, dtype=np.float64))
+                     for name, values in (layers or {}).items()}
+    return MapWorld(pooling.cells, pooling.occupancy(fine, threshold), pooled_layers,
+                    map_cells=MapCells(pooling, map_blocked), **options)
 
 
 def _occupancy(values: np.ndarray, geometry: GridGeometry) -> np.ndarray:
@@ -338,6 +375,10 @@ def map_world_id(world: MapWorld) -> str:
         digest.update(b"|layer|")
         canonical = np.where(np.isnan(values), np.nan, values)  # one NaN bit pattern
         digest.update(np.ascontiguousarray(canonical, dtype="<f8").tobytes())
+    if world.map_cells is not None:  # pooled: two maps pooling alike are still two problems
+        m = world.map_cells.pooling.map
+        digest.update(f"|pooled|{m.width}|{m.height}|{float(m.resolution)!r}|".encode())
+        digest.update(np.packbits(world.map_cells.map_blocked).tobytes())
     return f"map{g.width}x{g.height}-{digest.hexdigest()[:12]}"
 
 

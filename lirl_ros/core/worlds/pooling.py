@@ -13,22 +13,28 @@ resolution, a whole number). The rule for a block (docs/maps.md, "Learning cells
 
 A feature layer is averaged over the known map cells of each block (NaN where none is known).
 What is learned on the blocks goes back block by block (``to_map``): every map cell takes its
-block's value, so the cost map has the map's own resolution, origin and size.
+block's value, so the cost map has the map's own resolution, origin and size; a free map cell
+inside a blocked block takes the value of the nearest free block (``fill_blocked``), so the
+cost map's lethal cells are the map's own and a door stays as wide as the map draws it.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from scipy import ndimage
 
 from lirl_ros.core.worlds.world import GridGeometry
 
-__all__ = ["Pooling"]
+__all__ = ["MAX_FACTOR", "MapCells", "Pooling", "map_cells_of"]
 
 #: Padding past the map's edge in a block (below every occupancy value, unknown's -1 included).
 _OUTSIDE = -2.0
+#: At most this many map cells a side in one learning cell (a 5 cm map: 1 m learning cells).
+MAX_FACTOR = 20
 #: How close cell_size / resolution must be to a whole number (relative), for decimal sizes.
 FACTOR_TOLERANCE = 1e-6
 
@@ -52,6 +58,9 @@ class Pooling:
             raise ValueError(f"cell_size must be a positive number of metres, got {cell_size}")
         ratio = cell_size / geometry.resolution
         factor = round(ratio)
+        if factor > MAX_FACTOR:
+            raise ValueError(f"cell_size {cell_size:g} m is more than {MAX_FACTOR} map cells of "
+                             f"{geometry.resolution:g} m")
         if factor < 1 or abs(ratio - factor) > FACTOR_TOLERANCE * max(1.0, ratio):
             raise ValueError(
                 f"cell_size {cell_size:g} m is not a whole multiple of the map's resolution "
@@ -92,6 +101,15 @@ class Pooling:
         with np.errstate(invalid="ignore", divide="ignore"):
             return np.where(count > 0, total / count, math.nan).ravel()
 
+    def fill_blocked(self, values: np.ndarray, blocked: np.ndarray) -> np.ndarray:
+        """Values per learning cell with each blocked one set to its nearest free one's."""
+        values = np.asarray(values).ravel()
+        blocked = np.asarray(blocked, dtype=bool).reshape(self.cells.height, self.cells.width)
+        if not blocked.any() or blocked.all():
+            return values.copy()
+        _, (rows, cols) = ndimage.distance_transform_edt(blocked, return_indices=True)
+        return values[(rows * self.cells.width + cols).ravel()]
+
     def to_map(self, values: np.ndarray) -> np.ndarray:
         """Values per learning cell as values per map cell (each takes its block's)."""
         values = np.asarray(values)
@@ -105,3 +123,30 @@ class Pooling:
         cols = np.arange(self.map.width) // k
         index = (rows[:, None] * self.cells.width + cols[None, :]).ravel()
         return values[index]
+
+
+@dataclass(frozen=True, eq=False)
+class MapCells:
+    """Where a world's learning cells came from: the pooling and the map's own blocked cells,
+    so that what is learned goes back to the robot in the map's geometry."""
+
+    pooling: Pooling
+    map_blocked: np.ndarray  # bool (map cells,)
+
+    def __post_init__(self) -> None:
+        blocked = np.asarray(self.map_blocked, dtype=bool).ravel()
+        if blocked.shape != (self.pooling.map.n_cells,):
+            raise ValueError(f"map_blocked must have {self.pooling.map.n_cells} cells, got "
+                             f"{blocked.shape}")
+        blocked.flags.writeable = False
+        object.__setattr__(self, "map_blocked", blocked)
+
+
+def map_cells_of(world: Any) -> MapCells:
+    """A world's MapCells: its own where it was pooled from a map, else its cells are the
+    map's (any World: objectworlds and tabular problems alike)."""
+    cells = getattr(world, "map_cells", None)
+    if cells is not None:
+        return cells
+    blocked = world.blocked if world.blocked is not None else np.zeros(world.n_states, bool)
+    return MapCells(Pooling(1, world.geometry, world.geometry), blocked)
