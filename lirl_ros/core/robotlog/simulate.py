@@ -58,10 +58,11 @@ class RobotLog:
     routes: list[np.ndarray] = field(default_factory=list)  # the cells each drive planned
 
 
-def drive_routes(world: MapWorld, proficiency: float, count: int,
-                 rng: np.random.Generator) -> list[np.ndarray]:
+def drive_routes(world: MapWorld, proficiency: float, count: int, rng: np.random.Generator,
+                 min_distance: float = 1.0) -> list[np.ndarray]:
     """`count` routes goal to goal (each starting where the last ended) under the hidden reward
-    scaled for `proficiency`, as cells of the world; unreachable goals are drawn again."""
+    scaled for `proficiency`, as cells of the world; goals are at least `min_distance` metres
+    away (a robot is sent somewhere), unreachable ones are drawn again."""
     if world.true_reward is None:
         raise ValueError("the world has no hidden reward to drive on")
     reward = proficiency_reward_scale(proficiency) * world.true_reward
@@ -74,8 +75,11 @@ def drive_routes(world: MapWorld, proficiency: float, count: int,
         if len(routes) == count:
             break
         goal = int(rng.choice(free))
+        ends = world.geometry.cell_centres([here, goal])
+        if np.linalg.norm(ends[1] - ends[0]) < min_distance:
+            continue
         (route,) = graph.routes([(here, goal)])
-        if route is None or len(route) < 3:
+        if route is None:
             continue
         routes.append(route)
         here = goal
