@@ -1,4 +1,4 @@
-"""Issue 6's baselines on the benchmark world: EVD and fit time against the paper's Table II.
+"""The paper's baselines on the benchmark world: EVD and fit time against the paper's Table II.
 
 Run: .venv/bin/python bench/bench_baselines.py [--size 32] [--seed 0] [--demos 64]
 

@@ -1,4 +1,4 @@
-"""Estimated proficiencies (issue 14): LIRL with fixed labels, LIRL estimating, GPIRL.
+"""Estimated proficiencies: LIRL with fixed labels, LIRL estimating, GPIRL.
 
 32x32 objectworld, C = 2, binary features, 8-step demonstrations, as Table II. Four
 demonstrators each give N/4 demonstrations (nested prefixes of one seeded pool per demonstrator

@@ -1,4 +1,4 @@
-"""LIRL at the size of a real map (issue 17): 200x200 cells, 300 drives of 40 steps.
+"""LIRL at the size of a real map: 200x200 cells, 300 drives of 40 steps.
 
 Run: .venv/bin/python bench/bench_scale.py [--quick] [--only SECTION] [--out docs/results/scale]
 
@@ -26,7 +26,7 @@ Prints, all measured in this run (2-core shared machine, one BLAS thread):
 Sections 1-4 build their world from arrays (the pinned map-world motion model: stay / y+1 / x+1 / y-1 /
 x-1, determinism 0.7 with (1-p)/4 slips, moves into blocked cells or off the map stay, blocked
 cells absorbing; 8 features: two layers, a blocked indicator, five distance-to-obstacle
-indicators): the issue's world with few distinct feature rows; section 5 the continuous maps
+indicators): the 200x200 indicator world with few distinct feature rows; section 5 the continuous maps
 (docs/lirl.md, 'Large maps', 'Pivoted inducing rows').
 """
 
@@ -63,7 +63,7 @@ from lirl_ros.core.worlds.world import GridGeometry, GridWorld, start_distributi
 OFFSETS = np.array([[0, 0], [0, 1], [1, 0], [0, -1], [-1, 0]])
 DISTANCES = (1.0, 2.0, 3.0, 5.0, 8.0)
 TARGETS = {"fit": 60.0, "warm": 5.0, "memory_gb": 2.0, "objectworld": 30.0}
-#: Measured on the code before issue 17 (commit bf2114f), this machine (docs/lirl.md's journal:
+#: Measured on the code before the large-maps round (commit bf2114f), this machine (docs/lirl.md's journal:
 #: docs/journal/2026-12-16-large-maps-distinct-rows-and-pivoted-cholesky.md).
 BEFORE = {"objectworld_s": 130.5, "objectworld_evd": 0.009}
 
@@ -330,7 +330,7 @@ def section_objectworld(exact: bool) -> None:
         print(f"{name:<16}{result.info['inducing_rows']:>9}{result.seconds:>7.1f} s (target {TARGETS['objectworld']:.0f} s, "
               f"{result.seconds / TARGETS['objectworld']:.2f}x)  EVD {value:.4f}  "
               f"m {result.info['inducing_points']}  {result.info['evaluations']} evaluations")  # fmt: skip
-    print(f"before issue 17 (exact model, old solver): {BEFORE['objectworld_s']} s, "
+    print(f"before the large-maps round (exact model, old solver): {BEFORE['objectworld_s']} s, "
           f"EVD {BEFORE['objectworld_evd']}")  # fmt: skip
 
 

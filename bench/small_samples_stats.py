@@ -1,10 +1,10 @@
-"""Table II's small-sample cells with 95% bootstrap intervals (issue 14, last part).
+"""Table II's small-sample cells with 95% bootstrap intervals (the small-samples round).
 
 Reads `lirl bench table2` CSVs (rows lirl:0.3 and gpirl, one CSV per inducing option) and
 writes, per option and sample size: each row's mean EVD over the worlds with a 95% percentile
 bootstrap interval (worlds resampled with replacement), the paired per-world difference
 LIRL (30%) - GPIRL with its interval (the same resampled worlds for both rows), how many worlds
-LIRL wins, the paper's values beside them, and the two verdicts the issue asks for: does
+LIRL wins, the paper's values beside them, and two verdicts: does
 "LIRL better than GPIRL at the same number of demonstrations" hold (the difference's interval
 entirely below 0), and do the paper's numbers fall inside our intervals. Plus a plot.
 

@@ -1,6 +1,6 @@
 """Stress: runtime parameter changes on a streaming demonstrator process, then SIGINT.
 
-Issue 13 saw one SIGSEGV (-11) of expert_demonstrator on SIGINT after runtime parameter
+One run once saw a SIGSEGV (-11) of expert_demonstrator on SIGINT after runtime parameter
 changes. This starts the console script, publishes a world, hammers it with parameter sets
 (rate, seed, proficiency, length) from another node while it streams, sends SIGINT at a random
 moment and records the exit status; repeated --runs times. Prints the exit statuses seen.
