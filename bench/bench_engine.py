@@ -36,7 +36,7 @@ import scipy.sparse.linalg as spla  # noqa: E402
 from lirl_ros.core import (
     ObjectWorld,  # noqa: E402  # noqa: E402
 )
-from lirl_ros.core.algorithms import lirl
+from lirl_ros.core.algorithms.lirl import linalg as lirl
 from lirl_ros.core.engine import mdp as engine  # noqa: E402
 from lirl_ros.core.engine.mdp import logsumexp_rows  # noqa: E402
 

@@ -53,8 +53,8 @@ from lirl_ros.core import (  # noqa: E402
     fit,
     sample_demonstrations,
 )
-from lirl_ros.core.algorithms import lirl as lirl_module  # noqa: E402
 from lirl_ros.core.algorithms.lirl import LIRLObjective, select_inducing_states  # noqa: E402
+from lirl_ros.core.algorithms.lirl import objective as lirl_module  # noqa: E402
 from lirl_ros.core.engine.evd import evd  # noqa: E402
 from lirl_ros.core.engine.mdp import MDP  # noqa: E402
 from lirl_ros.core.worlds.mapgen import generate_map  # noqa: E402

@@ -26,6 +26,7 @@ from lirl_ros.core import (
     fit,
     sample_demonstrations,
 )
+from lirl_ros.core.algorithms.registry import fit_inputs
 from lirl_ros.core.io import files as lio
 from lirl_ros.core.worlds import mapio
 from lirl_ros.core.worlds.limits import MAX_OBJECTWORLD_COLORS, MAX_WORLD_FILE_OBJECTWORLD_SIDE
@@ -294,7 +295,8 @@ def cmd_fit(args: argparse.Namespace) -> int:
     problem = _load_world(args.world)
     try:
         demos = lio.load_demonstrations(
-            args.demos, problem.mdp, allow_unlabelled=options.get("estimate_proficiency") is True
+            args.demos, problem.mdp,
+            allow_unlabelled=fit_inputs(args.algorithm, options).accepts_unlabelled,
         )
     except lio.FileFormatError as error:
         raise CommandError(str(error)) from error

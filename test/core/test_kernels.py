@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+from finite_differences import assert_gradient
 
 from lirl_ros.core.algorithms.kernels import (
+    LOG_BETA_BOUNDS,
+    LOG_LAMBDA_BOUNDS,
     LeveragedKernel,
     SquaredExponentialARD,
     fold_matrix,
@@ -32,13 +35,8 @@ def test_dense_gradient_matches_finite_differences() -> None:
     kernel, x, y = kernel_and_points(1)
     for second in (None, y):
         _, gradient = kernel(x, second, eval_gradient=True)
-        theta = kernel.theta
-        for i in range(len(theta)):
-            step = np.zeros_like(theta)
-            step[i] = 1e-6
-            plus = SquaredExponentialARD.from_theta(theta + step)(x, second)
-            minus = SquaredExponentialARD.from_theta(theta - step)(x, second)
-            np.testing.assert_allclose(gradient[:, :, i], (plus - minus) / 2e-6, atol=1e-7)
+        assert_gradient(lambda theta: SquaredExponentialARD.from_theta(theta)(x, second),  # noqa: B023
+                        gradient, kernel.theta, rtol=1e-7, atol=1e-7)  # fmt: skip
 
 
 def test_contracted_gradient_equals_dense_contraction() -> None:
@@ -78,14 +76,23 @@ def test_leveraged_kernel_gradient_matches_finite_differences() -> None:
     leverage_x, leverage_y = rng.uniform(-1, 1, len(x)), rng.uniform(-1, 1, len(y))
     value, gradient = LeveragedKernel(kernel)(x, leverage_x, y, leverage_y, eval_gradient=True)
     np.testing.assert_allclose(value, leverage_correlation(leverage_x, leverage_y) * kernel(x, y))
-    theta = kernel.theta
-    for i in range(len(theta)):
-        step = np.zeros_like(theta)
-        step[i] = 1e-6
-        plus = LeveragedKernel(SquaredExponentialARD.from_theta(theta + step))
-        minus = LeveragedKernel(SquaredExponentialARD.from_theta(theta - step))
-        difference = plus(x, leverage_x, y, leverage_y) - minus(x, leverage_x, y, leverage_y)
-        np.testing.assert_allclose(gradient[:, :, i], difference / 2e-6, atol=1e-7)
+
+    def leveraged(theta: np.ndarray) -> np.ndarray:
+        return LeveragedKernel(SquaredExponentialARD.from_theta(theta))(x, leverage_x, y, leverage_y)
+
+    assert_gradient(leveraged, gradient, kernel.theta, rtol=1e-7, atol=1e-7)
+
+
+def test_kernels_declare_their_hyperparameters_and_bounds() -> None:
+    """theta's layout and bounds come from the kernel (scikit-learn's Hyperparameter model)."""
+    kernel, _, _ = kernel_and_points()
+    names = [(h.name, h.size) for h in kernel.hyperparameters]
+    assert names == [("log_beta", 1), ("log_lambda", 4)]
+    assert kernel.bounds() == [LOG_BETA_BOUNDS] + [LOG_LAMBDA_BOUNDS] * 4
+    assert len(kernel.bounds()) == len(kernel.theta)
+    assert LeveragedKernel(kernel).bounds() == kernel.bounds()
+    initial = SquaredExponentialARD.initial(3)
+    assert initial.beta == 5.0 and np.all(initial.lambdas == 1.0)
 
 
 def test_leveraged_kernel_is_positive_semidefinite_for_random_leverages() -> None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from finite_differences import central_gradient
+from finite_differences import assert_gradient
 
 from lirl_ros.core import DemonstrationCounts, ObjectWorld, fit, sample_demonstrations
 from lirl_ros.core.algorithms.lirl import (
@@ -38,10 +38,7 @@ def test_full_objective_gradient_matches_finite_differences() -> None:
         [rng.normal(size=len(inducing)), [np.log(2.0)], rng.normal(-1.0, 0.5, features.shape[1])]
     )
     _, gradient, _ = objective.evaluate(params)
-    numeric = central_gradient(lambda x: objective.evaluate(x)[0], params)
-    m = len(inducing)
-    for block in (slice(0, m), slice(m, m + 1), slice(m + 1, None)):  # u, beta, every lambda
-        np.testing.assert_allclose(gradient[block], numeric[block], rtol=1e-5, atol=1e-5)
+    assert_gradient(lambda x: objective.evaluate(x)[0], gradient, params)  # u, beta, lambda
 
 
 def test_lirl_with_only_experts_equals_gpirl_exactly() -> None:

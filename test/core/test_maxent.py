@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from finite_differences import assert_gradient
 
 from lirl_ros.core import DemonstrationCounts, ObjectWorld, fit, sample_demonstrations
 from lirl_ros.core.algorithms.maxent import _design, objective
@@ -19,15 +20,8 @@ def test_maxent_gradient_matches_finite_differences() -> None:
     value, gradient = objective(
         params, world.mdp, design, counts, 0.1, WarmSoftSolver(world.mdp, 1e-12)
     )
-    numeric = np.zeros_like(params)
-    for i in range(len(params)):
-        step = np.zeros_like(params)
-        step[i] = 1e-6
-        numeric[i] = (
-            objective(params + step, world.mdp, design, counts, 0.1)[0]
-            - objective(params - step, world.mdp, design, counts, 0.1)[0]
-        ) / 2e-6
-    np.testing.assert_allclose(gradient, numeric, rtol=1e-5, atol=1e-6)
+    assert_gradient(lambda x: objective(x, world.mdp, design, counts, 0.1)[0], gradient, params,
+                    rtol=1e-5, atol=1e-6)  # fmt: skip
     assert np.isfinite(value)
 
 

@@ -1,5 +1,5 @@
-"""Estimated proficiencies (issue 14): gradient, sign, unlabelled demonstrations, files, and
-bit-identity of everything without the option."""
+"""Estimated proficiencies (docs/lirl.md, 'Estimated proficiencies'): gradient, sign,
+unlabelled demonstrations, files, and bit-identity of everything without the option."""
 
 from __future__ import annotations
 
@@ -11,16 +11,20 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from finite_differences import assert_gradient
 
 from lirl_ros.core import DemonstrationCounts, ObjectWorld, fit, sample_demonstrations
 from lirl_ros.core.algorithms.lirl import LIRLObjective, select_inducing_states
-from lirl_ros.core.algorithms.proficiency import (
+from lirl_ros.core.algorithms.lirl.proficiency import (
     SCREEN_FROM,
-    ProficiencyObjective,
+    EstimatedProficiencies,
+    ProficiencyOptions,
     _GiveUp,
     _Screen,
     proficiency_of_scale,
 )
+from lirl_ros.core.algorithms.registry import fit_inputs, validate_algorithm
+from lirl_ros.core.algorithms.results import FitInputs
 from lirl_ros.core.engine.demos import Demonstration
 from lirl_ros.core.io import files as lio
 
@@ -35,6 +39,13 @@ def demonstrator(world, count: int, true: float, label: float, ident, seed: int)
 
 def counts_of(world, demos) -> DemonstrationCounts:
     return DemonstrationCounts.from_demonstrations(demos, world.n_states, 5, world.mdp.discount)
+
+
+def estimating(world, features, counts, inducing, solver_tol: float, prior: float = 1.0):
+    """The objective with each group's reward scale a parameter (estimate_proficiency)."""
+    strategy = EstimatedProficiencies(counts, prior)
+    return LIRLObjective(world.mdp, features, counts, inducing, 1.0, solver_tol,
+                         proficiency=strategy)  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -54,22 +65,24 @@ def test_gradient_matches_finite_differences(world) -> None:
     features = world.features("binary")
     counts = counts_of(world, mislabelled(world, 6, math.nan)).by_demonstrator()
     inducing = select_inducing_states(counts, features, np.random.default_rng(0))
-    objective = ProficiencyObjective(world.mdp, features, counts, inducing, 1e-11, prior=2.0)
+    objective = estimating(world, features, counts, inducing, 1e-11, prior=2.0)
     rng = np.random.default_rng(1)
     x = objective.initial_params(rng.normal(size=len(inducing)))
     x[objective.n_base :] = [0.7, -0.3, 0.95, 0.1]
     _, gradient, _ = objective.evaluate(x)
-    for k in [0, 5, objective.n_inducing, objective.n_inducing + 3, *range(objective.n_base, len(x))]:
-        step = np.zeros_like(x)
-        step[k] = 1e-5
-        numeric = (objective.evaluate(x + step)[0] - objective.evaluate(x - step)[0]) / 2e-5
-        assert gradient[k] == pytest.approx(numeric, rel=1e-4, abs=1e-5), k
+    m, base = objective.n_inducing, objective.n_base
+    assert_gradient(lambda p: objective.evaluate(p)[0], gradient, x, step=1e-5, rtol=1e-4,
+                    coordinates=[0, 5, m, m + 3, *range(base, len(x))])  # fmt: skip
     # In l: d/dl = (pi/2) cos(pi l / 2) d/ds, against a difference in l itself.
-    g, level = objective.n_base + 1, float(proficiency_of_scale(x[objective.n_base + 1]))
-    moved = [x.copy(), x.copy()]
-    moved[0][g], moved[1][g] = np.sin(0.5 * np.pi * (level + 1e-5)), np.sin(0.5 * np.pi * (level - 1e-5))
-    numeric = (objective.evaluate(moved[0])[0] - objective.evaluate(moved[1])[0]) / 2e-5
-    assert 0.5 * np.pi * np.cos(0.5 * np.pi * level) * gradient[g] == pytest.approx(numeric, rel=1e-4)
+    g, level = base + 1, float(proficiency_of_scale(x[base + 1]))
+
+    def at_level(levels: np.ndarray) -> float:
+        moved = x.copy()
+        moved[g] = np.sin(0.5 * np.pi * levels[0])
+        return objective.evaluate(moved)[0]
+
+    in_level = 0.5 * np.pi * np.cos(0.5 * np.pi * level) * gradient[g]
+    assert_gradient(at_level, [in_level], np.array([level]), step=1e-5, rtol=1e-4, atol=1e-12)
 
 
 def test_a_wrong_label_is_corrected_and_the_sign_is_right(world) -> None:
@@ -98,7 +111,8 @@ def test_a_label_the_restarts_keep_is_flipped_by_objective(monkeypatch) -> None:
     features = world.features("binary")
     new = fit("lirl", world.mdp, features, counts, estimate_proficiency=True)
     with monkeypatch.context() as patch:  # the fit without the flips
-        patch.setattr(ProficiencyObjective, "flip_signs", lambda self, run, x, v, n=None: (x, v, 0, []))
+        patch.setattr(EstimatedProficiencies, "flip_signs",
+                      lambda self, objective, run, x, v, n=None: (x, v, 0, []))  # fmt: skip
         old = fit("lirl", world.mdp, features, counts, estimate_proficiency=True)
     assert old.info["proficiency_estimates"]["3"]["estimated"] > 0.0
     assert old.info["proficiency_groups_flipped"] == []
@@ -116,7 +130,7 @@ def test_flip_signs_keeps_only_what_improves_the_objective(world) -> None:
     features = world.features("binary")
     counts = counts_of(world, mislabelled(world, 4)).by_demonstrator()
     inducing = select_inducing_states(counts, features, np.random.default_rng(0))
-    objective = ProficiencyObjective(world.mdp, features, counts, inducing, 1e-6)
+    objective = estimating(world, features, counts, inducing, 1e-6)
     x = objective.initial_params(np.zeros(len(inducing)))
     seen = []
 
@@ -124,12 +138,12 @@ def test_flip_signs_keeps_only_what_improves_the_objective(world) -> None:
         def __init__(self, x0, fun):
             self.x, self.fun, self.nit = x0, fun, 3
 
-    def run(x0):
-        held = [g for g, b in enumerate(objective.bounds()[objective.n_base :]) if b[0] == b[1]]
+    def run(function, x0, bounds):
+        held = [g for g, b in enumerate(bounds[objective.n_base :]) if b[0] == b[1]]
         seen.append((held, float(x0[objective.n_base + held[0]])))
         return Run(x0, -1.0 if held == [3] else 5.0)  # only group 3's other side is better
 
-    params, value, iterations, flipped = objective.flip_signs(run, x, 0.0)
+    params, value, iterations, flipped = objective.proficiency.flip_signs(objective, run, x, 0.0)
     assert seen == [([0], -1.0), ([1], -1.0), ([2], -1.0), ([3], -1.0)]
     assert flipped == ["3"] and value == -1.0 and iterations == 12
     assert params[objective.n_base + 3] == -1.0 and np.all(params[objective.n_base : -1] == 1.0)
@@ -142,9 +156,9 @@ def test_groups_with_equal_scales_share_a_solve_and_match_the_separate_solves(wo
     features = world.features("binary")
     counts = counts_of(world, mislabelled(world, 5)).by_demonstrator()
     inducing = select_inducing_states(counts, features, np.random.default_rng(0))
-    shared = ProficiencyObjective(world.mdp, features, counts, inducing, 1e-11)
-    separate = ProficiencyObjective(world.mdp, features, counts, inducing, 1e-11)
-    separate._likelihood = LIRLObjective._likelihood.__get__(separate)  # one solve per group
+    shared = estimating(world, features, counts, inducing, 1e-11)
+    separate = estimating(world, features, counts, inducing, 1e-11)
+    separate.proficiency.shared_solves = lambda params: None  # one solve per group
     solves = {"shared": 0, "separate": 0}
     for name, objective in (("shared", shared), ("separate", separate)):
         for solver in objective.solvers:
@@ -186,17 +200,17 @@ def test_a_rejected_flip_run_leaves_the_solvers_as_they_were(world) -> None:
     features = world.features("binary")
     counts = counts_of(world, mislabelled(world, 4)).by_demonstrator()
     inducing = select_inducing_states(counts, features, np.random.default_rng(0))
-    objective = ProficiencyObjective(world.mdp, features, counts, inducing, 1e-6)
+    objective = estimating(world, features, counts, inducing, 1e-6)
     x = objective.initial_params(np.zeros(len(inducing)))
     objective(x)
     before = [solver.v for solver in objective.solvers]
 
     class Run:
-        def __init__(self, x0):
-            objective(x0)  # moves the solvers to the flipped reward
+        def __init__(self, function, x0, bounds):
+            function(x0)  # moves the solvers to the flipped reward
             self.x, self.fun, self.nit = x0, 5.0, 1
 
-    objective.flip_signs(Run, x, 0.0)
+    objective.proficiency.flip_signs(objective, Run, x, 0.0)
     assert all(a is b for a, b in zip(before, [solver.v for solver in objective.solvers]))
 
 
@@ -206,11 +220,11 @@ def test_the_symmetric_solution_is_flipped_to_the_labels(world) -> None:
     counts = counts_of(world, mislabelled(world, 4)).by_demonstrator()
     inducing = select_inducing_states(counts, features, np.random.default_rng(0))
     for prior in (1.0, 0.0):
-        objective = ProficiencyObjective(world.mdp, features, counts, inducing, 1e-8, prior)
+        objective = estimating(world, features, counts, inducing, 1e-8, prior)
         x = objective.initial_params(np.random.default_rng(2).normal(size=len(inducing)))
         x[objective.n_base :] = [-0.9, -0.8, -1.0, 0.9]  # mostly against the labels
         flipped_value, _, _ = objective.evaluate(x)
-        params, value, info = objective.finish(x, flipped_value)
+        params, value, info = objective.proficiency.finish(objective, x, flipped_value)
         assert info["proficiency_sign_flipped"]
         assert np.allclose(params[: objective.n_inducing], -x[: objective.n_inducing])
         assert value == pytest.approx(objective.evaluate(params)[0], rel=1e-9)
@@ -284,3 +298,22 @@ def test_lirl_fit_on_files_writes_the_summary(world, tmp_path: Path) -> None:
     written = json.loads(summary.read_text())
     assert {"evd", "seconds", "iterations", "proficiency_estimates"} <= set(written)
     assert written["proficiency_estimates"]["3"]["given"] is None
+
+
+def test_estimating_declares_its_inputs_and_needs_the_experts_leverage(world) -> None:
+    """Callers ask the registry what a fit takes (fit_inputs), not its options; the one rule
+    tying estimate_proficiency to inducing leverage +1 is refused where options are checked."""
+    assert fit_inputs("lirl", {"estimate_proficiency": True}) == FitInputs(True, True)
+    assert fit_inputs("lirl", {}) == FitInputs() == fit_inputs("gpirl", {})
+    for refuse in (lambda: validate_algorithm("lirl", {"estimate_proficiency": True,
+                                                       "inducing_leverage": 0.5}),
+                   lambda: ProficiencyOptions(inducing_leverage=0.5, estimate_proficiency=True)):
+        with pytest.raises(ValueError, match="estimate_proficiency needs inducing_leverage 1"):
+            refuse()
+    features = world.features("binary")
+    counts = counts_of(world, mislabelled(world, 4)).by_demonstrator()
+    inducing = select_inducing_states(counts, features, np.random.default_rng(0))
+    objective = LIRLObjective(world.mdp, features, counts, inducing, 0.5,
+                              proficiency=EstimatedProficiencies(counts))  # fmt: skip
+    with pytest.raises(ValueError, match="inducing leverage 1"):
+        objective.evaluate(objective.initial_params(np.zeros(len(inducing))))

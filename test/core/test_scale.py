@@ -1,28 +1,38 @@
-"""Issue 17 (LIRL at map size): inducing points on distinct feature rows, the large-input
-prediction path and the SuperLU path of the engine, each pinned against the exact one."""
+"""LIRL at map size (docs/lirl.md, 'Large maps'): inducing points on distinct feature rows, the
+large-input prediction path and the SuperLU path of the engine, each pinned against the exact
+one."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 import scipy.sparse.linalg as spla
-from finite_differences import central_gradient
+from finite_differences import assert_gradient
 
 from lirl_ros.core import DemonstrationCounts, ObjectWorld, fit, sample_demonstrations
-from lirl_ros.core.algorithms import lirl as lirl_module
 from lirl_ros.core.algorithms.kernels import SquaredExponentialARD
 from lirl_ros.core.algorithms.lirl import (
+    InducingOptions,
     LIRLModel,
     LIRLObjective,
     distinct_rows_of,
+    linalg,
+    pivoted_cholesky,
     pivoted_inducing_states,
     select_inducing_states,
     unique_rows,
+    visited_multiplicity,
 )
+from lirl_ros.core.algorithms.lirl import inducing as inducing_module
+from lirl_ros.core.algorithms.lirl import objective as objective_module
+from lirl_ros.core.algorithms.lirl.schedule import repivot, restart_outputs
 from lirl_ros.core.engine.evd import evd
-from lirl_ros.core.engine.mdp import PermutedLU, _SparseLayout
+from lirl_ros.core.engine.mdp import PermutedLU, WarmSoftSolver, _SparseLayout
 from lirl_ros.core.worlds.mapgen import generate_map
 from lirl_ros.core.worlds.objectworld import _grid_mdp
+
+#: The pivoting of a default fit (repivot's options).
+PIVOTING = InducingOptions(inducing_budget=512, inducing_tolerance=1e-3)
 
 
 def _counts(world, positive: int = 8, negative: int = 4, seed: int = 1):
@@ -104,7 +114,7 @@ def test_auto_switches_to_distinct_rows_past_the_threshold(monkeypatch) -> None:
     world = ObjectWorld.generate(10, 2, 2)
     features = _coarse(world)
     counts = _counts(world)
-    monkeypatch.setattr(lirl_module, "DISTINCT_ROWS_FROM", 5)
+    monkeypatch.setattr(inducing_module, "DISTINCT_ROWS_FROM", 5)
     result = fit("lirl", world.mdp, features, counts, restarts=1)
     assert result.info["inducing_rows"] == "distinct"
     states = result.model.inducing_states
@@ -122,8 +132,7 @@ def test_objective_gradient_with_distinct_inducing_rows_matches_finite_differenc
         [rng.normal(size=len(inducing)), [np.log(2.0)], rng.normal(-1.0, 0.5, features.shape[1])]
     )
     _, gradient, _ = objective.evaluate(params)
-    numeric = central_gradient(lambda x: objective.evaluate(x)[0], params)
-    np.testing.assert_allclose(gradient, numeric, rtol=1e-5, atol=1e-5)
+    assert_gradient(lambda x: objective.evaluate(x)[0], gradient, params)
 
 
 def test_warm_refit_on_distinct_rows_keeps_old_states_and_adds_new_rows(monkeypatch) -> None:
@@ -151,7 +160,7 @@ def test_model_predicts_large_inputs_on_distinct_rows_as_the_dense_path(monkeypa
     result = fit("lirl", world.mdp, features, _counts(world), restarts=1)
     model = result.model
     dense_reward, dense_variance = model.predict(features), model.variance(features, 0.5)
-    monkeypatch.setattr(lirl_module, "_DENSE_ENTRIES", 7 * len(model.inducing_states))
+    monkeypatch.setattr(linalg, "DENSE_ENTRIES", 7 * len(model.inducing_states))
     np.testing.assert_allclose(model.predict(features), dense_reward, rtol=0, atol=1e-12)
     np.testing.assert_allclose(model.variance(features, 0.5), dense_variance, atol=1e-12)
 
@@ -221,7 +230,7 @@ def test_auto_stays_distinct_within_the_budget_and_pivots_past_it(monkeypatch) -
     features = _rounded(world)
     counts = _counts(world)
     n_rows = len(_visited_rows(counts, features))
-    monkeypatch.setattr(lirl_module, "DISTINCT_ROWS_FROM", 5)
+    monkeypatch.setattr(inducing_module, "DISTINCT_ROWS_FROM", 5)
     within = fit("lirl", world.mdp, features, counts, restarts=1, inducing_budget=n_rows)
     distinct = fit("lirl", world.mdp, features, counts, restarts=1, inducing_rows="distinct")
     assert within.info["inducing_rows"] == "distinct"
@@ -244,7 +253,8 @@ def test_pivoting_at_fitted_hyperparameters_adds_rows_and_keeps_the_reward() -> 
     for lam in (1.0, 3.0, 10.0):  # shorter length scales than the initial kernel's
         theta = np.r_[np.log(5.0), np.full(features.shape[1], np.log(lam))]
         params = np.r_[rng.normal(size=len(first)), theta]
-        moved, start, inducing = lirl_module._repivot(objective, params, counts, 512, 1e-3)
+        moved, start = repivot(objective, params, counts, PIVOTING)
+        inducing = moved.inducing_states
         expected = pivoted_inducing_states(counts, features, 512, 1e-3, first, theta)
         np.testing.assert_array_equal(inducing, expected)
         assert set(first) <= set(inducing)
@@ -280,14 +290,13 @@ def test_objective_gradient_with_pivoted_inducing_rows_matches_finite_difference
     assert len(inducing) == 9
     objective = LIRLObjective(world.mdp, features, counts, inducing, 1.0, solver_tol=1e-12)
     if blocked:  # rows x inducing above the limit: the kernel in row blocks
-        monkeypatch.setattr(lirl_module, "_DENSE_ENTRIES", 5 * len(inducing))
+        monkeypatch.setattr(linalg, "DENSE_ENTRIES", 5 * len(inducing))
     rng = np.random.default_rng(0)
     params = np.concatenate(
         [rng.normal(size=len(inducing)), [np.log(2.0)], rng.normal(-1.0, 0.5, features.shape[1])]
     )
     _, gradient, _ = objective.evaluate(params)
-    numeric = central_gradient(lambda x: objective.evaluate(x)[0], params)
-    np.testing.assert_allclose(gradient, numeric, rtol=1e-5, atol=1e-5)
+    assert_gradient(lambda x: objective.evaluate(x)[0], gradient, params)
 
 
 def test_blocked_objective_is_the_dense_one(monkeypatch) -> None:
@@ -298,11 +307,11 @@ def test_blocked_objective_is_the_dense_one(monkeypatch) -> None:
     objective = LIRLObjective(world.mdp, features, counts, inducing, 1.0, solver_tol=1e-12)
     params = objective.initial_params(np.random.default_rng(1).normal(size=len(inducing)))
     dense = objective.evaluate(params)
-    monkeypatch.setattr(lirl_module, "_DENSE_ENTRIES", 3 * len(objective.inducing_distinct))
+    monkeypatch.setattr(linalg, "DENSE_ENTRIES", 3 * len(objective.inducing_distinct))
     blocked = objective.evaluate(params)
     assert blocked[0] == pytest.approx(dense[0], rel=1e-12)
     np.testing.assert_allclose(blocked[1], dense[1], rtol=1e-9, atol=1e-9)
-    monkeypatch.setattr(lirl_module, "_KEPT_ENTRIES", 0)  # blocks formed again, not kept
+    monkeypatch.setattr(objective_module, "_KEPT_ENTRIES", 0)  # blocks formed again, not kept
     formed_again = objective.evaluate(params)
     assert formed_again[0] == blocked[0]
     np.testing.assert_array_equal(formed_again[1], blocked[1])
@@ -348,13 +357,13 @@ def test_a_warm_refit_starts_its_soft_solves_at_the_last_fits_values(monkeypatch
         exact = world.mdp.solve_soft(first.model.predict(features, level), tol=1e-10).v
         np.testing.assert_allclose(values[level], exact, atol=1e-4)
     starts = []
-    solve = lirl_module.WarmSoftSolver.solve
+    solve = WarmSoftSolver.solve
 
     def recording(self, reward):
         starts.append(None if self.v is None else self.v.copy())
         return solve(self, reward)
 
-    monkeypatch.setattr(lirl_module.WarmSoftSolver, "solve", recording)
+    monkeypatch.setattr(WarmSoftSolver, "solve", recording)
     more = counts.copy()
     for demo in sample_demonstrations(world.mdp, world.true_reward, 2, 8, 1.0, rng=9):
         more.add(demo)
@@ -370,7 +379,7 @@ def _exact_and_collapsed(world: ObjectWorld, features: np.ndarray, counts):
     visited = np.flatnonzero(counts.state_action.sum(axis=(0, 2)))
     exact = LIRLObjective(world.mdp, features, counts, visited, 1.0, solver_tol=1e-12)
     rows = distinct_rows_of(visited, features)
-    multiplicity = lirl_module.visited_multiplicity(rows, counts, features)
+    multiplicity = visited_multiplicity(rows, counts, features)
     collapsed = LIRLObjective(world.mdp, features, counts, rows, 1.0, solver_tol=1e-12,
                               inducing_multiplicity=multiplicity)  # fmt: skip
     assert multiplicity.sum() == len(visited) and multiplicity.max() > 1
@@ -419,9 +428,8 @@ def test_collapsed_objective_gradient_matches_finite_differences(monkeypatch) ->
     params = np.concatenate([rng.normal(size=collapsed.n_inducing), [np.log(2.0)],
                              rng.normal(-1.0, 0.5, features.shape[1])])  # fmt: skip
     dense_value, gradient, _ = collapsed.evaluate(params)
-    numeric = central_gradient(lambda x: collapsed.evaluate(x)[0], params)
-    np.testing.assert_allclose(gradient, numeric, rtol=1e-5, atol=1e-5)
-    monkeypatch.setattr(lirl_module, "_DENSE_ENTRIES", 3 * len(collapsed.inducing_distinct))
+    assert_gradient(lambda x: collapsed.evaluate(x)[0], gradient, params)
+    monkeypatch.setattr(linalg, "DENSE_ENTRIES", 3 * len(collapsed.inducing_distinct))
     blocked_value, blocked, _ = collapsed.evaluate(params)
     assert blocked_value == pytest.approx(dense_value, rel=1e-12)
     np.testing.assert_allclose(blocked, gradient, rtol=1e-9, atol=1e-9)
@@ -460,14 +468,15 @@ def test_repivoting_a_collapsed_objective_keeps_the_reward() -> None:
     counts = _counts(world, positive=21, negative=0)
     features = world.feature_matrix
     first = pivoted_inducing_states(counts, features, 512, 1e-3)
-    multiplicity = lirl_module.visited_multiplicity(first, counts, features)
+    multiplicity = visited_multiplicity(first, counts, features)
     visited = np.count_nonzero(counts.state_action.sum(axis=(0, 2)))
     assert multiplicity.sum() == visited and multiplicity.max() > 1  # every visited state counted
     objective = LIRLObjective(world.mdp, features, counts, first, 1.0,
                               inducing_multiplicity=multiplicity)  # fmt: skip
     theta = np.r_[np.log(5.0), np.full(features.shape[1], np.log(10.0))]
     params = np.r_[np.random.default_rng(1).normal(size=len(first)), theta]
-    moved, start, inducing = lirl_module._repivot(objective, params, counts, 512, 1e-3)
+    moved, start = repivot(objective, params, counts, PIVOTING)
+    inducing = moved.inducing_states
     assert len(inducing) > len(first) and moved.multiplicity is not None
     assert moved.multiplicity.sum() == visited
     old = LIRLModel(first, features[first], np.ones(len(first)), params[: len(first)], theta,
@@ -480,13 +489,13 @@ def test_repivoting_a_collapsed_objective_keeps_the_reward() -> None:
 def _refit_recording_first_reward(monkeypatch, world, features, counts, init, **options):
     """A warm refit, and the reward of its first soft-Bellman solve (where it started)."""
     rewards = []
-    solve = lirl_module.WarmSoftSolver.solve
+    solve = WarmSoftSolver.solve
 
     def recording(self, reward):
         rewards.append(reward.copy())
         return solve(self, reward)
 
-    monkeypatch.setattr(lirl_module.WarmSoftSolver, "solve", recording)
+    monkeypatch.setattr(WarmSoftSolver, "solve", recording)
     warm = fit("lirl", world.mdp, features, counts, init=init, **options)
     return warm, rewards[0]
 
@@ -500,8 +509,8 @@ def test_pivoting_keeps_forced_rows_the_others_already_explain() -> None:
     kernel = SquaredExponentialARD(5.0, np.array([2.0, 1.0, 0.5]), 0.0)
     twin = np.vstack([rows[:1], rows[:1] + [1e-9, 0.0, 0.0], rows[1:]])  # rows 0 and 1 alike
     with np.errstate(all="raise"):
-        picked = lirl_module.pivoted_cholesky(twin, kernel, 20, 1e-3, forced=2)
-    alone = lirl_module.pivoted_cholesky(rows, kernel, 19, 1e-3, forced=1)
+        picked = pivoted_cholesky(twin, kernel, 20, 1e-3, forced=2)
+    alone = pivoted_cholesky(rows, kernel, 19, 1e-3, forced=1)
     assert list(picked[:2]) == [0, 1] and len(picked) == 20
     np.testing.assert_array_equal(picked[2:] - 1, alone[1:])
 
@@ -509,10 +518,10 @@ def test_pivoting_keeps_forced_rows_the_others_already_explain() -> None:
 def test_collapsed_restarts_start_where_the_exact_models_do() -> None:
     """A restart of the exact model draws u ~ U(0, 1) for each of a row's n states; on the
     rows that start is the mean of n draws. Without multiplicities: the toolkit's draw."""
-    plain = lirl_module._restart_outputs(np.random.default_rng(3), None, 5)
+    plain = restart_outputs(np.random.default_rng(3), None, 5)
     np.testing.assert_array_equal(plain, np.random.default_rng(3).uniform(0.0, 1.0, 5))
     multiplicity = np.array([1.0, 2.0, 400.0])
-    collapsed = lirl_module._restart_outputs(np.random.default_rng(3), multiplicity, 3)
+    collapsed = restart_outputs(np.random.default_rng(3), multiplicity, 3)
     draws = np.random.default_rng(3).uniform(0.0, 1.0, 403)
     np.testing.assert_allclose(collapsed, [draws[0], draws[1:3].mean(), draws[3:].mean()])
     assert abs(collapsed[2] - 0.5) < 4 * np.sqrt(1 / (12 * 400))  # a mean of 400 is near 1/2

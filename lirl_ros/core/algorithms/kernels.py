@@ -4,7 +4,8 @@ SE-ARD is Levine's GPIRL kernel: k(x, x') = beta * exp(-1/2 sum_k lambda_k (x_k 
 the toolkit's "noise on positions": every entry of a cross-covariance K(X, Y), and every
 off-diagonal entry of K(X, X), is multiplied by exp(-1/2 * position_noise * sum_k lambda_k)
 (position_noise = 2 sigma^2 = 1e-2). Hyperparameters live in log space, theta = (log beta,
-log lambda_1..F), as in scikit-learn's kernels.
+log lambda_1..F), and each kernel declares them (``hyperparameters``: name, bounds, size), as
+scikit-learn's kernels do, so an optimiser's bounds come from the kernel it fits.
 
 The leveraged kernel of the LIRL paper multiplies any such kernel by cos(pi/2 |l - l'|) of the
 two inputs' leverages (proficiencies). It has no hyperparameters of its own.
@@ -21,9 +22,32 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["SquaredExponentialARD", "LeveragedKernel", "fold_matrix", "leverage_correlation"]
+__all__ = [
+    "Hyperparameter",
+    "LeveragedKernel",
+    "SquaredExponentialARD",
+    "fold_matrix",
+    "leverage_correlation",
+]
 
 POSITION_NOISE = 1e-2
+#: The toolkit's starting hyperparameters: beta = 5, every lambda = 1.
+INITIAL_BETA = 5.0
+INITIAL_LAMBDA = 1.0
+#: Bounds on log beta and on each log lambda: far outside anything a fit reaches, they only
+#: stop overflow.
+LOG_BETA_BOUNDS = (-12.0, 12.0)
+LOG_LAMBDA_BOUNDS = (-15.0, 8.0)
+
+
+@dataclass(frozen=True)
+class Hyperparameter:
+    """One (log-space) hyperparameter of a kernel: its name, its bounds and how many values it
+    has, in the order of the kernel's theta."""
+
+    name: str
+    bounds: tuple[float, float]
+    size: int = 1
 
 
 @dataclass
@@ -44,10 +68,27 @@ class SquaredExponentialARD:
         theta = np.asarray(theta, dtype=np.float64)
         return cls(float(np.exp(theta[0])), np.exp(theta[1:]), position_noise)
 
+    @classmethod
+    def initial(cls, width: int, position_noise: float = POSITION_NOISE) -> SquaredExponentialARD:
+        """The toolkit's starting kernel on `width` features."""
+        return cls(INITIAL_BETA, np.full(width, INITIAL_LAMBDA), position_noise)
+
     @property
     def theta(self) -> np.ndarray:
         """Log hyperparameters (log beta, log lambda_1..F)."""
         return np.concatenate([[np.log(self.beta)], np.log(self.lambdas)])
+
+    @property
+    def hyperparameters(self) -> tuple[Hyperparameter, ...]:
+        """What theta holds, in order: log beta, then one log lambda per feature."""
+        return (
+            Hyperparameter("log_beta", LOG_BETA_BOUNDS),
+            Hyperparameter("log_lambda", LOG_LAMBDA_BOUNDS, len(self.lambdas)),
+        )
+
+    def bounds(self) -> list[tuple[float, float]]:
+        """(low, high) of each entry of theta, from the declared hyperparameters."""
+        return [h.bounds for h in self.hyperparameters for _ in range(h.size)]
 
     def noise_factor(self) -> float:
         return float(np.exp(-0.5 * self.position_noise * self.lambdas.sum()))
@@ -151,6 +192,7 @@ def fold_matrix(columns: np.ndarray, n_columns: int) -> sp.csr_matrix:
     ones = np.ones(len(columns))
     return sp.csr_matrix((ones, (columns, np.arange(len(columns)))), shape=(n_columns, len(columns)))
 
+
 def leverage_correlation(leverage_x: np.ndarray, leverage_y: np.ndarray) -> np.ndarray:
     """cos(pi/2 |l - l'|): how the reward of a proficiency-l demonstrator relates to l'."""
     lx = np.asarray(leverage_x, dtype=np.float64).ravel()
@@ -167,6 +209,14 @@ class LeveragedKernel:
     @property
     def theta(self) -> np.ndarray:
         return self.base.theta
+
+    @property
+    def hyperparameters(self) -> tuple[Hyperparameter, ...]:
+        """The base kernel's: the leverage correlation has none of its own."""
+        return self.base.hyperparameters
+
+    def bounds(self) -> list[tuple[float, float]]:
+        return self.base.bounds()
 
     def __call__(
         self,

@@ -8,9 +8,19 @@ import math
 from collections.abc import Callable
 from typing import Any
 
-from lirl_ros.core.config import Spec
+from lirl_ros.core.config import Settings, Spec, declared, flat_settings
 
-__all__ = ["OptionSpec", "choice", "flag", "number", "option_specs", "whole"]
+__all__ = [
+    "OptionSpec",
+    "choice",
+    "flag",
+    "number",
+    "option_meanings",
+    "option_specs",
+    "settings_meanings",
+    "settings_specs",
+    "whole",
+]
 
 
 #: What one option accepts: the settings Spec (lirl_ros.core.config), one rule for both.
@@ -40,3 +50,19 @@ def choice(*choices: str) -> OptionSpec:
 def option_specs(function: Callable[..., Any]) -> dict[str, OptionSpec]:
     """The OptionSpec of each option a registered fit declared (see irl_algorithm)."""
     return dict(getattr(function, "option_specs", {}))
+
+
+def settings_specs(settings: type[Settings]) -> dict[str, OptionSpec]:
+    """The OptionSpec of each setting of a settings class, by flat name: the options of a fit
+    declared as typed groups (see irl_algorithm's `settings`)."""
+    return {name: declared(item).spec for name, item in flat_settings(settings)}
+
+
+def option_meanings(function: Callable[..., Any]) -> dict[str, str]:
+    """What each option of a registered fit means, where it declared it (a settings field)."""
+    return dict(getattr(function, "option_meanings", {}))
+
+
+def settings_meanings(settings: type[Settings]) -> dict[str, str]:
+    """The description of each setting of a settings class, by flat name."""
+    return {name: declared(item).description for name, item in flat_settings(settings)}

@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from lirl_ros.core.algorithms.options import option_specs
-from lirl_ros.core.algorithms.results import INPUT_NAMES, FitFunction, FitResult
+from lirl_ros.core.algorithms.options import option_meanings, option_specs
+from lirl_ros.core.algorithms.results import INPUT_NAMES, FitFunction, FitInputs, FitResult
 from lirl_ros.core.engine.demos import DemonstrationCounts
 from lirl_ros.core.engine.mdp import MDP
 
@@ -25,7 +25,9 @@ __all__ = [
     "ALGORITHMS",
     "check_options",
     "fit",
+    "fit_inputs",
     "get_algorithm",
+    "options_table",
     "parse_options",
     "validate_algorithm",
 ]
@@ -78,11 +80,7 @@ def validate_algorithm(name: str, options: dict[str, Any]) -> dict[str, Any]:
     both: the one place a name and its options are validated (ValueError naming an unknown
     algorithm or option, or a value of the wrong type or out of range, before any fit runs)."""
     function = get_algorithm(name)
-    parameters = {
-        p.name: p
-        for p in inspect.signature(function).parameters.values()
-        if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and p.name not in INPUT_NAMES
-    }
+    parameters = _option_parameters(function)
     unknown = sorted(set(options) - set(parameters))
     if unknown:
         raise ValueError(
@@ -99,8 +97,32 @@ def validate_algorithm(name: str, options: dict[str, Any]) -> dict[str, Any]:
         )
     check = getattr(function, "option_check", None)
     if check is not None:
-        check({**{k: p.default for k, p in parameters.items()}, **checked})
+        check(_with_defaults(function, checked))
     return checked
+
+
+def fit_inputs(name: str, options: dict[str, Any]) -> FitInputs:
+    """What a fit of `name` with these options needs of its demonstrations (unlabelled ones,
+    demonstrator ids), as its algorithm declares it; the options are validated first."""
+    checked = validate_algorithm(name, options)
+    function = get_algorithm(name)
+    declared = getattr(function, "fit_inputs", None)
+    return FitInputs() if declared is None else declared(_with_defaults(function, checked))
+
+
+def _option_parameters(function: FitFunction) -> dict[str, inspect.Parameter]:
+    """A fit's options by name: its signature without the inputs (seed, init, ...)."""
+    return {
+        p.name: p
+        for p in inspect.signature(function).parameters.values()
+        if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and p.name not in INPUT_NAMES
+    }
+
+
+def _with_defaults(function: FitFunction, checked: dict[str, Any]) -> dict[str, Any]:
+    """Every option of a fit: its defaults, then the checked values given."""
+    defaults = {key: p.default for key, p in _option_parameters(function).items()}
+    return {**defaults, **checked}
 
 
 def _like_default(name: str, key: str, value: Any, default: Any) -> Any:
@@ -145,3 +167,26 @@ def parse_options(pairs: str | Iterable[str], algorithm: str | None = None) -> d
     if algorithm is not None:
         options = validate_algorithm(algorithm, options)
     return options
+
+
+def options_table() -> str:
+    """The Markdown table of every algorithm's options (docs/algorithms.md, 'Options and their
+    values'): default as ``--option`` takes it, the values its spec accepts, and the meaning
+    where the option is a declared setting."""
+    rows = ["| algorithm | option | default | values | meaning |", "|---|---|---|---|---|"]
+    for name in ALGORITHMS:
+        function = get_algorithm(name)
+        specs = option_specs(function)
+        meanings = option_meanings(function)
+        for key, parameter in _option_parameters(function).items():
+            spec = specs.get(key)
+            values = "" if spec is None else spec.describe()
+            rows.append(f"| `{name}` | `{key}` | {_option_text(parameter.default)} | {values} | "
+                        f"{meanings.get(key, '')} |")
+    return "\n".join(rows) + "\n"
+
+
+def _option_text(value: Any) -> str:
+    """A value as ``--option KEY=VALUE`` writes it: the inverse of parse_options (JSON, or the
+    bare word for a string)."""
+    return value if isinstance(value, str) else json.dumps(value)

@@ -1,6 +1,7 @@
 """What every IRL algorithm takes and returns, and the preamble they share.
 
-An algorithm module writes ``fit(problem, *, option=default, ...)`` and decorates it with
+An algorithm module writes ``fit(problem, *, option=default, ...)`` (or ``fit(problem,
+options)`` with its options as a typed settings class, core.config) and decorates it with
 ``irl_algorithm(name)``, which gives it the registry's signature ``fit(mdp, features, counts, *,
 seed=0, init=None, **options) -> FitResult``: the inputs are gathered into one ``IRLProblem``
 once, here, instead of at the top of every fit. The registry (``algorithms``) only maps names
@@ -18,12 +19,19 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from lirl_ros.core.algorithms.options import OptionSpec, option_specs
+from lirl_ros.core.algorithms.options import (
+    OptionSpec,
+    option_specs,
+    settings_meanings,
+    settings_specs,
+)
+from lirl_ros.core.config import Settings, flat_settings
 from lirl_ros.core.engine.demos import DemonstrationCounts
 from lirl_ros.core.engine.mdp import MDP
 
 __all__ = [
     "FitFunction",
+    "FitInputs",
     "FitResult",
     "INPUT_NAMES",
     "IRLProblem",
@@ -73,6 +81,17 @@ class FitResult:
 
 
 FitFunction = Callable[..., FitResult]
+
+
+@dataclass(frozen=True)
+class FitInputs:
+    """What a fit needs of its demonstrations, declared by the algorithm for its options, so
+    that whoever reads demonstrations asks this instead of peeking at options."""
+
+    #: Demonstrations without a proficiency label (NaN) are used, not refused.
+    accepts_unlabelled: bool = False
+    #: Demonstrations keep their demonstrator id: the fit groups by it.
+    groups_by_demonstrator: bool = False
 
 
 def warm_linear_weights(init: FitResult | None, n_features: int) -> np.ndarray | None:
@@ -161,21 +180,30 @@ def irl_algorithm(
     without: tuple[str, ...] = (),
     options: dict[str, OptionSpec] | None = None,
     check: Callable[[dict[str, Any]], None] | None = None,
+    settings: type[Settings] | None = None,
+    inputs: Callable[[Any], FitInputs] | None = None,
 ) -> Callable[[Callable[..., FitResult]], FitFunction]:
     """Make ``fit(problem, **options)`` the registry's ``fit(mdp, features, counts, *, seed=0,
     init=None, **options)``, reporting under `name`.
 
-    A variant that takes the options of another fit (SAL of AL, SMMP of MMP, GPIRL of LIRL)
-    says so with `extends` (its own keyword options come first) and names the ones it does not
-    take in `without`; it receives the rest, with the other fit's defaults, as ``**options``.
-    The public signature lists them all, so help() and ``algorithms.check_options`` see
-    exactly what the fit accepts. `options` declares what values each option takes (an
-    OptionSpec; a variant inherits those of the fit it extends), kept as ``fit.option_specs``;
-    `check` (``fit.option_check``) is a ValueError for combinations no single spec sees, given
-    every option with the defaults filled in.
+    A variant that takes the options of another fit (SAL of AL, SMMP of MMP) says so with
+    `extends` (its own keyword options come first) and names the ones it does not take in
+    `without`; it receives the rest, with the other fit's defaults, as ``**options``. The
+    public signature lists them all, so help() and ``algorithms.check_options`` see exactly
+    what the fit accepts. `options` declares what values each option takes (an OptionSpec; a
+    variant inherits those of the fit it extends), kept as ``fit.option_specs``; `check`
+    (``fit.option_check``) is a ValueError for combinations no single spec sees, given every
+    option with the defaults filled in. `inputs` (``fit.fit_inputs``) says what the fit needs
+    of its demonstrations for those options (registry.fit_inputs).
+
+    With `settings` the fit is ``fit(problem, options)``: its options are the settings' fields
+    (flat names, defaults, specs), it is given them as one settings object, and the settings'
+    own checks are its option_check; `inputs` then takes that object.
     """
 
     def register(inner: Callable[..., FitResult]) -> FitFunction:
+        if settings is not None:
+            return _settings_fit(name, inner, settings, inputs)
         own = _options(inner)
         inherited = [] if extends is None else _options(extends)
         inherited = [p for p in inherited if p.name not in without]
@@ -195,8 +223,7 @@ def irl_algorithm(
             init: FitResult | None = None,
             **given: Any,
         ) -> FitResult:
-            features = np.asarray(features, dtype=np.float64)
-            problem = IRLProblem(name, mdp, features, counts, seed, init)
+            problem = _problem(name, mdp, features, counts, seed, init)
             return inner(problem, **{**defaults, **given})
 
         fit.__signature__ = inspect.Signature(  # type: ignore[attr-defined]
@@ -206,6 +233,56 @@ def irl_algorithm(
         fit.option_check = check if check is not None else getattr(  # type: ignore[attr-defined]
             extends, "option_check", None
         )
+        fit.fit_inputs = inputs  # type: ignore[attr-defined]
         return fit
 
     return register
+
+
+def _problem(
+    name: str,
+    mdp: MDP,
+    features: np.ndarray,
+    counts: DemonstrationCounts,
+    seed: int,
+    init: FitResult | None,
+) -> IRLProblem:
+    return IRLProblem(name, mdp, np.asarray(features, dtype=np.float64), counts, seed, init)
+
+
+def _settings_fit(
+    name: str,
+    inner: Callable[..., FitResult],
+    settings: type[Settings],
+    inputs: Callable[[Any], FitInputs] | None,
+) -> FitFunction:
+    """irl_algorithm with `settings`: flat options in, one settings object to the fit."""
+
+    @functools.wraps(inner)
+    def fit(
+        mdp: MDP,
+        features: np.ndarray,
+        counts: DemonstrationCounts,
+        *,
+        seed: int = 0,
+        init: FitResult | None = None,
+        **given: Any,
+    ) -> FitResult:
+        problem = _problem(name, mdp, features, counts, seed, init)
+        return inner(problem, settings.from_mapping(given))
+
+    options = [
+        inspect.Parameter(option, inspect.Parameter.KEYWORD_ONLY, default=item.default,
+                          annotation=item.type)  # fmt: skip
+        for option, item in flat_settings(settings)
+    ]
+    fit.__signature__ = inspect.Signature(  # type: ignore[attr-defined]
+        _INPUTS + options, return_annotation="FitResult"
+    )
+    fit.option_specs = settings_specs(settings)  # type: ignore[attr-defined]
+    fit.option_meanings = settings_meanings(settings)  # type: ignore[attr-defined]
+    fit.option_check = settings.from_mapping  # type: ignore[attr-defined]
+    fit.fit_inputs = (  # type: ignore[attr-defined]
+        None if inputs is None else lambda values: inputs(settings.from_mapping(values))
+    )
+    return fit

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from lirl_ros.core.algorithms.registry import check_options, fit
+from lirl_ros.core.algorithms.registry import check_options, fit, fit_inputs
 from lirl_ros.core.algorithms.results import FitResult
 from lirl_ros.core.engine.cancel import FitCancelled, cancellable
 from lirl_ros.core.engine.demos import (
@@ -165,7 +165,7 @@ class OnlineLearner:
         self._seen = SeenSequences()  # (demonstrator, sequence) pairs of this world
         self._demonstrators: set[str] = set()  # with estimate_proficiency: this world's groups
         #: LIRL learns each demonstrator's proficiency: groups by demonstrator id, NaN labels
-        self.estimating = bool(self.options.get("estimate_proficiency", False))
+        self.estimating = fit_inputs(self.algorithm, self.options).groups_by_demonstrator
         self.last_rejection = ""
         self.accepted_since_fit = 0
         self.history: list[RefitReport] = []
