@@ -93,7 +93,7 @@ def core_rate(n: int, size: int, seed: int) -> float:
     learner.set_world(world)
     started = time.perf_counter()
     for i in range(n):
-        learner.receive_demonstration(msgs[i % len(msgs)])
+        learner.receive("demonstration", msgs[i % len(msgs)])
     return n / (time.perf_counter() - started)
 
 
@@ -122,13 +122,13 @@ def node_rate(n: int, size: int, seed: int, domain_id: int, timeout: float) -> d
              "--seed", str(seed), "--domain-id", str(domain_id), "--timeout", str(timeout)],
             stdout=subprocess.PIPE, text=True)
         deadline = time.monotonic() + timeout
-        while learner.core.n_demonstrations == 0 and time.monotonic() < deadline:
+        while learner.core.state().n_demonstrations == 0 and time.monotonic() < deadline:
             time.sleep(0.001)
         first = time.perf_counter()
-        while learner.core.n_demonstrations < n and time.monotonic() < deadline:
+        while learner.core.state().n_demonstrations < n and time.monotonic() < deadline:
             time.sleep(0.001)
         seconds = time.perf_counter() - first
-        received = learner.core.n_demonstrations
+        received = learner.core.state().n_demonstrations
         out, _ = proc.communicate(timeout=30)
         executor.shutdown()
         spinner.join(5.0)

@@ -35,7 +35,7 @@ import numpy as np  # noqa: E402
 
 from lirl_ros.bags import DEMONSTRATION, OBJECT_WORLD, BagWriter, read_bag  # noqa: E402
 from lirl_ros.core import ObjectWorld, sample_demonstrations  # noqa: E402
-from lirl_ros.runs.replay_offline import OfflineOptions, replay_offline  # noqa: E402
+from lirl_ros.runs.replay_offline import OfflineOptions, offline_config, replay_offline  # noqa: E402
 
 
 def make_bag(path: Path, n: int, size: int = 32) -> None:
@@ -68,7 +68,8 @@ def bench_offline(n: int) -> None:
         count = sum(1 for m in read_bag(path) if m.msg is not None)
         read_s = time.perf_counter() - started
         started = time.perf_counter()
-        result = replay_offline(path, OfflineOptions(refit_every=0, final_refit=False))
+        options = OfflineOptions(learner=offline_config(refit_every_n=0), final_refit=False)
+        result = replay_offline(path, options)
         replay_s = time.perf_counter() - started
     assert result.accepted == n and count == n + 1
     print(f"offline, {n} demonstrations, 32x32 world, refits off:")

@@ -21,6 +21,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 from lirl_ros.core import sample_demonstrations  # noqa: E402
+from lirl_ros.core.online.config import learner_config  # noqa: E402
 from lirl_ros.core.online.learner import OnlineLearner  # noqa: E402
 from lirl_ros.core.online.requests import RequestPlanner, plan_requests  # noqa: E402
 from lirl_ros.core.worlds.world import start_distribution  # noqa: E402
@@ -30,7 +31,7 @@ from lirl_ros.runs.active import ActiveConfig, make_world  # noqa: E402
 def one_world(config: ActiveConfig, seed: int) -> list[tuple[float, float, float, bool]]:
     """(refit s, cold request s, warm request s, same cells) after every refit of one world."""
     world = make_world(config, seed)
-    learner = OnlineLearner(algorithm="lirl", seed=seed)
+    learner = OnlineLearner(learner_config(algorithm="lirl", seed=seed))
     learner.set_world(world)
     planner = RequestPlanner(world)
     rng = np.random.default_rng(seed)
@@ -40,8 +41,9 @@ def one_world(config: ActiveConfig, seed: int) -> list[tuple[float, float, float
         for demo in sample_demonstrations(world.mdp, world.true_reward, config.refit_every,
                                           config.length, 1.0, rng, start=start):
             learner.add(demo.states, demo.actions, 1.0)
-        report = learner.refit()
-        args = (learner.reward, learner.variance, config.refit_every, "visit")
+        report = learner.refit().report
+        state = learner.state()
+        args = (state.reward, state.variance, config.refit_every, "visit")
         seconds = {}
         for kind in (("cold", "warm") if block % 2 == 0 else ("warm", "cold")):
             began = time.perf_counter()

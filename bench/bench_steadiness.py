@@ -22,6 +22,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 from lirl_ros.core import ObjectWorld, sample_demonstrations  # noqa: E402
+from lirl_ros.core.online.config import learner_config  # noqa: E402
 from lirl_ros.core.online.learner import OnlineLearner  # noqa: E402
 
 
@@ -37,7 +38,7 @@ def stream(world: ObjectWorld, n: int, seed: int) -> list:
     return out[:n]
 
 
-#: The warm-start rules compared: name -> OnlineLearner keywords.
+#: The warm-start rules compared: name -> LearnerConfig settings.
 RULES = {
     "default": {},
     "cold_at_doubling": {"cold_refits_until": 0},
@@ -47,14 +48,15 @@ RULES = {
 
 
 def session(world: ObjectWorld, demos: list, every: int, rule: dict, early: bool) -> list[tuple]:
-    learner = OnlineLearner(algorithm="lirl", **rule)
+    learner = OnlineLearner(learner_config(algorithm="lirl", refit_every_n=every,
+                                           early_refits=early, **rule))
     learner.set_world(world)
     rows = []
     for demo in demos:
         learner.add(demo.states, demo.actions, demo.proficiency, world.world_id)
-        if learner.count_due(every, early):
-            report = learner.refit()
-            rows.append((learner.n_demonstrations, report.evd, report.seconds))
+        if learner.refit_wanted():
+            report = learner.refit().report
+            rows.append((report.n_demonstrations, report.evd, report.seconds))
     return rows
 
 

@@ -25,7 +25,11 @@ from lirl_ros.nodes.topics import (  # noqa: E402
     REQUESTS_TOPIC,
     absolute,
 )
-from lirl_ros.runs.replay_offline import OfflineOptions, replay_offline  # noqa: E402
+from lirl_ros.runs.replay_offline import (  # noqa: E402
+    OfflineOptions,
+    offline_config,
+    replay_offline,
+)
 from lirl_ros.runs.session import Session, SessionConfig  # noqa: E402
 
 
@@ -46,7 +50,7 @@ def test_requests_are_latched_and_answered_by_the_demonstrator(rclpy_context):
     demos = Collector(probe, DemonstrationMsg, DEMONSTRATIONS_TOPIC,
                       qos.DEMONSTRATIONS_SUBSCRIBER)
     with Spinner(ctx, sim, demonstrator, learner, probe, threads=2) as spinner:
-        assert wait_for(lambda: learner.core.world_id == sim.world_id != "", 10.0)
+        assert wait_for(lambda: learner.core.state().world_id == sim.world_id != "", 10.0)
         demonstrator.start()
         assert wait_for(lambda: len(demos) >= 40, 30.0), len(demos)
         assert wait_for(lambda: learner.requests, 10.0)
@@ -83,13 +87,13 @@ def test_requests_are_latched_and_answered_by_the_demonstrator(rclpy_context):
 
 def test_a_recorded_active_session_replays_offline_to_the_same_reward(tmp_path, ros_domain_id):
     bag = tmp_path / "bag"
-    config = SessionConfig(demos=40, size=8, seed=1, rate=20.0, options="scheme=single",
-                           refit_every_n=8, refit_period=0.0, domain_id=ros_domain_id,
-                           record=bag, active=True, requests_per_refit=4)
-    session = Session(config)
     # Every refit cold, so the final reward depends only on the demonstrations (not on when
     # the live refits happened): the offline final refit must give it bit for bit.
-    session.learner.core.warm_start = False
+    config = SessionConfig(demos=40, size=8, seed=1, rate=20.0, options="scheme=single",
+                           refit_every_n=8, refit_period=0.0, domain_id=ros_domain_id,
+                           record=bag, active=True, requests_per_refit=4,
+                           learner={"warm_start": False})
+    session = Session(config)
     result = session.run()
     assert not result.interrupted and result.n_demonstrations == 40
     requests = result.extra["requests"]
@@ -108,8 +112,8 @@ def test_a_recorded_active_session_replays_offline_to_the_same_reward(tmp_path, 
     for d in answers:  # the bag shows what was asked and what came
         assert int(np.asarray(d.states)[0]) in asked[str(d.request_id)]
 
-    replayed = replay_offline(bag, OfflineOptions(options={"scheme": "single"}, seed=config.seed,
-                                                  warm_start=False, refit_every=0))
+    replayed = replay_offline(bag, OfflineOptions(learner=offline_config(
+        options={"scheme": "single"}, seed=config.seed, warm_start=False, refit_every_n=0)))
     assert replayed.accepted == 40
     assert replayed.reward.tobytes() == result.reward.tobytes()
 

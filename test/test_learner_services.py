@@ -55,7 +55,7 @@ def test_refit_save_and_reset_from_a_client(rclpy_context, tmp_path, capsys):
         answer = call(probe, save, SaveReward.Request(path=str(tmp_path / "early")))
         assert not answer.success and "no reward yet" in answer.message
         publish_problem(probe, world, 12)
-        assert wait_for(lambda: learner.core.n_demonstrations == 12, 15.0)
+        assert wait_for(lambda: learner.core.state().n_demonstrations == 12, 15.0)
         answer = call(probe, refit, Trigger.Request())
         assert answer.success, answer.message
         assert "12 demonstrations" in answer.message and learner.last_report.ok
@@ -65,12 +65,12 @@ def test_refit_save_and_reset_from_a_client(rclpy_context, tmp_path, capsys):
         assert answer.success, answer.message
         assert {p.rsplit("/", 1)[-1] for p in answer.files} == {
             "reward.npy", "variance.npy", "world.npz", "model.npz", "summary.json"}
-        np.testing.assert_array_equal(np.load(out / "reward.npy"), learner.core.reward)
+        np.testing.assert_array_equal(np.load(out / "reward.npy"), learner.core.state().reward)
         answer = call(probe, save, SaveReward.Request(path=str(out)))  # never overwrites
         assert not answer.success and "not an empty directory" in answer.message
         answer = call(probe, reset, Trigger.Request())
         assert answer.success and "forgot 12" in answer.message
-        assert learner.core.n_demonstrations == 0 and learner.core.reward is None
+        assert learner.core.state().n_demonstrations == 0 and learner.core.state().reward is None
     capsys.readouterr()
     # what ~/save wrote is what `lirl evd` reads
     assert lirl(["evd", "--world", str(out / "world.npz"), "--reward",
@@ -86,9 +86,9 @@ def test_a_namespaced_learner_hears_only_its_namespace(rclpy_context):
     with Spinner(rclpy_context, here, probe, threads=2):
         publish_problem(probe, world, 5)  # into /robot2: not for /robot1's learner
         elsewhere = rclpy.create_node("probe1", context=rclpy_context, namespace="/robot1")
-        assert not wait_for(lambda: here.core.world is not None, 2.0)
+        assert not wait_for(lambda: here.core.state().world is not None, 2.0)
         publish_problem(elsewhere, world, 4)
-        assert wait_for(lambda: here.core.n_demonstrations == 4, 15.0)
+        assert wait_for(lambda: here.core.state().n_demonstrations == 4, 15.0)
         names = dict(here.get_topic_names_and_types())
         assert "/robot1/lirl/status" in names and "/robot1/demonstrations" in names
         services = {name for name, _ in here.get_service_names_and_types()}
@@ -100,20 +100,21 @@ def test_a_saved_fit_warm_starts_lirl_fit(tmp_path, capsys):
     """What ~/save writes (model.npz) continues in `lirl fit --init`, checked for fit."""
     from lirl_ros.core import DemonstrationCounts, fit
     from lirl_ros.core.io import files as lio
+    from lirl_ros.core.online.config import learner_config
     from lirl_ros.core.online.learner import OnlineLearner
     from lirl_ros.core.online.storage import load_fit, save_learner
 
     world = ObjectWorld.generate(8, 2, 1)
-    learner = OnlineLearner(options={"scheme": "single"})
+    learner = OnlineLearner(learner_config(options={"scheme": "single"}))
     learner.set_world(world)
     demos = sample_demonstrations(world.mdp, world.true_reward, 16, 8, 1.0, rng=3)
     for demo in demos:
         learner.add(demo.states, demo.actions, 1.0, world.world_id)
-    assert learner.refit().ok
+    assert learner.refit().report.ok
     files = save_learner(learner, tmp_path / "saved")
     assert tmp_path / "saved" / "model.npz" in files
     init = load_fit(tmp_path / "saved")
-    np.testing.assert_array_equal(init.model.predict(world.feature_matrix), learner.reward)
+    np.testing.assert_array_equal(init.model.predict(world.feature_matrix), learner.state().reward)
     counts = DemonstrationCounts.from_demonstrations(demos, world.n_states, 5, 0.9)
     warm = fit("lirl", world.mdp, world.feature_matrix, counts, init=init, scheme="single")
     assert warm.info["warm_start"]

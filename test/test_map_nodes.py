@@ -247,7 +247,7 @@ def test_two_namespaced_map_pipelines_learn_separately(rclpy_context):
             executor.add_node(n)
     try:
         assert spin_until(executor, lambda: all(
-            nodes[3].core.n_demonstrations + nodes[3].core.rejected_total >= 32
+            nodes[3].core.state().n_demonstrations + nodes[3].core.state().rejected_total >= 32
             for nodes in robots.values()), timeout=40.0)
         time.sleep(0.3)
         for _ in range(20):  # anything stray would arrive now
@@ -255,11 +255,11 @@ def test_two_namespaced_map_pipelines_learn_separately(rclpy_context):
         ids = {ns: nodes[0].world_id for ns, nodes in robots.items()}
         assert ids["/robot1"] != ids["/robot2"]
         for ns, (_, good, bad, learner) in robots.items():
-            core = learner.core
-            assert core.world_id == ids[ns] and good.world_id == bad.world_id == ids[ns]
-            assert core.true_reward_given and core.rejected_total == 0
-            assert core.n_demonstrations == 32, (ns, core.n_demonstrations)  # none from the other
-            assert dict(zip(*core.demonstrations_by_proficiency())) == {1.0: 24, -1.0: 8}
+            state = learner.core.state()
+            assert state.world_id == ids[ns] and good.world_id == bad.world_id == ids[ns]
+            assert state.true_reward_given and state.rejected_total == 0
+            assert state.n_demonstrations == 32, (ns, state.n_demonstrations)  # none from the other
+            assert dict(zip(state.proficiencies, state.counts)) == {1.0: 24, -1.0: 8}
             assert learner.resolve_topic_name(MAP_TOPIC) == f"{ns}/map"
         for ns, (map_sim, _, _, learner) in robots.items():
             ticket = learner.request_refit()

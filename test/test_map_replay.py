@@ -142,11 +142,12 @@ def test_foreign_map_bag_over_dds_into_a_map_learner(tmp_path, world, rclpy_cont
         report = player.play()
         assert report.published["/drives/good"] == 36
         deadline = time.monotonic() + 30
-        while learner.core.n_demonstrations + learner.core.rejected_total < 40:
-            assert time.monotonic() < deadline, (learner.core.n_demonstrations,
-                                                 learner.core.rejected)
+        while learner.core.state().n_demonstrations + learner.core.state().rejected_total < 40:
+            assert time.monotonic() < deadline, (learner.core.state().n_demonstrations,
+                                                 learner.core.state().rejected)
             time.sleep(0.05)
-        assert learner.core.world_id == world.world_id and learner.core.true_reward_given
+        state = learner.core.state()
+        assert state.world_id == world.world_id and state.true_reward_given
         ticket = learner.request_refit()
         assert learner.wait_for_refit(ticket, 120)
         last = learner.last_report

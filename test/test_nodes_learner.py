@@ -140,8 +140,9 @@ def test_learner_publishes_a_finite_reward_map_and_status_with_evd(rclpy_context
         assert status.fit_seconds > 0 and status.iterations > 0
         assert math.isfinite(status.objective) and status.algorithm == "lirl"
         # the published reward is the core's (float32 on the wire), and the status its EVD
-        np.testing.assert_allclose(data, learner.core.reward, rtol=1e-6, atol=1e-6)
-        assert evd(world.mdp, world.true_reward, learner.core.reward) == pytest.approx(status.evd)
+        np.testing.assert_allclose(data, learner.core.state().reward, rtol=1e-6, atol=1e-6)
+        learned = learner.core.state().reward
+        assert evd(world.mdp, world.true_reward, learned) == pytest.approx(status.evd)
         # a late subscriber still gets the latest reward (latched)
         late = Collector(probe, RewardGrid, REWARD_TOPIC, qos.LATCHED)
         assert late.wait(5.0) is not None
@@ -184,7 +185,7 @@ def test_every_malformed_demonstration_is_rejected_counted_and_the_learner_still
         status = statuses.wait(10.0, lambda s: s.rejected_total == total)
         assert status is not None, statuses.last
         assert status.demonstrations_total == 0
-        reasons = learner.core.rejected
+        reasons = learner.core.state().rejected
         assert reasons["world mismatch"] == 3
         assert reasons["bad proficiency"] == 3 and reasons["length mismatch"] == 1
         assert reasons["bad indices"] == 4  # two states, an action, the empty demonstration
@@ -234,15 +235,15 @@ def test_failed_fits_keep_the_last_good_reward_and_demos_count_during_a_fit(
     with Spinner(rclpy_context, learner, probe, threads=2):
         inputs.publish_world()
         inputs.publish_sampled(4, 1.0, seed=0)
-        assert wait_for(lambda: learner.core.n_demonstrations == 4, 10.0)
+        assert wait_for(lambda: learner.core.state().n_demonstrations == 4, 10.0)
         refit()  # ok
         assert rewards.wait(5.0) is not None
         inputs.publish_sampled(1, 1.0, seed=1)
-        assert wait_for(lambda: learner.core.n_demonstrations == 5, 10.0)
+        assert wait_for(lambda: learner.core.state().n_demonstrations == 5, 10.0)
         refit()  # non-finite: dropped
         assert statuses.wait(5.0, lambda s: "non-finite" in s.message) is not None
         inputs.publish_sampled(1, 1.0, seed=2)
-        assert wait_for(lambda: learner.core.n_demonstrations == 6, 10.0)
+        assert wait_for(lambda: learner.core.state().n_demonstrations == 6, 10.0)
         refit()  # raises: kept the last reward
         status = statuses.wait(5.0, lambda s: "scripted failure" in s.message)
         assert status is not None and status.refits == 1
@@ -250,22 +251,22 @@ def test_failed_fits_keep_the_last_good_reward_and_demos_count_during_a_fit(
         assert len(rewards) == 1  # only the good one ever went out
         assert rewards.messages[0].n_demonstrations == 4
         assert np.all(np.isfinite(np.array(rewards.messages[0].data)))
-        assert np.all(np.isfinite(learner.core.reward))
+        assert np.all(np.isfinite(learner.core.state().reward))
 
         # A slow fit runs in the worker; demonstrations are counted meanwhile.
         inputs.publish_sampled(1, 1.0, seed=3)
-        assert wait_for(lambda: learner.core.n_demonstrations == 7, 10.0)
+        assert wait_for(lambda: learner.core.state().n_demonstrations == 7, 10.0)
         ticket = learner.request_refit()
         assert wait_for(lambda: learner.fitting, 5.0)
         inputs.publish_sampled(10, 1.0, seed=4)
-        assert wait_for(lambda: learner.core.n_demonstrations == 17, 5.0)
+        assert wait_for(lambda: learner.core.state().n_demonstrations == 17, 5.0)
         assert learner.fitting, "the fit should still be running"
         assert learner.wait_for_refit(ticket, 10.0)
         assert rewards.wait(5.0, lambda r: r.n_demonstrations == 7) is not None
 
         # Shutdown while a fit runs: the worker thread stops and nothing is left behind.
         inputs.publish_sampled(1, 1.0, seed=5)
-        assert wait_for(lambda: learner.core.n_demonstrations == 18, 5.0)
+        assert wait_for(lambda: learner.core.state().n_demonstrations == 18, 5.0)
         learner.request_refit()
         assert wait_for(lambda: learner.fitting, 5.0)
         assert len(CALLS) == 5

@@ -113,8 +113,8 @@ def test_ten_thousand_demonstrations_are_all_counted_and_memory_stays_flat(rclpy
     proc = start_publisher(TOTAL, 8, 0, 130.0)  # outlasts the three 40 s waits below
 
     def received(n: int, timeout: float) -> None:
-        assert wait_for(lambda: learner.core.n_demonstrations >= n, timeout, 0.005), (
-            learner.core.n_demonstrations)
+        assert wait_for(lambda: learner.core.state().n_demonstrations >= n, timeout, 0.005), (
+            learner.core.state().n_demonstrations)
 
     try:
         with Spinner(rclpy_context, learner):
@@ -136,10 +136,10 @@ def test_ten_thousand_demonstrations_are_all_counted_and_memory_stays_flat(rclpy
             proc.kill()
             proc.communicate()
     assert proc.returncode == 0, (out, err)
-    assert learner.core.n_demonstrations == TOTAL  # none lost, none twice
-    assert learner.core.rejected_total == 0
-    groups = dict(zip(*learner.core.demonstrations_by_proficiency()))
-    assert groups == {1.0: TOTAL}
+    state = learner.core.state()
+    assert state.n_demonstrations == TOTAL  # none lost, none twice
+    assert state.rejected_total == 0
+    assert dict(zip(state.proficiencies, state.counts)) == {1.0: TOTAL}
     print(f"ingest {(TOTAL - WARMUP) / ingest:.0f} demos/s; {block_growth} more Python blocks "
           f"after {TOTAL - WARMUP} demonstrations, {traced / 1024:.1f} KiB retained of the "
           f"last {TOTAL - TRACED_FROM}; publisher: {out.strip()}")

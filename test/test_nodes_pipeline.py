@@ -50,11 +50,11 @@ def test_pipeline_evd_falls_as_demonstrations_arrive(rclpy_context):
     probe = rclpy.create_node("probe", context=ctx)
     statuses = Collector(probe, LearnerStatus, STATUS_TOPIC, qos.STATUS)
     with Spinner(ctx, *nodes, probe, threads=2):
-        assert wait_for(lambda: learner.core.world_id == nodes[0].world_id != "", 10.0)
+        assert wait_for(lambda: learner.core.state().world_id == nodes[0].world_id != "", 10.0)
         for demonstrator in demonstrators:
             demonstrator.start()
-        assert wait_for(lambda: learner.core.n_demonstrations == EXPERT + INVERTED, 30.0), (
-            learner.core.n_demonstrations, learner.core.rejected)
+        assert wait_for(lambda: learner.core.state().n_demonstrations == EXPERT + INVERTED, 30.0), (
+            learner.core.state().n_demonstrations, learner.core.state().rejected)
         assert learner.wait_for_refit(learner.request_refit(), 30.0)
         final = statuses.wait(
             5.0, lambda s: s.refits == learner.refits and s.demonstrations_total == 48)

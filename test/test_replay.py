@@ -37,11 +37,12 @@ from lirl_ros.bags.layout import LOCK_NAME
 from lirl_ros.bags.typestore import definition_and_hash
 from lirl_ros.cli import main as lirl
 from lirl_ros.core import ObjectWorld, sample_demonstrations
+from lirl_ros.core.online.config import learner_config
 from lirl_ros.core.online.learner import OnlineLearner
 from lirl_ros.nodes import convert, qos, topics
 from lirl_ros.nodes.learner import Learner
 from lirl_ros.nodes.replay import BagPlayer
-from lirl_ros.runs.replay_offline import OfflineOptions, replay_offline
+from lirl_ros.runs.replay_offline import OfflineOptions, offline_config, replay_offline
 
 #: The package topics as they resolve in the root namespace (what bags hold).
 DEMONSTRATIONS_TOPIC = topics.absolute(topics.DEMONSTRATIONS_TOPIC)
@@ -109,13 +110,13 @@ class Problem:
 
     def direct(self, options: dict | None = None) -> OnlineLearner:
         """A fresh OnlineLearner fed this problem's demonstrations in order, refitted once."""
-        learner = OnlineLearner(options=options or {})
+        learner = OnlineLearner(learner_config(options=options or {}))
         learner.set_world(self.world)
-        assert learner.receive_true_reward(self.truth_msg) is None
+        assert learner.receive("true_reward", self.truth_msg).problem == ""
         for demo in self.demos:
             assert learner.add(demo.states.astype(np.int32), demo.actions.astype(np.int32),
                                demo.proficiency, self.world_id) is None
-        assert learner.refit().ok
+        assert learner.refit().report.ok
         return learner
 
 
@@ -123,8 +124,8 @@ FAST = {"scheme": "single"}  # the tests' fits: one tight run instead of random 
 
 
 def offline(path: Path, refit_every: int = 0, **options: object) -> object:
-    return replay_offline(path, OfflineOptions(options=dict(FAST, **options),
-                                               refit_every=refit_every))
+    return replay_offline(path, OfflineOptions(learner=offline_config(
+        options=dict(FAST, **options), refit_every_n=refit_every)))
 
 
 def run_cli(args: list[str], capsys: pytest.CaptureFixture) -> tuple[int, str, str]:
@@ -161,8 +162,8 @@ def test_offline_replay_equals_a_direct_fit_and_holds_early_demonstrations(tmp_p
     result = offline(path)
     direct = problem.direct(FAST)
     assert result.accepted == len(problem.demos) and result.rejected_total == 0
-    assert result.reward.tobytes() == direct.reward.tobytes()
-    assert len(result.rows) == 1 and result.rows[0].evd == direct.history[-1].evd
+    assert result.reward.tobytes() == direct.state().reward.tobytes()
+    assert len(result.rows) == 1 and result.rows[0].evd == direct.state().history[-1].evd
 
     # A bag whose demonstrations precede the world: held back until the world arrives.
     from rclpy.serialization import serialize_message
@@ -201,14 +202,14 @@ def test_bag_written_by_rosbags_writer_replays_the_same(tmp_path, rclpy_context)
     writer.close()
 
     result = offline(path)
-    direct = OnlineLearner(options=FAST)
+    direct = OnlineLearner(learner_config(options=FAST))
     direct.set_world(problem.world)
     for d in problem.demos:
         direct.add(d.states.astype(np.int32), d.actions.astype(np.int32), d.proficiency,
                    problem.world_id)
     direct.refit()
     assert result.accepted == len(problem.demos)
-    assert result.reward.tobytes() == direct.reward.tobytes()
+    assert result.reward.tobytes() == direct.state().reward.tobytes()
 
     # Over DDS into a learner node, with the topics remapped to the learner's names.
     learner = Learner(context=rclpy_context, parameter_overrides=[
@@ -218,9 +219,9 @@ def test_bag_written_by_rosbags_writer_replays_the_same(tmp_path, rclpy_context)
                               "/expert/demos": DEMONSTRATIONS_TOPIC})
     with spinning(rclpy_context, learner):
         report = player.play()
-        assert wait_until(lambda: learner.core.n_demonstrations == len(problem.demos), 20)
+        assert wait_until(lambda: learner.core.state().n_demonstrations == len(problem.demos), 20)
     assert report.published == {WORLD_TOPIC: 1, DEMONSTRATIONS_TOPIC: len(problem.demos)}
-    assert learner.core.rejected_total == 0 and not report.unmatched
+    assert learner.core.state().rejected_total == 0 and not report.unmatched
     learner.destroy_node()
 
 

@@ -23,6 +23,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from lirl_ros.bags import BagReader
+from lirl_ros.core.online.config import learner_config
 from lirl_ros.core.online.learner import OnlineLearner
 from lirl_ros.nodes import qos
 from lirl_ros.nodes.recorder import Recorder
@@ -35,7 +36,7 @@ from lirl_ros.nodes.topics import (
     WORLD_TOPIC,
     absolute,
 )
-from lirl_ros.runs.replay_offline import OfflineOptions, replay_offline
+from lirl_ros.runs.replay_offline import OfflineOptions, offline_config, replay_offline
 from lirl_ros.runs.session import Session, SessionConfig
 
 
@@ -106,23 +107,23 @@ def test_record_live_session_then_replay_offline_gives_the_same(tmp_path, ros_do
     assert len(recorded) == 40
 
     # Offline replay: the same counts and, with the same (single, final) refit, the same reward.
-    replayed = replay_offline(bag, OfflineOptions(
-        options={"scheme": "single"}, seed=config.seed, refit_every=0))
-    core = replayed.learner
-    assert replayed.world_id == live.world_id and replayed.accepted == 40
-    np.testing.assert_array_equal(core.counts.proficiencies, live.counts.proficiencies)
+    replayed = replay_offline(bag, OfflineOptions(learner=offline_config(
+        options={"scheme": "single"}, seed=config.seed, refit_every_n=0)))
+    counts, live_counts = replayed.learner.demonstrations(), live.demonstrations()
+    assert replayed.world_id == live.state().world_id and replayed.accepted == 40
+    np.testing.assert_array_equal(counts.proficiencies, live_counts.proficiencies)
     for name in ("state_action", "discounted_visits", "start_counts", "n_demonstrations"):
-        assert getattr(core.counts, name).tobytes() == getattr(live.counts, name).tobytes(), name
+        assert getattr(counts, name).tobytes() == getattr(live_counts, name).tobytes(), name
     assert replayed.reward.tobytes() == result.reward.tobytes()
     assert len(replayed.rows) == 1 and replayed.rows[0].evd == result.reports[0].evd
 
     # And a fresh OnlineLearner fed the live demonstrations in their arrival order agrees.
-    fresh = OnlineLearner(options={"scheme": "single"}, seed=config.seed)
-    assert fresh.receive_world(world_msg).new
+    fresh = OnlineLearner(learner_config(options={"scheme": "single"}, seed=config.seed))
+    assert fresh.receive("world", world_msg).new
     for msg in spy.demos:
-        assert fresh.receive_demonstration(msg) is None
-    assert fresh.refit().ok
-    assert fresh.reward.tobytes() == result.reward.tobytes()
+        assert fresh.receive("demonstration", msg).rejection is None
+    assert fresh.refit().report.ok
+    assert fresh.state().reward.tobytes() == result.reward.tobytes()
 
 
 def test_session_command_records_by_default_and_replays(ros_domain_id, tmp_path, capsys):

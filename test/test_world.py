@@ -13,16 +13,22 @@ from lirl_ros.core import GridWorld
 def test_replay_loop_and_reward_plot_take_any_world(tmp_path):
     pytest.importorskip("matplotlib")
     from lirl_ros.runs import plots
-    from lirl_ros.runs.replay_offline import OfflineOptions, OfflineResult, ReplayLoop
+    from lirl_ros.runs.replay_offline import (
+        OfflineOptions,
+        OfflineResult,
+        ReplayLoop,
+        offline_config,
+    )
 
     world = corridor()
     result = OfflineResult(tmp_path / "none")
     rows = []
-    loop = ReplayLoop(OfflineOptions(options={"scheme": "single"}, refit_every=8), result,
-                      rows.append)
+    options = OfflineOptions(learner=offline_config(options={"scheme": "single"},
+                                                    refit_every_n=8))
+    loop = ReplayLoop(options, result, rows.append)
     assert loop.learner.set_world(world)
     for msg in demonstration_messages(world, 16, 1.0, seed=5):
-        loop.demonstration(msg)
+        loop.receive("demonstration", msg)
     loop.finish_world()
     assert [r.demonstrations for r in rows] == [1, 2, 4, 8, 16] and all(r.ok for r in rows)
     assert result.world_id == "corridor-12" and result.reward.shape == (12,)

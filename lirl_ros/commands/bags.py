@@ -40,8 +40,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     repair.add_argument("--force", action="store_true", help="rewrite even a finished bag")
     repair.set_defaults(handler=cmd_repair)
 
-    from lirl_ros.core.algorithms.registry import ALGORITHMS
-
     replay = subparsers.add_parser(
         "replay",
         help="publish a bag over DDS, or feed it straight into the learner (--offline)",
@@ -53,46 +51,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "and reward.npy into --out."
         ),
     )
-    from lirl_ros.nodes.replay_options import add_replay_arguments  # no rclpy at parse time
+    from lirl_ros.nodes.replay_options import (  # no rclpy at parse time
+        add_offline_arguments,
+        add_replay_arguments,
+    )
 
     add_replay_arguments(replay)
-    offline = replay.add_argument_group("offline replay (--offline)")
-    offline.add_argument("--offline", action="store_true",
-                         help="no DDS: straight into the learner core, deterministic")
-    offline.add_argument("--algorithm", choices=list(ALGORITHMS), default="lirl")
-    offline.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
-                         help="algorithm option, e.g. scheme=single (repeatable)")
-    offline.add_argument("--seed", type=int, default=0, help="seed of the fits (default 0)")
-    offline.add_argument("--refit-every", type=int, default=16, metavar="N",
-                         help="refit after N accepted demonstrations (default 16; 0 = only at "
-                         "the end)")
-    offline.add_argument("--no-early-refits", action="store_true",
-                         help="no refits at 1, 2, 4, ... demonstrations up to --refit-every "
-                         "(the learner node's early_refits:=false)")
-    offline.add_argument("--no-refit", action="store_true",
-                         help="no fits at all: validate and count only (ingestion speed)")
-    offline.add_argument("--no-warm-start", action="store_true",
-                         help="fit every refit from scratch")
-    offline.add_argument("--out", type=Path, default=None,
-                         help="where evd.csv, evd.png and reward.npy go "
-                         "(default out/replay-<bag name>)")
-    offline.add_argument("--no-plot", action="store_true", help="skip the figures")
-    maps = replay.add_argument_group("offline replay of map worlds (--offline --world map)")
-    maps.add_argument("--world", choices=["objectworld", "map"], default="objectworld",
-                      help="where the world comes from: ObjectWorld messages (default) or a "
-                      "map (nav_msgs/OccupancyGrid) with feature layers")
-    maps.add_argument("--map-topic", default="/map", help="the map's topic (default /map)")
-    maps.add_argument("--feature-topics", nargs="*", default=[], metavar="TOPIC",
-                      help="OccupancyGrid layers of the map's geometry (value / 100)")
-    maps.add_argument("--path-topic", action="append", default=[], metavar="TOPIC=PROFICIENCY",
-                      help="a nav_msgs/Path topic of drives and their proficiency, e.g. "
-                      "/good_drives=1.0 (repeatable); PathDemonstration topics are used anyway")
-    maps.add_argument("--determinism", type=float, default=0.7)
-    maps.add_argument("--discount", type=float, default=0.9)
-    maps.add_argument("--occupied-threshold", type=int, default=65)
-    maps.add_argument("--unknown-is-free", action="store_true")
-    maps.add_argument("--min-path-steps", type=int, default=2,
-                      help="shorter pieces of a cut drive are dropped (default 2)")
+    add_offline_arguments(replay)
     replay.set_defaults(handler=cmd_replay)
 
 
@@ -173,33 +138,39 @@ def _path_topics(pairs: list[str]) -> dict[str, float]:
     return topics
 
 
+def _offline_options(args: argparse.Namespace) -> Any:
+    """The OfflineOptions the --offline arguments ask for (CommandError for a bad value)."""
+    from lirl_ros.core.config import settings_from_args
+    from lirl_ros.core.online.config import LearnerConfig, options_text
+    from lirl_ros.nodes.replay_options import OFFLINE_DEFAULTS
+    from lirl_ros.runs.replay_offline import OfflineOptions
+
+    if args.clock or args.keep_alive:
+        raise CommandError("--clock and --keep-alive apply to DDS replay, not --offline")
+    algorithm = getattr(args, "algorithm", "lirl")
+    base = {**OFFLINE_DEFAULTS, "options": options_text(fit_options(args.option, algorithm))}
+    try:
+        learner = settings_from_args(args, LearnerConfig, base)
+    except ValueError as error:
+        raise CommandError(str(error)) from error
+    if not learner.is_map and (learner.map.feature_topics or args.path_topic):
+        raise CommandError("--feature-topics and --path-topic need --world map")
+    if args.no_refit:
+        learner = learner.replace(refit_every_n=0)
+    return OfflineOptions(learner=learner, final_refit=not args.no_refit, topics=args.topics,
+                          map_topic=args.map_topic, path_topics=_path_topics(args.path_topic))
+
+
 def _replay_offline(args: argparse.Namespace) -> int:
     from lirl_ros.bags import BagError
-    from lirl_ros.core.worlds.mapinput import MapSpec
     from lirl_ros.runs.replay_offline import (
         EvdRow,
-        OfflineOptions,
         OfflineReplayError,
         replay_offline,
         write_outputs,
     )
 
-    if args.clock or args.keep_alive:
-        raise CommandError("--clock and --keep-alive apply to DDS replay, not --offline")
-    if args.world != "map" and (args.feature_topics or args.path_topic):
-        raise CommandError("--feature-topics and --path-topic need --world map")
-    if not 0.0 <= args.determinism <= 1.0 or not 0.0 <= args.discount < 1.0:
-        raise CommandError("--determinism must lie in [0, 1] and --discount in [0, 1)")
-    options = OfflineOptions(
-        algorithm=args.algorithm, options=fit_options(args.option, args.algorithm), seed=args.seed,
-        warm_start=not args.no_warm_start, topics=args.topics,
-        refit_every=0 if args.no_refit else args.refit_every, final_refit=not args.no_refit,
-        early_refits=not args.no_early_refits,
-        world=args.world, map_topic=args.map_topic,
-        feature_topics=tuple(args.feature_topics), path_topics=_path_topics(args.path_topic),
-        map_spec=MapSpec((), args.determinism, args.discount, args.occupied_threshold,
-                         args.unknown_is_free, max(1, args.min_path_steps)),
-    )
+    options = _offline_options(args)
     bag_name = Path(args.bag).resolve().name
     if bag_name.endswith(".mcap"):
         bag_name = Path(args.bag).resolve().parent.name
@@ -225,7 +196,8 @@ def _replay_offline(args: argparse.Namespace) -> int:
     if result.note:
         print(result.note, file=sys.stderr)
     try:
-        written = write_outputs(result, out, args.algorithm, bag_name, plots=not args.no_plot)
+        written = write_outputs(result, out, options.learner.algorithm, bag_name,
+                                plots=not args.no_plot)
     except OSError as error:
         raise write_error(out, error) from error
     print(result.summary())

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from lirl_ros.commands import CommandError, check_output_dir, fit_options, write_error
+from lirl_ros.core.config import add_setting_flags, flat_settings
 from lirl_ros.runs.outputs import format_number
 
 DEFAULT_DEMOS = 80
@@ -27,6 +28,11 @@ OBJECTWORLD_DEFAULTS = {"size": 16, "demos": DEFAULT_DEMOS, "length": 8, "rate":
 FOXGLOVE_PORT = 8765
 MAP_DEFAULTS = {"size": 32, "demos": 60, "length": 40, "rate": 6.0, "refit_every": 10,
                 "refit_period": 0.0}
+#: The learner settings this command gives flags of its own (their defaults follow --world,
+#: --seed is the world's too, --world is the simulator's kind); every other one is a flag
+#: built from LearnerConfig.
+OWN_LEARNER_FLAGS = ("algorithm", "options", "seed", "world_source", "refit_every_n",
+                     "refit_period")
 
 
 def _default_domain() -> int:
@@ -115,6 +121,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    "drawn on reward.png")
     p.add_argument("--requests-per-refit", type=int, default=4, metavar="K",
                    help="start cells per request with --active (default 4)")
+    from lirl_ros.core.online.config import LearnerConfig
+
+    learner = p.add_argument_group("the learner's settings (as the learner node's parameters)")
+    add_setting_flags(learner, LearnerConfig, skip=OWN_LEARNER_FLAGS)
     record = p.add_mutually_exclusive_group()
     record.add_argument("--record", type=Path, default=None, metavar="DIR",
                         help="record the session into this bag directory (default: on, into "
@@ -137,6 +147,7 @@ def _record_dir(args: argparse.Namespace) -> Path | None:
 
 def _config(args: argparse.Namespace) -> Any:
     """The SessionConfig the arguments ask for (args.out set already)."""
+    from lirl_ros.core.online.config import LearnerConfig
     from lirl_ros.runs.session import SessionConfig
 
     if any(" " in pair or "," in pair for pair in args.option):
@@ -161,6 +172,8 @@ def _config(args: argparse.Namespace) -> Any:
         estimate_proficiency=args.estimate_proficiency, mislabelled=args.mislabelled,
         foxglove_port=args.foxglove, active=args.active,
         requests_per_refit=args.requests_per_refit,
+        learner={name: getattr(args, name) for name, _ in flat_settings(LearnerConfig)
+                 if name not in OWN_LEARNER_FLAGS and hasattr(args, name)},
     )
     if args.requests_per_refit < 1:
         raise CommandError("--requests-per-refit must be at least 1")

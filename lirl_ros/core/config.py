@@ -3,8 +3,9 @@
 One declaration serves every surface that shows a setting, so a setting exists once: the
 dataclass checks its values once (``__post_init__``), the learner node declares its parameters
 from the fields (nodes.params.declare_settings), the command line builds its flags from them
-(commands.common.add_setting_flags), and the docs tables are generated from them
-(``settings_table``). An algorithm option is the same thing: ``Spec`` is what a value may be.
+(``add_setting_flags``, read back with ``settings_from_args``), and the docs tables are
+generated from them (``settings_table``). An algorithm option is the same thing: ``Spec`` is
+what a value may be.
 
     @dataclass(frozen=True)
     class RefitPolicy(Settings):
@@ -14,6 +15,7 @@ from the fields (nodes.params.declare_settings), the command line builds its fla
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import math
 import numbers
@@ -26,10 +28,13 @@ __all__ = [
     "Setting",
     "Settings",
     "Spec",
+    "add_setting_flags",
     "declared",
+    "flag_of",
     "flat_settings",
     "group",
     "setting",
+    "settings_from_args",
     "settings_table",
 ]
 
@@ -53,6 +58,7 @@ class Spec:
     choices: tuple[str, ...] = ()
     none: bool = False  # None (JSON null) accepted, meaning "no limit"
     nonempty: bool = False  # a string (or list) that may not be empty
+    nan: bool = False  # NaN accepted besides the range (a real meaning "any" or "unset")
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -74,8 +80,8 @@ class Spec:
             noun = {"int": "whole number", "float": "number", "floats": "each number"}[self.kind]
             text = f"{low}{noun}{high}"
             if self.kind == "floats":
-                text = f"a list of numbers ({text})"
-        return text + (" or null" if self.none else "")
+                text = f"a list of numbers ({text})" if text != noun else "a list of numbers"
+        return text + (" or null" if self.none else "") + (" or NaN" if self.nan else "")
 
     def check(self, owner: str, name: str, value: Any) -> Any:
         """The value as the setting keeps it (an int as a float where a real is asked, a list as
@@ -109,6 +115,8 @@ class Spec:
             return _REFUSED
         if self.kind == "int":
             return int(value) if isinstance(value, numbers.Integral) and self._in_range(value) else _REFUSED
+        if self.nan and math.isnan(value):
+            return float(value)
         return float(value) if math.isfinite(value) and self._in_range(value) else _REFUSED
 
     def _in_range(self, value: float) -> bool:
@@ -164,13 +172,15 @@ def setting(
     choices: tuple[str, ...] = (),
     none: bool = False,
     nonempty: bool = False,
+    nan: bool = False,
     kind: str | None = None,
     live: bool = False,
     flag: str | None = None,
 ) -> Any:
     """A dataclass field with its default and its Setting (the kind follows the default:
     give `kind` for an empty list or a None default)."""
-    spec = Spec(kind or _kind(default, choices), low, high, open_low, choices, none, nonempty)
+    spec = Spec(kind or _kind(default, choices), low, high, open_low, choices, none, nonempty,
+                nan)
     return dataclasses.field(default=default,
                              metadata={_KEY: Setting(spec, description, live, flag)})
 
@@ -287,3 +297,65 @@ def _shown(default: Any) -> str:
     if isinstance(default, tuple):
         return str(list(default))
     return str(default)
+
+
+#: What a flag's value is called in --help, by kind (a choice lists its words instead).
+_METAVARS = {"int": "N", "float": "X", "str": "TEXT", "strings": "ITEM", "floats": "X"}
+
+
+def flag_of(name: str, item: dataclasses.Field) -> str:
+    """The command-line flag of a setting: its Setting.flag, else --the-name-with-dashes."""
+    return declared(item).flag or "--" + name.replace("_", "-")
+
+
+def add_setting_flags(
+    parser: argparse.ArgumentParser | argparse._ArgumentGroup,
+    cls: type[Settings],
+    *,
+    skip: tuple[str, ...] = (),
+    defaults: Mapping[str, Any] | None = None,
+    choices: Mapping[str, tuple[str, ...]] | None = None,
+) -> list[str]:
+    """A flag per setting of `cls` (flat names as dest; `skip` those a command writes itself),
+    its description and accepted values as help, the default shown being `defaults`' or the
+    field's. A flag not given leaves no attribute (settings_from_args fills the default); a
+    true-or-false one comes as --name and --no-name. Returns the names added."""
+    added = []
+    for name, item in flat_settings(cls):
+        if name in skip:
+            continue
+        what, default = declared(item), (defaults or {}).get(name, item.default)
+        help_text = f"{what.description} ({what.spec.describe()}; default {_shown(default)})"
+        options: dict[str, Any] = {"dest": name, "default": argparse.SUPPRESS,
+                                   "help": help_text.replace("%", "%%")}  # argparse formats it
+        kind = what.spec.kind
+        if kind != "bool":
+            options["metavar"] = _METAVARS.get(kind)
+        if kind == "bool":
+            options["action"] = argparse.BooleanOptionalAction
+        elif kind in ("strings", "floats"):
+            options.update(nargs="*", type=str if kind == "strings" else float)
+        else:
+            options["type"] = {"int": int, "float": float}.get(kind, str)
+            listed = (choices or {}).get(name) or what.spec.choices
+            if listed:
+                options["choices"] = list(listed)
+        parser.add_argument(flag_of(name, item), **options)
+        added.append(name)
+    return added
+
+
+def settings_from_args(
+    args: argparse.Namespace, cls: type[Settings], base: Mapping[str, Any] | None = None,
+) -> Settings:
+    """The settings the given flags ask for, over `base` (flat names) and the defaults; a
+    refused value is a ValueError naming its flag."""
+    items = dict(flat_settings(cls))
+    given = {name: getattr(args, name) for name in items if hasattr(args, name)}
+    try:
+        return cls.from_mapping({**(base or {}), **given})
+    except ValueError as error:
+        name = str(error).split(" ", 1)[0]
+        if name in given:
+            raise ValueError(f"{flag_of(name, items[name])}: {error}") from error
+        raise

@@ -4,17 +4,28 @@
 
 A range becomes the descriptor's integer_range or floating_point_range (by the default's
 type), so rclpy itself refuses out-of-range values, at start-up and at runtime, with a reason.
+A whole settings class (lirl_ros.core.config) is declared at once: ``declare_settings(node,
+LearnerConfig)`` declares every field and returns the checked settings, and
+``updated_settings`` checks a runtime change with the same rules.
 """
 
 from __future__ import annotations
 
-from typing import Any
+import math
+from collections.abc import Iterable
+from typing import Any, TypeVar
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from lirl_ros.core.config import Setting, Settings, Spec, declared, flat_settings
 
 __all__ = ["INT32_MAX", "MAX_LENGTH", "MAX_RATE", "MIN_RATE", "declare",
-           "declare_demonstrator", "descriptor", "value"]
+           "declare_demonstrator", "declare_settings", "descriptor", "parameter_overrides",
+           "updated_settings", "value"]
+
+S = TypeVar("S", bound=Settings)
 
 INT32_MAX = 2**31 - 1
 #: What a demonstrator (or driver) may be asked for: items a second, steps an item.
@@ -85,3 +96,61 @@ def declare_demonstrator(
 def value(node: Node, name: str) -> Any:
     """The current value of a declared parameter."""
     return node.get_parameter(name).value
+
+
+def declare_settings(node: Node, cls: type[S]) -> S:
+    """Declare every setting of `cls` as a parameter (its description, its range where rclpy
+    can hold one, read-only unless live) and build the settings from the values: a refused
+    value is a ValueError naming the parameter (a node's start-up error)."""
+    values = {}
+    for name, item in flat_settings(cls):
+        what = declared(item)
+        node.declare_parameter(name, ros_value(item.default, what.spec), setting_descriptor(what))
+        values[name] = setting_value(value(node, name), what.spec)
+    return cls.from_mapping(values)
+
+
+def updated_settings(settings: S, parameters: Iterable[Parameter]) -> S:
+    """`settings` with those of `parameters` that are its settings changed, checked as a new
+    one is (ValueError with the reason); the same object when none is."""
+    items = dict(flat_settings(type(settings)))
+    changes = {p.name: setting_value(p.value, declared(items[p.name]).spec)
+               for p in parameters if p.name in items}
+    return settings.replace(**changes) if changes else settings
+
+
+def parameter_overrides(settings: Settings) -> list[Parameter]:
+    """Every setting as a parameter override (a node built in-process with these settings)."""
+    items = dict(flat_settings(type(settings)))
+    return [Parameter(name, value=ros_value(v, declared(items[name]).spec))
+            for name, v in settings.flat().items()]
+
+
+def setting_descriptor(what: Setting) -> ParameterDescriptor:
+    """A setting's descriptor: its meaning, what it accepts, and rclpy's range check where the
+    setting has a finite closed range of a scalar number."""
+    spec = what.spec
+    ranged = (spec.kind in ("int", "float") and not spec.nan and not spec.open_low
+              and math.isfinite(spec.low) and math.isfinite(spec.high))
+    result = descriptor(what.description, low=spec.low if ranged else None,
+                        high=spec.high if ranged else None, integer=spec.kind == "int",
+                        read_only=not what.live)
+    result.additional_constraints = spec.describe()
+    return result
+
+
+def ros_value(setting: Any, spec: Spec) -> Any:
+    """A setting's value as a parameter holds it: a list for a tuple, and [""] for an empty
+    list of strings (rclpy cannot tell an empty list's type; setting_value drops "")."""
+    if isinstance(setting, tuple):
+        return list(setting) or ([""] if spec.kind == "strings" else [])
+    return setting
+
+
+def setting_value(parameter: Any, spec: Spec) -> Any:
+    """A parameter's value as its setting takes it (lists of strings without empty ones)."""
+    if spec.kind == "strings" and not isinstance(parameter, str):
+        return tuple(str(v) for v in parameter if str(v))
+    if spec.kind == "floats" and not isinstance(parameter, str):
+        return tuple(float(v) for v in parameter)
+    return parameter

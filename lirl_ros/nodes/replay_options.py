@@ -1,16 +1,30 @@
-"""The DDS replay's command-line options, without rclpy.
+"""The replay's command-line options, without rclpy: over DDS, and offline into the learner.
 
 Both the `replay` console script (nodes/replay.py) and `lirl replay` (commands/bags.py) build
 their parsers from here; keeping rclpy out means `lirl --help` and every other `lirl` command
-do not load rclpy just to define arguments.
+do not load rclpy just to define arguments. The offline flags are the learner's settings
+(core.online.config.LearnerConfig), one flag per setting, so a live run's parameters can be
+replayed offline as they were.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
+from typing import Any
 
-__all__ = ["add_replay_arguments"]
+from lirl_ros.core.config import add_setting_flags, flat_settings
+from lirl_ros.core.online.config import LearnerConfig
+from lirl_ros.core.worlds.mapinput import MapSpec
+
+__all__ = ["OFFLINE_DEFAULTS", "add_offline_arguments", "add_replay_arguments"]
+
+#: Offline replay's learner settings where they differ from the learner node's: no clock
+#: trigger unless one is asked for, so a replay's refits come by count alone.
+OFFLINE_DEFAULTS: dict[str, Any] = {"refit_period": 0.0}
+#: The settings of the map group (--world map).
+MAP_SETTINGS = ("world_source", *(f.name for f in dataclasses.fields(MapSpec)))
 
 
 def add_replay_arguments(parser: argparse.ArgumentParser) -> None:
@@ -60,3 +74,30 @@ def add_replay_arguments(parser: argparse.ArgumentParser) -> None:
         "--progress", action=argparse.BooleanOptionalAction, default=None,
         help="progress bar (default: on for --offline, off over DDS)",
     )
+
+
+def add_offline_arguments(parser: argparse.ArgumentParser) -> None:
+    """`lirl replay --offline`'s options: every learner setting, and what feeds the learner."""
+    from lirl_ros.core.algorithms.registry import ALGORITHMS
+
+    offline = parser.add_argument_group("offline replay (--offline)")
+    offline.add_argument("--offline", action="store_true",
+                         help="no DDS: straight into the learner core, deterministic")
+    add_setting_flags(offline, LearnerConfig, skip=("options", *MAP_SETTINGS),
+                      defaults=OFFLINE_DEFAULTS, choices={"algorithm": tuple(ALGORITHMS)})
+    offline.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
+                         help="algorithm option, e.g. scheme=single (repeatable)")
+    offline.add_argument("--no-refit", action="store_true",
+                         help="no fits at all: validate and count only (ingestion speed)")
+    offline.add_argument("--out", type=Path, default=None,
+                         help="where evd.csv, evd.png and reward.npy go "
+                         "(default out/replay-<bag name>)")
+    offline.add_argument("--no-plot", action="store_true", help="skip the figures")
+    maps = parser.add_argument_group("offline replay of map worlds (--offline --world map)")
+    add_setting_flags(maps, LearnerConfig,
+                      skip=tuple(n for n, _ in flat_settings(LearnerConfig)
+                                 if n not in MAP_SETTINGS))
+    maps.add_argument("--map-topic", default="/map", help="the map's topic (default /map)")
+    maps.add_argument("--path-topic", action="append", default=[], metavar="TOPIC=PROFICIENCY",
+                      help="a nav_msgs/Path topic of drives and their proficiency, e.g. "
+                      "/good_drives=1.0 (repeatable); PathDemonstration topics are used anyway")

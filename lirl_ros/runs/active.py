@@ -1,10 +1,11 @@
 """`lirl bench active`: the active-request loop without DDS, on the learner's own core path.
 
-Each run is (world, policy). An OnlineLearner (the class the learner node drives) takes the
-first `refit_every` demonstrations from uniform starts, refits, and from then on every block of
-demonstrations starts at the cells a core.requests.RequestPlanner asked for after the last refit
-(the demonstrator's answer: sample_demonstrations from a start concentrated on each cell),
-until `max_demos`. The proficiencies (a `negative_fraction` of -1) and the first block are the
+Each run is (world, policy). An OnlineLearner (the class the learner node drives) receives
+demonstrations as messages and refits when its refit policy says (every `refit_every`
+demonstrations, no early refits) and after the last one: the first block comes from uniform
+starts, every later block starts at the cells a core.requests.RequestPlanner asked for after the
+last refit (the demonstrator's answer: sample_demonstrations from a start concentrated on each
+cell), until `max_demos`. The proficiencies (a `negative_fraction` of -1) and the first block are the
 same for every policy of a world (common random numbers), so the curves differ only by where
 the demonstrations started. Rows go to a CSV as they finish (resumable); the summary is a
 markdown table of mean EVD with 95% bands and a plot of EVD against demonstrations.
@@ -26,6 +27,8 @@ import numpy as np
 
 from lirl_ros.core import ObjectWorld, World, sample_demonstrations
 from lirl_ros.core.engine.demos import Demonstration, demonstrator_policy
+from lirl_ros.core.io.messages import ReceivedDemonstration
+from lirl_ros.core.online.config import learner_config
 from lirl_ros.core.online.learner import OnlineLearner
 from lirl_ros.core.online.requests import DEFAULT_SPREAD, POLICIES, RequestPlanner
 from lirl_ros.core.worlds.mapgen import generate_map
@@ -94,7 +97,9 @@ def run_loop(
     """One run of a bench policy (BENCH_POLICIES): rows of (demonstrations, EVD, refit and
     request seconds) after every refit; on_demonstration sees each demonstration as it is
     given (bench/active_coverage.py)."""
-    learner = OnlineLearner(algorithm="lirl", seed=seed, options=dict(config.options))
+    learner = OnlineLearner(learner_config(algorithm="lirl", seed=seed, options=config.options,
+                                           refit_every_n=config.refit_every,
+                                           early_refits=False))
     learner.set_world(world)
     truth = np.asarray(world.true_reward, dtype=np.float64)
     mdp = world.mdp
@@ -107,26 +112,28 @@ def run_loop(
     planner = RequestPlanner(world)  # the node keeps one per world too: warm request solves
     requested: np.ndarray | None = None
     rows: list[dict[str, Any]] = []
-    given = 0
-    while given < config.max_demos:
-        block = min(config.refit_every, config.max_demos - given)
-        for i in range(block):
-            proficiency = float(labels[given])
-            if requested is None or len(requested) == 0:
-                start, rng = uniform, first
-            else:
-                start = np.zeros(world.n_states)
-                start[requested[i % len(requested)]] = 1.0
-                rng = stream
-            demo = sample_demonstrations(mdp, truth, 1, config.length, proficiency, rng,
-                                         start=start, policy=policies[proficiency])[0]
-            learner.add(demo.states, demo.actions, proficiency)
-            if on_demonstration is not None:
-                on_demonstration(demo)
-            given += 1
-        report = learner.refit()
+    since_refit = 0  # demonstrations since the last refit: which requested cell is next
+    for given in range(1, config.max_demos + 1):
+        proficiency = float(labels[given - 1])
+        if requested is None or len(requested) == 0:
+            start, rng = uniform, first
+        else:
+            start = np.zeros(world.n_states)
+            start[requested[since_refit % len(requested)]] = 1.0
+            rng = stream
+        demo = sample_demonstrations(mdp, truth, 1, config.length, proficiency, rng,
+                                     start=start, policy=policies[proficiency])[0]
+        arrival = learner.receive("demonstration", ReceivedDemonstration(
+            demo.states, demo.actions, proficiency, world.world_id, "bench", given))
+        if on_demonstration is not None:
+            on_demonstration(demo)
+        since_refit += 1
+        if not (arrival.due or given == config.max_demos):  # the last block is refitted too
+            continue
+        refit = learner.refit()
+        report, since_refit = refit.report, 0
         began = time.perf_counter()
-        plan = planner.plan(learner.reward, learner.variance, config.refit_every, base,
+        plan = planner.plan(refit.reward, refit.variance, config.refit_every, base,
                             spread=config.spread, horizon=config.horizon,
                             seed=seed * 1000 + given, random_share=random_share)
         request_seconds = time.perf_counter() - began

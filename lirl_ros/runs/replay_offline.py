@@ -1,11 +1,13 @@
 """Offline replay: a recorded bag's demonstrations straight into OnlineLearner, no DDS.
 
-Messages are taken in recorded order and handed to the same OnlineLearner methods the learner
-node's callbacks call (receive_world, receive_true_reward, receive_demonstration), so every
-input rule (conversions, world ids and switches, pending truth, demonstrations held before the
-first world, validation and rejection counts) is the live learner's. What differs is only
-*when* refits happen: here after every ``refit_every`` accepted demonstrations and at the end of
-each world, never on a clock, so the same bag and options give the same reward bit for bit.
+Messages are taken in recorded order and handed to ``OnlineLearner.receive``, as the learner
+node's callbacks hand them, and a refit runs whenever the learner's refit policy wants one
+(``refit_wanted``), as the node's worker asks it: so every input rule (conversions, world ids and
+switches, pending truth, demonstrations held before the first world, validation and rejection
+counts) and every refit rule is the live learner's, from the same LearnerConfig. What differs is
+the clock: refits come by count (refit_every_n, early_refits) and at the end of each world, and
+refit_period, 0 here unless given, is measured on the bag's recorded time; so the same bag and
+options give the same reward bit for bit.
 
 Topics are recognised by message type, not by name, so bags written by other tools replay too:
 ObjectWorld messages set the world, RewardGrid messages whose source is "true" (or on the true
@@ -18,6 +20,7 @@ reward topic) give the true reward for EVD, Demonstration messages are learned f
 from __future__ import annotations
 
 import csv
+import math
 from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
@@ -37,17 +40,20 @@ from lirl_ros.bags import (
 )
 from lirl_ros.bags.playback import open_for_replay
 from lirl_ros.core.engine.evd import evd
+from lirl_ros.core.online.config import LearnerConfig, learner_config
 from lirl_ros.core.online.learner import OnlineLearner, RefitReport
-from lirl_ros.core.worlds.mapinput import MapSpec
 from lirl_ros.core.worlds.world import start_distribution
+from lirl_ros.nodes.replay_options import OFFLINE_DEFAULTS
 from lirl_ros.nodes.topics import MAP_TRUE_REWARD_TOPIC, TRUE_REWARD_TOPIC
 from lirl_ros.runs.outputs import format_number, write_json
 
 __all__ = [
+    "OFFLINE_DEFAULTS",
     "EvdRow",
     "OfflineOptions",
     "OfflineReplayError",
     "OfflineResult",
+    "offline_config",
     "replay_offline",
     "write_csv",
     "write_outputs",
@@ -67,31 +73,20 @@ class OfflineReplayError(Exception):
     """The bag cannot be replayed offline at all (no world, no demonstrations, bad options)."""
 
 
+def offline_config(**flat: Any) -> LearnerConfig:
+    """A LearnerConfig from flat names over offline replay's defaults (OFFLINE_DEFAULTS)."""
+    return learner_config(**{**OFFLINE_DEFAULTS, **flat})
+
+
 @dataclass(frozen=True)
 class OfflineOptions:
-    """What the learner is run with; the defaults are the learner node's."""
+    """What the replay runs: the learner's settings, and which of the bag's topics feed it."""
 
-    algorithm: str = "lirl"
-    options: dict[str, Any] = field(default_factory=dict)
-    seed: int = 0
-    warm_start: bool = True
-    refit_every: int = 16  # accepted demonstrations between refits; 0 = only at the end
-    early_refits: bool = True  # also refit at 1, 2, 4, ... demonstrations up to refit_every
-    final_refit: bool = True  # False with refit_every 0: only count (ingestion benchmarks)
+    learner: LearnerConfig = field(default_factory=offline_config)
+    final_refit: bool = True  # False with refit_every_n 0: only count (ingestion benchmarks)
     topics: Sequence[str] | None = None  # restrict to these topics (default: all)
-    world: str = "objectworld"  # or "map": the world from map_topic and feature_topics
-    map_topic: str = "/map"
-    feature_topics: tuple[str, ...] = ()
+    map_topic: str = "/map"  # with world_source map; the layers are the learner's feature_topics
     path_topics: dict[str, float] = field(default_factory=dict)  # Path topic -> proficiency
-    map_spec: MapSpec = field(default_factory=MapSpec)  # the motion model (its layers unused)
-
-    def learner_map_spec(self) -> MapSpec | None:
-        """The MapSpec the learner runs with: the motion model with this replay's layers."""
-        if self.world != "map":
-            return None
-        spec = self.map_spec
-        return MapSpec(tuple(self.feature_topics), spec.determinism, spec.discount,
-                       spec.occupied_threshold, spec.unknown_is_free, spec.min_steps)
 
 
 @dataclass(frozen=True)
@@ -176,99 +171,72 @@ def _is_truth(topic: str, msg: Any) -> bool:
 
 
 class ReplayLoop:
-    """The message loop replay_offline runs over a bag: one OnlineLearner, offline replay's
-    refit schedule. Any World can be set on ``loop.learner`` directly (set_world)."""
+    """The message loop replay_offline runs over a bag: one OnlineLearner fed message by
+    message, refitted whenever its refit policy wants. Any World can be set on
+    ``loop.learner`` directly (set_world)."""
 
     def __init__(self, options: OfflineOptions, result: OfflineResult,
                  on_refit: Callable[[EvdRow], None] | None) -> None:
         self.options = options
         self.result = result
         self.on_refit = on_refit
-        try:
-            self.learner = OnlineLearner(algorithm=options.algorithm, seed=options.seed,
-                                         options=dict(options.options),
-                                         warm_start=options.warm_start,
-                                         on_world_change=lambda _: self.finish_world(),
-                                         map_spec=options.learner_map_spec())
-        except ValueError as error:
-            raise OfflineReplayError(str(error)) from error
+        self.learner = OnlineLearner(options.learner,
+                                     on_world_change=lambda _: self.finish_world())
         result.learner = self.learner
+        self._last_refit_ns: int | None = None  # the bag's clock at the last refit
 
-    # -------------------------------------------------------------------- messages
-    def world(self, msg: Any) -> None:
-        update = self.learner.receive_world(msg)
-        if update.new:
-            self.result.worlds.append(self.learner.world_id)
-            self.refit_if_due()  # demonstrations held before the first world are in now
-
-    def true_reward(self, msg: Any) -> None:
-        self.learner.receive_true_reward(msg)
-
-    def map(self, msg: Any) -> None:
-        self._world_update(self.learner.receive_map(msg))
-
-    def layer(self, name: str, msg: Any) -> None:
-        self._world_update(self.learner.receive_layer(name, msg))
-
-    def _world_update(self, update: Any) -> None:
-        if update.new:
-            self.result.worlds.append(self.learner.world_id)
-            self.refit_if_due()
-
-    def path(self, msg: Any, proficiency: float, topic: str) -> None:
-        if self.learner.receive_path(msg, proficiency, topic) is None:
-            self.refit_if_due()
-
-    def path_demonstration(self, msg: Any) -> None:
-        if self.learner.receive_path_demonstration(msg) is None:
-            self.refit_if_due()
-
-    def demonstration(self, msg: Any) -> None:
-        if self.learner.receive_demonstration(msg) is None:
-            self.refit_if_due()
+    def receive(self, kind: str, msg: Any, timestamp_ns: int = 0, *, source: str = "",
+                proficiency: float = math.nan) -> None:
+        """One recorded message (OnlineLearner.receive's kinds), then a refit if one is
+        wanted, idle time measured on the recording's clock."""
+        arrival = self.learner.receive(kind, msg, source=source, proficiency=proficiency)
+        if arrival.new and arrival.world is not None:
+            self.result.worlds.append(arrival.world.world_id)
+        if self._last_refit_ns is None:
+            self._last_refit_ns = timestamp_ns
+        idle = (timestamp_ns - self._last_refit_ns) / 1e9
+        if self.learner.refit_wanted(idle_seconds=idle):
+            self.refit()
+            self._last_refit_ns = timestamp_ns
 
     # ---------------------------------------------------------------------- refits
-    def refit_if_due(self) -> None:
-        if self.learner.count_due(self.options.refit_every, self.options.early_refits):
-            self.refit()
-
     def refit(self) -> None:
         try:
-            report = self.learner.refit()
+            refit = self.learner.refit()
+            world_id, report = refit.world_id, refit.report
         except Exception as error:  # noqa: BLE001 - a bad option is reported, not a crash
-            report = RefitReport(False, f"fit raised {type(error).__name__}: {error}",
-                                 self.learner.n_demonstrations, 0.0)
-        row = EvdRow.from_report(self.learner.world_id, report)
+            state = self.learner.state()
+            world_id, report = state.world_id, RefitReport(
+                False, f"fit raised {type(error).__name__}: {error}", state.n_demonstrations, 0.0)
+        row = EvdRow.from_report(world_id, report)
         self.result.rows.append(row)
         if self.on_refit is not None:
             self.on_refit(row)
 
     def finish_world(self) -> None:
-        """The final refit of a world: on everything not yet fitted."""
-        learner = self.learner
-        if learner.world is None or learner.n_demonstrations == 0:
+        """The final refit of a world, on everything not yet fitted (as a refit the live
+        learner is asked for at the end), then what it learned."""
+        state = self.learner.state()
+        if state.world is None or state.n_demonstrations == 0:
             return
-        if self.options.final_refit and (learner.accepted_since_fit > 0 or not any(
-            r.world_id == learner.world_id for r in self.result.rows
-        )):
+        if self.options.final_refit and self.learner.refit_wanted(requested=True):
             self.refit()
         self.collect()
 
     def collect(self) -> None:
-        learner, result = self.learner, self.result
-        result.world_id = learner.world_id
-        result.reward = None if learner.reward is None else learner.reward.copy()
-        proficiencies, counts = learner.demonstrations_by_proficiency()
-        result.by_proficiency = {float(p): int(n) for p, n in zip(proficiencies, counts)}
-        result.world = learner.world
-        result.variance = None if learner.variance is None else learner.variance.copy()
-        result.true_reward = learner.true_reward
-        result.path_cuts = dict(learner.path_cuts)
-        result.proficiency_estimates = learner.proficiency_estimates()
-        if learner.world is not None and learner.true_reward is not None:
-            result.zero_reward_evd = float(evd(learner.world.mdp, learner.true_reward,
-                                               np.zeros(learner.world.n_states),
-                                               start=start_distribution(learner.world)))
+        state, result = self.learner.state(), self.result
+        result.world_id = state.world_id
+        result.reward = None if state.reward is None else state.reward.copy()
+        result.by_proficiency = {float(p): int(n) for p, n in zip(state.proficiencies,
+                                                                  state.counts)}
+        result.world = world = state.world
+        result.variance = None if state.variance is None else state.variance.copy()
+        result.true_reward = truth = state.true_reward
+        result.path_cuts = dict(state.path_cuts)
+        result.proficiency_estimates = state.proficiency_estimates()
+        if world is not None and truth is not None:
+            result.zero_reward_evd = float(evd(world.mdp, truth, np.zeros(world.n_states),
+                                               start=start_distribution(world)))
 
 
 def replay_offline(
@@ -284,10 +252,8 @@ def replay_offline(
     holds nothing to learn from (no world, no demonstrations) or the algorithm is unknown.
     """
     options = options or OfflineOptions()
-    if options.refit_every < 0:
-        raise OfflineReplayError(f"refit_every must be >= 0, got {options.refit_every}")
     result = OfflineResult(Path(bag))
-    replay = ReplayLoop(options, result, on_refit)  # OfflineReplayError for bad algorithm/options
+    replay = ReplayLoop(options, result, on_refit)
     with open_for_replay(bag) as opened:
         result.note = opened.note
         reader = opened.reader
@@ -314,63 +280,55 @@ def replay_offline(
             replay.on_refit = _with_bar(bar, on_refit)
         try:
             for message in reader.messages(wanted):
-                route = routes[message.topic]
-                if route in LEARNED:
+                kind, topic = routes[message.topic], message.topic
+                if kind in LEARNED:
                     result.demonstrations_seen += 1
                     if bar is not None:
                         bar.update(1)
-                if route == "demo":
-                    replay.demonstration(message.msg)
-                elif route == "world":
-                    replay.world(message.msg)
-                elif route == "reward":
-                    if _is_truth(message.topic, message.msg):
-                        replay.true_reward(message.msg)
-                elif route == "map":
-                    replay.map(message.msg)
-                elif route == "layer":
-                    replay.layer(message.topic, message.msg)
-                elif route == "path":
-                    replay.path(message.msg, options.path_topics[message.topic], message.topic)
-                elif route == "path_demo":
-                    replay.path_demonstration(message.msg)
+                if kind == "true_reward" and not _is_truth(topic, message.msg):
+                    continue
+                replay.receive(kind, message.msg, message.timestamp_ns, source=topic,
+                               proficiency=options.path_topics.get(topic, math.nan))
         finally:
             if bar is not None:
                 bar.close()
         for topic, n in reader.skipped.items():
             result.unreadable[topic] = max(result.unreadable.get(topic, 0), n)
-    learner = replay.learner
-    result.bad_worlds = list(learner.unusable_worlds)
-    if learner.world is None:
+    state = replay.learner.state()
+    result.bad_worlds = list(state.unusable_worlds)
+    if state.world is None:
         reasons = "; ".join(result.bad_worlds) or "none could be used"
-        what = (f"map on {options.map_topic} with its layers" if options.world == "map"
+        what = (f"map on {options.map_topic} with its layers" if options.learner.is_map
                 else f"{OBJECT_WORLD} message")
         raise OfflineReplayError(f"{result.bag}: no usable {what} ({reasons})")
     replay.finish_world()
-    result.rejected = Counter(learner.rejected)
-    result.last_rejection = learner.last_rejection
+    state = replay.learner.state()
+    result.rejected = Counter(state.rejected)
+    result.last_rejection = state.last_rejection
     result.accepted = sum(result.by_proficiency.values())
     return result
 
 
-#: Routes whose messages are demonstrations (counted, on the progress bar).
-LEARNED = ("demo", "path", "path_demo")
+#: Inputs that are demonstrations (counted, on the progress bar).
+LEARNED = ("demonstration", "path", "path_demonstration")
 
 
 def _routes(bag: Path, topics: dict[str, Any], options: OfflineOptions) -> dict[str, str]:
-    """What each topic of the bag is for in this replay; errors name what is missing."""
+    """What each topic of the bag is (the OnlineLearner.receive kind it is fed as); errors
+    name what is missing."""
     have = ", ".join(f"{t} ({s.msgtype})" for t, s in topics.items()) or "no topics"
+    is_map = options.learner.is_map
     routes: dict[str, str] = {}
     for topic, summary in topics.items():
-        kind = {DEMONSTRATION: "demo", REWARD_GRID: "reward",
-                PATH_DEMONSTRATION: "path_demo"}.get(summary.msgtype)
-        if options.world != "map" and summary.msgtype == OBJECT_WORLD:
+        kind = {DEMONSTRATION: "demonstration", REWARD_GRID: "true_reward",
+                PATH_DEMONSTRATION: "path_demonstration"}.get(summary.msgtype)
+        if not is_map and summary.msgtype == OBJECT_WORLD:
             kind = "world"
         if kind is not None:
             routes[topic] = kind
-    if options.world == "map":
+    if is_map:
         named = {options.map_topic: ("map", OCCUPANCY_GRID)}
-        named.update({t: ("layer", OCCUPANCY_GRID) for t in options.feature_topics})
+        named.update({t: ("layer", OCCUPANCY_GRID) for t in options.learner.map.feature_topics})
         named.update({t: ("path", NAV_PATH) for t in options.path_topics})
         for topic, (kind, msgtype) in named.items():
             if topic not in topics:
@@ -388,7 +346,7 @@ def _routes(bag: Path, topics: dict[str, Any], options: OfflineOptions) -> dict[
         )
     if not any(topics[t].count for t, k in routes.items() if k in LEARNED):
         what = ("drive (nav_msgs/msg/Path on a --path-topic, or PathDemonstration)"
-                if options.world == "map" else DEMONSTRATION)
+                if is_map else DEMONSTRATION)
         raise OfflineReplayError(f"{bag}: no {what} message to learn from (it has {have})")
     return routes
 

@@ -48,6 +48,7 @@ from lirl_ros.core.io.messages import (
     path_demonstration_from_msg,
     path_from_msg,
 )
+from lirl_ros.core.online.config import LearnerConfig, learner_config
 from lirl_ros.core.online.learner import RefitReport
 from lirl_ros.core.worlds.limits import MAX_MAP_SIDE, MAX_OBJECTWORLD_SIDE, MIN_MAP_SIDE
 from lirl_ros.core.worlds.mapgen import MAP_KINDS
@@ -61,6 +62,7 @@ from lirl_ros.nodes.foxglove_bridge import FoxgloveBridge
 from lirl_ros.nodes.learner import Learner
 from lirl_ros.nodes.map_sim import LAYER_TOPICS, MapSim
 from lirl_ros.nodes.objectworld_sim import ObjectWorldSim
+from lirl_ros.nodes.params import parameter_overrides
 from lirl_ros.nodes.recorder import DEFAULT_TOPICS as RECORDED_TOPICS
 from lirl_ros.nodes.recorder import Recorder
 from lirl_ros.nodes.runner import spin_until_shutdown
@@ -134,8 +136,11 @@ class SessionConfig:
     estimate_proficiency: bool = False  # LIRL learns each demonstrator's proficiency
     mislabelled: int = 0  # demonstrations of a third demonstrator: proficiency -1, labelled +1
     foxglove_port: int | None = None  # serve the topics to the Foxglove app (0: a free port)
-    active: bool = False  # the learner requests starts, the demonstrators follow (issue 16)
+    active: bool = False  # the learner requests starts, the demonstrators follow
     requests_per_refit: int = 4  # start cells per request (with active)
+    #: Any other learner setting by its flat name (LearnerConfig: cold_refits_until,
+    #: min_demonstrations, the input limits, ...), over those the fields above give.
+    learner: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
     def map_defaults(cls, **values: Any) -> SessionConfig:
@@ -152,6 +157,17 @@ class SessionConfig:
         if self.estimate_proficiency:
             pairs.append("estimate_proficiency=true")
         return " ".join(pairs)
+
+    def learner_config(self) -> LearnerConfig:
+        """The learner's settings: algorithm, options, seed, refit triggers and world source
+        from the fields above (a map session's layers), then `learner` (ValueError if bad)."""
+        given: dict[str, Any] = {
+            "algorithm": self.algorithm, "options": self.learner_options(), "seed": self.seed,
+            "refit_every_n": self.refit_every_n, "refit_period": float(self.refit_period),
+            "world_source": self.world}
+        if self.is_map:
+            given["feature_topics"] = LAYER_TOPICS
+        return learner_config(**{**given, **self.learner})
 
     def validate(self) -> None:
         """ValueError with the reason when the configuration cannot run."""
@@ -194,6 +210,7 @@ class SessionConfig:
             raise ValueError(f"--foxglove port must lie in 0..65535, got {self.foxglove_port}")
         if not 0 <= self.domain_id <= 232:
             raise ValueError(f"--domain-id must lie in 0..232, got {self.domain_id}")
+        self.learner_config()  # the learner's own checks, before any node starts
 
     def _split(self) -> tuple[int, int]:
         if self.demos is None:
@@ -403,10 +420,7 @@ class Session:
                 demonstrator.stop()  # run() starts them once the learner has the world
                 self.demonstrators.append(demonstrator)
         self.learner = Learner(context=ctx, parameter_overrides=[
-            Parameter("algorithm", value=c.algorithm),
-            Parameter("options", value=c.learner_options()),
-            Parameter("seed", value=c.seed), Parameter("refit_every_n", value=c.refit_every_n),
-            Parameter("refit_period", value=float(c.refit_period)),
+            *parameter_overrides(c.learner_config()),
             Parameter("active_requests", value=c.active),
             Parameter("requests_per_refit", value=c.requests_per_refit),
         ])
@@ -443,12 +457,7 @@ class Session:
                 driver.stop()  # run() starts them once the learner has the map
                 self.demonstrators.append(driver)
         self.learner = Learner(context=ctx, parameter_overrides=[
-            Parameter("algorithm", value=c.algorithm),
-            Parameter("options", value=c.learner_options()),
-            Parameter("seed", value=c.seed), Parameter("refit_every_n", value=c.refit_every_n),
-            Parameter("refit_period", value=float(c.refit_period)),
-            Parameter("world_source", value="map"),
-            Parameter("feature_topics", value=list(LAYER_TOPICS)),
+            *parameter_overrides(c.learner_config()),
             Parameter("path_topics", value=[GOOD_DRIVES_TOPIC]),
             Parameter("path_proficiencies", value=[1.0]),
             Parameter("active_requests", value=c.active),
@@ -491,7 +500,7 @@ class Session:
                         or time.monotonic() - self._all_sent_at > IN_FLIGHT_TIMEOUT):
                     return True, f"{c.demos} drives sent"
         elif c.demos is not None:
-            if self.learner.core.n_demonstrations >= c.demos + c.mislabelled:
+            if self.learner.core.state().n_demonstrations >= c.demos + c.mislabelled:
                 return True, f"{c.demos} demonstrations received"
             if all(d.finished for d in self.demonstrators):
                 # Every demonstration is out; allow delivery, then stop (reliable QoS: no loss).
@@ -504,11 +513,12 @@ class Session:
     def _arrived(self) -> int:
         """What the learner has taken in: each message is at least one demonstration or one
         rejection (a drive may be cut into several pieces)."""
-        return self.learner.core.n_demonstrations + self.learner.core.rejected_total
+        state = self.learner.core.state()
+        return state.n_demonstrations + state.rejected_total
 
     def _ready(self) -> bool:
         """The learner (and, on a map, every driver: it needs the true reward) has the world."""
-        if self.learner.core.world_id != self.sim.world_id:
+        if self.learner.core.state().world_id != self.sim.world_id:
             return False
         return not self.config.is_map or all(
             d.world_id == self.sim.world_id and d.ready for d in self.demonstrators)
@@ -572,12 +582,11 @@ class Session:
             self.close()
 
     def _result(self, seconds: float, interrupted: bool) -> SessionResult:
-        core = self.learner.core
-        world = core.world if core.world is not None else self.sim.world
-        world_id = core.world_id or self.sim.world_id
-        proficiencies, counts = core.demonstrations_by_proficiency()
-        if core.true_reward is not None:
-            truth = core.true_reward
+        state = self.learner.core.state()
+        world = state.world if state.world is not None else self.sim.world
+        world_id = state.world_id or self.sim.world_id
+        if state.true_reward is not None:
+            truth = state.true_reward
         elif world.true_reward is not None:
             truth = world.true_reward
         else:  # a map the learner rebuilt, its truth never delivered: the simulator's
@@ -589,26 +598,26 @@ class Session:
                  "scores": [float(s) for s in plan.scores], "seconds": seconds,
                  "answered": int(self.monitor.answers.get(rid, 0))}
                 for rid, plan, seconds in self.learner.requests]
-        if estimates := core.proficiency_estimates():
+        if estimates := state.proficiency_estimates():
             extra["proficiency_estimates"] = estimates
         start = None
         if self.config.is_map:
             start = start_distribution(world)  # EVD from the free cells, as the learner's
             extra.update({
                 "drives": {d.get_name(): int(d.published) for d in self.demonstrators},
-                "path_cuts": dict(core.path_cuts),
+                "path_cuts": dict(state.path_cuts),
             })
         return SessionResult(
             config=self.config,
             world=world,
             world_id=world_id,
             true_reward=np.asarray(truth, dtype=np.float64),
-            reward=None if core.reward is None else np.asarray(core.reward, dtype=np.float64),
-            reports=self.learner.reports,
+            reward=None if state.reward is None else np.asarray(state.reward, dtype=np.float64),
+            reports=list(state.history),
             demonstrations=(self.monitor.drawn_on(world.geometry) if self.config.is_map
                             else self.monitor.drawn(world_id)),
-            by_proficiency={float(p): int(n) for p, n in zip(proficiencies, counts)},
-            rejected=core.rejected_total,
+            by_proficiency={float(p): int(n) for p, n in zip(state.proficiencies, state.counts)},
+            rejected=state.rejected_total,
             zero_reward_evd=float(evd(world.mdp, truth, np.zeros(world.n_states), start=start)),
             seconds=seconds,
             interrupted=interrupted,

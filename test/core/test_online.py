@@ -8,8 +8,12 @@ import numpy as np
 import pytest
 
 from lirl_ros.core import ObjectWorld, sample_demonstrations
+from lirl_ros.core.online import gate
+from lirl_ros.core.online.config import RefitPolicy, learner_config
 from lirl_ros.core.online.learner import OnlineLearner
-from lirl_ros.core.worlds.mapinput import MapSpec
+from lirl_ros.core.online.refit import RefitSchedule, count_due, warm_start_allowed
+
+COLD_RULE = RefitPolicy()  # cold_refit_growth 2, cold_refits_until 16
 
 
 def stream(world: ObjectWorld) -> list:
@@ -20,100 +24,121 @@ def stream(world: ObjectWorld) -> list:
 
 
 def feed(learner: OnlineLearner, demonstrations: list) -> None:
+    world_id = learner.state().world_id
     for demo in demonstrations:
-        assert learner.add(demo.states, demo.actions, demo.proficiency, learner.world_id) is None
+        assert learner.add(demo.states, demo.actions, demo.proficiency, world_id) is None
+
+
+def warm(learner: OnlineLearner) -> bool:
+    return learner.state().last_fit.info["warm_start"]
 
 
 def test_a_refit_after_the_data_doubled_since_the_last_cold_fit_starts_afresh() -> None:
     world = ObjectWorld.generate(16, 2, 0)
     demos = stream(world)
-    learner = OnlineLearner(algorithm="lirl")
+    learner = OnlineLearner(learner_config(algorithm="lirl"))
     learner.set_world(world)
     feed(learner, demos[:1])
-    first = learner.refit()
+    first = learner.refit().report
     assert first.ok and first.evd > 10.0  # one demonstration: a poor reward
     feed(learner, demos[1:9])
-    assert not learner.warm_start_allowed(9, learner.last_cold_demonstrations)
-    second = learner.refit()
-    assert not learner.last_fit.info["warm_start"]  # 9 >= 2 x 1: restarts, not the old basin
-    assert second.evd < 1.0 and learner.last_cold_demonstrations == 9
+    assert not warm_start_allowed(COLD_RULE, 9, learner.state().last_cold_demonstrations)
+    second = learner.refit().report
+    assert not warm(learner)  # 9 >= 2 x 1: restarts, not the old basin
+    assert second.evd < 1.0 and learner.state().last_cold_demonstrations == 9
     feed(learner, demos[9:17])
-    assert learner.warm_start_allowed(17, learner.last_cold_demonstrations)
-    third = learner.refit()
-    assert learner.last_fit.info["warm_start"] and third.evd < 1.0
-    assert learner.last_cold_demonstrations == 9  # a warm fit leaves the count of the cold one
+    assert warm_start_allowed(COLD_RULE, 17, learner.state().last_cold_demonstrations)
+    third = learner.refit().report
+    assert warm(learner) and third.evd < 1.0
+    assert learner.state().last_cold_demonstrations == 9  # a warm fit leaves the cold one's
     feed(learner, demos[17:18])
-    assert not learner.warm_start_allowed(18, learner.last_cold_demonstrations)
+    assert not warm_start_allowed(COLD_RULE, 18, learner.state().last_cold_demonstrations)
     # Frequent refits still go cold at each doubling: from 9, at 18 (not at 10, 11, ...).
-    assert learner.warm_start_allowed(10, 9) and learner.warm_start_allowed(17, 9)
+    assert warm_start_allowed(COLD_RULE, 10, 9) and warm_start_allowed(COLD_RULE, 17, 9)
     # Without the rule (0) the 9-demonstration refit continues from the 1-demonstration fit.
-    unlimited = OnlineLearner(algorithm="lirl", cold_refit_growth=0.0)
+    unlimited = OnlineLearner(learner_config(algorithm="lirl", cold_refit_growth=0.0))
     unlimited.set_world(world)
     feed(unlimited, demos[:1])
     unlimited.refit()
     feed(unlimited, demos[1:9])
     unlimited.refit()
-    assert unlimited.last_fit.info["warm_start"]
-    np.testing.assert_array_equal(learner.history[0].evd, unlimited.history[0].evd)
-
+    assert warm(unlimited)
+    np.testing.assert_array_equal(learner.state().history[0].evd,
+                                  unlimited.state().history[0].evd)
 
 
 def test_no_cold_refit_once_cold_refits_until_demonstrations_were_fitted_cold() -> None:
-    learner = OnlineLearner(algorithm="lirl", cold_refits_until=16)
-    assert not learner.warm_start_allowed(18, 9)  # 9 < 16: still cold at a doubling
-    assert learner.warm_start_allowed(36, 18) and learner.warm_start_allowed(10**6, 16)
-    assert not OnlineLearner(algorithm="lirl", cold_refits_until=0).warm_start_allowed(36, 18)
+    assert not warm_start_allowed(COLD_RULE, 18, 9)  # 9 < 16: still cold at a doubling
+    assert warm_start_allowed(COLD_RULE, 36, 18) and warm_start_allowed(COLD_RULE, 10**6, 16)
+    assert not warm_start_allowed(RefitPolicy(cold_refits_until=0), 36, 18)
     with pytest.raises(ValueError, match="cold_refits_until"):
-        OnlineLearner(algorithm="lirl", cold_refits_until=-1)
-    # In a stream: cold at 1, 2, 4, 8, 16 (each doubling), then warm however much more comes.
+        learner_config(algorithm="lirl", cold_refits_until=-1)
+    # In a stream: cold at 1, 2, 4, 8, 16 (each doubling), then warm however much more comes;
+    # the learner's own refit policy says when (refit_every_n 8, early refits).
     world = ObjectWorld.generate(8, 2, 0)
     demos = stream(world)
+    learner = OnlineLearner(learner_config(algorithm="lirl", refit_every_n=8))
     learner.set_world(world)
     colds = []
     for demo in demos[:40]:
         feed(learner, [demo])
-        if learner.count_due(8):
+        if learner.refit_wanted():
             learner.refit()
-            if not learner.last_fit.info["warm_start"]:
-                colds.append(learner.n_demonstrations)
+            if not warm(learner):
+                colds.append(learner.state().n_demonstrations)
     assert colds == [1, 2, 4, 8, 16]
-    assert [r.n_demonstrations for r in learner.history] == [1, 2, 4, 8, 16, 24, 32, 40]
+    assert [r.n_demonstrations for r in learner.state().history] == [1, 2, 4, 8, 16, 24, 32, 40]
 
 
 def test_refits_are_due_every_n_and_early_at_powers_of_two() -> None:
-    world = ObjectWorld.generate(8, 2, 0)
-    demos = stream(world)
-
-    def due_at(early: bool) -> list[int]:
-        learner = OnlineLearner(algorithm="lirl")
-        learner.set_world(world)
-        out = []
-        for demo in demos[:20]:
-            feed(learner, [demo])
-            if learner.count_due(8, early):
-                out.append(learner.n_demonstrations)
-                learner.accepted_since_fit = 0  # as a refit does, without fitting
-        assert not learner.count_due(0)  # 0 = no count trigger at all
+    def due_at(policy: RefitPolicy, arrivals: int = 20) -> list[int]:
+        schedule, out = RefitSchedule(policy), []
+        for total in range(1, arrivals + 1):
+            schedule.accepted()
+            if schedule.ask(total):
+                out.append(total)
+                schedule.started()  # as a refit does, without fitting
         return out
 
-    assert due_at(True) == [1, 2, 4, 8, 16]
-    assert due_at(False) == [8, 16]
+    assert due_at(RefitPolicy(refit_every_n=8)) == [1, 2, 4, 8, 16]
+    assert due_at(RefitPolicy(refit_every_n=8, early_refits=False)) == [8, 16]
+    assert due_at(RefitPolicy(refit_every_n=0)) == []  # 0 = no count trigger at all
+    assert not count_due(RefitPolicy(refit_every_n=0), 5, 5)
+    # min_demonstrations holds every refit back, and the count rule picks up from there
+    assert due_at(RefitPolicy(refit_every_n=8, min_demonstrations=3)) == [4, 8, 16]
+    assert due_at(RefitPolicy(refit_every_n=3, early_refits=False, min_demonstrations=5)) == [
+        5, 8, 11, 14, 17, 20]
+
+
+def test_the_refit_decision_asked_for_a_request_or_by_the_clock() -> None:
+    schedule = RefitSchedule(RefitPolicy(refit_every_n=0, refit_period=2.0,
+                                         min_demonstrations=2))
+    assert not schedule.wanted(0, requested=True, fitted=False, idle_seconds=9.0)
+    schedule.accepted()
+    assert not schedule.wanted(1, requested=True, fitted=False, idle_seconds=9.0)  # below 2
+    schedule.accepted()
+    assert schedule.wanted(2, requested=True, fitted=True, idle_seconds=0.0)
+    assert not schedule.wanted(2, requested=False, fitted=True, idle_seconds=1.9)
+    assert schedule.wanted(2, requested=False, fitted=True, idle_seconds=2.0)  # the period
+    schedule.started()
+    assert not schedule.wanted(2, requested=False, fitted=True, idle_seconds=9.0)  # nothing new
+    assert not schedule.wanted(2, requested=True, fitted=True, idle_seconds=9.0)
+    assert schedule.wanted(2, requested=True, fitted=False, idle_seconds=0.0)  # none fitted yet
 
 
 def test_inputs_held_before_any_world_are_bounded_by_size_too() -> None:
     """A few huge demonstrations before any world cannot fill memory: the held values are
     bounded (MAX_PENDING_VALUES) besides their count, and the refusal is counted."""
-    from lirl_ros.core.online import learner as online
-
-    learner = OnlineLearner(algorithm="lirl")
-    half = online.MAX_PENDING_VALUES // 4  # states and actions: half the budget per message
+    learner = OnlineLearner(learner_config(algorithm="lirl"))
+    half = gate.MAX_PENDING_VALUES // 4  # states and actions: half the budget per message
     big = demo_message(np.zeros(half, np.int32), np.zeros(half, np.int32), sequence=0)
-    assert learner.receive_demonstration(big) is None
-    assert learner.receive_demonstration(demo_message(np.zeros(half, np.int32),
-                                         np.zeros(half, np.int32), sequence=1)) is None
-    rejection = learner.receive_demonstration(demo_message([0, 1], [0], sequence=2))
-    assert rejection is not None and "held values" in rejection.reason
-    assert learner.n_pending == 2 and learner.rejected["no world"] == 1
+    assert learner.receive("demonstration", big).held
+    again = demo_message(np.zeros(half, np.int32), np.zeros(half, np.int32), sequence=1)
+    assert learner.receive("demonstration", again).held
+    arrival = learner.receive("demonstration", demo_message([0, 1], [0], sequence=2))
+    assert not arrival.held and "held values" in arrival.rejection.reason
+    state = learner.state()
+    assert state.n_pending == 2 and state.rejected["no world"] == 1
 
 
 # ------------------------------------------------------------------ hostile or careless input
@@ -131,68 +156,79 @@ def demo_message(states, actions, proficiency=1.0, world_id="", who="d", sequenc
 
 
 def test_a_huge_world_is_refused_before_anything_is_built() -> None:
-    learner = OnlineLearner(algorithm="maxent")
-    update = learner.receive_world(world_message(100_000))
+    learner = OnlineLearner(learner_config(algorithm="maxent"))
+    update = learner.receive("world", world_message(100_000))
     assert update.world is None and "limit of 2..128" in update.problem
-    assert learner.world is None and learner.unusable_worlds
+    state = learner.state()
+    assert state.world is None and state.unusable_worlds
     huge_map = SimpleNamespace(
         header=SimpleNamespace(frame_id="map"), data=b"",
         info=SimpleNamespace(width=100_000, height=100_000, resolution=0.1,
                              origin=SimpleNamespace(position=SimpleNamespace(x=0.0, y=0.0),
                                                     orientation=SimpleNamespace(
                                                         x=0.0, y=0.0, z=0.0, w=1.0))))
-    mapped = OnlineLearner(algorithm="maxent", map_spec=MapSpec())
-    assert "limit of 250000 cells" in mapped.receive_map(huge_map).problem
+    mapped = OnlineLearner(learner_config(algorithm="maxent", world_source="map"))
+    assert "limit of 250000 cells" in mapped.receive("map", huge_map).problem
     # the learner still takes a world it can hold
-    assert learner.receive_world(world_message(8)).new
+    assert learner.receive("world", world_message(8)).new
 
 
 def test_proficiencies_are_grouped_and_their_number_bounded() -> None:
     world = ObjectWorld.generate(8, 2, 0)
-    learner = OnlineLearner(algorithm="maxent", max_proficiency_groups=4)
+    learner = OnlineLearner(learner_config(algorithm="maxent", max_proficiency_groups=4))
     learner.set_world(world)
     rng = np.random.default_rng(0)
     for i, level in enumerate(rng.uniform(-1, 1, 3000)):
-        learner.receive_demonstration(demo_message([0], [1], float(level), world.world_id,
-                                                   sequence=i))
-    assert len(learner.counts.proficiencies) == 4  # a refit solves at most 4 groups
-    assert learner.rejected["too many proficiency groups"] == 3000 - learner.n_demonstrations
+        learner.receive("demonstration", demo_message([0], [1], float(level), world.world_id,
+                                                      sequence=i))
+    state = learner.state()
+    assert len(state.proficiencies) == 4  # a refit solves at most 4 groups
+    assert state.rejected["too many proficiency groups"] == 3000 - state.n_demonstrations
     # labels closer than the resolution are one group
-    grouped = OnlineLearner(algorithm="maxent")
+    grouped = OnlineLearner(learner_config(algorithm="maxent"))
     grouped.set_world(world)
     for level in (0.501, 0.499, 0.5, 1.0, -1.0):
         assert grouped.add([0], [1], level, world.world_id) is None
-    assert sorted(grouped.counts.proficiencies) == [-1.0, 0.5, 1.0]
+    assert sorted(grouped.state().proficiencies) == [-1.0, 0.5, 1.0]
+    # a coarser grid (proficiency_resolution) makes fewer groups of the same labels
+    coarse = OnlineLearner(learner_config(algorithm="maxent", proficiency_resolution=0.5))
+    coarse.set_world(world)
+    for level in (0.8, 0.6, 0.3, -0.9):
+        assert coarse.add([0], [1], level, world.world_id) is None
+    assert sorted(coarse.state().proficiencies) == [-1.0, 0.5, 1.0]
 
 
 def test_too_long_and_duplicate_demonstrations_are_rejected_and_counted() -> None:
     world = ObjectWorld.generate(8, 2, 0)
-    learner = OnlineLearner(algorithm="maxent")
+    learner = OnlineLearner(learner_config(algorithm="maxent"))
     learner.set_world(world)
     long = np.zeros(1_000_000, dtype=np.int32)
-    assert "too long" in learner.receive_demonstration(
-        demo_message(long, long, 1.0, world.world_id)).reason
+    arrival = learner.receive("demonstration", demo_message(long, long, 1.0, world.world_id))
+    assert "too long" in arrival.rejection.reason
     for _ in range(50):
-        learner.receive_demonstration(demo_message([0, 1], [2, 0], 1.0, world.world_id,
-                                                   who="alice", sequence=7))
-    assert learner.n_demonstrations == 1 and learner.rejected["duplicate"] == 49
+        learner.receive("demonstration", demo_message([0, 1], [2, 0], 1.0, world.world_id,
+                                                      who="alice", sequence=7))
+    state = learner.state()
+    assert state.n_demonstrations == 1 and state.rejected["duplicate"] == 49
     big_id = "w" * 1_000_000
-    reason = learner.receive_demonstration(demo_message([0], [1], 1.0, big_id)).reason
-    assert len(reason) < 300 and len(learner.last_rejection) < 300
+    reason = learner.receive("demonstration",
+                             demo_message([0], [1], 1.0, big_id)).rejection.reason
+    assert len(reason) < 300 and len(learner.state().last_rejection) < 300
 
 
 def test_world_policy_first_keeps_the_first_world() -> None:
     first, second = ObjectWorld.generate(8, 2, 0), ObjectWorld.generate(8, 2, 1)
-    learner = OnlineLearner(algorithm="maxent", world_policy="first")
+    learner = OnlineLearner(learner_config(algorithm="maxent", world_policy="first"))
     assert learner.set_world(first)
     learner.add([0, 1], [2, 0], 1.0, first.world_id)
     assert not learner.set_world(second)  # a second simulator does not take over
-    assert learner.world_id == first.world_id and learner.n_demonstrations == 1
-    assert learner.ignored_worlds[second.world_id] == 1
-    named = OnlineLearner(algorithm="maxent", world_policy=second.world_id)
+    state = learner.state()
+    assert state.world_id == first.world_id and state.n_demonstrations == 1
+    assert state.ignored_worlds[second.world_id] == 1
+    named = OnlineLearner(learner_config(algorithm="maxent", world_policy=second.world_id))
     assert not named.set_world(first) and named.set_world(second)
     with pytest.raises(ValueError, match="max_proficiency_groups"):
-        OnlineLearner(algorithm="maxent", max_proficiency_groups=0)
+        learner_config(algorithm="maxent", max_proficiency_groups=0)
 
 
 def test_a_running_fit_stops_when_the_world_changes_and_on_cancel() -> None:
@@ -200,57 +236,60 @@ def test_a_running_fit_stops_when_the_world_changes_and_on_cancel() -> None:
     import time
 
     world = ObjectWorld.generate(32, 2, 0)
-    learner = OnlineLearner(algorithm="lirl")  # the full restart scheme: seconds of work
+    learner = OnlineLearner(learner_config(algorithm="lirl"))  # full restarts: seconds of work
     learner.set_world(world)
     for demo in sample_demonstrations(world.mdp, world.true_reward, 120, 8, 1.0, rng=1):
         learner.add(demo.states, demo.actions, 1.0, world.world_id)
-    reports = []
-    fit = threading.Thread(target=lambda: reports.append(learner.refit()))
+    refits = []
+    fit = threading.Thread(target=lambda: refits.append(learner.refit()))
     fit.start()
     time.sleep(0.3)
     changed = time.monotonic()
-    learner.set_world(ObjectWorld.generate(32, 2, 1))
+    other = ObjectWorld.generate(32, 2, 1)
+    learner.set_world(other)
     fit.join(10.0)
     assert not fit.is_alive() and time.monotonic() - changed < 2.0
-    assert not reports[0].ok and "cancelled" in reports[0].message
-    assert learner.reward is None  # nothing of the old world leaks into the new one
+    assert not refits[0].report.ok and "cancelled" in refits[0].report.message
+    assert refits[0].world_id == world.world_id  # the refit names the world it was of
+    assert learner.state().reward is None  # nothing of the old world leaks into the new one
+    assert learner.state().history == ()  # nor its report into the new world's history
     # cancel() stops a fit of the current world; the learner then fits as usual
-    for demo in sample_demonstrations(learner.world.mdp, learner.world.true_reward, 60, 8, 1.0,
-                                      rng=2):
-        learner.add(demo.states, demo.actions, 1.0, learner.world_id)
-    fit = threading.Thread(target=lambda: reports.append(learner.refit()))
+    for demo in sample_demonstrations(other.mdp, other.true_reward, 60, 8, 1.0, rng=2):
+        learner.add(demo.states, demo.actions, 1.0, other.world_id)
+    fit = threading.Thread(target=lambda: refits.append(learner.refit()))
     fit.start()
     time.sleep(0.3)
     learner.cancel()
     fit.join(10.0)
-    assert not fit.is_alive() and "cancelled" in reports[1].message
-    quick = OnlineLearner(algorithm="maxent")
+    assert not fit.is_alive() and "cancelled" in refits[1].report.message
+    quick = OnlineLearner(learner_config(algorithm="maxent"))
     quick.set_world(world)
     quick.add([0, 1], [2, 0], 1.0, world.world_id)
-    assert quick.refit().ok
+    refit = quick.refit()
+    assert refit.report.ok and refit.reward is quick.state().reward  # they travel together
 
 
 def test_with_estimate_proficiency_labels_may_be_missing_and_demonstrators_are_bounded() -> None:
     world = ObjectWorld.generate(8, 2, 0)
-    plain = OnlineLearner(algorithm="lirl")
+    plain = OnlineLearner(learner_config(algorithm="lirl"))
     plain.set_world(world)
-    reason = plain.receive_demonstration(demo_message([0, 1], [2, 0], float("nan"),
-                                                      world.world_id)).reason
-    assert "estimate_proficiency" in reason
-    learner = OnlineLearner(algorithm="lirl", max_proficiency_groups=3,
-                            options={"estimate_proficiency": True, "scheme": "single"})
+    unlabelled = demo_message([0, 1], [2, 0], float("nan"), world.world_id)
+    assert "estimate_proficiency" in plain.receive("demonstration", unlabelled).rejection.reason
+    learner = OnlineLearner(learner_config(
+        algorithm="lirl", max_proficiency_groups=3,
+        options={"estimate_proficiency": True, "scheme": "single"}))
     learner.set_world(world)
     demos = sample_demonstrations(world.mdp, world.true_reward, 12, 8, 1.0, rng=4)
     for i, demo in enumerate(demos):
         who = ("alice", "bob", "carol")[i % 3]
         label = float("nan") if who == "carol" else 1.0
-        assert learner.receive_demonstration(
-            demo_message(demo.states, demo.actions, label, world.world_id, who, i)) is None
-    assert "too many demonstrators" in learner.receive_demonstration(
-        demo_message([0, 1], [2, 0], 1.0, world.world_id, "dave", 99)).reason
-    report = learner.refit()
+        msg = demo_message(demo.states, demo.actions, label, world.world_id, who, i)
+        assert learner.receive("demonstration", msg).rejection is None
+    dave = demo_message([0, 1], [2, 0], 1.0, world.world_id, "dave", 99)
+    assert "too many demonstrators" in learner.receive("demonstration", dave).rejection.reason
+    report = learner.refit().report
     assert report.ok, report.message
-    estimates = learner.proficiency_estimates()
+    estimates = learner.state().proficiency_estimates()
     assert set(estimates) == {"alice", "bob", "carol"}
     assert estimates["carol"]["given"] is None and estimates["alice"]["given"] == 1.0
 

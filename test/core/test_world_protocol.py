@@ -10,6 +10,7 @@ import pytest
 from corridor import corridor, demonstration_messages
 
 from lirl_ros.core import GridGeometry, GridWorld, ObjectWorld, World, evd
+from lirl_ros.core.online.config import learner_config
 from lirl_ros.core.online.learner import OnlineLearner
 from lirl_ros.core.worlds.world import check_world, start_distribution
 
@@ -64,24 +65,24 @@ def test_geometry_places_cell_centres_with_the_origin_pose():
 
 def test_online_learner_learns_in_a_corridor_from_messages():
     world = corridor()
-    learner = OnlineLearner(algorithm="lirl", options={"scheme": "single"})
+    learner = OnlineLearner(learner_config(algorithm="lirl", options={"scheme": "single"}))
     early = demonstration_messages(world, 3, 1.0, seed=1)
     for msg in early:  # before any world: held, judged once it arrives
-        assert learner.receive_demonstration(msg) is None
-    assert learner.n_pending == 3 and learner.n_demonstrations == 0
+        assert learner.receive("demonstration", msg).rejection is None
+    assert learner.state().n_pending == 3 and learner.state().n_demonstrations == 0
     assert learner.set_world(world)
-    assert learner.n_pending == 0 and learner.n_demonstrations == 3
+    assert learner.state().n_pending == 0 and learner.state().n_demonstrations == 3
     for msg in demonstration_messages(world, 20, 1.0, seed=2):
-        assert learner.receive_demonstration(msg) is None
+        assert learner.receive("demonstration", msg).rejection is None
     for msg in demonstration_messages(world, 8, -1.0, seed=3):
-        assert learner.receive_demonstration(msg) is None
+        assert learner.receive("demonstration", msg).rejection is None
     wrong = demonstration_messages(world, 1, 1.0, seed=4)[0]
     wrong.world_id = "another"
-    assert "world mismatch" in learner.receive_demonstration(wrong).reason
+    assert "world mismatch" in learner.receive("demonstration", wrong).rejection.reason
     broken = SimpleNamespace(states=None)  # no fields at all: counted, never raised
-    assert "unusable message" in learner.receive_demonstration(broken).reason
-    report = learner.refit()
+    assert "unusable message" in learner.receive("demonstration", broken).rejection.reason
+    report = learner.refit().report
     assert report.ok and report.n_demonstrations == 31
     zero = evd(world.mdp, world.true_reward, np.zeros(world.n_states))
     assert zero > 1.0 and report.evd < 0.1 * zero
-    assert learner.rejected_total == 2
+    assert learner.state().rejected_total == 2

@@ -93,12 +93,11 @@ def save_learner(learner: OnlineLearner, path: str | Path) -> list[Path]:
         raise ValueError("give a directory to save into")
     if directory.exists() and (not directory.is_dir() or any(directory.iterdir())):
         raise ValueError(f"{directory} exists and is not an empty directory; nothing written")
-    state = learner.fitted_state()  # one consistent copy: a refit may finish meanwhile
-    world, reward, variance, last_fit = (state["world"], state["reward"], state["variance"],
-                                         state["last_fit"])
+    state = learner.state()  # one consistent copy: a refit may finish meanwhile
+    world, reward, variance, last_fit = state.world, state.reward, state.variance, state.last_fit
     if world is None or reward is None:
         raise ValueError("no reward yet: the learner has not fitted")
-    last = next((r for r in reversed(state["history"]) if r.ok), None)
+    last = state.last_good
     directory.mkdir(parents=True, exist_ok=True)
     written = [directory / "reward.npy"]
     np.save(written[0], np.asarray(reward, dtype=np.float64))
@@ -109,16 +108,16 @@ def save_learner(learner: OnlineLearner, path: str | Path) -> list[Path]:
     lio.save_world(written[-1], lio.world_arrays(world))
     if last_fit is not None and save_fit(last_fit, directory / "model.npz"):
         written.append(directory / "model.npz")
-    proficiencies, counts = state["proficiencies"], state["counts"]
+    proficiencies, counts = state.proficiencies, state.counts
     summary = {
-        "world_id": state["world_id"],
-        "frame_id": state["frame_id"],
-        "algorithm": learner.algorithm,
-        "options": learner.options,
+        "world_id": state.world_id,
+        "frame_id": state.frame_id,
+        "algorithm": learner.config.algorithm,
+        "options": dict(learner.config.fit_options),
         "demonstrations": int(counts.sum()),
         "demonstrations_by_proficiency": {f"{p:g}": int(n) for p, n in zip(proficiencies,
                                                                             counts)},
-        "rejected": state["rejected"],
+        "rejected": dict(state.rejected),
         "last_refit": None if last is None else {
             "demonstrations": last.n_demonstrations, "seconds": last.seconds,
             "iterations": last.iterations, "objective": _finite(last.objective),

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from lirl_ros.core.config import INT32_MAX, Settings, setting
 from lirl_ros.core.io import messages
 from lirl_ros.core.worlds.limits import MAX_GRID_CELLS
 from lirl_ros.core.worlds.mapworld import MapWorld, layer_from_occupancy
@@ -55,24 +56,33 @@ def layer_name(topic: str, topics: tuple[str, ...] = ()) -> str:
 
 
 @dataclass(frozen=True)
-class MapSpec:
-    """How map messages become a MapWorld: the feature layers to wait for (by name) and the
-    pinned motion model's parameters (docs/maps.md)."""
+class MapSpec(Settings):
+    """How map messages become a MapWorld: the feature layers to wait for (by topic) and the
+    pinned motion model's parameters (docs/maps.md); the learner's map settings."""
 
-    layers: tuple[str, ...] = ()
-    determinism: float = 0.7
-    discount: float = 0.9
-    occupied_threshold: int = 65
-    unknown_is_free: bool = False
-    min_steps: int = 2  # shorter pieces of a cut path are dropped
+    feature_topics: tuple[str, ...] = setting(
+        (), "nav_msgs/OccupancyGrid feature layers of the map's geometry (value / 100)",
+        kind="strings")
+    determinism: float = setting(0.7, "probability of the intended move", low=0.0, high=1.0)
+    discount: float = setting(0.9, "discount factor, below 1", low=0.0, high=0.999999)
+    occupied_threshold: int = setting(65, "occupancy from which a cell is blocked", low=0,
+                                      high=101)
+    unknown_is_free: bool = setting(False, "unknown (-1) cells are free")
+    min_path_steps: int = setting(2, "shorter pieces of a cut path are dropped", low=1,
+                                  high=INT32_MAX)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if len(set(self.feature_topics)) != len(self.feature_topics):
+            raise ValueError(f"feature_topics has a topic twice: {list(self.feature_topics)}")
 
     def world(self, grid: messages.ReceivedGrid, layers: dict[str, messages.ReceivedGrid],
               true_reward: np.ndarray | None = None) -> MapWorld:
         """The MapWorld of a map and its layers (ValueError if they do not make one)."""
         return MapWorld(
             grid.geometry, grid.values.astype(np.int64),
-            {layer_name(name, self.layers): layer_from_occupancy(layers[name].values)
-             for name in self.layers},
+            {layer_name(name, self.feature_topics): layer_from_occupancy(layers[name].values)
+             for name in self.feature_topics},
             determinism=self.determinism, discount=self.discount,
             occupied_threshold=self.occupied_threshold, unknown_is_free=self.unknown_is_free,
             true_reward=true_reward,
@@ -110,8 +120,9 @@ class MapAssembler:
 
     def _receive(self, name: str | None, msg: Any) -> Assembly:
         what = "map" if name is None else f"layer {name!r}"
-        if name is not None and name not in self.spec.layers:
-            return Assembly(problem=f"{what}: not one of the layers {list(self.spec.layers)}")
+        topics = self.spec.feature_topics
+        if name is not None and name not in topics:
+            return Assembly(problem=f"{what}: not one of the layers {list(topics)}")
         try:
             grid = messages.grid_from_msg(msg, self.max_cells)
         except (ValueError, TypeError, AttributeError, MemoryError) as error:
@@ -130,14 +141,14 @@ class MapAssembler:
                 f"{what}: {have.width}x{have.height} at {have.resolution} m, the map is "
                 f"{want.width}x{want.height} at {want.resolution} m (kept until a map of its "
                 "geometry comes)"))
-        if base is None or set(layers) != set(self.spec.layers):
+        if base is None or set(layers) != set(topics):
             return Assembly()
         if any(layer.geometry != base.geometry for layer in layers.values()):
             return Assembly()  # a layer of the old geometry: wait for its update
         if any(layers[n].frame_id and layers[n].frame_id != base.frame_id for n in layers):
             frames = {n: layers[n].frame_id for n in layers}
             return Assembly(problem=f"layers in frames {frames}, the map in {base.frame_id!r}")
-        key = _digest(base, [layers[n] for n in self.spec.layers])
+        key = _digest(base, [layers[n] for n in topics])
         with self._lock:
             built = self._built
         if built is not None and built[0] == key:

@@ -1,0 +1,125 @@
+"""When a refit runs and how it starts: the one rule the learner node's worker, offline replay
+and the active bench share, so the same inputs refit at the same counts everywhere.
+
+A RefitSchedule follows one problem (a world, until a reset): every arrival that accepted
+demonstrations asks the count rule once (``accepted``), a refit that starts takes them
+(``started``), and ``warm``/``fitted`` keep the cold-refit rule (docs/lirl.md, "Warm starts in
+the online learner" and "A steadier live estimate"). Not thread-safe: OnlineLearner calls it
+under its lock. A RefitJob is what one refit takes from the learner, so it fits outside the lock.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import NamedTuple
+
+import numpy as np
+
+from lirl_ros.core.algorithms.results import FitResult
+from lirl_ros.core.engine.demos import DemonstrationCounts
+from lirl_ros.core.online.config import RefitPolicy
+from lirl_ros.core.online.state import Refit, RefitReport
+from lirl_ros.core.worlds.world import World
+
+__all__ = ["RefitJob", "RefitSchedule", "count_due", "warm_start_allowed"]
+
+
+def count_due(policy: RefitPolicy, new: int, total: int) -> bool:
+    """Whether `new` demonstrations accepted since the last fit (of `total`) call for a refit:
+    refit_every_n of them (0 = never), or with early_refits the total reaching 1, 2, 4, ... up
+    to refit_every_n, so the first estimates come at once and the curve shows learning."""
+    every = policy.refit_every_n
+    if new <= 0 or every <= 0:
+        return False
+    if every <= new:
+        return True
+    return policy.early_refits and total <= every and total & (total - 1) == 0
+
+
+def warm_start_allowed(policy: RefitPolicy, n_demonstrations: int, last_cold: int) -> bool:
+    """Whether a refit on n demonstrations may continue from the last fit, given the
+    demonstrations of the last cold fit (cold_refit_growth, cold_refits_until)."""
+    growth, until = policy.cold_refit_growth, policy.cold_refits_until
+    return (growth <= 0 or n_demonstrations < growth * max(last_cold, 1)
+            or 0 < until <= last_cold)
+
+
+class RefitSchedule:
+    """The refit state of one problem: demonstrations since the last fit, whether the count
+    rule asked for a refit, and the demonstrations of the last cold fit."""
+
+    def __init__(self, policy: RefitPolicy) -> None:
+        self.policy = policy
+        self.new = 0  # demonstrations accepted since the last refit started
+        self.due = False  # the count rule asked for a refit that has not started yet
+        self.last_cold = 0  # demonstrations of the last cold fit
+
+    def forget(self) -> None:
+        """A new problem: nothing accepted, nothing due, no cold fit yet."""
+        self.new, self.due, self.last_cold = 0, False, 0
+
+    def accepted(self) -> None:
+        """One more demonstration accepted."""
+        self.new += 1
+
+    def ask(self, total: int) -> bool:
+        """The count rule, asked once per arrival (`total` demonstrations now): whether a
+        refit is due; it stays due until one starts."""
+        if self.new > 0 and not self.due:
+            self.due = (total >= self.policy.min_demonstrations
+                        and count_due(self.policy, self.new, total))
+        return self.due
+
+    def wanted(self, total: int, *, requested: bool, fitted: bool, idle_seconds: float) -> bool:
+        """Whether to refit now: asked for (with anything new, or nothing fitted yet), due by
+        the count rule, or refit_period seconds idle with new demonstrations; never below
+        min_demonstrations."""
+        if total < self.policy.min_demonstrations:
+            return False
+        if requested:
+            return self.new > 0 or not fitted
+        if self.new == 0:
+            return False
+        period = self.policy.refit_period
+        return self.due or (period > 0 and idle_seconds >= period)
+
+    def started(self) -> None:
+        """A refit took everything accepted so far."""
+        self.new, self.due = 0, False
+
+    def warm(self, has_previous: bool, total: int) -> bool:
+        """Whether this refit continues from the previous fit (warm_start and the cold rule)."""
+        return (self.policy.warm_start and has_previous
+                and warm_start_allowed(self.policy, total, self.last_cold))
+
+    def fitted(self, total: int, warm: bool) -> None:
+        """A refit on `total` demonstrations succeeded (a cold one restarts the growth count)."""
+        if not warm:
+            self.last_cold = total
+
+
+class RefitJob(NamedTuple):
+    """What one refit takes from the learner, copied under its lock."""
+
+    world: World
+    world_id: str
+    frame_id: str
+    features: np.ndarray
+    counts: DemonstrationCounts
+    init: FitResult | None  # the fit to continue from (a warm refit), or None
+    problem: int  # the problem's number: a fit of an older one is dropped
+    stop: threading.Event  # set when the problem changes: its fit stops
+    reward: np.ndarray | None  # what the problem holds now (kept if this refit fails)
+    variance: np.ndarray | None
+
+    def done(self, report: RefitReport, result: FitResult | None = None) -> Refit:
+        """The Refit of this job: the new reward with a good report, else the one it kept."""
+        reward, variance = (self.reward, self.variance) if result is None else (
+            result.reward, result.variance)
+        return Refit(report, reward, variance, self.world, self.world_id, self.frame_id)
+
+    def kept(self, message: str, started: float) -> Refit:
+        """A refit that changed nothing: the problem keeps the reward it had."""
+        seconds = time.perf_counter() - started
+        return self.done(RefitReport(False, message, self.counts.total, seconds))
