@@ -40,15 +40,17 @@ __all__ = [
     "FixedLabels",
     "LIRLObjective",
     "LooseRun",
+    "Minimised",
     "ProficiencyStrategy",
     "nonempty_groups",
 ]
 
 #: (low, high) of one parameter; None: unbounded.
 Bound = tuple[float | None, float | None]
-#: A loose L-BFGS run: (function returning value and gradient, x0, bounds) -> scipy's result.
-LooseRun = Callable[[Callable[[np.ndarray], tuple[float, np.ndarray]], np.ndarray, list[Bound]],
-                    Any]  # fmt: skip
+#: What L-BFGS minimises: params -> (negated objective, its gradient).
+Minimised = Callable[[np.ndarray], tuple[float, np.ndarray]]
+#: A loose L-BFGS run: (function, x0, bounds) -> scipy's OptimizeResult.
+LooseRun = Callable[[Minimised, np.ndarray, list[Bound]], Any]
 #: Up to this many rows x inducing entries (128 MiB) the blocked objective keeps its kernel
 #: blocks for the gradient pass instead of forming them again. Read at call time.
 _KEPT_ENTRIES = 1 << 24

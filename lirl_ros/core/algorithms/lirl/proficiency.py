@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import copy
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -41,6 +40,7 @@ from lirl_ros.core.algorithms.lirl.objective import (
     FixedLabels,
     LIRLObjective,
     LooseRun,
+    Minimised,
     nonempty_groups,
 )
 from lirl_ros.core.algorithms.results import FitInputs, FitResult
@@ -153,9 +153,7 @@ class _Screen:
         if best - self.target > SCREEN_SAFETY * rate * max(self.budget - done, 0):
             raise _GiveUp
 
-    def watching(
-        self, function: Callable[[np.ndarray], tuple[float, np.ndarray]]
-    ) -> Callable[[np.ndarray], tuple[float, np.ndarray]]:
+    def watching(self, function: Minimised) -> Minimised:
         """`function`, each of its values seen by this screen first."""
 
         def screened(params: np.ndarray) -> tuple[float, np.ndarray]:

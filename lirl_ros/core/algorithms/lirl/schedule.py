@@ -29,6 +29,7 @@ from lirl_ros.core.algorithms.lirl.objective import (
     Bound,
     LIRLObjective,
     LooseRun,
+    Minimised,
     ProficiencyStrategy,
 )
 from lirl_ros.core.algorithms.lirl.proficiency import ProficiencyOptions
@@ -114,9 +115,13 @@ class FitProficiency(ProficiencyStrategy, Protocol):
 
 
 def lbfgs(
-    function: Any, x0: np.ndarray, bounds: list[Bound], max_iterations: int, ftol: float,
+    function: Minimised,
+    x0: np.ndarray,
+    bounds: list[Bound],
+    max_iterations: int,
+    ftol: float,
     gtol: float,
-) -> OptimizeResult:  # fmt: skip
+) -> OptimizeResult:
     """One bounded L-BFGS run of a (value, gradient) function."""
     options = {"maxiter": max_iterations, "ftol": ftol, "gtol": gtol, "maxcor": LBFGS_MEMORY}
     return minimize(function, x0, jac=True, method="L-BFGS-B", bounds=bounds, options=options)
@@ -235,7 +240,7 @@ def restart_outputs(
 def _loose_run(schedule: ScheduleOptions) -> LooseRun:
     """A loose run: restart_iterations L-BFGS iterations at the loose tolerances."""
 
-    def run(function: Any, x0: np.ndarray, bounds: list[Bound]) -> OptimizeResult:
+    def run(function: Minimised, x0: np.ndarray, bounds: list[Bound]) -> OptimizeResult:
         return lbfgs(function, x0, bounds, schedule.restart_iterations, LOOSE_FTOL, LOOSE_GTOL)
 
     return run
