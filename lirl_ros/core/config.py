@@ -276,13 +276,16 @@ def declared(item: dataclasses.Field) -> Setting:
     return item.metadata[_KEY]
 
 
-def settings_table(cls: type[Settings]) -> str:
-    """A Markdown table of a settings class (name, default, accepts, meaning), for docs/."""
-    rows = ["| setting | default | accepts | meaning |", "|---|---|---|---|"]
+def settings_table(cls: type[Settings], *, live: bool = False) -> str:
+    """A Markdown table of a settings class (name, default, accepts, meaning, and with `live`
+    whether it may change while a node runs), for docs/."""
+    rows = ["| setting | default | accepts | meaning |" + (" live |" if live else ""),
+            "|---|---|---|---|" + ("---|" if live else "")]
     for name, item in flat_settings(cls):
         what = declared(item)
         shown = _shown(item.default)
-        rows.append(f"| `{name}` | `{shown}` | {what.spec.describe()} | {what.description} |")
+        rows.append(f"| `{name}` | `{shown}` | {what.spec.describe()} | {what.description} |"
+                    + ((" yes |" if what.live else " no |") if live else ""))
     return "\n".join(rows) + "\n"
 
 

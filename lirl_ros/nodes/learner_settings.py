@@ -68,6 +68,6 @@ class LearnerNodeSettings(Settings):
 def parameter_tables() -> str:
     """The learner node's parameters as docs/architecture.md shows them."""
     return ("Learning (`LearnerConfig`, also the flags of `lirl replay --offline` and "
-            "`lirl session`):\n\n" + settings_table(LearnerConfig)
+            "`lirl session`):\n\n" + settings_table(LearnerConfig, live=True)
             + "\nThe node's own (`LearnerNodeSettings`):\n\n"
-            + settings_table(LearnerNodeSettings))
+            + settings_table(LearnerNodeSettings, live=True))
