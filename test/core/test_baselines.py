@@ -167,9 +167,10 @@ def test_linear_baselines_warm_start_from_a_matching_linear_fit(
     assert earlier.model.weights[0] == 0.0
     assert warm_linear_weights(earlier, 5) is None and warm_linear_weights(None, 4) is None
     assert warm_linear_weights(FitResult(np.zeros(3), "x", model=object()), 4) is None
-    # MMP with no subgradient steps returns its starting point: the earlier fit's weights.
+    # MMP with one subgradient step returns its starting point (the iterate after the step is
+    # never evaluated, and max_iterations is at least 1): the earlier fit's weights.
     first = get_algorithm("mmp")(world.mdp, features, positive_counts)
-    again = get_algorithm("mmp")(world.mdp, features, positive_counts, init=first, max_iterations=0)
+    again = get_algorithm("mmp")(world.mdp, features, positive_counts, init=first, max_iterations=1)
     np.testing.assert_array_equal(again.model.weights, first.model.weights)
 
 

@@ -33,9 +33,11 @@ no negative demonstrations SAL is max-margin AL. The reported w is chosen by ``s
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import ClassVar
+
 import numpy as np
 
-from lirl_ros.core.algorithms.options import choice, number, whole
 from lirl_ros.core.algorithms.results import (
     FitResult,
     IRLProblem,
@@ -43,7 +45,9 @@ from lirl_ros.core.algorithms.results import (
     irl_algorithm,
     warm_linear_weights,
 )
+from lirl_ros.core.config import Settings, group, setting
 from lirl_ros.core.engine.planning import (
+    HORIZON_MEANING,
     HORIZONS,
     PolicySolution,
     demonstration_statistics,
@@ -52,7 +56,52 @@ from lirl_ros.core.engine.planning import (
     simplex_least_squares,
 )
 
-__all__ = ["fit", "fit_supervised"]
+__all__ = ["ALOptions", "ApprenticeshipOptions", "SALOptions", "fit", "fit_supervised"]
+
+
+@dataclass(frozen=True)
+class ApprenticeshipOptions(Settings):
+    """The options AL and SAL share: how long the search runs, how mu is computed and which
+    generated w is reported."""
+
+    OWNER: ClassVar[str] = "al option"
+
+    max_iterations: int = setting(
+        100, "iterations at most, each planning one new policy", low=1, high=10_000)
+    tol: float = setting(
+        1e-4, "stop once the margin t changes by at most this (SAL: or the new policy violates "
+        "no constraint by more)", low=0.0, high=1e6)  # fmt: skip
+    select: str = setting(
+        "max_weight", "the reported w: max_weight: that of the policy with the largest weight "
+        "in the mixture of generated policies nearest mu_E (the toolkit's); last: the last "
+        "projection's; closest: the one whose own mu is nearest mu_E",
+        choices=("max_weight", "last", "closest"))  # fmt: skip
+    horizon: str = setting("matched", HORIZON_MEANING, choices=HORIZONS)
+
+
+@dataclass(frozen=True)
+class ALOptions(Settings):
+    """AL's options: the projection's stopping margin and the shared ones."""
+
+    OWNER: ClassVar[str] = "al option"
+
+    epsilon: float = setting(
+        1e-3, "stop once the margin t, the norm of mu_E - mu_bar, is at most this", low=0.0,
+        high=1e6, open_low=True)  # fmt: skip
+    search: ApprenticeshipOptions = group(ApprenticeshipOptions)
+
+
+@dataclass(frozen=True)
+class SALOptions(Settings):
+    """SAL's options: AL's but epsilon (max-margin stops on its own), and the negatives'
+    margin."""
+
+    OWNER: ClassVar[str] = "sal option"
+
+    negative_margin: float = setting(
+        1.0, "kappa: each negative group must score below mu_E by kappa times the margin t",
+        low=0.0, high=1e6)  # fmt: skip
+    search: ApprenticeshipOptions = group(ApprenticeshipOptions)
 
 
 class _Policies:
@@ -162,23 +211,16 @@ class _MaxMargin:
 
 
 def _apprenticeship(
-    problem: IRLProblem,
-    search: _Projection | _MaxMargin,
-    *,
-    max_iterations: int,
-    tol: float,
-    select: str,
-    horizon: str,
+    problem: IRLProblem, search: _Projection | _MaxMargin, options: ApprenticeshipOptions
 ) -> FitResult:
     """AL and SAL alike: the initial policy, the method's search, the reported w (select)."""
-    if select not in ("max_weight", "last", "closest"):
-        raise ValueError(f"select must be 'max_weight', 'last' or 'closest', got {select!r}")
-    policies = _Policies(problem, horizon)
+    select = options.select
+    policies = _Policies(problem, options.horizon)
     first = warm_linear_weights(problem.init, problem.n_features)
     if first is None:
         first = np.random.default_rng(problem.seed).random(problem.n_features)
     policies.add(first)
-    iterations, margin, converged = search(policies, max_iterations, tol)
+    iterations, margin, converged = search(policies, options.max_iterations, options.tol)
     chosen, mixture = policies.select(select)
     w = np.array(policies.weights[chosen], dtype=np.float64)
     return problem.linear_result(
@@ -197,41 +239,13 @@ def _apprenticeship(
     )
 
 
-#: The values each option takes (docs/algorithms.md lists them); SAL's add negative_margin.
-OPTIONS = {
-    "max_iterations": whole(1, 10_000),
-    "epsilon": number(0.0, 1e6, open_low=True),
-    "tol": number(0.0, 1e6),
-    "select": choice("max_weight", "last", "closest"),
-    "horizon": choice(*HORIZONS),
-}
-
-
-@irl_algorithm("al", options=OPTIONS)
-def fit(
-    problem: IRLProblem,
-    *,
-    max_iterations: int = 100,
-    epsilon: float = 1e-3,
-    tol: float = 1e-4,
-    select: str = "max_weight",
-    horizon: str = "matched",
-) -> FitResult:
+@irl_algorithm("al", settings=ALOptions)
+def fit(problem: IRLProblem, options: ALOptions) -> FitResult:
     """Abbeel & Ng's projection method on the positive demonstrations."""
-    return _apprenticeship(
-        problem,
-        _Projection(epsilon),
-        max_iterations=max_iterations,
-        tol=tol,
-        select=select,
-        horizon=horizon,
-    )
+    return _apprenticeship(problem, _Projection(options.epsilon), options.search)
 
 
-@irl_algorithm("sal", extends=fit, without=("epsilon",),
-               options={"negative_margin": number(0.0, 1e6)})
-def fit_supervised(
-    problem: IRLProblem, *, negative_margin: float = 1.0, **options: object
-) -> FitResult:
+@irl_algorithm("sal", settings=SALOptions)
+def fit_supervised(problem: IRLProblem, options: SALOptions) -> FitResult:
     """SAL: max-margin AL (AL's options but epsilon), the negatives as extra constraints."""
-    return _apprenticeship(problem, _MaxMargin(problem, negative_margin), **options)  # type: ignore[arg-type]
+    return _apprenticeship(problem, _MaxMargin(problem, options.negative_margin), options.search)

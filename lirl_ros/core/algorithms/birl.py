@@ -30,9 +30,11 @@ posterior variance.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import ClassVar
+
 import numpy as np
 
-from lirl_ros.core.algorithms.options import choice, number, whole
 from lirl_ros.core.algorithms.results import (
     FitResult,
     IRLProblem,
@@ -40,6 +42,7 @@ from lirl_ros.core.algorithms.results import (
     irl_algorithm,
     warm_linear_weights,
 )
+from lirl_ros.core.config import Settings, setting
 from lirl_ros.core.engine.mdp import MDP
 from lirl_ros.core.engine.planning import (
     PolicySolution,
@@ -48,7 +51,7 @@ from lirl_ros.core.engine.planning import (
     policy_iteration,
 )
 
-__all__ = ["fit", "BoltzmannLikelihood"]
+__all__ = ["BIRLOptions", "BoltzmannLikelihood", "fit"]
 
 
 class BoltzmannLikelihood:
@@ -78,39 +81,42 @@ def _log_prior(theta: np.ndarray | float, prior: str, scale: float) -> np.ndarra
     return -np.abs(theta) / scale
 
 
-#: The values each option takes (docs/algorithms.md lists them).
-OPTIONS = {
-    "basis": choice("states", "features"),
-    "confidence": number(0.0, 1e6, open_low=True),
-    "prior": choice("gaussian", "laplace"),
-    "prior_scale": number(0.0, 1e6, open_low=True),
-    "bound": number(0.0, 1e6, open_low=True),
-    "step": number(0.0, 1e6, open_low=True),
-    "n_samples": whole(1, 1_000_000),
-    "burn_in": whole(0, 1_000_000),
-}
+@dataclass(frozen=True)
+class BIRLOptions(Settings):
+    """BIRL's options (docs/algorithms.md, 'BIRL')."""
+
+    OWNER: ClassVar[str] = "birl option"
+
+    basis: str = setting(
+        "states", "the reward sampled: states: one value per state; features: linear weights",
+        choices=("states", "features"))  # fmt: skip
+    confidence: float = setting(
+        1.0, "alpha of the likelihood's Boltzmann policy exp(alpha Q*)", low=0.0, high=1e6,
+        open_low=True)  # fmt: skip
+    prior: str = setting(
+        "gaussian", "independent prior on each reward parameter, truncated to +-bound",
+        choices=("gaussian", "laplace"))  # fmt: skip
+    prior_scale: float = setting(
+        5.0, "the prior's scale: sigma of the Gaussian, b of the Laplace", low=0.0, high=1e6,
+        open_low=True)  # fmt: skip
+    bound: float = setting(
+        20.0, "PolicyWalk's box: each reward parameter stays within +-bound", low=0.0, high=1e6,
+        open_low=True)  # fmt: skip
+    step: float = setting(
+        2.0, "PolicyWalk's lattice step: a proposal moves one coordinate by +-step", low=0.0,
+        high=1e6, open_low=True)  # fmt: skip
+    n_samples: int = setting(
+        12_000, "chain steps kept after burn_in (the reward is their posterior mean)", low=1,
+        high=1_000_000)  # fmt: skip
+    burn_in: int = setting(3_000, "chain steps discarded first", low=0, high=1_000_000)
 
 
-@irl_algorithm("birl", options=OPTIONS)
-def fit(
-    problem: IRLProblem,
-    *,
-    basis: str = "states",
-    confidence: float = 1.0,
-    prior: str = "gaussian",
-    prior_scale: float = 5.0,
-    bound: float = 20.0,
-    step: float = 2.0,
-    n_samples: int = 12_000,
-    burn_in: int = 3_000,
-) -> FitResult:
+@irl_algorithm("birl", settings=BIRLOptions)
+def fit(problem: IRLProblem, options: BIRLOptions) -> FitResult:
     """PolicyWalk BIRL on the positive demonstrations; the posterior mean reward."""
-    if basis not in ("states", "features"):
-        raise ValueError(f"basis must be 'states' or 'features', got {basis!r}")
-    if prior not in ("gaussian", "laplace"):
-        raise ValueError(f"prior must be 'gaussian' or 'laplace', got {prior!r}")
-    if n_samples < 1 or burn_in < 0 or step <= 0 or bound <= 0 or prior_scale <= 0:
-        raise ValueError("need n_samples >= 1, burn_in >= 0 and positive step, bound, scale")
+    basis, confidence, prior = options.basis, options.confidence, options.prior
+    prior_scale, bound, step = options.prior_scale, options.bound, options.step
+    n_samples, burn_in = options.n_samples, options.burn_in
     positive = problem.positive("BIRL")
     mdp, features, init = problem.mdp, problem.features, problem.init
     by_state = basis == "states"

@@ -36,16 +36,17 @@ them (``estimate="mean"``). The learned formulas transfer to other worlds throug
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 from scipy.special import gammaln
 
 from lirl_ros.core.algorithms.birl import BoltzmannLikelihood
-from lirl_ros.core.algorithms.options import choice, number, whole
 from lirl_ros.core.algorithms.results import FitResult, IRLProblem, irl_algorithm
+from lirl_ros.core.config import Settings, setting
 from lirl_ros.core.engine.planning import PolicySolution
 
-__all__ = ["fit", "CompositeRewardModel", "ibp_log_prior"]
+__all__ = ["BNPFIRLOptions", "CompositeRewardModel", "fit", "ibp_log_prior"]
 
 
 @dataclass
@@ -293,49 +294,50 @@ def _greedy_start(
     return model
 
 
-def _check_options(options: dict[str, object]) -> None:
-    """burn_in must leave samples to keep."""
-    if not int(options["burn_in"]) < int(options["n_sweeps"]):  # type: ignore[call-overload]
-        raise ValueError(
-            f"bnpfirl needs burn_in < n_sweeps, got {options['burn_in']} and {options['n_sweeps']}"
-        )
+@dataclass(frozen=True)
+class BNPFIRLOptions(Settings):
+    """BNP-FIRL's options (docs/algorithms.md, 'BNP-FIRL')."""
+
+    OWNER: ClassVar[str] = "bnpfirl option"
+
+    alpha: float = setting(
+        1.0, "the Indian buffet process's concentration: larger expects more composite features",
+        low=0.0, high=1e6, open_low=True)  # fmt: skip
+    weight_scale: float = setting(
+        5.0, "sigma of the weights' prior N(0, sigma^2)", low=0.0, high=1e6, open_low=True)
+    confidence: float = setting(
+        1.0, "alpha of the likelihood's Boltzmann policy exp(alpha Q*), as BIRL's", low=0.0,
+        high=1e6, open_low=True)  # fmt: skip
+    n_sweeps: int = setting(12, "MCMC sweeps, burn_in included", low=1, high=10_000)
+    burn_in: int = setting(
+        4, "sweeps discarded first; the reward comes from the end states of the rest", low=0,
+        high=10_000)  # fmt: skip
+    weight_step: float = setting(
+        1.0, "standard deviation of the weights' random-walk proposals", low=0.0, high=1e6,
+        open_low=True)  # fmt: skip
+    weight_moves: int = setting(
+        2, "random-walk MH passes over every weight per sweep", low=0, high=1_000)
+    estimate: str = setting(
+        "map", "the reported reward: map: the kept end-of-sweep sample with the highest log "
+        "posterior; mean: the kept samples' mean reward", choices=("map", "mean"))  # fmt: skip
+    greedy_features: int = setting(
+        3, "at most this many singletons (an atom or its negation) the greedy start of a cold "
+        "chain adds, each the one raising the log posterior most (0: start from r = 0)", low=0,
+        high=20)  # fmt: skip
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not self.burn_in < self.n_sweeps:  # burn_in must leave samples to keep
+            raise ValueError(
+                f"bnpfirl needs burn_in < n_sweeps, got {self.burn_in} and {self.n_sweeps}"
+            )
 
 
-#: The values each option takes (docs/algorithms.md lists them), checked before any fit.
-OPTIONS = {
-    "alpha": number(0.0, 1e6, open_low=True),
-    "weight_scale": number(0.0, 1e6, open_low=True),
-    "confidence": number(0.0, 1e6, open_low=True),
-    "n_sweeps": whole(1, 10_000),
-    "burn_in": whole(0, 10_000),
-    "weight_step": number(0.0, 1e6, open_low=True),
-    "weight_moves": whole(0, 1_000),
-    "estimate": choice("map", "mean"),
-    "greedy_features": whole(0, 20),
-}
-
-
-@irl_algorithm("bnpfirl", options=OPTIONS, check=_check_options)
-def fit(
-    problem: IRLProblem,
-    *,
-    alpha: float = 1.0,
-    weight_scale: float = 5.0,
-    confidence: float = 1.0,
-    n_sweeps: int = 12,
-    burn_in: int = 4,
-    weight_step: float = 1.0,
-    weight_moves: int = 2,
-    estimate: str = "map",
-    greedy_features: int = 3,
-) -> FitResult:
+@irl_algorithm("bnpfirl", settings=BNPFIRLOptions)
+def fit(problem: IRLProblem, options: BNPFIRLOptions) -> FitResult:
     """BNP-FIRL on binary atomic features and the positive demonstrations."""
-    if estimate not in ("map", "mean"):
-        raise ValueError(f"estimate must be 'map' or 'mean', got {estimate!r}")
-    if n_sweeps <= burn_in or burn_in < 0:
-        raise ValueError(f"need 0 <= burn_in < n_sweeps, got {burn_in} and {n_sweeps}")
-    if alpha <= 0 or weight_scale <= 0 or weight_step <= 0:
-        raise ValueError("alpha, weight_scale and weight_step must be positive")
+    alpha, weight_scale, confidence = options.alpha, options.weight_scale, options.confidence
+    n_sweeps, burn_in, estimate = options.n_sweeps, options.burn_in, options.estimate
     features = problem.features
     if not np.all((features == 0.0) | (features == 1.0)):
         raise ValueError("BNP-FIRL composes binary atomic features; features must be 0/1")
@@ -351,7 +353,7 @@ def fit(
         start_model = model
     chain = _Chain(atoms, likelihood, start_model)
     if chain.n_composite == 0:  # not a warm start from features found before
-        _greedy_start(chain, greedy_features, alpha, weight_scale)
+        _greedy_start(chain, options.greedy_features, alpha, weight_scale)
     rng = np.random.default_rng(problem.seed)
 
     best_model, best_value, best_reward = None, -np.inf, chain.reward.copy()
@@ -361,7 +363,7 @@ def fit(
         _gibbs_memberships(chain, order, rng)
         _singleton_moves(chain, order, rng, alpha, weight_scale)
         _negation_moves(chain, rng)
-        _weight_moves(chain, rng, weight_scale, weight_step, weight_moves)
+        _weight_moves(chain, rng, weight_scale, options.weight_step, options.weight_moves)
         if sweep >= burn_in:
             kept.append(chain.reward.copy())
             value = _log_posterior(chain, alpha, weight_scale)

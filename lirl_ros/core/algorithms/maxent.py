@@ -7,10 +7,12 @@ analytic gradient being features^T (empirical counts - expected visitation). A s
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import ClassVar
+
 import numpy as np
 from scipy.optimize import minimize
 
-from lirl_ros.core.algorithms.options import number, whole
 from lirl_ros.core.algorithms.results import (
     FitResult,
     IRLProblem,
@@ -18,10 +20,11 @@ from lirl_ros.core.algorithms.results import (
     irl_algorithm,
     warm_linear_weights,
 )
+from lirl_ros.core.config import Settings, setting
 from lirl_ros.core.engine.likelihood import pseudo_start, soft_log_likelihood
 from lirl_ros.core.engine.mdp import MDP, WarmSoftSolver
 
-__all__ = ["fit", "objective"]
+__all__ = ["MaxEntOptions", "fit", "objective"]
 
 
 def _design(features: np.ndarray) -> np.ndarray:
@@ -49,18 +52,23 @@ def objective(
     return -lik.value + penalty, grad
 
 
-#: The values each option takes (docs/algorithms.md lists them).
-OPTIONS = {
-    "l2": number(0.0, 1e6),
-    "max_iterations": whole(1, 100_000),
-    "tol": number(0.0, 1.0, open_low=True),
-}
+@dataclass(frozen=True)
+class MaxEntOptions(Settings):
+    """MaxEnt's options (docs/algorithms.md, 'MaxEnt')."""
+
+    OWNER: ClassVar[str] = "maxent option"
+
+    l2: float = setting(
+        0.0, "weight of the L2 penalty l2/2 w.w on the weights, not the bias (0: none, as the "
+        "toolkit)", low=0.0, high=1e6)  # fmt: skip
+    max_iterations: int = setting(200, "L-BFGS-B iterations at most", low=1, high=100_000)
+    tol: float = setting(
+        1e-8, "tolerance of the warm-started soft-Bellman and occupancy solves", low=0.0,
+        high=1.0, open_low=True)  # fmt: skip
 
 
-@irl_algorithm("maxent", options=OPTIONS)
-def fit(
-    problem: IRLProblem, *, l2: float = 0.0, max_iterations: int = 200, tol: float = 1e-8
-) -> FitResult:
+@irl_algorithm("maxent", settings=MaxEntOptions)
+def fit(problem: IRLProblem, options: MaxEntOptions) -> FitResult:
     """MaxEnt over the positive demonstrations; init warm-starts from a previous linear fit."""
     positive = problem.positive("MaxEnt")
     state_action = positive.state_action.sum(axis=0)
@@ -74,10 +82,10 @@ def fit(
     result = minimize(
         objective,
         x0,
-        args=(mdp, design, state_action, l2, WarmSoftSolver(mdp, tol), start),
+        args=(mdp, design, state_action, options.l2, WarmSoftSolver(mdp, options.tol), start),
         jac=True,
         method="L-BFGS-B",
-        options={"maxiter": max_iterations},
+        options={"maxiter": options.max_iterations},
     )
     return problem.linear_result(
         LinearRewardModel(result.x[:-1].copy(), float(result.x[-1])),

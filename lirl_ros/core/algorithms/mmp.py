@@ -37,9 +37,11 @@ added while the hinge is active.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import ClassVar
+
 import numpy as np
 
-from lirl_ros.core.algorithms.options import choice, number, whole
 from lirl_ros.core.algorithms.results import (
     FitResult,
     IRLProblem,
@@ -47,7 +49,9 @@ from lirl_ros.core.algorithms.results import (
     irl_algorithm,
     warm_linear_weights,
 )
+from lirl_ros.core.config import Settings, group, setting
 from lirl_ros.core.engine.planning import (
+    HORIZON_MEANING,
     HORIZONS,
     PolicySolution,
     demonstration_statistics,
@@ -55,7 +59,7 @@ from lirl_ros.core.engine.planning import (
     policy_visits,
 )
 
-__all__ = ["fit", "fit_supervised", "loss_matrix"]
+__all__ = ["MMPOptions", "SMMPOptions", "fit", "fit_supervised", "loss_matrix"]
 
 
 def loss_matrix(state_action: np.ndarray, kind: str = "action") -> np.ndarray:
@@ -71,20 +75,54 @@ def loss_matrix(state_action: np.ndarray, kind: str = "action") -> np.ndarray:
     raise ValueError(f"loss must be 'action' or 'state', got {kind!r}")
 
 
+@dataclass(frozen=True)
+class MMPOptions(Settings):
+    """MMP's options (SMMP takes them all)."""
+
+    OWNER: ClassVar[str] = "mmp option"
+
+    l2: float = setting(
+        0.1, "lambda: the weight of the L2 term lambda/2 w.w of the objective", low=0.0,
+        high=1e6)  # fmt: skip
+    step_size: float = setting(
+        1.0, "subgradient step at iteration t is step_size / sqrt(t)", low=0.0, high=1e6,
+        open_low=True)  # fmt: skip
+    max_iterations: int = setting(
+        200, "subgradient steps (the iterate with the lowest objective is returned)", low=1,
+        high=100_000)  # fmt: skip
+    loss: str = setting(
+        "action", "the loss l(s, a): action: the fraction of expert visits to s that took "
+        "another action (the toolkit's); state: 1 at states no expert visited",
+        choices=("action", "state"))  # fmt: skip
+    horizon: str = setting("matched", HORIZON_MEANING, choices=HORIZONS)
+
+
+@dataclass(frozen=True)
+class SMMPOptions(Settings):
+    """SMMP's options: the negatives' hinge, and MMP's."""
+
+    OWNER: ClassVar[str] = "smmp option"
+
+    negative_weight: float = setting(
+        1.0, "C: the weight of the hinge keeping the negatives' value below the positives'",
+        low=0.0, high=1e6)  # fmt: skip
+    negative_margin: float = setting(
+        1.0, "the hinge's margin, in the negatives' discounted steps per demonstration",
+        low=0.0, high=1e6)  # fmt: skip
+    mmp: MMPOptions = group(MMPOptions)
+
+
 def _subgradient(
     problem: IRLProblem,
     negatives: list[tuple[float, np.ndarray, float]],
-    *,
-    l2: float,
-    step_size: float,
-    max_iterations: int,
-    loss: str,
-    horizon: str,
+    options: MMPOptions,
 ) -> FitResult:
     """MMP's subgradient loop (SMMP's too); negatives are (weight, mu_g, margin_g) hinge terms."""
+    l2, step_size, max_iterations = options.l2, options.step_size, options.max_iterations
+    loss = options.loss
     positive = problem.positive("MMP")
     features = problem.features
-    stats = demonstration_statistics(positive, horizon)
+    stats = demonstration_statistics(positive, options.horizon)
     mu_e = features.T @ stats.visits
     losses = loss_matrix(stats.state_action, loss)
     transition_t = problem.mdp.transition_t
@@ -124,58 +162,25 @@ def _subgradient(
     )
 
 
-#: The values each option takes (docs/algorithms.md lists them).
-OPTIONS = {
-    "l2": number(0.0, 1e6),
-    "step_size": number(0.0, 1e6, open_low=True),
-    "max_iterations": whole(1, 100_000),
-    "loss": choice("action", "state"),
-    "horizon": choice(*HORIZONS),
-}
-
-
-@irl_algorithm("mmp", options=OPTIONS)
-def fit(
-    problem: IRLProblem,
-    *,
-    l2: float = 0.1,
-    step_size: float = 1.0,
-    max_iterations: int = 200,
-    loss: str = "action",
-    horizon: str = "matched",
-) -> FitResult:
+@irl_algorithm("mmp", settings=MMPOptions)
+def fit(problem: IRLProblem, options: MMPOptions) -> FitResult:
     """MMP on the positive demonstrations (deterministic: ``seed`` is unused)."""
-    return _subgradient(
-        problem,
-        [],
-        l2=l2,
-        step_size=step_size,
-        max_iterations=max_iterations,
-        loss=loss,
-        horizon=horizon,
-    )
+    return _subgradient(problem, [], options)
 
 
-@irl_algorithm("smmp", extends=fit, options={
-    "negative_weight": number(0.0, 1e6), "negative_margin": number(0.0, 1e6)})
-def fit_supervised(
-    problem: IRLProblem,
-    *,
-    negative_weight: float = 1.0,
-    negative_margin: float = 1.0,
-    **options: object,
-) -> FitResult:
+@irl_algorithm("smmp", settings=SMMPOptions)
+def fit_supervised(problem: IRLProblem, options: SMMPOptions) -> FitResult:
     """SMMP: MMP (its options) plus a hinge keeping the negatives' learned value below the
     positives'."""
     negative = problem.negative()
     n_neg = max(negative.total, 1)
     mass = negative.discounted_visits.sum(axis=1) / np.maximum(negative.n_demonstrations, 1)
     negatives = [
-        (negative_weight * n / n_neg, mu_g, negative_margin * float(m))
+        (options.negative_weight * n / n_neg, mu_g, options.negative_margin * float(m))
         for n, mu_g, m in zip(
             negative.n_demonstrations, negative.feature_expectations(problem.features), mass
         )
     ]
-    result = _subgradient(problem, negatives, **options)  # type: ignore[arg-type]
+    result = _subgradient(problem, negatives, options.mmp)
     result.info["negative_demonstrations_used"] = negative.total
     return result

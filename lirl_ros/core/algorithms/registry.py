@@ -88,13 +88,8 @@ def validate_algorithm(name: str, options: dict[str, Any]) -> dict[str, Any]:
             f"its options: {', '.join(sorted(parameters))}"
         )
     specs = option_specs(function)
-    checked = {}
-    for key, value in options.items():
-        spec = specs.get(key)
-        checked[key] = (
-            spec.check(f"{name} option", key, value) if spec is not None
-            else _like_default(name, key, value, parameters[key].default)
-        )
+    checked = {key: specs[key].check(f"{name} option", key, value)
+               for key, value in options.items()}  # fmt: skip
     check = getattr(function, "option_check", None)
     if check is not None:
         check(_with_defaults(function, checked))
@@ -123,21 +118,6 @@ def _with_defaults(function: FitFunction, checked: dict[str, Any]) -> dict[str, 
     """Every option of a fit: its defaults, then the checked values given."""
     defaults = {key: p.default for key, p in _option_parameters(function).items()}
     return {**defaults, **checked}
-
-
-def _like_default(name: str, key: str, value: Any, default: Any) -> Any:
-    """An option without an OptionSpec: at least of its default's type (an int for a float)."""
-    if default is None or default is inspect.Parameter.empty:
-        return value
-    kind = type(default)
-    if kind is float and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
-    if type(value) is not kind:
-        raise ValueError(
-            f"{name} option {key} must be {kind.__name__} like its default {default!r}, "
-            f"got {value!r}"
-        )
-    return value
 
 
 def check_options(name: str, options: dict[str, Any]) -> None:
@@ -171,18 +151,16 @@ def parse_options(pairs: str | Iterable[str], algorithm: str | None = None) -> d
 
 def options_table() -> str:
     """The Markdown table of every algorithm's options (docs/algorithms.md, 'Options and their
-    values'): default as ``--option`` takes it, the values its spec accepts, and the meaning
-    where the option is a declared setting."""
+    values'): default as ``--option`` takes it, the values it accepts and what it means, from
+    each fit's settings."""
     rows = ["| algorithm | option | default | values | meaning |", "|---|---|---|---|---|"]
     for name in ALGORITHMS:
         function = get_algorithm(name)
         specs = option_specs(function)
         meanings = option_meanings(function)
         for key, parameter in _option_parameters(function).items():
-            spec = specs.get(key)
-            values = "" if spec is None else spec.describe()
-            rows.append(f"| `{name}` | `{key}` | {_option_text(parameter.default)} | {values} | "
-                        f"{meanings.get(key, '')} |")
+            rows.append(f"| `{name}` | `{key}` | {_option_text(parameter.default)} | "
+                        f"{specs[key].describe()} | {meanings[key]} |")
     return "\n".join(rows) + "\n"
 
 

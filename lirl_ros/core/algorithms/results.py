@@ -1,11 +1,11 @@
 """What every IRL algorithm takes and returns, and the preamble they share.
 
-An algorithm module writes ``fit(problem, *, option=default, ...)`` (or ``fit(problem,
-options)`` with its options as a typed settings class, core.config) and decorates it with
-``irl_algorithm(name)``, which gives it the registry's signature ``fit(mdp, features, counts, *,
-seed=0, init=None, **options) -> FitResult``: the inputs are gathered into one ``IRLProblem``
-once, here, instead of at the top of every fit. The registry (``algorithms``) only maps names
-to these functions; nothing here imports it.
+An algorithm module declares its options as a typed settings class (core.config), writes
+``fit(problem, options)`` and decorates it with ``irl_algorithm(name, settings=...)``, which
+gives it the registry's signature ``fit(mdp, features, counts, *, seed=0, init=None, **options)
+-> FitResult``: the inputs are gathered into one ``IRLProblem`` once, here, instead of at the
+top of every fit, and the options into one checked settings object. The registry
+(``algorithms``) only maps names to these functions; nothing here imports it.
 """
 
 from __future__ import annotations
@@ -19,12 +19,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from lirl_ros.core.algorithms.options import (
-    OptionSpec,
-    option_specs,
-    settings_meanings,
-    settings_specs,
-)
+from lirl_ros.core.algorithms.options import settings_meanings, settings_specs
 from lirl_ros.core.config import Settings, flat_settings
 from lirl_ros.core.engine.demos import DemonstrationCounts
 from lirl_ros.core.engine.mdp import MDP
@@ -164,55 +159,25 @@ _INPUTS: list[inspect.Parameter] = [
 INPUT_NAMES = frozenset(p.name for p in _INPUTS)
 
 
-def _options(function: Callable[..., Any]) -> list[inspect.Parameter]:
-    """The keyword-only options of a fit, in order (seed and init are inputs, not options)."""
-    return [
-        p
-        for p in inspect.signature(function).parameters.values()
-        if p.kind is p.KEYWORD_ONLY and p.name not in INPUT_NAMES
-    ]
-
-
 def irl_algorithm(
     name: str,
     *,
-    extends: FitFunction | None = None,
-    without: tuple[str, ...] = (),
-    options: dict[str, OptionSpec] | None = None,
-    check: Callable[[dict[str, Any]], None] | None = None,
-    settings: type[Settings] | None = None,
+    settings: type[Settings],
     inputs: Callable[[Any], FitInputs] | None = None,
 ) -> Callable[[Callable[..., FitResult]], FitFunction]:
-    """Make ``fit(problem, **options)`` the registry's ``fit(mdp, features, counts, *, seed=0,
+    """Make ``fit(problem, options)`` the registry's ``fit(mdp, features, counts, *, seed=0,
     init=None, **options)``, reporting under `name`.
 
-    A variant that takes the options of another fit (SAL of AL, SMMP of MMP) says so with
-    `extends` (its own keyword options come first) and names the ones it does not take in
-    `without`; it receives the rest, with the other fit's defaults, as ``**options``. The
-    public signature lists them all, so help() and ``algorithms.check_options`` see exactly
-    what the fit accepts. `options` declares what values each option takes (an OptionSpec; a
-    variant inherits those of the fit it extends), kept as ``fit.option_specs``; `check`
-    (``fit.option_check``) is a ValueError for combinations no single spec sees, given every
-    option with the defaults filled in. `inputs` (``fit.fit_inputs``) says what the fit needs
-    of its demonstrations for those options (registry.fit_inputs).
-
-    With `settings` the fit is ``fit(problem, options)``: its options are the settings' fields
-    (flat names, defaults, specs), it is given them as one settings object, and the settings'
-    own checks are its option_check; `inputs` then takes that object.
+    Its options are the fields of `settings` (flat names, defaults, specs, descriptions), given
+    to it as one settings object; the public signature lists them all, so help() and
+    ``algorithms.check_options`` see exactly what the fit accepts. A variant (SAL, SMMP, GPIRL)
+    takes its base's options by holding the same groups (core.config.group). The settings'
+    own checks, cross-option rules included (their ``__post_init__``), are
+    ``fit.option_check``. `inputs` (``fit.fit_inputs``) says, given the settings object, what
+    the fit needs of its demonstrations (registry.fit_inputs).
     """
 
     def register(inner: Callable[..., FitResult]) -> FitFunction:
-        if settings is not None:
-            return _settings_fit(name, inner, settings, inputs)
-        own = _options(inner)
-        inherited = [] if extends is None else _options(extends)
-        inherited = [p for p in inherited if p.name not in without]
-        signature = own + inherited
-        specs = {} if extends is None else option_specs(extends)
-        specs.update(options or {})
-        specs = {p.name: specs[p.name] for p in signature if p.name in specs}
-        defaults = {p.name: p.default for p in inherited}
-
         @functools.wraps(inner)
         def fit(
             mdp: MDP,
@@ -223,66 +188,24 @@ def irl_algorithm(
             init: FitResult | None = None,
             **given: Any,
         ) -> FitResult:
-            problem = _problem(name, mdp, features, counts, seed, init)
-            return inner(problem, **{**defaults, **given})
+            features = np.asarray(features, dtype=np.float64)
+            problem = IRLProblem(name, mdp, features, counts, seed, init)
+            return inner(problem, settings.from_mapping(given))
 
+        options = [
+            inspect.Parameter(option, inspect.Parameter.KEYWORD_ONLY, default=item.default,
+                              annotation=item.type)  # fmt: skip
+            for option, item in flat_settings(settings)
+        ]
         fit.__signature__ = inspect.Signature(  # type: ignore[attr-defined]
-            _INPUTS + signature, return_annotation="FitResult"
+            _INPUTS + options, return_annotation="FitResult"
         )
-        fit.option_specs = specs  # type: ignore[attr-defined]
-        fit.option_check = check if check is not None else getattr(  # type: ignore[attr-defined]
-            extends, "option_check", None
+        fit.option_specs = settings_specs(settings)  # type: ignore[attr-defined]
+        fit.option_meanings = settings_meanings(settings)  # type: ignore[attr-defined]
+        fit.option_check = settings.from_mapping  # type: ignore[attr-defined]
+        fit.fit_inputs = (  # type: ignore[attr-defined]
+            None if inputs is None else lambda values: inputs(settings.from_mapping(values))
         )
-        fit.fit_inputs = inputs  # type: ignore[attr-defined]
         return fit
 
     return register
-
-
-def _problem(
-    name: str,
-    mdp: MDP,
-    features: np.ndarray,
-    counts: DemonstrationCounts,
-    seed: int,
-    init: FitResult | None,
-) -> IRLProblem:
-    return IRLProblem(name, mdp, np.asarray(features, dtype=np.float64), counts, seed, init)
-
-
-def _settings_fit(
-    name: str,
-    inner: Callable[..., FitResult],
-    settings: type[Settings],
-    inputs: Callable[[Any], FitInputs] | None,
-) -> FitFunction:
-    """irl_algorithm with `settings`: flat options in, one settings object to the fit."""
-
-    @functools.wraps(inner)
-    def fit(
-        mdp: MDP,
-        features: np.ndarray,
-        counts: DemonstrationCounts,
-        *,
-        seed: int = 0,
-        init: FitResult | None = None,
-        **given: Any,
-    ) -> FitResult:
-        problem = _problem(name, mdp, features, counts, seed, init)
-        return inner(problem, settings.from_mapping(given))
-
-    options = [
-        inspect.Parameter(option, inspect.Parameter.KEYWORD_ONLY, default=item.default,
-                          annotation=item.type)  # fmt: skip
-        for option, item in flat_settings(settings)
-    ]
-    fit.__signature__ = inspect.Signature(  # type: ignore[attr-defined]
-        _INPUTS + options, return_annotation="FitResult"
-    )
-    fit.option_specs = settings_specs(settings)  # type: ignore[attr-defined]
-    fit.option_meanings = settings_meanings(settings)  # type: ignore[attr-defined]
-    fit.option_check = settings.from_mapping  # type: ignore[attr-defined]
-    fit.fit_inputs = (  # type: ignore[attr-defined]
-        None if inputs is None else lambda values: inputs(settings.from_mapping(values))
-    )
-    return fit

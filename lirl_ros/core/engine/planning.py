@@ -32,6 +32,7 @@ __all__ = [
     "DemonstrationStatistics",
     "demonstration_statistics",
     "HORIZONS",
+    "HORIZON_MEANING",
     "policy_visits",
     "boltzmann_log_likelihood",
     "simplex_least_squares",
@@ -199,6 +200,10 @@ class DemonstrationStatistics:
 
 
 HORIZONS = ("matched", "toolkit")
+#: What each horizon means, for the algorithm options that choose one (AL, SAL, MMP, SMMP).
+HORIZON_MEANING = ("feature expectations: matched: over the demonstrations' horizon from their "
+                   "start states; toolkit: infinite-horizon occupancy from a uniform start (the "
+                   "toolkit's)")
 
 
 def demonstration_statistics(
