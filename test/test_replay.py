@@ -180,6 +180,28 @@ def test_offline_replay_equals_a_direct_fit_and_holds_early_demonstrations(tmp_p
     assert again.reward.tobytes() == result.reward.tobytes()
 
 
+def test_offline_refit_period_counts_on_the_bags_clock():
+    """refit_period offline: a refit once that much recorded time passed with new
+    demonstrations, as the live timer does (0, the offline default: by count alone)."""
+    from lirl_ros.runs.replay_offline import OfflineResult, ReplayLoop
+
+    problem = Problem(n_expert=10, n_inverted=0)
+
+    def refits_at(**settings: object) -> list[int]:
+        result = OfflineResult(Path("recorded"))
+        options = OfflineOptions(learner=offline_config(options=FAST, **settings))
+        loop = ReplayLoop(options, result, None)
+        loop.receive("world", problem.world_msg, T0)
+        for i in range(len(problem.demos)):  # one demonstration a second of recorded time
+            loop.receive("demonstration", problem.demo_msg(i), T0 + (i + 1) * 10**9)
+        loop.finish_world()
+        return [row.demonstrations for row in result.rows]
+
+    assert refits_at(refit_every_n=0, refit_period=2.0) == [2, 4, 6, 8, 10]
+    assert refits_at(refit_every_n=0, refit_period=3.0) == [3, 6, 9, 10]  # and at the end
+    assert refits_at(refit_every_n=0) == [10]
+
+
 def test_bag_written_by_rosbags_writer_replays_the_same(tmp_path, rclpy_context):
     """Not our BagWriter: rosbags' Writer, other topic names, no QoS metadata, and a stamp on
     every message; offline it learns what a direct fit learns, over DDS a learner counts all."""

@@ -25,7 +25,7 @@ from lirl_ros.core.engine.demos import (
 from lirl_ros.core.io import messages
 from lirl_ros.core.online.config import InputLimits
 from lirl_ros.core.online.sequences import SeenSequences
-from lirl_ros.core.online.state import Rejection
+from lirl_ros.core.online.state import Arrival, Rejection
 from lirl_ros.core.worlds.mapinput import MapAssembler, MapSpec
 from lirl_ros.core.worlds.world import World
 
@@ -106,6 +106,15 @@ class InputGate:
         if kind in ("world", "true_reward"):
             raise error
         return Read("refused", self.unreadable(kind, error))
+
+    def no_input(self, read: Read) -> Arrival:
+        """What a read that gave nothing to learn did: a refused demonstration or drive
+        (counted), an unusable world input (recorded), a truth's problem, or a map waiting."""
+        if read.kind == "refused":
+            return Arrival(self.reject(read.value))
+        if read.kind == "unusable":
+            return Arrival(problem=self.unusable(read.value))
+        return Arrival(problem=read.value or "")
 
     @staticmethod
     def unreadable(kind: str, error: Exception) -> str:

@@ -89,11 +89,9 @@ class OnlineLearner:
         elif read.kind == "true_reward":
             arrival = Arrival(problem=self._truth.set(read.value.reward, read.value.world_id)
                               or "")
-        else:  # refused, unusable (both recorded), a truth's problem, or a map still waiting
+        else:
             with self._lock:
-                arrival = (Arrival(self._gate.reject(read.value)) if read.kind == "refused"
-                           else Arrival(problem=self._gate.unusable(read.value))
-                           if read.kind == "unusable" else Arrival(problem=read.value or ""))
+                arrival = self._gate.no_input(read)
         return self._asked(arrival)
 
     def _asked(self, arrival: Arrival) -> Arrival:
