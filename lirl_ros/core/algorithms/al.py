@@ -100,7 +100,7 @@ class SALOptions(Settings):
 
     negative_margin: float = setting(
         1.0, "kappa: each negative group must score below mu_E by kappa times the margin t",
-        low=0.0, high=1e6)  # fmt: skip
+        low=0.0, high=1e6, open_low=True)  # fmt: skip
     search: ApprenticeshipOptions = group(ApprenticeshipOptions)
 
 
@@ -175,8 +175,6 @@ class _MaxMargin:
     when the best response violates no constraint (within tol) or t stops changing."""
 
     def __init__(self, problem: IRLProblem, negative_margin: float) -> None:
-        if negative_margin <= 0:
-            raise ValueError(f"negative_margin must be positive, got {negative_margin}")
         self.negative = problem.negative()
         self.mu_neg = self.negative.feature_expectations(problem.features)  # (groups, F)
         self.negative_margin = negative_margin

@@ -254,7 +254,7 @@ def _greedy_start(
     """A better first state than r = 0: up to `rounds` singletons (an atom or its negation
     with one of GREEDY_WEIGHTS), each the one that raises the log posterior most, while it
     rises. The empty chain's births are single random proposals, and on some seeds none of
-    its 12 sweeps is accepted: it then returns the zero reward (issue 13)."""
+    its 12 sweeps is accepted: it then returns the zero reward."""
     n_atoms = chain.atoms.shape[1]
     model = chain.model()
     value = _log_posterior(chain, alpha, sigma)
