@@ -21,7 +21,7 @@ from lirl_ros.core.algorithms.registry import (
     validate_algorithm,
 )
 from lirl_ros.core.algorithms.results import INPUT_NAMES
-from lirl_ros.core.online import learner as online
+from lirl_ros.core.online import refit as online
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_bags import write_session  # noqa: E402

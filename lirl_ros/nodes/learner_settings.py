@@ -48,6 +48,15 @@ class LearnerNodeSettings(Settings):
     path_proficiencies: tuple[float, ...] = setting(
         (1.0,), "proficiency of each path topic, in order (extra ones unused)", low=-1.0,
         high=1.0)
+    pose_topics: tuple[str, ...] = setting(
+        (), "pose streams, one demonstrator each: nav_msgs/Odometry, geometry_msgs/"
+        "PoseWithCovarianceStamped or PoseStamped (the type is the topic's), through tf and "
+        "tf_static into the map's frame, cut into drives (world_source map)", kind="strings")
+    pose_proficiencies: tuple[float, ...] = setting(
+        (), "proficiency of each pose topic, exactly one each", low=-1.0, high=1.0,
+        kind="floats")
+    goal_topic: str = setting("goal_pose", "geometry_msgs/PoseStamped goals: each ends the "
+                              "drive under way of every pose stream ('' = none)")
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -55,9 +64,19 @@ class LearnerNodeSettings(Settings):
         if len(low_high) != 2 or not low_high[0] < low_high[1]:
             raise ValueError(f"reward_map_range must be [low, high] with low < high, got "
                              f"{list(low_high)}")
+        if len(self.pose_proficiencies) != len(self.pose_topics):
+            raise ValueError(f"pose_proficiencies needs exactly one value per pose topic "
+                             f"({len(self.pose_topics)}), got {len(self.pose_proficiencies)}")
+        if len(set(self.pose_topics)) != len(self.pose_topics):
+            raise ValueError(f"pose_topics has a topic twice: {list(self.pose_topics)}")
         if len(self.path_proficiencies) < len(self.path_topics):
             raise ValueError(f"path_proficiencies needs one value per path topic "
                              f"({len(self.path_topics)}), got {len(self.path_proficiencies)}")
+
+    @property
+    def poses(self) -> dict[str, float]:
+        """Pose topic -> the proficiency of its drives."""
+        return dict(zip(self.pose_topics, self.pose_proficiencies))
 
     @property
     def drives(self) -> dict[str, float]:

@@ -105,7 +105,10 @@ def declare_settings(node: Node, cls: type[S]) -> S:
     values = {}
     for name, item in flat_settings(cls):
         what = declared(item)
-        node.declare_parameter(name, ros_value(item.default, what.spec), setting_descriptor(what))
+        descriptor = setting_descriptor(what)
+        # rclpy types an empty list as bytes: let an empty list of numbers take a real one
+        descriptor.dynamic_typing = what.spec.kind == "floats" and not item.default
+        node.declare_parameter(name, ros_value(item.default, what.spec), descriptor)
         values[name] = setting_value(value(node, name), what.spec)
     return cls.from_mapping(values)
 

@@ -82,7 +82,7 @@ def test_a_new_goal_ends_the_drive_and_the_next_one_carries_it():
 
 
 def test_a_stream_that_never_stops_is_cut_at_max_steps():
-    cutter = DriveCutter(DriveRules(max_steps=20), CELL)
+    cutter = DriveCutter(DriveRules(), CELL, max_steps=20)
     done, _ = drive(cutter, 0.0, (0.0, 0.0), (50.0, 0.0))
     done += cutter.finish()
     assert len(done) >= 9 and all(d.end_reason == "too long" for d in done[:-1])

@@ -15,6 +15,7 @@ from types import MappingProxyType
 from typing import Any
 
 from lirl_ros.core.config import INT32_MAX, Settings, group, setting
+from lirl_ros.core.robotlog.drives import DriveRules
 from lirl_ros.core.worlds.limits import MAX_LEARNER_MAP_CELLS, MAX_OBJECTWORLD_SIDE
 from lirl_ros.core.worlds.mapinput import MapSpec
 
@@ -87,6 +88,7 @@ class LearnerConfig(Settings):
     limits: InputLimits = group(InputLimits)
     refit: RefitPolicy = group(RefitPolicy)
     map: MapSpec = group(MapSpec)
+    drives: DriveRules = group(DriveRules)
     fit_options: Mapping[str, Any] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:

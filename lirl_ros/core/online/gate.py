@@ -24,13 +24,18 @@ from lirl_ros.core.engine.demos import (
 )
 from lirl_ros.core.io import messages
 from lirl_ros.core.online.config import InputLimits
+from lirl_ros.core.online.robot_log import ROBOT_LOG_KINDS
 from lirl_ros.core.online.sequences import SeenSequences
 from lirl_ros.core.online.state import Arrival, Rejection
 from lirl_ros.core.worlds.mapinput import MapAssembler, MapSpec
 from lirl_ros.core.worlds.world import World
 
-__all__ = ["MAX_PENDING", "MAX_PENDING_VALUES", "InputGate", "Read"]
+__all__ = ["INPUT_KINDS", "MAX_PENDING", "MAX_PENDING_VALUES", "InputGate", "Read"]
 
+#: What OnlineLearner.receive() takes: the message types of the learner's topics (a "layer",
+#: "path" or "pose" names its topic in `source`, a "pose" its type in `msgtype`).
+INPUT_KINDS = ("world", "true_reward", "demonstration", "map", "layer", "path",
+               "path_demonstration", *ROBOT_LOG_KINDS)
 #: Inputs held while no world has arrived; more are rejected ("no world").
 MAX_PENDING = 10_000
 #: And their size: held states, actions and path poses together (about 80 MB as int32 and

@@ -1,12 +1,12 @@
 """The learner's core: streamed inputs in, warm-started refits out. No ROS here.
 
-The learner node, `lirl replay --offline` and the active bench all drive this one class: every
-input through ``receive(kind, msg)``, a refit whenever ``refit_wanted()`` says so, ``state()``
-to see it all at once; so a session replayed offline with the same LearnerConfig learns what
-the live learner learned. The input rules are the InputGate's (core.online.gate), when to refit
-and how it starts the RefitSchedule's (core.online.refit); here are the world (any World), its
-problem (per-proficiency counts, the true reward) and the refit: from the last good solution,
-keeping the previous reward when one fails or yields a non-finite reward.
+The learner node, `lirl replay --offline` and the active bench all drive this one class (every
+input through ``receive(kind, msg)``, a refit whenever ``refit_wanted()`` says so, ``state()``),
+so a session replayed offline with the same LearnerConfig learns what the live learner learned.
+Input rules are the InputGate's (core.online.gate), a robot's log becomes drives in the
+RobotLogIntake (core.online.robot_log), when and how to refit is the RefitSchedule's
+(core.online.refit); here are the world, its problem and the refit (from the last good solution,
+keeping the previous reward when one fails or yields a non-finite reward).
 """
 
 from __future__ import annotations
@@ -20,26 +20,20 @@ from typing import Any
 
 import numpy as np
 
-from lirl_ros.core.algorithms.registry import fit, fit_inputs
+from lirl_ros.core.algorithms.registry import fit_inputs
 from lirl_ros.core.algorithms.results import FitResult
 from lirl_ros.core.engine.cancel import FitCancelled, cancellable
 from lirl_ros.core.engine.demos import DemonstrationCounts
 from lirl_ros.core.io import messages
 from lirl_ros.core.online.config import LearnerConfig, RefitPolicy
-from lirl_ros.core.online.gate import InputGate, Read
+from lirl_ros.core.online.gate import INPUT_KINDS, InputGate, Read
 from lirl_ros.core.online.refit import RefitJob, RefitSchedule
+from lirl_ros.core.online.robot_log import ROBOT_LOG_KINDS, RobotLogIntake
 from lirl_ros.core.online.state import Arrival, LearnerState, Refit, RefitReport, Rejection
 from lirl_ros.core.online.truth import TrueReward
 from lirl_ros.core.worlds.world import World, check_world
 
-__all__ = ["INPUT_KINDS", "Arrival", "LearnerState", "OnlineLearner", "Refit", "RefitReport",
-           "Rejection"]
-
-#: What receive() takes: the message types of the learner's topics (a "layer" names its topic
-#: in `source`, a "path" its topic, the demonstrator of its drives, with their proficiency).
-INPUT_KINDS = ("world", "true_reward", "demonstration", "map", "layer", "path",
-               "path_demonstration")
-
+__all__ = ["INPUT_KINDS", "OnlineLearner", "Refit", "RefitReport"]
 
 class OnlineLearner:
     """Aggregates demonstrations for one world and refits an IRL algorithm on request."""
@@ -48,8 +42,7 @@ class OnlineLearner:
                  on_world_change: Callable[[OnlineLearner], None] | None = None) -> None:
         #: Checked once, on construction (an unknown algorithm or option is a ValueError).
         self.config = config if config is not None else LearnerConfig()
-        #: Called with the learner just before a new world replaces the current one (offline
-        #: replay's final refit of the old world).
+        #: Called just before a new world replaces the current one (offline replay's last refit).
         self.on_world_change = on_world_change
         self.options = self.config.fit_options  # parsed and checked against the algorithm
         #: LIRL learns each demonstrator's proficiency: groups by demonstrator id, NaN labels
@@ -58,6 +51,8 @@ class OnlineLearner:
         self._gate = InputGate(self.config.limits, self.config.world_policy, self.estimating,
                                self.config.map if self.config.is_map else None)
         self._schedule = RefitSchedule(self.config.refit)
+        self._robot = RobotLogIntake(self.config.drives,
+                                     self.config.limits.max_demonstration_length)
         self._truth = TrueReward()
         self._world: World | None = None
         self._world_id = self._frame_id = ""
@@ -71,12 +66,16 @@ class OnlineLearner:
         self._stop_fits = threading.Event()  # set when the problem changes: its fits stop
 
     # ------------------------------------------------------------------------ inputs
-    def receive(self, kind: str, msg: Any, *, source: str = "",
-                proficiency: float = math.nan) -> Arrival:
-        """One message of a kind in INPUT_KINDS (a layer's topic or a Path topic in `source`,
-        a Path topic's proficiency): what it did; bad input is refused, never raised."""
+    def receive(self, kind: str, msg: Any, *, source: str = "", proficiency: float = math.nan,
+                msgtype: str = "") -> Arrival:
+        """One message of a kind in INPUT_KINDS (its topic in `source`, a Path or pose topic's
+        proficiency): what it did; bad input is refused, never raised."""
         if kind not in INPUT_KINDS:
             raise ValueError(f"unknown input kind {kind!r}; one of {', '.join(INPUT_KINDS)}")
+        if kind in ROBOT_LOG_KINDS:
+            with self._lock:
+                drives = self._robot.receive(kind, msg, source, proficiency, msgtype)
+            return self._drives(drives)
         read = self._gate.read(kind, msg, source, proficiency)
         if read.kind in ("demonstration", "drive"):
             try:
@@ -114,8 +113,7 @@ class OnlineLearner:
 
     def _drive(self, path: messages.ReceivedPath, proficiency: float, demonstrator_id: str,
                key: tuple[str, int] | None) -> Arrival:
-        """A drive cut into demonstrations on the map world (pieces off the map or through
-        obstacles are cut and counted)."""
+        """A drive cut into demonstrations on the map world (cuts counted by the gate)."""
         with self._lock:
             if self._world is None:
                 rejection = self._gate.hold("path", (path, proficiency, demonstrator_id, key),
@@ -131,10 +129,21 @@ class OnlineLearner:
             pieces = self._gate.pieces(conversion, min_steps, self._world is world)
             if isinstance(pieces, Rejection):
                 return Arrival(pieces)
-            rejections = [self._accept(states, actions, proficiency, None,
-                                       demonstrator=demonstrator_id)
-                          for states, actions in pieces]
+            rejections = [self._accept(s, a, proficiency, None, demonstrator=demonstrator_id)
+                          for s, a in pieces]
         return Arrival(next((r for r in reversed(rejections) if r is not None), None))
+
+    def _drives(self, drives: list[tuple[messages.ReceivedPath, float, str]]) -> Arrival:
+        """Finished drives of a robot's log, learned as paths; the last refusal, if any."""
+        arrivals = [self._drive(path, p, topic, None) for path, p, topic in drives]
+        refused = next((a.rejection for a in reversed(arrivals) if a.rejection), None)
+        return self._asked(Arrival(refused))
+
+    def finish_drives(self) -> Arrival:
+        """The end of a log (offline) or shutdown (live): drives under way are learned."""
+        with self._lock:
+            drives = self._robot.finish()
+        return self._drives(drives)
 
     def set_world(self, world: World, frame_id: str = "map") -> bool:
         """A world as a World (False: the same one, or one world_policy skips)."""
@@ -143,8 +152,7 @@ class OnlineLearner:
         return new
 
     def _enter(self, world: World, frame_id: str) -> bool:
-        """A truth that came for the world earlier is applied, and inputs held before the
-        first world are fed in their order of arrival."""
+        """A new world: an earlier truth for it applies, held inputs are fed in their order."""
         check_world(world)
         with self._lock:
             if world.world_id == self._world_id and self._world is not None:
@@ -160,8 +168,10 @@ class OnlineLearner:
             held = self._gate.enter(world.world_id)
             self._forget()
             self._truth.enter(world)
+            drives = self._robot.enter(frame_id, world.geometry)
         for kind, item in held:
             self._learn(Read("demonstration" if kind == "demo" else "drive", item))
+        self._drives(drives)
         return True
 
     def add(self, states: Any, actions: Any, proficiency: float, world_id: str | None = None,
@@ -238,7 +248,8 @@ class OnlineLearner:
                 proficiencies=np.zeros(0) if counts is None else counts.proficiencies,
                 counts=np.zeros(0, np.int64) if counts is None else counts.n_demonstrations,
                 accepted_since_fit=self._schedule.new,
-                last_cold_demonstrations=self._schedule.last_cold, **self._gate.records())
+                last_cold_demonstrations=self._schedule.last_cold, **self._gate.records(),
+                robot_log=self._robot.records())
 
     # ------------------------------------------------------------------------ refit
     def refit_wanted(self, *, requested: bool = False, idle_seconds: float = 0.0) -> bool:
@@ -273,18 +284,9 @@ class OnlineLearner:
         return refit
 
     def _fit(self, job: RefitJob, started: float) -> Refit:
-        if job.counts.total == 0:
-            return job.done(RefitReport(False, "no demonstrations yet", 0, 0.0))
-        options = dict(self.config.fit_options)
-        if job.init is not None:
-            options["init"] = job.init
-        try:
-            result = fit(self.config.algorithm, job.world.mdp, job.features, job.counts,
-                         seed=self.config.seed, **options)
-        except (ValueError, FloatingPointError, np.linalg.LinAlgError, ArithmeticError) as error:
-            return job.kept(f"fit failed, kept the last reward: {error}", started)
-        if not np.all(np.isfinite(result.reward)):
-            return job.kept("fit gave a non-finite reward, kept the last one", started)
+        result = job.run(self.config, started)
+        if isinstance(result, Refit):
+            return result
         with self._lock:
             if job.problem != self._problem:
                 return job.kept("world changed or demonstrations were reset during the fit; "

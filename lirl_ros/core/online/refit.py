@@ -16,9 +16,10 @@ from typing import NamedTuple
 
 import numpy as np
 
+from lirl_ros.core.algorithms.registry import fit
 from lirl_ros.core.algorithms.results import FitResult
 from lirl_ros.core.engine.demos import DemonstrationCounts
-from lirl_ros.core.online.config import RefitPolicy
+from lirl_ros.core.online.config import LearnerConfig, RefitPolicy
 from lirl_ros.core.online.state import Refit, RefitReport
 from lirl_ros.core.worlds.world import World
 
@@ -123,3 +124,20 @@ class RefitJob(NamedTuple):
         """A refit that changed nothing: the problem keeps the reward it had."""
         seconds = time.perf_counter() - started
         return self.done(RefitReport(False, message, self.counts.total, seconds))
+
+    def run(self, config: LearnerConfig, started: float) -> FitResult | Refit:
+        """The fit of this job (from `init` where warm), or the Refit that kept the last
+        reward: no demonstrations, a failed fit, a non-finite reward."""
+        if self.counts.total == 0:
+            return self.done(RefitReport(False, "no demonstrations yet", 0, 0.0))
+        options = dict(config.fit_options)
+        if self.init is not None:
+            options["init"] = self.init
+        try:
+            result = fit(config.algorithm, self.world.mdp, self.features, self.counts,
+                         seed=config.seed, **options)
+        except (ValueError, FloatingPointError, np.linalg.LinAlgError, ArithmeticError) as error:
+            return self.kept(f"fit failed, kept the last reward: {error}", started)
+        if not np.all(np.isfinite(result.reward)):
+            return self.kept("fit gave a non-finite reward, kept the last one", started)
+        return result

@@ -91,6 +91,7 @@ class LearnerState:
     unusable_worlds: tuple[str, ...]  # why each refused world message was refused
     ignored_worlds: Mapping[str, int]  # world id -> messages world_policy skipped
     path_cuts: Mapping[str, int]  # why parts of drives were cut, and how often
+    robot_log: Mapping[str, int]  # a robot log's refusals, held poses and drive cuts by reason
 
     @property
     def n_demonstrations(self) -> int:

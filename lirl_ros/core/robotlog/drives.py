@@ -6,7 +6,7 @@ stop (the robot stayed within one learning cell for ``stop_seconds``), at a gap 
 (``gap_seconds``: the log or the localiser went quiet), at a jump longer than ``max_jump``
 between two poses (a relocalisation), where the localiser is lost (position standard deviation
 above ``max_pose_std``), at a new goal, when it grows past ``max_steps`` learning cells, and at
-the end of the log. Every cut is counted by its reason, every refused pose too. Poses here are
+the end of the log (``max_steps`` is the learner's max_demonstration_length). Every cut is counted by its reason, every refused pose too. Poses here are
 already in the map frame (core.robotlog.transforms takes them there); the same cutter serves the
 live learner and offline replay.
 """
@@ -19,9 +19,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lirl_ros.core.config import INT32_MAX, Settings, setting
+from lirl_ros.core.config import Settings, setting
 
 __all__ = ["Drive", "DriveCutter", "DriveRules"]
+
+#: Learning cells one drive may enter before it is cut, unless told otherwise.
+MAX_STEPS = 10_000
 
 
 @dataclass(frozen=True)
@@ -40,8 +43,6 @@ class DriveRules(Settings):
     max_pose_std: float = setting(
         0.5, "a pose whose position standard deviation is above this ends the drive (m: the "
         "localiser is lost)", low=0.0, high=1e6, open_low=True)
-    max_steps: int = setting(
-        10_000, "a drive is cut once it entered this many learning cells", low=1, high=INT32_MAX)
 
 
 @dataclass(frozen=True)
@@ -66,10 +67,11 @@ class DriveCutter:
     """Poses in, finished drives out; `cuts` and `refused` count what happened and why."""
 
     def __init__(self, rules: DriveRules, cell_size: float,
-                 origin: tuple[float, float] = (0.0, 0.0)) -> None:
+                 origin: tuple[float, float] = (0.0, 0.0), max_steps: int = MAX_STEPS) -> None:
         if not (math.isfinite(cell_size) and cell_size > 0.0):
             raise ValueError(f"cell_size must be a positive number of metres, got {cell_size}")
         self.rules = rules
+        self.max_steps = int(max_steps)  # the learner's max_demonstration_length
         self.cell_size = float(cell_size)
         self.origin = (float(origin[0]), float(origin[1]))
         self.cuts: Counter[str] = Counter()
@@ -131,7 +133,7 @@ class DriveCutter:
         elif stamp - self._stamps[self._anchor] >= self.rules.stop_seconds:
             self._stop(done)
             return
-        if self._cells > self.rules.max_steps:
+        if self._cells > self.max_steps:
             self._end("too long", done, keep_last=True)
 
     def _stop(self, done: list[Drive]) -> None:

@@ -19,7 +19,8 @@ import numpy as np
 from lirl_ros.core.config import INT32_MAX, Settings, setting
 from lirl_ros.core.io import messages
 from lirl_ros.core.worlds.limits import MAX_GRID_CELLS
-from lirl_ros.core.worlds.mapworld import MapWorld, layer_from_occupancy
+from lirl_ros.core.worlds.mapworld import MapWorld, layer_from_occupancy, pooled_map_world
+from lirl_ros.core.worlds.pooling import Pooling
 from lirl_ros.core.worlds.world import GridGeometry
 
 __all__ = ["Assembly", "MapAssembler", "MapSpec", "layer_name", "layer_to_grid", "quantised"]
@@ -70,6 +71,10 @@ class MapSpec(Settings):
     unknown_is_free: bool = setting(False, "unknown (-1) cells are free")
     min_path_steps: int = setting(2, "shorter pieces of a cut path are dropped", low=1,
                                   high=INT32_MAX)
+    cell_size: float = setting(
+        0.0, "learning cell side in metres, a whole multiple of the map's resolution (0 = the "
+        "map's own cells); the cost map still comes back in the map's geometry", low=0.0,
+        high=1e3)
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -78,15 +83,21 @@ class MapSpec(Settings):
 
     def world(self, grid: messages.ReceivedGrid, layers: dict[str, messages.ReceivedGrid],
               true_reward: np.ndarray | None = None) -> MapWorld:
-        """The MapWorld of a map and its layers (ValueError if they do not make one)."""
-        return MapWorld(
+        """The MapWorld of a map and its layers, on learning cells of cell_size (ValueError
+        if they do not make one)."""
+        return pooled_map_world(
             grid.geometry, grid.values.astype(np.int64),
             {layer_name(name, self.feature_topics): layer_from_occupancy(layers[name].values)
-             for name in self.feature_topics},
+             for name in self.feature_topics}, self.cell_size or None,
             determinism=self.determinism, discount=self.discount,
             occupied_threshold=self.occupied_threshold, unknown_is_free=self.unknown_is_free,
             true_reward=true_reward,
         )
+
+    def decode_limit(self, max_cells: int) -> int:
+        """The most map cells decoded for a learner of `max_cells` learning cells: with
+        coarser learning cells the map itself may be larger (up to the receivers' limit)."""
+        return max(max_cells, MAX_GRID_CELLS) if self.cell_size else max_cells
 
 
 @dataclass(frozen=True)
@@ -124,7 +135,7 @@ class MapAssembler:
         if name is not None and name not in topics:
             return Assembly(problem=f"{what}: not one of the layers {list(topics)}")
         try:
-            grid = messages.grid_from_msg(msg, self.max_cells)
+            grid = messages.grid_from_msg(msg, self.spec.decode_limit(self.max_cells))
         except (ValueError, TypeError, AttributeError, MemoryError) as error:
             return Assembly(problem=f"{what}: {error}")
         with self._lock:
@@ -154,12 +165,24 @@ class MapAssembler:
         if built is not None and built[0] == key:
             return built[1]
         try:
-            assembly = Assembly(self.spec.world(base, layers), base.frame_id)
+            assembly = Assembly(self._world(base, layers), base.frame_id)
         except (ValueError, MemoryError) as error:
             return Assembly(problem=f"map: {error}")
         with self._lock:
             self._built = (key, assembly)
         return assembly
+
+
+    def _world(self, base: messages.ReceivedGrid,
+               layers: dict[str, messages.ReceivedGrid]) -> MapWorld:
+        """The spec's world, its learning cells within max_cells (checked before building)."""
+        cells = Pooling.for_cell_size(base.geometry, self.spec.cell_size or None).cells
+        if cells.n_cells > self.max_cells:
+            hint = ("" if self.spec.cell_size else "; a larger cell_size (a multiple of the "
+                    f"map's {base.geometry.resolution:g} m) learns on fewer cells")
+            raise ValueError(f"{cells.width}x{cells.height} learning cells are more than "
+                             f"{self.max_cells}{hint}")
+        return self.spec.world(base, layers)
 
 
 def _digest(base: messages.ReceivedGrid, layers: list[messages.ReceivedGrid]) -> bytes:
