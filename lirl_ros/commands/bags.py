@@ -122,8 +122,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return run_replay(args, prog="lirl")
 
 
-def _path_topics(pairs: list[str]) -> dict[str, float]:
-    """--path-topic TOPIC=PROFICIENCY pairs, proficiencies in [-1, 1]."""
+def _path_topics(pairs: list[str], flag: str = "--path-topic") -> dict[str, float]:
+    """--path-topic (or --pose-topic) TOPIC=PROFICIENCY pairs, proficiencies in [-1, 1]."""
     topics: dict[str, float] = {}
     for pair in pairs:
         topic, sep, text = pair.rpartition("=")
@@ -132,8 +132,10 @@ def _path_topics(pairs: list[str]) -> dict[str, float]:
         except ValueError:
             proficiency = float("nan")
         if not sep or not topic or not -1.0 <= proficiency <= 1.0:
-            raise CommandError(f"--path-topic expects TOPIC=PROFICIENCY with a proficiency in "
+            raise CommandError(f"{flag} expects TOPIC=PROFICIENCY with a proficiency in "
                                f"[-1, 1], got {pair!r}")
+        if topic in topics:
+            raise CommandError(f"{flag} {topic} given twice")
         topics[topic] = proficiency
     return topics
 
@@ -153,12 +155,15 @@ def _offline_options(args: argparse.Namespace) -> Any:
         learner = settings_from_args(args, LearnerConfig, base)
     except ValueError as error:
         raise CommandError(str(error)) from error
-    if not learner.is_map and (learner.map.feature_topics or args.path_topic):
-        raise CommandError("--feature-topics and --path-topic need --world map")
+    if not learner.is_map and (learner.map.feature_topics or args.path_topic
+                               or args.pose_topic):
+        raise CommandError("--feature-topics, --path-topic and --pose-topic need --world map")
     if args.no_refit:
         learner = learner.replace(refit_every_n=0)
     return OfflineOptions(learner=learner, final_refit=not args.no_refit, topics=args.topics,
-                          map_topic=args.map_topic, path_topics=_path_topics(args.path_topic))
+                          map_topic=args.map_topic, path_topics=_path_topics(args.path_topic),
+                          pose_topics=_path_topics(args.pose_topic, "--pose-topic"),
+                          goal_topic=args.goal_topic)
 
 
 def _replay_offline(args: argparse.Namespace) -> int:

@@ -16,6 +16,7 @@ from typing import Any
 
 from lirl_ros.core.config import add_setting_flags, flat_settings
 from lirl_ros.core.online.config import LearnerConfig
+from lirl_ros.core.robotlog.drives import DriveRules
 from lirl_ros.core.worlds.mapinput import MapSpec
 
 __all__ = ["OFFLINE_DEFAULTS", "add_offline_arguments", "add_replay_arguments"]
@@ -23,8 +24,9 @@ __all__ = ["OFFLINE_DEFAULTS", "add_offline_arguments", "add_replay_arguments"]
 #: Offline replay's learner settings where they differ from the learner node's: no clock
 #: trigger unless one is asked for, so a replay's refits come by count alone.
 OFFLINE_DEFAULTS: dict[str, Any] = {"refit_period": 0.0}
-#: The settings of the map group (--world map).
-MAP_SETTINGS = ("world_source", *(f.name for f in dataclasses.fields(MapSpec)))
+#: The settings of the map group (--world map): the map, and how a robot's log becomes drives.
+MAP_SETTINGS = ("world_source", *(f.name for f in dataclasses.fields(MapSpec)),
+                *(f.name for f in dataclasses.fields(DriveRules)))
 
 
 def add_replay_arguments(parser: argparse.ArgumentParser) -> None:
@@ -101,3 +103,11 @@ def add_offline_arguments(parser: argparse.ArgumentParser) -> None:
     maps.add_argument("--path-topic", action="append", default=[], metavar="TOPIC=PROFICIENCY",
                       help="a nav_msgs/Path topic of drives and their proficiency, e.g. "
                       "/good_drives=1.0 (repeatable); PathDemonstration topics are used anyway")
+    maps.add_argument("--pose-topic", action="append", default=[], metavar="TOPIC=PROFICIENCY",
+                      help="a pose stream (nav_msgs/Odometry, geometry_msgs/"
+                      "PoseWithCovarianceStamped or PoseStamped) of one demonstrator and its "
+                      "proficiency, e.g. /odom=1.0 (repeatable): through the bag's tf and "
+                      "tf_static into the map's frame, cut into drives")
+    maps.add_argument("--goal-topic", default="/goal_pose",
+                      help="geometry_msgs/PoseStamped goals that end drives (default "
+                      "/goal_pose where the bag has it; '' for none)")

@@ -14,7 +14,10 @@ ObjectWorld messages set the world, RewardGrid messages whose source is "true" (
 reward topic) give the true reward for EVD, Demonstration messages are learned from. With
 ``world="map"`` the world is the map (``map_topic``, nav_msgs/OccupancyGrid) with the layers on
 ``feature_topics``, and drives come from nav_msgs/Path topics with a proficiency each
-(``path_topics``) and from every PathDemonstration topic.
+(``path_topics``) and from every PathDemonstration topic, or from a robot's own log: pose
+streams with a proficiency each (``pose_topics``) through every tf2_msgs/TFMessage topic, goals
+on ``goal_topic``, drives under way handed over at the end of the bag. A map world's learned
+reward is also written as a cost map in the map's own geometry (``costmap.yaml`` + ``.pgm``).
 """
 
 from __future__ import annotations
@@ -40,8 +43,10 @@ from lirl_ros.bags import (
 )
 from lirl_ros.bags.playback import open_for_replay
 from lirl_ros.core.engine.evd import evd
+from lirl_ros.core.io.poses import POSE, POSE_TYPES
 from lirl_ros.core.online.config import LearnerConfig, learner_config
 from lirl_ros.core.online.learner import OnlineLearner, RefitReport
+from lirl_ros.core.worlds.mapio import export_costmap
 from lirl_ros.core.worlds.world import start_distribution
 from lirl_ros.nodes.replay_options import OFFLINE_DEFAULTS
 from lirl_ros.nodes.topics import MAP_TRUE_REWARD_TOPIC, TRUE_REWARD_TOPIC
@@ -87,6 +92,8 @@ class OfflineOptions:
     topics: Sequence[str] | None = None  # restrict to these topics (default: all)
     map_topic: str = "/map"  # with world_source map; the layers are the learner's feature_topics
     path_topics: dict[str, float] = field(default_factory=dict)  # Path topic -> proficiency
+    pose_topics: dict[str, float] = field(default_factory=dict)  # pose topic -> proficiency
+    goal_topic: str = ""  # PoseStamped goals that end drives, where the bag has the topic
 
 
 @dataclass(frozen=True)
@@ -136,6 +143,7 @@ class OfflineResult:
     true_reward: np.ndarray | None = None
     path_cuts: dict[str, int] = field(default_factory=dict)  # why parts of drives were cut
     proficiency_estimates: dict[str, Any] = field(default_factory=dict)  # estimate_proficiency
+    robot_log: dict[str, int] = field(default_factory=dict)  # a robot log's cuts and refusals
 
     @property
     def rejected_total(self) -> int:
@@ -151,6 +159,9 @@ class OfflineResult:
             lines.append(f"  last rejection: {self.last_rejection}")
         lines += [f"  unreadable messages on {t}: {n}" for t, n in sorted(self.unreadable.items())]
         lines += [f"  unusable world: {why}" for why in self.bad_worlds]
+        if self.robot_log:
+            log = ", ".join(f"{n} {reason}" for reason, n in sorted(self.robot_log.items()))
+            lines.append(f"  robot log (pose streams into drives): {log}")
         if self.path_cuts:
             cuts = ", ".join(f"{n} {reason}" for reason, n in sorted(self.path_cuts.items()))
             lines.append(f"  drives cut: {cuts}")
@@ -186,12 +197,22 @@ class ReplayLoop:
         self._last_refit_ns: int | None = None  # the bag's clock at the last refit
 
     def receive(self, kind: str, msg: Any, timestamp_ns: int = 0, *, source: str = "",
-                proficiency: float = math.nan) -> None:
+                proficiency: float = math.nan, msgtype: str = "") -> None:
         """One recorded message (OnlineLearner.receive's kinds), then a refit if one is
         wanted, idle time measured on the recording's clock."""
-        arrival = self.learner.receive(kind, msg, source=source, proficiency=proficiency)
+        arrival = self.learner.receive(kind, msg, source=source, proficiency=proficiency,
+                                       msgtype=msgtype)
         if arrival.new and arrival.world is not None:
             self.result.worlds.append(arrival.world.world_id)
+        self._refit_if_wanted(timestamp_ns)
+
+    def finish_drives(self, timestamp_ns: int) -> None:
+        """The end of the bag: drives under way are learned (as the live learner does at
+        shutdown), then a refit if one is wanted."""
+        self.learner.finish_drives()
+        self._refit_if_wanted(timestamp_ns)
+
+    def _refit_if_wanted(self, timestamp_ns: int) -> None:
         if self._last_refit_ns is None:
             self._last_refit_ns = timestamp_ns
         idle = (timestamp_ns - self._last_refit_ns) / 1e9
@@ -233,6 +254,7 @@ class ReplayLoop:
         result.variance = None if state.variance is None else state.variance.copy()
         result.true_reward = truth = state.true_reward
         result.path_cuts = dict(state.path_cuts)
+        result.robot_log = dict(state.robot_log)
         result.proficiency_estimates = state.proficiency_estimates()
         if world is not None and truth is not None:
             result.zero_reward_evd = float(evd(world.mdp, truth, np.zeros(world.n_states),
@@ -278,9 +300,12 @@ def replay_offline(
             bar = tqdm(total=sum(topics[t].count for t in learned), unit="demo", desc="replay",
                        leave=False, disable=None)  # None: off when stderr is no terminal
             replay.on_refit = _with_bar(bar, on_refit)
+        proficiencies = {**options.path_topics, **options.pose_topics}
+        last_ns = 0
         try:
             for message in reader.messages(wanted):
                 kind, topic = routes[message.topic], message.topic
+                last_ns = message.timestamp_ns
                 if kind in LEARNED:
                     result.demonstrations_seen += 1
                     if bar is not None:
@@ -288,7 +313,9 @@ def replay_offline(
                 if kind == "true_reward" and not _is_truth(topic, message.msg):
                     continue
                 replay.receive(kind, message.msg, message.timestamp_ns, source=topic,
-                               proficiency=options.path_topics.get(topic, math.nan))
+                               proficiency=proficiencies.get(topic, math.nan),
+                               msgtype=topics[topic].msgtype)
+            replay.finish_drives(last_ns)
         finally:
             if bar is not None:
                 bar.close()
@@ -309,6 +336,8 @@ def replay_offline(
     return result
 
 
+#: The type of /tf and /tf_static.
+TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 #: Inputs that are demonstrations (counted, on the progress bar).
 LEARNED = ("demonstration", "path", "path_demonstration")
 
@@ -327,16 +356,22 @@ def _routes(bag: Path, topics: dict[str, Any], options: OfflineOptions) -> dict[
         if kind is not None:
             routes[topic] = kind
     if is_map:
-        named = {options.map_topic: ("map", OCCUPANCY_GRID)}
-        named.update({t: ("layer", OCCUPANCY_GRID) for t in options.learner.map.feature_topics})
-        named.update({t: ("path", NAV_PATH) for t in options.path_topics})
-        for topic, (kind, msgtype) in named.items():
+        named = {options.map_topic: ("map", (OCCUPANCY_GRID,))}
+        named.update({t: ("layer", (OCCUPANCY_GRID,)) for t in options.learner.map.feature_topics})
+        named.update({t: ("path", (NAV_PATH,)) for t in options.path_topics})
+        named.update({t: ("pose", POSE_TYPES) for t in options.pose_topics})
+        if options.goal_topic in topics:
+            named[options.goal_topic] = ("goal", (POSE,))
+        for topic, (kind, msgtypes) in named.items():
             if topic not in topics:
                 raise BagError(bag, f"{kind} topic {topic} is not in the bag (it has {have})")
-            if topics[topic].msgtype != msgtype:
+            if topics[topic].msgtype not in msgtypes:
                 raise BagError(bag, f"{kind} topic {topic} holds {topics[topic].msgtype}, "
-                               f"not {msgtype}")
+                               f"not {' or '.join(msgtypes)}")
             routes[topic] = kind
+        if options.pose_topics:  # every TF topic of the bag (a namespace's /robot1/tf too)
+            routes.update({t: "static_transforms" if t.endswith("tf_static") else "transforms"
+                           for t, summary in topics.items() if summary.msgtype == TF_MESSAGE})
         if not topics[options.map_topic].count:
             raise OfflineReplayError(f"{bag}: no map message on {options.map_topic}")
     elif not any(topics[t].count for t, k in routes.items() if k == "world"):
@@ -344,8 +379,9 @@ def _routes(bag: Path, topics: dict[str, Any], options: OfflineOptions) -> dict[
             f"{bag}: no {OBJECT_WORLD} message; offline replay takes the world from the bag "
             f"(it has {have})"
         )
-    if not any(topics[t].count for t, k in routes.items() if k in LEARNED):
-        what = ("drive (nav_msgs/msg/Path on a --path-topic, or PathDemonstration)"
+    if not any(topics[t].count for t, k in routes.items() if k in (*LEARNED, "pose")):
+        what = ("drive (nav_msgs/msg/Path on a --path-topic, a pose on a --pose-topic, or "
+                "PathDemonstration)"
                 if is_map else DEMONSTRATION)
         raise OfflineReplayError(f"{bag}: no {what} message to learn from (it has {have})")
     return routes
@@ -403,12 +439,16 @@ def write_outputs(result: OfflineResult, out: Path, label: str, bag_name: str,
         "demonstrations_seen": result.demonstrations_seen, "accepted": result.accepted,
         "by_proficiency": {f"{p:g}": n for p, n in result.by_proficiency.items()},
         "rejected": dict(result.rejected), "drives_cut": result.path_cuts,
+        "robot_log": result.robot_log,
         "proficiency_estimates": result.proficiency_estimates,
         "unreadable": result.unreadable, "refits": len(good),
         "final_evd": good[-1].evd if good else None,
         "zero_reward_evd": result.zero_reward_evd,
         "rows": [asdict(r) for r in result.rows],
     }, out / "summary.json"))
+    if result.reward is not None and getattr(result.world, "blocked", None) is not None:
+        written.append(export_costmap(result.reward, result.world, out, "costmap"))
+        written.append(written[-1].with_suffix(".pgm"))
     if plots and good:
         written.append(write_plot(
             result.rows, out / "evd.png", label=label,
