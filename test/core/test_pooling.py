@@ -125,3 +125,35 @@ def test_a_pooled_world_file_keeps_its_map_and_refuses_one_that_does_not_pool(tm
     lio.save_world(tmp_path / "bad.npz", arrays)
     with pytest.raises(lio.FileFormatError, match="must come together"):
         lio.load_world(tmp_path / "bad.npz")
+
+
+def test_the_pooled_cost_map_reads_back_as_nav2s_map_io_reads_scale_mode(tmp_path):
+    """Nav2's map_io, written out here: occ = 1 - shade; occupied_thresh < occ -> 100,
+    occ < free_thresh -> 0, else rint((occ - free) / (occupied - free) * 100); image row y is
+    grid row height - 1 - y."""
+    from lirl_ros.core.worlds.mapio import COST_LETHAL, export_costmap, read_pgm
+    from lirl_ros.core.worlds.mapworld import pooled_map_world
+
+    occupancy = np.zeros((10, 20), dtype=np.int16)
+    occupancy[:, 7] = 100
+    world = pooled_map_world(FINE, occupancy.ravel(), None, 0.25)
+    reward = np.linspace(-3.0, 2.0, world.n_states)
+    yaml_path = export_costmap(reward, world, tmp_path, "cost")
+    text = yaml_path.read_text()
+    occupied = float(text.split("occupied_thresh: ")[1].split()[0])
+    free = float(text.split("free_thresh: ")[1].split()[0])
+    pixels, maxval = read_pgm(tmp_path / "cost.pgm")
+    occ = 1.0 - pixels.astype(float) / maxval
+    cells = np.where(occupied < occ, 100, np.where(occ < free, 0,
+                     np.rint((occ - free) / (occupied - free) * 100.0)))
+    grid = cells[::-1].astype(int)  # image row 0 is the top of the map
+    assert grid.shape == (FINE.height, FINE.width)
+    assert np.all(grid[:, 7] == COST_LETHAL) and np.all(grid[:, [0, 6, 8, 19]] < COST_LETHAL)
+    high, low = reward[~world.blocked].max(), reward[~world.blocked].min()
+    pooled = np.rint(99 * (high - reward) / (high - low))  # scaled over free learning cells
+    expected = pooled.reshape(2, 4)[np.arange(10)[:, None] // 5, np.arange(20)[None, :] // 5]
+    free_cells = occupancy == 0
+    blocked_learning = world.blocked.reshape(2, 4)[np.arange(10)[:, None] // 5,
+                                                   np.arange(20)[None, :] // 5]
+    keep = free_cells & ~blocked_learning
+    assert np.array_equal(grid[keep], expected[keep])  # each map cell its learning cell's cost
