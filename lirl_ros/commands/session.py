@@ -179,14 +179,26 @@ def _config(args: argparse.Namespace) -> Any:
         raise CommandError("--requests-per-refit must be at least 1")
     if args.mislabelled < 0 or (args.mislabelled and args.world == "map"):
         raise CommandError("--mislabelled takes a count >= 0, in the objectworld session")
-    if args.estimate_proficiency and args.algorithm != "lirl":
-        raise CommandError("--estimate-proficiency is a LIRL option (--algorithm lirl)")
+    if args.estimate_proficiency and "estimate_proficiency" not in _options_of(args.algorithm):
+        raise CommandError(f"--estimate-proficiency is an option {args.algorithm} does not "
+                           "take (--algorithm lirl does)")
     try:
         config.validate()
     except ValueError as error:
         raise CommandError(str(error)) from error
     return config
 
+
+
+def _options_of(algorithm: str) -> set[str]:
+    """The option names an algorithm takes (empty for an unknown one: the config says why)."""
+    from lirl_ros.core.algorithms.options import option_specs
+    from lirl_ros.core.algorithms.registry import get_algorithm
+
+    try:
+        return set(option_specs(get_algorithm(algorithm)))
+    except ValueError:
+        return set()
 
 def status_line(status: Any, phase: str, elapsed: float) -> str:
     """One line: demonstrations by proficiency, refits, last EVD, fit time, phase."""
