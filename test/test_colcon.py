@@ -223,6 +223,39 @@ def test_plain_build_over_an_underlay(symlink_ws, tmp_path, ros_domain_id):
     run_objectworld_sim(ws, env, ros_domain_id)
 
 
+def discovered(*args: str) -> list[str]:
+    """Names of the packages colcon (its discovery and identification, as `colcon build`
+    uses them) finds with the given --base-paths / --paths arguments."""
+    import argparse
+
+    from colcon_core.package_discovery import add_package_discovery_arguments, discover_packages
+    from colcon_core.package_identification import get_package_identification_extensions
+
+    parser = argparse.ArgumentParser()
+    add_package_discovery_arguments(parser)
+    found = discover_packages(parser.parse_args(args), get_package_identification_extensions())
+    return sorted(desc.name for desc in found)
+
+
+def test_colcon_never_finds_the_vendored_tf2_msgs(tmp_path):
+    """msg_defs/vendor/tf2_msgs (the venv's tf2_msgs, scripts/bootstrap.sh) has COLCON_IGNORE:
+    colcon and rosdep skip it even when pointed at it, so a workspace never builds a tf2_msgs
+    over a ROS install's own."""
+    vendored = ROOT / "msg_defs" / "vendor" / "tf2_msgs"
+    assert (vendored / "COLCON_IGNORE").is_file()
+    paths = [ROOT, ROOT / "msg_defs", vendored.parent, vendored]
+    assert discovered("--base-paths", *map(str, paths)) == ["lirl_interfaces", "lirl_ros"]
+    assert discovered("--paths", str(vendored)) == []
+    from catkin_pkg.packages import find_packages  # what rosdep's --from-paths crawls with
+
+    assert find_packages(str(vendored.parent)) == {}
+    # The marker is what keeps it out: a copy without it is a package like any other.
+    copy = tmp_path / "tf2_msgs"
+    shutil.copytree(vendored, copy, ignore=shutil.ignore_patterns("COLCON_IGNORE"))
+    assert discovered("--base-paths", str(tmp_path)) == ["tf2_msgs"]
+    assert [pkg.name for pkg in find_packages(str(tmp_path)).values()] == ["tf2_msgs"]
+
+
 def _setup_py_function(name: str):
     """A function of setup.py, compiled alone (setup.py itself runs setup() on import)."""
     tree = ast.parse((ROOT / "setup.py").read_text())
