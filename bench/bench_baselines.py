@@ -71,7 +71,7 @@ def main() -> None:
     runs += [("sal", mixed, mix), ("smmp", mixed, mix)]
     only = mixed.subset(lambda level: level > 0)
     runs += [("al", only, f"{args.demos - negatives} pos"),
-             ("mmp", only, f"{args.demos - negatives} pos")]  # fmt: skip
+             ("mmp", only, f"{args.demos - negatives} pos")]
     for name, counts, label in runs:
         started = time.perf_counter()
         result = fit(name, world.mdp, features, counts)

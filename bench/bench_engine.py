@@ -67,7 +67,7 @@ def interleaved(first: Callable[[], object], second: Callable[[], object], n: in
 def band_against_sparse() -> None:
     print("== band LU against SuperLU for I - gamma P_pi^T on n x n grids, timed alternately ==")
     print(f"{'n':>4}{'S':>6}  {'factor band / sparse':>21}  {'solve T':>15}  {'solve N':>15}"
-          f"  {'factor + 8 solves':>18}  engine")  # fmt: skip
+          f"  {'factor + 8 solves':>18}  engine")
     for n in (16, 24, 32, 48, 64):
         band_row(n)
     print(f"(band used up to bandwidth {engine.BANDED_MAX_BANDWIDTH}; a grid's bandwidth is n)")
@@ -107,7 +107,7 @@ def band_row(n: int) -> None:
     per_eval = [factor[i] + 4 * (solve_t[i] + solve_n[i]) for i in range(2)]
     print(f"{n:>4}{mdp.n_states:>6}  {factor[0]:>9.3f} / {factor[1]:<9.3f}"
           f"  {solve_t[0]:.3f} / {solve_t[1]:<7.3f}  {solve_n[0]:.3f} / {solve_n[1]:<7.3f}"
-          f"  {per_eval[0]:>7.3f} / {per_eval[1]:<8.3f}  {type(mdp._system).__name__}")  # fmt: skip
+          f"  {per_eval[0]:>7.3f} / {per_eval[1]:<8.3f}  {type(mdp._system).__name__}")
 
 
 def factorisations(world: ObjectWorld) -> None:
@@ -188,7 +188,7 @@ def orderings() -> None:
     worlds = [("objectworld 64", lambda: ObjectWorld.generate(64, 2, 0).mdp),
               ("objectworld128", lambda: ObjectWorld.generate(128, 2, 0).mdp)]
     worlds += [(f"{kind} 200", lambda w=w: MapWorld(w.geometry, w.occupancy, w.layers).mdp)
-               for kind, w in maps.items()]  # fmt: skip
+               for kind, w in maps.items()]
     for name, make in worlds:
         started = time.perf_counter()
         mdp = make()
@@ -209,7 +209,7 @@ def orderings() -> None:
         fills = [f.L.nnz + f.U.nnz for f in factors]
         b = np.random.default_rng(1).random(mdp.n_states)
         factor = interleaved(*(lambda m=m: spla.splu(m, permc_spec="NATURAL")
-                               for m in by_order), 10)  # fmt: skip
+                               for m in by_order), 10)
         solve = interleaved(*(lambda f=f, b=b: f.solve(b, trans="T") for f in factors), 40)
         kept = "nd" if np.array_equal(layout.order, dissection) else "colamd"
         print(f"{name:<14}{mdp.n_states:>7}  {fills[0]:>9} / {fills[1]:<8}  "

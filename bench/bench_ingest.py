@@ -152,7 +152,7 @@ def path_rate(repeats: int = 5) -> None:
     world = generate_map(40, 40, 3, "terrain")
     rng = np.random.default_rng(0)
     demos = sample_demonstrations(world.mdp, world.true_reward, 400, 250, 1.0, rng,
-                                  start=start_distribution(world))  # fmt: skip
+                                  start=start_distribution(world))
     poses = world.states_to_poses(np.concatenate([d.states for d in demos]), rng)
     seconds = []
     for _ in range(repeats):

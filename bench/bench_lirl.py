@@ -49,7 +49,7 @@ def full_fits(
     extra = f", random_inducing={random_inducing}" if random_inducing else ""
     print(f"== full fits, 32x32, C=2, seed 0 (toolkit restart scheme{extra}), median of {repeats} ==")
     print(f"{'method':<12}{'demos':>6}{'seconds':>9}{'min s':>7}{'EVD':>8}{'toolkit s':>10}"
-          f"{'speed-up':>9}{'target s':>9}{'vs target':>10}{'m':>5}{'evals':>6}{'ms/eval':>8}")  # fmt: skip
+          f"{'speed-up':>9}{'target s':>9}{'vs target':>10}{'m':>5}{'evals':>6}{'ms/eval':>8}")
     fit("gpirl", world.mdp, features, counts_of(world, 16))  # warm-up: first-call costs
     for n in (16, 64):
         for name, counts in (

@@ -53,14 +53,14 @@ SCENARIOS = {
 #: The fits run: (scenario, kind); kind fixed | estimating | gpirl.
 FITS = (("a", "fixed"), ("a", "estimating"), ("a", "gpirl"), ("b", "fixed"),
         ("b", "estimating"), ("c", "estimating"), ("d", "fixed"), ("d", "estimating"),
-        ("d", "gpirl"))  # fmt: skip
+        ("d", "gpirl"))
 #: Table cells that reuse another fit: (scenario, row) -> (scenario, kind).
 SAME_FIT = {("c", "fixed"): ("a", "gpirl"), ("c", "gpirl"): ("a", "gpirl"),
-            ("b", "gpirl"): ("b", "fixed")}  # fmt: skip
+            ("b", "gpirl"): ("b", "fixed")}
 ROWS = (("fixed", "LIRL, labels fixed"), ("estimating", "LIRL, estimating"),
-        ("gpirl", "GPIRL (labelled +1)"))  # fmt: skip
+        ("gpirl", "GPIRL (labelled +1)"))
 FIELDS = ("scenario", "kind", "size", "seed", "evd", "seconds", "iterations", "proficiency_mae",
-          "estimates", "flipped", "given_up")  # fmt: skip
+          "estimates", "flipped", "given_up")
 
 
 @lru_cache(maxsize=4)
@@ -103,7 +103,7 @@ def run_one(scenario: str, kind: str, size: int, seed: int) -> dict:
     seconds = time.perf_counter() - started
     estimates = result.info.get("proficiency_estimates", {})
     errors = [abs(estimates[str(d)]["estimated"] - true)
-              for d, true in enumerate(TRUE[scenario]) if str(d) in estimates]  # fmt: skip
+              for d, true in enumerate(TRUE[scenario]) if str(d) in estimates]
     return {
         "scenario": scenario, "kind": kind, "size": size, "seed": seed,
         "evd": expected_value_difference(world.mdp, world.true_reward, result.reward).hard,
@@ -112,7 +112,7 @@ def run_one(scenario: str, kind: str, size: int, seed: int) -> dict:
         "estimates": json.dumps({k: round(v["estimated"], 4) for k, v in estimates.items()}),
         "flipped": json.dumps(result.info.get("proficiency_groups_flipped", [])),
         "given_up": json.dumps(result.info.get("proficiency_flips_given_up", [])),
-    }  # fmt: skip
+    }
 
 
 def _job(args: tuple) -> dict:
@@ -132,7 +132,7 @@ def run(sizes: list[int], seeds: list[int], out: Path, jobs: int, budget: float)
     path = out / "runs.csv"
     done = {(r["scenario"], r["kind"], int(r["size"]), int(r["seed"])) for r in read_runs(path)}
     todo = [(s, k, n, r) for r in seeds for n in sizes for s, k in FITS
-            if (s, k, n, r) not in done]  # fmt: skip
+            if (s, k, n, r) not in done]
     started, finished = time.time(), 0
     new = not path.exists()
     with path.open("a", newline="") as handle, ProcessPoolExecutor(jobs) as executor:
@@ -154,7 +154,7 @@ def run(sizes: list[int], seeds: list[int], out: Path, jobs: int, budget: float)
                 elapsed = time.time() - started
                 print(f"[{finished}/{len(todo)}] {record['scenario']} {record['kind']} "
                       f"N={record['size']} world {record['seed']}: EVD {record['evd']:.3f}, "
-                      f"{record['seconds']:.1f} s; {elapsed:.0f} s elapsed", flush=True)  # fmt: skip
+                      f"{record['seconds']:.1f} s; {elapsed:.0f} s elapsed", flush=True)
     if queue:
         print(f"budget reached: {len(queue)} fits not run (rerun to continue)", flush=True)
 
@@ -174,7 +174,7 @@ def cells(runs: list[dict]) -> dict:
                     rec = by_key[(*source, size, seed)]
                     mae = rec["proficiency_mae"]
                     values.append((seed, float(rec["evd"]), float(rec["seconds"]),
-                                   float(mae) if mae else math.nan))  # fmt: skip
+                                   float(mae) if mae else math.nan))
                 table[(scenario, row, size)] = values
     return table
 
@@ -184,9 +184,9 @@ def summarise(out: Path) -> str:
     runs = read_runs(out / "runs.csv")
     table = cells(runs)
     flipped = {(r["scenario"], int(r["size"]), int(r["seed"])): json.loads(r.get("flipped") or "[]")
-               != [] for r in runs if r["kind"] == "estimating"}  # fmt: skip
+               != [] for r in runs if r["kind"] == "estimating"}
     negative = {(r["scenario"], int(r["size"]), int(r["seed"])): json.loads(r["estimates"])
-                .get("3", 0.0) < 0 for r in runs if r["kind"] == "estimating"}  # fmt: skip
+                .get("3", 0.0) < 0 for r in runs if r["kind"] == "estimating"}
     sizes = sorted({k[2] for k in table if table[k]})  # sizes with a whole world
     lines = []
     for scenario, title in SCENARIOS.items():
@@ -194,7 +194,7 @@ def summarise(out: Path) -> str:
         lines += [f"### ({scenario}) {title}", "",
                   "worlds per size: " + ", ".join(f"{n}: {w}" for n, w in zip(sizes, worlds)), "",
                   "| row | " + " | ".join(f"N = {n}" for n in sizes) + " |",
-                  "|---|" + "---|" * len(sizes)]  # fmt: skip
+                  "|---|" + "---|" * len(sizes)]
         for row, label in ROWS:
             evd = [np.mean([v[1] for v in table[(scenario, row, n)]]) for n in sizes]
             lines.append(f"| {label}: mean EVD | " + " | ".join(f"{e:.3f}" for e in evd) + " |")
@@ -204,14 +204,14 @@ def summarise(out: Path) -> str:
         mae = [np.mean([v[3] for v in table[(scenario, "estimating", n)]]) for n in sizes]
         lines.append("| estimated proficiency MAE | " + " | ".join(f"{m:.3f}" for m in mae) + " |")
         moved = [sum(flipped.get((scenario, n, v[0]), False)
-                     for v in table[(scenario, "estimating", n)]) for n in sizes]  # fmt: skip
+                     for v in table[(scenario, "estimating", n)]) for n in sizes]
         lines.append("| estimating fits with a group flipped | "
-                     + " | ".join(f"{m} of {w}" for m, w in zip(moved, worlds)) + " |")  # fmt: skip
+                     + " | ".join(f"{m} of {w}" for m, w in zip(moved, worlds)) + " |")
         if scenario in "bc":  # demonstrator 3 is -1, labelled +1 or not at all
             found = [sum(negative.get((scenario, n, v[0]), False)
-                         for v in table[(scenario, "estimating", n)]) for n in sizes]  # fmt: skip
+                         for v in table[(scenario, "estimating", n)]) for n in sizes]
             lines.append("| demonstrator 3 estimated negative | "
-                         + " | ".join(f"{m} of {w}" for m, w in zip(found, worlds)) + " |")  # fmt: skip
+                         + " | ".join(f"{m} of {w}" for m, w in zip(found, worlds)) + " |")
         lines.append("")
     lines += ["### Targets", ""]
     for n in sizes:
@@ -222,18 +222,18 @@ def summarise(out: Path) -> str:
             ok = est <= 1.2 * right and est < fixed
             lines.append(f"- ({scenario}) N = {n}: estimating {est:.3f} against right labels "
                          f"{right:.3f} (ratio {est / right:.2f}, target <= 1.2) and fixed labels "
-                         f"{fixed:.3f}: {'met' if ok else 'missed'}")  # fmt: skip
+                         f"{fixed:.3f}: {'met' if ok else 'missed'}")
         est = np.mean([v[1] for v in table[("a", "estimating", n)]])
         t_est = np.mean([v[2] for v in table[("a", "estimating", n)]])
         t_fix = np.mean([v[2] for v in table[("a", "fixed", n)]])
         paired = [e[2] / f[2] for e, f in zip(table[("a", "estimating", n)],
-                                              table[("a", "fixed", n)])]  # fmt: skip
+                                              table[("a", "fixed", n)])]
         ok = est <= 1.1 * right and t_est <= 1.5 * t_fix
         lines.append(f"- (a) N = {n}: EVD {est:.3f} against {right:.3f} (ratio {est / right:.2f}, "
                      f"target <= 1.1), time {t_est:.1f} s against {t_fix:.1f} s (ratio "
                      f"{t_est / t_fix:.2f}, target <= 1.5; per world median "
                      f"{np.median(paired):.2f}, range {min(paired):.2f}-{max(paired):.2f}): "
-                     f"{'met' if ok else 'missed'}")  # fmt: skip
+                     f"{'met' if ok else 'missed'}")
     text = "\n".join(lines) + "\n"
     (out / "README-table.md").write_text(text)
     plot(table, sizes, out / "proficiency.png")
@@ -251,17 +251,17 @@ def plot(table: dict, sizes: list[int], path: Path) -> None:
     for axis, (scenario, title) in zip(axes, SCENARIOS.items()):
         for row, label in ROWS:
             axis.plot(sizes, [np.mean([v[1] for v in table[(scenario, row, n)]]) for n in sizes],
-                      marker="o", label=label)  # fmt: skip
+                      marker="o", label=label)
         axis.set(xscale="log", yscale="log", xlabel="demonstrations", ylabel="mean EVD",
-                 title=f"({scenario}) {title}"[:48])  # fmt: skip
+                 title=f"({scenario}) {title}"[:48])
         axis.set_xticks(sizes, [str(n) for n in sizes])
         axis.minorticks_off()
     axes[0].legend(fontsize=8)
     for scenario in SCENARIOS:
         axes[4].plot(sizes, [np.nanmean([v[3] for v in table[(scenario, "estimating", n)]])
-                             for n in sizes], marker="o", label=f"({scenario})")  # fmt: skip
+                             for n in sizes], marker="o", label=f"({scenario})")
     axes[4].set(xscale="log", xlabel="demonstrations", ylabel="mean |l estimated - l true|",
-                title="estimated proficiency error")  # fmt: skip
+                title="estimated proficiency error")
     axes[4].set_xticks(sizes, [str(n) for n in sizes])
     axes[4].minorticks_off()
     axes[4].legend(fontsize=8)

@@ -111,16 +111,16 @@ def map_world(n: int, seed: int = 0, determinism: float = 0.7, discount: float =
     return GridWorld(
         f"bench-map{n}s{seed}", GridGeometry(n, n, 0.1), MDP(successors, probabilities, discount),
         features, names, truth, free_blocked,
-    )  # fmt: skip
+    )
 
 
 def drives(world: GridWorld, good: int, bad: int, seed: int, length: int = 40) -> list:
     """good expert (+1) and bad (-1) drives of `length` steps from free cells."""
     start = start_distribution(world)
     out = sample_demonstrations(world.mdp, world.true_reward, good, length, 1.0, rng=seed,
-                                start=start)  # fmt: skip
+                                start=start)
     out += sample_demonstrations(world.mdp, world.true_reward, bad, length, -1.0, rng=seed + 1,
-                                 start=start)  # fmt: skip
+                                 start=start)
     return out
 
 
@@ -156,7 +156,7 @@ def child_fit(n: int) -> dict:
         "warm_s": warm.seconds, "warm_evd": score(world, warm.reward),
         "warm_m": warm.info["inducing_points"], "warm_evaluations": warm.info["evaluations"],
         "peak_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20,
-    }  # fmt: skip
+    }
 
 
 def child_map(kind: str, n: int, seed: int, options: dict, save: str = "") -> dict:
@@ -170,7 +170,7 @@ def child_map(kind: str, n: int, seed: int, options: dict, save: str = "") -> di
     warm = fit("lirl", world.mdp, world.feature_matrix, more, init=first, **options)
     if save:  # truth, learned reward, blocked cells, inducing states for the plot
         np.savez(save, truth=world.true_reward, reward=warm.reward, blocked=world.blocked,
-                 inducing=warm.model.inducing_states)  # fmt: skip
+                 inducing=warm.model.inducing_states)
     return {
         "cells": world.n_states, "visited": visited(counts), "rows": int(len(np.unique(
             world.feature_matrix[counts.state_action.sum(axis=(0, 2)) > 0], axis=0))),
@@ -180,17 +180,17 @@ def child_map(kind: str, n: int, seed: int, options: dict, save: str = "") -> di
         "warm_m": warm.info["inducing_points"], "warm_evaluations": warm.info["evaluations"],
         "warm_evd": score(world, warm.reward), "zero_evd": score(world, np.zeros(world.n_states)),
         "peak_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20,
-    }  # fmt: skip
+    }
 
 
 def section_maps(
     kinds: tuple[str, ...], n: int, options: dict, out: Path | None = None
 ) -> list[dict]:
     print(f"\n== core.mapgen {n}x{n} maps, seed 0, 210 good + 90 bad drives of 40 steps, then 20 "
-          f"more (child process each; options {options or 'default'}) ==")  # fmt: skip
+          f"more (child process each; options {options or 'default'}) ==")
     print(f"{'kind':<8}{'visited':>8}{'rows':>6}{'mode':>9}{'m':>5}{'fit s':>7}{'ev.':>5}"
           f"{'warm s':>7}{'ev.':>4}{'peak GB':>8}{'EVD':>8}{'warm EVD':>9}{'zero EVD':>9}"
-          "  verdict (60 s, 5 s, 2 GB)")  # fmt: skip
+          "  verdict (60 s, 5 s, 2 GB)")
     rows = []
     saved = {}
     for kind in kinds:
@@ -198,18 +198,18 @@ def section_maps(
         child = subprocess.run(
             [sys.executable, __file__, "--child-map", kind, str(n), json.dumps(options), save],
             capture_output=True, text=True, check=True,
-        )  # fmt: skip
+        )
         r = json.loads(child.stdout.strip().splitlines()[-1])
         if save:
             saved[kind] = dict(np.load(save))
             os.remove(save)
         met = [r["fit_s"] <= TARGETS["fit"], r["warm_s"] <= TARGETS["warm"],
-               r["peak_gb"] <= TARGETS["memory_gb"]]  # fmt: skip
+               r["peak_gb"] <= TARGETS["memory_gb"]]
         verdict = ", ".join("met" if ok else "MISSED" for ok in met)
         print(f"{kind:<8}{r['visited']:>8}{r['rows']:>6}{r['mode']:>9}{r['m']:>5}"
               f"{r['fit_s']:>7.1f}{r['evaluations']:>5}{r['warm_s']:>7.1f}"
               f"{r['warm_evaluations']:>4}{r['peak_gb']:>8.2f}{r['fit_evd']:>8.3f}"
-              f"{r['warm_evd']:>9.3f}{r['zero_evd']:>9.3f}  {verdict}")  # fmt: skip
+              f"{r['warm_evd']:>9.3f}{r['zero_evd']:>9.3f}  {verdict}")
         rows.append({"kind": kind, **r})
     if out is not None:
         plot_maps(saved, n, out / "maps_reward.png")
@@ -235,7 +235,7 @@ def plot_maps(saved: dict, n: int, path: Path) -> None:
                 axis.plot(xs, ys, "r.", markersize=2)
             m = len(data["inducing"])
             axis.set_title(f"{kind}: true reward" if key == "truth"
-                           else f"{kind}: LIRL warm refit, {m} inducing (red)")  # fmt: skip
+                           else f"{kind}: LIRL warm refit, {m} inducing (red)")
             axis.set_facecolor("0.6")
     figure.tight_layout()
     figure.savefig(path, dpi=90)
@@ -245,9 +245,9 @@ def plot_maps(saved: dict, n: int, path: Path) -> None:
 def section_maps_exact(n: int, n_drives: int, seeds: tuple[int, ...] = (0, 1, 2)) -> list[dict]:
     good = round(0.7 * n_drives)
     print(f"\n== core.mapgen {n}x{n}: pivoted selection against the exact model (every visited "
-          f"state), {good} good + {n_drives - good} bad drives, seeds {seeds} ==")  # fmt: skip
+          f"state), {good} good + {n_drives - good} bad drives, seeds {seeds} ==")
     print(f"{'kind':<8}{'seed':>5}{'visited':>8}{'m':>5}{'s':>7}{'EVD':>8}{'exact m':>8}"
-          f"{'exact s':>8}{'exact EVD':>10}{'zero EVD':>9}")  # fmt: skip
+          f"{'exact s':>8}{'exact EVD':>10}{'zero EVD':>9}")
     rows = []
     for kind in ("terrain", "rooms"):
         for seed in seeds:
@@ -259,12 +259,12 @@ def section_maps_exact(n: int, n_drives: int, seeds: tuple[int, ...] = (0, 1, 2)
             zero = score(world, np.zeros(world.n_states))
             print(f"{kind:<8}{seed:>5}{visited(counts):>8}{new.info['inducing_points']:>5}"
                   f"{new.seconds:>7.1f}{a:>8.3f}{exact.info['inducing_points']:>8}"
-                  f"{exact.seconds:>8.1f}{b:>10.3f}{zero:>9.3f}")  # fmt: skip
+                  f"{exact.seconds:>8.1f}{b:>10.3f}{zero:>9.3f}")
             rows.append({"kind": kind, "evd": a, "exact_evd": b, "zero_evd": zero})
         mine = [r for r in rows if r["kind"] == kind]
         a, b = np.mean([r["evd"] for r in mine]), np.mean([r["exact_evd"] for r in mine])
         print(f"{kind:<8} mean EVD: pivoted {a:.3f}, exact {b:.3f}, ratio {a / b:.2f}, zero "
-              f"{np.mean([r['zero_evd'] for r in mine]):.3f}")  # fmt: skip
+              f"{np.mean([r['zero_evd'] for r in mine]):.3f}")
     return rows
 
 
@@ -275,7 +275,7 @@ def section_full(n: int) -> dict:
     )
     r = json.loads(out.stdout.strip().splitlines()[-1])
     print(f"cells {r['cells']}, distinct feature rows {r['rows']}, visited {r['visited']}, "
-          f"inducing points {r['m']}")  # fmt: skip
+          f"inducing points {r['m']}")
     for name, value, target, unit in (
         (f"full fit ({r['evaluations']} evaluations)", r["fit_s"], TARGETS["fit"], "s"),
         (f"warm refit +20 drives ({r['warm_evaluations']} ev.)", r["warm_s"], TARGETS["warm"], "s"),
@@ -283,7 +283,7 @@ def section_full(n: int) -> dict:
     ):
         verdict = "met" if value <= target else "MISSED"
         print(f"{name:<40}{value:>8.2f} {unit:<3} target {target:>5.1f} {unit:<3}"
-              f"{value / target:>6.2f}x  {verdict}")  # fmt: skip
+              f"{value / target:>6.2f}x  {verdict}")
     print(f"EVD: full fit {r['fit_evd']:.4f}, warm refit {r['warm_evd']:.4f}")
     return r
 
@@ -291,9 +291,9 @@ def section_full(n: int) -> dict:
 def section_exact(sizes: tuple[int, ...], n_drives: int, seeds: tuple[int, ...] = (0, 1, 2)):
     good = round(0.7 * n_drives)
     print(f"\n== default (distinct rows) against the exact model (every visited state), "
-          f"{good} good + {n_drives - good} bad drives, world seeds {seeds} ==")  # fmt: skip
+          f"{good} good + {n_drives - good} bad drives, world seeds {seeds} ==")
     print(f"{'n':>5}{'seed':>5}{'visited':>8}{'m':>6}{'s':>8}{'EVD':>9}{'exact m':>8}"
-          f"{'exact s':>9}{'exact EVD':>10}")  # fmt: skip
+          f"{'exact s':>9}{'exact EVD':>10}")
     rows = []
     for n in sizes:
         for seed in seeds:
@@ -304,7 +304,7 @@ def section_exact(sizes: tuple[int, ...], n_drives: int, seeds: tuple[int, ...] 
             a, b = score(world, new.reward), score(world, exact.reward)
             print(f"{n:>5}{seed:>5}{visited(counts):>8}{new.info['inducing_points']:>6}"
                   f"{new.seconds:>8.1f}{a:>9.4f}{exact.info['inducing_points']:>8}"
-                  f"{exact.seconds:>9.1f}{b:>10.4f}")  # fmt: skip
+                  f"{exact.seconds:>9.1f}{b:>10.4f}")
             rows.append({"n": n, "evd": a, "exact_evd": b})
         mean_new = np.mean([r["evd"] for r in rows if r["n"] == n])
         mean_exact = np.mean([r["exact_evd"] for r in rows if r["n"] == n])
@@ -329,9 +329,9 @@ def section_objectworld(exact: bool) -> None:
         value = evd(world.mdp, world.true_reward, result.reward)
         print(f"{name:<16}{result.info['inducing_rows']:>9}{result.seconds:>7.1f} s (target {TARGETS['objectworld']:.0f} s, "
               f"{result.seconds / TARGETS['objectworld']:.2f}x)  EVD {value:.4f}  "
-              f"m {result.info['inducing_points']}  {result.info['evaluations']} evaluations")  # fmt: skip
+              f"m {result.info['inducing_points']}  {result.info['evaluations']} evaluations")
     print(f"before the large-maps round (exact model, old solver): {BEFORE['objectworld_s']} s, "
-          f"EVD {BEFORE['objectworld_evd']}")  # fmt: skip
+          f"EVD {BEFORE['objectworld_evd']}")
 
 
 class _Timed:
@@ -370,23 +370,23 @@ def per_evaluation(world, counts, inducing_rows: str, repeats: int) -> dict:
         lirl_module.soft_log_likelihood = timer.inner
     likelihood = timer.seconds / repeats
     return {"m": len(inducing), "ms": 1e3 * total, "likelihood_ms": 1e3 * likelihood,
-            "gp_ms": 1e3 * (total - likelihood)}  # fmt: skip
+            "gp_ms": 1e3 * (total - likelihood)}
 
 
 def _print_cost(label: str, value: int, visited_cells: int, cost: dict, exact: dict | None) -> None:
     term = "likelihood" if cost["likelihood_ms"] >= cost["gp_ms"] else "GP algebra"
     line = (f"{label}{value:>8}{visited_cells:>8}{cost['m']:>6}{cost['ms']:>9.1f}"
-            f"{cost['likelihood_ms']:>11.1f}{cost['gp_ms']:>8.1f}  {term:<11}")  # fmt: skip
+            f"{cost['likelihood_ms']:>11.1f}{cost['gp_ms']:>8.1f}  {term:<11}")
     if exact is not None:
         ex_term = "likelihood" if exact["likelihood_ms"] >= exact["gp_ms"] else "GP algebra"
         line += (f"{exact['m']:>8}{exact['ms']:>10.1f}{exact['likelihood_ms']:>9.1f}"
-                 f"{exact['gp_ms']:>9.1f}  {ex_term}")  # fmt: skip
+                 f"{exact['gp_ms']:>9.1f}  {ex_term}")
     print(line)
 
 
 def section_cost(sizes: tuple[int, ...], drive_counts: tuple[int, ...], exact_upto: int) -> dict:
     header = (f"{'m':>6}{'ms/eval':>9}{'lik. ms':>11}{'GP ms':>8}  {'dominates':<11}"
-              f"{'exact m':>8}{'exact ms':>10}{'lik. ms':>9}{'GP ms':>9}  dominates")  # fmt: skip
+              f"{'exact m':>8}{'exact ms':>10}{'lik. ms':>9}{'GP ms':>9}  dominates")
     print("\n== cost per objective evaluation against cells (300 drives) ==")
     print(f"{'side':>5}{'cells':>8}{'visited':>8}{header}")
     by_cells = []
@@ -409,7 +409,7 @@ def section_cost(sizes: tuple[int, ...], drive_counts: tuple[int, ...], exact_up
         _print_cost(f"{n_drives:>5}", world.n_states, visited(counts), cost, exact)
         by_visited.append({"visited": visited(counts), "cost": cost, "exact": exact})
     print("(exact: every visited state an inducing point; measured up to "
-          f"{exact_upto}x{exact_upto} and 2,000 visited cells)")  # fmt: skip
+          f"{exact_upto}x{exact_upto} and 2,000 visited cells)")
     return {"cells": by_cells, "visited": by_visited}
 
 
@@ -449,7 +449,7 @@ def main() -> None:
     parser.add_argument("--child", type=int, default=None, help=argparse.SUPPRESS)
     parser.add_argument("--child-map", nargs=4, default=None, help=argparse.SUPPRESS)
     parser.add_argument("--only", choices=("maps", "maps-exact", "objectworld", "exact"),
-                        default=None, help="run one section only")  # fmt: skip
+                        default=None, help="run one section only")
     parser.add_argument("--map-options", default="{}", help="JSON fit options for section 5")
     args = parser.parse_args()
     if args.child is not None:
@@ -462,14 +462,14 @@ def main() -> None:
     map_options = json.loads(args.map_options)
     if args.only is not None:
         print(f"# bench/bench_scale.py --only {args.only}, {time.strftime('%Y-%m-%d %H:%M')}, "
-              f"load {os.getloadavg()[0]:.2f}")  # fmt: skip
+              f"load {os.getloadavg()[0]:.2f}")
         {"maps": lambda: section_maps(("terrain", "rooms"), 200, map_options, args.out),
          "maps-exact": lambda: section_maps_exact(64, args.compare_drives),
          "objectworld": lambda: section_objectworld(exact=True),
          "exact": lambda: section_exact((64, 100), args.compare_drives)}[args.only]()
         return
     print(f"# bench/bench_scale.py{' --quick' if args.quick else ''}, "
-          f"{time.strftime('%Y-%m-%d %H:%M')}, load {os.getloadavg()[0]:.2f}")  # fmt: skip
+          f"{time.strftime('%Y-%m-%d %H:%M')}, load {os.getloadavg()[0]:.2f}")
     if args.quick:
         section_full(64)
         costs = section_cost((64, 100), (50, 300), 64)

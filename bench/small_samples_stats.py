@@ -29,7 +29,7 @@ from lirl_ros.runs.table2 import PAPER_TABLE, SAMPLE_SIZES, read_results
 LIRL, GPIRL = "lirl:0.3", "gpirl"
 LABELS = {LIRL: "LIRL (30%)", GPIRL: "GPIRL"}
 DEFAULT_CONFIGS = ("toolkit inducing set (default)=default",
-                   "random_inducing=128=random_inducing128")  # fmt: skip
+                   "random_inducing=128=random_inducing128")
 #: Seed of the bootstrap's resampling (the intervals are reproducible).
 BOOTSTRAP_SEED = 20260614
 LEVEL = 0.95
@@ -88,7 +88,7 @@ def cell_stats(lirl: dict[int, float], gpirl: dict[int, float], resamples: int, 
         "lirl_wins": int(np.sum(difference < 0)),
         "sign_p": sign_test(int(np.sum(difference < 0)), int(np.sum(difference > 0))),
         "per_world": {w: (float(a), float(b)) for w, (a, b) in zip(worlds, values)},
-    }  # fmt: skip
+    }
 
 
 def sign_test(wins: int, losses: int) -> float:
@@ -112,7 +112,7 @@ def verdict(low: float, high: float) -> str:
 
 def inside(value: float, bounds: tuple[float, float]) -> str:
     return "inside" if bounds[0] <= value <= bounds[1] else (
-        "below" if value < bounds[0] else "above")  # fmt: skip
+        "below" if value < bounds[0] else "above")
 
 
 def paper(row: str, size: int) -> float:
@@ -128,7 +128,7 @@ def analyse(out: Path, configs: list[tuple[str, str]], resamples: int) -> dict:
         results[label] = {
             size: cell_stats(
                 table[(LIRL, size)], table[(GPIRL, size)], resamples, BOOTSTRAP_SEED + size
-            )  # fmt: skip
+            )
             for size in sizes
         }
     return results
@@ -222,9 +222,9 @@ def plot(results: dict, path: Path) -> None:
                 worlds = [pair[k] for pair in by_size[s]["per_world"].values()]
                 axis.scatter([x] * len(worlds), worlds, s=6, alpha=0.25, color=colours[row])
             axis.plot(sizes, [paper(row, s) for s in sizes], linestyle="--", color=colours[row],
-                      label=f"{LABELS[row]} (paper)")  # fmt: skip
+                      label=f"{LABELS[row]} (paper)")
         axis.set(xscale="log", yscale="log", xlabel="demonstrations", ylabel="hard EVD",
-                 title=label)  # fmt: skip
+                 title=label)
         axis.set_xticks(sizes, [str(s) for s in sizes])
         axis.minorticks_off()
         axis.legend(fontsize=7)
@@ -235,12 +235,12 @@ def plot(results: dict, path: Path) -> None:
         means = np.array([by_size[s]["difference"] for s in sizes])
         bounds = np.array([by_size[s]["difference_ci"] for s in sizes])
         axis.errorbar(xs, means, yerr=[means - bounds[:, 0], bounds[:, 1] - means], marker="o",
-                      capsize=4, label=label)  # fmt: skip
+                      capsize=4, label=label)
     sizes = sorted(next(iter(results.values())))
     axis.plot(sizes, [paper(LIRL, s) - paper(GPIRL, s) for s in sizes], "k--", label="paper")
     axis.axhline(0.0, color="grey", linewidth=0.8)
     axis.set(xscale="log", xlabel="demonstrations", ylabel="mean EVD, LIRL (30%) - GPIRL",
-             title="paired difference (negative: LIRL better)")  # fmt: skip
+             title="paired difference (negative: LIRL better)")
     axis.set_xticks(sizes, [str(s) for s in sizes])
     axis.minorticks_off()
     axis.legend(fontsize=7)

@@ -149,7 +149,7 @@ def cmd_table2(args: argparse.Namespace) -> int:
     records = [
         r for r in table2.read_results(csv_path)
         if r["row"] in wanted and int(r["sample_size"]) in sizes and int(r["seed"]) in seeds
-    ]  # fmt: skip
+    ]
     all_records = table2.read_results(csv_path)
     command = "lirl bench table2 " + " ".join(shlex.quote(a) for a in sys.argv[3:])
     text = table2.write_markdown(all_records, args.out / "table2.md", command.strip())

@@ -124,7 +124,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--summary", type=Path, metavar="FILE.json",
         help="write the fit's summary (EVD with a true reward, seconds, iterations, estimated "
         "proficiencies by demonstrator) as JSON",
-    )  # fmt: skip
+    )
     fitp.set_defaults(handler=cmd_fit)
 
     evd = subparsers.add_parser("evd", help="expected value difference of a REWARD.npy")

@@ -72,16 +72,16 @@ PAPER_TABLE: dict[str, tuple[float, ...]] = {
 DISPLAY_NAMES = {
     "lirl": "LIRL", "smmp": "SMMP", "sal": "SAL", "birl": "BIRL", "gpirl": "GPIRL",
     "bnpfirl": "BNP-FIRL", "maxent": "MaxEnt", "mmp": "MMP", "al": "AL",
-}  # fmt: skip
+}
 USES_NEGATIVES = {"lirl", "sal", "smmp"}
 DEFAULT_ROWS = (
     "lirl:0.1", "lirl:0.3", "lirl:0.5", "smmp:0.1", "smmp:0.3", "smmp:0.5",
     "sal:0.1", "sal:0.3", "sal:0.5", "birl", "gpirl", "bnpfirl", "maxent", "mmp", "al",
-)  # fmt: skip
+)
 CSV_FIELDS = (
     "row", "algorithm", "negative_fraction", "sample_size", "seed", "positives", "negatives",
     "evd", "evd_soft", "seconds", "iterations", "inducing_points", "converged",
-)  # fmt: skip
+)
 
 
 @dataclass(frozen=True, order=True)

@@ -36,7 +36,7 @@ def test_dense_gradient_matches_finite_differences() -> None:
     for second in (None, y):
         _, gradient = kernel(x, second, eval_gradient=True)
         assert_gradient(lambda theta: SquaredExponentialARD.from_theta(theta)(x, second),  # noqa: B023
-                        gradient, kernel.theta, rtol=1e-7, atol=1e-7)  # fmt: skip
+                        gradient, kernel.theta, rtol=1e-7, atol=1e-7)
 
 
 def test_contracted_gradient_equals_dense_contraction() -> None:

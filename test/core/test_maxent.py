@@ -21,7 +21,7 @@ def test_maxent_gradient_matches_finite_differences() -> None:
         params, world.mdp, design, counts, 0.1, WarmSoftSolver(world.mdp, 1e-12)
     )
     assert_gradient(lambda x: objective(x, world.mdp, design, counts, 0.1)[0], gradient, params,
-                    rtol=1e-5, atol=1e-6)  # fmt: skip
+                    rtol=1e-5, atol=1e-6)
     assert np.isfinite(value)
 
 

@@ -45,7 +45,7 @@ def estimating(world, features, counts, inducing, solver_tol: float, prior: floa
     """The objective with each group's reward scale a parameter (estimate_proficiency)."""
     strategy = EstimatedProficiencies(counts, prior)
     return LIRLObjective(world.mdp, features, counts, inducing, 1.0, solver_tol,
-                         proficiency=strategy)  # fmt: skip
+                         proficiency=strategy)
 
 
 @pytest.fixture(scope="module")
@@ -72,7 +72,7 @@ def test_gradient_matches_finite_differences(world) -> None:
     _, gradient, _ = objective.evaluate(x)
     m, base = objective.n_inducing, objective.n_base
     assert_gradient(lambda p: objective.evaluate(p)[0], gradient, x, step=1e-5, rtol=1e-4,
-                    coordinates=[0, 5, m, m + 3, *range(base, len(x))])  # fmt: skip
+                    coordinates=[0, 5, m, m + 3, *range(base, len(x))])
     # In l: d/dl = (pi/2) cos(pi l / 2) d/ds, against a difference in l itself.
     g, level = base + 1, float(proficiency_of_scale(x[base + 1]))
 
@@ -112,7 +112,7 @@ def test_a_label_the_restarts_keep_is_flipped_by_objective(monkeypatch) -> None:
     new = fit("lirl", world.mdp, features, counts, estimate_proficiency=True)
     with monkeypatch.context() as patch:  # the fit without the flips
         patch.setattr(EstimatedProficiencies, "flip_signs",
-                      lambda self, objective, run, x, v, n=None: (x, v, 0, []))  # fmt: skip
+                      lambda self, objective, run, x, v, n=None: (x, v, 0, []))
         old = fit("lirl", world.mdp, features, counts, estimate_proficiency=True)
     assert old.info["proficiency_estimates"]["3"]["estimated"] > 0.0
     assert old.info["proficiency_groups_flipped"] == []
@@ -188,7 +188,7 @@ def test_the_screen_gives_up_only_runs_that_cannot_win() -> None:
             slow.see(value)
     assert len(slow.values) == SCREEN_FROM  # judged from the SCREEN_FROM-th evaluation
     for values in ((100.0, 90.0, 50.0, 30.0, 15.0, 14.0, 12.0, 9.0, 6.0, 1.0, -5.0),
-                   (40.0, 60.0, 36.0, 34.0, 9.0, -19.0)):  # fmt: skip
+                   (40.0, 60.0, 36.0, 34.0, 9.0, -19.0)):
         screen = _Screen(target=0.0, budget=11)
         for value in values:
             screen.see(value)  # no _GiveUp
@@ -270,9 +270,9 @@ def test_without_the_option_nothing_changes_bit_for_bit(world) -> None:
 
 def test_a_strong_prior_keeps_labels_and_without_ids_labels_are_groups(world) -> None:
     counts = counts_of(world, [Demonstration(d.states, d.actions, d.proficiency)
-                               for d in mislabelled(world, 8, -1.0)])  # fmt: skip
+                               for d in mislabelled(world, 8, -1.0)])
     result = fit("lirl", world.mdp, world.features("binary"), counts, estimate_proficiency=True,
-                 proficiency_prior=1e6, restarts=2)  # fmt: skip
+                 proficiency_prior=1e6, restarts=2)
     estimates = result.info["proficiency_estimates"]
     assert set(estimates) == {"label 1", "label -1"}
     assert estimates["label 1"]["estimated"] == pytest.approx(1.0, abs=0.05)
@@ -286,14 +286,14 @@ def test_lirl_fit_on_files_writes_the_summary(world, tmp_path: Path) -> None:
     lio.save_world(world_file, lio.world_arrays(world, "binary"))
     lio.save_demonstrations(demos_file, mislabelled(world, 8, math.nan))
     base = [sys.executable, "-m", "lirl_ros", "fit", "--world", str(world_file), "--demos",
-            str(demos_file), "--out", str(tmp_path / "reward.npy"), "--option", "restarts=1"]  # fmt: skip
+            str(demos_file), "--out", str(tmp_path / "reward.npy"), "--option", "restarts=1"]
     refused = subprocess.run(base, capture_output=True, text=True)
     assert refused.returncode == 2 and "estimate_proficiency=true" in refused.stderr
     summary = tmp_path / "summary.json"
     done = subprocess.run(
         base + ["--option", "estimate_proficiency=true", "--summary", str(summary)],
         capture_output=True, text=True,
-    )  # fmt: skip
+    )
     assert done.returncode == 0, done.stderr
     written = json.loads(summary.read_text())
     assert {"evd", "seconds", "iterations", "proficiency_estimates"} <= set(written)
@@ -314,6 +314,6 @@ def test_estimating_declares_its_inputs_and_needs_the_experts_leverage(world) ->
     counts = counts_of(world, mislabelled(world, 4)).by_demonstrator()
     inducing = select_inducing_states(counts, features, np.random.default_rng(0))
     objective = LIRLObjective(world.mdp, features, counts, inducing, 0.5,
-                              proficiency=EstimatedProficiencies(counts))  # fmt: skip
+                              proficiency=EstimatedProficiencies(counts))
     with pytest.raises(ValueError, match="inducing leverage 1"):
         objective.evaluate(objective.initial_params(np.zeros(len(inducing))))

@@ -90,7 +90,7 @@ def test_distinct_inducing_is_the_toolkit_set_exactly_when_no_row_repeats() -> N
         distinct = select_inducing_states(
             counts, features, np.random.default_rng(5), target, random_inducing=extra,
             distinct=True,
-        )  # fmt: skip
+        )
         np.testing.assert_array_equal(distinct, toolkit)
     # so the fits are bit-identical too
     a = fit("lirl", world.mdp, features, counts, inducing_rows="states", restarts=1)
@@ -177,9 +177,9 @@ def test_sparse_lu_path_solves_the_exact_system() -> None:
     inverse = np.argsort(layout.order)
     matrix = layout.assemble(policy, mdp.probabilities, mdp.discount)[inverse][:, inverse]
     np.testing.assert_allclose(solver.solve(start), spla.spsolve(matrix.tocsc(), start),
-                               rtol=1e-10, atol=1e-12)  # fmt: skip
+                               rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(solver.solve(start, "T"), spla.spsolve(matrix.T.tocsc(), start),
-                               rtol=1e-10, atol=1e-12)  # fmt: skip
+                               rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(mdp.apply_system(policy, solver.solve(start)), start, atol=1e-10)
     reward = rng.normal(size=mdp.n_states)
     newton = mdp.solve_soft(reward, tol=1e-10)
@@ -260,7 +260,7 @@ def test_pivoting_at_fitted_hyperparameters_adds_rows_and_keeps_the_reward() -> 
         assert set(first) <= set(inducing)
         old = LIRLModel(first, features[first], np.ones(len(first)), params[: len(first)], theta)
         new = LIRLModel(inducing, features[inducing], np.ones(len(inducing)),
-                        start[: len(inducing)], theta)  # fmt: skip
+                        start[: len(inducing)], theta)
         np.testing.assert_allclose(new.predict(features), old.predict(features), atol=1e-10)
         np.testing.assert_array_equal(start[len(inducing) :], theta)
         assert moved.solvers is objective.solvers
@@ -334,7 +334,7 @@ def test_small_map_fit_with_pivoted_rows_beats_the_zero_reward_and_refits_warm(m
     assert learned < 0.5 * zero
     more = counts.copy()
     for demo in sample_demonstrations(world.mdp, world.true_reward, 6, 20, 1.0, rng=5,
-                                      start=start):  # fmt: skip
+                                      start=start):
         more.add(demo)
     warm, first_reward = _refit_recording_first_reward(
         monkeypatch, world, features, more, result, **options)
@@ -381,7 +381,7 @@ def _exact_and_collapsed(world: ObjectWorld, features: np.ndarray, counts):
     rows = distinct_rows_of(visited, features)
     multiplicity = visited_multiplicity(rows, counts, features)
     collapsed = LIRLObjective(world.mdp, features, counts, rows, 1.0, solver_tol=1e-12,
-                              inducing_multiplicity=multiplicity)  # fmt: skip
+                              inducing_multiplicity=multiplicity)
     assert multiplicity.sum() == len(visited) and multiplicity.max() > 1
     # Which collapsed row each exact inducing state falls on.
     row_of = unique_rows(features)[2]
@@ -409,14 +409,14 @@ def test_collapsed_duplicates_are_the_exact_model() -> None:
     folded = np.bincount(position, weights=gradient_exact[: exact.n_inducing], minlength=m)
     np.testing.assert_allclose(gradient[:m], folded, rtol=1e-7, atol=1e-9)
     np.testing.assert_allclose(gradient[m:], gradient_exact[exact.n_inducing :], rtol=1e-7,
-                               atol=1e-8)  # fmt: skip
+                               atol=1e-8)
     # And the reward is the exact model's.
     model = LIRLModel(collapsed.inducing_states, features[collapsed.inducing_states],
                       np.ones(m), a, theta, inducing_multiplicity=collapsed.multiplicity)
     model_exact = LIRLModel(exact.inducing_states, features[exact.inducing_states],
-                            np.ones(exact.n_inducing), a[position], theta)  # fmt: skip
+                            np.ones(exact.n_inducing), a[position], theta)
     np.testing.assert_allclose(model.predict(features), model_exact.predict(features),
-                               rtol=1e-8, atol=1e-10)  # fmt: skip
+                               rtol=1e-8, atol=1e-10)
 
 
 def test_collapsed_objective_gradient_matches_finite_differences(monkeypatch) -> None:
@@ -426,7 +426,7 @@ def test_collapsed_objective_gradient_matches_finite_differences(monkeypatch) ->
     _, collapsed, _ = _exact_and_collapsed(world, features, counts)
     rng = np.random.default_rng(5)
     params = np.concatenate([rng.normal(size=collapsed.n_inducing), [np.log(2.0)],
-                             rng.normal(-1.0, 0.5, features.shape[1])])  # fmt: skip
+                             rng.normal(-1.0, 0.5, features.shape[1])])
     dense_value, gradient, _ = collapsed.evaluate(params)
     assert_gradient(lambda x: collapsed.evaluate(x)[0], gradient, params)
     monkeypatch.setattr(linalg, "DENSE_ENTRIES", 3 * len(collapsed.inducing_distinct))
@@ -448,14 +448,14 @@ def test_a_collapsed_model_saves_and_loads_with_its_multiplicities(tmp_path) -> 
     loaded = load_fit(tmp_path / "model.npz")
     np.testing.assert_array_equal(loaded.model.inducing_multiplicity, multiplicity)
     np.testing.assert_allclose(loaded.model.predict(features), result.reward, rtol=1e-12,
-                               atol=1e-12)  # fmt: skip
+                               atol=1e-12)
     # A damaged or hostile file: multiplicities NaN, below 1, infinite or of the wrong length.
     from lirl_ros.core.io.files import FileFormatError
 
     with np.load(tmp_path / "model.npz") as data:
         arrays = {name: data[name] for name in data.files}
     for bad in (np.full_like(multiplicity, np.nan), np.zeros_like(multiplicity),
-                np.full_like(multiplicity, np.inf), multiplicity[:-1]):  # fmt: skip
+                np.full_like(multiplicity, np.inf), multiplicity[:-1]):
         np.savez(tmp_path / "bad.npz", **{**arrays, "inducing_multiplicity": bad})
         with pytest.raises(FileFormatError, match=r"bad\.npz.*inducing_multiplicity"):
             load_fit(tmp_path / "bad.npz")
@@ -472,7 +472,7 @@ def test_repivoting_a_collapsed_objective_keeps_the_reward() -> None:
     visited = np.count_nonzero(counts.state_action.sum(axis=(0, 2)))
     assert multiplicity.sum() == visited and multiplicity.max() > 1  # every visited state counted
     objective = LIRLObjective(world.mdp, features, counts, first, 1.0,
-                              inducing_multiplicity=multiplicity)  # fmt: skip
+                              inducing_multiplicity=multiplicity)
     theta = np.r_[np.log(5.0), np.full(features.shape[1], np.log(10.0))]
     params = np.r_[np.random.default_rng(1).normal(size=len(first)), theta]
     moved, start = repivot(objective, params, counts, PIVOTING)
@@ -480,9 +480,9 @@ def test_repivoting_a_collapsed_objective_keeps_the_reward() -> None:
     assert len(inducing) > len(first) and moved.multiplicity is not None
     assert moved.multiplicity.sum() == visited
     old = LIRLModel(first, features[first], np.ones(len(first)), params[: len(first)], theta,
-                    inducing_multiplicity=multiplicity)  # fmt: skip
+                    inducing_multiplicity=multiplicity)
     new = LIRLModel(inducing, features[inducing], np.ones(len(inducing)), start[: len(inducing)],
-                    theta, inducing_multiplicity=moved.multiplicity)  # fmt: skip
+                    theta, inducing_multiplicity=moved.multiplicity)
     np.testing.assert_allclose(new.predict(features), old.predict(features), atol=1e-10)
 
 

@@ -70,12 +70,12 @@ class ApprenticeshipOptions(Settings):
         100, "iterations at most, each planning one new policy", low=1, high=10_000)
     tol: float = setting(
         1e-4, "stop once the margin t changes by at most this (SAL: or the new policy violates "
-        "no constraint by more)", low=0.0, high=1e6)  # fmt: skip
+        "no constraint by more)", low=0.0, high=1e6)
     select: str = setting(
         "max_weight", "the reported w: max_weight: that of the policy with the largest weight "
         "in the mixture of generated policies nearest mu_E (the toolkit's); last: the last "
         "projection's; closest: the one whose own mu is nearest mu_E",
-        choices=("max_weight", "last", "closest"))  # fmt: skip
+        choices=("max_weight", "last", "closest"))
     horizon: str = setting("matched", HORIZON_MEANING, choices=HORIZONS)
 
 
@@ -87,7 +87,7 @@ class ALOptions(Settings):
 
     epsilon: float = setting(
         1e-3, "stop once the margin t, the norm of mu_E - mu_bar, is at most this", low=0.0,
-        high=1e6, open_low=True)  # fmt: skip
+        high=1e6, open_low=True)
     search: ApprenticeshipOptions = group(ApprenticeshipOptions)
 
 
@@ -100,7 +100,7 @@ class SALOptions(Settings):
 
     negative_margin: float = setting(
         1.0, "kappa: each negative group must score below mu_E by kappa times the margin t",
-        low=0.0, high=1e6, open_low=True)  # fmt: skip
+        low=0.0, high=1e6, open_low=True)
     search: ApprenticeshipOptions = group(ApprenticeshipOptions)
 
 

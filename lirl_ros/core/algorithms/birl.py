@@ -89,25 +89,25 @@ class BIRLOptions(Settings):
 
     basis: str = setting(
         "states", "the reward sampled: states: one value per state; features: linear weights",
-        choices=("states", "features"))  # fmt: skip
+        choices=("states", "features"))
     confidence: float = setting(
         1.0, "alpha of the likelihood's Boltzmann policy exp(alpha Q*)", low=0.0, high=1e6,
-        open_low=True)  # fmt: skip
+        open_low=True)
     prior: str = setting(
         "gaussian", "independent prior on each reward parameter, truncated to +-bound",
-        choices=("gaussian", "laplace"))  # fmt: skip
+        choices=("gaussian", "laplace"))
     prior_scale: float = setting(
         5.0, "the prior's scale: sigma of the Gaussian, b of the Laplace", low=0.0, high=1e6,
-        open_low=True)  # fmt: skip
+        open_low=True)
     bound: float = setting(
         20.0, "PolicyWalk's box: each reward parameter stays within +-bound", low=0.0, high=1e6,
-        open_low=True)  # fmt: skip
+        open_low=True)
     step: float = setting(
         2.0, "PolicyWalk's lattice step: a proposal moves one coordinate by +-step", low=0.0,
-        high=1e6, open_low=True)  # fmt: skip
+        high=1e6, open_low=True)
     n_samples: int = setting(
         12_000, "chain steps kept after burn_in (the reward is their posterior mean)", low=1,
-        high=1_000_000)  # fmt: skip
+        high=1_000_000)
     burn_in: int = setting(3_000, "chain steps discarded first", low=0, high=1_000_000)
 
 

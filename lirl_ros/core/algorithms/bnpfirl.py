@@ -302,28 +302,28 @@ class BNPFIRLOptions(Settings):
 
     alpha: float = setting(
         1.0, "the Indian buffet process's concentration: larger expects more composite features",
-        low=0.0, high=1e6, open_low=True)  # fmt: skip
+        low=0.0, high=1e6, open_low=True)
     weight_scale: float = setting(
         5.0, "sigma of the weights' prior N(0, sigma^2)", low=0.0, high=1e6, open_low=True)
     confidence: float = setting(
         1.0, "alpha of the likelihood's Boltzmann policy exp(alpha Q*), as BIRL's", low=0.0,
-        high=1e6, open_low=True)  # fmt: skip
+        high=1e6, open_low=True)
     n_sweeps: int = setting(12, "MCMC sweeps, burn_in included", low=1, high=10_000)
     burn_in: int = setting(
         4, "sweeps discarded first; the reward comes from the end states of the rest", low=0,
-        high=10_000)  # fmt: skip
+        high=10_000)
     weight_step: float = setting(
         1.0, "standard deviation of the weights' random-walk proposals", low=0.0, high=1e6,
-        open_low=True)  # fmt: skip
+        open_low=True)
     weight_moves: int = setting(
         2, "random-walk MH passes over every weight per sweep", low=0, high=1_000)
     estimate: str = setting(
         "map", "the reported reward: map: the kept end-of-sweep sample with the highest log "
-        "posterior; mean: the kept samples' mean reward", choices=("map", "mean"))  # fmt: skip
+        "posterior; mean: the kept samples' mean reward", choices=("map", "mean"))
     greedy_features: int = setting(
         3, "at most this many singletons (an atom or its negation) the greedy start of a cold "
         "chain adds, each the one raising the log posterior most (0: start from r = 0)", low=0,
-        high=20)  # fmt: skip
+        high=20)
 
     def __post_init__(self) -> None:
         super().__post_init__()

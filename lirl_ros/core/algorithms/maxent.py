@@ -60,11 +60,11 @@ class MaxEntOptions(Settings):
 
     l2: float = setting(
         0.0, "weight of the L2 penalty l2/2 w.w on the weights, not the bias (0: none, as the "
-        "toolkit)", low=0.0, high=1e6)  # fmt: skip
+        "toolkit)", low=0.0, high=1e6)
     max_iterations: int = setting(200, "L-BFGS-B iterations at most", low=1, high=100_000)
     tol: float = setting(
         1e-8, "tolerance of the warm-started soft-Bellman and occupancy solves", low=0.0,
-        high=1.0, open_low=True)  # fmt: skip
+        high=1.0, open_low=True)
 
 
 @irl_algorithm("maxent", settings=MaxEntOptions)

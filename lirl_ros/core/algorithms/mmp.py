@@ -83,17 +83,17 @@ class MMPOptions(Settings):
 
     l2: float = setting(
         0.1, "lambda: the weight of the L2 term lambda/2 w.w of the objective", low=0.0,
-        high=1e6)  # fmt: skip
+        high=1e6)
     step_size: float = setting(
         1.0, "subgradient step at iteration t is step_size / sqrt(t)", low=0.0, high=1e6,
-        open_low=True)  # fmt: skip
+        open_low=True)
     max_iterations: int = setting(
         200, "subgradient steps (the iterate with the lowest objective is returned)", low=1,
-        high=100_000)  # fmt: skip
+        high=100_000)
     loss: str = setting(
         "action", "the loss l(s, a): action: the fraction of expert visits to s that took "
         "another action (the toolkit's); state: 1 at states no expert visited",
-        choices=("action", "state"))  # fmt: skip
+        choices=("action", "state"))
     horizon: str = setting("matched", HORIZON_MEANING, choices=HORIZONS)
 
 
@@ -105,10 +105,10 @@ class SMMPOptions(Settings):
 
     negative_weight: float = setting(
         1.0, "C: the weight of the hinge keeping the negatives' value below the positives'",
-        low=0.0, high=1e6)  # fmt: skip
+        low=0.0, high=1e6)
     negative_margin: float = setting(
         1.0, "the hinge's margin, in the negatives' discounted steps per demonstration",
-        low=0.0, high=1e6)  # fmt: skip
+        low=0.0, high=1e6)
     mmp: MMPOptions = group(MMPOptions)
 
 

@@ -89,7 +89,7 @@ def validate_algorithm(name: str, options: dict[str, Any]) -> dict[str, Any]:
         )
     specs = option_specs(function)
     checked = {key: specs[key].check(f"{name} option", key, value)
-               for key, value in options.items()}  # fmt: skip
+               for key, value in options.items()}
     check = getattr(function, "option_check", None)
     if check is not None:
         check(_with_defaults(function, checked))

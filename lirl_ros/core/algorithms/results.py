@@ -194,7 +194,7 @@ def irl_algorithm(
 
         options = [
             inspect.Parameter(option, inspect.Parameter.KEYWORD_ONLY, default=item.default,
-                              annotation=item.type)  # fmt: skip
+                              annotation=item.type)
             for option, item in flat_settings(settings)
         ]
         fit.__signature__ = inspect.Signature(  # type: ignore[attr-defined]

@@ -550,7 +550,7 @@ def _levels_from(
         (np.ones(within.nnz + len(sources)),
          (np.r_[rows, np.full(len(sources), n_states)], np.r_[within.indices, sources])),
         shape=(n_states + 1, n_states + 1),
-    )  # fmt: skip
+    )
     distance = shortest_path(joined, unweighted=True, indices=n_states, directed=False)
     level = np.where(active, distance[:n_states] - 1.0, 0.0)
     return np.nan_to_num(level, posinf=0.0).astype(np.int64)

@@ -68,7 +68,7 @@ def load_fit(path: str | Path) -> FitResult:
             model: Any = LIRLModel(*(np.asarray(arrays[name]) for name in _LIRL_FIELDS),
                                    position_noise=float(arrays["position_noise"]),
                                    inducing_multiplicity=None if multiplicity is None
-                                   else np.asarray(multiplicity, dtype=np.float64))  # fmt: skip
+                                   else np.asarray(multiplicity, dtype=np.float64))
         elif kind == "linear":
             model = LinearRewardModel(np.asarray(arrays["weights"], dtype=np.float64),
                                       float(arrays["bias"]))

@@ -57,23 +57,23 @@ class InducingOptions(Settings):
 
     n_inducing: int = setting(
         DEFAULT_INDUCING, "inducing states: every visited one, random unvisited ones up to this",
-        low=1, high=1_000_000)  # fmt: skip
+        low=1, high=1_000_000)
     max_inducing: int | None = setting(
         None, "a cap on the visited inducing states, most distinct rows first (null: no cap)",
-        low=1, high=1_000_000, none=True, kind="int")  # fmt: skip
+        low=1, high=1_000_000, none=True, kind="int")
     random_inducing: int = setting(
         0, "random unvisited inducing states added however many are visited",
-        low=0, high=1_000_000)  # fmt: skip
+        low=0, high=1_000_000)
     inducing_rows: str = setting(
         "auto", "states: every visited state; distinct: one state per feature row; pivoted: at "
         "most inducing_budget rows by pivoted Cholesky; auto: distinct past "
         f"{DISTINCT_ROWS_FROM} visited states, pivoted past inducing_budget rows",
-        choices=("auto", "states", "distinct", "pivoted"))  # fmt: skip
+        choices=("auto", "states", "distinct", "pivoted"))
     inducing_budget: int = setting(
         INDUCING_BUDGET, "most inducing rows pivoting selects", low=1, high=1_000_000)
     inducing_tolerance: float = setting(
         PIVOT_TOLERANCE, "pivoting stops once every visited row's unexplained prior variance "
-        "is at most this fraction of beta", low=0.0, high=1.0, open_low=True)  # fmt: skip
+        "is at most this fraction of beta", low=0.0, high=1.0, open_low=True)
 
 
 class FittedInducing(Protocol):
@@ -115,7 +115,7 @@ def choose_inducing(
     else:
         states = select_inducing_states(counts, features, rng, options.n_inducing,
                                         options.max_inducing, options.random_inducing,
-                                        mode == "distinct")  # fmt: skip
+                                        mode == "distinct")
     multiplicity = None
     if mode in COLLAPSED:  # the exact model's duplicates, collapsed
         theta = None if previous is None else previous.theta
@@ -135,10 +135,10 @@ def _pivoted_choice(
     keep = None if previous is None else distinct_rows_of(previous.inducing_states, features)
     theta = None if previous is None else previous.theta
     states = pivoted_inducing_states(counts, features, options.inducing_budget,
-                                     options.inducing_tolerance, keep, theta)  # fmt: skip
+                                     options.inducing_tolerance, keep, theta)
     if options.random_inducing and previous is None:
         states = _distinct_inducing(states, np.zeros(len(features)), features, rng, 0,
-                                    options.random_inducing)  # fmt: skip
+                                    options.random_inducing)
     return states
 
 
@@ -160,7 +160,7 @@ def _grown_choice(
     cap = options.max_inducing
     if cap is not None and len(states) > max(cap, options.n_inducing):
         return select_inducing_states(counts, features, rng, options.n_inducing, cap,
-                                      options.random_inducing)  # fmt: skip
+                                      options.random_inducing)
     return states
 
 
@@ -387,7 +387,7 @@ def visited_multiplicity(
             part = stand_ins[block]
             nearest = np.argmax(kernel(features[part], features[inducing]), axis=1)
             multiplicity += np.bincount(nearest, weights=per_row[rows[part]],
-                                        minlength=len(inducing))  # fmt: skip
+                                        minlength=len(inducing))
     return np.maximum(multiplicity, 1.0)
 
 

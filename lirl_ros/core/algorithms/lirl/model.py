@@ -121,5 +121,5 @@ def same_reward_outputs(
         return None
     grown = LIRLModel(inducing, features[inducing], np.full(len(inducing), leverage[0]),
                       np.zeros(len(inducing)), model.theta, model.position_noise,
-                      inducing_multiplicity=multiplicity)  # fmt: skip
+                      inducing_multiplicity=multiplicity)
     return grown.kernel_uu()[:, positions] @ model.alpha

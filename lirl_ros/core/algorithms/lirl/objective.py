@@ -327,7 +327,7 @@ class LIRLObjective:
         distinct_rewards = np.concatenate([
             (kernel(x[b], y) if kept is None else kept[i]) @ folded_alpha
             for i, b in enumerate(blocks)
-        ])  # fmt: skip
+        ])
         likelihood, gradients = self._likelihood(distinct_rewards[self.feature_group], shared)
 
         grad_theta = np.zeros(len(theta))

@@ -83,10 +83,10 @@ class ProficiencyOptions(Settings):
         1.0, "leverage of the inducing outputs (+1: the expert's)", low=-1.0, high=1.0)
     estimate_proficiency: bool = setting(
         False, "learn each demonstrator's proficiency with the reward (groups by demonstrator "
-        "id, else by label; unlabelled demonstrations allowed)")  # fmt: skip
+        "id, else by label; unlabelled demonstrations allowed)")
     proficiency_prior: float = setting(
         DEFAULT_PROFICIENCY_PRIOR, "strength of the prior holding estimates near their labels "
-        "(0: free)", low=0.0, high=1e6)  # fmt: skip
+        "(0: free)", low=0.0, high=1e6)
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -96,7 +96,7 @@ class ProficiencyOptions(Settings):
     def fit_inputs(self) -> FitInputs:
         """Estimating takes unlabelled demonstrations and groups them by demonstrator."""
         return FitInputs(accepts_unlabelled=self.estimate_proficiency,
-                         groups_by_demonstrator=self.estimate_proficiency)  # fmt: skip
+                         groups_by_demonstrator=self.estimate_proficiency)
 
     def groups(self, counts: DemonstrationCounts) -> DemonstrationCounts:
         """The groups the fit learns: one per demonstrator when estimating, else the labels
@@ -273,7 +273,7 @@ class EstimatedProficiencies:
                 screen = _Screen(value - FLIP_GAIN, screen_iterations + 1)
             try:
                 result = run(objective if screen is None else screen.watching(objective), start,
-                             bounds)  # fmt: skip
+                             bounds)
             except _GiveUp:
                 result = None
                 self.given_up.append(self.names[g])

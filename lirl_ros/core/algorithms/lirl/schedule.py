@@ -66,7 +66,7 @@ class ScheduleOptions(Settings):
     restarts: int = setting(5, "random starts u ~ U(0, 1) of scheme toolkit", low=0, high=100)
     scheme: str = setting(
         "toolkit", "toolkit: loose restarts, a run from the best, a tight final run; single: "
-        "one tight run from u = 0", choices=("toolkit", "single"))  # fmt: skip
+        "one tight run from u = 0", choices=("toolkit", "single"))
     solver_tol: float = setting(
         1e-6, "soft-Bellman residual of the final run", low=0.0, high=1.0, open_low=True)
     restart_solver_tol: float = setting(
@@ -108,10 +108,10 @@ class FitProficiency(ProficiencyStrategy, Protocol):
     repivots: bool  # the objective may move onto more pivoted rows after the restarts
 
     def refine(self, objective: LIRLObjective, run: LooseRun, params: np.ndarray,
-               value: float, screen_iterations: int) -> tuple[np.ndarray, int]: ...  # fmt: skip
+               value: float, screen_iterations: int) -> tuple[np.ndarray, int]: ...
 
     def finish(self, objective: LIRLObjective, params: np.ndarray,
-               value: float) -> tuple[np.ndarray, float, dict[str, Any]]: ...  # fmt: skip
+               value: float) -> tuple[np.ndarray, float, dict[str, Any]]: ...
 
 
 def lbfgs(
@@ -151,7 +151,7 @@ def fit_lirl(
     objective = LIRLObjective(problem.mdp, features, groups, chosen.states,
                               proficiency.inducing_leverage, schedule.solver_tol,
                               inducing_multiplicity=chosen.multiplicity,
-                              proficiency=strategy)  # fmt: skip
+                              proficiency=strategy)
     if previous is not None and strategy.keeps_soft_values:
         _warm_solvers(objective, previous)
     starts = _starts(objective, chosen, previous, proficiency.inducing_leverage, schedule, rng)
@@ -160,7 +160,7 @@ def fit_lirl(
         objective.set_solver_tol(max(schedule.restart_solver_tol, schedule.solver_tol))
         start, value, iterations = _restarts(objective, starts, schedule)
         start, more = strategy.refine(objective, _loose_run(schedule), start, value,
-                                      schedule.restart_iterations)  # fmt: skip
+                                      schedule.restart_iterations)
         iterations += more
         if chosen.mode == "pivoted" and strategy.repivots:  # rows for the fitted kernel
             objective, start = repivot(objective, start, counts, inducing)
@@ -207,7 +207,7 @@ def _starts(
     if schedule.scheme == "single" or schedule.restarts <= 0:
         return [objective.initial_params(np.zeros(m))]
     return [objective.initial_params(restart_outputs(rng, objective.multiplicity, m))
-            for _ in range(schedule.restarts)]  # fmt: skip
+            for _ in range(schedule.restarts)]
 
 
 def _warm_start(
@@ -272,19 +272,19 @@ def repivot(
     features, old = objective.features, objective.inducing_states
     u, theta = objective.split(params)
     inducing = pivoted_inducing_states(counts, features, options.inducing_budget,
-                                       options.inducing_tolerance, old, theta)  # fmt: skip
+                                       options.inducing_tolerance, old, theta)
     if len(inducing) == len(old):
         return objective, params
     leverage = float(objective.inducing_leverage[0])
     restarts = LIRLModel(old, features[old], objective.inducing_leverage, u, theta,
-                         inducing_multiplicity=objective.multiplicity)  # fmt: skip
+                         inducing_multiplicity=objective.multiplicity)
     multiplicity = None
     if objective.multiplicity is not None:
         multiplicity = visited_multiplicity(inducing, counts, features, theta)
     u_moved = same_reward_outputs(restarts, inducing, features, multiplicity)
     moved = LIRLObjective(objective.mdp, features, counts, inducing, leverage,
                           objective.solvers[0].tol, inducing_multiplicity=multiplicity,
-                          proficiency=objective.proficiency)  # fmt: skip
+                          proficiency=objective.proficiency)
     moved.solvers = objective.solvers  # their last values and factors
     moved.evaluations = objective.evaluations
     return moved, np.concatenate([u_moved, theta, objective.proficiency_params(params)])
@@ -305,11 +305,11 @@ def _result(
     soft_values = None
     if strategy.keeps_soft_values:
         soft_values = {float(level): solver.v for level, solver in
-                       zip(objective.proficiencies, objective.solvers, strict=True)}  # fmt: skip
+                       zip(objective.proficiencies, objective.solvers, strict=True)}
     states, features = objective.inducing_states, problem.features
     model = LIRLModel(states, features[states], objective.inducing_leverage, u, theta,
                       inducing_multiplicity=objective.multiplicity,
-                      soft_values=soft_values)  # fmt: skip
+                      soft_values=soft_values)
     reward = model.predict(features)
     if not np.all(np.isfinite(reward)):
         raise FloatingPointError(f"{problem.algorithm} produced a non-finite reward")
@@ -325,7 +325,7 @@ def _result(
     }
     return problem.result(reward, iterations=iterations, objective=value,
                           converged=bool(final.success), model=model,
-                          variance=model.variance(features), info=info)  # fmt: skip
+                          variance=model.variance(features), info=info)
 
 
 @irl_algorithm("lirl", settings=LIRLOptions, inputs=LIRLOptions.fit_inputs)
@@ -343,4 +343,4 @@ def fit_gpirl(problem: IRLProblem, options: GPIRLOptions) -> FitResult:
     if experts.total == 0:
         raise ValueError("GPIRL needs at least one demonstration with proficiency 1")
     return fit_lirl(problem.with_counts(experts), options.inducing, options.schedule,
-                    ProficiencyOptions())  # fmt: skip
+                    ProficiencyOptions())
