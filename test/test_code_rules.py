@@ -90,3 +90,21 @@ def test_the_issue_pattern_flags_references_and_nothing_else():
                  "drive {id}#{seq}", "noqa: E402", "type: ignore[attr-defined]",
                  "## Input limits", "x10 per try", "tissue 4", "C#4", "&#39;"):
         assert not ISSUE_REFERENCE.search(text), text
+
+
+def test_no_formatter_markers():
+    """No formatter runs here (ruff check is the style gate), so a '# fmt: skip' or
+    '# fmt: off' says nothing and is kept out of the package, its tests and benches."""
+    root = PACKAGE.parent
+    marked = [f"{path.relative_to(root)}:{line}" for folder in ("lirl_ros", "test", "bench")
+              for path in sorted((root / folder).rglob("*.py"))
+              for line, comment in _comments(path.read_text(encoding="utf-8"))
+              if re.match(r"#\s*fmt:\s*(skip|off|on)\b", comment)]
+    assert not marked, f"formatter markers: {marked}"
+
+
+def _comments(source: str) -> Iterator[tuple[int, str]]:
+    """(line, text) of every comment token."""
+    for token in tokenize.generate_tokens(io.StringIO(source).readline):
+        if token.type == tokenize.COMMENT:
+            yield token.start[0], token.string
