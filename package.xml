@@ -21,6 +21,7 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>lirl_interfaces</exec_depend>
   <!-- a colcon build of lirl_ros checks that lirl_interfaces is there (setup.py,
        docs/colcon.md): built first, or installed by rosdep, before lirl_ros -->

@@ -1,5 +1,6 @@
 """`lirl session --world map`: map_sim, a good and a bad driver and the learner on the map,
-end to end (exit status, summary, figures, the recorded bag, EVD), and its defaults."""
+end to end (exit status, summary, figures, the recorded bag, EVD), and its defaults; with
+--robot-log, the drivers as robots (odom, amcl_pose, goals, tf) and the learner cutting drives."""
 
 from __future__ import annotations
 
@@ -16,7 +17,12 @@ from lirl_ros import cli  # noqa: E402
 from lirl_ros.bags import BagReader  # noqa: E402
 from lirl_ros.commands import session as command  # noqa: E402
 from lirl_ros.nodes.topics import PATH_DEMONSTRATIONS_TOPIC  # noqa: E402
-from lirl_ros.runs.session import MAP_DEFAULTS, Session, SessionConfig  # noqa: E402
+from lirl_ros.runs.session import (  # noqa: E402
+    MAP_DEFAULTS,
+    ROBOT_LOG_DEFAULTS,
+    Session,
+    SessionConfig,
+)
 
 PNG = b"\x89PNG\r\n\x1a\n"
 MAP_TOPICS = ["/map", "/map_layers/roughness", "/map_layers/preferred_lane",
@@ -101,3 +107,50 @@ def test_map_session_draws_drives_on_the_learners_grid(ros_domain_id):
         assert states.min() >= 0 and states.max() < 144 and not blocked[states].any()
         assert np.all(states[1:] != states[:-1])  # one entry per cell visit
     assert result.final is not None and np.isfinite(result.final.evd)
+
+
+def test_robot_log_defaults_and_refusals(capsys):
+    config = _config(["--world", "map", "--robot-log", "--no-record"])
+    assert config == SessionConfig.robot_log_defaults(record=None, domain_id=config.domain_id)
+    assert (config.robot_log, config.demos, config.resolution) == (True, 20, 0.25)
+    assert command.ROBOT_LOG_DEFAULTS == ROBOT_LOG_DEFAULTS  # the command's copy
+    assert config.pose_topics() == {"good/odom": 1.0, "bad/amcl_pose": -1.0}
+    assert _config(["--world", "map", "--robot-log", "--duration", "5",
+                    "--no-record"]).demos is None
+    for argv in (["--robot-log"], ["--world", "map", "--robot-log", "--active"]):
+        assert cli.main(["session", *argv, "--no-record"]) == 2
+        assert "--robot-log drives on a map" in capsys.readouterr().err
+
+
+def test_robot_log_session_command_end_to_end(ros_domain_id, tmp_path, capsys):
+    out = tmp_path / "robot-log-session"
+    # goal-to-goal drives teach less than the soft-optimal walks of a path session: on a map
+    # this small, ten of them learn the reward on some maps only (this one: terrain, seed 2)
+    code = cli.main(["session", "--world", "map", "--robot-log", "--map-kind", "terrain",
+                     "--seed", "2", "--size", "16", "--duration", "12", "--refit-every", "4",
+                     "--domain-id", str(ros_domain_id), "--out", str(out)])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    assert "demos" in captured.err and "EVD" in captured.err  # the map session's status line
+    for name in ("reward.png", "evd.png"):
+        data = (out / name).read_bytes()
+        assert data[:8] == PNG and len(data) > 5000, name
+    summary = json.loads((out / "summary.json").read_text())
+    drives = summary["drives"]
+    assert set(drives) == {"good_driver", "bad_driver"} and min(drives.values()) >= 2, drives
+    assert summary["robot_log"].get("cut: stop", 0) >= sum(drives.values()) - 1, summary
+    assert summary["demonstrations_by_proficiency"].keys() == {"1", "-1"}
+    assert summary["final_evd"] < 0.5 * summary["zero_reward_evd"], summary
+    with BagReader(out / "bag") as reader:
+        topics = reader.topics()
+        for topic in ("/tf", "/tf_static", "/good/odom", "/good/amcl_pose", "/good/goal_pose",
+                      "/bad/odom", "/bad/amcl_pose", "/bad/goal_pose", "/map",
+                      "/lirl/reward_map"):
+            assert topic in topics, sorted(topics)
+        assert topics["/tf"].msgtype == "tf2_msgs/msg/TFMessage"
+        assert topics["/good/odom"].msgtype == "nav_msgs/msg/Odometry"
+        assert topics["/good/odom"].count > 100
+        assert topics["/bad/goal_pose"].count >= drives["bad_driver"]
+        frames = {item.child_frame_id for m in reader.messages(["/tf_static"])
+                  for item in m.msg.transforms}
+        assert frames == {"good/base_link", "bad/base_link"}

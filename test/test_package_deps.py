@@ -17,7 +17,7 @@ PROVIDERS = {
     "rclpy": "rclpy", "rcl_interfaces": "rcl_interfaces", "rosgraph_msgs": "rosgraph_msgs",
     "builtin_interfaces": "builtin_interfaces", "std_msgs": "std_msgs",
     "geometry_msgs": "geometry_msgs", "nav_msgs": "nav_msgs", "std_srvs": "std_srvs",
-    "visualization_msgs": "visualization_msgs",
+    "visualization_msgs": "visualization_msgs", "tf2_msgs": "tf2_msgs",
     "lirl_interfaces": "lirl_interfaces", "ament_index_python": "ament_index_python",
     "numpy": "python3-numpy", "scipy": "python3-scipy", "matplotlib": "python3-matplotlib",
     "tqdm": "python3-tqdm", "yaml": "python3-yaml", "PIL": "python3-pil",

@@ -28,6 +28,9 @@ OBJECTWORLD_DEFAULTS = {"size": 16, "demos": DEFAULT_DEMOS, "length": 8, "rate":
 FOXGLOVE_PORT = 8765
 MAP_DEFAULTS = {"size": 32, "demos": 60, "length": 40, "rate": 6.0, "refit_every": 10,
                 "refit_period": 0.0}
+#: runs.session.ROBOT_LOG_DEFAULTS: a robot-log session's drives (without --demos or
+#: --duration) and map resolution.
+ROBOT_LOG_DEFAULTS = {"demos": 20, "resolution": 0.25}
 #: The learner settings this command gives flags of its own (their defaults follow --world,
 #: --seed is the world's too, --world is the simulator's kind); every other one is a flag
 #: built from LearnerConfig.
@@ -57,13 +60,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "true reward), a good driver (+1, nav_msgs/Path on drives/good) and a bad driver "
             "(-1, PathDemonstration) instead, the learner learning on the map from the drives "
             f"(defaults: {MAP_DEFAULTS['size']}x{MAP_DEFAULTS['size']} rooms, "
-            f"{MAP_DEFAULTS['demos']} drives of {MAP_DEFAULTS['length']} steps)."
+            f"{MAP_DEFAULTS['demos']} drives of {MAP_DEFAULTS['length']} steps); with "
+            "--robot-log the drivers are robots logging odom, amcl_pose, goal_pose and tf, and "
+            "the learner cuts their pose streams into drives (docs/maps.md)."
         ),
     )
     p.add_argument("--world", choices=["objectworld", "map"], default="objectworld",
                    help="objectworld (default) or a generated map with drivers")
     p.add_argument("--map-kind", choices=["rooms", "terrain"], default="rooms",
                    help="generated map kind with --world map (default rooms)")
+    p.add_argument("--robot-log", action="store_true",
+                   help="with --world map: the drivers log like robots (good/odom and "
+                   "bad/amcl_pose with their tf, goals on good/goal_pose and bad/goal_pose), "
+                   "driving goal to goal at their own pace (--rate is not theirs); the learner "
+                   "follows good/odom at +1 through TF and bad/amcl_pose at -1 (default "
+                   f"{ROBOT_LOG_DEFAULTS['demos']} drives; map cells of "
+                   f"{ROBOT_LOG_DEFAULTS['resolution']:g} m)")
     p.add_argument("--duration", type=float, default=None, metavar="SECONDS",
                    help="stop after this long (alone: no demonstration limit)")
     p.add_argument("--demos", type=int, default=None, metavar="N",
@@ -160,7 +172,8 @@ def _config(args: argparse.Namespace) -> Any:
         return defaults[name] if value is None else value
 
     demos = args.demos if args.demos is not None else (
-        None if args.duration is not None else defaults["demos"])
+        None if args.duration is not None else
+        ROBOT_LOG_DEFAULTS["demos"] if args.robot_log else defaults["demos"])
     config = SessionConfig(
         demos=demos, duration=args.duration, size=given("size"), colors=args.colors,
         seed=args.seed, negative_fraction=args.negative_fraction, rate=given("rate"),
@@ -170,7 +183,8 @@ def _config(args: argparse.Namespace) -> Any:
         feature_kind=args.features, domain_id=args.domain_id, quiet_nodes=not args.verbose,
         record=_record_dir(args), world=args.world, map_kind=args.map_kind,
         estimate_proficiency=args.estimate_proficiency, mislabelled=args.mislabelled,
-        foxglove_port=args.foxglove, active=args.active,
+        foxglove_port=args.foxglove, active=args.active, robot_log=args.robot_log,
+        **({"resolution": ROBOT_LOG_DEFAULTS["resolution"]} if args.robot_log else {}),
         requests_per_refit=args.requests_per_refit,
         learner={name: getattr(args, name) for name, _ in flat_settings(LearnerConfig)
                  if name not in OWN_LEARNER_FLAGS and hasattr(args, name)},

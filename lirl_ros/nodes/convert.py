@@ -14,30 +14,45 @@ from collections.abc import Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Pose, PoseStamped
+from geometry_msgs.msg import (
+    Pose,
+    PoseStamped,
+    PoseWithCovarianceStamped,
+    Quaternion,
+    TransformStamped,
+)
 from lirl_interfaces.msg import Demonstration as DemonstrationMsg
 from lirl_interfaces.msg import DemonstrationRequest as DemonstrationRequestMsg
 from lirl_interfaces.msg import ObjectPlacement, RewardGrid
 from lirl_interfaces.msg import ObjectWorld as ObjectWorldMsg
-from nav_msgs.msg import MapMetaData, OccupancyGrid, Path
+from nav_msgs.msg import MapMetaData, OccupancyGrid, Odometry, Path
 from std_msgs.msg import Header
+from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import Marker, MarkerArray
 
 from lirl_ros.core import GridGeometry, ObjectWorld
+from lirl_ros.core.robotlog.simulate import LoggedPose, LoggedTransform
 from lirl_ros.core.worlds.objectworld import NO_SEED, object_colour
 
 __all__ = [
     "demonstration_to_msg",
+    "goal_msg",
     "grid_to_msg",
     "header",
+    "localiser_msg",
     "object_markers",
     "occupancy_grid",
+    "odometry_msg",
     "path_msg",
     "poses_to_path",
     "request_to_msg",
     "reward_to_msg",
+    "tf_msg",
     "world_to_msg",
 ]
+
+#: The yaw variance (rad^2) a simulated localiser reports beside its position variance.
+YAW_VARIANCE = 0.01
 
 
 def header(stamp: Time | None = None, frame_id: str = "map") -> Header:
@@ -269,3 +284,52 @@ def path_msg(
         pose.pose.orientation.w = 1.0
         path.poses.append(pose)
     return path
+
+
+# ------------------------------------------------------------------------ a robot's log
+# (core.robotlog.simulate's LoggedPose / LoggedTransform as a robot publishes them; the
+# rosbags side, for bags written without rclpy, is lirl_ros.bags.robotlog)
+def _yaw(yaw: float) -> Quaternion:
+    return Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2.0), w=math.cos(yaw / 2.0))
+
+
+def _pose(pose: LoggedPose) -> Pose:
+    out = Pose(orientation=_yaw(pose.yaw))
+    out.position.x, out.position.y = float(pose.x), float(pose.y)
+    return out
+
+
+def odometry_msg(pose: LoggedPose, child_frame: str, stamp: Time) -> Odometry:
+    """nav_msgs/Odometry in the pose's frame (odom) of `child_frame` (base_footprint); no
+    covariance or twist, which the learner does not read."""
+    msg = Odometry(header=header(stamp, pose.frame_id), child_frame_id=child_frame)
+    msg.pose.pose = _pose(pose)
+    return msg
+
+
+def localiser_msg(pose: LoggedPose, stamp: Time) -> PoseWithCovarianceStamped:
+    """An amcl-like geometry_msgs/PoseWithCovarianceStamped: the pose's position variance on
+    x and y, YAW_VARIANCE on yaw."""
+    msg = PoseWithCovarianceStamped(header=header(stamp, pose.frame_id))
+    msg.pose.pose = _pose(pose)
+    covariance = np.zeros(36)
+    covariance[0] = covariance[7] = pose.variance
+    covariance[35] = YAW_VARIANCE
+    msg.pose.covariance = covariance
+    return msg
+
+
+def goal_msg(pose: LoggedPose, stamp: Time) -> PoseStamped:
+    """A goal as Nav2's goal_pose carries it (geometry_msgs/PoseStamped)."""
+    return PoseStamped(header=header(stamp, pose.frame_id), pose=_pose(pose))
+
+
+def tf_msg(transforms: Sequence[LoggedTransform], stamps: Sequence[Time]) -> TFMessage:
+    """tf2_msgs/TFMessage of planar transforms, each with its own stamp."""
+    items = []
+    for item, stamp in zip(transforms, stamps, strict=True):
+        out = TransformStamped(header=header(stamp, item.parent), child_frame_id=item.child)
+        out.transform.translation.x, out.transform.translation.y = float(item.x), float(item.y)
+        out.transform.rotation = _yaw(item.yaw)
+        items.append(out)
+    return TFMessage(transforms=items)

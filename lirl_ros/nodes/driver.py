@@ -7,10 +7,13 @@ Parameters:
       per map), seed (int, 0), id (string, "" = the node's name).
   noise (double, 0.25 cells): uniform offset of each pose from its cell centre, per axis.
   step_period (double, 0.2 s): the drive's time per step; pose stamps follow it.
-  mode ("path" | "path_demonstration"): "path" publishes each drive as nav_msgs/Path on
-      `drives` (remap it per driver; a learner gives that topic a proficiency);
-      "path_demonstration" publishes lirl_interfaces/PathDemonstration on path_demonstrations
-      (carrying proficiency, demonstrator_id and sequence).
+  mode ("path" | "path_demonstration" | "robot_log"): "path" publishes each drive as
+      nav_msgs/Path on `drives` (remap it per driver; a learner gives that topic a
+      proficiency); "path_demonstration" publishes lirl_interfaces/PathDemonstration on
+      path_demonstrations (carrying proficiency, demonstrator_id and sequence); "robot_log"
+      drives goal to goal and publishes what a robot publishes (below).
+  speed (0.5 m/s), wait (3.0 s at each goal), frame_prefix ("", e.g. "robot1/": its odom and
+      base frames' prefix): the robot of robot_log mode, read-only.
   layers (string[], map_layers/roughness, map_layers/preferred_lane): the map's layer topics,
       in the simulator's order (they define the world, as the learner's feature_topics do).
   determinism (0.7), discount (0.9), occupied_threshold (65): the motion model, read-only;
@@ -19,7 +22,16 @@ Parameters:
       latched): the next drives start at the requested cells in turn; in path_demonstration
       mode each names the request_id it answers (a nav_msgs/Path has no field for it).
 Subscribes map, the layers and map_sim/true_reward (latched). Publishes the drives (RELIABLE
-KeepLast(1000)) and every drive again on ~/path (nav_msgs/Path, for viewers) in both modes.
+KeepLast(1000)) and every drive again on ~/path (nav_msgs/Path, for viewers) in both path modes.
+
+In robot_log mode the driver is a robot under Nav2 (core.robotlog.simulate): it routes goal to
+goal on sin(pi l / 2) times the hidden reward, drives each route at `speed`, waits `wait` s at
+its goal, and publishes in real time, `rate` odometry messages a second: nav_msgs/Odometry on
+odom with the odom -> base_footprint transform and the localiser's drifting map -> odom on tf
+(at half the rate), an amcl-like PoseWithCovarianceStamped on amcl_pose (a tenth), a
+PoseStamped goal per drive on goal_pose and the static base_footprint -> base_link on
+tf_static (latched), every stamp the log's seconds mapped onto the node's clock; ~/path shows
+each route as it sets off. A drive counts (`count`) once the robot has waited at its goal.
 
 The model is the paper's: sample_demonstrations on the received true reward (a proficiency-l
 driver follows the soft-optimal policy of sin(pi l / 2) r, one soft-Bellman solve per map and
@@ -37,16 +49,20 @@ from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from lirl_interfaces.msg import DemonstrationRequest as DemonstrationRequestMsg
 from lirl_interfaces.msg import PathDemonstration, RewardGrid
-from nav_msgs.msg import OccupancyGrid, Path
+from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rclpy.parameter import Parameter
 from rclpy.time import Time as RclpyTime
+from tf2_msgs.msg import TFMessage
 
 from lirl_ros.core import Demonstration, sample_demonstrations
 from lirl_ros.core.engine.demos import demonstrator_policy
 from lirl_ros.core.io.messages import reward_from_msg
 from lirl_ros.core.online.follower import RequestFollower
+from lirl_ros.core.robotlog.playback import Due, LogPlayback
+from lirl_ros.core.robotlog.simulate import RobotLogger, drive_routes
 from lirl_ros.core.worlds.mapinput import Assembly, MapAssembler, MapSpec
 from lirl_ros.core.worlds.mapworld import MapWorld, positions_to_cells
 from lirl_ros.core.worlds.world import start_distribution
@@ -56,10 +72,15 @@ from lirl_ros.nodes.pacing import Paced
 from lirl_ros.nodes.params import declare, declare_demonstrator, value
 from lirl_ros.nodes.runner import preset, run_node
 from lirl_ros.nodes.topics import (
+    GOAL_TOPIC,
+    LOCALISER_TOPIC,
     MAP_TOPIC,
     MAP_TRUE_REWARD_TOPIC,
+    ODOMETRY_TOPIC,
     PATH_DEMONSTRATIONS_TOPIC,
     REQUESTS_TOPIC,
+    TF_STATIC_TOPIC,
+    TF_TOPIC,
 )
 
 __all__ = ["DRIVES_TOPIC", "Driver", "main", "main_bad", "main_good", "pose_steps"]
@@ -67,7 +88,9 @@ __all__ = ["DRIVES_TOPIC", "Driver", "main", "main_bad", "main_good", "pose_step
 #: Where a driver in "path" mode publishes (relative; remap per driver, e.g. drives:=drives/good).
 DRIVES_TOPIC = "drives"
 VIEWER_TOPIC = "~/path"
-MODES = ("path", "path_demonstration")
+MODES = ("path", "path_demonstration", "robot_log")
+#: robot_log mode: the odometry rate (`rate`) over the tf rate and over the localiser's.
+TF_EVERY, LOCALISER_EVERY = 2, 10
 #: Drives sampled per batch (the policy is solved once per map and proficiency).
 BLOCK = 32
 LOG_THROTTLE = 5.0
@@ -105,17 +128,27 @@ class Driver(Paced):
         self, node_name: str = "driver", default_proficiency: float = 1.0, **kwargs: Any
     ) -> None:
         super().__init__(node_name, **kwargs)
-        declare_demonstrator(self, default_proficiency, item="drive", per="map", rate=2.0,
-                             length=40, min_length=2)
+        mode = declare(self, "mode", "path", "'path': nav_msgs/Path on drives; "
+                       "'path_demonstration': PathDemonstration on path_demonstrations; "
+                       "'robot_log': odom, amcl_pose, goal_pose, tf and tf_static as a robot",
+                       read_only=True)
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        robot = mode == "robot_log"
+        declare_demonstrator(self, default_proficiency, item="drive", per="map",
+                             rate=20.0 if robot else 2.0, length=40, min_length=2,
+                             rate_meaning="odometry messages per second (robot_log)"
+                             if robot else "")
         declare(self, "noise", 0.25, "pose offset from the cell centre, cells per axis",
                 low=0.0, high=0.49)
         declare(self, "step_period", 0.2, "seconds of drive time per step (pose stamps)",
                 low=1e-6, high=3600.0)
-        mode = declare(self, "mode", "path", "'path': nav_msgs/Path on drives; "
-                       "'path_demonstration': PathDemonstration on path_demonstrations",
-                       read_only=True)
-        if mode not in MODES:
-            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        declare(self, "speed", 0.5, "m/s along a route (robot_log)", low=1e-3, high=100.0,
+                read_only=True)
+        declare(self, "wait", 3.0, "seconds standing at each goal (robot_log)", low=0.0,
+                high=3600.0, read_only=True)
+        declare(self, "frame_prefix", "", "prefix of the robot's odom and base frames, e.g. "
+                "'robot1/' (robot_log)", read_only=True)
         layers = declare(self, "layers", list(LAYER_TOPICS), "the map's layer topics, in the "
                          "simulator's order", read_only=True)
         determinism = declare(self, "determinism", 0.7, "probability of the intended move "
@@ -148,7 +181,19 @@ class Driver(Paced):
         # World changes against ticks (callbacks may run in parallel).
         self._lock = self._pace_lock = threading.Lock()
 
-        if self.mode == "path":
+        self._playback = LogPlayback()
+        self._anchor: tuple[int, float] | None = None  # (clock ns, log s) mapped together
+        self._planned = 0  # drives planned on the current map
+        self._next_start: tuple[int | None, float] = (None, 0.0)  # (cell, log s) of the next
+        if self.mode == "robot_log":
+            self._robot_pubs = {
+                "odometry": self.create_publisher(Odometry, ODOMETRY_TOPIC, qos.ROBOT_STREAM),
+                "localiser": self.create_publisher(PoseWithCovarianceStamped, LOCALISER_TOPIC,
+                                                   qos.ROBOT_STREAM),
+                "goals": self.create_publisher(PoseStamped, GOAL_TOPIC, qos.ROBOT_STREAM),
+                "transforms": self.create_publisher(TFMessage, TF_TOPIC, qos.TF),
+                "static": self.create_publisher(TFMessage, TF_STATIC_TOPIC, qos.LATCHED)}
+        elif self.mode == "path":
             self._drive_pub = self.create_publisher(Path, DRIVES_TOPIC,
                                                     qos.DEMONSTRATIONS_PUBLISHER)
         else:
@@ -267,6 +312,14 @@ class Driver(Paced):
         self._rng = np.random.default_rng(int(value(self, "seed")))
         self._buffer.clear()
         self.published = 0
+        self._playback, self._anchor, self._planned = LogPlayback(), None, 0
+        self._next_start = (None, 0.0)
+
+    def start(self) -> None:
+        """Resume; a robot's log goes on from where it stopped (its clock re-anchored)."""
+        with self._lock:
+            self._anchor = None
+        super().start()
 
     def _policy(self, proficiency: float) -> np.ndarray:
         """The soft policy for this map and proficiency, solved once and kept."""
@@ -312,8 +365,70 @@ class Driver(Paced):
 
     def _tick(self) -> None:
         with self._lock:
-            if not self._stopped and self.world is not None and not self.finished:
+            if self._stopped or self.world is None or self.finished:
+                return
+            if self.mode == "robot_log":
+                self._play()
+            else:
                 self._publish_next()
+
+    # -------------------------------------------------------------------- robot_log
+    def _plan(self) -> None:
+        """The log of the next drives (a block of them, goal to goal from where the robot
+        stands), queued after what is queued."""
+        count = int(value(self, "count"))
+        block = BLOCK if count == 0 else min(BLOCK, count - self._planned)
+        if block <= 0:
+            return
+        cell, start = self._next_start
+        routes = drive_routes(self.world, float(value(self, "proficiency")), block, self._rng,
+                              reward=self._truth, start=cell)
+        if not routes:
+            self.get_logger().warning("no goal reachable far enough away: not driving",
+                                      throttle_duration_sec=LOG_THROTTLE)
+            return
+        rate = float(value(self, "rate"))
+        logger = RobotLogger(speed=float(value(self, "speed")), wait=float(value(self, "wait")),
+                             odom_rate=rate, tf_rate=rate / TF_EVERY,
+                             amcl_rate=rate / LOCALISER_EVERY, start=start,
+                             prefix=str(value(self, "frame_prefix")))
+        self._playback.extend(logger.log(self.world, routes, self._rng))
+        self._planned += len(routes)
+        self._next_start = (int(routes[-1][-1]), self._playback.end + 1.0 / rate)
+
+    def _play(self) -> None:
+        """Publish what the robot's log has due by now: its seconds mapped onto the clock."""
+        if self._playback.drives_left <= 1:
+            self._plan()
+        now = self.get_clock().now().nanoseconds
+        if self._anchor is None:
+            if not np.isfinite(self._playback.next_stamp):
+                return
+            self._anchor = (now, self._playback.next_stamp)
+        due = self._playback.due(self._anchor[1] + (now - self._anchor[0]) * 1e-9)
+        self._publish_due(due)
+        self.published += due.drives
+        if due.drives and self.finished:
+            self.get_logger().info(f"drove all {self.published} drives")
+
+    def _stamp(self, seconds: float) -> Time:
+        ns = self._anchor[0] + round((seconds - self._anchor[1]) * 1e9)
+        return Time(sec=ns // 10**9, nanosec=ns % 10**9)
+
+    def _publish_due(self, due: Due) -> None:
+        pubs, child = self._robot_pubs, f"{value(self, 'frame_prefix')}base_footprint"
+        for kind in ("static", "transforms"):
+            if items := getattr(due, kind):
+                pubs[kind].publish(convert.tf_msg(items, [self._stamp(t.stamp) for t in items]))
+        for pose in due.odometry:
+            pubs["odometry"].publish(convert.odometry_msg(pose, child, self._stamp(pose.stamp)))
+        for pose in due.localiser:
+            pubs["localiser"].publish(convert.localiser_msg(pose, self._stamp(pose.stamp)))
+        for goal, route in zip(due.goals, due.routes):
+            stamp = self._stamp(goal.stamp)
+            pubs["goals"].publish(convert.goal_msg(goal, stamp))
+            self._viewer_pub.publish(convert.path_msg(route, self.world.geometry, stamp,
+                                                      self.frame_id))
 
     def _publish_next(self) -> None:
         stamp = self.get_clock().now().to_msg()

@@ -12,9 +12,14 @@ Every topic name is relative, so ``--ros-args -r __ns:=/robot1`` moves the learn
 pipeline. Subscribes objectworld/world and objectworld/true_reward (latched) and
 demonstrations (RELIABLE, KEEP_ALL); with world_source map, map_topic, the feature_topics
 (latched), the path_topics (nav_msgs/Path at their path_proficiencies), path_demonstrations
-(PathDemonstration, each with its own proficiency) and true_reward_topic. Publishes lirl/reward
-(RewardGrid with the grid's geometry) and lirl/reward_map (nav_msgs/OccupancyGrid in the world's
-frame and geometry, blocked cells -1), both latched, lirl/status (LearnerStatus) and, with
+(PathDemonstration, each with its own proficiency) and true_reward_topic, and with pose_topics
+a robot's own log: tf and tf_static (tf2_msgs/TFMessage, QoS as tf2_ros's listener), each pose
+topic with the message type the ROS graph reports for it (polled until it shows; a topic of
+another type, or of two, is refused, logged once and counted) and goal_topic; the drive under
+way is handed over at shutdown. Publishes lirl/reward (RewardGrid on the learning grid) and
+lirl/reward_map (nav_msgs/OccupancyGrid in the frame and geometry of the input map: a pooled
+world's learning cells drawn back onto the map's cells, the map's blocked cells -1), both
+latched, lirl/status (LearnerStatus) and, with
 active_requests, demonstration_requests (latched: where the next demonstrations should start,
 lirl_ros.core.online.requests). Services: ~/reset (std_srvs/Trigger: forget the
 demonstrations), ~/refit (std_srvs/Trigger: refit now, answered when done), ~/save
@@ -35,22 +40,27 @@ import time
 from typing import Any
 
 import numpy as np
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from lirl_interfaces.msg import Demonstration as DemonstrationMsg
 from lirl_interfaces.msg import DemonstrationRequest as DemonstrationRequestMsg
 from lirl_interfaces.msg import LearnerStatus, PathDemonstration, RewardGrid
 from lirl_interfaces.msg import ObjectWorld as ObjectWorldMsg
 from lirl_interfaces.srv import SaveReward
-from nav_msgs.msg import OccupancyGrid, Path
+from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
+from tf2_msgs.msg import TFMessage
 
+from lirl_ros.core.io.poses import ODOMETRY, POSE, POSE_WITH_COVARIANCE
 from lirl_ros.core.online.config import LearnerConfig
 from lirl_ros.core.online.learner import OnlineLearner, Refit, RefitReport
 from lirl_ros.core.online.requests import RequestPlan, RequestPlanner
+from lirl_ros.core.online.state import Arrival
 from lirl_ros.core.online.storage import save_learner
+from lirl_ros.core.worlds.pooling import map_cells_of
 from lirl_ros.nodes import convert, qos
 from lirl_ros.nodes.learner_settings import LearnerNodeSettings
 from lirl_ros.nodes.params import declare_settings, updated_settings
@@ -62,6 +72,8 @@ from lirl_ros.nodes.topics import (
     REWARD_MAP_TOPIC,
     REWARD_TOPIC,
     STATUS_TOPIC,
+    TF_STATIC_TOPIC,
+    TF_TOPIC,
     TRUE_REWARD_TOPIC,
     WORLD_TOPIC,
 )
@@ -74,6 +86,12 @@ WORKER_POLL = 0.1
 LOG_THROTTLE = 5.0
 #: How long ~/refit waits for its fit before answering.
 REFIT_SERVICE_TIMEOUT = 600.0
+#: Seconds between looks at the graph for pose topics not subscribed yet.
+TOPIC_POLL = 0.5
+#: The message class of each pose topic type.
+POSE_CLASSES = {ODOMETRY: Odometry, POSE_WITH_COVARIANCE: PoseWithCovarianceStamped,
+                POSE: PoseStamped}
+TF_TYPE = "tf2_msgs/msg/TFMessage"
 
 
 def _number(value: Any) -> float:
@@ -171,6 +189,52 @@ class Learner(Node):
             lambda msg: self._receive("path_demonstration", msg, f"drive "
                                       f"{str(msg.demonstrator_id)[:64]}#{msg.sequence}"),
             qos.DEMONSTRATIONS_SUBSCRIBER)
+        if self.settings.pose_topics:
+            self._subscribe_robot_log()
+
+    def _subscribe_robot_log(self) -> None:
+        """tf, tf_static and the goals now; each pose topic once the graph shows its type."""
+        for kind, topic, profile in (("transforms", TF_TOPIC, qos.TF),
+                                     ("static_transforms", TF_STATIC_TOPIC, qos.TF_STATIC)):
+            self.create_subscription(
+                TFMessage, topic, lambda msg, k=kind, t=topic: self._receive(
+                    k, msg, f"transforms on {t}", source=t, msgtype=TF_TYPE), profile)
+        if goal := self.settings.goal_topic:
+            goal = self.resolve_topic_name(goal)
+            self.create_subscription(
+                PoseStamped, goal, lambda msg: self._receive(
+                    "goal", msg, f"goal on {goal}", source=goal, msgtype=POSE),
+                qos.POSE_SUBSCRIBER)
+        # full name -> proficiency; the source of its drives is the full name, as in a bag
+        self._pose_waiting = {self.resolve_topic_name(t): p
+                              for t, p in self.settings.poses.items()}
+        self._pose_refused: dict[str, tuple[str, ...]] = {}  # topic -> the types refused
+        self._pose_timer = self.create_timer(TOPIC_POLL, self._find_pose_topics)
+        self._find_pose_topics()
+
+    def _find_pose_topics(self) -> None:
+        """Subscribe each waiting pose topic that the graph shows with exactly one pose type;
+        the core refuses (and counts) any other, once per set of types seen."""
+        graph = dict(self.get_topic_names_and_types())
+        for topic, proficiency in list(self._pose_waiting.items()):
+            types = tuple(sorted(graph.get(topic, ())))
+            if not types or self._pose_refused.get(topic) == types:
+                continue
+            if problem := self.core.pose_topic(topic, types):
+                self._pose_refused[topic] = types
+                self.get_logger().error(f"not following pose topic {topic}: {problem}")
+                continue
+            msgtype = types[0]
+            self.create_subscription(
+                POSE_CLASSES[msgtype], topic,
+                lambda msg, t=topic, p=proficiency, k=msgtype: self._receive(
+                    "pose", msg, f"pose on {t}", source=t, proficiency=p, msgtype=k),
+                qos.POSE_SUBSCRIBER)  # best effort: takes reliable and best-effort publishers
+            del self._pose_waiting[topic]
+            self.get_logger().info(f"following {topic} ({msgtype}) at proficiency "
+                                   f"{proficiency:g}")
+        if not self._pose_waiting:
+            self._pose_timer.cancel()  # (destroying it from its own callback races the executor)
 
     def _check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """Refuse a runtime value its setting refuses (every start-up check, not only the
@@ -194,10 +258,15 @@ class Learner(Node):
 
     # ---------------------------------------------------------------------- inputs
     def _receive(self, kind: str, msg: Any, what: str = "", *, source: str = "",
-                 proficiency: float = math.nan) -> None:
+                 proficiency: float = math.nan, msgtype: str = "") -> None:
         """One message into the core: log what it refused (throttled), announce a new world,
         wake the worker when the refit policy asks for a refit."""
-        arrival = self.core.receive(kind, msg, source=source, proficiency=proficiency)
+        arrival = self.core.receive(kind, msg, source=source, proficiency=proficiency,
+                                    msgtype=msgtype)
+        self._arrived(arrival, kind, what)
+
+    def _arrived(self, arrival: Arrival, kind: str, what: str) -> None:
+        """What the node does with an arrival: the logs, a new world, the worker's wake-up."""
         if arrival.problem and kind == "true_reward":
             self.get_logger().warning(f"ignoring true reward: {arrival.problem}")
         elif arrival.problem:
@@ -353,8 +422,13 @@ class Learner(Node):
             frame_id,
         )
         low, high = self.settings.reward_map_range
-        occupancy = convert.occupancy_grid(reward, world.geometry, stamp, frame_id,
-                                           low=low, high=high, blocked=world.blocked)
+        # in the input map's geometry: a pooled world's learning cells back on the map's cells
+        cells, on_map, blocked = map_cells_of(world), reward, world.blocked
+        if cells.pooling.factor > 1:
+            on_map = cells.pooling.to_map(cells.pooling.fill_blocked(reward, world.blocked))
+            blocked = cells.map_blocked
+        occupancy = convert.occupancy_grid(on_map, cells.pooling.map, stamp, frame_id,
+                                           low=low, high=high, blocked=blocked)
         self._publish(self._reward_pub, grid)
         self._publish(self._map_pub, occupancy)
 
@@ -461,8 +535,21 @@ class Learner(Node):
         if not self.stop_worker():
             self.get_logger().warning("context shut down while a fit was still running")
 
+    def finish_drives(self) -> None:
+        """The end of a robot's log (shutdown): the drives under way are learned, as offline
+        replay learns them at the end of a bag."""
+        before = self.core.state().n_demonstrations
+        arrival = self.core.finish_drives()
+        if added := self.core.state().n_demonstrations - before:
+            self.get_logger().info(f"the drives under way were learned: {added} more "
+                                   "demonstrations")
+        self._arrived(arrival, "pose", "drive under way")
+
     def destroy_node(self) -> None:
-        """Stop the worker first, so it never publishes through a destroyed publisher."""
+        """Hand the drives under way over, then stop the worker first, so it never publishes
+        through a destroyed publisher."""
+        if self.config.is_map and self.settings.pose_topics and not self._destroyed:
+            self.finish_drives()
         if not self.stop_worker():
             self.get_logger().warning(
                 f"a fit was still running after {self.settings.shutdown_timeout:g} s; leaving it "

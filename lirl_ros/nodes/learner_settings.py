@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from lirl_ros.core.config import INT32_MAX, Settings, setting, settings_table
 from lirl_ros.core.online.config import LearnerConfig
 from lirl_ros.core.online.requests import POLICIES
-from lirl_ros.nodes.topics import MAP_TOPIC, MAP_TRUE_REWARD_TOPIC
+from lirl_ros.nodes.topics import GOAL_TOPIC, MAP_TOPIC, MAP_TRUE_REWARD_TOPIC
 
 __all__ = ["LearnerNodeSettings", "parameter_tables"]
 
@@ -55,7 +55,7 @@ class LearnerNodeSettings(Settings):
     pose_proficiencies: tuple[float, ...] = setting(
         (), "proficiency of each pose topic, exactly one each", low=-1.0, high=1.0,
         kind="floats")
-    goal_topic: str = setting("goal_pose", "geometry_msgs/PoseStamped goals: each ends the "
+    goal_topic: str = setting(GOAL_TOPIC, "geometry_msgs/PoseStamped goals: each ends the "
                               "drive under way of every pose stream ('' = none)")
 
     def __post_init__(self) -> None:

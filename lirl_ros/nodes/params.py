@@ -76,15 +76,17 @@ def declare(
 
 def declare_demonstrator(
     node: Node, default_proficiency: float, *, item: str, per: str, rate: float,
-    length: int, min_length: int = 1,
+    length: int, min_length: int = 1, rate_meaning: str = "",
 ) -> None:
     """The parameters every demonstrator of a proficiency shares (objectworld demonstrators
     and map drivers): proficiency, rate, length, count, seed and id, in the words of its
-    `item` ("demonstration", "drive") and of the world it restarts in (`per`)."""
+    `item` ("demonstration", "drive") and of the world it restarts in (`per`); `rate_meaning`
+    where its rate counts something else (a driver logging like a robot)."""
     declare(node, "proficiency", float(default_proficiency),
             "proficiency: 1 expert, -1 optimises the inverted reward, 0 random",
             low=-1.0, high=1.0)
-    declare(node, "rate", rate, f"{item}s per second", low=MIN_RATE, high=MAX_RATE)
+    declare(node, "rate", rate, rate_meaning or f"{item}s per second", low=MIN_RATE,
+            high=MAX_RATE)
     declare(node, "length", length, f"steps per {item}", low=min_length, high=MAX_LENGTH)
     declare(node, "count", 0, f"{item}s per {per}, then stop (0 = unlimited)",
             low=0, high=INT32_MAX)

@@ -26,14 +26,19 @@ __all__ = [
     "KNOWN_TOPICS",
     "LATCHED",
     "OFFERED",
+    "POSE_SUBSCRIBER",
+    "ROBOT_STREAM",
     "STATUS",
+    "TF",
+    "TF_STATIC",
     "VIEWER",
     "KnownTopic",
 ]
 
 
 def _profile(history: HistoryPolicy, depth: int, durability: DurabilityPolicy) -> QoSProfile:
-    """Every lirl_ros topic is RELIABLE; they differ in history and durability."""
+    """Every lirl_ros topic is RELIABLE (a robot's pose topics are read best effort); they
+    differ in history and durability."""
     return QoSProfile(history=history, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
                       durability=durability)
 
@@ -49,6 +54,17 @@ DEMONSTRATIONS_SUBSCRIBER = _profile(HistoryPolicy.KEEP_ALL, 1000, DurabilityPol
 STATUS = _profile(HistoryPolicy.KEEP_LAST, 10, DurabilityPolicy.VOLATILE)
 #: /demonstrations/path: for viewers (RViz, Foxglove) only.
 VIEWER = _profile(HistoryPolicy.KEEP_LAST, 10, DurabilityPolicy.VOLATILE)
+
+#: tf as tf2_ros's listener (and its broadcaster) use it.
+TF = _profile(HistoryPolicy.KEEP_LAST, 100, DurabilityPolicy.VOLATILE)
+#: tf_static as tf2_ros's listener uses it (its static broadcaster offers LATCHED).
+TF_STATIC = _profile(HistoryPolicy.KEEP_LAST, 100, DurabilityPolicy.TRANSIENT_LOCAL)
+#: A learner's pose and goal topics: best effort matches reliable and best-effort publishers.
+POSE_SUBSCRIBER = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                             reliability=ReliabilityPolicy.BEST_EFFORT,
+                             durability=DurabilityPolicy.VOLATILE)
+#: A driver's odometry, localiser pose and goals (robot_log mode), as a robot's stack offers.
+ROBOT_STREAM = _profile(HistoryPolicy.KEEP_LAST, 100, DurabilityPolicy.VOLATILE)
 
 #: The profile each name of topics.Offered stands for.
 OFFERED: dict[Offered, QoSProfile] = {

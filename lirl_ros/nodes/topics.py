@@ -14,10 +14,13 @@ from lirl_ros.bags import typestore as types
 
 __all__ = [
     "DEMONSTRATIONS_TOPIC",
+    "GOAL_TOPIC",
+    "LOCALISER_TOPIC",
     "MAP_LAYER_PREFIX",
     "MAP_TOPIC",
     "MAP_TRUE_REWARD_TOPIC",
     "MARKERS_TOPIC",
+    "ODOMETRY_TOPIC",
     "PACKAGE_TOPICS",
     "PATH_DEMONSTRATIONS_TOPIC",
     "PATH_TOPIC",
@@ -25,6 +28,8 @@ __all__ = [
     "REWARD_MAP_TOPIC",
     "REWARD_TOPIC",
     "STATUS_TOPIC",
+    "TF_STATIC_TOPIC",
+    "TF_TOPIC",
     "TRUE_REWARD_TOPIC",
     "WORLD_TOPIC",
     "Offered",
@@ -48,6 +53,14 @@ REWARD_MAP_TOPIC = "lirl/reward_map"
 STATUS_TOPIC = "lirl/status"
 #: An active learner's DemonstrationRequest (latched): where the next demonstrations start.
 REQUESTS_TOPIC = "demonstration_requests"
+#: A robot's own log (not package topics: tf2_msgs, nav_msgs and geometry_msgs types, found in
+#: the graph by whoever records them). Relative like the rest, so a namespace moves them, as
+#: Nav2's multi-robot setups remap /tf to tf; a driver in robot_log mode publishes all five.
+TF_TOPIC = "tf"
+TF_STATIC_TOPIC = "tf_static"
+ODOMETRY_TOPIC = "odom"
+LOCALISER_TOPIC = "amcl_pose"
+GOAL_TOPIC = "goal_pose"
 
 
 def absolute(topic: str, namespace: str = "/") -> str:

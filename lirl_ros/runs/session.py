@@ -4,7 +4,10 @@ process, on one MultiThreadedExecutor, talking over real DDS on loopback.
 ``SessionConfig(world="map")`` runs the map pipeline instead: map_sim (a generated map with a
 hidden true reward), a good driver (proficiency 1, nav_msgs/Path on drives/good, a path topic
 of the learner's), a bad driver (proficiency -1, PathDemonstration on path_demonstrations) and
-the learner with world_source=map.
+the learner with world_source=map. With ``robot_log=True`` (a map session) the drivers log like
+robots instead (the driver's robot_log mode): each in a namespace of its own (``good``, ``bad``)
+with its frames prefixed alike (``good/odom``, ``good/base_footprint``) on the one shared /tf
+and /tf_static, and the learner follows good/odom at +1 (through TF) and bad/amcl_pose at -1.
 
     with Session(SessionConfig(demos=80, record=Path("out/bag"))) as session:
         session.add_node(MyViewer(context=session.context))   # optional extra nodes
@@ -32,6 +35,7 @@ from typing import Any
 import numpy as np
 import rclpy
 import rclpy.logging
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from lirl_interfaces.msg import Demonstration as DemonstrationMsg
 from lirl_interfaces.msg import LearnerStatus, PathDemonstration
 from nav_msgs.msg import Path as PathMsg
@@ -68,14 +72,19 @@ from lirl_ros.nodes.recorder import Recorder
 from lirl_ros.nodes.runner import spin_until_shutdown
 from lirl_ros.nodes.topics import (
     DEMONSTRATIONS_TOPIC,
+    GOAL_TOPIC,
+    LOCALISER_TOPIC,
     MAP_TOPIC,
     MAP_TRUE_REWARD_TOPIC,
+    ODOMETRY_TOPIC,
     PATH_DEMONSTRATIONS_TOPIC,
     PATH_TOPIC,
     REQUESTS_TOPIC,
     REWARD_MAP_TOPIC,
     REWARD_TOPIC,
     STATUS_TOPIC,
+    TF_STATIC_TOPIC,
+    TF_TOPIC,
     TRUE_REWARD_TOPIC,
     WORLD_TOPIC,
 )
@@ -91,7 +100,8 @@ __all__ = [
 
 NODE_NAMES = ("objectworld_sim", "expert_demonstrator", "inverted_demonstrator",
               "mislabelled_demonstrator", "learner",
-              "session_monitor", "map_sim", "good_driver", "bad_driver")
+              "session_monitor", "map_sim", "good_driver", "bad_driver", "good.good_driver",
+              "bad.bad_driver")
 WORLDS = ("objectworld", "map")
 #: The good driver's Path topic in a map session (a path topic of the learner's, at +1).
 GOOD_DRIVES_TOPIC = f"{DRIVES_TOPIC}/good"
@@ -99,6 +109,17 @@ GOOD_DRIVES_TOPIC = f"{DRIVES_TOPIC}/good"
 #: own defaults): 32x32 rooms, 60 drives of 40 steps, LIRL refitting every 10 drives.
 MAP_DEFAULTS: dict[str, Any] = {"size": 32, "demos": 60, "length": 40, "rate": 6.0,
                                 "refit_every_n": 10, "refit_period": 0.0}
+#: A robot-log session's robots: namespace (their topics, and their frames' prefix), the pose
+#: topic the learner follows and its proficiency (the good one's odometry goes through TF).
+ROBOTS = (("good", ODOMETRY_TOPIC, 1.0), ("bad", LOCALISER_TOPIC, -1.0))
+#: How the robots drive in a robot-log session: odometry per second, m/s, seconds at a goal
+#: (longer than the learner's stop_seconds, so each drive ends where it stops).
+ROBOT_RATE, ROBOT_SPEED, ROBOT_WAIT = 50.0, 3.0, 1.5
+#: A robot-log session's defaults over MAP_DEFAULTS: its drives, and map cells of 25 cm (the
+#: localiser's 3 cm noise would often break a stop within a 10 cm cell).
+ROBOT_LOG_DEFAULTS: dict[str, Any] = {"demos": 20, "resolution": 0.25}
+#: Seconds for a robot's last messages to arrive before the drives under way are handed over.
+ROBOT_SETTLE = 0.5
 #: Seconds the learner may take to receive the world over DDS.
 WORLD_TIMEOUT = 30.0
 #: Seconds to wait for demonstrations already published when the session stops.
@@ -137,6 +158,7 @@ class SessionConfig:
     mislabelled: int = 0  # demonstrations of a third demonstrator: proficiency -1, labelled +1
     foxglove_port: int | None = None  # serve the topics to the Foxglove app (0: a free port)
     active: bool = False  # the learner requests starts, the demonstrators follow
+    robot_log: bool = False  # (world "map") the drivers log like robots: odom, amcl_pose, tf
     requests_per_refit: int = 4  # start cells per request (with active)
     #: Any other learner setting by its flat name (LearnerConfig: cold_refits_until,
     #: min_demonstrations, the input limits, ...), over those the fields above give.
@@ -146,6 +168,11 @@ class SessionConfig:
     def map_defaults(cls, **values: Any) -> SessionConfig:
         """A map session: MAP_DEFAULTS, then `values` on top."""
         return cls(**{"world": "map", **MAP_DEFAULTS, **values})
+
+    @classmethod
+    def robot_log_defaults(cls, **values: Any) -> SessionConfig:
+        """A robot-log map session: MAP_DEFAULTS, ROBOT_LOG_DEFAULTS, then `values` on top."""
+        return cls.map_defaults(**{"robot_log": True, **ROBOT_LOG_DEFAULTS, **values})
 
     @property
     def is_map(self) -> bool:
@@ -169,6 +196,13 @@ class SessionConfig:
             given["feature_topics"] = LAYER_TOPICS
         return learner_config(**{**given, **self.learner})
 
+    def pose_topics(self) -> dict[str, float]:
+        """A robot-log session's pose topics (as the learner in the root namespace names
+        them) and their proficiencies; empty otherwise."""
+        if not self.robot_log:
+            return {}
+        return {f"{ns}/{topic}": p for ns, topic, p in ROBOTS}
+
     def validate(self) -> None:
         """ValueError with the reason when the configuration cannot run."""
         if self.demos is None and self.duration is None:
@@ -187,6 +221,8 @@ class SessionConfig:
             raise ValueError("no demonstrator has a positive rate")
         if self.world not in WORLDS:
             raise ValueError(f"--world must be one of {list(WORLDS)}, got {self.world!r}")
+        if self.robot_log and (not self.is_map or self.active):
+            raise ValueError("--robot-log drives on a map (--world map), without --active")
         if self.is_map:
             if not MIN_MAP_SIDE <= self.size <= MAX_MAP_SIDE:
                 raise ValueError(f"--size of a map must lie in {MIN_MAP_SIDE}..{MAX_MAP_SIDE}, "
@@ -264,12 +300,14 @@ class SessionMonitor(Node):
     """Watches the session over DDS like any outside tool: status and demonstrations.
 
     With ``path_topics`` (topic -> proficiency) it watches drives instead: those Path topics
-    and PathDemonstrations, kept as map-frame positions (drawn_on puts them on a grid).
+    and PathDemonstrations, kept as map-frame positions (drawn_on puts them on a grid); with
+    ``robot_topics`` (a localiser's pose topic -> its proficiency and its robot's goal topic)
+    the robots' tracks in the map frame, one drive from each goal to the next.
     """
 
     def __init__(
         self, node_name: str = "session_monitor", path_topics: dict[str, float] | None = None,
-        **kwargs: Any,
+        robot_topics: dict[str, tuple[float, str]] | None = None, **kwargs: Any,
     ) -> None:
         super().__init__(node_name, **kwargs)
         self.status: LearnerStatus | None = None
@@ -278,6 +316,16 @@ class SessionMonitor(Node):
         self.answers: Counter[str] = Counter()  # request id -> demonstrations answering it
         self._lock = threading.Lock()
         self.create_subscription(LearnerStatus, STATUS_TOPIC, self._on_status, qos.STATUS)
+        self._tracks: dict[str, tuple[list[tuple[float, float]], float]] = {}
+        for topic, (proficiency, goals) in (robot_topics or {}).items():
+            self._tracks[topic] = ([], proficiency)
+            self.create_subscription(PoseWithCovarianceStamped, topic,
+                                     lambda msg, t=topic: self._on_track(t, msg),
+                                     qos.POSE_SUBSCRIBER)
+            self.create_subscription(PoseStamped, goals, lambda _, t=topic: self._end_track(t),
+                                     qos.POSE_SUBSCRIBER)
+        if robot_topics is not None:
+            return
         if path_topics is None:
             self.create_subscription(
                 DemonstrationMsg, DEMONSTRATIONS_TOPIC, self._on_demonstration,
@@ -319,11 +367,24 @@ class SessionMonitor(Node):
         with self._lock:
             self.drives.append((np.asarray(xy, dtype=np.float64), float(proficiency)))
 
+    def _on_track(self, topic: str, msg: PoseWithCovarianceStamped) -> None:
+        with self._lock:
+            self._tracks[topic][0].append((msg.pose.pose.position.x, msg.pose.pose.position.y))
+
+    def _end_track(self, topic: str) -> None:
+        """A robot's new goal: its track so far is one drive."""
+        with self._lock:
+            track, proficiency = self._tracks[topic]
+            if track:
+                self.drives.append((np.asarray(track, dtype=np.float64), proficiency))
+            self._tracks[topic] = ([], proficiency)
+
     def drawn_on(self, geometry: GridGeometry) -> list[tuple[np.ndarray, float]]:
         """The drives as cell sequences on `geometry` (for plots): off-map poses dropped,
         consecutive poses in one cell merged."""
         with self._lock:
-            drives = list(self.drives)
+            drives = [*self.drives, *((np.asarray(track, dtype=np.float64), p)
+                                      for track, p in self._tracks.values() if track)]
         drawn = []
         for xy, proficiency in drives:
             cells = positions_to_cells(geometry, xy)
@@ -386,6 +447,10 @@ class Session:
                 rclpy.logging.set_logger_level("foxglove_bridge", LoggingSeverity.WARN)
             # the drivers' own paths besides drives/ (viewers draw those, not PathDemonstration)
             topics = FOXGLOVE_TOPICS + (["good_driver/path", "bad_driver/path"] if c.is_map else [])
+            if c.robot_log:  # a robot's view: its tf, odometry, localiser pose and routes
+                topics = FOXGLOVE_TOPICS + [TF_TOPIC, TF_STATIC_TOPIC, *(
+                    f"{ns}/{t}" for ns, _, _ in ROBOTS
+                    for t in (ODOMETRY_TOPIC, LOCALISER_TOPIC, f"{ns}_driver/path"))]
             try:
                 self.foxglove = self.add_node(FoxgloveBridge(context=ctx, parameter_overrides=[
                     Parameter("port", value=c.foxglove_port), Parameter("topics", value=topics)]))
@@ -427,8 +492,8 @@ class Session:
         self.monitor = SessionMonitor(context=ctx)
 
     def _build_map_nodes(self) -> None:
-        """map_sim, a good driver on a Path topic, a bad one on path_demonstrations, the
-        learner on the map (its layers as features, the good drives' topic at +1)."""
+        """map_sim, the good and the bad driver (paths, or robots with robot_log) and the
+        learner on the map (its layers as features, following the drivers' drives)."""
         c = self.config
         ctx = self.context
         self.sim = MapSim(context=ctx, parameter_overrides=[
@@ -437,6 +502,30 @@ class Session:
             Parameter("resolution", value=float(c.resolution)),
         ])
         self.demonstrators: list[Demonstrator | Driver] = []
+        if c.robot_log:
+            self.demonstrators.extend(self._robot_drivers())
+            poses = c.pose_topics()
+            inputs = [Parameter("pose_topics", value=list(poses)),
+                      Parameter("pose_proficiencies", value=list(poses.values())),
+                      # a goal ends every stream's drive: each robot's drives end at its stops
+                      Parameter("goal_topic", value="")]
+            self.monitor = SessionMonitor(context=ctx, robot_topics={
+                f"{ns}/{LOCALISER_TOPIC}": (p, f"{ns}/{GOAL_TOPIC}") for ns, _, p in ROBOTS})
+        else:
+            self.demonstrators.extend(self._path_drivers())
+            inputs = [Parameter("path_topics", value=[GOOD_DRIVES_TOPIC]),
+                      Parameter("path_proficiencies", value=[1.0])]
+            self.monitor = SessionMonitor(context=ctx, path_topics={GOOD_DRIVES_TOPIC: 1.0})
+        self.learner = Learner(context=ctx, parameter_overrides=[
+            *parameter_overrides(c.learner_config()), *inputs,
+            Parameter("active_requests", value=c.active),
+            Parameter("requests_per_refit", value=c.requests_per_refit),
+        ])
+
+    def _path_drivers(self) -> list[Driver]:
+        """A good driver on a Path topic, a bad one on path_demonstrations, both stopped."""
+        c = self.config
+        drivers = []
         for name, proficiency, (count, rate), seed, mode in (
             # active: the good driver's drives name the request they answer (PathDemonstration)
             ("good_driver", 1.0, c.expert_count_rate(), c.seed + 1,
@@ -445,7 +534,7 @@ class Session:
         ):
             if rate > 0:
                 remap = ["--ros-args", "-r", f"{DRIVES_TOPIC}:={GOOD_DRIVES_TOPIC}"]
-                driver = Driver(name, proficiency, context=ctx,
+                driver = Driver(name, proficiency, context=self.context,
                                 cli_args=remap if mode == "path" else None,
                                 parameter_overrides=[
                                     Parameter("rate", value=float(rate)),
@@ -455,15 +544,32 @@ class Session:
                                     Parameter("mode", value=mode),
                                     Parameter("follow_requests", value=c.active)])
                 driver.stop()  # run() starts them once the learner has the map
-                self.demonstrators.append(driver)
-        self.learner = Learner(context=ctx, parameter_overrides=[
-            *parameter_overrides(c.learner_config()),
-            Parameter("path_topics", value=[GOOD_DRIVES_TOPIC]),
-            Parameter("path_proficiencies", value=[1.0]),
-            Parameter("active_requests", value=c.active),
-            Parameter("requests_per_refit", value=c.requests_per_refit),
-        ])
-        self.monitor = SessionMonitor(context=ctx, path_topics={GOOD_DRIVES_TOPIC: 1.0})
+                drivers.append(driver)
+        return drivers
+
+    def _robot_drivers(self) -> list[Driver]:
+        """The good and the bad robot, stopped: each in its namespace with its frames
+        prefixed by it, on the root namespace's map and the one shared tf and tf_static."""
+        c = self.config
+        shared = (MAP_TOPIC, *LAYER_TOPICS, MAP_TRUE_REWARD_TOPIC, TF_TOPIC, TF_STATIC_TOPIC)
+        remaps = ["--ros-args", *(arg for topic in shared for arg in ("-r", f"{topic}:=/{topic}"))]
+        drivers = []
+        for (ns, _, proficiency), name, (count, rate), seed in zip(
+                ROBOTS, ("good_driver", "bad_driver"),
+                (c.expert_count_rate(), c.inverted_count_rate()), (c.seed + 1, c.seed + 2)):
+            if rate > 0:  # a robot drives at its own pace (ROBOT_*): the rate only says whether
+                driver = Driver(name, proficiency, context=self.context, namespace=ns,
+                                cli_args=remaps, parameter_overrides=[
+                                    Parameter("mode", value="robot_log"),
+                                    Parameter("rate", value=ROBOT_RATE),
+                                    Parameter("speed", value=ROBOT_SPEED),
+                                    Parameter("wait", value=ROBOT_WAIT),
+                                    Parameter("count", value=count),
+                                    Parameter("seed", value=seed),
+                                    Parameter("frame_prefix", value=f"{ns}/")])
+                driver.stop()
+                drivers.append(driver)
+        return drivers
 
     @property
     def nodes(self) -> list[Node]:
@@ -479,6 +585,11 @@ class Session:
 
     def topics(self) -> list[str]:
         """The topics the session's nodes publish (what it records, relative names)."""
+        if self.config.robot_log:
+            robots = [f"{ns}/{topic}" for ns, _, _ in ROBOTS
+                      for topic in (ODOMETRY_TOPIC, LOCALISER_TOPIC, GOAL_TOPIC)]
+            return [MAP_TOPIC, *LAYER_TOPICS, MAP_TRUE_REWARD_TOPIC, TF_TOPIC, TF_STATIC_TOPIC,
+                    *robots, REWARD_TOPIC, REWARD_MAP_TOPIC, STATUS_TOPIC]
         if self.config.is_map:
             return [MAP_TOPIC, *LAYER_TOPICS, MAP_TRUE_REWARD_TOPIC, GOOD_DRIVES_TOPIC,
                     PATH_DEMONSTRATIONS_TOPIC, REWARD_TOPIC, REWARD_MAP_TOPIC,
@@ -512,8 +623,12 @@ class Session:
 
     def _arrived(self) -> int:
         """What the learner has taken in: each message is at least one demonstration or one
-        rejection (a drive may be cut into several pieces)."""
+        rejection (a drive may be cut into several pieces); of a robot's log, the drives it
+        cut (one too short to learn among them)."""
         state = self.learner.core.state()
+        if self.config.robot_log:
+            return sum(n for reason, n in state.robot_log.items()
+                       if reason.startswith("cut: ") and reason != "cut: no motion")
         return state.n_demonstrations + state.rejected_total
 
     def _ready(self) -> bool:
@@ -561,6 +676,9 @@ class Session:
                 deadline = time.monotonic() + IN_FLIGHT_TIMEOUT
                 while self._arrived() < sent and time.monotonic() < deadline:
                     time.sleep(0.01)
+                if self.config.robot_log:  # the end of the robots' logs
+                    time.sleep(ROBOT_SETTLE)
+                    self.learner.finish_drives()
                 report(self, self.monitor.status, f"stopping ({why}); final refit")
                 ticket = self.learner.request_refit()
                 deadline = time.monotonic() + self.config.final_refit_timeout
@@ -606,6 +724,7 @@ class Session:
             extra.update({
                 "drives": {d.get_name(): int(d.published) for d in self.demonstrators},
                 "path_cuts": dict(state.path_cuts),
+                **({"robot_log": dict(state.robot_log)} if self.config.robot_log else {}),
             })
         return SessionResult(
             config=self.config,

@@ -139,6 +139,12 @@ class OnlineLearner:
         refused = next((a.rejection for a in reversed(arrivals) if a.rejection), None)
         return self._asked(Arrival(refused))
 
+    def pose_topic(self, topic: str, types: tuple[str, ...]) -> str | None:
+        """A pose topic's types as the live graph reports them: None when it carries exactly
+        one pose type (its messages are then read as that type), else the counted reason."""
+        with self._lock:
+            return self._robot.topic_types(topic, tuple(types))
+
     def finish_drives(self) -> Arrival:
         """The end of a log (offline) or shutdown (live): drives under way are learned."""
         with self._lock:

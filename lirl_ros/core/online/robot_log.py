@@ -71,6 +71,21 @@ class RobotLogIntake:
             return []
         return self._pose_or_goal(kind, source, msg, proficiency)
 
+    def topic_types(self, source: str, types: tuple[str, ...]) -> str | None:
+        """What a live graph says a pose topic carries: None when it is exactly one pose type
+        (taken as the topic's), else why not, counted as a message of it would be."""
+        if len(types) == 1 and types[0] in POSE_TYPES and self._types.setdefault(
+                source, types[0]) == types[0]:
+            return None
+        if len(types) == 1 and types[0] in POSE_TYPES:
+            reason = f"type conflict: {source[:64]} is {self._types[source]}"
+        elif len(types) == 1:
+            reason = f"not a pose type: {types[0][:64]}"
+        else:
+            reason = f"type conflict: {source[:64]} has {', '.join(t[:64] for t in types[:4])}"
+        self.counts[reason] += 1
+        return reason
+
     def _pose_or_goal(self, kind: str, source: str, msg: Any, proficiency: float
                       ) -> list[DrivePath]:
         try:

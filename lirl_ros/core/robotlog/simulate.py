@@ -59,17 +59,25 @@ class RobotLog:
 
 
 def drive_routes(world: MapWorld, proficiency: float, count: int, rng: np.random.Generator,
-                 min_distance: float = 1.0) -> list[np.ndarray]:
+                 min_distance: float = 1.0, *, reward: np.ndarray | None = None,
+                 start: int | None = None) -> list[np.ndarray]:
     """`count` routes goal to goal (each starting where the last ended) under the hidden reward
-    scaled for `proficiency`, as cells of the world; goals are at least `min_distance` metres
-    away (a robot is sent somewhere), unreachable ones are drawn again."""
-    if world.true_reward is None:
+    (`reward`, else the world's own) scaled for `proficiency`, as cells of the world, from
+    `start` (a free cell; None: one drawn); goals are at least `min_distance` metres away (a
+    robot is sent somewhere), unreachable ones are drawn again. A driver that received its
+    map and truth as messages passes the truth; a robot that drives on passes where it is."""
+    hidden = world.true_reward if reward is None else np.asarray(reward, dtype=np.float64)
+    if hidden is None:
         raise ValueError("the world has no hidden reward to drive on")
-    reward = proficiency_reward_scale(proficiency) * world.true_reward
-    cost = planner_cost(cost_from_reward(reward, world.blocked), world.blocked)
+    if hidden.shape != (world.n_states,):
+        raise ValueError(f"the hidden reward has {hidden.size} values for {world.n_states} cells")
+    scaled = proficiency_reward_scale(proficiency) * hidden
+    cost = planner_cost(cost_from_reward(scaled, world.blocked), world.blocked)
     graph = RouteGraph(world.geometry.width, world.geometry.height, cost)
     free = np.flatnonzero(~world.blocked)
-    here = int(rng.choice(free))
+    if start is not None and not (0 <= start < world.n_states and not world.blocked[start]):
+        raise ValueError(f"start cell {start} is not a free cell of the world")
+    here = int(rng.choice(free)) if start is None else int(start)
     routes: list[np.ndarray] = []
     for _ in range(20 * count):
         if len(routes) == count:
