@@ -109,3 +109,15 @@ def test_standing_still_all_along_makes_no_drive():
     cutter = DriveCutter(DriveRules(), CELL)
     done, t = stand(cutter, 0.0, (1.0, 1.0), 10.0)
     assert done + cutter.finish() == [] and cutter.cuts["stop"] == 0
+
+
+def test_a_relocalisation_while_standing_does_not_join_the_next_drive():
+    cutter = DriveCutter(DriveRules(max_jump=1.0), CELL)
+    done, t = drive(cutter, 0.0, (0.0, 0.0), (2.0, 0.0))
+    more, t = stand(cutter, t, (2.0, 0.0), 3.0)
+    done += more
+    more, t = drive(cutter, t + 0.05, (6.0, 0.0), (8.0, 0.0))  # relocalised 4 m away, then on
+    done += more + cutter.finish()
+    assert [d.end_reason for d in done] == ["stop", "end of log"]
+    assert done[1].positions[0][0] == pytest.approx(6.0)  # not from where it stood
+    assert np.all(np.abs(np.diff(done[1].positions[:, 0])) < 1.0)

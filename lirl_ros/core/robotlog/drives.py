@@ -112,7 +112,9 @@ class DriveCutter:
             if self._within_cell(x, y, self._stopped_at):
                 return done  # still standing where the last drive stopped
             self._stopped_at = None
-            if last is not None and not self._points and stamp - last[0] <= self.rules.gap_seconds:
+            if (last is not None and not self._points
+                    and stamp - last[0] <= self.rules.gap_seconds
+                    and math.hypot(x - last[1], y - last[2]) <= self.rules.max_jump):
                 self._append(*last, done)  # set off: the drive starts at the last pose standing
         self._append(stamp, x, y, done)
         return done
