@@ -6,7 +6,6 @@ import math
 import os
 import subprocess
 import sys
-import time
 
 import pytest
 
@@ -28,6 +27,7 @@ from rclpy.qos import (  # noqa: E402
     ReliabilityPolicy,
 )
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
+from spinning import publish_until_received, spin_until, unique_topic  # noqa: E402
 from std_msgs.msg import Header  # noqa: E402
 
 RELIABLE = QoSProfile(
@@ -165,56 +165,18 @@ def test_cdr_round_trip(factory):
     assert same(fields(back), fields(msg))
 
 
-def _unique_topic(name: str) -> str:
-    return f"/lirl_test_{os.getpid()}_{time.monotonic_ns()}/{name}"
-
-
-def _spin_until(executor, done, timeout: float = 15.0, tick=None) -> bool:
-    deadline = time.monotonic() + timeout
-    while not done() and time.monotonic() < deadline:
-        if tick is not None:
-            tick()
-        executor.spin_once(timeout_sec=0.05)
-    return done()
-
-
 @pytest.mark.parametrize("factory", MESSAGES, ids=lambda f: f.__name__[5:])
 def test_publish_subscribe_round_trip(rclpy_context, factory):
     """A message goes out through DDS (Fast DDS on loopback) and comes back unchanged."""
     sent = factory()
-    msg_type = type(sent)
-    topic = _unique_topic("roundtrip")
-    received = []
-
-    talker = rclpy.create_node("lirl_test_talker", context=rclpy_context)
-    listener = rclpy.create_node("lirl_test_listener", context=rclpy_context)
-    executor = SingleThreadedExecutor(context=rclpy_context)
-    try:
-        publisher = talker.create_publisher(msg_type, topic, RELIABLE)
-        listener.create_subscription(msg_type, topic, received.append, RELIABLE)
-        executor.add_node(talker)
-        executor.add_node(listener)
-
-        # Publish until discovery has matched the two ends and a copy arrives.
-        last = [0.0]
-
-        def tick():
-            if time.monotonic() - last[0] > 0.1:
-                publisher.publish(sent)
-                last[0] = time.monotonic()
-
-        assert _spin_until(executor, lambda: received, tick=tick), "nothing received"
-        assert isinstance(received[0], msg_type)
+    with publish_until_received(rclpy_context, sent, RELIABLE, "roundtrip") as (received, _, _):
+        assert isinstance(received[0], type(sent))
         assert same(fields(received[0]), fields(sent))
-    finally:
-        executor.shutdown()
-        talker.destroy_node()
-        listener.destroy_node()
 
 
 def test_latched_world_reaches_late_subscriber(rclpy_context):
     """TRANSIENT_LOCAL on both sides: a subscriber created after the publish still gets it."""
-    topic = _unique_topic("world")
+    topic = unique_topic("world")
     sent = make_world()
     received = []
 
@@ -227,7 +189,7 @@ def test_latched_world_reaches_late_subscriber(rclpy_context):
         late.create_subscription(ObjectWorld, topic, received.append, LATCHED)
         executor.add_node(sim)
         executor.add_node(late)
-        assert _spin_until(executor, lambda: received), "latched message not delivered"
+        assert spin_until(executor, lambda: received), "latched message not delivered"
         assert same(fields(received[0]), fields(sent))
         assert len(received) == 1
     finally:
@@ -259,7 +221,7 @@ def test_round_trip_between_processes(rclpy_context, ros_domain_id):
     """Discovery and delivery across processes on loopback, on the test's own domain."""
     assert os.environ["ROS_DOMAIN_ID"] == str(ros_domain_id)
     assert os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
-    topic = _unique_topic("demos")
+    topic = unique_topic("demos")
     received = []
     listener = rclpy.create_node("lirl_test_process_listener", context=rclpy_context)
     listener.create_subscription(Demonstration, topic, received.append, RELIABLE)
@@ -267,7 +229,7 @@ def test_round_trip_between_processes(rclpy_context, ros_domain_id):
     executor.add_node(listener)
     talker = subprocess.Popen([sys.executable, "-c", TALKER, topic])
     try:
-        assert _spin_until(executor, lambda: received, timeout=20), "nothing from the talker"
+        assert spin_until(executor, lambda: received, timeout=20), "nothing from the talker"
         msg = received[0]
         assert (msg.demonstrator_id, msg.proficiency) == ("other-process", 0.5)
         assert (list(msg.states), list(msg.actions)) == ([4, 5], [1, 2])

@@ -12,6 +12,7 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy", reason="needs the ROS 2 wheels (scripts/bootstrap.sh)")
 
+import spinning  # noqa: E402
 from lirl_interfaces.msg import PathDemonstration, RewardGrid  # noqa: E402
 from nav_msgs.msg import OccupancyGrid, Path  # noqa: E402
 from rclpy.executors import MultiThreadedExecutor  # noqa: E402
@@ -36,12 +37,7 @@ SIDE = 16
 
 
 def spin_until(executor, condition: Callable[[], bool], timeout: float = 20.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        executor.spin_once(timeout_sec=0.05)
-    return condition()
+    return spinning.spin_until(executor, condition, timeout)
 
 
 class Listener:

@@ -6,7 +6,6 @@ drive under way over."""
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 
 import numpy as np
@@ -14,6 +13,7 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy", reason="needs the ROS 2 wheels (scripts/bootstrap.sh)")
 
+import spinning  # noqa: E402
 from geometry_msgs.msg import PoseStamped  # noqa: E402
 from lirl_interfaces.msg import RewardGrid  # noqa: E402
 from nav_msgs.msg import OccupancyGrid, Odometry  # noqa: E402
@@ -31,12 +31,7 @@ SIDE = 16
 
 
 def spin_until(executor, condition: Callable[[], bool], timeout: float = 20.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        executor.spin_once(timeout_sec=0.05)
-    return condition()
+    return spinning.spin_until(executor, condition, timeout)
 
 
 def map_sim(context, namespace: str = "/", **values) -> MapSim:

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import os
-import time
 from pathlib import Path
 
 import pytest
@@ -26,7 +25,6 @@ from geometry_msgs.msg import (  # noqa: E402
     TransformStamped,
     Vector3,
 )
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import (  # noqa: E402
     DurabilityPolicy,
     HistoryPolicy,
@@ -35,6 +33,7 @@ from rclpy.qos import (  # noqa: E402
 )
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore  # noqa: E402
+from spinning import publish_until_received  # noqa: E402
 from std_msgs.msg import Header  # noqa: E402
 from tf2_msgs.msg import TF2Error, TFMessage  # noqa: E402
 
@@ -124,57 +123,21 @@ def test_type_hash_matches_kilted(name):
         assert digest == KILTED.hash_rihs01(nested), nested
 
 
-def _unique_topic(name: str) -> str:
-    return f"/lirl_test_{os.getpid()}_{time.monotonic_ns()}/{name}"
-
-
-def _spin_until(executor, done, timeout: float = 15.0, tick=None) -> bool:
-    deadline = time.monotonic() + timeout
-    while not done() and time.monotonic() < deadline:
-        if tick is not None:
-            tick()
-        executor.spin_once(timeout_sec=0.05)
-    return done()
-
-
 @pytest.mark.parametrize("qos", [TF_QOS, TF_STATIC_QOS], ids=["tf", "tf_static"])
 def test_publish_subscribe(rclpy_context, qos):
     """A TFMessage from one node reaches another over DDS (loopback); both ends advertise
     Kilted's type hash (the one a real tf2_msgs node offers and checks)."""
     assert os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
     sent = make_tf()
-    topic = _unique_topic("tf")
-    received = []
-    talker = rclpy.create_node("lirl_test_tf_talker", context=rclpy_context)
-    listener = rclpy.create_node("lirl_test_tf_listener", context=rclpy_context)
-    executor = SingleThreadedExecutor(context=rclpy_context)
-    try:
-        publisher = talker.create_publisher(TFMessage, topic, qos)
-        listener.create_subscription(TFMessage, topic, received.append, qos)
-        executor.add_node(talker)
-        executor.add_node(listener)
-        last = [0.0]
-
-        def tick():
-            if time.monotonic() - last[0] > 0.1:
-                publisher.publish(sent)
-                last[0] = time.monotonic()
-
-        assert _spin_until(executor, lambda: received, tick=tick), "nothing received"
+    with publish_until_received(rclpy_context, sent, qos, "tf") as (received, topic, listener):
         assert isinstance(received[0], TFMessage)
         assert transforms(received[0]) == transforms(sent)
-
-        endpoints = listener.get_publishers_info_by_topic(
-            topic
-        ) + listener.get_subscriptions_info_by_topic(topic)
+        endpoints = (listener.get_publishers_info_by_topic(topic)
+                     + listener.get_subscriptions_info_by_topic(topic))
         assert len(endpoints) == 2
         for info in endpoints:
             assert info.topic_type == "tf2_msgs/msg/TFMessage"
             assert str(info.topic_type_hash) == KILTED.hash_rihs01("tf2_msgs/msg/TFMessage")
-    finally:
-        executor.shutdown()
-        talker.destroy_node()
-        listener.destroy_node()
 
 
 def test_cdr_both_ways_with_rosbags():
