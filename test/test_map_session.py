@@ -59,7 +59,7 @@ def test_map_defaults_and_the_unchanged_objectworld_defaults():
 def test_bad_map_session_arguments_exit_2(argv, message, capsys):
     assert cli.main(["session", *argv, "--no-record"]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("lirl: error:") and message in err
+    assert "lirl: error:" in err and message in err  # (gc noise of earlier executors may precede it)
 
 
 def test_map_session_command_end_to_end(ros_domain_id, tmp_path, capsys):

@@ -69,7 +69,7 @@ from lirl_ros.core.worlds.world import start_distribution
 from lirl_ros.nodes import convert, qos
 from lirl_ros.nodes.map_sim import LAYER_TOPICS
 from lirl_ros.nodes.pacing import Paced
-from lirl_ros.nodes.params import declare, declare_demonstrator, value
+from lirl_ros.nodes.params import declare, declare_demonstrator, declare_settings, value
 from lirl_ros.nodes.runner import preset, run_node
 from lirl_ros.nodes.topics import (
     GOAL_TOPIC,
@@ -91,6 +91,8 @@ VIEWER_TOPIC = "~/path"
 MODES = ("path", "path_demonstration", "robot_log")
 #: robot_log mode: the odometry rate (`rate`) over the tf rate and over the localiser's.
 TF_EVERY, LOCALISER_EVERY = 2, 10
+#: The map settings a driver declares (as the learner does, from MapSpec): its motion model.
+MOTION_SETTINGS = ("determinism", "discount", "occupied_threshold")
 #: Drives sampled per batch (the policy is solved once per map and proficiency).
 BLOCK = 32
 LOG_THROTTLE = 5.0
@@ -151,20 +153,16 @@ class Driver(Paced):
                 "'robot1/' (robot_log)", read_only=True)
         layers = declare(self, "layers", list(LAYER_TOPICS), "the map's layer topics, in the "
                          "simulator's order", read_only=True)
-        determinism = declare(self, "determinism", 0.7, "probability of the intended move "
-                              "(the simulator's)", low=0.0, high=1.0, read_only=True)
-        discount = declare(self, "discount", 0.9, "discount factor (the simulator's)",
-                           low=0.0, high=0.999999, read_only=True)
-        threshold = declare(self, "occupied_threshold", 65, "occupancy from which a cell is "
-                            "blocked", low=0, high=101, read_only=True)
         declare(self, "follow_requests", False, "start at the cells a learner's "
                 "DemonstrationRequest asks for")
         layers = [str(t) for t in layers if str(t)]
         if len(set(layers)) != len(layers):
             raise ValueError(f"layers has a topic twice: {layers}")
         self.mode = str(mode)
-        self._assembler = MapAssembler(MapSpec(tuple(layers), float(determinism),
-                                               float(discount), int(threshold)))
+        # the motion model's settings are the simulator's and the learner's (MapSpec)
+        spec = declare_settings(self, MapSpec, only=MOTION_SETTINGS,
+                                given={"feature_topics": tuple(layers)})
+        self._assembler = MapAssembler(spec)
 
         self.world: MapWorld | None = None  # the map's world, once its true reward is here
         self.world_id = ""

@@ -12,7 +12,7 @@ LearnerConfig)`` declares every field and returns the checked settings, and
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Collection, Iterable, Mapping
 from typing import Any, TypeVar
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -100,12 +100,16 @@ def value(node: Node, name: str) -> Any:
     return node.get_parameter(name).value
 
 
-def declare_settings(node: Node, cls: type[S]) -> S:
-    """Declare every setting of `cls` as a parameter (its description, its range where rclpy
-    can hold one, read-only unless live) and build the settings from the values: a refused
-    value is a ValueError naming the parameter (a node's start-up error)."""
-    values = {}
+def declare_settings(node: Node, cls: type[S], only: Collection[str] | None = None,
+                     given: Mapping[str, Any] | None = None) -> S:
+    """Declare every setting of `cls` (or those in `only`; the others take `given` or their
+    defaults) as a parameter (its description, its range where rclpy can hold one, read-only
+    unless live) and build the settings from the values: a refused value is a ValueError
+    naming the parameter (a node's start-up error)."""
+    values = dict(given or {})
     for name, item in flat_settings(cls):
+        if only is not None and name not in only:
+            continue
         what = declared(item)
         descriptor = setting_descriptor(what)
         # rclpy types an empty list as bytes: let an empty list of numbers take a real one
