@@ -44,7 +44,7 @@ def test_refit_save_and_reset_from_a_client(rclpy_context, tmp_path, capsys):
     world = ObjectWorld.generate(8, 2, 1)
     learner = Learner(context=rclpy_context, parameter_overrides=[
         Parameter("options", value="scheme=single"), Parameter("refit_every_n", value=0),
-        Parameter("refit_period", value=0.0)])
+        Parameter("refit_period", value=0.0), Parameter("save_root", value=str(tmp_path))])
     probe = rclpy.create_node("probe", context=rclpy_context)
     refit = probe.create_client(Trigger, "/learner/refit")
     save = probe.create_client(SaveReward, "/learner/save")
@@ -60,9 +60,15 @@ def test_refit_save_and_reset_from_a_client(rclpy_context, tmp_path, capsys):
         assert answer.success, answer.message
         assert "12 demonstrations" in answer.message and learner.last_report.ok
         learned_evd = learner.last_report.evd
+        for path in ("/etc/lirl-saved", "../escaped", str(tmp_path.parent / "beside")):
+            answer = call(probe, save, SaveReward.Request(path=path))  # outside save_root
+            assert not answer.success and "not inside save_root" in answer.message, answer.message
+        assert not (tmp_path.parent / "escaped").exists()
+        assert not (tmp_path.parent / "beside").exists()
         out = tmp_path / "saved"
-        answer = call(probe, save, SaveReward.Request(path=str(out)))
+        answer = call(probe, save, SaveReward.Request(path="saved"))  # relative: under the root
         assert answer.success, answer.message
+        assert str(out) in answer.message
         assert {p.rsplit("/", 1)[-1] for p in answer.files} == {
             "reward.npy", "variance.npy", "world.npz", "model.npz", "summary.json"}
         np.testing.assert_array_equal(np.load(out / "reward.npy"), learner.core.state().reward)
@@ -76,6 +82,15 @@ def test_refit_save_and_reset_from_a_client(rclpy_context, tmp_path, capsys):
     assert lirl(["evd", "--world", str(out / "world.npz"), "--reward",
                  str(out / "reward.npy")]) == 0
     assert float(capsys.readouterr().out) == pytest.approx(learned_evd, abs=1e-9)
+
+
+def test_save_root_defaults_to_out_saved_resolved_at_start_up(rclpy_context, tmp_path,
+                                                              monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    learner = Learner(context=rclpy_context)
+    monkeypatch.chdir("/")  # a later change of directory moves nothing
+    assert learner.save_root == tmp_path.resolve() / "out" / "saved"
+    learner.destroy_node()
 
 
 def test_a_namespaced_learner_hears_only_its_namespace(rclpy_context):

@@ -135,7 +135,8 @@ def test_bad_map_inputs_are_refused_with_a_reason_and_counted(world):
     bad_level = drives(world, 1, 1.0, seed=8)[0]
     assert "bad proficiency" in drive_rejection(core, bad_level, 1.5)
     assert core.state().n_demonstrations == 0
-    assert core.state().rejected_total == 5
+    # the five drives and the layer that is not one of the map's, once each
+    assert core.state().rejected_total == 6 and core.state().rejected["unusable layer"] == 1
 
 
 def test_a_long_drive_is_cut_where_it_leaves_the_map(world):

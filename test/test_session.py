@@ -212,3 +212,26 @@ def test_a_session_with_a_mislabelled_demonstrator_finds_it_out(ros_domain_id, t
     write_outputs(result, tmp_path)
     saved = json.loads((tmp_path / "summary.json").read_text())
     assert saved["proficiency_estimates"]["mislabelled_demonstrator"]["estimated"] < 0.0
+
+
+def test_a_session_runs_without_foxglove_sdk_and_foxglove_says_what_to_install(
+        ros_domain_id, tmp_path):
+    """foxglove-sdk is needed only for --foxglove; without it, one line says what to install."""
+    script = ("import sys; sys.modules['foxglove'] = None\n"  # import foxglove: ImportError
+              "from lirl_ros.cli import main\n"
+              "sys.exit(main(sys.argv[1:]))\n")
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    args = ["session", "--size", "8", "--duration", "1.5", "--rate", "20", "--option",
+            "scheme=single", "--domain-id", str(ros_domain_id), "--no-record"]
+    plain = subprocess.run([sys.executable, "-c", script, *args, "--out",
+                            str(tmp_path / "plain")], capture_output=True, text=True, env=env,
+                           timeout=120)
+    assert plain.returncode == 0, plain.stderr
+    assert "Traceback" not in plain.stderr and (tmp_path / "plain" / "summary.json").exists()
+    viewed = subprocess.run([sys.executable, "-c", script, *args, "--out",
+                             str(tmp_path / "viewed"), "--foxglove", "0"],
+                            capture_output=True, text=True, env=env, timeout=120)
+    assert viewed.returncode == 2, viewed.stderr
+    assert "Traceback" not in viewed.stderr
+    errors = [line for line in viewed.stderr.splitlines() if line.startswith("lirl: error:")]
+    assert len(errors) == 1 and "pip install foxglove-sdk" in errors[0], viewed.stderr

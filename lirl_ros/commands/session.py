@@ -285,9 +285,24 @@ def _interrupt() -> None:
     raise KeyboardInterrupt
 
 
+def check_foxglove(port: int | None) -> None:
+    """CommandError unless foxglove-sdk is importable (only asked with --foxglove): a session
+    without a Foxglove view never needs it."""
+    if port is None:
+        return
+    try:
+        import foxglove  # noqa: F401
+    except ImportError as error:
+        raise CommandError(
+            "--foxglove needs foxglove-sdk: pip install foxglove-sdk (the pinned version: pip "
+            "install -r requirements.lock, or bash scripts/bootstrap.sh)"
+        ) from error
+
+
 def cmd_session(args: argparse.Namespace) -> int:
     out = args.out = args.out or Path("out") / f"session-{datetime.now():%Y%m%d-%H%M%S}"
     config = _config(args)
+    check_foxglove(config.foxglove_port)
     check_output_dir(out)  # before the session, not after it
     if config.record is not None:
         check_output_dir(config.record, "--record")

@@ -23,8 +23,9 @@ latched, lirl/status (LearnerStatus) and, with
 active_requests, demonstration_requests (latched: where the next demonstrations should start,
 lirl_ros.core.online.requests). Services: ~/reset (std_srvs/Trigger: forget the
 demonstrations), ~/refit (std_srvs/Trigger: refit now, answered when done), ~/save
-(lirl_interfaces/SaveReward: write reward, variance, world and model into a new directory;
-`lirl fit --init DIR` continues from the model).
+(lirl_interfaces/SaveReward: write reward, variance, world and model into a new directory
+under save_root, resolved once at start-up; a path resolving outside it is refused; `lirl fit
+--init DIR` continues from the model).
 
 Validation, aggregation, warm starts, when to refit and the keep-the-last-good-reward rule live
 in the core; this node adds a worker thread so that fits never run in a callback (callbacks
@@ -37,6 +38,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from pathlib import Path as FilePath
 from typing import Any
 
 import numpy as np
@@ -108,6 +110,8 @@ class Learner(Node):
         self.config = declare_settings(self, LearnerConfig)
         self.settings = declare_settings(self, LearnerNodeSettings)
         self.core = OnlineLearner(self.config)
+        #: ~/save writes only under this, fixed now: a later chdir or request cannot move it.
+        self.save_root = FilePath(self.settings.save_root).resolve()
 
         self.last_report: RefitReport | None = None
         self.last_good: RefitReport | None = None
@@ -326,12 +330,12 @@ class Learner(Node):
 
     def _on_save(self, request: SaveReward.Request, response: SaveReward.Response) -> Any:
         try:
-            files = save_learner(self.core, request.path)
+            files = save_learner(self.core, request.path, root=self.save_root)
         except (ValueError, OSError) as error:
             response.success, response.message = False, str(error)
             return response
         response.success, response.files = True, [str(f) for f in files]
-        response.message = f"wrote {len(files)} files to {request.path}"
+        response.message = f"wrote {len(files)} files to {files[0].parent}"
         return response
 
     # ---------------------------------------------------------------------- refits

@@ -12,7 +12,10 @@ from lirl_ros.core.online.config import LearnerConfig
 from lirl_ros.core.online.requests import POLICIES
 from lirl_ros.nodes.topics import GOAL_TOPIC, MAP_TOPIC, MAP_TRUE_REWARD_TOPIC
 
-__all__ = ["LearnerNodeSettings", "parameter_tables"]
+__all__ = ["SAVE_ROOT", "LearnerNodeSettings", "parameter_tables"]
+
+#: Where ~/save writes unless told (beside the `lirl` commands' own out/ directories).
+SAVE_ROOT = "out/saved"
 
 
 @dataclass(frozen=True)
@@ -57,6 +60,11 @@ class LearnerNodeSettings(Settings):
         kind="floats")
     goal_topic: str = setting(GOAL_TOPIC, "geometry_msgs/PoseStamped goals: each ends the "
                               "drive under way of every pose stream ('' = none)")
+    save_root: str = setting(SAVE_ROOT, "directory ~/save writes under, resolved once at "
+                             "start-up (relative: from the working directory); a relative "
+                             "request path is taken from it, one resolving outside it (an "
+                             "absolute path elsewhere, '..', a symlink) is refused",
+                             nonempty=True)
 
     def __post_init__(self) -> None:
         super().__post_init__()

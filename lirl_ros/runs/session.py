@@ -30,7 +30,7 @@ from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import rclpy
@@ -61,8 +61,6 @@ from lirl_ros.core.worlds.world import start_distribution
 from lirl_ros.nodes import qos
 from lirl_ros.nodes.demonstrator import Demonstrator
 from lirl_ros.nodes.driver import DRIVES_TOPIC, Driver
-from lirl_ros.nodes.foxglove_bridge import DEFAULT_TOPICS as FOXGLOVE_TOPICS
-from lirl_ros.nodes.foxglove_bridge import FoxgloveBridge
 from lirl_ros.nodes.learner import Learner
 from lirl_ros.nodes.map_sim import LAYER_TOPICS, MapSim
 from lirl_ros.nodes.objectworld_sim import ObjectWorldSim
@@ -89,6 +87,9 @@ from lirl_ros.nodes.topics import (
     WORLD_TOPIC,
 )
 from lirl_ros.runs.outputs import write_json
+
+if TYPE_CHECKING:
+    from lirl_ros.nodes.foxglove_bridge import FoxgloveBridge
 
 __all__ = [
     "Session",
@@ -443,6 +444,10 @@ class Session:
                 raise ValueError(f"--record: {error}") from error
         self.foxglove: FoxgloveBridge | None = None
         if c.foxglove_port is not None:
+            # only here: foxglove-sdk is needed for a Foxglove view, not for a session
+            from lirl_ros.nodes.foxglove_bridge import DEFAULT_TOPICS as FOXGLOVE_TOPICS
+            from lirl_ros.nodes.foxglove_bridge import FoxgloveBridge
+
             if c.quiet_nodes:
                 rclpy.logging.set_logger_level("foxglove_bridge", LoggingSeverity.WARN)
             # the drivers' own paths besides drives/ (viewers draw those, not PathDemonstration)

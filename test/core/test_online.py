@@ -303,3 +303,88 @@ def test_occupancy_values_out_of_range_are_refused_before_any_cast() -> None:
     with pytest.raises(ValueError, match="-1..100"):  # 255 and 356 would wrap to -1 and 100
         messages.grid_from_msg(SimpleNamespace(info=info, data=[255, 356],
                                                header=SimpleNamespace(frame_id="map")))
+
+
+def _grid_message(width: int, height: int, data: bytes = b"") -> SimpleNamespace:
+    """An OccupancyGrid as any reader decodes it (attributes only)."""
+    origin = SimpleNamespace(position=SimpleNamespace(x=0.0, y=0.0),
+                             orientation=SimpleNamespace(x=0.0, y=0.0, z=0.0, w=1.0))
+    info = SimpleNamespace(width=width, height=height, resolution=0.5, origin=origin)
+    return SimpleNamespace(header=SimpleNamespace(frame_id="map"), data=data, info=info)
+
+
+def test_refused_world_and_map_inputs_are_counted_once_each_with_their_class() -> None:
+    learner = OnlineLearner(learner_config(algorithm="maxent"))
+    assert learner.receive("world", world_message(100_000)).problem
+    assert learner.receive("map", _grid_message(8, 8, bytes(64))).problem  # takes no map
+    state = learner.state()
+    assert state.rejected_total == 2, dict(state.rejected)
+    assert state.rejected["unusable world"] == 1 and state.rejected["unusable map"] == 1
+    assert state.last_rejection.startswith("unusable map: map: this learner takes no map")
+    mapped = OnlineLearner(learner_config(algorithm="maxent", world_source="map",
+                                          feature_topics=("roughness",)))
+    assert mapped.receive("map", _grid_message(100_000, 100_000)).problem
+    assert mapped.receive("layer", _grid_message(4, 4, bytes(16)), source="other").problem
+    assert mapped.receive("map", _grid_message(8, 8, bytes(64))).world is None  # waiting
+    kept = mapped.receive("layer", _grid_message(4, 4, bytes(16)), source="roughness")
+    assert "kept until a map of its geometry" in kept.problem  # kept: not refused
+    state = mapped.state()
+    assert state.rejected == {"unusable map": 1, "unusable layer": 1}, dict(state.rejected)
+    # what is remembered of them is bounded, however many come
+    for _ in range(gate.MAX_UNUSABLE_KEPT + 5):
+        learner.receive("world", world_message(100_000))
+    state = learner.state()
+    assert len(state.unusable_worlds) == gate.MAX_UNUSABLE_KEPT
+    assert state.rejected["unusable world"] == gate.MAX_UNUSABLE_KEPT + 6
+
+
+def test_a_refused_drive_counts_once_however_many_pieces_it_was_cut_into() -> None:
+    from lirl_ros.core.worlds.mapgen import generate_map
+
+    world = generate_map(20, 20, seed=4, kind="rooms", resolution=0.5)
+    demos = sample_demonstrations(world.mdp, world.true_reward, 2, 12, 1.0, rng=5)
+
+    def pose(x: float, y: float) -> SimpleNamespace:
+        return SimpleNamespace(header=SimpleNamespace(frame_id="", stamp=SimpleNamespace(
+            sec=0, nanosec=0)), pose=SimpleNamespace(position=SimpleNamespace(x=x, y=y)))
+
+    xy = [*world.states_to_poses(demos[0].states, 1)[:, :2], (-1000.0, -1000.0),
+          *world.states_to_poses(demos[1].states, 2)[:, :2]]  # off the map between: two pieces
+    path = SimpleNamespace(header=SimpleNamespace(frame_id="map"),
+                           poses=[pose(float(x), float(y)) for x, y in xy])
+    assert len(world.path_to_demonstrations(np.array(xy), min_steps=2).demonstrations) >= 2
+    learner = OnlineLearner(learner_config(algorithm="maxent"))
+    learner.set_world(world)
+    drive = SimpleNamespace(path=path, proficiency=float("nan"), demonstrator_id="r",
+                            sequence=1)
+    arrival = learner.receive("path_demonstration", drive)
+    assert arrival.rejection is not None and "bad proficiency" in arrival.rejection.reason
+    state = learner.state()
+    assert state.rejected == {"bad proficiency": 1}, dict(state.rejected)
+    assert state.n_demonstrations == 0
+    good = SimpleNamespace(path=path, proficiency=1.0, demonstrator_id="r", sequence=2)
+    assert learner.receive("path_demonstration", good).rejection is None
+    assert learner.state().n_demonstrations >= 2 and learner.state().rejected_total == 1
+
+
+def test_save_writes_only_inside_its_root(tmp_path) -> None:
+    from lirl_ros.core.online.storage import save_learner
+
+    world = ObjectWorld.generate(8, 2, 1)
+    learner = OnlineLearner(learner_config(algorithm="maxent"))
+    learner.set_world(world)
+    for demo in sample_demonstrations(world.mdp, world.true_reward, 4, 8, 1.0, rng=3):
+        learner.add(demo.states, demo.actions, 1.0, world.world_id)
+    assert learner.refit().report.ok
+    root, outside = tmp_path / "root", tmp_path / "outside"
+    root.mkdir()
+    outside.mkdir()
+    (root / "link").symlink_to(outside, target_is_directory=True)
+    for path in ("/etc/lirl-saved", str(outside / "x"), "../outside/y", "link/z", "a/../../w",
+                 ".", ""):
+        with pytest.raises(ValueError, match="save_root|give a directory"):
+            save_learner(learner, path, root=root)
+    assert not any(outside.iterdir()) and not (tmp_path / "w").exists()
+    files = save_learner(learner, "runs/first", root=root)  # relative: under the root
+    assert root / "runs" / "first" / "reward.npy" in files
+    assert save_learner(learner, str(root / "second"), root=root)  # absolute inside: fine

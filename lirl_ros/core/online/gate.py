@@ -4,14 +4,17 @@ be to be learned from, and the counters of what was refused.
 
 The gate reads, judges and records; it never folds anything in (OnlineLearner does, with what
 the gate accepted). A refused input is a Rejection whose reason is counted under its class (the
-text before the first colon), never an exception. ``read`` runs outside the learner's lock (it
+text before the first colon), never an exception: one count per refused message (a world, map
+or layer that cannot be used too, as "unusable world", "unusable map", "unusable layer"), however
+many pieces a refused drive was cut into. ``read`` runs outside the learner's lock (it
 decodes arrays); everything else is called under it.
 """
 
 from __future__ import annotations
 
 import math
-from collections import Counter
+from collections import Counter, deque
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -30,7 +33,8 @@ from lirl_ros.core.online.state import Arrival, Rejection
 from lirl_ros.core.worlds.mapinput import MapAssembler, MapSpec
 from lirl_ros.core.worlds.world import World
 
-__all__ = ["INPUT_KINDS", "MAX_PENDING", "MAX_PENDING_VALUES", "InputGate", "Read"]
+__all__ = ["INPUT_KINDS", "MAX_PENDING", "MAX_PENDING_VALUES", "MAX_UNUSABLE_KEPT", "InputGate",
+           "Read"]
 
 #: What OnlineLearner.receive() takes: the message types of the learner's topics (a "layer",
 #: "path" or "pose" names its topic in `source`, a "pose" its type in `msgtype`).
@@ -41,13 +45,19 @@ MAX_PENDING = 10_000
 #: And their size: held states, actions and path poses together (about 80 MB as int32 and
 #: float64 pairs), so a few huge inputs cannot fill memory either.
 MAX_PENDING_VALUES = 10_000_000
+#: Why the latest unusable world inputs were refused, kept for the status and offline replay's
+#: summary (each is also counted): a flood of bad worlds cannot fill memory.
+MAX_UNUSABLE_KEPT = 100
+#: What the map assembler says of a layer it keeps for a map of its geometry: not a refusal.
+_KEPT = "kept until a map of its geometry"
 
 
 class Read(NamedTuple):
     """A message as read: ``kind`` "world" (value a World, with its frame), "true_reward" (a
     ReceivedReward), "demonstration" (a ReceivedDemonstration), "drive" (path, proficiency,
-    demonstrator id, key), "waiting" (a map still missing parts), or why it cannot be used:
-    "unusable" (a world input), "refused" (a demonstration or drive), "problem" (a truth)."""
+    demonstrator id, key), "waiting" (a map still missing parts, with a note or None), or why
+    it cannot be used: "unusable" (a world input: (what, problem)), "refused" (a demonstration
+    or drive), "problem" (a truth)."""
 
     kind: str
     value: Any = None
@@ -66,7 +76,8 @@ class InputGate:
         self.world_id = ""  # the world demonstrations must name
         self.rejected: Counter[str] = Counter()
         self.last_rejection = ""
-        self.unusable_worlds: list[str] = []
+        self.unusable_worlds: deque[str] = deque(maxlen=MAX_UNUSABLE_KEPT)
+        self._counting = True  # False while a drive's pieces are judged: the drive counts once
         self.ignored_worlds: Counter[str] = Counter()
         self.path_cuts: Counter[str] = Counter()
         # Inputs before the first world, in order: ("demo", ReceivedDemonstration) or
@@ -105,7 +116,8 @@ class InputGate:
 
     def _unreadable(self, kind: str, msg: Any, error: Exception) -> Read:
         if kind == "world" and isinstance(error, ValueError | TypeError | MemoryError):
-            return Read("unusable", f"{str(getattr(msg, 'world_id', '?'))[:64]!r}: {error}")
+            return Read("unusable", ("world",
+                                     f"{str(getattr(msg, 'world_id', '?'))[:64]!r}: {error}"))
         if kind == "true_reward" and isinstance(error, ValueError | TypeError):
             return Read("problem", f"unusable true reward: {error}")
         if kind in ("world", "true_reward"):
@@ -118,7 +130,7 @@ class InputGate:
         if read.kind == "refused":
             return Arrival(self.reject(read.value))
         if read.kind == "unusable":
-            return Arrival(problem=self.unusable(read.value))
+            return Arrival(problem=self.unusable(*read.value))
         return Arrival(problem=read.value or "")
 
     @staticmethod
@@ -131,25 +143,31 @@ class InputGate:
         """A map or a feature layer (nav_msgs/OccupancyGrid): with all of them, a MapWorld."""
         if self._assembler is None:
             what = "map" if kind == "map" else f"layer {source!r}"
-            return Read("unusable", f"{what}: this learner takes no map (world_source "
-                        "objectworld)")
+            return Read("unusable", (kind, f"{what}: this learner takes no map (world_source "
+                                     "objectworld)"))
         assembly = (self._assembler.map(msg) if kind == "map"
                     else self._assembler.layer(source, msg))
+        if _KEPT in assembly.problem:
+            return Read("waiting", assembly.problem)
         if assembly.problem:
-            return Read("unusable", assembly.problem)
+            return Read("unusable", (kind, assembly.problem))
         if assembly.world is None:
             return Read("waiting")
         return Read("world", assembly.world, assembly.frame_id)
 
     # ------------------------------------------------------------------ records
     def reject(self, reason: str) -> Rejection:
-        """Count a refused input under its reason's class."""
-        self.rejected[reason.split(":")[0]] += 1
+        """Count a refused input under its reason's class (not yet for a drive's piece: its
+        drive is counted once, in `pieces`)."""
+        if self._counting:
+            self.rejected[reason.split(":")[0]] += 1
         self.last_rejection = reason
         return Rejection(reason)
 
-    def unusable(self, problem: str) -> str:
-        """Record why a world input could not be used."""
+    def unusable(self, what: str, problem: str) -> str:
+        """Count a world, map or layer message that could not be used as one refusal
+        ("unusable map": ...) and keep why among the latest MAX_UNUSABLE_KEPT."""
+        self.reject(f"unusable {what}: {problem}")
         self.unusable_worlds.append(problem)
         return problem
 
@@ -183,19 +201,19 @@ class InputGate:
         self._seen = SeenSequences()
         self._demonstrators = set()
 
-    def hold(self, kind: str, item: Any, values: int) -> Rejection | None:
-        """Keep an input of `values` numbers that came before any world (None), within
-        MAX_PENDING inputs and MAX_PENDING_VALUES numbers."""
+    def hold(self, kind: str, item: Any, values: int) -> Arrival:
+        """Keep an input of `values` numbers that came before any world (held), within
+        MAX_PENDING inputs and MAX_PENDING_VALUES numbers (else refused)."""
         if len(self._held) >= MAX_PENDING:
-            return self.reject(f"no world: input arrived before any world and {MAX_PENDING} "
-                               "are held already")
+            return Arrival(self.reject(f"no world: input arrived before any world and "
+                                       f"{MAX_PENDING} are held already"))
         if self._held_values + values > MAX_PENDING_VALUES:
-            return self.reject(f"no world: input arrived before any world and holding its "
-                               f"{values} values would pass the {MAX_PENDING_VALUES} held values "
-                               "allowed")
+            return Arrival(self.reject(
+                f"no world: input arrived before any world and holding its {values} values "
+                f"would pass the {MAX_PENDING_VALUES} held values allowed"))
         self._held.append((kind, item))
         self._held_values += values
-        return None
+        return Arrival(held=True)
 
     # ------------------------------------------------------------------ drives
     def drive(self, received: messages.ReceivedPath, key: tuple[str, int] | None, world: World,
@@ -216,16 +234,26 @@ class InputGate:
         return None
 
     def pieces(self, conversion: Any, min_steps: int, same_world: bool,
-               ) -> list[tuple[np.ndarray, np.ndarray]] | Rejection:
-        """The demonstrations a drive was cut into (its cuts counted), or why there are none."""
+               accept: Callable[[np.ndarray, np.ndarray], Rejection | None]) -> Arrival:
+        """The demonstrations a drive was cut into (its cuts counted), each through `accept`
+        (judged and folded in). The drive is one message: refused pieces count once, under
+        the last one's reason, so a bad label does not count once per piece."""
         if not same_world:
-            return self.reject("world mismatch: a new world came while the drive was cut")
+            return Arrival(self.reject("world mismatch: a new world came while the drive was "
+                                       "cut"))
         self.path_cuts.update(conversion.cuts)
         if not conversion.demonstrations:
             reasons = ", ".join(f"{n} {r}" for r, n in sorted(conversion.cuts.items()))
-            return self.reject(f"path unusable: no piece of {min_steps} steps "
-                               f"({reasons or 'nothing left'})")
-        return list(conversion.demonstrations)
+            return Arrival(self.reject(f"path unusable: no piece of {min_steps} steps "
+                                       f"({reasons or 'nothing left'})"))
+        self._counting = False
+        try:
+            refused = [r for s, a in conversion.demonstrations if (r := accept(s, a)) is not None]
+        finally:
+            self._counting = True
+        if not refused:
+            return Arrival()
+        return Arrival(self.reject(refused[-1].reason))
 
     # ------------------------------------------------------------------ demonstrations
     def quantise(self, proficiency: float) -> float:

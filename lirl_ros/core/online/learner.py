@@ -106,8 +106,7 @@ class OnlineLearner:
         got = read.value
         with self._lock:
             if self._world is None:
-                rejection = self._gate.hold("demo", got, got.states.size + got.actions.size)
-                return Arrival(rejection, held=rejection is None)
+                return self._gate.hold("demo", got, got.states.size + got.actions.size)
             return Arrival(self._accept(got.states, got.actions, got.proficiency, got.world_id,
                                         key=(got.demonstrator_id, got.sequence)))
 
@@ -116,22 +115,17 @@ class OnlineLearner:
         """A drive cut into demonstrations on the map world (cuts counted by the gate)."""
         with self._lock:
             if self._world is None:
-                rejection = self._gate.hold("path", (path, proficiency, demonstrator_id, key),
-                                            path.xy.size)
-                return Arrival(rejection, held=rejection is None)
+                return self._gate.hold("path", (path, proficiency, demonstrator_id, key),
+                                       path.xy.size)
             world = self._world
             refused = self._gate.drive(path, key, world, self._frame_id)
         if refused is not None:
             return Arrival(refused)
         min_steps = self.config.map.min_path_steps
         conversion = world.path_to_demonstrations(path.xy, min_steps=min_steps)
-        with self._lock:
-            pieces = self._gate.pieces(conversion, min_steps, self._world is world)
-            if isinstance(pieces, Rejection):
-                return Arrival(pieces)
-            rejections = [self._accept(s, a, proficiency, None, demonstrator=demonstrator_id)
-                          for s, a in pieces]
-        return Arrival(next((r for r in reversed(rejections) if r is not None), None))
+        with self._lock:  # the drive counts once, however many of its pieces are refused
+            return self._gate.pieces(conversion, min_steps, self._world is world, lambda s, a:
+                                     self._accept(s, a, proficiency, None, None, demonstrator_id))
 
     def _drives(self, drives: list[tuple[messages.ReceivedPath, float, str]]) -> Arrival:
         """Finished drives of a robot's log, learned as paths; the last refusal, if any."""

@@ -3,7 +3,9 @@
 A directory with reward.npy (row-major, y * width + x; `lirl evd --reward`), variance.npy
 (when the model has one), world.npz (a WORLD.npz: `lirl evd --world`, `lirl export --world`),
 model.npz (the fitted model: `lirl fit --init` continues from it) and summary.json (how the
-last refit went). The learner node's ~/save service writes it.
+last refit went). The learner node's ~/save service writes it, only under its save_root: a
+path from a client is a request, and one that resolves outside the root (an absolute path
+elsewhere, "..", a symlink out) is refused before anything is made.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from lirl_ros.core.io import files as lio
 if TYPE_CHECKING:
     from lirl_ros.core.online.learner import OnlineLearner
 
-__all__ = ["load_fit", "save_fit", "save_learner"]
+__all__ = ["load_fit", "save_directory", "save_fit", "save_learner"]
 
 #: The arrays of each model kind model.npz can hold (what rebuilds it exactly).
 _LIRL_FIELDS = ("inducing_states", "inducing_features", "inducing_leverage", "u", "theta")
@@ -85,12 +87,28 @@ def _finite(value: Any) -> Any:
     return None if isinstance(value, float) and not math.isfinite(value) else value
 
 
-def save_learner(learner: OnlineLearner, path: str | Path) -> list[Path]:
-    """Write the learner's current reward into a new (or empty) directory; ValueError when
-    there is nothing to save or the directory holds files already."""
-    directory = Path(path)
+def save_directory(path: str | Path, root: str | Path) -> Path:
+    """Where `path` lands under `root`: a relative path is taken from the root, and the result
+    is resolved (symlinks, "..") before it is checked, so nothing outside the root (nor the
+    root itself) is ever written; ValueError otherwise."""
     if not str(path):
         raise ValueError("give a directory to save into")
+    root = Path(root).resolve()
+    directory = (root / path).resolve()
+    if directory == root or not directory.is_relative_to(root):
+        raise ValueError(f"{str(path)[:200]!r} resolves to {str(directory)[:200]}, not inside "
+                         f"save_root {root}; nothing written")
+    return directory
+
+
+def save_learner(learner: OnlineLearner, path: str | Path,
+                 root: str | Path | None = None) -> list[Path]:
+    """Write the learner's current reward into a new (or empty) directory, with `root` only
+    inside it (save_directory); ValueError when there is nothing to save, the path leaves the
+    root or the directory holds files already."""
+    if not str(path):
+        raise ValueError("give a directory to save into")
+    directory = Path(path) if root is None else save_directory(path, root)
     if directory.exists() and (not directory.is_dir() or any(directory.iterdir())):
         raise ValueError(f"{directory} exists and is not an empty directory; nothing written")
     state = learner.state()  # one consistent copy: a refit may finish meanwhile
