@@ -29,6 +29,7 @@ from lirl_ros.bags import (
     BagReader,
     BagWriter,
     bag_info,
+    bag_state,
     read_bag,
     repair_bag,
     serialize,
@@ -305,3 +306,27 @@ def test_the_recorders_own_lock_still_blocks(tmp_path: Path) -> None:
         assert json.loads((tmp_path / "live" / LOCK_NAME).read_text())["pid"] == os.getpid()
     finally:
         writer.close()
+
+
+@pytest.mark.parametrize("where", ["directory", "mcap"])
+def test_a_symlink_loop_is_a_bag_error_naming_it(tmp_path: Path, capsys, where: str) -> None:
+    from lirl_ros.bags.layout import bag_name
+
+    if where == "directory":
+        loop = tmp_path / "a"
+        (tmp_path / "b").symlink_to(loop)
+        loop.symlink_to(tmp_path / "b")
+    else:
+        (tmp_path / "bag").mkdir()
+        loop = tmp_path / "bag" / "x.mcap"
+        (tmp_path / "bag" / "y.mcap").symlink_to(loop)
+        loop.symlink_to(tmp_path / "bag" / "y.mcap")
+    for ask in (bag_state, bag_name):
+        with pytest.raises(BagError, match="symlink loop") as caught:
+            ask(loop)
+        assert str(caught.value).startswith(str(loop))
+    for offline in (["--offline", "--out", str(tmp_path / "out")], []):
+        code = lirl(["replay", str(loop), *offline])
+        out, err = capsys.readouterr()
+        assert code == 2 and "Traceback" not in out + err, err
+        assert err == f"lirl: error: {loop}: symlink loop\n", err

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import io
 import os
+import signal
 import subprocess
 import sys
 import tracemalloc
@@ -218,3 +219,57 @@ def test_generated_map_size_is_bounded(files, capsys):
     code, err = cli(capsys, "world", "mapgen", "--width", "100000", "--height", "100000",
                     "--out", files["root"] / "huge.npz")
     assert code == 2 and "larger than any receiver takes" in err
+
+
+# ------------------------------------------------------------------------------ map files
+def map_yaml(root: Path, image: object = "map.pgm", extra: str = "") -> Path:
+    path = root / "map.yaml"
+    path.write_text(f"image: {image}\nresolution: 0.05\norigin: [0.0, 0.0, 0.0]\nnegate: 0\n"
+                    f"occupied_thresh: 0.65\nfree_thresh: 0.196\n{extra}")
+    return path
+
+
+def test_world_map_refuses_hostile_map_files_in_one_line(tmp_path, capsys):
+    """Each refused from its stat or header: nothing blocks, nothing large is allocated."""
+
+    def expired(signum, frame):
+        raise TimeoutError("blocked on a file that is not regular")
+
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    (tmp_path / "map.pgm").write_bytes(b"P5\n20000 20000\n255\n" + bytes(64))
+    laughs = "a: &a [x, x]\nb: &b [*a, *a, *a]\n"
+    cases = {
+        fifo: f"{fifo}: not a regular file",
+        map_yaml(tmp_path, "/dev/zero").rename(tmp_path / "zero.yaml"):
+            "/dev/zero: not a regular file",
+        map_yaml(tmp_path, extra=laughs).rename(tmp_path / "laughs.yaml"):
+            "anchors and aliases",
+        map_yaml(tmp_path): "more than 1000000 pixels",
+    }
+    previous = signal.signal(signal.SIGALRM, expired)
+    signal.alarm(20)
+    try:
+        for path, message in cases.items():
+            code, err = cli(capsys, "world", "map", "--map", path, "--out", tmp_path / "w.npz")
+            assert code == 2 and err.count("\n") == 1 and message in err, err
+            assert err.startswith("lirl: error: "), err
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+    assert not (tmp_path / "w.npz").exists()
+
+
+def test_world_map_too_large_for_the_learner_asks_for_a_larger_cell_size(tmp_path, capsys,
+                                                                         monkeypatch):
+    from lirl_ros.core.worlds import mapio
+
+    monkeypatch.setattr(mapio, "MAX_LEARNER_MAP_CELLS", 100)
+    mapio.write_pgm(tmp_path / "map.pgm", np.full((20, 20), 254, dtype=np.uint8))
+    path, out = map_yaml(tmp_path), tmp_path / "w.npz"
+    code, err = cli(capsys, "world", "map", "--map", path, "--out", out)
+    assert code == 2 and err.count("\n") == 1, err
+    assert (f"lirl: error: {path}: 20x20 learning cells are more than 100; a larger "
+            "--cell-size (a multiple of the map's 0.05 m, e.g. 0.1)") in err, err
+    code, err = cli(capsys, "world", "map", "--map", path, "--cell-size", "0.1", "--out", out)
+    assert code == 0 and out.exists(), err

@@ -8,6 +8,7 @@ bag_state() answers them once and the answer travels as a frozen BagState.
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import socket
@@ -25,6 +26,7 @@ __all__ = [
     "MAGIC",
     "METADATA_NAME",
     "BagState",
+    "bag_name",
     "bag_state",
     "clear_lock",
     "fsync_path",
@@ -51,16 +53,38 @@ FOOTER_LEN = 1 + 8 + 20  # opcode, length, footer body
 # -- files ----------------------------------------------------------------------------------------
 
 
+def _check_exists(path: Path) -> None:
+    """BagNotFoundError for a missing path, BagError for a symlink loop (which Path.exists
+    reports as missing and Path.resolve raises RuntimeError for)."""
+    try:
+        os.stat(path)
+    except FileNotFoundError as error:
+        raise BagNotFoundError(path, "no such file or directory") from error
+    except OSError as error:
+        if error.errno == errno.ELOOP:
+            raise BagError(path, "symlink loop") from error
+        raise BagError(path, f"cannot read ({error.strerror or error})") from error
+
+
 def resolve_bag_dir(path: Path | str) -> Path:
     """The bag directory for a path that is the directory itself or one of its .mcap files."""
     path = Path(path)
-    if not path.exists():
-        raise BagNotFoundError(path, "no such file or directory")
+    _check_exists(path)
     if path.is_file():
         if path.suffix == ".mcap":
             return path.parent
         raise NotABagError(path, "is a file; expected a rosbag2 bag directory (or its .mcap)")
     return path
+
+
+def bag_name(path: Path | str) -> str:
+    """The bag directory's own name for a path to it or to its .mcap (resolved: `.` names
+    the directory); BagError for a missing path or a symlink loop."""
+    bag = resolve_bag_dir(path)
+    try:
+        return bag.resolve(strict=True).name
+    except (OSError, RuntimeError) as error:  # a loop further up the path
+        raise BagError(path, f"cannot resolve ({error})") from error
 
 
 def load_metadata(bag: Path) -> dict | None:

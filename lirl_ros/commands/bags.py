@@ -168,6 +168,7 @@ def _offline_options(args: argparse.Namespace) -> Any:
 
 def _replay_offline(args: argparse.Namespace) -> int:
     from lirl_ros.bags import BagError
+    from lirl_ros.bags.layout import bag_name as name_of
     from lirl_ros.runs.replay_offline import (
         EvdRow,
         OfflineReplayError,
@@ -176,9 +177,10 @@ def _replay_offline(args: argparse.Namespace) -> int:
     )
 
     options = _offline_options(args)
-    bag_name = Path(args.bag).resolve().name
-    if bag_name.endswith(".mcap"):
-        bag_name = Path(args.bag).resolve().parent.name
+    try:
+        bag_name = name_of(args.bag)
+    except BagError as error:
+        raise CommandError(str(error)) from error
     out = args.out or Path("out") / f"replay-{bag_name}"
     check_output_dir(out)  # before the replay, not after it
     progress = args.progress is not False

@@ -190,7 +190,7 @@ def cmd_world_map(args: argparse.Namespace) -> int:
         world = mapio.load_map_world(
             args.map, layers, args.cell_size, determinism=args.determinism, discount=args.discount,
             occupied_threshold=args.occupied_threshold, unknown_is_free=args.unknown_is_free,
-            distance_bins=args.distance_bins,
+            distance_bins=args.distance_bins, cell_size_flag="--cell-size",
         )
     except ValueError as error:  # FileFormatError included
         raise CommandError(str(error)) from error

@@ -3,7 +3,11 @@ layer images, the cost-map export round trip, WORLD.npz with geometry, and bad f
 
 from __future__ import annotations
 
+import os
+import signal
+import struct
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +16,7 @@ import pytest
 from lirl_ros.core.io import files as lio
 from lirl_ros.core.io.files import FileFormatError
 from lirl_ros.core.worlds import mapio
+from lirl_ros.core.worlds.limits import MAX_GRID_CELLS
 from lirl_ros.core.worlds.mapgen import generate_map
 from lirl_ros.core.worlds.mapworld import MapWorld
 from lirl_ros.core.worlds.world import GridGeometry, World
@@ -242,3 +247,108 @@ def test_a_lying_npy_header_is_refused_before_loading(tmp_path: Path):
             target.writestr(name, content)
     with pytest.raises(FileFormatError, match="features declares shape"):
         lio.load_world(tmp_path / "lie.npz")
+
+
+# ------------------------------------------------------------------ hostile map files
+
+
+@pytest.fixture
+def alarm():
+    """Fail a test that blocks (a FIFO opened for reading) instead of hanging the suite."""
+
+    def expired(signum, frame):
+        raise TimeoutError("blocked: the file was opened or read although it is not regular")
+
+    previous = signal.signal(signal.SIGALRM, expired)
+    signal.alarm(10)
+    yield
+    signal.alarm(0)
+    signal.signal(signal.SIGALRM, previous)
+
+
+def png_header(width: int, height: int) -> bytes:
+    """A PNG of only a signature, an IHDR claiming width x height (8-bit grey) and IEND."""
+
+    def chunk(kind: bytes, body: bytes) -> bytes:
+        return (struct.pack(">I", len(body)) + kind + body
+                + struct.pack(">I", zlib.crc32(kind + body)))
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IEND", b"")
+
+
+def refused(path: Path, message: str, **options) -> str:
+    with pytest.raises(FileFormatError) as caught:
+        mapio.load_map_world(path, **options)
+    text = str(caught.value)
+    assert message in text, text
+    return text
+
+
+def test_a_yaml_with_anchors_and_aliases_is_refused(tmp_path: Path):
+    mapio.write_pgm(tmp_path / "map.pgm", np.full((2, 2), 254, dtype=np.uint8))
+    path = write_yaml(tmp_path)
+    bomb = "".join(f"l{i + 1}: &l{i + 1} [{', '.join([f'*l{i}'] * 9)}]\n" for i in range(3))
+    path.write_text(path.read_text() + "l0: &l0 [lol]\n" + bomb)
+    text = refused(path, "anchors and aliases")
+    assert text.startswith(str(path))
+
+
+def test_a_yaml_larger_than_a_map_yaml_is_refused_unread(tmp_path: Path):
+    mapio.write_pgm(tmp_path / "map.pgm", np.full((2, 2), 254, dtype=np.uint8))
+    path = write_yaml(tmp_path)
+    path.write_text(path.read_text() + "# padding\n" * 7000)  # 70 kB of comments
+    refused(path, f"larger than {mapio.MAX_MAP_YAML_BYTES} bytes")
+
+
+@pytest.mark.parametrize("value", ["[" * 5000 + "]" * 5000, "9" * 5000])
+def test_a_deeply_nested_or_huge_yaml_value_names_the_file(tmp_path: Path, value: str):
+    mapio.write_pgm(tmp_path / "map.pgm", np.full((2, 2), 254, dtype=np.uint8))
+    path = write_yaml(tmp_path, resolution=value)
+    refused(path, "not valid YAML")
+
+
+@pytest.mark.parametrize("kind", ["fifo", "directory", "device", "proc"])
+@pytest.mark.parametrize("role", ["yaml", "image"])
+def test_only_regular_files_are_read(tmp_path: Path, alarm, kind: str, role: str):
+    mapio.write_pgm(tmp_path / "map.pgm", np.full((2, 2), 254, dtype=np.uint8))
+    special = {"fifo": tmp_path / "fifo", "directory": tmp_path / "dir",
+               "device": Path("/dev/zero"), "proc": Path("/proc/self/mem")}[kind]
+    if kind == "fifo":
+        os.mkfifo(special)
+    elif kind == "directory":
+        special.mkdir()
+    path = special if role == "yaml" else write_yaml(tmp_path, image=special)
+    text = refused(path, "not a regular file" if kind != "proc" else str(special))
+    assert str(special) in text
+
+
+def test_a_pgm_header_claiming_a_huge_image_is_refused_before_decoding(tmp_path: Path):
+    (tmp_path / "map.pgm").write_bytes(b"P5\n20000 20000\n255\n" + bytes(64))
+    refused(write_yaml(tmp_path), f"more than {MAX_GRID_CELLS} pixels")
+    (tmp_path / "map.pgm").write_bytes(b"P2\n20000 20000\n255\n" + b"0 " * 64)
+    refused(write_yaml(tmp_path), f"more than {MAX_GRID_CELLS} pixels")
+
+
+@pytest.mark.parametrize("side", [20_000, 2_000])
+def test_a_png_header_claiming_a_huge_image_is_refused_before_decoding(tmp_path: Path,
+                                                                       side: int):
+    (tmp_path / "map.png").write_bytes(png_header(side, side))
+    refused(write_yaml(tmp_path, image="map.png"), f"more than {MAX_GRID_CELLS} pixels")
+
+
+def test_an_image_file_larger_than_any_map_image_is_refused_unread(tmp_path: Path):
+    with (tmp_path / "map.pgm").open("wb") as handle:
+        handle.write(b"P5\n2 2\n255\n" + bytes(4))
+        handle.truncate(mapio.MAX_MAP_IMAGE_BYTES + 1)  # sparse: nothing is written
+    refused(write_yaml(tmp_path), f"larger than {mapio.MAX_MAP_IMAGE_BYTES} bytes")
+
+
+def test_learning_cells_beyond_the_learners_limit_are_refused_with_a_cell_size(tmp_path: Path):
+    mapio.write_pgm(tmp_path / "map.pgm", np.full((20, 30), 254, dtype=np.uint8))
+    path = write_yaml(tmp_path)  # 0.05 m cells
+    text = refused(path, "30x20 learning cells are more than 200", max_cells=200)
+    assert "a larger cell_size (a multiple of the map's 0.05 m, e.g. 0.1)" in text
+    text = refused(path, "--cell-size (a multiple", max_cells=200, cell_size_flag="--cell-size")
+    world = mapio.load_map_world(path, cell_size=0.1, max_cells=200)
+    assert world.n_states == 150

@@ -157,3 +157,23 @@ def test_the_pooled_cost_map_reads_back_as_nav2s_map_io_reads_scale_mode(tmp_pat
                                                    np.arange(20)[None, :] // 5]
     keep = free_cells & ~blocked_learning
     assert np.array_equal(grid[keep], expected[keep])  # each map cell its learning cell's cost
+
+
+def test_one_rule_bounds_the_learning_cells_of_files_and_messages():
+    from lirl_ros.core.io import messages
+    from lirl_ros.core.worlds.mapinput import MapAssembler, MapSpec
+    from lirl_ros.core.worlds.pooling import learning_pooling
+
+    assert learning_pooling(FINE, 0.1, 50).cells.n_cells == 50
+    with pytest.raises(ValueError) as caught:
+        learning_pooling(FINE, None, 50)
+    rule = str(caught.value)
+    assert rule == ("20x10 learning cells are more than 50; a larger cell_size (a multiple of "
+                    "the map's 0.05 m, e.g. 0.1) learns on fewer cells")
+    with pytest.raises(ValueError, match="more than 10; a larger --cell-size .* e.g. 0.25"):
+        learning_pooling(FINE, 0.1, 10, "--cell-size")
+    grid = messages.ReceivedGrid(FINE, np.zeros(FINE.n_cells, dtype=np.int8), "map")
+    assembler = MapAssembler(MapSpec(), max_cells=50)
+    with pytest.raises(ValueError) as caught:
+        assembler._world(grid, {})
+    assert str(caught.value) == rule  # the live learner's wording is the same rule's

@@ -20,7 +20,7 @@ from lirl_ros.core.config import INT32_MAX, Settings, setting
 from lirl_ros.core.io import messages
 from lirl_ros.core.worlds.limits import MAX_GRID_CELLS
 from lirl_ros.core.worlds.mapworld import MapWorld, layer_from_occupancy, pooled_map_world
-from lirl_ros.core.worlds.pooling import Pooling
+from lirl_ros.core.worlds.pooling import learning_pooling
 from lirl_ros.core.worlds.world import GridGeometry
 
 __all__ = ["Assembly", "MapAssembler", "MapSpec", "layer_name", "layer_to_grid", "quantised"]
@@ -176,12 +176,7 @@ class MapAssembler:
     def _world(self, base: messages.ReceivedGrid,
                layers: dict[str, messages.ReceivedGrid]) -> MapWorld:
         """The spec's world, its learning cells within max_cells (checked before building)."""
-        cells = Pooling.for_cell_size(base.geometry, self.spec.cell_size or None).cells
-        if cells.n_cells > self.max_cells:
-            hint = ("" if self.spec.cell_size else "; a larger cell_size (a multiple of the "
-                    f"map's {base.geometry.resolution:g} m) learns on fewer cells")
-            raise ValueError(f"{cells.width}x{cells.height} learning cells are more than "
-                             f"{self.max_cells}{hint}")
+        learning_pooling(base.geometry, self.spec.cell_size or None, self.max_cells)
         return self.spec.world(base, layers)
 
 

@@ -8,11 +8,20 @@ rint(100 (p - free) / (occupied - free)) as Nav2 does (ROS 1 used 99); a transpa
 (PNG) is -1. Raw: round(shade * 255) where it lies in 0..100, else -1. Image row 0 is the top
 of the map (largest y), OccupancyGrid data starts at y = 0, so rows are flipped. Layer images:
 feature value = shade (v / 255 for 8 bits), transparent -> NaN, same rows.
+
+A map file may come from anyone, so reading is bounded before it costs anything
+(docs/architecture.md, "Input limits"): only regular files of bounded size are read, the YAML
+without anchors or aliases, an image's size is checked from its header against the receivers'
+limit before it is decoded, and the learning cells against the learner's before a world is built.
 """
 
 from __future__ import annotations
 
+import io
 import math
+import os
+import stat
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,12 +30,15 @@ from typing import Any, Literal
 import numpy as np
 
 from lirl_ros.core.io.files import FileFormatError
+from lirl_ros.core.worlds.limits import MAX_GRID_CELLS, MAX_LEARNER_MAP_CELLS
 from lirl_ros.core.worlds.mapworld import MapWorld, pooled_map_world
-from lirl_ros.core.worlds.pooling import map_cells_of
+from lirl_ros.core.worlds.pooling import learning_pooling, map_cells_of
 from lirl_ros.core.worlds.world import GridGeometry, World
 
 __all__ = [
     "COST_LETHAL",
+    "MAX_MAP_IMAGE_BYTES",
+    "MAX_MAP_YAML_BYTES",
     "MapFile",
     "cost_from_reward",
     "export_costmap",
@@ -52,6 +64,11 @@ FREE_PIXEL, OCCUPIED_PIXEL, UNKNOWN_PIXEL = 254, 0, 205
 TRINARY_THRESHOLDS = (0.65, 0.1)
 #: Saver classification of occupancy values into trinary pixels (as map_saver's 65 / 25).
 SAVE_OCCUPIED, SAVE_FREE = 65, 25
+#: Largest map YAML read, in bytes: map_saver writes a few hundred.
+MAX_MAP_YAML_BYTES = 64 * 1024
+#: Largest image file read, in bytes: an ASCII PGM of MAX_GRID_CELLS 16-bit pixels (6 characters
+#: each) fits; a larger file cannot hold a map that is decoded.
+MAX_MAP_IMAGE_BYTES = 16 * 1024 * 1024
 
 
 @dataclass(frozen=True)
@@ -69,16 +86,69 @@ class MapFile:
     comment: str = ""
 
 
+# ------------------------------------------------------------------ reading files
+
+_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO"),
+          (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+          (stat.S_ISSOCK, "a socket"))
+
+
+def _not_regular(path: Path, mode: int, what: str) -> FileFormatError:
+    kind = next((name for test, name in _KINDS if test(mode)), "not a plain file")
+    return FileFormatError(f"{path}: not a regular file ({kind}); a map's {what} must be one")
+
+
+def _read_regular(path: Path, limit: int, what: str, missing: str = "no such file") -> bytes:
+    """The bytes of a regular file of at most `limit` bytes, else FileFormatError naming it.
+
+    A FIFO blocks its reader, a device (/dev/zero) never ends and a directory is no file, so
+    the file is stat'ed before it is opened, opened non-blocking (one swapped for a FIFO in
+    between cannot block) and stat'ed again on the descriptor. A pseudo-file (/proc, /sys)
+    that reads other than its stat size is refused as well."""
+    try:
+        info = os.stat(path)
+    except FileNotFoundError as error:
+        raise FileFormatError(f"{path}: {missing}") from error
+    except OSError as error:
+        raise FileFormatError(f"{path}: cannot read ({error.strerror or error})") from error
+    if not stat.S_ISREG(info.st_mode):
+        raise _not_regular(path, info.st_mode, what)
+    if info.st_size > limit:
+        raise FileFormatError(f"{path}: larger than {limit} bytes ({info.st_size}); not a "
+                              f"map's {what}")
+    try:
+        with open(os.open(path, os.O_RDONLY | os.O_NONBLOCK), "rb") as handle:
+            mode = os.fstat(handle.fileno()).st_mode
+            if not stat.S_ISREG(mode):
+                raise _not_regular(path, mode, what)
+            data = handle.read(limit + 1)
+    except OSError as error:
+        raise FileFormatError(f"{path}: cannot read ({error.strerror or error})") from error
+    if len(data) != info.st_size:
+        raise FileFormatError(f"{path}: read {len(data)} bytes where its size says "
+                              f"{info.st_size}: a pseudo-file (/proc, /sys) or changed while "
+                              "read")
+    return data
+
+
+def _check_pixels(path: Path, width: int, height: int) -> None:
+    """Refuse an image, from its header, larger than any grid a receiver decodes."""
+    if width * height > MAX_GRID_CELLS:
+        raise FileFormatError(f"{path}: {width}x{height} pixels, more than {MAX_GRID_CELLS} "
+                              "pixels (the largest grid a receiver decodes)")
+
+
 # ------------------------------------------------------------------ images
 
 
 def read_pgm(path: str | Path) -> tuple[np.ndarray, int]:
     """(pixels (rows top first, H x W), maxval) of a binary (P5) or ASCII (P2) PGM."""
     path = Path(path)
-    try:
-        data = path.read_bytes()
-    except OSError as error:
-        raise FileFormatError(f"{path}: cannot read ({error.strerror or error})") from error
+    return _decode_pgm(path, _read_regular(path, MAX_MAP_IMAGE_BYTES, "image", "no such image file"))
+
+
+def _decode_pgm(path: Path, data: bytes) -> tuple[np.ndarray, int]:
+    """read_pgm on the file's bytes: the size from the header is checked before decoding."""
     magic = data[:2]
     if magic not in (b"P5", b"P2"):
         raise FileFormatError(f"{path}: not a PGM image (magic {magic!r}, expected P5 or P2)")
@@ -99,11 +169,12 @@ def read_pgm(path: str | Path) -> tuple[np.ndarray, int]:
     width, height, maxval = fields
     if width < 1 or height < 1 or not 1 <= maxval <= 65535:
         raise FileFormatError(f"{path}: PGM header has size {width}x{height}, maxval {maxval}")
+    _check_pixels(path, width, height)
     count = width * height
     if magic == b"P2":
-        try:
-            values = np.array(data[position:].split(), dtype=np.int64)
-        except ValueError as error:
+        try:  # at most `count` numbers are converted, whatever follows them
+            values = np.array(data[position:].split(maxsplit=count)[:count], dtype=np.int64)
+        except (ValueError, OverflowError) as error:
             raise FileFormatError(f"{path}: ASCII PGM holds a non-number") from error
         if values.size < count:
             raise FileFormatError(
@@ -139,23 +210,33 @@ def read_image(path: str | Path) -> tuple[np.ndarray, np.ndarray | None]:
     """(shade in [0, 1] per pixel, rows top first; opaque mask or None) of a PGM, or of a PNG
     or other image through Pillow (channels averaged, as map_server does)."""
     path = Path(path)
-    if not path.exists():
-        raise FileFormatError(f"{path}: no such image file")
-    if path.suffix.lower() in (".pgm", ".pnm") or path.read_bytes()[:2] in (b"P5", b"P2"):
-        pixels, maxval = read_pgm(path)
+    data = _read_regular(path, MAX_MAP_IMAGE_BYTES, "image", "no such image file")
+    if path.suffix.lower() in (".pgm", ".pnm") or data[:2] in (b"P5", b"P2"):
+        pixels, maxval = _decode_pgm(path, data)
         return pixels / float(maxval), None
     try:
         from PIL import Image  # Pillow: matplotlib's own image reader, already installed
     except ImportError as error:  # pragma: no cover
         raise FileFormatError(f"{path}: only PGM can be read without Pillow") from error
+    broken = (OSError, ValueError, SyntaxError, EOFError)  # what Pillow raises on bad files
     try:
-        with Image.open(path) as image:
+        with warnings.catch_warnings():  # refused below by the smaller limit
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            image = Image.open(io.BytesIO(data))  # reads the header only
+    except Image.DecompressionBombError as error:
+        raise FileFormatError(f"{path}: more than {MAX_GRID_CELLS} pixels (the largest grid "
+                              f"a receiver decodes; {error})") from error
+    except broken as error:
+        raise FileFormatError(f"{path}: cannot read as an image ({error})") from error
+    with image:
+        _check_pixels(path, *image.size)
+        try:
             image.load()
             bands = image.getbands()
             mode = "RGBA" if "A" in bands or "transparency" in image.info else "RGB"
             array = np.asarray(image.convert(mode), dtype=np.float64) / 255.0
-    except (OSError, ValueError) as error:
-        raise FileFormatError(f"{path}: cannot read as an image ({error})") from error
+        except broken as error:
+            raise FileFormatError(f"{path}: cannot read as an image ({error})") from error
     shade = array[:, :, :3].mean(axis=2)
     opaque = array[:, :, 3] >= 1.0 if mode == "RGBA" else None
     return shade, opaque
@@ -175,17 +256,27 @@ def _image(values: np.ndarray, geometry: GridGeometry) -> np.ndarray:
 
 
 def _load_yaml(path: Path) -> tuple[dict[str, Any], str]:
+    """The YAML's mapping and its comment; anchors and aliases are refused before loading
+    (a few hundred bytes of them expand to gigabytes), nesting too deep is invalid."""
     import yaml  # PyYAML: ROS 2's own YAML reader, in every ROS install
 
     try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as error:
-        raise FileFormatError(f"{path}: cannot read ({error.strerror or error})") from error
+        text = _read_regular(path, MAX_MAP_YAML_BYTES, "YAML").decode("utf-8")
     except UnicodeDecodeError as error:
         raise FileFormatError(f"{path}: not a text (YAML) file") from error
     try:
+        if any(isinstance(event, yaml.AliasEvent) or getattr(event, "anchor", None) is not None
+               for event in yaml.parse(text, Loader=yaml.SafeLoader)):
+            raise FileFormatError(f"{path}: anchors and aliases (&, *) are not allowed in a "
+                                  "map YAML")
         document = yaml.safe_load(text)
     except yaml.YAMLError as error:
+        raise FileFormatError(f"{path}: not valid YAML ({error})") from error
+    except RecursionError as error:
+        raise FileFormatError(f"{path}: not valid YAML (nested too deeply)") from error
+    except FileFormatError:
+        raise
+    except ValueError as error:  # a constructor's own, e.g. an integer of 5000 digits
         raise FileFormatError(f"{path}: not valid YAML ({error})") from error
     if not isinstance(document, dict):
         raise FileFormatError(f"{path}: a map YAML must be a mapping of keys")
@@ -203,8 +294,6 @@ def _number(path: Path, document: dict[str, Any], key: str) -> float:
 def read_map(path: str | Path) -> MapFile:
     """A map_server YAML and its image as OccupancyGrid data (see the module docstring)."""
     path = Path(path)
-    if not path.exists():
-        raise FileFormatError(f"{path}: no such file")
     document, comment = _load_yaml(path)
     missing = [key for key in REQUIRED_KEYS if key not in document]
     if missing:
@@ -270,11 +359,21 @@ def read_layer(path: str | Path, geometry: GridGeometry) -> np.ndarray:
 
 def load_map_world(
     path: str | Path, layers: Mapping[str, str | Path] | None = None,
-    cell_size: float | None = None, **options: Any
+    cell_size: float | None = None, *, max_cells: int | None = None,
+    cell_size_flag: str = "cell_size", **options: Any
 ) -> MapWorld:
     """A MapWorld from a map_server YAML and layer images, on learning cells of `cell_size`
-    metres (None: the map's own; core.worlds.pooling); options go to MapWorld."""
+    metres (None: the map's own; core.worlds.pooling); options go to MapWorld.
+
+    The learning cells must be at most `max_cells` (None: the learner's
+    MAX_LEARNER_MAP_CELLS), checked before a layer is read or a world built; the refusal
+    names `cell_size_flag` as the way out."""
     map_file = read_map(path)
+    limit = MAX_LEARNER_MAP_CELLS if max_cells is None else max_cells
+    try:
+        learning_pooling(map_file.geometry, cell_size, limit, cell_size_flag)
+    except ValueError as error:
+        raise FileFormatError(f"{map_file.path}: {error}") from error
     values = {name: read_layer(image, map_file.geometry) for name, image in (layers or {}).items()}
     try:
         return pooled_map_world(map_file.geometry, map_file.occupancy, values, cell_size,

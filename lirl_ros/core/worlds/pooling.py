@@ -29,7 +29,7 @@ from scipy import ndimage
 
 from lirl_ros.core.worlds.world import GridGeometry
 
-__all__ = ["MAX_FACTOR", "MapCells", "Pooling", "map_cells_of"]
+__all__ = ["MAX_FACTOR", "MapCells", "Pooling", "learning_pooling", "map_cells_of"]
 
 #: Padding past the map's edge in a block (below every occupancy value, unknown's -1 included).
 _OUTSIDE = -2.0
@@ -123,6 +123,25 @@ class Pooling:
         cols = np.arange(self.map.width) // k
         index = (rows[:, None] * self.cells.width + cols[None, :]).ravel()
         return values[index]
+
+
+def learning_pooling(geometry: GridGeometry, cell_size: float | None, max_cells: int,
+                     option: str = "cell_size") -> Pooling:
+    """The pooling for `cell_size` when its learning cells are at most `max_cells`, checked
+    before any world is built (a world's cost grows with its cells); else ValueError with the
+    smallest larger cell size that fits, `option` naming the knob (a parameter, a flag). The
+    one rule for map messages (core.worlds.mapinput) and map files (core.worlds.mapio)."""
+    pooling = Pooling.for_cell_size(geometry, cell_size)
+    cells = pooling.cells
+    if cells.n_cells <= max_cells:
+        return pooling
+    fits = [k for k in range(pooling.factor + 1, MAX_FACTOR + 1)
+            if -(-geometry.width // k) * -(-geometry.height // k) <= max_cells]
+    hint = ("" if not fits else f"; a larger {option} (a multiple of the map's "
+            f"{geometry.resolution:g} m, e.g. {fits[0] * geometry.resolution:g}) learns on "
+            "fewer cells")
+    raise ValueError(f"{cells.width}x{cells.height} learning cells are more than "
+                     f"{max_cells}{hint}")
 
 
 @dataclass(frozen=True, eq=False)
