@@ -292,3 +292,37 @@ def test_lirl_learns_a_generated_map():
     learned = evd(world.mdp, world.true_reward, result.reward, start=start)
     zero = evd(world.mdp, world.true_reward, np.zeros(world.n_states), start=start)
     assert learned < 0.2 * zero, (learned, zero)
+
+
+def test_a_fill_in_over_max_steps_is_refused_before_any_cell_is_built(monkeypatch):
+    import time
+    import tracemalloc
+
+    from lirl_ros.core.worlds import mapworld
+
+    geometry = GridGeometry(400, 400)
+    blocked = np.zeros(geometry.n_cells, dtype=bool)
+    corners = np.array([[0.5, 0.5], [399.5, 399.5]])
+    xy = np.tile(corners, (6_300, 1))  # 12,599 jumps of 798 moves: about 10^7 fill-in cells
+    within = mapworld.convert_path(geometry, blocked, xy[:3], max_steps=20_000)
+    unbounded = mapworld.convert_path(geometry, blocked, xy[:3])  # the same below the limit
+    assert within.too_long == 0 and within.cuts == unbounded.cuts
+    assert np.array_equal(within.cells, unbounded.cells)
+    for (s, a), (s0, a0) in zip(within.demonstrations, unbounded.demonstrations, strict=True):
+        assert np.array_equal(s, s0) and np.array_equal(a, a0)
+
+    def never(*args, **kwargs):
+        raise AssertionError("the fill-in was built before the limit was checked")
+
+    monkeypatch.setattr(mapworld, "_supercover", never)
+    tracemalloc.start()
+    started = time.perf_counter()
+    try:
+        refused = mapworld.convert_path(geometry, blocked, xy, max_steps=20_000)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert time.perf_counter() - started < 2.0
+    assert peak < 20_000_000, peak  # the supercover alone would take gigabytes
+    assert refused.demonstrations == [] and refused.cuts == {}
+    assert refused.too_long == 12_599 * 798

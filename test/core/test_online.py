@@ -367,6 +367,68 @@ def test_a_refused_drive_counts_once_however_many_pieces_it_was_cut_into() -> No
     assert learner.state().n_demonstrations >= 2 and learner.state().rejected_total == 1
 
 
+def _path_message(xy) -> SimpleNamespace:
+    """A nav_msgs/Path as path_from_msg reads it (attributes only)."""
+    def pose(x: float, y: float) -> SimpleNamespace:
+        return SimpleNamespace(header=SimpleNamespace(frame_id="", stamp=SimpleNamespace(
+            sec=0, nanosec=0)), pose=SimpleNamespace(position=SimpleNamespace(x=x, y=y)))
+
+    return SimpleNamespace(header=SimpleNamespace(frame_id="map"),
+                           poses=[pose(float(x), float(y)) for x, y in xy])
+
+
+def test_one_path_of_many_pieces_weighs_as_one_message() -> None:
+    from lirl_ros.core.worlds.mapgen import generate_map
+
+    world = generate_map(20, 20, seed=4, kind="rooms", resolution=0.5)
+    demo = sample_demonstrations(world.mdp, world.true_reward, 1, 12, 1.0, rng=5)[0]
+    walk = world.states_to_poses(demo.states, 1)[:, :2]
+    piece_steps = world.path_to_demonstrations(walk).n_pairs
+    pieces = 200  # walks separated by NaN poses
+    xy = np.concatenate([np.vstack([walk, [(np.nan, np.nan)]])] * pieces)
+    limit = piece_steps * pieces - 1  # each piece is short, together they pass the limit
+    learner = OnlineLearner(learner_config(algorithm="maxent", max_demonstration_length=limit))
+    learner.set_world(world)
+    arrival = learner.receive("path", _path_message(xy), proficiency=1.0)
+    assert arrival.rejection is not None and arrival.rejection.reason.startswith("too long")
+    state = learner.state()
+    assert state.rejected == {"too long": 1}, dict(state.rejected)
+    assert state.n_demonstrations == 0
+    # within the steps, more pieces than one message may be cut into: refused once too
+    many = OnlineLearner(learner_config(algorithm="maxent"))
+    many.set_world(world)
+    arrival = many.receive("path", _path_message(xy), proficiency=1.0)
+    assert arrival.rejection is not None, "a path of 200 pieces was learned"
+    assert arrival.rejection.reason.startswith("too many pieces")
+    assert many.state().rejected == {"too many pieces": 1} and many.state().n_demonstrations == 0
+    # a few pieces within both limits are learned as before
+    few = np.concatenate([np.vstack([walk, [(np.nan, np.nan)]])] * gate.MAX_PATH_PIECES)
+    assert many.receive("path", _path_message(few), proficiency=1.0).rejection is None
+    assert many.state().n_demonstrations == gate.MAX_PATH_PIECES
+
+
+def test_a_path_whose_fill_in_passes_the_limit_is_refused_before_it_is_built(monkeypatch) -> None:
+    from lirl_ros.core.worlds import mapworld
+    from lirl_ros.core.worlds.mapgen import generate_map
+
+    world = generate_map(20, 20, seed=4, kind="rooms", resolution=0.5)
+    free = np.flatnonzero(~world.blocked)
+    a, b = free[0], free[-1]
+    corners = np.array([[a % 20 + 0.5, a // 20 + 0.5], [b % 20 + 0.5, b // 20 + 0.5]]) * 0.5
+
+    def never(*args, **kwargs):
+        raise AssertionError("the fill-in was built before the limit was checked")
+
+    monkeypatch.setattr(mapworld, "_supercover", never)
+    learner = OnlineLearner(learner_config(algorithm="maxent", max_demonstration_length=500))
+    learner.set_world(world)
+    arrival = learner.receive("path", _path_message(np.tile(corners, (100, 1))), proficiency=1.0)
+    assert arrival.rejection is not None and arrival.rejection.reason.startswith("too long"), \
+        arrival.rejection
+    assert "fill-in" in arrival.rejection.reason
+    assert learner.state().rejected == {"too long": 1}
+
+
 def test_save_writes_only_inside_its_root(tmp_path) -> None:
     from lirl_ros.core.online.storage import save_learner
 

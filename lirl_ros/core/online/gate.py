@@ -33,8 +33,8 @@ from lirl_ros.core.online.state import Arrival, Rejection
 from lirl_ros.core.worlds.mapinput import MapAssembler, MapSpec
 from lirl_ros.core.worlds.world import World
 
-__all__ = ["INPUT_KINDS", "MAX_PENDING", "MAX_PENDING_VALUES", "MAX_UNUSABLE_KEPT", "InputGate",
-           "Read"]
+__all__ = ["FILL_IN_FACTOR", "INPUT_KINDS", "MAX_PATH_PIECES", "MAX_PENDING",
+           "MAX_PENDING_VALUES", "MAX_UNUSABLE_KEPT", "InputGate", "Read"]
 
 #: What OnlineLearner.receive() takes: the message types of the learner's topics (a "layer",
 #: "path" or "pose" names its topic in `source`, a "pose" its type in `msgtype`).
@@ -48,6 +48,14 @@ MAX_PENDING_VALUES = 10_000_000
 #: Why the latest unusable world inputs were refused, kept for the status and offline replay's
 #: summary (each is also counted): a flood of bad worlds cannot fill memory.
 MAX_UNUSABLE_KEPT = 100
+#: The most demonstrations one path (a drive) may be cut into: one message cannot weigh as
+#: thousands of demonstrations (its steps, all pieces together, are max_demonstration_length's).
+MAX_PATH_PIECES = 100
+#: A path whose steps, fill-in included, pass this many times max_demonstration_length is
+#: refused from its positions, before any cell is filled in: twice, so a jump through a wall
+#: (cut, not learned) does not refuse a path whose learned steps fit, and the fill-in built
+#: stays a few megabytes at most.
+FILL_IN_FACTOR = 2
 #: What the map assembler says of a layer it keeps for a map of its geometry: not a refusal.
 _KEPT = "kept until a map of its geometry"
 
@@ -99,7 +107,8 @@ class InputGate:
         try:
             if kind == "world":
                 world = messages.world_from_msg(msg, self.limits.max_world_size)
-                frame_id = str(getattr(getattr(msg, "header", None), "frame_id", "")) or "map"
+                frame_id = messages.text_field(
+                    getattr(getattr(msg, "header", None), "frame_id", ""), "frame_id") or "map"
                 return Read("world", world, frame_id)
             if kind == "true_reward":
                 return Read("true_reward", messages.reward_from_msg(msg))
@@ -233,6 +242,12 @@ class InputGate:
             return self.reject("empty path: no poses")
         return None
 
+    def cut(self, world: Any, xy: np.ndarray, min_steps: int) -> Any:
+        """A drive's positions cut into pieces on a map world, its fill-in bounded first
+        (FILL_IN_FACTOR): the cells between far poses are never built for a refused path."""
+        most = FILL_IN_FACTOR * self.limits.max_demonstration_length
+        return world.path_to_demonstrations(xy, min_steps=min_steps, max_steps=most)
+
     def pieces(self, conversion: Any, min_steps: int, same_world: bool,
                accept: Callable[[np.ndarray, np.ndarray], Rejection | None]) -> Arrival:
         """The demonstrations a drive was cut into (its cuts counted), each through `accept`
@@ -241,6 +256,9 @@ class InputGate:
         if not same_world:
             return Arrival(self.reject("world mismatch: a new world came while the drive was "
                                        "cut"))
+        refused = self._weight_refusal(conversion)
+        if refused is not None:
+            return Arrival(refused)
         self.path_cuts.update(conversion.cuts)
         if not conversion.demonstrations:
             reasons = ", ".join(f"{n} {r}" for r, n in sorted(conversion.cuts.items()))
@@ -254,6 +272,23 @@ class InputGate:
         if not refused:
             return Arrival()
         return Arrival(self.reject(refused[-1].reason))
+
+    def _weight_refusal(self, conversion: Any) -> Rejection | None:
+        """A path is one message whatever it is cut into: its pieces' steps together within
+        max_demonstration_length, and at most MAX_PATH_PIECES pieces."""
+        most = self.limits.max_demonstration_length
+        if conversion.too_long:
+            return self.reject(f"too long: path of {conversion.too_long} steps with its fill-in, "
+                               f"more than {FILL_IN_FACTOR} x max_demonstration_length ({most})")
+        pieces = conversion.demonstrations
+        steps = sum(len(states) for states, _ in pieces)
+        if steps > most:
+            return self.reject(f"too long: path of {steps} steps in {len(pieces)} pieces, "
+                               f"max_demonstration_length is {most} (for its pieces together)")
+        if len(pieces) > MAX_PATH_PIECES:
+            return self.reject(f"too many pieces: path cut into {len(pieces)} pieces, at most "
+                               f"{MAX_PATH_PIECES}")
+        return None
 
     # ------------------------------------------------------------------ demonstrations
     def quantise(self, proficiency: float) -> float:

@@ -122,7 +122,7 @@ class OnlineLearner:
         if refused is not None:
             return Arrival(refused)
         min_steps = self.config.map.min_path_steps
-        conversion = world.path_to_demonstrations(path.xy, min_steps=min_steps)
+        conversion = self._gate.cut(world, path.xy, min_steps)
         with self._lock:  # the drive counts once, however many of its pieces are refused
             return self._gate.pieces(conversion, min_steps, self._world is world, lambda s, a:
                                      self._accept(s, a, proficiency, None, None, demonstrator_id))

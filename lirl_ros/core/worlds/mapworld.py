@@ -108,11 +108,14 @@ class PathConversion:
     ``demonstrations`` holds (states, actions) per usable segment (the segment's last cell is
     not a state: its move was never seen); ``cuts`` counts each reason a path was cut
     (CUT_REASONS); ``cells`` is each pose's state, -1 where the pose was unusable.
+    ``too_long`` is the path's steps, fill-in included, where they passed ``max_steps``: then
+    nothing was filled in or cut (no demonstrations, no cuts); 0 for a converted path.
     """
 
     demonstrations: list[tuple[np.ndarray, np.ndarray]]
     cuts: dict[str, int]
     cells: np.ndarray
+    too_long: int = 0
 
     @property
     def n_pairs(self) -> int:
@@ -210,7 +213,8 @@ class MapWorld:
         return ~self.blocked
 
     def path_to_demonstrations(
-        self, xy: np.ndarray, *, min_steps: int = 2, max_jump: int | None = None
+        self, xy: np.ndarray, *, min_steps: int = 2, max_jump: int | None = None,
+        max_steps: int | None = None,
     ) -> PathConversion:
         """Map-frame positions ((N, 2), or (N, 3) poses whose yaw is ignored) as demonstrations.
 
@@ -219,10 +223,11 @@ class MapWorld:
         supercover, ties to the x move first), each a unit move. A non-finite pose, one off the
         map, one in a blocked cell, a fill-in through a blocked cell or (max_jump) a jump of
         more than max_jump unit moves cuts the path; segments with fewer than min_steps
-        (state, action) pairs are dropped as "too short".
+        (state, action) pairs are dropped as "too short". A path of more than max_steps unit
+        moves, fill-in included, counted from its positions, is not converted (``too_long``).
         """
         return convert_path(self.geometry, self.blocked, xy, min_steps=min_steps,
-                            max_jump=max_jump)
+                            max_jump=max_jump, max_steps=max_steps)
 
     def states_to_poses(
         self, states: np.ndarray, rng: np.random.Generator | int | None = None,
@@ -384,7 +389,7 @@ def map_world_id(world: MapWorld) -> str:
 
 def convert_path(
     geometry: GridGeometry, blocked: np.ndarray, xy: np.ndarray, *,
-    min_steps: int = 2, max_jump: int | None = None,
+    min_steps: int = 2, max_jump: int | None = None, max_steps: int | None = None,
 ) -> PathConversion:
     """MapWorld.path_to_demonstrations for any geometry and blocked mask (vectorised)."""
     if min_steps < 1:
@@ -423,6 +428,10 @@ def convert_path(
             cuts[CUT_REASONS[4]] = int(too_long.sum())
         breaks |= too_long
         fill &= ~too_long
+    # The fill-in's size is known from the positions: bound it before any cell is built.
+    steps = int(moves[link & ~breaks].sum())
+    if max_steps is not None and steps > max_steps:
+        return PathConversion([], {}, cells, too_long=steps)
     fill_cells, fill_pose, fill_order = _supercover(
         local, index, np.flatnonzero(fill), geometry.width
     )
