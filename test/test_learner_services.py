@@ -12,6 +12,7 @@ from lirl_interfaces.msg import Demonstration as DemonstrationMsg  # noqa: E402
 from lirl_interfaces.msg import ObjectWorld as ObjectWorldMsg  # noqa: E402
 from lirl_interfaces.srv import SaveReward  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.qos import QoSProfile  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from test_nodes_helpers import Spinner, wait_for  # noqa: E402
 
@@ -144,3 +145,25 @@ def test_a_saved_fit_warm_starts_lirl_fit(tmp_path, capsys):
     (tmp_path / "junk.npz").write_bytes(b"not a model")
     assert lirl([*args, "--init", str(tmp_path / "junk.npz"), "--out", str(tmp_path / "j.npy")]) == 2
     assert "not a model file" in capsys.readouterr().err
+
+
+def test_a_burst_of_refit_calls_is_answered_every_one(rclpy_context, capsys):
+    """50 concurrent ~/refit calls: each gets an answer (the waiting ones share a refit)."""
+    world = ObjectWorld.generate(8, 2, 1)
+    learner = Learner(context=rclpy_context, parameter_overrides=[
+        Parameter("options", value="scheme=single"), Parameter("refit_every_n", value=0),
+        Parameter("refit_period", value=0.0)])
+    probe = rclpy.create_node("burst", context=rclpy_context)
+    # the client's own response queue must hold the burst's answers too
+    refit = probe.create_client(Trigger, "/learner/refit", qos_profile=QoSProfile(depth=100))
+    with Spinner(rclpy_context, learner, probe, threads=4):
+        publish_problem(probe, world, 12)
+        assert wait_for(lambda: learner.core.state().n_demonstrations == 12, 15.0)
+        assert refit.wait_for_service(timeout_sec=10.0)
+        futures = [refit.call_async(Trigger.Request()) for _ in range(50)]
+        assert wait_for(lambda: all(f.done() for f in futures), 60.0), (
+            f"{sum(not f.done() for f in futures)} of 50 refit calls never answered")
+        answers = [f.result() for f in futures]
+        assert all(a.success for a in answers), {a.message for a in answers}
+        assert learner.refits < 50  # coalesced: far fewer refits than calls
+    capsys.readouterr()

@@ -42,6 +42,9 @@ from lirl_ros.nodes.params import INT32_MAX, declare, declare_demonstrator, valu
 from lirl_ros.nodes.runner import preset, run_node
 from lirl_ros.nodes.topics import DEMONSTRATIONS_TOPIC, PATH_TOPIC, REQUESTS_TOPIC, WORLD_TOPIC
 
+#: Minimum seconds between two log lines about refused input (a flood logs a line now and then).
+LOG_THROTTLE = 5.0
+
 __all__ = ["Demonstrator", "main", "main_expert", "main_inverted"]
 
 #: Demonstrations sampled per soft-Bellman solve.
@@ -146,7 +149,8 @@ class Demonstrator(Paced):
         try:
             world = world_from_msg(msg, int(self._param("max_world_size")))
         except (ValueError, TypeError, MemoryError) as error:
-            self.get_logger().error(f"ignoring unusable world {msg.world_id[:64]!r}: {error}")
+            self.get_logger().error(f"ignoring unusable world {msg.world_id[:64]!r}: {error}",
+                                    throttle_duration_sec=LOG_THROTTLE)
             return
         self.world, self.world_id = world, world.world_id
         self.frame_id = msg.header.frame_id or "map"
@@ -159,7 +163,8 @@ class Demonstrator(Paced):
         problem = self.requests.receive(msg, self.world_id, None if self.world is None
                                         else self.world.n_states)
         if problem:
-            self.get_logger().warning(f"ignoring demonstration request: {problem}")
+            self.get_logger().warning(f"ignoring demonstration request: {problem}",
+                                      throttle_duration_sec=LOG_THROTTLE)
 
     def _policy(self, proficiency: float) -> np.ndarray:
         """The soft policy for this world and proficiency, solved once and kept."""

@@ -255,7 +255,8 @@ class Driver(Paced):
         try:
             received = reward_from_msg(msg)
         except (ValueError, TypeError) as error:
-            self.get_logger().error(f"ignoring unusable true reward: {error}")
+            self.get_logger().error(f"ignoring unusable true reward: {error}",
+                                    throttle_duration_sec=LOG_THROTTLE)
             return
         if not np.all(np.isfinite(received.reward)):
             self.get_logger().error("ignoring a true reward with non-finite values")
@@ -303,7 +304,8 @@ class Driver(Paced):
         problem = self.requests.receive(msg, self.world_id,
                                         None if world is None else world.n_states)
         if problem:
-            self.get_logger().warning(f"ignoring demonstration request: {problem}")
+            self.get_logger().warning(f"ignoring demonstration request: {problem}",
+                                      throttle_duration_sec=LOG_THROTTLE)
 
     # ---------------------------------------------------------------------- sampling
     def _restart(self) -> None:

@@ -50,9 +50,11 @@ from lirl_interfaces.msg import ObjectWorld as ObjectWorldMsg
 from lirl_interfaces.srv import SaveReward
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
 from std_srvs.srv import Trigger
 from tf2_msgs.msg import TFMessage
 
@@ -86,8 +88,9 @@ __all__ = ["Learner", "main"]
 WORKER_POLL = 0.1
 #: Minimum seconds between two log lines about rejected input.
 LOG_THROTTLE = 5.0
-#: How long ~/refit waits for its fit before answering.
-REFIT_SERVICE_TIMEOUT = 600.0
+#: Most ~/refit calls waiting at once (also the depth of its request queue, so a burst up to
+#: it is held, not dropped by DDS); one more is answered at once with a refusal.
+MAX_REFIT_WAITING = 100
 #: Seconds between looks at the graph for pose topics not subscribed yet.
 TOPIC_POLL = 0.5
 #: The message class of each pose topic type.
@@ -126,6 +129,7 @@ class Learner(Node):
         self._requested = 0
         self._completed = 0
         self._fitting = False
+        self._refit_waiting: list[tuple[int, Future]] = []  # ~/refit calls: (ticket, answer)
         self._last_fit_end = time.monotonic()
         self._publish_lock = threading.Lock()
         self._destroyed = False
@@ -140,9 +144,12 @@ class Learner(Node):
         else:
             self._subscribe_world_inputs()
         self.create_service(Trigger, "~/reset", self._on_reset)
-        # Its own group: waiting for the fit must not hold up the inputs (multithreaded spin).
+        # A coroutine awaiting the worker holds no executor thread: calls wait side by side,
+        # up to MAX_REFIT_WAITING, and every one waiting when a refit ends shares its result.
         self.create_service(Trigger, "~/refit", self._on_refit,
-                            callback_group=MutuallyExclusiveCallbackGroup())
+                            qos_profile=QoSProfile(depth=MAX_REFIT_WAITING,
+                                                   reliability=ReliabilityPolicy.RELIABLE),
+                            callback_group=ReentrantCallbackGroup())
         self.create_service(SaveReward, "~/save", self._on_save)
         self._status_timer = self.create_timer(self.settings.status_period, self.publish_status)
         self.add_on_set_parameters_callback(self._check_parameters)
@@ -272,9 +279,11 @@ class Learner(Node):
     def _arrived(self, arrival: Arrival, kind: str, what: str) -> None:
         """What the node does with an arrival: the logs, a new world, the worker's wake-up."""
         if arrival.problem and kind == "true_reward":
-            self.get_logger().warning(f"ignoring true reward: {arrival.problem}")
+            self.get_logger().warning(f"ignoring true reward: {arrival.problem[:300]}",
+                                      throttle_duration_sec=LOG_THROTTLE)
         elif arrival.problem:
-            self.get_logger().error(f"ignoring unusable world input: {arrival.problem}")
+            self.get_logger().error(f"ignoring unusable world input: {arrival.problem[:300]}",
+                                    throttle_duration_sec=LOG_THROTTLE)
         if arrival.new and arrival.world is not None:
             self._new_world(arrival.world)
         if arrival.rejection is not None:
@@ -306,8 +315,9 @@ class Learner(Node):
         self.publish_status()
         return response
 
-    def _on_refit(self, request: Trigger.Request, response: Trigger.Response) -> Any:
-        """Refit on everything received; answered when the fit is done (or refused)."""
+    async def _on_refit(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        """Refit on everything received; answered when the fit is done (or refused). Calls
+        that arrive together join one ticket, so a burst costs one or two refits."""
         state, least = self.core.state(), self.config.refit.min_demonstrations
         if state.world is None:
             response.success, response.message = False, "no world yet"
@@ -317,9 +327,19 @@ class Learner(Node):
             response.message = (f"{state.n_demonstrations} demonstrations, fewer than "
                                 f"min_demonstrations ({least})")
             return response
-        ticket = self.request_refit()
-        if not self.wait_for_refit(ticket, REFIT_SERVICE_TIMEOUT):
-            response.success, response.message = False, "the refit is still running"
+        answer: Future = Future(executor=self.executor)
+        answer.add_done_callback(lambda _: None)  # its completion wakes the executor
+        with self._done:
+            if len(self._refit_waiting) >= MAX_REFIT_WAITING:
+                response.success = False
+                response.message = (f"{MAX_REFIT_WAITING} refit calls are waiting already: "
+                                    "try again when they are answered")
+                return response
+            self._requested += 1
+            self._refit_waiting.append((self._requested, answer))
+        self._wake.set()
+        if not await answer:
+            response.success, response.message = False, "the learner is shutting down"
             return response
         report = self.last_report
         response.success = report is not None and report.ok
@@ -379,6 +399,16 @@ class Learner(Node):
                 with self._done:
                     self._completed = max(self._completed, ticket)
                     self._done.notify_all()
+                    self._answer_refit_calls(lambda t: t <= self._completed, True)
+
+    def _answer_refit_calls(self, served: Any, result: bool) -> None:
+        """Complete the waiting ~/refit calls whose ticket `served` accepts (under _done)."""
+        waiting, self._refit_waiting = self._refit_waiting, []
+        for ticket, answer in waiting:
+            if served(ticket):
+                answer.set_result(result)
+            else:
+                self._refit_waiting.append((ticket, answer))
 
     def _refit_once(self) -> None:
         world_id = self.core.state().world_id
@@ -531,6 +561,7 @@ class Learner(Node):
         self.core.cancel()  # a running fit stops at its next backup
         with self._done:
             self._done.notify_all()
+            self._answer_refit_calls(lambda _: True, False)
         if self._worker.is_alive() and self._worker is not threading.current_thread():
             self._worker.join(self.settings.shutdown_timeout)
         return not self._worker.is_alive()

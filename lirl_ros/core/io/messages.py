@@ -24,6 +24,7 @@ from lirl_ros.core.worlds.objectworld import FEATURE_KINDS, NO_SEED, ObjectWorld
 from lirl_ros.core.worlds.world import GridGeometry
 
 __all__ = [
+    "MAX_ID_LENGTH",
     "MAX_PATH_POSES",
     "ReceivedDemonstration",
     "ReceivedGrid",
@@ -38,11 +39,24 @@ __all__ = [
     "path_from_msg",
     "request_from_msg",
     "reward_from_msg",
+    "text_field",
     "world_from_msg",
 ]
 
 #: Most poses one path may have (a day-long drive at 10 Hz is under 10^6).
 MAX_PATH_POSES = 1_000_000
+#: Most characters of any id, kind or frame a message carries (demonstrator, world and request
+#: ids, frame ids, feature kinds): a longer one refuses the message, never truncated, since two
+#: senders cut to one id would merge; so nothing a sender controls is kept or logged unbounded.
+MAX_ID_LENGTH = 256
+
+
+def text_field(value: Any, name: str) -> str:
+    """A message's string field, checked against MAX_ID_LENGTH before anything copies it;
+    ValueError ("demonstrator_id longer than 256 characters") for a longer one."""
+    if len(value) > MAX_ID_LENGTH:
+        raise ValueError(f"{name} longer than {MAX_ID_LENGTH} characters")
+    return str(value)
 
 
 class ReceivedDemonstration(NamedTuple):
@@ -101,15 +115,17 @@ def world_from_msg(msg: Any, max_size: int = MAX_OBJECTWORLD_SIDE) -> ObjectWorl
                          f"limit of 2..{MAX_OBJECTWORLD_COLORS}")
     if len(msg.objects) > int(msg.width) * int(msg.height):
         raise ValueError(f"{len(msg.objects)} objects do not fit {msg.width}x{msg.height} cells")
-    if msg.feature_kind not in FEATURE_KINDS:
-        raise ValueError(f"feature_kind must be one of {FEATURE_KINDS}, got {msg.feature_kind!r}")
+    world_id = text_field(msg.world_id, "world_id")
+    feature_kind = text_field(msg.feature_kind, "feature_kind")
+    if feature_kind not in FEATURE_KINDS:
+        raise ValueError(f"feature_kind must be one of {FEATURE_KINDS}, got {feature_kind!r}")
     if not 0.0 <= msg.discount < 1.0:
         raise ValueError(f"discount must lie in [0, 1), got {msg.discount}")
     rows = [(o.x, o.y, o.inner_color, o.outer_color) for o in msg.objects]
     objects = np.array(rows, dtype=np.int64).reshape(len(rows), 4)
     seed = None if msg.seed == NO_SEED else int(msg.seed)
     return ObjectWorld(int(msg.width), int(msg.n_colors), objects, float(msg.determinism),
-                       float(msg.discount), seed, str(msg.feature_kind), str(msg.world_id))
+                       float(msg.discount), seed, feature_kind, world_id)
 
 
 def reward_from_msg(msg: Any) -> ReceivedReward:
@@ -117,15 +133,16 @@ def reward_from_msg(msg: Any) -> ReceivedReward:
     data = np.array(msg.data, dtype=np.float64)
     if data.shape != (msg.width * msg.height,):
         raise ValueError(f"reward grid has {data.size} values for {msg.width}x{msg.height}")
-    return ReceivedReward(data, str(msg.world_id), str(msg.source))
+    return ReceivedReward(data, text_field(msg.world_id, "world_id"),
+                          text_field(msg.source, "source"))
 
 
 def demonstration_from_msg(msg: Any) -> ReceivedDemonstration:
     """A Demonstration message's fields as arrays and plain values, not yet validated."""
     return ReceivedDemonstration(
         int_array(msg.states), int_array(msg.actions), float(msg.proficiency),
-        str(msg.world_id), str(msg.demonstrator_id), int(msg.sequence),
-        str(getattr(msg, "request_id", "")),
+        text_field(msg.world_id, "world_id"), text_field(msg.demonstrator_id, "demonstrator_id"),
+        int(msg.sequence), text_field(getattr(msg, "request_id", ""), "request_id"),
     )
 
 
@@ -135,7 +152,8 @@ def request_from_msg(msg: Any) -> ReceivedRequest:
     scores = np.asarray(msg.scores, dtype=np.float64)
     if scores.size and scores.shape != cells.shape:
         raise ValueError(f"{cells.size} start cells but {scores.size} scores")
-    return ReceivedRequest(str(msg.world_id), str(msg.request_id), cells, scores,
+    return ReceivedRequest(text_field(msg.world_id, "world_id"),
+                           text_field(msg.request_id, "request_id"), cells, scores,
                            float(msg.proficiency))
 
 
@@ -190,19 +208,20 @@ def grid_from_msg(msg: Any, max_cells: int = MAX_GRID_CELLS) -> ReceivedGrid:
         )
     if values.size and (values.min() < -1 or values.max() > 100):
         raise ValueError("occupancy values must lie in -1..100")
-    return ReceivedGrid(geometry, values.astype(np.int8, copy=False), str(msg.header.frame_id))
+    return ReceivedGrid(geometry, values.astype(np.int8, copy=False),
+                        text_field(msg.header.frame_id, "frame_id"))
 
 
 def path_from_msg(msg: Any) -> ReceivedPath:
     """A nav_msgs/Path's positions and stamps; ValueError if a pose names another frame."""
-    frame_id = str(msg.header.frame_id)
+    frame_id = text_field(msg.header.frame_id, "frame_id")
     poses = msg.poses
     if len(poses) > MAX_PATH_POSES:
         raise ValueError(f"path of {len(poses)} poses is longer than {MAX_PATH_POSES}")
     xy = np.empty((len(poses), 2))
     stamps = np.empty(len(poses), dtype=np.int64)
     for i, pose in enumerate(poses):
-        frame = str(pose.header.frame_id)
+        frame = text_field(pose.header.frame_id, "frame_id")
         if frame and frame != frame_id:
             raise ValueError(f"pose {i} is in frame {frame!r}, the path in {frame_id!r}")
         xy[i] = float(pose.pose.position.x), float(pose.pose.position.y)
@@ -213,5 +232,5 @@ def path_from_msg(msg: Any) -> ReceivedPath:
 
 def path_demonstration_from_msg(msg: Any) -> tuple[ReceivedPath, float, str, int]:
     """A PathDemonstration: (path, proficiency, demonstrator_id, sequence), unvalidated."""
-    return (path_from_msg(msg.path), float(msg.proficiency), str(msg.demonstrator_id),
-            int(msg.sequence))
+    who = text_field(msg.demonstrator_id, "demonstrator_id")
+    return path_from_msg(msg.path), float(msg.proficiency), who, int(msg.sequence)

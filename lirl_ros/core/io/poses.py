@@ -11,6 +11,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from lirl_ros.core.io.messages import MAX_ID_LENGTH
 from lirl_ros.core.robotlog.transforms import Transform
 
 __all__ = [
@@ -33,8 +34,9 @@ POSE = "geometry_msgs/msg/PoseStamped"
 #: The pose stream types a learner takes; only a localiser's covariance says it is lost
 #: (odometry's covariance grows without bound by design, so it is not read).
 POSE_TYPES = (ODOMETRY, POSE_WITH_COVARIANCE, POSE)
-#: Longest frame id kept; a longer one is refused rather than stored or logged.
-MAX_FRAME_ID = 256
+#: Longest frame id kept; a longer one is refused rather than stored or logged (the one
+#: limit of every id a message carries).
+MAX_FRAME_ID = MAX_ID_LENGTH
 #: Most transforms one TFMessage may carry.
 MAX_TRANSFORMS = 10_000
 
