@@ -179,7 +179,10 @@ def test_shutdown_hands_the_drive_under_way_over(rclpy_context):
             msg.pose.position.y = (row + 0.5) * world.geometry.resolution
             msg.pose.orientation.w = 1.0
             publisher.publish(msg)
-        for _ in range(30):
+        # best effort on loopback: wait until (nearly) all of them were read, however loaded
+        assert spin_until(executor, lambda: node.core.state().robot_log.get("poses read", 0)
+                          >= 30, 20.0), node.core.state().robot_log
+        for _ in range(10):
             executor.spin_once(timeout_sec=0.05)
         state = node.core.state()
         assert state.n_demonstrations == 0 and cut_drives(node) == 0, state.robot_log

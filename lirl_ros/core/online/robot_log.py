@@ -100,6 +100,7 @@ class RobotLogIntake:
             self.counts[f"more than {MAX_STREAMS} pose topics"] += 1
             return []
         stream, p = self._streams.setdefault(source, (self._new_stream(), proficiency))
+        self.counts["poses read"] += 1  # decoded and handed to its stream
         return self._paths(source, p, stream.pose(pose))
 
     def _transforms(self, msg: Any, static: bool) -> list[DrivePath]:
