@@ -330,3 +330,31 @@ def test_a_symlink_loop_is_a_bag_error_naming_it(tmp_path: Path, capsys, where: 
         out, err = capsys.readouterr()
         assert code == 2 and "Traceback" not in out + err, err
         assert err == f"lirl: error: {loop}: symlink loop\n", err
+
+
+@pytest.mark.parametrize("side", [METADATA_NAME, LOCK_NAME])
+def test_a_fifo_beside_the_mcap_never_blocks(tmp_path: Path, side: str) -> None:
+    """A FIFO (or any non-regular file) named metadata.yaml or the lock is not opened: the bag
+    reads as one whose side file is unreadable, at once (in a subprocess with a deadline, so a
+    regression fails instead of hanging the suite)."""
+    bag = tmp_path / "bag"
+    shutil.copytree(Path(__file__).resolve().parents[1] / "bags" / "sample_session", bag)
+    (bag / side).unlink(missing_ok=True)
+    os.mkfifo(bag / side)
+    code = (
+        "import sys\n"
+        "from lirl_ros.bags import bag_state\n"
+        "from lirl_ros.cli import main\n"
+        f"state = bag_state({str(bag)!r})\n"
+        "print(state.metadata_state, state.recorder)\n"
+        f"sys.exit(main(['replay', {str(bag)!r}, '--offline', '--no-plot', '--out', "
+        f"{str(tmp_path / 'out')!r}]))\n"
+    )
+    try:
+        done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                              timeout=60)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"reading the bag blocked on its {side} FIFO")
+    assert done.returncode == 0 and "Traceback" not in done.stderr, done.stderr
+    expected = "unreadable" if side == METADATA_NAME else "ok"
+    assert done.stdout.splitlines()[0] == f"{expected} None", done.stdout

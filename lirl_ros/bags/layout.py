@@ -12,6 +12,7 @@ import errno
 import json
 import os
 import socket
+import stat
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -44,6 +45,8 @@ __all__ = [
 #: "repair" a bag that a live recorder is still appending to.
 LOCK_NAME = ".recording.lock"
 METADATA_NAME = "metadata.yaml"
+#: The largest metadata.yaml or lock file read (a bag's metadata is a few kB per topic).
+MAX_SIDE_FILE = 16 * 1024 * 1024
 
 MAGIC = b"\x89MCAP0\r\n"  # opens and closes every MCAP file
 OP_FOOTER = 0x02
@@ -87,10 +90,21 @@ def bag_name(path: Path | str) -> str:
         raise BagError(path, f"cannot resolve ({error})") from error
 
 
+def _small_text(path: Path) -> str:
+    """A small side file's text (metadata.yaml, the lock); OSError unless it is a regular file
+    of at most MAX_SIDE_FILE bytes, checked before opening, so a FIFO never blocks the read."""
+    info = path.stat()
+    if not stat.S_ISREG(info.st_mode):
+        raise OSError(f"{path.name} is not a regular file")
+    if info.st_size > MAX_SIDE_FILE:
+        raise OSError(f"{path.name} is larger than {MAX_SIDE_FILE} bytes")
+    return path.read_text(encoding="utf-8")
+
+
 def load_metadata(bag: Path) -> dict | None:
     """The rosbag2_bagfile_information mapping of metadata.yaml, or None if absent/unreadable."""
     try:
-        doc = YAML(typ="safe").load((bag / METADATA_NAME).read_text(encoding="utf-8"))
+        doc = YAML(typ="safe").load(_small_text(bag / METADATA_NAME))
     except Exception:  # missing, unreadable or not YAML: all mean "rebuild it"
         return None
     info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
@@ -184,11 +198,11 @@ def _process_start(pid: int) -> str | None:
     """Boot id and start time (clock ticks since boot) of a process: a PID reused by another
     process after the recorder died has another start, so a stale lock is told apart."""
     try:
-        stat = Path(f"/proc/{pid}/stat").read_text(encoding="ascii")
+        proc_stat = Path(f"/proc/{pid}/stat").read_text(encoding="ascii")
         boot = Path("/proc/sys/kernel/random/boot_id").read_text(encoding="ascii").strip()
     except OSError:
         return None
-    fields = stat[stat.rindex(")") + 2 :].split()
+    fields = proc_stat[proc_stat.rindex(")") + 2 :].split()
     return f"{boot}:{fields[19]}" if len(fields) > 19 else None  # field 22 of stat
 
 
@@ -216,7 +230,7 @@ def _lock_holder(bag: Path) -> tuple[int | None, bool]:
     not be the recorder: unconfirmed.
     """
     try:
-        lock = json.loads((bag / LOCK_NAME).read_text(encoding="utf-8"))
+        lock = json.loads(_small_text(bag / LOCK_NAME))
         pid, host = int(lock["pid"]), str(lock["host"])
         start = lock.get("start")
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
