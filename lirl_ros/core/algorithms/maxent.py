@@ -20,7 +20,13 @@ from lirl_ros.core.algorithms.results import (
     irl_algorithm,
     warm_linear_weights,
 )
-from lirl_ros.core.config import Settings, setting
+from lirl_ros.core.config import Settings, group, setting
+from lirl_ros.core.engine.goals import (
+    DemonstratorOptions,
+    GoalLikelihood,
+    demonstrator_info,
+    goal_likelihood_for,
+)
 from lirl_ros.core.engine.likelihood import pseudo_start, soft_log_likelihood
 from lirl_ros.core.engine.mdp import MDP, WarmSoftSolver
 
@@ -39,17 +45,26 @@ def objective(
     l2: float = 0.0,
     solver: WarmSoftSolver | None = None,
     start: np.ndarray | None = None,
+    goals: GoalLikelihood | None = None,
 ) -> tuple[float, np.ndarray]:
     """Negative log-likelihood (plus l2 |w|^2 / 2) of the counts and its gradient in (w, b).
 
     start: pseudo_start(mdp, state_action), computed once by the caller (it needs only counts).
+    goals: the goal-conditioned likelihood of the same demonstrations, used instead.
     """
     reward = design @ params
-    lik = soft_log_likelihood(mdp, reward, state_action, solver=solver, start=start)
+    if goals is not None:
+        try:
+            value, reward_gradient = goals(0, reward)
+        except FloatingPointError:  # a step too far for the path sums: refused, not taken
+            return 1e30, np.zeros_like(params)
+    else:
+        lik = soft_log_likelihood(mdp, reward, state_action, solver=solver, start=start)
+        value, reward_gradient = lik.value, lik.gradient
     penalty = 0.5 * l2 * float(params[:-1] @ params[:-1])
-    grad = -(design.T @ lik.gradient)
+    grad = -(design.T @ reward_gradient)
     grad[:-1] += l2 * params[:-1]
-    return -lik.value + penalty, grad
+    return -value + penalty, grad
 
 
 @dataclass(frozen=True)
@@ -65,6 +80,7 @@ class MaxEntOptions(Settings):
     tol: float = setting(
         1e-8, "tolerance of the warm-started soft-Bellman and occupancy solves", low=0.0,
         high=1.0, open_low=True)
+    demonstrator: DemonstratorOptions = group(DemonstratorOptions)
 
 
 @irl_algorithm("maxent", settings=MaxEntOptions)
@@ -75,6 +91,7 @@ def fit(problem: IRLProblem, options: MaxEntOptions) -> FitResult:
     design = _design(problem.features)
     mdp = problem.mdp
     start = pseudo_start(mdp, state_action)
+    goals = goal_likelihood_for(mdp, positive, options.demonstrator, merge=True)
     x0 = np.zeros(design.shape[1])
     warm = warm_linear_weights(problem.init, problem.n_features)
     if warm is not None:
@@ -82,7 +99,8 @@ def fit(problem: IRLProblem, options: MaxEntOptions) -> FitResult:
     result = minimize(
         objective,
         x0,
-        args=(mdp, design, state_action, options.l2, WarmSoftSolver(mdp, options.tol), start),
+        args=(mdp, design, state_action, options.l2, WarmSoftSolver(mdp, options.tol), start,
+              goals),
         jac=True,
         method="L-BFGS-B",
         options={"maxiter": options.max_iterations},
@@ -92,5 +110,5 @@ def fit(problem: IRLProblem, options: MaxEntOptions) -> FitResult:
         iterations=int(result.nit),
         objective=float(-result.fun),
         converged=bool(result.success),
-        info={"demonstrations_used": positive.total},
+        info={"demonstrations_used": positive.total, **demonstrator_info(goals)},
     )

@@ -26,23 +26,32 @@ __all__ = [
     "pack_demonstrations",
     "unpack_demonstrations",
     "DemonstratorId",
+    "END_GOAL",
+    "NO_GOAL_CODE",
 ]
 
 #: Proficiencies closer than this are one group (one soft-Bellman solve per group).
 PROFICIENCY_RESOLUTION = 1e-6
 #: Who gave a demonstration: an int (DEMOS.npz) or a str (the messages' demonstrator_id).
 DemonstratorId = int | str
+#: A demonstration's goal when it heads for where it ends: the successor of its last move (a
+#: drive stops where it was going). None: no goal, the paper's wandering demonstrator.
+END_GOAL = -1
+#: DEMOS.npz's goal for a demonstration without one.
+NO_GOAL_CODE = -2
 
 
 @dataclass(frozen=True)
 class Demonstration:
     """A trajectory of states and the actions taken in them, with its demonstrator's proficiency
-    (NaN: unlabelled, made by ``Demonstration.unlabelled``) and optional demonstrator id."""
+    (NaN: unlabelled, made by ``Demonstration.unlabelled``), optional demonstrator id and goal
+    (a state, END_GOAL for where it ends, None for none: core.engine.goals)."""
 
     states: np.ndarray
     actions: np.ndarray
     proficiency: float = 1.0
     demonstrator: DemonstratorId | None = None
+    goal: int | None = None
 
     def __post_init__(self) -> None:
         states = np.asarray(self.states, dtype=np.int64).ravel()
@@ -60,13 +69,18 @@ class Demonstration:
         object.__setattr__(self, "proficiency", float(self.proficiency))
         if isinstance(self.demonstrator, np.integer):
             object.__setattr__(self, "demonstrator", int(self.demonstrator))
+        if self.goal is not None:
+            if int(self.goal) != self.goal or self.goal < END_GOAL:
+                raise ValueError(f"goal must be a state index or END_GOAL, got {self.goal}")
+            object.__setattr__(self, "goal", int(self.goal))
 
     @classmethod
     def unlabelled(
-        cls, states: np.ndarray, actions: np.ndarray, demonstrator: DemonstratorId | None = None
+        cls, states: np.ndarray, actions: np.ndarray, demonstrator: DemonstratorId | None = None,
+        goal: int | None = None,
     ) -> Demonstration:
         """A demonstration of unknown proficiency (NaN): only LIRL's estimate_proficiency uses it."""
-        demo = cls(states, actions, 0.0, demonstrator)
+        demo = cls(states, actions, 0.0, demonstrator, goal)
         object.__setattr__(demo, "proficiency", math.nan)
         return demo
 
@@ -86,6 +100,8 @@ def validate_demonstration(demo: Demonstration, n_states: int, n_actions: int) -
         return f"state index out of range [0, {n_states})"
     if demo.actions.min() < 0 or demo.actions.max() >= n_actions:
         return f"action index out of range [0, {n_actions})"
+    if demo.goal is not None and demo.goal >= n_states:
+        return f"goal index out of range [0, {n_states})"
     return None
 
 
@@ -145,7 +161,8 @@ class DemonstrationCounts:
     sum_t gamma^t [s_t = s] (for feature expectations) and start-state counts. Adding a
     demonstration costs O(length); memory is O(levels x S x A) whatever the number of demos.
     Unlabelled demonstrations (NaN) are one group. Once a demonstration carries a demonstrator
-    id, per-demonstrator groups are kept beside the label groups (``by_demonstrator``).
+    id, per-demonstrator groups are kept beside the label groups (``by_demonstrator``). Goal-
+    directed demonstrations also count per (start, last state, last action, goal): ``routes``.
     """
 
     def __init__(self, n_states: int, n_actions: int, discount: float) -> None:
@@ -159,6 +176,7 @@ class DemonstrationCounts:
         self._n_demos: list[int] = []
         self._keys: list[DemonstratorId | None] = []  # a group's demonstrator, None by label
         self._label_sums: list[tuple[float, int]] = []  # labelled sum and count per group
+        self._routes: list[dict[tuple[int, int, int, int], int]] = []  # goal-directed, per group
         self._by_demonstrator: DemonstrationCounts | None = None
 
     @classmethod
@@ -178,6 +196,7 @@ class DemonstrationCounts:
         self._n_demos.append(0)
         self._keys.append(key)
         self._label_sums.append((0.0, 0))
+        self._routes.append({})
         return len(self._levels) - 1
 
     def _level_index(self, proficiency: float) -> int:
@@ -195,6 +214,9 @@ class DemonstrationCounts:
         np.add.at(self._discounted[i], demo.states, self.discount ** np.arange(len(demo)))
         self._starts[i][demo.states[0]] += 1.0
         self._n_demos[i] += 1
+        if demo.goal is not None:
+            key = (int(demo.states[0]), int(demo.states[-1]), int(demo.actions[-1]), demo.goal)
+            self._routes[i][key] = self._routes[i].get(key, 0) + 1
 
     def _fold_by_demonstrator(self, demo: Demonstration) -> None:
         """Into its demonstrator's group (its label's group when it has no id)."""
@@ -231,6 +253,7 @@ class DemonstrationCounts:
         other._n_demos = list(self._n_demos)
         other._keys = list(self._keys)
         other._label_sums = list(self._label_sums)
+        other._routes = [dict(r) for r in self._routes]
         return other
 
     def by_demonstrator(self) -> DemonstrationCounts:
@@ -274,6 +297,7 @@ class DemonstrationCounts:
                 other._n_demos.append(self._n_demos[i])
                 other._keys.append(self._keys[i])
                 other._label_sums.append(self._label_sums[i])
+                other._routes.append(dict(self._routes[i]))
         return other
 
     def at(self, proficiency: float) -> DemonstrationCounts:
@@ -307,6 +331,19 @@ class DemonstrationCounts:
     def total(self) -> int:
         return int(sum(self._n_demos))
 
+    @property
+    def routes(self) -> list[np.ndarray]:
+        """Per group, its goal-directed demonstrations as (n, 5) int rows: start, last state,
+        last action, goal (END_GOAL: where it ends), how many."""
+        return [np.array([(*key, n) for key, n in sorted(r.items())], dtype=np.int64
+                         ).reshape(-1, 5) for r in self._routes]
+
+    @property
+    def goal_directed(self) -> bool:
+        """Whether there are demonstrations and every one carries a goal."""
+        return self.total > 0 and all(
+            sum(r.values()) == n for r, n in zip(self._routes, self._n_demos))
+
     def feature_expectations(self, features: np.ndarray) -> np.ndarray:
         """(levels, F) mean discounted feature counts per demonstration of each group."""
         per_demo = self.discounted_visits / np.maximum(self.n_demonstrations, 1)[:, None]
@@ -315,7 +352,8 @@ class DemonstrationCounts:
 
 def pack_demonstrations(demos: list[Demonstration]) -> dict[str, np.ndarray]:
     """The DEMOS.npz layout: concatenated states/actions, lengths and proficiency per demo
-    (NaN: unlabelled), and a demonstrator int per demo when any has one (then all must)."""
+    (NaN: unlabelled), a demonstrator int per demo when any has one (then all must), and a
+    goal per demo when any has one (NO_GOAL_CODE for none)."""
     arrays = {
         "states": np.concatenate([d.states for d in demos]) if demos else np.zeros(0, np.int64),
         "actions": np.concatenate([d.actions for d in demos]) if demos else np.zeros(0, np.int64),
@@ -326,6 +364,9 @@ def pack_demonstrations(demos: list[Demonstration]) -> dict[str, np.ndarray]:
         if not all(isinstance(d.demonstrator, int) for d in demos):
             raise ValueError("DEMOS.npz demonstrator ids are ints, one for every demonstration")
         arrays["demonstrator"] = np.array([d.demonstrator for d in demos], dtype=np.int64)
+    if any(d.goal is not None for d in demos):
+        arrays["goal"] = np.array([NO_GOAL_CODE if d.goal is None else d.goal for d in demos],
+                                  dtype=np.int64)
     return arrays
 
 
@@ -335,15 +376,18 @@ def unpack_demonstrations(
     lengths: np.ndarray,
     proficiency: np.ndarray,
     demonstrator: np.ndarray | None = None,
+    goal: np.ndarray | None = None,
 ) -> list[Demonstration]:
     """Inverse of pack_demonstrations (inputs assumed validated; NaN proficiency: unlabelled)."""
     bounds = np.concatenate([[0], np.cumsum(lengths)])
     ids = [None] * len(proficiency) if demonstrator is None else [int(d) for d in demonstrator]
+    goals = [None if goal is None or g == NO_GOAL_CODE else int(g)
+             for g in (goal if goal is not None else [None] * len(proficiency))]
     demos = []
     for i, p in enumerate(proficiency):
         s, a = states[bounds[i] : bounds[i + 1]], actions[bounds[i] : bounds[i + 1]]
         if math.isnan(p):
-            demos.append(Demonstration.unlabelled(s, a, ids[i]))
+            demos.append(Demonstration.unlabelled(s, a, ids[i], goals[i]))
         else:
-            demos.append(Demonstration(s, a, p, ids[i]))
+            demos.append(Demonstration(s, a, p, ids[i], goals[i]))
     return demos

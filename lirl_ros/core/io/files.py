@@ -24,7 +24,13 @@ from typing import Any
 
 import numpy as np
 
-from lirl_ros.core.engine.demos import Demonstration, pack_demonstrations, unpack_demonstrations
+from lirl_ros.core.engine.demos import (
+    END_GOAL,
+    NO_GOAL_CODE,
+    Demonstration,
+    pack_demonstrations,
+    unpack_demonstrations,
+)
 from lirl_ros.core.engine.mdp import MDP
 from lirl_ros.core.worlds.objectworld import ObjectWorld
 from lirl_ros.core.worlds.pooling import MAX_FACTOR, MapCells, Pooling
@@ -43,8 +49,9 @@ __all__ = [
 
 WORLD_ARRAYS = ("transition_successors", "transition_probabilities", "discount", "features")
 DEMO_ARRAYS = ("states", "actions", "lengths", "proficiency")
-#: Optional DEMOS arrays: who gave each demonstration (to estimate each one's proficiency).
-DEMO_OPTIONAL = ("demonstrator",)
+#: Optional DEMOS arrays: who gave each demonstration (to estimate each one's proficiency) and
+#: where it was going (core.engine.goals; NO_GOAL_CODE for none, END_GOAL for where it ends).
+DEMO_OPTIONAL = ("demonstrator", "goal")
 #: The longest string (feature name, world id) a file may hold, in bytes (1024 characters).
 MAX_STRING_BYTES = 4096
 
@@ -479,6 +486,7 @@ def load_demonstrations(
             f"{path}: proficiency has {proficiency.size} entries, lengths {lengths.size}; "
             "one per demonstration"
         )
+    goal = _goals(path, arrays, lengths, mdp)
     if states.shape != actions.shape:
         raise FileFormatError(f"{path}: states ({states.size}) and actions ({actions.size}) differ")
     if lengths.size and lengths.min() <= 0:
@@ -496,7 +504,23 @@ def load_demonstrations(
             raise FileFormatError(f"{path}: states has indices outside [0, {mdp.n_states})")
         if actions.min() < 0 or actions.max() >= mdp.n_actions:
             raise FileFormatError(f"{path}: actions has indices outside [0, {mdp.n_actions})")
-    return unpack_demonstrations(states, actions, lengths, proficiency, demonstrator)
+    return unpack_demonstrations(states, actions, lengths, proficiency, demonstrator, goal)
+
+
+def _goals(path: Path, arrays: dict[str, np.ndarray], lengths: np.ndarray,
+           mdp: MDP | None) -> np.ndarray | None:
+    """DEMOS.npz's optional goal per demonstration, checked (None when absent)."""
+    if "goal" not in arrays:
+        return None
+    goal = _integer(path, "goal", arrays["goal"], 1)
+    if goal.shape != lengths.shape:
+        raise FileFormatError(f"{path}: goal has {goal.size} entries, lengths {lengths.size}; "
+                              "one per demonstration")
+    high = mdp.n_states if mdp is not None else np.iinfo(np.int64).max
+    if goal.size and (goal.min() < NO_GOAL_CODE or goal.max() >= high):
+        raise FileFormatError(f"{path}: goal must be a state index, {END_GOAL} (where the "
+                              f"demonstration ends) or {NO_GOAL_CODE} (none)")
+    return goal
 
 
 def _proficiency(path: Path, raw: np.ndarray, allow_unlabelled: bool) -> np.ndarray:

@@ -301,10 +301,12 @@ class InputGate:
     def judge(
         self, states: Any, actions: Any, proficiency: Any, world_id: str | None,
         key: tuple[str, int] | None, demonstrator: str | None, counts: DemonstrationCounts,
+        goal: int | None = None,
     ) -> Demonstration | Rejection:
         """The Demonstration to fold into `counts`, or why not. key (demonstrator id,
         sequence) names it: one seen in this problem is a duplicate. demonstrator names who
-        gave it where no key does (a drive's pieces): estimate_proficiency groups by it."""
+        gave it where no key does (a drive's pieces): estimate_proficiency groups by it. goal:
+        where it was going (a drive's piece: END_GOAL, where it ends; None: no goal)."""
         if demonstrator is None and key is not None:
             demonstrator = key[0]
         if world_id is not None and world_id != self.world_id:
@@ -332,8 +334,8 @@ class InputGate:
             return refused
         demonstrator = demonstrator if self.estimating else None
         try:
-            demo = (Demonstration.unlabelled(states, actions, demonstrator) if unlabelled
-                    else Demonstration(states, actions, proficiency, demonstrator))
+            demo = (Demonstration.unlabelled(states, actions, demonstrator, goal) if unlabelled
+                    else Demonstration(states, actions, proficiency, demonstrator, goal))
         except ValueError as error:
             return self.reject(f"bad indices: {error}")
         problem = validate_demonstration(demo, counts.n_states, counts.n_actions)

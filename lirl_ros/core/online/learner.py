@@ -23,7 +23,7 @@ import numpy as np
 from lirl_ros.core.algorithms.registry import fit_inputs
 from lirl_ros.core.algorithms.results import FitResult
 from lirl_ros.core.engine.cancel import FitCancelled, cancellable
-from lirl_ros.core.engine.demos import DemonstrationCounts
+from lirl_ros.core.engine.demos import END_GOAL, DemonstrationCounts
 from lirl_ros.core.io import messages
 from lirl_ros.core.online.config import LearnerConfig, RefitPolicy
 from lirl_ros.core.online.gate import INPUT_KINDS, InputGate, Read
@@ -125,7 +125,8 @@ class OnlineLearner:
         conversion = self._gate.cut(world, path.xy, min_steps)
         with self._lock:  # the drive counts once, however many of its pieces are refused
             return self._gate.pieces(conversion, min_steps, self._world is world, lambda s, a:
-                                     self._accept(s, a, proficiency, None, None, demonstrator_id))
+                                     self._accept(s, a, proficiency, None, None, demonstrator_id,
+                                                  END_GOAL))
 
     def _drives(self, drives: list[tuple[messages.ReceivedPath, float, str]]) -> Arrival:
         """Finished drives of a robot's log, learned as paths; the last refusal, if any."""
@@ -186,12 +187,12 @@ class OnlineLearner:
 
     def _accept(self, states: Any, actions: Any, proficiency: float, world_id: str | None,
                 key: tuple[str, int] | None = None, demonstrator: str | None = None,
-                ) -> Rejection | None:
+                goal: int | None = None) -> Rejection | None:
         """Judge one demonstration and fold it in (the caller holds the lock)."""
         if self._counts is None:
             return self._gate.reject("no world: demonstration arrived before any world")
         judged = self._gate.judge(states, actions, proficiency, world_id, key, demonstrator,
-                                  self._counts)
+                                  self._counts, goal)
         if isinstance(judged, Rejection):
             return judged
         self._counts.add(judged)

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
-from lirl_ros.core.engine.demos import Demonstration
+from lirl_ros.core.engine.demos import END_GOAL, Demonstration
 from lirl_ros.core.engine.mdp import MDP
 from lirl_ros.core.worlds.objectworld import ACTION_OFFSETS
 from lirl_ros.core.worlds.pooling import MapCells, Pooling
@@ -122,8 +122,9 @@ class PathConversion:
         return sum(len(states) for states, _ in self.demonstrations)
 
     def with_proficiency(self, proficiency: float) -> list[Demonstration]:
-        """The segments as core demonstrations of one demonstrator."""
-        return [Demonstration(s, a, proficiency) for s, a in self.demonstrations]
+        """The segments as core demonstrations of one demonstrator, each heading for where it
+        ends (a drive stops where it was going: core.engine.goals)."""
+        return [Demonstration(s, a, proficiency, goal=END_GOAL) for s, a in self.demonstrations]
 
 
 @dataclass(frozen=True, eq=False)

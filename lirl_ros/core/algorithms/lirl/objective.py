@@ -32,6 +32,7 @@ from lirl_ros.core.algorithms.lirl.inducing import (
     unique_rows,
 )
 from lirl_ros.core.engine.demos import DemonstrationCounts
+from lirl_ros.core.engine.goals import DemonstratorOptions, goal_likelihood_for
 from lirl_ros.core.engine.likelihood import pseudo_start, soft_log_likelihood
 from lirl_ros.core.engine.mdp import MDP, SoftSolution, WarmSoftSolver
 
@@ -179,6 +180,7 @@ class LIRLObjective:
         position_noise: float = POSITION_NOISE,
         inducing_multiplicity: np.ndarray | None = None,
         proficiency: ProficiencyStrategy | None = None,
+        demonstrator: DemonstratorOptions | None = None,
     ) -> None:
         self.mdp = mdp
         self.features = np.asarray(features, dtype=np.float64)
@@ -216,6 +218,10 @@ class LIRLObjective:
         # per inducing row (None: one each, the plain objective).
         self.multiplicity = checked_multiplicity(inducing_multiplicity, m)
         self.solvers = [WarmSoftSolver(mdp, solver_tol) for _ in self.proficiencies]
+        #: The demonstrator model's options; goals: the goal-conditioned likelihood where they
+        #: choose it (core.engine.goals), None for the paper's.
+        self.demonstrator = demonstrator if demonstrator is not None else DemonstratorOptions()
+        self.goals = goal_likelihood_for(mdp, counts, self.demonstrator, keep)
         self.evaluations = 0
 
     @property
@@ -428,9 +434,15 @@ class LIRLObjective:
 
         Groups with equal keys in `shared` have equal reward columns: the first one's soft
         solve serves the others (each adopts its solver's state and solves its own occupancy).
+        Goal-conditioned, each group's path likelihood instead.
         """
         likelihood = 0.0
         reward_gradients = np.empty_like(rewards)
+        if self.goals is not None:
+            for i in range(len(self.proficiencies)):
+                value, reward_gradients[:, i] = self.goals(i, rewards[:, i])
+                likelihood += value
+            return likelihood, self._group_sum @ reward_gradients
         solved: dict[float, tuple[int, SoftSolution]] = {}  # key -> (group solved, its solution)
         for i in range(len(self.proficiencies)):
             key = i if shared is None else shared[i]

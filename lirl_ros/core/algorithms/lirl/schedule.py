@@ -36,6 +36,7 @@ from lirl_ros.core.algorithms.lirl.proficiency import ProficiencyOptions
 from lirl_ros.core.algorithms.results import FitInputs, FitResult, IRLProblem, irl_algorithm
 from lirl_ros.core.config import Settings, group, setting
 from lirl_ros.core.engine.demos import DemonstrationCounts
+from lirl_ros.core.engine.goals import DemonstratorOptions, demonstrator_info
 
 __all__ = [
     "GPIRLOptions",
@@ -88,6 +89,7 @@ class LIRLOptions(Settings):
     schedule: ScheduleOptions = group(ScheduleOptions)
     inducing: InducingOptions = group(InducingOptions)
     proficiency: ProficiencyOptions = group(ProficiencyOptions)
+    demonstrator: DemonstratorOptions = group(DemonstratorOptions)
 
     def fit_inputs(self) -> FitInputs:
         return self.proficiency.fit_inputs()
@@ -99,6 +101,7 @@ class GPIRLOptions(Settings):
 
     schedule: ScheduleOptions = group(ScheduleOptions)
     inducing: InducingOptions = group(InducingOptions)
+    demonstrator: DemonstratorOptions = group(DemonstratorOptions)
 
 
 class FitProficiency(ProficiencyStrategy, Protocol):
@@ -132,6 +135,7 @@ def fit_lirl(
     inducing: InducingOptions,
     schedule: ScheduleOptions,
     proficiency: ProficiencyOptions,
+    demonstrator: DemonstratorOptions | None = None,
 ) -> FitResult:
     """Fit LIRL to all proficiency groups of problem (GPIRL: to its experts).
 
@@ -151,7 +155,7 @@ def fit_lirl(
     objective = LIRLObjective(problem.mdp, features, groups, chosen.states,
                               proficiency.inducing_leverage, schedule.solver_tol,
                               inducing_multiplicity=chosen.multiplicity,
-                              proficiency=strategy)
+                              proficiency=strategy, demonstrator=demonstrator)
     if previous is not None and strategy.keeps_soft_values:
         _warm_solvers(objective, previous)
     starts = _starts(objective, chosen, previous, proficiency.inducing_leverage, schedule, rng)
@@ -284,7 +288,8 @@ def repivot(
     u_moved = same_reward_outputs(restarts, inducing, features, multiplicity)
     moved = LIRLObjective(objective.mdp, features, counts, inducing, leverage,
                           objective.solvers[0].tol, inducing_multiplicity=multiplicity,
-                          proficiency=objective.proficiency)
+                          proficiency=objective.proficiency,
+                          demonstrator=objective.demonstrator)
     moved.solvers = objective.solvers  # their last values and factors
     moved.evaluations = objective.evaluations
     return moved, np.concatenate([u_moved, theta, objective.proficiency_params(params)])
@@ -321,6 +326,7 @@ def _result(
         "proficiency_groups": len(objective.proficiencies),
         "warm_start": previous is not None,
         "message": str(final.message),
+        **demonstrator_info(objective.goals),
         **extra,
     }
     return problem.result(reward, iterations=iterations, objective=value,
@@ -332,7 +338,8 @@ def _result(
 def fit(problem: IRLProblem, options: LIRLOptions) -> FitResult:
     """LIRL on every proficiency group (options: docs/algorithms.md, generated from the
     groups' settings)."""
-    return fit_lirl(problem, options.inducing, options.schedule, options.proficiency)
+    return fit_lirl(problem, options.inducing, options.schedule, options.proficiency,
+                    options.demonstrator)
 
 
 @irl_algorithm("gpirl", settings=GPIRLOptions)
@@ -343,4 +350,4 @@ def fit_gpirl(problem: IRLProblem, options: GPIRLOptions) -> FitResult:
     if experts.total == 0:
         raise ValueError("GPIRL needs at least one demonstration with proficiency 1")
     return fit_lirl(problem.with_counts(experts), options.inducing, options.schedule,
-                    ProficiencyOptions())
+                    ProficiencyOptions(), options.demonstrator)

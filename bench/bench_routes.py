@@ -1,0 +1,138 @@
+"""The route bench: learned cost maps judged by the routes a planner takes on them.
+
+Run: .venv/bin/python bench/bench_routes.py [--maps 8] [--drives 10 40 160] [--kinds terrain rooms]
+
+Per generated map (core.worlds.zones: walls, keepout and slow zones as layers, a hidden reward;
+learning cells of 0.25 m), a good driver routes goal to goal on the hidden cost and a bad one on
+its inverse (a third as many drives), both as a planner would (core.engine.routes), and their
+routes become demonstrations as a driven path does (MapWorld.path_to_demonstrations: each one
+heads for where it ends). Each algorithm fits them under the goal-conditioned demonstrator model
+and under the paper's wandering one (demonstrator_model), and a planner routes new start/goal
+pairs on the learned cost map (lirl export's 0..99 scale). Printed, mean and 95% interval over
+maps: the regret ratio (the planned routes' price under the hidden cost over the hidden
+optimum's; 1.00 is as good as the good driver), the share of planned cells in keepout zones,
+and the fit's seconds. Tune on these maps, never on a map you were given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # no DDS here; project rule
+
+import numpy as np  # noqa: E402
+from scipy import stats  # noqa: E402
+
+from lirl_ros.core.algorithms.registry import fit  # noqa: E402
+from lirl_ros.core.engine.demos import DemonstrationCounts  # noqa: E402
+from lirl_ros.core.engine.routes import RouteGraph, planner_cost  # noqa: E402
+from lirl_ros.core.robotlog.simulate import drive_routes  # noqa: E402
+from lirl_ros.core.worlds.mapio import cost_from_reward  # noqa: E402
+from lirl_ros.core.worlds.zones import KEEPOUT_LAYER, zoned_map  # noqa: E402
+
+MODELS = ("goal", "wandering")
+
+
+def demonstrations(world, routes: list[np.ndarray], proficiency: float) -> list:
+    """Routes of cells as driven paths: their cell centres through the path conversion."""
+    demos = []
+    for cells in routes:
+        conversion = world.path_to_demonstrations(world.geometry.cell_centres(cells))
+        demos += conversion.with_proficiency(proficiency)
+    return demos
+
+
+def new_pairs(world, count: int, rng: np.random.Generator, hidden: RouteGraph):
+    free = np.flatnonzero(~world.blocked)
+    pairs: list[tuple[int, int]] = []
+    while len(pairs) < count:
+        a, b = (int(v) for v in rng.choice(free, 2))
+        ends = world.geometry.cell_centres([a, b])
+        if np.linalg.norm(ends[1] - ends[0]) >= 2.0 and hidden.routes([(a, b)])[0] is not None:
+            pairs.append((a, b))
+    return pairs
+
+
+def judge(world, reward: np.ndarray, pairs, hidden: RouteGraph) -> tuple[float, float]:
+    """(regret ratio, keepout share) of routes planned on the reward's exported cost map."""
+    g = world.geometry
+    cost = planner_cost(cost_from_reward(reward, world.blocked), world.blocked)
+    planned = RouteGraph(g.width, g.height, cost).routes(pairs)
+    optimal = hidden.routes(pairs)
+    ratio = float(np.mean([hidden.price(p) / hidden.price(o) for p, o in zip(planned, optimal)]))
+    keepout = world.layers[KEEPOUT_LAYER] > 0
+    return ratio, float(np.mean(keepout[np.concatenate(planned)]))
+
+
+def run_map(args: argparse.Namespace, kind: str, seed: int) -> dict[str, float]:
+    world = zoned_map(args.width, args.height, seed, kind, resolution=0.25)
+    g = world.geometry
+    hidden = RouteGraph(g.width, g.height,
+                        planner_cost(cost_from_reward(world.true_reward, world.blocked),
+                                     world.blocked))
+    rng = np.random.default_rng([seed, 7])
+    pairs = new_pairs(world, args.pairs, rng, hidden)
+    most = max(args.drives)
+    good_routes = drive_routes(world, 1.0, most, rng)
+    bad_routes = drive_routes(world, -1.0, max(1, most // 3), rng)
+    row: dict[str, float] = {}
+    for drives in args.drives:
+        demos = (demonstrations(world, good_routes[:drives], 1.0)
+                 + demonstrations(world, bad_routes[: max(1, drives // 3)], -1.0))
+        counts = DemonstrationCounts.from_demonstrations(demos, world.n_states, 5,
+                                                         world.mdp.discount)
+        for algorithm in args.algorithms:
+            for model in MODELS:
+                started = time.perf_counter()
+                result = fit(algorithm, world.mdp, world.feature_matrix, counts, seed=seed,
+                             demonstrator_model=model)
+                seconds = time.perf_counter() - started
+                key = f"{drives:>4} {algorithm:<6} {model:<9}"
+                row[f"{key} regret"], row[f"{key} keepout"] = judge(world, result.reward,
+                                                                    pairs, hidden)
+                row[f"{key} seconds"] = seconds
+    optimal = np.concatenate(hidden.routes(pairs))
+    row["good driver keepout"] = float(np.mean((world.layers[KEEPOUT_LAYER] > 0)[optimal]))
+    row["shortest path regret"], row["shortest path keepout"] = judge(
+        world, np.zeros(g.n_cells), pairs, hidden)
+    return row
+
+
+def interval(values: list[float]) -> str:
+    """Mean and the 95% t-interval's half width."""
+    values = np.asarray(values, dtype=float)
+    if len(values) < 2:
+        return f"{values.mean():.3f}"
+    half = stats.t.ppf(0.975, len(values) - 1) * values.std(ddof=1) / math.sqrt(len(values))
+    return f"{values.mean():.3f} +- {half:.3f}"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--maps", type=int, default=8, help="maps per kind")
+    parser.add_argument("--kinds", nargs="+", default=["terrain", "rooms"])
+    parser.add_argument("--width", type=int, default=120)
+    parser.add_argument("--height", type=int, default=60)
+    parser.add_argument("--drives", type=int, nargs="+", default=[10, 40, 160],
+                        help="good drives (a third as many bad ones)")
+    parser.add_argument("--pairs", type=int, default=30, help="new start/goal pairs planned")
+    parser.add_argument("--algorithms", nargs="+", default=["lirl", "gpirl", "maxent"])
+    args = parser.parse_args()
+    rows = []
+    for kind in args.kinds:
+        for seed in range(args.maps):
+            started = time.perf_counter()
+            rows.append(run_map(args, kind, seed))
+            print(f"{kind} map {seed} done in {time.perf_counter() - started:.0f} s", flush=True)
+    print(f"\n== route bench: {args.width}x{args.height} cells of 0.25 m, {args.kinds}, "
+          f"{len(rows)} maps, {args.pairs} new pairs each (mean +- 95% interval) ==")
+    for key in rows[0]:
+        print(f"{key:<34}{interval([r[key] for r in rows])}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,239 @@
+"""Goal-conditioned demonstrations: a drive is a path to where it was going, scored among all
+paths from its start to its goal.
+
+The paper's demonstrator wanders forever under a discounted reward, so a drive's route says as
+much about where it was heading as about what the cells are worth. Here a demonstration with a
+goal g is a path s_0 .. s_T of unit moves (the MDP's intended successors; no move stays) and
+
+    P(path | s_0, g) = prod_t w(s_t) / G(s_0, g),   w(s) = gamma_g sigmoid(r(s)) / d,
+
+G = (I - M)^-1 with M = diag(w) Adj summing every path from s_0 to g (d: the most moves any
+state has, so each row of M sums below 1 and every path sum converges, whatever r). This is
+MaxEnt's path distribution (Ziebart et al. 2008) with the cell's step cost softplus(-r) and a
+stop allowed only at the goal. A proficiency-l demonstrator's reward is sin(pi l / 2) r, as in
+the paper: l = -1 heads for its goal through what the expert avoids, l = 0 minds only the
+distance. A demonstration cut before its goal (the goal message's cell, not its last) is a
+prefix of such a path: P = prod_t w(s_t) G(s_T, g) / G(s_0, g).
+
+One sparse LU of I - M per reward serves every goal: the goals are right-hand sides, solved in
+blocks, and the gradient's expected departures come from one transposed solve per block
+(docs/lirl.md, 'Goal-conditioned demonstrations').
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+from weakref import WeakKeyDictionary
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+from scipy.special import expit
+
+from lirl_ros.core.config import Settings, setting
+from lirl_ros.core.engine.cancel import check_cancelled
+from lirl_ros.core.engine.demos import END_GOAL, DemonstrationCounts
+from lirl_ros.core.engine.mdp import MDP, PermutedLU, nested_dissection_order
+
+__all__ = [
+    "DemonstratorOptions",
+    "GoalLikelihood",
+    "MoveGraph",
+    "demonstrator_info",
+    "goal_likelihood_for",
+    "move_graph",
+]
+
+#: Right-hand sides are e_g times this (2^800), so path sums down to about 1e-540 stay
+#: representable: a long drive's G(s_0, g) underflows double precision unscaled.
+RHS_SCALE = 2.0**800
+#: Goals solved together: bounds the two dense S x block arrays a solve holds.
+GOAL_BLOCK = 64
+
+
+@dataclass(frozen=True)
+class DemonstratorOptions(Settings):
+    """Which demonstrator model scores the demonstrations (docs/lirl.md, 'Goal-conditioned
+    demonstrations')."""
+
+    OWNER: ClassVar[str] = "demonstrator option"
+
+    demonstrator_model: str = setting(
+        "auto", "auto: goal-conditioned where every demonstration carries a goal (drives on "
+        "a map), else the paper's; wandering: the paper's discounted soft-optimal demonstrator; "
+        "goal: goal-conditioned (every demonstration needs a goal)",
+        choices=("auto", "wandering", "goal"))
+    goal_discount: float = setting(
+        1.0, "a goal-conditioned step's weight factor (1: undiscounted; less shortens routes)",
+        low=0.0, high=1.0, open_low=True)
+
+
+class MoveGraph:
+    """The moves of an MDP as a path takes them: each (state, action)'s most likely successor,
+    moves that stay dropped; built once per MDP with a fill-reducing order for I - M."""
+
+    def __init__(self, mdp: MDP) -> None:
+        best = np.argmax(mdp.probabilities, axis=2)
+        self.successor = np.take_along_axis(mdp.successors, best[..., None], axis=2)[..., 0]
+        n = mdp.n_states
+        source = np.repeat(np.arange(n), mdp.n_actions)
+        target = self.successor.ravel()
+        moves = source != target
+        adjacency = sp.csr_matrix((np.ones(int(moves.sum())), (source[moves], target[moves])),
+                                  shape=(n, n))
+        adjacency.sum_duplicates()
+        adjacency.data[:] = 1.0  # two actions to one cell are one move of the path
+        self.n_states = n
+        self.degree = max(1, int(np.diff(adjacency.indptr).max(initial=0)))
+        _, self.component = connected_components(adjacency, directed=True, connection="strong")
+        pattern = (adjacency + sp.identity(n, format="csr")).tocsr()
+        self.order = nested_dissection_order((pattern + pattern.T).tocsr())
+        permuted = pattern[self.order][:, self.order].tocsc()
+        permuted.sort_indices()
+        self._indptr, self._indices = permuted.indptr, permuted.indices
+        columns = np.repeat(np.arange(n), np.diff(permuted.indptr))
+        self._diagonal = permuted.indices == columns
+        # Entry (i, j) of the permuted matrix is -w of original row order[i].
+        self._row_state = self.order[permuted.indices]
+
+    def stays(self, state_action: np.ndarray) -> int:
+        """How many of these (state, action) counts are moves that stay in their state."""
+        staying = self.successor == np.arange(self.n_states)[:, None]
+        return int(round(float(np.asarray(state_action)[..., staying].sum())))
+
+    def factor(self, step_weight: np.ndarray) -> PermutedLU:
+        """LU of I - diag(step_weight) Adj."""
+        data = np.where(self._diagonal, 1.0, -step_weight[self._row_state])
+        matrix = sp.csc_matrix((data, self._indices, self._indptr),
+                               shape=(self.n_states, self.n_states))
+        return PermutedLU(matrix, self.order)
+
+
+@dataclass(frozen=True)
+class _Routes:
+    """One group's goal-directed demonstrations: starts, ends, goals, weights, and which are
+    prefixes (cut before their goal)."""
+
+    starts: np.ndarray
+    ends: np.ndarray
+    goals: np.ndarray
+    weights: np.ndarray
+    departures: np.ndarray  # (S,) how often each state was left
+
+    @property
+    def prefix(self) -> np.ndarray:
+        return self.ends != self.goals
+
+
+class GoalLikelihood:
+    """The goal-conditioned log-likelihood of each proficiency group, and its gradient in the
+    group's reward; `unreachable` counts goals no path reaches from their drive's end (those
+    drives head for where they end instead)."""
+
+    def __init__(self, graph: MoveGraph, state_action: np.ndarray, routes: list[np.ndarray],
+                 discount: float = 1.0) -> None:
+        if not 0.0 < discount <= 1.0:
+            raise ValueError(f"goal_discount must lie in (0, 1], got {discount}")
+        self.graph, self.discount = graph, float(discount)
+        self.unreachable = 0
+        self.groups = [self._group(counts, rows) for counts, rows in zip(state_action, routes)]
+
+    def _group(self, state_action: np.ndarray, rows: np.ndarray) -> _Routes:
+        staying = self.graph.stays(state_action)
+        if staying:
+            raise ValueError(f"goal-conditioned demonstrations move every step; {staying} of "
+                             "these steps stay where they are (use demonstrator_model=wandering)")
+        ends = self.graph.successor[rows[:, 1], rows[:, 2]]
+        goals = np.where(rows[:, 3] == END_GOAL, ends, rows[:, 3])
+        component = self.graph.component
+        lost = (component[goals] != component[ends]) | (component[rows[:, 0]] != component[ends])
+        self.unreachable += int(rows[lost, 4].sum())
+        goals = np.where(lost, ends, goals)
+        return _Routes(rows[:, 0], ends, goals, rows[:, 4].astype(np.float64),
+                       np.asarray(state_action, dtype=np.float64).sum(axis=1))
+
+    def log_weights(self, reward: np.ndarray) -> np.ndarray:
+        """log w(s): the step's log weight (its negated cost) for a reward."""
+        return (-np.logaddexp(0.0, -np.asarray(reward, dtype=np.float64))
+                + np.log(self.discount / self.graph.degree))
+
+    def __call__(self, group: int, reward: np.ndarray) -> tuple[float, np.ndarray]:
+        """(log P of the group's demonstrations, d/d reward)."""
+        routes = self.groups[group]
+        log_w = self.log_weights(reward)
+        lu = self.graph.factor(np.exp(log_w))
+        value = float(routes.departures @ log_w)
+        expected = np.zeros(self.graph.n_states)
+        distinct, column = np.unique(routes.goals, return_inverse=True)
+        for first in range(0, len(distinct), GOAL_BLOCK):
+            check_cancelled()
+            block = distinct[first:first + GOAL_BLOCK]
+            pick = (column >= first) & (column < first + len(block))
+            value += self._block(lu, routes, block, pick, column[pick] - first, expected)
+        gradient = (routes.departures - expected) * expit(-np.asarray(reward, dtype=np.float64))
+        return value, gradient
+
+    def _block(self, lu: PermutedLU, routes: _Routes, goals: np.ndarray, pick: np.ndarray,
+               column: np.ndarray, expected: np.ndarray) -> float:
+        """A block of goals: its routes' -log G(s_0, g) (+ log G(s_T, g) for prefixes), their
+        expected departures added to `expected`."""
+        n, k = self.graph.n_states, len(goals)
+        unit = np.zeros((n, k))
+        unit[goals, np.arange(k)] = RHS_SCALE
+        paths = lu.solve(unit)  # RHS_SCALE G[:, g]
+        starts, ends, weights = routes.starts[pick], routes.ends[pick], routes.weights[pick]
+        prefix = routes.prefix[pick]
+        from_start = paths[starts, column]
+        from_end = paths[ends[prefix], column[prefix]]
+        if np.any(~(from_start > 0)) or np.any(~(from_end > 0)) or not np.all(
+                np.isfinite(paths[goals, np.arange(k)])):
+            raise FloatingPointError("a goal's path sum under- or overflowed")
+        value = -float(weights @ np.log(from_start)) + float(
+            weights[prefix] @ np.log(from_end))
+        value += (weights.sum() - weights[prefix].sum()) * np.log(RHS_SCALE)
+        back = np.zeros((n, k))
+        np.add.at(back, (starts, column), weights / from_start)
+        np.add.at(back, (ends[prefix], column[prefix]), -weights[prefix] / from_end)
+        reverse = lu.solve(back, trans="T")  # G^T b / RHS_SCALE
+        expected += np.einsum("ij,ij->i", reverse, paths)
+        np.add.at(expected, goals, -RHS_SCALE * reverse[goals, np.arange(k)])
+        return value
+
+
+_GRAPHS: WeakKeyDictionary[MDP, MoveGraph] = WeakKeyDictionary()
+
+
+def move_graph(mdp: MDP) -> MoveGraph:
+    """The MDP's MoveGraph, built once per MDP (its ordering is the costly part)."""
+    graph = _GRAPHS.get(mdp)
+    if graph is None:
+        graph = _GRAPHS[mdp] = MoveGraph(mdp)
+    return graph
+
+
+def goal_likelihood_for(mdp: MDP, counts: DemonstrationCounts, options: DemonstratorOptions,
+                        groups: np.ndarray | None = None, merge: bool = False,
+                        ) -> GoalLikelihood | None:
+    """The goal-conditioned likelihood of counts' groups (those `groups` selects, a boolean
+    mask; merge: all of them as one group, as a positive-only baseline learns) when the
+    options choose it (auto: every demonstration carries a goal), else None (the paper's)."""
+    model = options.demonstrator_model
+    if model == "wandering" or (model == "auto" and not counts.goal_directed):
+        return None
+    if model == "goal" and not counts.goal_directed:
+        raise ValueError("demonstrator_model=goal needs a goal on every demonstration (drives "
+                         "on a map carry one)")
+    chosen = np.ones(len(counts.proficiencies), bool) if groups is None else np.asarray(groups)
+    routes = [rows for rows, keep in zip(counts.routes, chosen) if keep]
+    state_action = counts.state_action[chosen]
+    if merge:
+        routes, state_action = [np.concatenate(routes)], state_action.sum(axis=0)[None]
+    return GoalLikelihood(move_graph(mdp), state_action, routes, options.goal_discount)
+
+
+def demonstrator_info(goals: GoalLikelihood | None) -> dict[str, object]:
+    """A fit's info on a goal-conditioned model (goals no path reached); none for the paper's."""
+    if goals is None:
+        return {}
+    return {"demonstrator_model": "goal", "goals_unreachable": goals.unreachable}

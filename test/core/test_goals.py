@@ -1,0 +1,224 @@
+"""Goal-conditioned demonstrations: the path likelihood against a dense reference and a plain
+iteration, its gradients against finite differences, what a negative proficiency means, and
+the fits that use it (LIRL, GPIRL, MaxEnt) beside the paper's model."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from finite_differences import assert_gradient
+
+from lirl_ros.core import DemonstrationCounts, fit
+from lirl_ros.core.algorithms.lirl import LIRLObjective, select_inducing_states
+from lirl_ros.core.algorithms.maxent import objective as maxent_objective
+from lirl_ros.core.engine.demos import END_GOAL, Demonstration
+from lirl_ros.core.engine.goals import (
+    DemonstratorOptions,
+    GoalLikelihood,
+    MoveGraph,
+    goal_likelihood_for,
+)
+from lirl_ros.core.io.files import load_demonstrations, save_demonstrations
+from lirl_ros.core.worlds.mapworld import map_mdp
+
+
+def grid(width: int, height: int, blocked_cells=(), determinism: float = 0.7):
+    blocked = np.zeros(width * height, bool)
+    blocked[list(blocked_cells)] = True
+    return map_mdp(width, height, blocked, determinism, 0.9), blocked
+
+
+def random_walks(graph: MoveGraph, blocked: np.ndarray, count: int, seed: int,
+                 goals: str = "mixed", proficiency: float = 1.0) -> list[Demonstration]:
+    """Walks of unit moves; every other one heads for a drawn cell instead of its end."""
+    rng = np.random.default_rng(seed)
+    free = np.flatnonzero(~blocked)
+    demos = []
+    for k in range(count):
+        state, states, actions = int(rng.choice(free)), [], []
+        for _ in range(int(rng.integers(2, 7))):
+            moves = [a for a in range(graph.successor.shape[1]) if graph.successor[state, a]
+                     != state]
+            action = int(rng.choice(moves))
+            states.append(state)
+            actions.append(action)
+            state = int(graph.successor[state, action])
+        goal = END_GOAL if goals == "end" or k % 2 == 0 else int(rng.choice(free))
+        demos.append(Demonstration(states, actions, proficiency, goal=goal))
+    return demos
+
+
+def dense_reference(graph: MoveGraph, demos: list[Demonstration], reward: np.ndarray,
+                    discount: float) -> float:
+    """sum log P(path | start, goal) with G = (I - M)^-1 inverted densely."""
+    n = graph.n_states
+    log_w = -np.logaddexp(0.0, -reward) + np.log(discount / graph.degree)
+    adjacency = np.zeros((n, n))
+    for s in range(n):
+        for t in graph.successor[s]:
+            if t != s:
+                adjacency[s, t] = 1.0
+    paths = np.linalg.inv(np.eye(n) - np.exp(log_w)[:, None] * adjacency)
+    total = 0.0
+    for demo in demos:
+        end = graph.successor[demo.states[-1], demo.actions[-1]]
+        goal = end if demo.goal == END_GOAL else demo.goal
+        total += log_w[demo.states].sum() - np.log(paths[demo.states[0], goal])
+        if end != goal:
+            total += np.log(paths[end, goal])
+    return float(total)
+
+
+def likelihood_of(mdp, demos, discount=1.0):
+    counts = DemonstrationCounts.from_demonstrations(demos, mdp.n_states, mdp.n_actions, 0.9)
+    return GoalLikelihood(MoveGraph(mdp), counts.state_action, counts.routes, discount)
+
+
+@pytest.mark.parametrize("discount", [1.0, 0.9])
+def test_path_likelihood_matches_a_dense_inverse_and_its_gradient_finite_differences(
+        discount: float) -> None:
+    mdp, blocked = grid(5, 4, [7, 12])
+    graph = MoveGraph(mdp)
+    demos = random_walks(graph, blocked, 8, 0)
+    likelihood = likelihood_of(mdp, demos, discount)
+    reward = np.random.default_rng(1).normal(size=mdp.n_states)
+    value, gradient = likelihood(0, reward)
+    assert value == pytest.approx(dense_reference(graph, demos, reward, discount), rel=1e-10)
+    assert_gradient(lambda r: likelihood(0, r)[0], gradient, reward)
+
+
+def test_path_sums_agree_with_a_plain_iteration_of_the_goal_backup() -> None:
+    """log G(s0, g) from the LU against z <- e_g + M z iterated from zero: every path to g."""
+    mdp, blocked = grid(4, 4, [5])
+    graph = MoveGraph(mdp)
+    reward = np.random.default_rng(2).normal(size=mdp.n_states)
+    demo = Demonstration([0, 1, 2], [2, 2, 1], 1.0, goal=15)  # a prefix toward cell 15
+    likelihood = likelihood_of(mdp, [demo])
+    log_w = likelihood.log_weights(reward)
+    adjacency = np.zeros((16, 16))
+    for s in range(16):
+        for t in graph.successor[s]:
+            if t != s:
+                adjacency[s, t] = 1.0
+    z = np.zeros(16)
+    for _ in range(5000):
+        z = np.eye(16)[15] + np.exp(log_w) * (adjacency @ z)
+    expected = log_w[[0, 1, 2]].sum() + np.log(z[6]) - np.log(z[0])
+    assert likelihood(0, reward)[0] == pytest.approx(expected, rel=1e-9)
+
+
+def test_a_long_drive_keeps_a_finite_likelihood_where_plain_path_sums_underflow() -> None:
+    mdp, _ = grid(420, 1, determinism=1.0)
+    states = np.arange(400)
+    demo = Demonstration(states, np.full(400, 2), 1.0, goal=END_GOAL)  # east, 400 cells
+    likelihood = likelihood_of(mdp, [demo])
+    reward = np.full(mdp.n_states, -1.0)
+    step = np.exp(likelihood.log_weights(reward))[0]
+    assert step**400 == 0.0 or step**400 < 1e-300  # beyond double precision unscaled
+    value, gradient = likelihood(0, reward)
+    assert np.isfinite(value) and np.all(np.isfinite(gradient))
+    assert_gradient(lambda r: likelihood(0, r)[0], gradient, reward, coordinates=[0, 200, 399])
+
+
+def test_a_negative_demonstrator_heads_for_its_goal_through_what_the_expert_avoids() -> None:
+    """Two equally long routes to one goal, one through low-reward cells: at proficiency -1
+    (reward sin(-pi/2) r = -r) the low route is the likelier, at +1 the other."""
+    mdp, _ = grid(3, 3, determinism=1.0)
+    reward = np.zeros(9)
+    reward[[1, 2]] = -3.0  # the top route 0 -> 1 -> 2 -> 5 -> 8 is costly
+    top = Demonstration([0, 1, 2, 5], [2, 2, 1, 1], 1.0, goal=END_GOAL)
+    left = Demonstration([0, 3, 6, 7], [1, 1, 2, 2], 1.0, goal=END_GOAL)
+    for sign, likelier in ((1.0, left), (-1.0, top)):
+        other = top if likelier is left else left
+        assert likelihood_of(mdp, [likelier])(0, sign * reward)[0] > likelihood_of(
+            mdp, [other])(0, sign * reward)[0]
+
+
+def test_unreachable_goals_are_counted_and_staying_steps_refused() -> None:
+    mdp, blocked = grid(5, 1, [2], determinism=1.0)  # a wall splits the corridor
+    demo = Demonstration([0], [2], 1.0, goal=4)
+    likelihood = likelihood_of(mdp, [demo])
+    assert likelihood.unreachable == 1
+    assert np.isfinite(likelihood(0, np.zeros(5))[0])
+    with pytest.raises(ValueError, match="stay where they are"):
+        likelihood_of(mdp, [Demonstration([0, 0], [0, 2], 1.0, goal=END_GOAL)])
+
+
+def test_auto_uses_goals_only_when_every_demonstration_has_one() -> None:
+    mdp, blocked = grid(5, 4)
+    graph = MoveGraph(mdp)
+    demos = random_walks(graph, blocked, 4, 3)
+    plain = [Demonstration(d.states, d.actions, d.proficiency) for d in demos]
+    counts = DemonstrationCounts.from_demonstrations(demos, 20, 5, 0.9)
+    mixed = DemonstrationCounts.from_demonstrations(demos + plain[:1], 20, 5, 0.9)
+    auto = DemonstratorOptions()
+    assert goal_likelihood_for(mdp, counts, auto) is not None
+    assert goal_likelihood_for(mdp, mixed, auto) is None
+    assert goal_likelihood_for(mdp, counts, DemonstratorOptions("wandering")) is None
+    with pytest.raises(ValueError, match="needs a goal"):
+        goal_likelihood_for(mdp, mixed, DemonstratorOptions("goal"))
+
+
+def test_lirl_objective_gradient_with_goals_matches_finite_differences() -> None:
+    mdp, blocked = grid(6, 5, [8, 14])
+    graph = MoveGraph(mdp)
+    demos = random_walks(graph, blocked, 10, 4) + random_walks(graph, blocked, 6, 5,
+                                                                proficiency=-1.0)
+    counts = DemonstrationCounts.from_demonstrations(demos, mdp.n_states, 5, 0.9)
+    rng = np.random.default_rng(0)
+    features = rng.normal(size=(mdp.n_states, 3))
+    inducing = select_inducing_states(counts, features, rng, 12)
+    objective = LIRLObjective(mdp, features, counts, inducing, 1.0, solver_tol=1e-12)
+    assert objective.goals is not None
+    params = np.concatenate([rng.normal(size=len(inducing)), [np.log(2.0)],
+                             rng.normal(-1.0, 0.5, 3)])
+    _, gradient, _ = objective.evaluate(params)
+    assert_gradient(lambda x: objective.evaluate(x)[0], gradient, params)
+
+
+def test_maxent_goal_objective_gradient_matches_finite_differences() -> None:
+    mdp, blocked = grid(6, 5, [8])
+    demos = random_walks(MoveGraph(mdp), blocked, 10, 6, goals="end")
+    counts = DemonstrationCounts.from_demonstrations(demos, mdp.n_states, 5, 0.9)
+    design = np.column_stack([np.random.default_rng(1).normal(size=(mdp.n_states, 2)),
+                              np.ones(mdp.n_states)])
+    goals = goal_likelihood_for(mdp, counts, DemonstratorOptions(), merge=True)
+    params = np.array([0.3, -0.2, 0.1])
+    value, gradient = maxent_objective(params, mdp, design, counts.state_action.sum(axis=0),
+                                       goals=goals)
+    assert_gradient(lambda x: maxent_objective(x, mdp, design, counts.state_action.sum(axis=0),
+                                               goals=goals)[0], gradient, params)
+
+
+def test_fits_learn_a_costly_band_from_goal_directed_drives() -> None:
+    """Drives go around a costly band (planned on the truth); every fit's learned reward is
+    lower on the band than beside it, goal-conditioned, and says so in its info."""
+    width, height = 9, 7
+    mdp, _ = grid(width, height)
+    band = np.zeros(width * height, bool)
+    band[[y * width + 4 for y in range(1, 6)]] = True
+    graph = MoveGraph(mdp)
+    demos = []
+    for y0, row in ((0, 0), (6, 6), (2, 0), (4, 6), (3, 0), (3, 6)):
+        # From the west edge at row y0 to the top or bottom row, then east around the band.
+        column = range(y0, row - 1, -1) if row < y0 else range(y0, row + 1)
+        path = [y * width for y in column] + [row * width + x for x in range(1, width)]
+        actions = [next(k for k in range(5) if graph.successor[a, k] == b)
+                   for a, b in zip(path[:-1], path[1:])]
+        demos.append(Demonstration(path[:-1], actions, 1.0, goal=END_GOAL))
+    counts = DemonstrationCounts.from_demonstrations(demos, mdp.n_states, 5, 0.9)
+    features = np.column_stack([band, np.zeros(width * height)]).astype(float)
+    for algorithm in ("maxent", "gpirl", "lirl"):
+        options = {} if algorithm == "maxent" else {"scheme": "single"}
+        result = fit(algorithm, mdp, features, counts, **options)
+        assert result.info["demonstrator_model"] == "goal"
+        assert result.reward[band].mean() < result.reward[~band].mean() - 0.1
+
+
+def test_demos_npz_keeps_goals(tmp_path) -> None:
+    demos = [Demonstration([0, 1], [2, 2], 1.0, goal=END_GOAL),
+             Demonstration([3, 4], [2, 1], -1.0, goal=7), Demonstration([5], [0], 0.5)]
+    path = tmp_path / "DEMOS.npz"
+    save_demonstrations(path, demos)
+    loaded = load_demonstrations(path)
+    assert [d.goal for d in loaded] == [END_GOAL, 7, None]
