@@ -64,6 +64,8 @@ def judge(world, reward: np.ndarray, pairs, hidden: RouteGraph) -> tuple[float, 
     planned = RouteGraph(g.width, g.height, cost).routes(pairs)
     optimal = hidden.routes(pairs)
     ratio = float(np.mean([hidden.price(p) / hidden.price(o) for p, o in zip(planned, optimal)]))
+    if KEEPOUT_LAYER not in world.layers:
+        return ratio, float("nan")
     keepout = world.layers[KEEPOUT_LAYER] > 0
     return ratio, float(np.mean(keepout[np.concatenate(planned)]))
 

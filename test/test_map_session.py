@@ -125,9 +125,10 @@ def test_robot_log_defaults_and_refusals(capsys):
 def test_robot_log_session_command_end_to_end(ros_domain_id, tmp_path, capsys):
     out = tmp_path / "robot-log-session"
     # goal-to-goal drives teach less than the soft-optimal walks of a path session: on a map
-    # this small, ten of them learn the reward on some maps only (this one: terrain, seed 2)
+    # this small, eight of them learn the reward on some maps only (this one: terrain, seed 2,
+    # where the goal-conditioned model needs the 16 drives of 20 s to halve the EVD)
     code = cli.main(["session", "--world", "map", "--robot-log", "--map-kind", "terrain",
-                     "--seed", "2", "--size", "16", "--duration", "12", "--refit-every", "4",
+                     "--seed", "2", "--size", "16", "--duration", "20", "--refit-every", "4",
                      "--domain-id", str(ros_domain_id), "--out", str(out)])
     captured = capsys.readouterr()
     assert code == 0, captured.err
@@ -141,6 +142,7 @@ def test_robot_log_session_command_end_to_end(ros_domain_id, tmp_path, capsys):
     assert summary["robot_log"].get("cut: stop", 0) >= sum(drives.values()) - 1, summary
     assert summary["demonstrations_by_proficiency"].keys() == {"1", "-1"}
     assert summary["final_evd"] < 0.5 * summary["zero_reward_evd"], summary
+    assert 1.0 <= summary["route_regret"] < 2.0 and summary["shortest_path_regret"] >= 1.0
     with BagReader(out / "bag") as reader:
         topics = reader.topics()
         for topic in ("/tf", "/tf_static", "/good/odom", "/good/amcl_pose", "/good/goal_pose",

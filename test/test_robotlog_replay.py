@@ -77,3 +77,27 @@ def test_bad_pose_topics_are_refused_with_the_reason(bag, tmp_path, capsys):
                  "--pose-topic", "/odom=1", "--cell-size", "0.07", "--out", str(tmp_path / "c")])
     err = capsys.readouterr().err
     assert code == 2 and "whole multiple" in err, err
+
+
+def test_lirl_evaluate_holds_drives_out_and_judges_the_cost_map_by_them(bag, tmp_path, capsys):
+    out = tmp_path / "evaluated"
+    code = lirl(["evaluate", str(bag), "--map-topic", "/map", "--feature-topics", *MASKS,
+                 "--pose-topic", "/odom=1.0", "--pose-topic", "/amcl_pose=-1.0",
+                 "--cell-size", "0.25", "--option", "scheme=single", "--holdout", "0.3",
+                 "--out", str(out), "--no-progress"])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    summary = json.loads((out / "summary.json").read_text())
+    holdout = summary["holdout"]
+    assert holdout["held_out"] >= 2 and holdout["route_judged"] >= 1, holdout
+    assert 0.0 <= holdout["agreement"] <= 1.0 and holdout["length_ratio"] > 0.5
+    assert np.isfinite(holdout["nll_per_step"]) and "regret_ratio" not in holdout  # no truth
+    learned = sum(summary["by_proficiency"].values())
+    replayed = tmp_path / "all"
+    assert replay(bag, replayed) == 0
+    everything = json.loads((replayed / "summary.json").read_text())
+    assert learned < sum(everything["by_proficiency"].values())  # held out, not learned
+    assert (out / "holdout.png").read_bytes()[:4] == b"\x89PNG"
+    assert "held out" in captured.out and "within 1 cell" in captured.out
+    assert lirl(["evaluate", str(bag), "--holdout", "0"]) == 2
+    assert "--holdout must lie in (0, 1)" in capsys.readouterr().err

@@ -52,6 +52,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         ),
     )
     from lirl_ros.nodes.replay_options import (  # no rclpy at parse time
+        EVALUATE_HOLDOUT,
         add_offline_arguments,
         add_replay_arguments,
     )
@@ -59,6 +60,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_replay_arguments(replay)
     add_offline_arguments(replay)
     replay.set_defaults(handler=cmd_replay)
+
+    evaluate = subparsers.add_parser(
+        "evaluate",
+        help="judge a learned cost map without a true reward: hold drives of a bag out",
+        description=(
+            "Offline replay of a bag's drives on its map (as lirl replay --offline --world "
+            "map) with --holdout of them kept out of learning; a planner then routes on the "
+            "learned cost map between each held-out drive's start and end, and the report says "
+            "how well the routes agree with what was driven (share of the drive within one "
+            "cell of the planned route, length ratio, held-out likelihood; the regret ratio "
+            "where the bag has a true reward). Writes --out as replay does, with holdout.png."
+        ),
+    )
+    evaluate.add_argument("bag", type=Path, metavar="BAG", help="bag directory (or its .mcap)")
+    evaluate.add_argument("--topics", nargs="+", metavar="TOPIC", default=None,
+                          help="only these topics (default: every topic in the bag)")
+    evaluate.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                          help="progress bar (default on)")
+    add_offline_arguments(evaluate, evaluate=True)
+    evaluate.set_defaults(handler=cmd_evaluate, world_source="map", clock=False,
+                          keep_alive=False, offline=True, holdout=EVALUATE_HOLDOUT)
 
 
 # ------------------------------------------------------------------------------ bag info/repair
@@ -122,6 +144,12 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return run_replay(args, prog="lirl")
 
 
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    if not 0.0 < args.holdout < 1.0:
+        raise CommandError(f"--holdout must lie in (0, 1) to evaluate, got {args.holdout}")
+    return _replay_offline(args, evaluating=True)
+
+
 def _path_topics(pairs: list[str], flag: str = "--path-topic") -> dict[str, float]:
     """--path-topic (or --pose-topic) TOPIC=PROFICIENCY pairs, proficiencies in [-1, 1]."""
     topics: dict[str, float] = {}
@@ -166,7 +194,7 @@ def _offline_options(args: argparse.Namespace) -> Any:
                           goal_topic=args.goal_topic)
 
 
-def _replay_offline(args: argparse.Namespace) -> int:
+def _replay_offline(args: argparse.Namespace, evaluating: bool = False) -> int:
     from lirl_ros.bags import BagError
     from lirl_ros.bags.layout import bag_name as name_of
     from lirl_ros.runs.replay_offline import (
@@ -212,6 +240,11 @@ def _replay_offline(args: argparse.Namespace) -> int:
         print(f"wrote {path}")
     if result.rows and not any(row.ok for row in result.rows):
         print(f"lirl: error: every refit failed ({len(result.rows)}): {result.rows[-1].message}",
+              file=sys.stderr)
+        return 1
+    if evaluating and result.holdout is None:
+        print(f"lirl: error: nothing to evaluate: {len(result.held_out)} drive pieces held out "
+              "and judged none (a bag with drives on a map: --path-topic or --pose-topic)",
               file=sys.stderr)
         return 1
     return 0

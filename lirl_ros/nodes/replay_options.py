@@ -24,6 +24,8 @@ __all__ = ["OFFLINE_DEFAULTS", "add_offline_arguments", "add_replay_arguments"]
 #: Offline replay's learner settings where they differ from the learner node's: no clock
 #: trigger unless one is asked for, so a replay's refits come by count alone.
 OFFLINE_DEFAULTS: dict[str, Any] = {"refit_period": 0.0}
+#: The share of drives `lirl evaluate` holds out unless --holdout says otherwise.
+EVALUATE_HOLDOUT = 0.25
 #: The settings of the map group (--world map): the map, and how a robot's log becomes drives.
 MAP_SETTINGS = ("world_source", *(f.name for f in dataclasses.fields(MapSpec)),
                 *(f.name for f in dataclasses.fields(DriveRules)))
@@ -78,15 +80,18 @@ def add_replay_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def add_offline_arguments(parser: argparse.ArgumentParser) -> None:
-    """`lirl replay --offline`'s options: every learner setting, and what feeds the learner."""
+def add_offline_arguments(parser: argparse.ArgumentParser, *, evaluate: bool = False) -> None:
+    """`lirl replay --offline`'s options: every learner setting, and what feeds the learner
+    (evaluate: `lirl evaluate`'s, always offline, EVALUATE_HOLDOUT of the drives held out)."""
     from lirl_ros.core.algorithms.registry import ALGORITHMS
 
-    offline = parser.add_argument_group("offline replay (--offline)")
-    offline.add_argument("--offline", action="store_true",
-                         help="no DDS: straight into the learner core, deterministic")
+    offline = parser.add_argument_group("the learner" if evaluate else "offline replay (--offline)")
+    if not evaluate:
+        offline.add_argument("--offline", action="store_true",
+                             help="no DDS: straight into the learner core, deterministic")
+    defaults = {**OFFLINE_DEFAULTS, **({"holdout": EVALUATE_HOLDOUT} if evaluate else {})}
     add_setting_flags(offline, LearnerConfig, skip=("options", *MAP_SETTINGS),
-                      defaults=OFFLINE_DEFAULTS, choices={"algorithm": tuple(ALGORITHMS)})
+                      defaults=defaults, choices={"algorithm": tuple(ALGORITHMS)})
     offline.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
                          help="algorithm option, e.g. scheme=single (repeatable)")
     offline.add_argument("--no-refit", action="store_true",

@@ -216,6 +216,32 @@ def plot_evd_curve(
     return figure
 
 
+#: The colour of routes a planner took on a learned cost map.
+PLANNED = "#f28e00"
+
+
+def plot_holdout(cost: np.ndarray, world: World, driven: Sequence[np.ndarray],
+                 planned: Sequence[np.ndarray], title: str, limit: int = 60) -> Figure:
+    """Held-out drives (blue) beside the routes a planner took between their ends (orange)
+    over the learned cost map (dark: costly); the first `limit` of each."""
+    width, height = world.geometry.width, world.geometry.height
+    figure = Figure(figsize=(7.5, 6.2), layout="constrained")
+    FigureCanvasAgg(figure)
+    ax = figure.subplots()
+    image = _draw_grid(ax, -np.asarray(cost, dtype=np.float64), width, height, title,
+                       world.blocked)
+    figure.colorbar(image, ax=ax, shrink=0.8, label="- cost")
+    for cells, colour, style in ((driven, POSITIVE, "-"), (planned, PLANNED, "--")):
+        for route in list(cells)[:limit]:
+            route = np.asarray(route)
+            ax.plot(route % width, route // width, style, color=colour, lw=1.4, alpha=0.8,
+                    zorder=3)
+    ax.legend(handles=[Line2D([], [], color=POSITIVE, label="held-out drive"),
+                       Line2D([], [], color=PLANNED, ls="--", label="planned on the cost map")],
+              loc="lower center", bbox_to_anchor=(0.5, -0.12), ncol=2, frameon=False)
+    return figure
+
+
 def save(figure: Figure, path: str | Path, dpi: int = 110) -> Path:
     """Write a figure (format from the suffix) and return the path."""
     path = Path(path)

@@ -43,10 +43,12 @@ from lirl_ros.bags import (
 )
 from lirl_ros.bags.playback import open_for_replay
 from lirl_ros.core.engine.evd import evd
+from lirl_ros.core.engine.goals import demonstrator_options
 from lirl_ros.core.io.poses import POSE, POSE_TYPES
 from lirl_ros.core.online.config import LearnerConfig, learner_config
 from lirl_ros.core.online.learner import OnlineLearner, RefitReport
-from lirl_ros.core.worlds.mapio import export_costmap
+from lirl_ros.core.worlds.mapio import cost_from_reward, export_costmap
+from lirl_ros.core.worlds.validation import judge_held_out
 from lirl_ros.core.worlds.world import start_distribution
 from lirl_ros.nodes.replay_options import OFFLINE_DEFAULTS
 from lirl_ros.nodes.topics import MAP_TRUE_REWARD_TOPIC, TRUE_REWARD_TOPIC
@@ -144,6 +146,8 @@ class OfflineResult:
     path_cuts: dict[str, int] = field(default_factory=dict)  # why parts of drives were cut
     proficiency_estimates: dict[str, Any] = field(default_factory=dict)  # estimate_proficiency
     robot_log: dict[str, int] = field(default_factory=dict)  # a robot log's cuts and refusals
+    held_out: tuple[Any, ...] = ()  # held-out drive pieces (core.worlds.validation)
+    holdout: Any = None  # their HoldoutReport on the final reward, with holdout > 0
 
     @property
     def rejected_total(self) -> int:
@@ -173,6 +177,10 @@ class OfflineResult:
         failed = [r for r in self.rows if not r.ok]
         if failed:
             lines.append(f"  {len(failed)} refits failed; last: {failed[-1].message}")
+        if self.holdout is not None:
+            lines.append(f"  {self.holdout.summary()}")
+        elif self.held_out:
+            lines.append(f"  {len(self.held_out)} drive pieces held out, not judged (no reward)")
         return "\n".join(lines)
 
 
@@ -256,6 +264,11 @@ class ReplayLoop:
         result.path_cuts = dict(state.path_cuts)
         result.robot_log = dict(state.robot_log)
         result.proficiency_estimates = state.proficiency_estimates()
+        result.held_out = state.held_out
+        if state.held_out and result.reward is not None and world is not None:
+            result.holdout = judge_held_out(
+                world, result.reward, list(state.held_out), truth=truth,
+                demonstrator=demonstrator_options(self.learner.config.fit_options))
         if world is not None and truth is not None:
             result.zero_reward_evd = float(evd(world.mdp, truth, np.zeros(world.n_states),
                                                start=start_distribution(world)))
@@ -443,6 +456,7 @@ def write_outputs(result: OfflineResult, out: Path, label: str, bag_name: str,
         "proficiency_estimates": result.proficiency_estimates,
         "unreadable": result.unreadable, "refits": len(good),
         "final_evd": good[-1].evd if good else None,
+        **({"holdout": result.holdout.as_dict()} if result.holdout is not None else {}),
         "zero_reward_evd": result.zero_reward_evd,
         "rows": [asdict(r) for r in result.rows],
     }, out / "summary.json"))
@@ -455,6 +469,15 @@ def write_outputs(result: OfflineResult, out: Path, label: str, bag_name: str,
             title=f"offline replay of {bag_name}: EVD against demonstrations",
             zero_reward_evd=result.zero_reward_evd,
         ))
+    if plots and result.holdout is not None:
+        from lirl_ros.runs import plots as figures
+
+        report = result.holdout
+        figure = figures.plot_holdout(
+            cost_from_reward(result.reward, result.world.blocked), result.world, report.judged,
+            report.planned, f"{bag_name}: held-out drives and planned routes "
+            f"({report.agreement:.0%} within a cell)")
+        written.append(figures.save(figure, out / "holdout.png"))
     if plots and result.reward is not None and result.true_reward is not None:
         from lirl_ros.runs import plots as figures
 

@@ -47,6 +47,7 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
 from lirl_ros.core import GridGeometry, ObjectWorld, World, evd
+from lirl_ros.core.algorithms.registry import takes_option
 from lirl_ros.core.io.messages import (
     demonstration_from_msg,
     path_demonstration_from_msg,
@@ -54,6 +55,7 @@ from lirl_ros.core.io.messages import (
 )
 from lirl_ros.core.online.config import LearnerConfig, learner_config
 from lirl_ros.core.online.learner import RefitReport
+from lirl_ros.core.worlds import validation
 from lirl_ros.core.worlds.limits import MAX_MAP_SIDE, MAX_OBJECTWORLD_SIDE, MIN_MAP_SIDE
 from lirl_ros.core.worlds.mapgen import MAP_KINDS
 from lirl_ros.core.worlds.mapworld import positions_to_cells
@@ -180,10 +182,16 @@ class SessionConfig:
         return self.world == "map"
 
     def learner_options(self) -> str:
-        """The learner's options parameter: --option pairs, estimate_proficiency if asked."""
+        """The learner's options parameter: --option pairs, estimate_proficiency if asked; a
+        map session's path-mode drivers walk as the paper's demonstrator does (no destination),
+        so its learner is told so unless --option says otherwise (robot-log drivers go goal to
+        goal: the drives' own default)."""
         pairs = [self.options] if self.options else []
         if self.estimate_proficiency:
             pairs.append("estimate_proficiency=true")
+        if (self.is_map and not self.robot_log and "demonstrator_model" not in self.options
+                and takes_option(self.algorithm, "demonstrator_model")):
+            pairs.append("demonstrator_model=wandering")
         return " ".join(pairs)
 
     def learner_config(self) -> LearnerConfig:
@@ -783,7 +791,7 @@ def summary(result: SessionResult) -> dict[str, Any]:
             "world": "map", "map_kind": result.config.map_kind, "width": g.width,
             "height": g.height, "resolution": g.resolution,
             "blocked_cells": int(np.sum(world.blocked)) if world.blocked is not None else 0,
-            **result.extra,
+            **result.extra, **route_figures(result),
         }
     return {
         "world_id": result.world_id,
@@ -808,6 +816,27 @@ def summary(result: SessionResult) -> dict[str, Any]:
         ],
         "config": asdict(result.config),
     }
+
+
+#: New start/goal pairs a map session's cost map is routed between (route_figures).
+ROUTE_PAIRS = 30
+
+
+def route_figures(result: SessionResult) -> dict[str, float]:
+    """A map session's learned cost map judged as a planner uses it, on the hidden truth:
+    the regret ratio of routes between ROUTE_PAIRS new pairs (1 is optimal), and a shortest
+    path's (every cell alike) for scale; none without a reward or a truth."""
+    world, truth = result.world, result.true_reward
+    if result.reward is None or truth is None or getattr(world, "blocked", None) is None:
+        return {}
+    hidden = validation.routes_on(world, truth)
+    pairs = validation.random_pairs(world, ROUTE_PAIRS, np.random.default_rng(result.config.seed),
+                                    hidden, min_distance=4 * world.geometry.resolution)
+    if not pairs:
+        return {}
+    flat = np.zeros(world.n_states)
+    return {"route_regret": validation.route_regret(world, result.reward, hidden, pairs)[0],
+            "shortest_path_regret": validation.route_regret(world, flat, hidden, pairs)[0]}
 
 
 def write_outputs(result: SessionResult, out_dir: Path) -> dict[str, Path]:

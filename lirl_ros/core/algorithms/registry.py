@@ -29,6 +29,7 @@ __all__ = [
     "get_algorithm",
     "options_table",
     "parse_options",
+    "takes_option",
     "validate_algorithm",
 ]
 
@@ -118,6 +119,11 @@ def _with_defaults(function: FitFunction, checked: dict[str, Any]) -> dict[str, 
     """Every option of a fit: its defaults, then the checked values given."""
     defaults = {key: p.default for key, p in _option_parameters(function).items()}
     return {**defaults, **checked}
+
+
+def takes_option(name: str, option: str) -> bool:
+    """Whether the named algorithm has this option."""
+    return option in _option_parameters(get_algorithm(name))
 
 
 def check_options(name: str, options: dict[str, Any]) -> None:

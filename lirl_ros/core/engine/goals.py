@@ -22,8 +22,10 @@ blocks, and the gradient's expected departures come from one transposed solve pe
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 from weakref import WeakKeyDictionary
 
 import numpy as np
@@ -41,6 +43,7 @@ __all__ = [
     "GoalLikelihood",
     "MoveGraph",
     "demonstrator_info",
+    "demonstrator_options",
     "goal_likelihood_for",
     "move_graph",
 ]
@@ -237,3 +240,9 @@ def demonstrator_info(goals: GoalLikelihood | None) -> dict[str, object]:
     if goals is None:
         return {}
     return {"demonstrator_model": "goal", "goals_unreachable": goals.unreachable}
+
+
+def demonstrator_options(options: Mapping[str, Any]) -> DemonstratorOptions:
+    """The demonstrator options among a fit's flat options (the defaults for those not there)."""
+    names = {f.name for f in dataclasses.fields(DemonstratorOptions)}
+    return DemonstratorOptions(**{k: v for k, v in options.items() if k in names})

@@ -19,8 +19,8 @@ from lirl_ros.core.robotlog.drives import DriveRules
 from lirl_ros.core.worlds.limits import MAX_LEARNER_MAP_CELLS, MAX_OBJECTWORLD_SIDE
 from lirl_ros.core.worlds.mapinput import MapSpec
 
-__all__ = ["WORLD_SOURCES", "InputLimits", "LearnerConfig", "RefitPolicy", "learner_config",
-           "options_text"]
+__all__ = ["WORLD_SOURCES", "InputLimits", "LearnerConfig", "RefitPolicy", "Validation",
+           "learner_config", "options_text"]
 
 #: Where the world comes from: ObjectWorld messages, or a map with its layers (and drives).
 WORLD_SOURCES = ("objectworld", "map")
@@ -68,6 +68,16 @@ class RefitPolicy(Settings):
 
 
 @dataclass(frozen=True)
+class Validation(Settings):
+    """How a learned cost map is judged without a true reward (core.worlds.validation)."""
+
+    holdout: float = setting(
+        0.0, "share of drives held out of learning to judge the cost map by (routes planned "
+        "between their ends, their likelihood; 0: none); drawn per drive from the seed",
+        low=0.0, high=0.9)
+
+
+@dataclass(frozen=True)
 class LearnerConfig(Settings):
     """Everything an OnlineLearner is run with; flat names are the learner node's parameters.
 
@@ -89,6 +99,7 @@ class LearnerConfig(Settings):
     refit: RefitPolicy = group(RefitPolicy)
     map: MapSpec = group(MapSpec)
     drives: DriveRules = group(DriveRules)
+    validation: Validation = group(Validation)
     fit_options: Mapping[str, Any] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:

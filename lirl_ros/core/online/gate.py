@@ -274,20 +274,24 @@ class InputGate:
         return Arrival(self.reject(refused[-1].reason))
 
     def _weight_refusal(self, conversion: Any) -> Rejection | None:
-        """A path is one message whatever it is cut into: its pieces' steps together within
+        """A path is one message whatever it is cut into (weight_problem), refused whole."""
+        problem = self.weight_problem(conversion)
+        return None if problem is None else self.reject(problem)
+
+    def weight_problem(self, conversion: Any) -> str | None:
+        """Why a cut path weighs too much, or None: its pieces' steps together within
         max_demonstration_length, and at most MAX_PATH_PIECES pieces."""
         most = self.limits.max_demonstration_length
         if conversion.too_long:
-            return self.reject(f"too long: path of {conversion.too_long} steps with its fill-in, "
-                               f"more than {FILL_IN_FACTOR} x max_demonstration_length ({most})")
+            return (f"too long: path of {conversion.too_long} steps with its fill-in, more "
+                    f"than {FILL_IN_FACTOR} x max_demonstration_length ({most})")
         pieces = conversion.demonstrations
         steps = sum(len(states) for states, _ in pieces)
         if steps > most:
-            return self.reject(f"too long: path of {steps} steps in {len(pieces)} pieces, "
-                               f"max_demonstration_length is {most} (for its pieces together)")
+            return (f"too long: path of {steps} steps in {len(pieces)} pieces, "
+                    f"max_demonstration_length is {most} (for its pieces together)")
         if len(pieces) > MAX_PATH_PIECES:
-            return self.reject(f"too many pieces: path cut into {len(pieces)} pieces, at most "
-                               f"{MAX_PATH_PIECES}")
+            return f"too many pieces: path cut into {len(pieces)} pieces, at most {MAX_PATH_PIECES}"
         return None
 
     # ------------------------------------------------------------------ demonstrations

@@ -27,6 +27,7 @@ from lirl_ros.core.engine.demos import END_GOAL, DemonstrationCounts
 from lirl_ros.core.io import messages
 from lirl_ros.core.online.config import LearnerConfig, RefitPolicy
 from lirl_ros.core.online.gate import INPUT_KINDS, InputGate, Read
+from lirl_ros.core.online.holdout import Holdout
 from lirl_ros.core.online.refit import RefitJob, RefitSchedule
 from lirl_ros.core.online.robot_log import ROBOT_LOG_KINDS, RobotLogIntake
 from lirl_ros.core.online.state import Arrival, LearnerState, Refit, RefitReport, Rejection
@@ -54,6 +55,7 @@ class OnlineLearner:
         self._robot = RobotLogIntake(self.config.drives,
                                      self.config.limits.max_demonstration_length)
         self._truth = TrueReward()
+        self._holdout = Holdout(self.config.validation.holdout, self.config.seed)
         self._world: World | None = None
         self._world_id = self._frame_id = ""
         self._features: np.ndarray | None = None
@@ -124,6 +126,9 @@ class OnlineLearner:
         min_steps = self.config.map.min_path_steps
         conversion = self._gate.cut(world, path.xy, min_steps)
         with self._lock:  # the drive counts once, however many of its pieces are refused
+            if (self._world is world and self._gate.weight_problem(conversion) is None
+                    and self._holdout.takes(world, conversion.demonstrations, proficiency)):
+                return Arrival()
             return self._gate.pieces(conversion, min_steps, self._world is world, lambda s, a:
                                      self._accept(s, a, proficiency, None, None, demonstrator_id,
                                                   END_GOAL))
@@ -211,6 +216,7 @@ class OnlineLearner:
         self._history = []
         self._schedule.forget()
         self._gate.forget()
+        self._holdout.forget()
 
     def reset(self) -> int:
         """Forget every demonstration of the current world (it stays); returns how many."""
@@ -250,7 +256,7 @@ class OnlineLearner:
                 counts=np.zeros(0, np.int64) if counts is None else counts.n_demonstrations,
                 accepted_since_fit=self._schedule.new,
                 last_cold_demonstrations=self._schedule.last_cold, **self._gate.records(),
-                robot_log=self._robot.records())
+                robot_log=self._robot.records(), held_out=tuple(self._holdout.kept))
 
     # ------------------------------------------------------------------------ refit
     def refit_wanted(self, *, requested: bool = False, idle_seconds: float = 0.0) -> bool:

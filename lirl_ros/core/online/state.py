@@ -92,6 +92,7 @@ class LearnerState:
     ignored_worlds: Mapping[str, int]  # world id -> messages world_policy skipped
     path_cuts: Mapping[str, int]  # why parts of drives were cut, and how often
     robot_log: Mapping[str, int]  # a robot log's refusals, held poses and drive cuts by reason
+    held_out: tuple[Any, ...] = ()  # held-out drive pieces (core.worlds.validation.HeldOutDrive)
 
     @property
     def n_demonstrations(self) -> int:

@@ -1,0 +1,48 @@
+"""Which drives the learner keeps out of learning, to judge its cost map by (the learner's
+``holdout``; core.worlds.validation judges). The draw is per drive, from the seed and the
+drive's place in the problem, so a live run and its offline replay hold out the same drives."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from lirl_ros.core.engine.demos import END_GOAL
+from lirl_ros.core.engine.goals import move_graph
+from lirl_ros.core.worlds.validation import HeldOutDrive
+
+__all__ = ["MAX_HELD_OUT", "Holdout"]
+
+#: Held-out pieces kept per problem at most; a drive drawn beyond it is learned (and counted).
+MAX_HELD_OUT = 10_000
+
+
+class Holdout:
+    """The held-out drives of the current problem (its pieces, as HeldOutDrive)."""
+
+    def __init__(self, share: float, seed: int) -> None:
+        self.share, self.seed = float(share), int(seed)
+        self.forget()
+
+    def forget(self) -> None:
+        """A new problem: nothing held out, drives counted from zero."""
+        self.drives = 0
+        self.over = 0  # drives drawn when MAX_HELD_OUT pieces were kept already: learned
+        self.kept: list[HeldOutDrive] = []
+
+    def takes(self, world: Any, pieces: list[tuple[np.ndarray, np.ndarray]],
+              proficiency: float) -> bool:
+        """Whether this drive (its pieces) is held out; if so its pieces are kept."""
+        index, self.drives = self.drives, self.drives + 1
+        if self.share <= 0.0 or not pieces:
+            return False
+        if np.random.default_rng([self.seed, index, 0x401D]).random() >= self.share:
+            return False
+        if len(self.kept) + len(pieces) > MAX_HELD_OUT:
+            self.over += 1
+            return False
+        successor = move_graph(world.mdp).successor
+        self.kept += [HeldOutDrive.of(s, a, int(successor[s[-1], a[-1]]), proficiency, END_GOAL)
+                      for s, a in pieces]
+        return True

@@ -1,0 +1,77 @@
+"""Held-out drives judge a cost map without a true reward (core.worlds.validation) and the
+learner's holdout draw (core.online.holdout)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lirl_ros.core.engine.goals import move_graph
+from lirl_ros.core.online.holdout import Holdout
+from lirl_ros.core.robotlog.simulate import drive_routes
+from lirl_ros.core.worlds.validation import (
+    HeldOutDrive,
+    judge_held_out,
+    random_pairs,
+    route_regret,
+    routes_on,
+)
+from lirl_ros.core.worlds.zones import zoned_map
+
+
+@pytest.fixture(scope="module")
+def world():
+    return zoned_map(48, 32, seed=3, resolution=0.25)
+
+
+def held_out(world, proficiency: float, count: int, seed: int) -> list[HeldOutDrive]:
+    rng = np.random.default_rng(seed)
+    held = []
+    for cells in drive_routes(world, proficiency, count, rng):
+        conversion = world.path_to_demonstrations(world.geometry.cell_centres(cells))
+        successor = move_graph(world.mdp).successor
+        held += [HeldOutDrive.of(s, a, int(successor[s[-1], a[-1]]), proficiency, -1)
+                 for s, a in conversion.demonstrations]
+    return held
+
+
+def test_the_true_cost_map_routes_as_the_drivers_did_and_a_flat_one_does_not(world) -> None:
+    held = held_out(world, 1.0, 12, 0) + held_out(world, -1.0, 4, 1)
+    truth = world.true_reward
+    exact = judge_held_out(world, truth, held, truth=truth)
+    flat = judge_held_out(world, np.zeros(world.n_states), held, truth=truth)
+    assert exact.held_out == len(held) and exact.drives == sum(
+        h.demonstration.proficiency > 0 for h in held)
+    assert exact.regret == pytest.approx(1.0)  # the drivers' own planner on their own cost
+    assert exact.agreement > 0.9 and 0.95 < exact.length_ratio < 1.05
+    assert flat.regret > 1.0 and flat.agreement < exact.agreement
+    assert exact.nll_per_step < flat.nll_per_step  # the truth explains them better
+    assert set(exact.as_dict()) == {"held_out", "route_judged", "agreement", "length_ratio",
+                                    "nll_per_step", "regret_ratio"}
+    assert "within 1 cell" in exact.summary()
+
+
+def test_route_regret_is_one_on_the_truth_and_more_on_a_flat_map(world) -> None:
+    hidden = routes_on(world, world.true_reward)
+    pairs = random_pairs(world, 10, np.random.default_rng(2), hidden)
+    assert len(pairs) == 10
+    assert route_regret(world, world.true_reward, hidden, pairs)[0] == pytest.approx(1.0)
+    assert route_regret(world, np.zeros(world.n_states), hidden, pairs)[0] > 1.0
+
+
+def test_nothing_to_judge_is_an_error(world) -> None:
+    with pytest.raises(ValueError, match="no held-out drives"):
+        judge_held_out(world, world.true_reward, [])
+
+
+def test_the_holdout_draw_is_per_drive_from_the_seed(world) -> None:
+    pieces = [(np.array([0, 1]), np.array([2, 2]))]
+    draws = []
+    for _ in range(2):
+        holdout = Holdout(0.3, seed=5)
+        draws.append([holdout.takes(world, pieces, 1.0) for _ in range(400)])
+    assert draws[0] == draws[1]  # the same drives, run after run (live and offline alike)
+    assert 0.22 < np.mean(draws[0]) < 0.38
+    assert len(holdout.kept) == sum(draws[1])
+    none = Holdout(0.0, seed=5)
+    assert not any(none.takes(world, pieces, 1.0) for _ in range(50)) and none.drives == 50
