@@ -454,10 +454,11 @@ class Session:
         if c.foxglove_port is not None:
             # only here: foxglove-sdk is needed for a Foxglove view, not for a session
             from lirl_ros.nodes.foxglove_bridge import DEFAULT_TOPICS as FOXGLOVE_TOPICS
+            from lirl_ros.nodes.foxglove_bridge import NODE_NAME as FOXGLOVE_NODE
             from lirl_ros.nodes.foxglove_bridge import FoxgloveBridge
 
             if c.quiet_nodes:
-                rclpy.logging.set_logger_level("foxglove_bridge", LoggingSeverity.WARN)
+                rclpy.logging.set_logger_level(FOXGLOVE_NODE, LoggingSeverity.WARN)
             # the drivers' own paths besides drives/ (viewers draw those, not PathDemonstration)
             topics = FOXGLOVE_TOPICS + (["good_driver/path", "bad_driver/path"] if c.is_map else [])
             if c.robot_log:  # a robot's view: its tf, odometry, localiser pose and routes
