@@ -44,6 +44,10 @@ RULES = {
     "cold_at_doubling": {"cold_refits_until": 0},
     "cold_until_8": {"cold_refits_until": 8},
     "always_cold": {"warm_start": False},
+    # A fifth of the demonstrations held out: the learner's rule on the rest (what a user
+    # gives up to judge), and the held-out likelihood choosing between a warm and a cold fit.
+    "holdout_only": {"holdout": 0.2},
+    "held_out_judge": {"holdout": 0.2, "select": "held_out"},
 }
 
 

@@ -138,6 +138,8 @@ def test_learner_publishes_a_finite_reward_map_and_status_with_evd(rclpy_context
         assert status.rejected_total == 0 and status.message == "ok"
         assert status.has_evd and math.isfinite(status.evd) and status.evd < 0.25 * zero_evd
         assert status.fit_seconds > 0 and status.iterations > 0
+        # which refits start warm: the last one's start, and no held-out judge without holdout
+        assert status.refit_start in ("warm", "cold") and math.isnan(status.held_out_nll)
         assert math.isfinite(status.objective) and status.algorithm == "lirl"
         # the published reward is the core's (float32 on the wire), and the status its EVD
         np.testing.assert_allclose(data, learner.core.state().reward, rtol=1e-6, atol=1e-6)

@@ -541,6 +541,8 @@ class Learner(Node):
             iterations=int(good.iterations) if good is not None else 0,
             objective=float(good.objective) if good is not None else math.nan,
             converged=bool(good.converged) if good is not None else False,
+            refit_start=good.start if good is not None else "",
+            held_out_nll=float(good.held_out_nll) if good is not None else math.nan,
             message=message,
         )
         estimates = state.proficiency_estimates()

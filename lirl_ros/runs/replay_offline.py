@@ -72,7 +72,7 @@ __all__ = [
 TRUE_REWARD_TOPICS = (TRUE_REWARD_TOPIC, MAP_TRUE_REWARD_TOPIC)
 CSV_COLUMNS = [
     "world_id", "demonstrations", "evd", "evd_soft", "ok", "fit_seconds", "iterations",
-    "objective", "converged", "message",
+    "objective", "converged", "message", "start", "held_out_nll",
 ]
 
 
@@ -112,12 +112,14 @@ class EvdRow:
     objective: float
     converged: bool
     message: str
+    start: str = ""  # the published fit's start: warm, cold ("" for a failed refit)
+    held_out_nll: float = float("nan")  # per step, where select=held_out judged the fits
 
     @classmethod
     def from_report(cls, world_id: str, report: RefitReport) -> EvdRow:
         return cls(world_id, report.n_demonstrations, report.evd, report.evd_soft, report.ok,
                    report.seconds, report.iterations, report.objective, report.converged,
-                   report.message)
+                   report.message, report.start, report.held_out_nll)
 
 
 @dataclass
@@ -418,7 +420,7 @@ def write_csv(rows: Sequence[EvdRow], path: Path) -> Path:
         for r in rows:
             writer.writerow([r.world_id, r.demonstrations, repr(r.evd), repr(r.evd_soft),
                              int(r.ok), f"{r.fit_seconds:.4f}", r.iterations, repr(r.objective),
-                             int(r.converged), r.message])
+                             int(r.converged), r.message, r.start, repr(r.held_out_nll)])
     return path
 
 
@@ -469,7 +471,7 @@ def write_outputs(result: OfflineResult, out: Path, label: str, bag_name: str,
             title=f"offline replay of {bag_name}: EVD against demonstrations",
             zero_reward_evd=result.zero_reward_evd,
         ))
-    if plots and result.holdout is not None:
+    if plots and result.holdout is not None and result.world.blocked is not None:
         from lirl_ros.runs import plots as figures
 
         report = result.holdout

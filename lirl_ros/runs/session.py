@@ -812,7 +812,8 @@ def summary(result: SessionResult) -> dict[str, Any]:
         "interrupted": result.interrupted,
         "history": [
             {"demonstrations": r.n_demonstrations, "evd": r.evd, "seconds": r.seconds,
-             "iterations": r.iterations, "ok": r.ok, "message": r.message}
+             "iterations": r.iterations, "ok": r.ok, "message": r.message, "start": r.start,
+             "held_out_nll": r.held_out_nll}
             for r in result.reports
         ],
         "config": asdict(result.config),

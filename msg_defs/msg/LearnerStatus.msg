@@ -17,6 +17,10 @@ float64 fit_seconds
 uint32 iterations
 float64 objective
 bool converged
+# How the last good fit started: "warm" (continued from the fit before) or "cold" ("" before
+# any); with select=held_out, the held-out demonstrations' NLL per step under it (NaN else).
+string refit_start
+float64 held_out_nll
 # Free text: the last failure, or "ok".
 string message
 # With the LIRL option estimate_proficiency: each demonstrator's id, its given label (NaN when

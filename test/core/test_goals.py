@@ -11,7 +11,7 @@ from finite_differences import assert_gradient
 from lirl_ros.core import DemonstrationCounts, fit
 from lirl_ros.core.algorithms.lirl import LIRLObjective, select_inducing_states
 from lirl_ros.core.algorithms.maxent import objective as maxent_objective
-from lirl_ros.core.engine.demos import END_GOAL, Demonstration
+from lirl_ros.core.engine.demos import END_GOAL, ROUTE_SEGMENT_STEPS, Demonstration
 from lirl_ros.core.engine.goals import (
     DemonstratorOptions,
     GoalLikelihood,
@@ -118,6 +118,41 @@ def test_a_long_drive_keeps_a_finite_likelihood_where_plain_path_sums_underflow(
     value, gradient = likelihood(0, reward)
     assert np.isfinite(value) and np.all(np.isfinite(gradient))
     assert_gradient(lambda r: likelihood(0, r)[0], gradient, reward, coordinates=[0, 200, 399])
+
+
+def test_a_drive_across_a_fine_map_scores_as_a_chain_of_errands_with_finite_sums() -> None:
+    mdp, _ = grid(3100, 1, determinism=1.0)
+    n = 3000  # at 5 cm, 150 m: one piece's path sum is 1e-2600, beyond any scaling
+    drive = Demonstration(np.arange(n), np.full(n, 2), 1.0, goal=END_GOAL)
+    whole = likelihood_of(mdp, [drive])
+    counts = DemonstrationCounts.from_demonstrations([drive], mdp.n_states, mdp.n_actions, 0.9)
+    assert counts.goal_directed and len(counts.routes[0]) == -(-n // ROUTE_SEGMENT_STEPS)
+    reward = np.full(mdp.n_states, -1.0)
+    assert np.exp(whole.log_weights(reward))[0] ** ROUTE_SEGMENT_STEPS > 1e-240  # in range
+    value, gradient = whole(0, reward)
+    assert np.isfinite(value) and np.all(np.isfinite(gradient))
+    # The same as its errands given one by one, each heading for where the next begins.
+    pieces = [Demonstration(np.arange(k, min(k + ROUTE_SEGMENT_STEPS, n)),
+                            np.full(min(ROUTE_SEGMENT_STEPS, n - k), 2), 1.0, goal=END_GOAL)
+              for k in range(0, n, ROUTE_SEGMENT_STEPS)]
+    assert likelihood_of(mdp, pieces)(0, reward)[0] == pytest.approx(value, rel=1e-12)
+    assert_gradient(lambda r: whole(0, r)[0], gradient, reward, coordinates=[0, 1500, 2999])
+
+
+@pytest.mark.parametrize("algorithm", ["lirl", "maxent"])
+def test_a_fit_whose_objective_cannot_be_evaluated_at_its_start_says_so(monkeypatch,
+                                                                        algorithm) -> None:
+    mdp, blocked = grid(6, 4)
+    demos = random_walks(MoveGraph(mdp), blocked, 6, 0, goals="end")
+    counts = DemonstrationCounts.from_demonstrations(demos, mdp.n_states, mdp.n_actions, 0.9)
+    features = np.eye(mdp.n_states)[:, :8]
+
+    def out_of_range(self, group, reward):
+        raise FloatingPointError("a goal's path sum under- or overflowed")
+
+    monkeypatch.setattr(GoalLikelihood, "__call__", out_of_range)
+    with pytest.raises(FloatingPointError, match="not finite where the fit starts"):
+        fit(algorithm, mdp, features, counts, seed=0, demonstrator_model="goal")
 
 
 def test_a_negative_demonstrator_heads_for_its_goal_through_what_the_expert_avoids() -> None:

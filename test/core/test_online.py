@@ -450,3 +450,60 @@ def test_save_writes_only_inside_its_root(tmp_path) -> None:
     files = save_learner(learner, "runs/first", root=root)  # relative: under the root
     assert root / "runs" / "first" / "reward.npy" in files
     assert save_learner(learner, str(root / "second"), root=root)  # absolute inside: fine
+
+
+def test_holdout_keeps_a_share_of_objectworld_demonstrations_out_the_same_each_run() -> None:
+    world = ObjectWorld.generate(16, 2, 0)
+    demos = stream(world)
+    runs = []
+    for _ in range(2):
+        learner = OnlineLearner(learner_config(algorithm="lirl", holdout=0.25, seed=3))
+        learner.set_world(world)
+        feed(learner, demos)
+        state = learner.state()
+        runs.append(state)
+        assert 0 < len(state.held_out) < len(demos)
+        assert state.n_demonstrations + len(state.held_out) == len(demos)
+    kept = [[h.demonstration.states.tolist() for h in s.held_out] for s in runs]
+    assert kept[0] == kept[1]  # drawn from the seed and the demonstration's place
+    with pytest.raises(ValueError, match="select=held_out needs holdout > 0"):
+        learner_config(select="held_out")
+
+
+def test_select_held_out_publishes_the_warm_or_cold_fit_whose_held_out_nll_is_lower() -> None:
+    from lirl_ros.core.algorithms.registry import fit
+    from lirl_ros.core.engine.goals import demonstrator_options
+    from lirl_ros.core.worlds.validation import held_out_nll
+
+    world = ObjectWorld.generate(16, 2, 0)
+    demos = stream(world)
+    config = learner_config(algorithm="lirl", holdout=0.25, select="held_out", seed=3)
+    learner = OnlineLearner(config)
+    learner.set_world(world)
+    feed(learner, demos[:24])
+    first = learner.refit().report
+    assert first.ok and first.compared == 1 and first.start == "cold"  # nothing to warm from
+    feed(learner, demos[24:])
+    before = learner.state()
+    counts = learner.demonstrations()
+    report = learner.refit().report
+    after = learner.state()
+    held = list(after.held_out)
+    assert report.ok and report.compared == 2 and report.start in ("warm", "cold")
+    demonstrator = demonstrator_options(config.fit_options)
+    published = held_out_nll(world, after.reward, held, demonstrator)
+    assert report.held_out_nll == pytest.approx(published, rel=1e-12)
+    # Both fits the refit compared, rerun from the same start: the published one is the likelier.
+    warm_fit = fit("lirl", world.mdp, world.feature_matrix, counts, seed=3,
+                   **config.fit_options, init=before.last_fit)
+    cold_fit = fit("lirl", world.mdp, world.feature_matrix, counts, seed=3, **config.fit_options)
+    nll = {name: held_out_nll(world, f.reward, held, demonstrator)
+           for name, f in (("warm", warm_fit), ("cold", cold_fit))}
+    assert report.held_out_nll == pytest.approx(min(nll.values()), rel=1e-9)
+    assert report.held_out_nll == pytest.approx(nll[report.start], rel=1e-9)
+    # Without select the one scheduled fit is published, and says how it started.
+    plain = OnlineLearner(learner_config(algorithm="lirl", holdout=0.25, seed=3))
+    plain.set_world(world)
+    feed(plain, demos)
+    report = plain.refit().report
+    assert report.compared == 1 and report.start == "cold" and np.isnan(report.held_out_nll)

@@ -14,6 +14,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from lirl_ros.core.algorithms.results import (
+    REFUSED_VALUE,
     FitResult,
     IRLProblem,
     LinearRewardModel,
@@ -57,7 +58,7 @@ def objective(
         try:
             value, reward_gradient = goals(0, reward)
         except FloatingPointError:  # a step too far for the path sums: refused, not taken
-            return 1e30, np.zeros_like(params)
+            return REFUSED_VALUE, np.zeros_like(params)
     else:
         lik = soft_log_likelihood(mdp, reward, state_action, solver=solver, start=start)
         value, reward_gradient = lik.value, lik.gradient
@@ -105,6 +106,9 @@ def fit(problem: IRLProblem, options: MaxEntOptions) -> FitResult:
         method="L-BFGS-B",
         options={"maxiter": options.max_iterations},
     )
+    if not result.fun < REFUSED_VALUE:  # a refused start stops L-BFGS at once: say so
+        raise FloatingPointError("maxent: the objective is not finite where the fit starts (the "
+                                 "likelihood's path sums leave float range); nothing was learned")
     return problem.linear_result(
         LinearRewardModel(result.x[:-1].copy(), float(result.x[-1])),
         iterations=int(result.nit),

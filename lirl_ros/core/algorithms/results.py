@@ -31,10 +31,15 @@ __all__ = [
     "INPUT_NAMES",
     "IRLProblem",
     "LinearRewardModel",
+    "REFUSED_VALUE",
     "RewardModel",
     "irl_algorithm",
     "warm_linear_weights",
 ]
+
+#: What an objective returns where it cannot be evaluated (path sums or soft values out of
+#: float range): a large finite value, so L-BFGS's line search backs off from the point.
+REFUSED_VALUE = 1e30
 
 
 class RewardModel(Protocol):

@@ -28,6 +28,7 @@ __all__ = [
     "DemonstratorId",
     "END_GOAL",
     "NO_GOAL_CODE",
+    "ROUTE_SEGMENT_STEPS",
 ]
 
 #: Proficiencies closer than this are one group (one soft-Bellman solve per group).
@@ -39,6 +40,11 @@ DemonstratorId = int | str
 END_GOAL = -1
 #: DEMOS.npz's goal for a demonstration without one.
 NO_GOAL_CODE = -2
+#: A goal-directed demonstration scores as a chain of errands of at most this many steps, each
+#: heading for where the next begins (the last for its goal): the path sums of a drive across a
+#: 5 cm map would leave float range in one piece (docs/lirl.md, "Goal-conditioned
+#: demonstrations"). A sub-path of a best route is a best route, so little is lost.
+ROUTE_SEGMENT_STEPS = 256
 
 
 @dataclass(frozen=True)
@@ -177,6 +183,7 @@ class DemonstrationCounts:
         self._keys: list[DemonstratorId | None] = []  # a group's demonstrator, None by label
         self._label_sums: list[tuple[float, int]] = []  # labelled sum and count per group
         self._routes: list[dict[tuple[int, int, int, int], int]] = []  # goal-directed, per group
+        self._goal_demos: list[int] = []  # demonstrations with a goal, per group
         self._by_demonstrator: DemonstrationCounts | None = None
 
     @classmethod
@@ -197,6 +204,7 @@ class DemonstrationCounts:
         self._keys.append(key)
         self._label_sums.append((0.0, 0))
         self._routes.append({})
+        self._goal_demos.append(0)
         return len(self._levels) - 1
 
     def _level_index(self, proficiency: float) -> int:
@@ -215,8 +223,13 @@ class DemonstrationCounts:
         self._starts[i][demo.states[0]] += 1.0
         self._n_demos[i] += 1
         if demo.goal is not None:
-            key = (int(demo.states[0]), int(demo.states[-1]), int(demo.actions[-1]), demo.goal)
-            self._routes[i][key] = self._routes[i].get(key, 0) + 1
+            self._goal_demos[i] += 1
+            for first in range(0, len(demo), ROUTE_SEGMENT_STEPS):
+                last = min(first + ROUTE_SEGMENT_STEPS, len(demo)) - 1
+                goal = demo.goal if last == len(demo) - 1 else END_GOAL
+                key = (int(demo.states[first]), int(demo.states[last]), int(demo.actions[last]),
+                       goal)
+                self._routes[i][key] = self._routes[i].get(key, 0) + 1
 
     def _fold_by_demonstrator(self, demo: Demonstration) -> None:
         """Into its demonstrator's group (its label's group when it has no id)."""
@@ -254,6 +267,7 @@ class DemonstrationCounts:
         other._keys = list(self._keys)
         other._label_sums = list(self._label_sums)
         other._routes = [dict(r) for r in self._routes]
+        other._goal_demos = list(self._goal_demos)
         return other
 
     def by_demonstrator(self) -> DemonstrationCounts:
@@ -298,6 +312,7 @@ class DemonstrationCounts:
                 other._keys.append(self._keys[i])
                 other._label_sums.append(self._label_sums[i])
                 other._routes.append(dict(self._routes[i]))
+                other._goal_demos.append(self._goal_demos[i])
         return other
 
     def at(self, proficiency: float) -> DemonstrationCounts:
@@ -334,15 +349,15 @@ class DemonstrationCounts:
     @property
     def routes(self) -> list[np.ndarray]:
         """Per group, its goal-directed demonstrations as (n, 5) int rows: start, last state,
-        last action, goal (END_GOAL: where it ends), how many."""
+        last action, goal (END_GOAL: where it ends), how many; one row per segment of at most
+        ROUTE_SEGMENT_STEPS steps."""
         return [np.array([(*key, n) for key, n in sorted(r.items())], dtype=np.int64
                          ).reshape(-1, 5) for r in self._routes]
 
     @property
     def goal_directed(self) -> bool:
         """Whether there are demonstrations and every one carries a goal."""
-        return self.total > 0 and all(
-            sum(r.values()) == n for r, n in zip(self._routes, self._n_demos))
+        return self.total > 0 and self._goal_demos == self._n_demos
 
     def feature_expectations(self, features: np.ndarray) -> np.ndarray:
         """(levels, F) mean discounted feature counts per demonstration of each group."""

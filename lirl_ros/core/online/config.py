@@ -19,11 +19,13 @@ from lirl_ros.core.robotlog.drives import DriveRules
 from lirl_ros.core.worlds.limits import MAX_LEARNER_MAP_CELLS, MAX_OBJECTWORLD_SIDE
 from lirl_ros.core.worlds.mapinput import MapSpec
 
-__all__ = ["WORLD_SOURCES", "InputLimits", "LearnerConfig", "RefitPolicy", "Validation",
+__all__ = ["SELECTION_RULES", "WORLD_SOURCES", "InputLimits", "LearnerConfig", "RefitPolicy", "Validation",
            "learner_config", "options_text"]
 
 #: Where the world comes from: ObjectWorld messages, or a map with its layers (and drives).
 WORLD_SOURCES = ("objectworld", "map")
+#: What picks the fit a refit publishes: the optimiser's end, or held-out demonstrations.
+SELECTION_RULES = ("objective", "held_out")
 #: The largest seed a ROS integer parameter holds.
 INT64_MAX = 2**63 - 1
 
@@ -72,9 +74,19 @@ class Validation(Settings):
     """How a learned cost map is judged without a true reward (core.worlds.validation)."""
 
     holdout: float = setting(
-        0.0, "share of drives held out of learning to judge the cost map by (routes planned "
-        "between their ends, their likelihood; 0: none); drawn per drive from the seed",
-        low=0.0, high=0.9)
+        0.0, "share of drives and demonstrations held out of learning to judge the reward by "
+        "(their likelihood; on a map, routes planned between their ends; 0: none); drawn per "
+        "drive from the seed", low=0.0, high=0.9)
+    select: str = setting(
+        "objective", "which fit a refit publishes: 'objective' (where the optimiser ends) or "
+        "'held_out' (a warm and a cold fit, the one under which the held-out demonstrations "
+        "are likelier; needs holdout > 0)", choices=SELECTION_RULES)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.select == "held_out" and self.holdout <= 0.0:
+            raise ValueError("select=held_out needs holdout > 0: nothing held out would judge "
+                             "the fits")
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,7 @@
-"""Which drives the learner keeps out of learning, to judge its cost map by (the learner's
-``holdout``; core.worlds.validation judges). The draw is per drive, from the seed and the
-drive's place in the problem, so a live run and its offline replay hold out the same drives."""
+"""Which drives and demonstrations the learner keeps out of learning, to judge its reward by
+(the learner's ``holdout``; core.worlds.validation judges, and ``select=held_out`` picks among a
+refit's fits by them). The draw is per drive (or demonstration), from the seed and its place in
+the problem, so a live run and its offline replay hold out the same ones."""
 
 from __future__ import annotations
 
@@ -32,10 +33,12 @@ class Holdout:
         self.kept: list[HeldOutDrive] = []
 
     def takes(self, world: Any, pieces: list[tuple[np.ndarray, np.ndarray]],
-              proficiency: float) -> bool:
-        """Whether this drive (its pieces) is held out; if so its pieces are kept."""
+              proficiency: float, goal: int | None = END_GOAL) -> bool:
+        """Whether this drive (its pieces; one demonstration is one piece) is held out; if so
+        its pieces are kept. Unlabelled ones (NaN proficiency) are always learned: a held-out
+        likelihood needs the demonstrator's proficiency."""
         index, self.drives = self.drives, self.drives + 1
-        if self.share <= 0.0 or not pieces:
+        if self.share <= 0.0 or not pieces or not np.isfinite(proficiency):
             return False
         if np.random.default_rng([self.seed, index, 0x401D]).random() >= self.share:
             return False
@@ -43,6 +46,6 @@ class Holdout:
             self.over += 1
             return False
         successor = move_graph(world.mdp).successor
-        self.kept += [HeldOutDrive.of(s, a, int(successor[s[-1], a[-1]]), proficiency, END_GOAL)
+        self.kept += [HeldOutDrive.of(s, a, int(successor[s[-1], a[-1]]), proficiency, goal)
                       for s, a in pieces]
         return True

@@ -131,7 +131,7 @@ class OnlineLearner:
                 return Arrival()
             return self._gate.pieces(conversion, min_steps, self._world is world, lambda s, a:
                                      self._accept(s, a, proficiency, None, None, demonstrator_id,
-                                                  END_GOAL))
+                                                  END_GOAL, hold=False))
 
     def _drives(self, drives: list[tuple[messages.ReceivedPath, float, str]]) -> Arrival:
         """Finished drives of a robot's log, learned as paths; the last refusal, if any."""
@@ -192,14 +192,18 @@ class OnlineLearner:
 
     def _accept(self, states: Any, actions: Any, proficiency: float, world_id: str | None,
                 key: tuple[str, int] | None = None, demonstrator: str | None = None,
-                goal: int | None = None) -> Rejection | None:
-        """Judge one demonstration and fold it in (the caller holds the lock)."""
+                goal: int | None = None, *, hold: bool = True) -> Rejection | None:
+        """Judge one demonstration and fold it in, or hold it out (`hold`: the holdout draws
+        for it; a drive's pieces were drawn for as one); the caller holds the lock."""
         if self._counts is None:
             return self._gate.reject("no world: demonstration arrived before any world")
         judged = self._gate.judge(states, actions, proficiency, world_id, key, demonstrator,
                                   self._counts, goal)
         if isinstance(judged, Rejection):
             return judged
+        if hold and self._holdout.takes(self._world, [(judged.states, judged.actions)],
+                                        judged.proficiency, judged.goal):
+            return None
         self._counts.add(judged)
         self._schedule.accepted()
         return None
@@ -276,9 +280,11 @@ class OnlineLearner:
                 return Refit(RefitReport(False, "no world yet", 0, 0.0))
             self._schedule.started()
             warm = self._schedule.warm(self._last_fit is not None, self._counts.total)
+            judging = self.config.validation.select == "held_out" and self._holdout.kept
             job = RefitJob(self._world, self._world_id, self._frame_id, self._features,
                            self._counts.copy(), self._last_fit if warm else None,
-                           self._problem, self._stop_fits, self._reward, self._variance)
+                           self._problem, self._stop_fits, self._reward, self._variance,
+                           tuple(self._holdout.kept) if judging else (), self._last_fit)
         try:
             with cancellable(job.stop):
                 refit = self._fit(job, started)
@@ -291,17 +297,19 @@ class OnlineLearner:
         return refit
 
     def _fit(self, job: RefitJob, started: float) -> Refit:
-        result = job.run(self.config, started)
-        if isinstance(result, Refit):
-            return result
+        chosen = job.run(self.config, started)
+        if isinstance(chosen, Refit):
+            return chosen
+        result = chosen.result
         with self._lock:
             if job.problem != self._problem:
                 return job.kept("world changed or demonstrations were reset during the fit; "
                                 "result dropped", started)
             self._last_fit, self._reward, self._variance = result, result.reward, result.variance
-            self._schedule.fitted(job.counts.total, warm=job.init is not None)
+            self._schedule.fitted(job.counts.total, warm=chosen.warm)
             truth = self._truth.current()[0]
         evd, evd_soft = self._truth.evd(job.world, result.reward, truth)
         return job.done(RefitReport(True, "ok", job.counts.total, time.perf_counter() - started,
                                     result.iterations, result.objective, result.converged, evd,
-                                    evd_soft), result)
+                                    evd_soft, "warm" if chosen.warm else "cold", chosen.nll,
+                                    chosen.compared), result)

@@ -19,11 +19,13 @@ import numpy as np
 from lirl_ros.core.algorithms.registry import fit
 from lirl_ros.core.algorithms.results import FitResult
 from lirl_ros.core.engine.demos import DemonstrationCounts
+from lirl_ros.core.engine.goals import demonstrator_options
 from lirl_ros.core.online.config import LearnerConfig, RefitPolicy
 from lirl_ros.core.online.state import Refit, RefitReport
+from lirl_ros.core.worlds.validation import HeldOutDrive, held_out_nll
 from lirl_ros.core.worlds.world import World
 
-__all__ = ["RefitJob", "RefitSchedule", "count_due", "warm_start_allowed"]
+__all__ = ["Chosen", "RefitJob", "RefitSchedule", "count_due", "warm_start_allowed"]
 
 
 def count_due(policy: RefitPolicy, new: int, total: int) -> bool:
@@ -113,6 +115,10 @@ class RefitJob(NamedTuple):
     stop: threading.Event  # set when the problem changes: its fit stops
     reward: np.ndarray | None  # what the problem holds now (kept if this refit fails)
     variance: np.ndarray | None
+    #: With select=held_out, the held-out demonstrations that choose between a warm and a cold
+    #: fit (and the last fit, to start the warm one from); empty: the one fit the schedule says.
+    held: tuple[HeldOutDrive, ...] = ()
+    last: FitResult | None = None
 
     def done(self, report: RefitReport, result: FitResult | None = None) -> Refit:
         """The Refit of this job: the new reward with a good report, else the one it kept."""
@@ -125,14 +131,34 @@ class RefitJob(NamedTuple):
         seconds = time.perf_counter() - started
         return self.done(RefitReport(False, message, self.counts.total, seconds))
 
-    def run(self, config: LearnerConfig, started: float) -> FitResult | Refit:
-        """The fit of this job (from `init` where warm), or the Refit that kept the last
-        reward: no demonstrations, a failed fit, a non-finite reward."""
+    def run(self, config: LearnerConfig, started: float) -> Chosen | Refit:
+        """The fit this job publishes, or the Refit that kept the last reward (no
+        demonstrations, a failed fit, a non-finite reward). Without held-out demonstrations
+        it is the one fit the schedule asked for (from `init` where warm); with them a warm
+        and a cold fit are both run and the likelier on the held-out ones is chosen."""
         if self.counts.total == 0:
             return self.done(RefitReport(False, "no demonstrations yet", 0, 0.0))
+        first = self._one(config, self.init, started)
+        other = self.init is None and self.last is not None
+        if not self.held or isinstance(first, Refit) or (self.init is None and not other):
+            return first if isinstance(first, Refit) else Chosen(first, self.init is not None)
+        second = self._one(config, None if self.init is not None else self.last, started)
+        demonstrator = demonstrator_options(config.fit_options)
+        fits = [Chosen(first, self.init is not None)]
+        if not isinstance(second, Refit):
+            fits.append(Chosen(second, self.init is None))
+        judged = [c._replace(nll=held_out_nll(self.world, c.result.reward, list(self.held),
+                                              demonstrator), compared=len(fits))
+                  for c in fits]
+        # The first fit wins ties and NaN judgements: it is what the schedule asked for.
+        return min(judged, key=lambda c: (not np.isfinite(c.nll), c.nll))
+
+    def _one(self, config: LearnerConfig, init: FitResult | None,
+             started: float) -> FitResult | Refit:
+        """One fit of the job's counts (warm from `init` where given)."""
         options = dict(config.fit_options)
-        if self.init is not None:
-            options["init"] = self.init
+        if init is not None:
+            options["init"] = init
         try:
             result = fit(config.algorithm, self.world.mdp, self.features, self.counts,
                          seed=config.seed, **options)
@@ -141,3 +167,13 @@ class RefitJob(NamedTuple):
         if not np.all(np.isfinite(result.reward)):
             return self.kept("fit gave a non-finite reward, kept the last one", started)
         return result
+
+
+class Chosen(NamedTuple):
+    """The fit a refit publishes: whether it started warm, its held-out NLL per step (NaN
+    where nothing judged it) and how many fits were compared."""
+
+    result: FitResult
+    warm: bool
+    nll: float = float("nan")
+    compared: int = 1

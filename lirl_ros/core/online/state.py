@@ -52,6 +52,9 @@ class RefitReport:
     converged: bool = False
     evd: float = float("nan")
     evd_soft: float = float("nan")
+    start: str = ""  # how the published fit started: "warm" (from the last fit) or "cold"
+    held_out_nll: float = float("nan")  # its held-out NLL per step (select=held_out)
+    compared: int = 0  # fits this refit ran and chose among (2: a warm and a cold one)
 
 
 @dataclass(frozen=True)

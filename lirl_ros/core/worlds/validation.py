@@ -75,6 +75,9 @@ class HoldoutReport:
         return out
 
     def summary(self) -> str:
+        if self.drives == 0 and not np.isfinite(self.agreement):
+            return (f"held out {self.held_out} demonstrations: held-out NLL "
+                    f"{self.nll_per_step:.4f} per step")
         line = (f"held out {self.held_out} drive pieces: {self.agreement:.0%} of the drives' "
                 f"cells within {AGREEMENT_CELLS} cell of the planned route, planned/driven "
                 f"length {self.length_ratio:.3f}, held-out NLL {self.nll_per_step:.4f} per step "
@@ -122,9 +125,13 @@ def route_regret(world: Any, reward: np.ndarray, hidden: RouteGraph,
 def judge_held_out(world: Any, reward: np.ndarray, held: list[HeldOutDrive], *,
                    demonstrator: DemonstratorOptions | None = None,
                    truth: np.ndarray | None = None) -> HoldoutReport:
-    """The held-out report of a learned reward on a map world (see the module docstring)."""
+    """The held-out report of a learned reward (see the module docstring); a world without a
+    map (an objectworld) is judged by the likelihood alone."""
     if not held:
         raise ValueError("no held-out drives to judge")
+    nll = held_out_nll(world, reward, held, demonstrator)
+    if world.blocked is None:
+        return HoldoutReport(0, len(held), float("nan"), float("nan"), nll)
     g = world.geometry
     good = [h for h in held if h.demonstration.proficiency > 0 and len(h.cells) > 1]
     pairs = [(int(h.cells[0]), int(h.cells[-1])) for h in good]
@@ -136,8 +143,7 @@ def judge_held_out(world: Any, reward: np.ndarray, held: list[HeldOutDrive], *,
     if truth is not None and kept:
         ends = [(int(h.cells[0]), int(h.cells[-1])) for h, _ in kept]
         regret = route_regret(world, reward, routes_on(world, truth), ends)[0]
-    return HoldoutReport(len(kept), len(held), _mean(agreement), _mean(ratio),
-                         held_out_nll(world, reward, held, demonstrator), regret,
+    return HoldoutReport(len(kept), len(held), _mean(agreement), _mean(ratio), nll, regret,
                          [p for _, p in kept], [h.cells for h, _ in kept])
 
 

@@ -31,6 +31,7 @@ from lirl_ros.core.algorithms.lirl.inducing import (
     duplicate_diagonal,
     unique_rows,
 )
+from lirl_ros.core.algorithms.results import REFUSED_VALUE
 from lirl_ros.core.engine.demos import DemonstrationCounts
 from lirl_ros.core.engine.goals import DemonstratorOptions, goal_likelihood_for
 from lirl_ros.core.engine.likelihood import pseudo_start, soft_log_likelihood
@@ -55,8 +56,6 @@ LooseRun = Callable[[Minimised, np.ndarray, list[Bound]], Any]
 #: Up to this many rows x inducing entries (128 MiB) the blocked objective keeps its kernel
 #: blocks for the gradient pass instead of forming them again. Read at call time.
 _KEPT_ENTRIES = 1 << 24
-#: What a failed or non-finite evaluation returns to the minimiser: a large finite value.
-_PENALTY = 1e30
 
 
 class ProficiencyStrategy(Protocol):
@@ -468,7 +467,7 @@ class LIRLObjective:
         try:
             value, gradient, _ = self.evaluate(params)
         except (np.linalg.LinAlgError, FloatingPointError):
-            return _PENALTY, np.zeros_like(params)
+            return REFUSED_VALUE, np.zeros_like(params)
         if not np.isfinite(value) or not np.all(np.isfinite(gradient)):
-            return _PENALTY, np.zeros_like(params)
+            return REFUSED_VALUE, np.zeros_like(params)
         return -value, -gradient

@@ -33,7 +33,13 @@ from lirl_ros.core.algorithms.lirl.objective import (
     ProficiencyStrategy,
 )
 from lirl_ros.core.algorithms.lirl.proficiency import ProficiencyOptions
-from lirl_ros.core.algorithms.results import FitInputs, FitResult, IRLProblem, irl_algorithm
+from lirl_ros.core.algorithms.results import (
+    REFUSED_VALUE,
+    FitInputs,
+    FitResult,
+    IRLProblem,
+    irl_algorithm,
+)
 from lirl_ros.core.config import Settings, group, setting
 from lirl_ros.core.engine.demos import DemonstrationCounts
 from lirl_ros.core.engine.goals import DemonstratorOptions, demonstrator_info
@@ -173,6 +179,10 @@ def fit_lirl(
         start = starts[0]
     ftol = schedule.warm_ftol if previous is not None else schedule.tight_ftol
     final = lbfgs(objective, start, objective.bounds(), schedule.max_iterations, ftol, FINAL_GTOL)
+    if not final.fun < REFUSED_VALUE:  # a refused start stops L-BFGS at once: say so, learn nothing
+        raise FloatingPointError(
+            f"{problem.algorithm}: the objective is not finite where the fit starts (the "
+            "likelihood's path sums or soft values leave float range); nothing was learned")
     iterations += int(final.nit)
     return _result(problem, objective, strategy, chosen.mode, final, iterations, previous)
 
