@@ -16,7 +16,7 @@ from lirl_ros.commands import CommandError
 __all__ = ["CommandError", "build_parser", "main"]
 
 #: Modules under lirl_ros.commands that contribute subcommands, in help order.
-COMMAND_MODULES = ["files", "bench", "bags", "session"]
+COMMAND_MODULES = ["files", "apply", "bench", "bags", "session"]
 
 
 def build_parser() -> argparse.ArgumentParser:

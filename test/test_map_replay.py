@@ -23,8 +23,10 @@ from lirl_ros.bags import NAV_PATH, OCCUPANCY_GRID, REWARD_GRID  # noqa: E402
 from lirl_ros.bags.typestore import definition_and_hash, get_lirl_typestore  # noqa: E402
 from lirl_ros.cli import main as lirl  # noqa: E402
 from lirl_ros.core import evd, sample_demonstrations  # noqa: E402
+from lirl_ros.core.io import files as lio  # noqa: E402
 from lirl_ros.core.worlds.mapgen import generate_map  # noqa: E402
 from lirl_ros.core.worlds.mapinput import layer_to_grid, quantised  # noqa: E402
+from lirl_ros.core.worlds.mapworld import MapWorld  # noqa: E402
 from lirl_ros.core.worlds.world import start_distribution  # noqa: E402
 from lirl_ros.nodes import convert  # noqa: E402
 from lirl_ros.nodes.learner import Learner  # noqa: E402
@@ -99,6 +101,20 @@ def test_foreign_map_bag_replays_offline_and_learns(tmp_path, world, capsys):
     assert np.load(out / "variance.npy").shape == (world.n_states,)
     for name in ("evd.png", "reward.png"):
         assert (out / name).read_bytes()[:4] == b"\x89PNG"
+    # model.npz, with the features the learner named from the bag's layer topics ("lane"):
+    # lirl apply gives the world the replay's reward back, its layers matched by name.
+    learned = MapWorld(world.geometry, world.occupancy,
+                       {"lane": world.layers["preferred_lane"],
+                        "roughness": world.layers["roughness"]})
+    lio.save_world(tmp_path / "learned.npz", lio.world_arrays(learned))
+    assert lirl(["apply", str(out / "model.npz"), "--world", str(tmp_path / "learned.npz"),
+                 "--out", str(tmp_path / "applied")]) == 0
+    np.testing.assert_allclose(np.load(tmp_path / "applied" / "reward.npy"), reward,
+                               rtol=1e-9, atol=1e-9)
+    lio.save_world(tmp_path / "generated.npz", lio.world_arrays(world))  # "preferred_lane"
+    assert lirl(["apply", str(out / "model.npz"), "--world", str(tmp_path / "generated.npz"),
+                 "--out", str(tmp_path / "refused")]) == 2
+    assert "lacks feature 'lane'" in capsys.readouterr().err
     # the same replay is deterministic, bit for bit
     again = tmp_path / "again"
     assert lirl(["replay", str(bag), "--offline", "--world", "map", "--feature-topics",

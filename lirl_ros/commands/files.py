@@ -119,6 +119,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="algorithm option, e.g. restarts=0 or max_inducing=256 (repeatable)",
     )
     fitp.add_argument("--out", type=Path, required=True)
+    fitp.add_argument("--model", type=Path, default=None, metavar="MODEL.npz",
+                      help="also write the fitted model with the world's feature names, for "
+                      "`lirl apply` and --init (LIRL, GPIRL and the linear baselines)")
     fitp.add_argument("--json", action="store_true", help="print a JSON summary")
     fitp.add_argument(
         "--summary", type=Path, metavar="FILE.json",
@@ -287,10 +290,24 @@ def _initial_fit(path: Path, algorithm: str, n_features: int) -> Any:
     return init
 
 
+def _save_model(result: Any, path: Path, problem: lio.TabularProblem) -> None:
+    """--model: the fit's model.npz, or an error for a per-state reward (nothing to apply)."""
+    from lirl_ros.core.online.storage import save_fit
+
+    try:
+        saved = save_fit(result, path, problem)
+    except OSError as error:
+        raise write_error(path, error, "--model") from error
+    if not saved:
+        raise CommandError(f"--model: {result.algorithm} learns a per-state reward, no model "
+                           "to save (--out was written)")
+
+
 def cmd_fit(args: argparse.Namespace) -> int:
     check_output_file(args.out)
-    if args.summary is not None:
-        check_output_file(args.summary, "--summary")
+    for path, option in ((args.summary, "--summary"), (args.model, "--model")):
+        if path is not None:
+            check_output_file(path, option)
     options = fit_options(args.option, args.algorithm)
     problem = _load_world(args.world)
     try:
@@ -315,6 +332,8 @@ def cmd_fit(args: argparse.Namespace) -> int:
         np.save(args.out, result.reward)
     except OSError as error:
         raise write_error(args.out, error) from error
+    if args.model is not None:
+        _save_model(result, args.model, problem)
     used = int(result.info.get("demonstrations_used", counts.total))
     summary: dict[str, Any] = {
         "algorithm": result.algorithm,

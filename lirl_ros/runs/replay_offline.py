@@ -47,6 +47,7 @@ from lirl_ros.core.engine.goals import demonstrator_options
 from lirl_ros.core.io.poses import POSE, POSE_TYPES
 from lirl_ros.core.online.config import LearnerConfig, learner_config
 from lirl_ros.core.online.learner import OnlineLearner, RefitReport
+from lirl_ros.core.online.storage import save_fit
 from lirl_ros.core.worlds.mapio import cost_from_reward, export_costmap
 from lirl_ros.core.worlds.validation import judge_held_out
 from lirl_ros.core.worlds.world import start_distribution
@@ -150,6 +151,7 @@ class OfflineResult:
     robot_log: dict[str, int] = field(default_factory=dict)  # a robot log's cuts and refusals
     held_out: tuple[Any, ...] = ()  # held-out drive pieces (core.worlds.validation)
     holdout: Any = None  # their HoldoutReport on the final reward, with holdout > 0
+    fit: Any = None  # the last fit (FitResult): model.npz, for lirl apply and --init
 
     @property
     def rejected_total(self) -> int:
@@ -267,6 +269,7 @@ class ReplayLoop:
         result.robot_log = dict(state.robot_log)
         result.proficiency_estimates = state.proficiency_estimates()
         result.held_out = state.held_out
+        result.fit = state.last_fit
         if state.held_out and result.reward is not None and world is not None:
             result.holdout = judge_held_out(
                 world, result.reward, list(state.held_out), truth=truth,
@@ -448,6 +451,8 @@ def write_outputs(result: OfflineResult, out: Path, label: str, bag_name: str,
     if result.variance is not None:
         written.append(out / "variance.npy")
         np.save(written[-1], result.variance)
+    if result.fit is not None and save_fit(result.fit, out / "model.npz", result.world):
+        written.append(out / "model.npz")  # with the world's feature names: lirl apply
     good = [r for r in result.rows if r.ok]
     written.append(write_json({
         "bag": str(result.bag), "world_id": result.world_id,

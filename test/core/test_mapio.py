@@ -133,8 +133,8 @@ def test_load_map_world_with_layers(tmp_path: Path):
     assert isinstance(world, MapWorld) and isinstance(world, World)
     assert np.flatnonzero(world.blocked).tolist() == [15]
     assert world.layers["rough"][1] == 1.0 and world.layers["rough"].sum() == 1.0
-    assert world.feature_names == ("rough", "distance to obstacle (m)", "obstacle < 1 cells",
-                                   "obstacle < 2 cells")
+    assert world.feature_names == ("rough", "obstacle clearance (m)",
+                                   "obstacle clearance < 0.1 m", "obstacle clearance < 0.2 m")
     mapio.write_pgm(tmp_path / "small.pgm", layer[:3])
     with pytest.raises(FileFormatError, match=r"small.pgm: layer image is 5x3 pixels, the map 5x4"):
         mapio.load_map_world(write_yaml(tmp_path), {"rough": tmp_path / "small.pgm"})

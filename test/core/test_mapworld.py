@@ -41,16 +41,19 @@ def test_protocol_features_and_id():
     check_world(world)
     assert world.blocked.tolist() == [s in (7, 13) for s in range(20)]
     assert world.feature_names == (
-        "grass", "slope", "slope unknown", "distance to obstacle (m)",
-        *(f"obstacle < {d} cells" for d in range(1, 11)),
+        "grass", "slope", "slope unknown", "obstacle clearance (m)",
+        *(f"obstacle clearance < {k / 10:g} m" for k in range(1, 11)),
     )
     features = world.feature_matrix
     assert features.shape == (20, 14)
     assert features[0, 1] == 0.0 and features[0, 2] == 1.0 and features[5, 1] == 0.5
-    # State 6 is next to 7: one cell (0.5 m); state 0 touches the map's edge: one cell too.
-    assert features[6, 3] == pytest.approx(0.5) and features[0, 3] == pytest.approx(0.5)
+    # State 6 is next to 7: half a cell (0.25 m) from its edge; state 0 touches the map's
+    # edge: a quarter metre too. State 11, diagonal to 7, is 0.25 m from its corner on each axis.
+    assert features[6, 3] == pytest.approx(0.25) and features[0, 3] == pytest.approx(0.25)
     assert features[7, 3] == 0.0 and features[7, 4] == 1.0 and features[6, 4] == 0.0
-    assert features[6, 5] == 1.0
+    assert features[6, 5] == 0.0 and features[6, 6] == 1.0  # < 0.2 m no, < 0.3 m yes
+    assert features[11, 3] == pytest.approx(math.hypot(0.25, 0.25))
+    assert features[12, 3] == pytest.approx(0.25)  # below 13 (unknown = blocked), above 7
     free = small_world(unknown_is_free=True)
     assert not free.blocked[13] and free.blocked[7]
     assert free.world_id != world.world_id

@@ -44,6 +44,7 @@ __all__ = [
     "load_demonstrations",
     "save_demonstrations",
     "load_reward",
+    "npz_headers",
     "world_arrays",
 ]
 
@@ -112,7 +113,8 @@ def _declared_bytes(shape: tuple[int, ...], dtype: np.dtype) -> int:
     return math.prod(shape) * dtype.itemsize
 
 
-def _headers(path: Path, archive: zipfile.ZipFile) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+def npz_headers(path: Path, archive: zipfile.ZipFile
+                ) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
     """Each member's declared shape and dtype, read from its .npy header alone; a declared
     size that the member's own (uncompressed) size cannot hold is refused before any load."""
     headers = {}
@@ -238,7 +240,7 @@ def _open_npz(path: Path, names: tuple[str, ...], world: bool = False) -> dict[s
         raise FileFormatError(f"{path}: not an .npz archive (a single .npy array?)")
     try:
         with data:
-            headers = _headers(path, data.zip)
+            headers = npz_headers(path, data.zip)
             shapes = {n: shape for n, (shape, _) in headers.items()}
             for name, (_, dtype) in headers.items():
                 if name in names and dtype.kind in "SU" and dtype.itemsize > MAX_STRING_BYTES:

@@ -4,8 +4,10 @@ State s = y * width + x, nav_msgs/OccupancyGrid's order. Motion is objectworld's
 y+1, x+1, y-1, x-1; the intended outcome with probability ``determinism``, each other action's
 outcome with (1 - determinism) / 4; a move off the map or into a blocked cell stays, and a
 blocked cell is absorbing. Features: each layer's value (with an "unknown" indicator where the
-layer has NaN), the distance to the nearest blocked cell in metres and [distance < d cells]
-for d = 1..distance_bins. Driven paths become demonstrations with ``path_to_demonstrations``.
+layer has NaN), the clearance from the cell's centre to the nearest blocked cell's edge in
+metres and [clearance < k * 0.1 m] for k = 1..distance_bins: metric, so that a reward learned
+at one resolution means the same at another (core.worlds.features). Driven paths become
+demonstrations with ``path_to_demonstrations``.
 """
 
 from __future__ import annotations
@@ -21,6 +23,12 @@ from scipy import ndimage
 
 from lirl_ros.core.engine.demos import END_GOAL, Demonstration
 from lirl_ros.core.engine.mdp import MDP
+from lirl_ros.core.worlds.features import (
+    CLEARANCE,
+    clearance_bins,
+    duplicate_names,
+    unknown_indicator,
+)
 from lirl_ros.core.worlds.objectworld import ACTION_OFFSETS
 from lirl_ros.core.worlds.pooling import MapCells, Pooling
 from lirl_ros.core.worlds.world import GridGeometry
@@ -198,7 +206,8 @@ class MapWorld:
                                   self.determinism, self.discount))
         distance = obstacle_distance(geometry.width, geometry.height, blocked)
         set_(self, "obstacle_distance", distance)
-        features, names = _features(layers, distance, geometry.resolution, self.distance_bins)
+        features, names = _features(layers, obstacle_clearance(geometry, blocked),
+                                    self.distance_bins)
         features.flags.writeable = False
         set_(self, "feature_matrix", features)
         set_(self, "feature_names", names)
@@ -340,8 +349,24 @@ def obstacle_distance(width: int, height: int, blocked: np.ndarray) -> np.ndarra
     return ndimage.distance_transform_edt(padded)[1:-1, 1:-1].ravel()
 
 
+def obstacle_clearance(geometry: GridGeometry, blocked: np.ndarray) -> np.ndarray:
+    """Metres from each cell's centre to the nearest blocked cell's square (0 on a blocked
+    cell; the outside of the map counts as blocked): the nearest blocked centre's offset less
+    half a cell on each axis, so that a point's clearance is about the same at any resolution
+    (centre to centre it would grow by half a cell with the cell)."""
+    width, height = geometry.width, geometry.height
+    padded = np.zeros((height + 2, width + 2), dtype=bool)
+    padded[1:-1, 1:-1] = ~blocked.reshape(height, width)
+    _, (rows, cols) = ndimage.distance_transform_edt(padded, return_indices=True)
+    ys, xs = np.mgrid[1 : height + 1, 1 : width + 1]
+    dy = np.maximum(np.abs(rows[1:-1, 1:-1] - ys) - 0.5, 0.0)
+    dx = np.maximum(np.abs(cols[1:-1, 1:-1] - xs) - 0.5, 0.0)
+    clearance = np.hypot(dx, dy).ravel() * geometry.resolution
+    return np.where(blocked, 0.0, clearance)
+
+
 def _features(
-    layers: dict[str, np.ndarray], distance: np.ndarray, resolution: float, bins: int
+    layers: dict[str, np.ndarray], clearance: np.ndarray, bins: int
 ) -> tuple[np.ndarray, tuple[str, ...]]:
     columns: list[np.ndarray] = []
     names: list[str] = []
@@ -351,12 +376,15 @@ def _features(
         names.append(name)
         if unknown.any():
             columns.append(unknown.astype(np.float64))
-            names.append(f"{name} unknown")
-    columns.append(distance * resolution)
-    names.append("distance to obstacle (m)")
-    for d in range(1, bins + 1):
-        columns.append((distance < d).astype(np.float64))
-        names.append(f"obstacle < {d} cells")
+            names.append(unknown_indicator(name))
+    columns.append(clearance)
+    names.append(CLEARANCE)
+    for threshold, name in clearance_bins(bins):
+        columns.append((clearance < threshold).astype(np.float64))
+        names.append(name)
+    twice = duplicate_names(names)
+    if twice:  # a layer named like another's indicator or like a clearance feature
+        raise ValueError(f"feature name {twice[0]!r} would name two columns; rename the layer")
     return np.column_stack(columns), tuple(names)
 
 

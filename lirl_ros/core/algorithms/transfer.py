@@ -1,0 +1,105 @@
+"""A learned reward model applied to another world: its features found there by name.
+
+A model knows the names (with their units) and ranges of the features it was trained on
+(core.online.storage's model.npz). The world's columns are matched to them by name in any
+order (core.worlds.features.match_features: a missing feature or another unit is an error
+naming it; an unknown indicator the world's layer needs none of is 0); a unitless feature the model saw only as a fraction in [0, 1] must be one in the
+world too, else it is on another scale (a layer in percent, say). The LIRL GP also says where
+it knows nothing: its predictive variance, and the share of cells whose variance is above
+FAR_VARIANCE of the prior's (beta: a point no inducing input informs has all of it), i.e.
+whose features lie far from every inducing point.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from lirl_ros.core.algorithms.lirl import LIRLModel
+from lirl_ros.core.algorithms.results import FitResult
+from lirl_ros.core.worlds.features import (
+    KNOWN_EVERYWHERE,
+    match_features,
+    parse_feature_name,
+)
+
+__all__ = ["FAR_VARIANCE", "AppliedReward", "apply_model"]
+
+#: A cell is "far from every inducing point" when its predictive variance is above this share
+#: of the prior variance beta (half of what the GP would not know at all).
+FAR_VARIANCE = 0.5
+#: Slack on a fraction's [0, 1] (rounding in pooling and in quantised layers).
+_FRACTION_SLACK = 1e-6
+
+
+@dataclass(frozen=True)
+class AppliedReward:
+    """A model's reward on another world, its GP variance (None for a linear model), the
+    share of the world's free cells far from every inducing point (NaN without a variance)
+    and, per feature, the share of free cells outside the range the model was trained on."""
+
+    reward: np.ndarray
+    variance: np.ndarray | None
+    far_share: float
+    outside_range: dict[str, float] = field(default_factory=dict)
+    columns: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+
+    def summary(self) -> str:
+        """One line: where the world lies beyond what the model saw."""
+        parts = []
+        if self.variance is not None:
+            parts.append(f"{self.far_share:.1%} of the free cells lie far from every inducing "
+                         f"point (variance above {FAR_VARIANCE:g} of the prior's)")
+        beyond = {n: s for n, s in self.outside_range.items() if s > 0}
+        if beyond:
+            worst = max(beyond, key=beyond.__getitem__)
+            parts.append(f"{len(beyond)} features leave the trained range ({worst!r} on "
+                         f"{beyond[worst]:.1%} of the cells)")
+        return "; ".join(parts) or "every feature within the trained range"
+
+
+def apply_model(fit: FitResult, feature_names: Sequence[str] | None,
+                feature_ranges: np.ndarray | None, world: Any, *, model: str = "the model",
+                world_name: str = "the world") -> AppliedReward:
+    """The reward `fit`'s model gives `world` (any World), its features matched by name;
+    ValueError naming what does not fit (no names recorded, a missing feature, another unit
+    or scale). `model` and `world_name` name the two in the messages."""
+    if fit.model is None:
+        raise ValueError(f"{model} holds a per-state {fit.algorithm} reward, no model to apply")
+    if feature_names is None:
+        raise ValueError(f"{model} records no feature names (saved before they were kept); "
+                         "refit and save it again")
+    columns = match_features(feature_names, world.feature_names, model=model, world=world_name)
+    features = np.asarray(world.feature_matrix, dtype=np.float64)[:, columns]
+    features[:, columns == KNOWN_EVERYWHERE] = 0.0  # no unknown cells in that layer
+    free = np.ones(len(features), bool) if world.blocked is None else ~np.asarray(world.blocked)
+    outside: dict[str, float] = {}
+    if feature_ranges is not None:
+        _check_scales(feature_names, feature_ranges, features[free], world_name)
+        low, high = feature_ranges[:, 0], feature_ranges[:, 1]
+        beyond = (features[free] < low) | (features[free] > high)
+        outside = {name: float(share) for name, share in zip(feature_names, beyond.mean(axis=0))}
+    reward = np.asarray(fit.predict(features), dtype=np.float64)
+    if not np.all(np.isfinite(reward)):
+        raise ValueError(f"{model} gives non-finite rewards on {world_name}")
+    variance, far = None, float("nan")
+    if isinstance(fit.model, LIRLModel):
+        variance = fit.model.variance(features)
+        far = float(np.mean(variance[free] > FAR_VARIANCE * fit.model.beta))
+    return AppliedReward(reward, variance, far, outside, columns)
+
+
+def _check_scales(names: Sequence[str], ranges: np.ndarray, features: np.ndarray,
+                  world_name: str) -> None:
+    """A unitless feature the model saw as a fraction must be a fraction in the world."""
+    for j, name in enumerate(names):
+        low, high = ranges[j]
+        if parse_feature_name(name).unit or low < 0 or high > 1 or not len(features):
+            continue
+        least, most = float(features[:, j].min()), float(features[:, j].max())
+        if least < -_FRACTION_SLACK or most > 1 + _FRACTION_SLACK:
+            raise ValueError(f"feature {name!r} is a fraction in [0, 1] for the model, "
+                             f"{world_name} has it in [{least:g}, {most:g}]: a different scale")
