@@ -258,6 +258,21 @@ def test_round_trip_read_bag_anyreader_and_mcap(tmp_path: Path) -> None:
     assert {c.message_encoding for s, c, m, d in decoded} == {"cdr"}
 
 
+def mcap_distros(mcap: Path) -> list[tuple[str, str]]:
+    """(key, ros_distro) of each "rosbag2" metadata record the MCAP file's index lists, as
+    rosbag2 reads them: ROS_DISTRO, or serialized_metadata's ros_distro."""
+    with mcap.open("rb") as fh:
+        records = [m for m in make_reader(fh).iter_metadata() if m.name == "rosbag2"]
+    out = []
+    for record in records:
+        if "ROS_DISTRO" in record.metadata:
+            out.append(("ROS_DISTRO", record.metadata["ROS_DISTRO"]))
+        if "serialized_metadata" in record.metadata:
+            inner = YAML(typ="safe").load(record.metadata["serialized_metadata"])
+            out.append(("serialized_metadata", inner.get("ros_distro")))
+    return out
+
+
 def test_clean_close_gives_finished_bag(tmp_path: Path) -> None:
     path = tmp_path / "clean"
     write_session(path, n_demos=5)
@@ -265,6 +280,10 @@ def test_clean_close_gives_finished_bag(tmp_path: Path) -> None:
     assert mcap_is_finished(path / "clean.mcap")
     assert bag_state(path).reason is None
     meta = load_yaml(path / "metadata.yaml")
+    assert meta["ros_distro"] == "kilted" and bag_info(path).ros_distro == "kilted"
+    # ...and in the MCAP file's own metadata record, where rosbag2 looks for a bare .mcap
+    # (rosbags writes "rosbags" there)
+    assert mcap_distros(path / "clean.mcap") == [("serialized_metadata", "kilted")]
     assert meta["version"] == 9 and meta["storage_identifier"] == "mcap"
     assert meta["relative_file_paths"] == ["clean.mcap"]
     assert meta["message_count"] == 2 + 5 + 2
@@ -562,6 +581,7 @@ def test_repair_to_output_leaves_original(tmp_path: Path) -> None:
     assert (path / "orig.mcap").read_bytes() == before and not (path / "metadata.yaml").exists()
     assert report.messages["/demonstrations"] == 4 and report.recovered == 8
     assert [m.topic for m in read_bag(out)].count("/demonstrations") == 4
+    assert mcap_distros(out / "fixed.mcap") == [("serialized_metadata", "kilted")]
     with pytest.raises(BagError, match="exists already"):
         repair_bag(path, output=out)
 

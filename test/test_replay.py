@@ -1,13 +1,16 @@
 """Replay: offline into the learner core (deterministic) and over DDS into a learner; bags from
 other tools; bad bags (clear errors or per-message counts, never a crash).
 
-bags/sample_session (a recorded `lirl session`) is the fixture of the realistic cases; small
-bags built here cover the damaged and foreign ones.
+bags/sample_session (a recorded `lirl session`) is the fixture of the realistic cases, and
+test/fixtures/old_sample_session (the same session recorded before message types changed) of a
+bag older than today's types; small bags built here cover the damaged and foreign ones.
 """
 
 from __future__ import annotations
 
 import contextlib
+import json
+import logging
 import os
 import subprocess
 import sys
@@ -29,10 +32,13 @@ from lirl_ros.bags import (
     DEMONSTRATION,
     OBJECT_WORLD,
     REWARD_GRID,
+    BagReader,
     BagWriter,
+    bag_info,
     get_lirl_typestore,
     read_bag,
 )
+from lirl_ros.bags.compat import decode_problem
 from lirl_ros.bags.layout import LOCK_NAME
 from lirl_ros.bags.typestore import definition_and_hash
 from lirl_ros.cli import main as lirl
@@ -42,15 +48,23 @@ from lirl_ros.core.online.learner import OnlineLearner
 from lirl_ros.nodes import convert, qos, topics
 from lirl_ros.nodes.learner import Learner
 from lirl_ros.nodes.replay import BagPlayer
-from lirl_ros.runs.replay_offline import OfflineOptions, offline_config, replay_offline
+from lirl_ros.runs.replay_offline import (
+    OfflineOptions,
+    offline_config,
+    replay_offline,
+    write_outputs,
+)
 
 #: The package topics as they resolve in the root namespace (what bags hold).
 DEMONSTRATIONS_TOPIC = topics.absolute(topics.DEMONSTRATIONS_TOPIC)
 STATUS_TOPIC = topics.absolute(topics.STATUS_TOPIC)
+REWARD_TOPIC = topics.absolute(topics.REWARD_TOPIC)
 TRUE_REWARD_TOPIC = topics.absolute(topics.TRUE_REWARD_TOPIC)
 WORLD_TOPIC = topics.absolute(topics.WORLD_TOPIC)
 REPO = Path(__file__).resolve().parents[1]
 SAMPLE = REPO / "bags" / "sample_session"
+#: The sample as first recorded, before RewardGrid gained `info` (bags/README.md).
+OLD_SAMPLE = REPO / "test" / "fixtures" / "old_sample_session"
 BIN = Path(sys.executable).parent
 T0 = 1_700_000_000_000_000_000
 INPUTS = [WORLD_TOPIC, TRUE_REWARD_TOPIC, DEMONSTRATIONS_TOPIC]
@@ -284,14 +298,16 @@ def wait_until(predicate: object, timeout: float) -> bool:
 
 
 def test_dds_replay_of_the_sample_into_a_learner_process(rclpy_context, capsys):
-    """The learner console script learns from `lirl replay` as from the live session."""
+    """The README's example: a `learner` process (its default refits) learns from `lirl replay
+    --fast --topics ...` as from the live session, the true reward included, so its status
+    reports an EVD (the sample recorded before RewardGrid gained `info` never gave one: the
+    learner could not decode its true reward)."""
     expected = {}
     for m in read_bag(SAMPLE, [DEMONSTRATIONS_TOPIC]):
         expected[m.msg.proficiency] = expected.get(m.msg.proficiency, 0) + 1
     assert expected == {1.0: 60, -1.0: 20}  # the sample session (bags/README.md)
     learner = subprocess.Popen(
-        [str(BIN / "learner"), "--ros-args", "-p", "refit_every_n:=0", "-p", "refit_period:=0.0",
-         "-p", "status_period:=0.2"],
+        [str(BIN / "learner"), "--ros-args", "-p", "status_period:=0.2"],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
     probe = Node("probe", context=rclpy_context)
     statuses: list[LearnerStatus] = []
@@ -304,15 +320,17 @@ def test_dds_replay_of_the_sample_into_a_learner_process(rclpy_context, capsys):
                                    capsys)
             assert code == 0 and "no subscriber" not in out, out
             total = sum(expected.values())
-            assert wait_until(lambda: statuses[-1].demonstrations_total == total, 20), (
+            assert wait_until(lambda: statuses[-1].demonstrations_total == total
+                              and statuses[-1].has_evd and statuses[-1].refits >= 2, 60), (
                 statuses[-1])
         status = statuses[-1]
     finally:
         learner.terminate()
         learner.wait(30)
-    assert f"{DEMONSTRATIONS_TOPIC}: {total}" in out
+    assert f"{DEMONSTRATIONS_TOPIC}: {total}" in out and "skipped" not in out, out
     got = dict(zip(status.proficiencies, status.demonstrations_per_proficiency))
     assert got == expected and status.rejected_total == 0
+    assert 0 <= status.evd < 1.0, status  # zero reward: 44.72 (bags/README.md)
     assert status.world_id == next(iter(read_bag(SAMPLE, [WORLD_TOPIC]))).msg.world_id
     assert learner.returncode == 0, learner.stderr.read()
 
@@ -529,11 +547,58 @@ def test_replay_console_script_runs(tmp_path):
     assert bad.returncode == 2 and "Traceback" not in bad.stderr
 
 
-def test_sample_bag_is_small_and_complete():
+def test_sample_bag_is_small_complete_and_of_todays_types():
+    """The sample is a recording of today's `lirl session`: the viewer topics, chunk CRCs,
+    ros_distro kilted in metadata.yaml and in the MCAP's own metadata record, and every message
+    decodes with today's types (what a live learner has)."""
+    from test_bags import mcap_distros
+
     size = sum(p.stat().st_size for p in SAMPLE.iterdir())
     assert size < 5 * 2**20
-    topics = {m.topic for m in read_bag(SAMPLE, decode=False)}
-    assert set(INPUTS) <= topics
+    info = bag_info(SAMPLE)
+    viewers = [topics.REWARD_MAP_TOPIC, topics.PATH_TOPIC, topics.MARKERS_TOPIC]
+    assert set(INPUTS) | {topics.absolute(t) for t in viewers} <= set(info.topics)
+    assert info.ros_distro == "kilted" and info.crc.startswith("all ") and not info.damage
+    assert mcap_distros(SAMPLE / "sample_session.mcap") == [("serialized_metadata", "kilted")]
+    with BagReader(SAMPLE) as reader:
+        assert reader.changed_definitions() == {}
+        problems = {m.topic: why for m in reader.messages(decode=False)
+                    if (why := decode_problem(m.raw, m.msgtype))}
+    assert problems == {}
+
+
+def test_replays_of_a_bag_older_than_todays_types_warn_once_per_topic(
+        tmp_path, rclpy_context, caplog):
+    """test/fixtures/old_sample_session (the sample recorded before RewardGrid gained `info`
+    and LearnerStatus its estimates): offline replay reads its true reward with the bag's own
+    definition and says, once, that a live learner could not; DDS replay does not publish what
+    no subscriber could decode, warns once per topic and counts each; its demonstrations (no
+    request_id yet) go out upgraded."""
+    caplog.set_level(logging.WARNING, logger="lirl_ros.bags.compat")
+    result = replay_offline(OLD_SAMPLE, OfflineOptions(learner=offline_config(
+        refit_every_n=0, options=FAST)))
+    assert result.outdated == {TRUE_REWARD_TOPIC: 1} and result.accepted == 80
+    assert result.rows and result.rows[-1].ok and result.rows[-1].evd < 1.0  # learned all the same
+    warned = [r.getMessage() for r in caplog.records if r.name == "lirl_ros.bags.compat"]
+    assert len(warned) == 1 and f"{TRUE_REWARD_TOPIC}: a recorded {REWARD_GRID} does not " \
+        "decode with today's definition (recorded before the type changed: today's has info)" \
+        in warned[0], warned
+    assert f"messages today's type does not decode on {TRUE_REWARD_TOPIC}: 1" in result.summary()
+    write_outputs(result, tmp_path / "out", "lirl", "old", plots=False)
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["outdated"] == {TRUE_REWARD_TOPIC: 1}
+
+    caplog.clear()
+    report = BagPlayer(OLD_SAMPLE, rate=0.0, context=rclpy_context, wait_for_subscribers=0.0,
+                       ack_timeout=0.0).play()
+    assert report.outdated == {TRUE_REWARD_TOPIC: 1, REWARD_TOPIC: 10, STATUS_TOPIC: 21}
+    assert report.published == {WORLD_TOPIC: 1, DEMONSTRATIONS_TOPIC: 80, TRUE_REWARD_TOPIC: 0,
+                                REWARD_TOPIC: 0, STATUS_TOPIC: 0}
+    warned = [r.getMessage() for r in caplog.records if r.name == "lirl_ros.bags.compat"]
+    assert sorted(w.split(": ")[1] for w in warned) == sorted(report.outdated), warned
+    assert all("not published: no subscriber could read it" in w for w in warned)
+    assert (f"skipped 21 message(s) on {STATUS_TOPIC}: today's type does not decode them "
+            "(recorded before the type changed: today's has refit_start") in str(report)
 
 
 def test_dds_replay_skips_an_empty_payload_and_delivers_the_rest(tmp_path, rclpy_context):

@@ -13,9 +13,11 @@ import json
 import os
 import socket
 import stat
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from io import StringIO
 from pathlib import Path
+from typing import Any
 
 from rosbags.rosbag2 import StoragePlugin, Writer
 from ruamel.yaml import YAML
@@ -38,6 +40,7 @@ __all__ = [
     "resolve_bag_dir",
     "rosbag2_writer",
     "stamp_distro",
+    "stamp_mcap_distro",
     "write_lock",
 ]
 
@@ -163,11 +166,17 @@ def rosbag2_writer(path: Path, custom_data: Mapping[str, str] | None = None) -> 
 ROS_DISTRO = "kilted"
 
 
+def _metadata_yaml() -> YAML:
+    """The YAML dialect rosbags writes bag metadata in (safe, block style)."""
+    yaml = YAML(typ="safe")
+    yaml.default_flow_style = False
+    return yaml
+
+
 def stamp_distro(bag: Path) -> None:
     """Set metadata.yaml's ros_distro to ROS_DISTRO after rosbags wrote it (atomic replace)."""
     path = bag / METADATA_NAME
-    yaml = YAML(typ="safe")
-    yaml.default_flow_style = False
+    yaml = _metadata_yaml()
     document = yaml.load(path.read_text(encoding="utf-8"))
     info = document.get("rosbag2_bagfile_information") if isinstance(document, dict) else None
     if not isinstance(info, dict) or info.get("ros_distro") == ROS_DISTRO:
@@ -177,6 +186,33 @@ def stamp_distro(bag: Path) -> None:
     with scratch.open("w", encoding="utf-8") as handle:
         yaml.dump(document, handle)
     scratch.replace(path)
+
+
+def stamp_mcap_distro(storage: Any) -> None:
+    """Make a rosbags McapWriter (an opened Writer's .storage) name ROS_DISTRO in the MCAP
+    file's own metadata record too, not only in metadata.yaml.
+
+    rosbag2 (Jazzy, Kilted) ends an MCAP file with a metadata record "rosbag2" whose
+    ``serialized_metadata`` is the bag's metadata as YAML, ``ros_distro`` included, and takes
+    the distribution from there when it reads the file alone; rosbags writes that record with
+    ``ros_distro: rosbags``. This wraps its close(version, metadata) to write ROS_DISTRO there.
+    """
+    original: Callable[[int, str], None] = storage.close
+    if getattr(original, "_stamps_distro", False):
+        return
+
+    def close_with_distro(version: int, metadata: str) -> None:
+        yaml = _metadata_yaml()
+        info = yaml.load(metadata)
+        if isinstance(info, dict):
+            info["ros_distro"] = ROS_DISTRO
+            text = StringIO()
+            yaml.dump(info, text)
+            metadata = text.getvalue().strip()  # as rosbags hands it over
+        original(version, metadata)
+
+    close_with_distro._stamps_distro = True  # type: ignore[attr-defined]
+    storage.close = close_with_distro
 
 
 def fsync_path(path: Path) -> None:

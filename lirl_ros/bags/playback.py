@@ -1,8 +1,11 @@
-"""What both replays (over DDS and offline) need from a bag: safe opening and recorded timing.
+"""What both replays (over DDS and offline) need from a bag: safe opening, a check of its
+messages against today's types, and recorded timing.
 
 Replaying must never modify its input: an unfinished bag (recorder killed) is repaired into a
-temporary copy, which is what gets read, and the warning says how to repair it for good. The
-pacing helper maps recorded timestamps to wall-clock deadlines for a playback rate.
+temporary copy, which is what gets read, and the warning says how to repair it for good. A bag
+older than today's message types is read as it is, and OpenedBag.today_types says which
+messages a live subscriber could not decode (bags.compat). The pacing helper maps recorded
+timestamps to wall-clock deadlines for a playback rate.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
+from .compat import TodayTypes
 from .errors import UnfinishedBagError
 from .reader import BagReader
 from .repair import RepairReport, repair_state
@@ -53,6 +57,11 @@ class OpenedBag:
                          f"skipped ({'; '.join(damage)}). `lirl bag repair {self.path}` keeps "
                          "every intact chunk.")
         return "\n".join(lines)
+
+    def today_types(self, consequence: str) -> TodayTypes:
+        """The check of this bag's messages against today's types, for one replay of it;
+        ``consequence`` tells the warning what the replay does with a message that fails."""
+        return TodayTypes(self.reader, self.path, consequence)
 
 
 @contextmanager

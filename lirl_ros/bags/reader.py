@@ -324,6 +324,29 @@ class BagReader:
             )
         return out
 
+    def changed_definitions(self) -> dict[str, str]:
+        """Topics whose stored definition is not today's (the typestore's), each with how it
+        differs: their messages may not decode with today's types (see bags.compat).
+
+        Compared by RIHS01 hash, both computed here from definitions (stored digests may come
+        from other tools' hashing); types today's store lacks and undecodable topics are left
+        out: there is nothing of today's to compare them with, or nothing to read.
+        """
+        reader = self._reader
+        today = self.default_typestore
+        out: dict[str, str] = {}
+        for conn in reader.connections:
+            msgtype = conn.msgtype
+            if conn.id in reader.undecodable or msgtype not in today.fielddefs:
+                continue
+            try:
+                same = reader.typestore.hash_rihs01(msgtype) == today.hash_rihs01(msgtype)
+            except Exception:  # noqa: BLE001 - a definition rosbags cannot hash: not known same
+                same = False
+            if not same:
+                out[conn.topic] = _field_changes(reader.typestore, today, msgtype)
+        return out
+
     def offered_qos(self, topic: str) -> TopicQos | None:
         """QoS to republish ``topic`` with (latched topics come back latched); see replay_qos."""
         conns = [c for c in self._reader.connections if c.topic == topic]
@@ -403,6 +426,20 @@ class BagReader:
             yield BagMessage(conn.topic, conn.msgtype, timestamp, bytes(raw), msg)
         if self.skipped:
             log.warning("%s: skipped unreadable messages: %s", self.bag, self.skipped)
+
+
+#: A changed definition whose top-level field names are all the same.
+UNNAMED_CHANGE = "a field's type (or a nested type) changed"
+
+
+def _field_changes(recorded: Typestore, today: Typestore, msgtype: str) -> str:
+    """How a recorded definition differs from today's, by top-level field names."""
+    names = [[name for name, _ in store.fielddefs[msgtype][1]] for store in (recorded, today)]
+    gained = [n for n in names[1] if n not in names[0]]
+    lost = [n for n in names[0] if n not in names[1]]
+    parts = [f"today's has {', '.join(gained)}"] if gained else []
+    parts += [f"the recording has {', '.join(lost)}, today's not"] if lost else []
+    return "; ".join(parts) or UNNAMED_CHANGE
 
 
 def _no_messages(*args: object, **kwargs: object) -> Iterator[tuple]:

@@ -53,6 +53,7 @@ from .layout import (
     fsync_path,
     rosbag2_writer,
     stamp_distro,
+    stamp_mcap_distro,
 )
 from .typestore import definition_and_hash, get_lirl_typestore, hash_from_definition
 
@@ -354,6 +355,7 @@ def _write_repaired(
     writer = rosbag2_writer(dest, custom)
     writer.open()
     enable_chunk_crcs(writer.storage)
+    stamp_mcap_distro(writer.storage)
     try:
         rewriter = _Rewriter(writer, hints, report)
         stops = []

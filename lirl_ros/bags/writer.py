@@ -29,6 +29,7 @@ from .layout import (
     fsync_path,
     rosbag2_writer,
     stamp_distro,
+    stamp_mcap_distro,
     write_lock,
 )
 from .qos import QosSpec, to_qos_list
@@ -116,6 +117,7 @@ class BagWriter:
                 raise BagError(self.path, f"cannot create bag: {err}") from err
             _check_mcap_internals(writer.storage)
             enable_chunk_crcs(writer.storage)  # rosbags writes 0: corruption would go unseen
+            stamp_mcap_distro(writer.storage)  # rosbags names itself, not the distribution
             write_lock(self.path)
             self._writer = writer
         if self.flush_interval:

@@ -11,7 +11,9 @@ KEEP_ALL subscriber such as the learner's. Before the first message the player w
 --wait-for-subscribers seconds) until every replayed topic has a subscriber, and a latched
 message is acknowledged before the next one goes out, so a subscriber gets the world before
 the demonstrations that refer to it. With --clock, /clock (rosgraph_msgs/Clock) carries the
-recorded time, for nodes running with use_sim_time.
+recorded time, for nodes running with use_sim_time. A message that today's type cannot decode
+(a bag recorded before the type changed) is not published, since no subscriber could read it:
+it is counted in the report and warned about once per topic (lirl_ros.bags.compat).
 """
 
 from __future__ import annotations
@@ -19,7 +21,6 @@ from __future__ import annotations
 import argparse
 import logging
 import signal
-import struct
 import sys
 import threading
 import time
@@ -36,17 +37,8 @@ from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from lirl_ros.bags import (
-    DEMONSTRATION,
-    OBJECT_WORLD,
-    OCCUPANCY_GRID,
-    PATH_DEMONSTRATION,
-    REWARD_GRID,
-    BagError,
-    TopicQos,
-)
+from lirl_ros.bags import OBJECT_WORLD, OCCUPANCY_GRID, REWARD_GRID, BagError, TopicQos
 from lirl_ros.bags.playback import OpenedBag, Pacer, open_for_replay
-from lirl_ros.bags.typestore import get_lirl_typestore
 from lirl_ros.nodes.recorder import KNOWN_TOPICS, message_class
 from lirl_ros.nodes.replay_options import add_replay_arguments
 from lirl_ros.nodes.runner import RosInitError, init_rclpy
@@ -65,31 +57,6 @@ MAX_SLEEP = 0.05
 #: Every CDR payload starts with a 4-byte encapsulation header; anything shorter is not a
 #: message. Published, an empty payload silences the Fast DDS writer for everything after it.
 MIN_PAYLOAD = 4
-#: Types that gained a trailing `string request_id` (with active requests): a bag recorded
-#: before carries CDR without it, which today's readers cannot take; replay appends an empty one.
-GAINED_REQUEST_ID = {DEMONSTRATION, PATH_DEMONSTRATION}
-
-
-def with_empty_request_id(raw: bytes) -> bytes:
-    """CDR of a message recorded without its trailing string request_id, with an empty one:
-    padding to 4 bytes, the length 1 (the terminating NUL) and the NUL."""
-    order = "<" if raw[1] & 1 else ">"
-    body = len(raw) - 4 - (raw[3] & 3)  # the encapsulation options' low bits: end padding
-    pad = (-body) % 4
-    return raw[: 4 + body] + b"\0" * pad + struct.pack(f"{order}I", 1) + b"\0"
-
-
-def _lacks_request_id(msgtype: str, raw: bytes) -> bool:
-    """Whether today's definition cannot read this recorded message (an older bag)."""
-    try:
-        get_lirl_typestore().deserialize_cdr(raw, msgtype)
-    except Exception:  # noqa: BLE001 - any decode failure: try the upgraded bytes
-        try:
-            get_lirl_typestore().deserialize_cdr(with_empty_request_id(raw), msgtype)
-        except Exception:  # noqa: BLE001 - not that either: send as recorded
-            return False
-        return True
-    return False
 #: Shortest wait for acknowledgements that can tell loss from slowness: Fast DDS's reliable
 #: writers announce their last samples in a heartbeat every 3 s, and subscribers acknowledge
 #: them only then (docs/bags.md, "Damaged bags").
@@ -109,6 +76,8 @@ class ReplayReport:
     unmatched: list[str] = field(default_factory=list)  # topics nobody subscribed to in time
     unacknowledged: list[str] = field(default_factory=list)
     empty: dict[str, int] = field(default_factory=dict)  # topic -> payloads not published
+    outdated: dict[str, int] = field(default_factory=dict)  # topic -> not decodable today
+    outdated_why: dict[str, str] = field(default_factory=dict)  # topic -> the first one's why
     interrupted: bool = False
 
     @property
@@ -128,6 +97,9 @@ class ReplayReport:
         lines += [f"  skipped {t}: {why}" for t, why in sorted(self.skipped_topics.items())]
         lines += [f"  skipped {n} empty payload(s) on {t} (shorter than a CDR header; never "
                   "published)" for t, n in sorted(self.empty.items())]
+        lines += [f"  skipped {n} message(s) on {t}: today's type does not decode them "
+                  f"(recorded before the type changed: {self.outdated_why[t]}); never published"
+                  for t, n in sorted(self.outdated.items())]
         if self.unmatched:
             lines.append(f"  no subscriber in time on: {', '.join(self.unmatched)}")
         if self.unacknowledged:
@@ -295,7 +267,7 @@ class BagPlayer:
                                                if t in publishers))
         started = time.monotonic()
         next_clock = 0.0
-        upgrade: dict[str, bool] = {}  # topic -> its messages lack request_id (an older bag)
+        today = opened.today_types("not published: no subscriber could read it")
         try:
             for message in opened.reader.messages(list(publishers), decode=False):
                 if self.stop_event.is_set():
@@ -323,12 +295,13 @@ class BagPlayer:
                     if bar is not None:
                         bar.update(1)
                     continue
-                raw = message.raw
-                if message.msgtype in GAINED_REQUEST_ID:
-                    if message.topic not in upgrade:
-                        upgrade[message.topic] = _lacks_request_id(message.msgtype, raw)
-                    if upgrade[message.topic]:
-                        raw = with_empty_request_id(raw)
+                raw = today.today_bytes(message)
+                if raw is None:  # a subscriber would drop it: counted and warned about instead
+                    report.outdated[publisher.topic_name] = today.undecodable[message.topic]
+                    report.outdated_why[publisher.topic_name] = today.reasons[message.topic]
+                    if bar is not None:
+                        bar.update(1)
+                    continue
                 publisher.publish(raw)
                 report.published[publisher.topic_name] += 1
                 if message.topic in latched:  # delivered before what refers to it

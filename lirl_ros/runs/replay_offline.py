@@ -137,6 +137,9 @@ class OfflineResult:
     rejected: Counter[str] = field(default_factory=Counter)  # reason class -> count
     last_rejection: str = ""
     unreadable: dict[str, int] = field(default_factory=dict)  # topic -> undecodable messages
+    outdated: dict[str, int] = field(default_factory=dict)  # topic -> messages today's type
+    # cannot decode (an older bag's): read here with the bag's definition, lost to a live learner
+    outdated_why: dict[str, str] = field(default_factory=dict)  # topic -> the first one's why
     ignored_topics: dict[str, str] = field(default_factory=dict)  # topic -> message type
     worlds: list[str] = field(default_factory=list)
     bad_worlds: list[str] = field(default_factory=list)
@@ -166,6 +169,9 @@ class OfflineResult:
         if self.rejected_total:
             lines.append(f"  last rejection: {self.last_rejection}")
         lines += [f"  unreadable messages on {t}: {n}" for t, n in sorted(self.unreadable.items())]
+        lines += [f"  messages today's type does not decode on {t}: {n} (recorded before the "
+                  f"type changed: {self.outdated_why[t]}; read with the bag's definition here, "
+                  "a live learner would not get them)" for t, n in sorted(self.outdated.items())]
         lines += [f"  unusable world: {why}" for why in self.bad_worlds]
         if self.robot_log:
             log = ", ".join(f"{n} {reason}" for reason, n in sorted(self.robot_log.items()))
@@ -319,6 +325,8 @@ def replay_offline(
                        leave=False, disable=None)  # None: off when stderr is no terminal
             replay.on_refit = _with_bar(bar, on_refit)
         proficiencies = {**options.path_topics, **options.pose_topics}
+        today = opened.today_types("read here with the bag's own definition; a live learner "
+                                   "would not get it")
         last_ns = 0
         try:
             for message in reader.messages(wanted):
@@ -330,6 +338,7 @@ def replay_offline(
                         bar.update(1)
                 if kind == "true_reward" and not _is_truth(topic, message.msg):
                     continue
+                today.today_bytes(message)  # warned about and counted where it does not decode
                 replay.receive(kind, message.msg, message.timestamp_ns, source=topic,
                                proficiency=proficiencies.get(topic, math.nan),
                                msgtype=topics[topic].msgtype)
@@ -339,6 +348,7 @@ def replay_offline(
                 bar.close()
         for topic, n in reader.skipped.items():
             result.unreadable[topic] = max(result.unreadable.get(topic, 0), n)
+        result.outdated, result.outdated_why = dict(today.undecodable), dict(today.reasons)
     state = replay.learner.state()
     result.bad_worlds = list(state.unusable_worlds)
     if state.world is None:
@@ -461,7 +471,7 @@ def write_outputs(result: OfflineResult, out: Path, label: str, bag_name: str,
         "rejected": dict(result.rejected), "drives_cut": result.path_cuts,
         **({"robot_log": result.robot_log} if result.robot_log else {}),
         "proficiency_estimates": result.proficiency_estimates,
-        "unreadable": result.unreadable, "refits": len(good),
+        "unreadable": result.unreadable, "outdated": result.outdated, "refits": len(good),
         "final_evd": good[-1].evd if good else None,
         **({"holdout": result.holdout.as_dict()} if result.holdout is not None else {}),
         "zero_reward_evd": result.zero_reward_evd,
