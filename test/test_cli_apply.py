@@ -71,6 +71,11 @@ def test_bad_models_and_worlds_exit_2(fitted: Path, tmp_path: Path):
     assert run("world", "objectworld", "--size", "8", "--out",
                tmp_path / "objects.npz").returncode == 0
     world = fitted / "world.npz"
+    with np.load(world) as data:
+        twice = {name: data[name] for name in data.files}
+    twice["feature_names"] = twice["feature_names"].copy()
+    twice["feature_names"][2] = twice["feature_names"][0]
+    np.savez(tmp_path / "twice.npz", **twice)
     cases = [
         (tmp_path / "nan.npz", world, "nan.npz: theta contains NaN"),
         (tmp_path / "short.npz", world, "short.npz: u has shape"),
@@ -78,6 +83,8 @@ def test_bad_models_and_worlds_exit_2(fitted: Path, tmp_path: Path):
         (tmp_path / "none.npz", world, "none.npz: no such model file"),
         (fitted / "model.npz", tmp_path / "objects.npz",
          "objects.npz lacks feature 'roughness' that"),
+        (fitted / "model.npz", tmp_path / "twice.npz",
+         "twice.npz has feature 'roughness' more than once"),
     ]
     for model, on, message in cases:
         result = run("apply", model, "--world", on, "--out", tmp_path / "out")

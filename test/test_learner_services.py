@@ -118,7 +118,7 @@ def test_a_saved_fit_warm_starts_lirl_fit(tmp_path, capsys):
     from lirl_ros.core.io import files as lio
     from lirl_ros.core.online.config import learner_config
     from lirl_ros.core.online.learner import OnlineLearner
-    from lirl_ros.core.online.storage import load_fit, save_learner
+    from lirl_ros.core.online.storage import load_fit, load_model, save_learner
 
     world = ObjectWorld.generate(8, 2, 1)
     learner = OnlineLearner(learner_config(options={"scheme": "single"}))
@@ -130,6 +130,7 @@ def test_a_saved_fit_warm_starts_lirl_fit(tmp_path, capsys):
     files = save_learner(learner, tmp_path / "saved")
     assert tmp_path / "saved" / "model.npz" in files
     init = load_fit(tmp_path / "saved")
+    assert load_model(tmp_path / "saved").feature_names == world.feature_names  # lirl apply
     np.testing.assert_array_equal(init.model.predict(world.feature_matrix), learner.state().reward)
     counts = DemonstrationCounts.from_demonstrations(demos, world.n_states, 5, 0.9)
     warm = fit("lirl", world.mdp, world.feature_matrix, counts, init=init, scheme="single")
