@@ -96,14 +96,16 @@ def session_config(argv: list[str], tmp_path: Path) -> LearnerConfig:
 def test_every_learner_setting_is_a_replay_flag_and_a_session_option(name, item, tmp_path):
     value = other_value(name, item)
     argv = argv_of(name, item, value)
-    if name == "feature_topics":  # layers are the map world's
-        argv = [*argv, "--world", "map"]
+    companion = {"feature_topics": ["--world", "map"],  # layers are the map world's
+                 "select": ["--holdout", "0.2"]}  # a judge needs something held out
+    argv = [*argv, *companion.get(name, [])]
     replayed = replay_config(argv)
     assert replayed.flat()[name] == value, (argv, replayed)
     assert session_config(argv, tmp_path).flat()[name] == value, argv
-    others = {n: v for n, v in replayed.flat().items() if n not in (name, "world_source")}
+    also = {"world_source", "holdout"} if name == "select" else {"world_source"}
+    others = {n: v for n, v in replayed.flat().items() if n != name and n not in also}
     assert others == {n: v for n, v in replay_config([]).flat().items()
-                      if n not in (name, "world_source")}  # the flag set only its setting
+                      if n != name and n not in also}  # the flag set only its setting
 
 
 def test_replay_and_session_refuse_a_bad_learner_setting_by_its_flag(tmp_path, capsys):
@@ -143,10 +145,12 @@ def test_every_learner_setting_is_a_node_parameter_with_its_description_and_rang
 @pytest.mark.parametrize(("name", "item"), SETTINGS, ids=[name for name, _ in SETTINGS])
 def test_every_learner_parameter_reaches_the_learner_core(name, item, rclpy_context):
     value = other_value(name, item)
+    companion = {"holdout": 0.2} if name == "select" else {}  # a judge needs a holdout
     learner = Learner(context=rclpy_context, parameter_overrides=[
-        Parameter(name, value=list(value) if isinstance(value, tuple) else value)])
+        Parameter(name, value=list(value) if isinstance(value, tuple) else value),
+        *(Parameter(n, value=v) for n, v in companion.items())])
     assert learner.core.config.flat()[name] == value
-    assert learner.core.config == learner_config(**{name: value})
+    assert learner.core.config == learner_config(**{name: value, **companion})
     learner.destroy_node()
 
 
@@ -159,6 +163,7 @@ def test_a_bad_parameter_is_a_start_up_error_and_a_runtime_change_is_checked_ali
         ([Parameter("world_policy", value="")], "world_policy must be a non-empty string"),
         ([Parameter("feature_topics", value=["a", "a"])], "feature_topics has a topic twice"),
         ([Parameter("options", value="restarts=-1")], "restarts must be"),
+        ([Parameter("select", value="held_out")], "select=held_out needs holdout > 0"),
     ):
         with pytest.raises(ValueError, match=reason):
             Learner(context=rclpy_context, parameter_overrides=overrides)
