@@ -1,8 +1,11 @@
-"""`lirl world/demos/fit/evd`: the file round trip and every bad-file case, via the real CLI."""
+"""`lirl world/demos/fit/evd`: the file round trip and every bad-file case, via the real CLI;
+and how the CLI ends when a reader closes its stdout early."""
 
 from __future__ import annotations
 
 import json
+import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -11,6 +14,7 @@ import numpy as np
 import pytest
 
 LIRL = [sys.executable, "-m", "lirl_ros"]
+REPO = Path(__file__).resolve().parents[1]
 
 
 def run(*args: str | Path) -> subprocess.CompletedProcess[str]:
@@ -240,3 +244,18 @@ def test_bad_reward_and_unreadable_files(world_file: Path, tmp_path: Path) -> No
     no_truth = corrupt_world(world_file, tmp_path / "no_truth.npz", true_reward=None)
     result = run("evd", "--world", no_truth, "--reward", wrong)
     assert result.returncode == 2 and "true_reward" in result.stderr
+
+
+def test_a_stdout_closed_early_ends_quietly_with_the_sigpipe_status() -> None:
+    """`lirl bag info BAG | head -3`: the reader has gone when lirl writes (here before it
+    starts, so the write always fails). No BrokenPipeError traceback, nothing on stderr, and
+    the status a shell gives a process ended by SIGPIPE."""
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    try:
+        result = subprocess.run([*LIRL, "bag", "info", str(REPO / "bags" / "sample_session")],
+                                stdout=write_end, stderr=subprocess.PIPE, text=True, timeout=120)
+    finally:
+        os.close(write_end)
+    assert result.stderr == ""
+    assert result.returncode == 128 + signal.SIGPIPE
