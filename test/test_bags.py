@@ -53,6 +53,7 @@ from lirl_ros.bags import (
 from lirl_ros.bags.layout import LOCK_NAME, mcap_is_finished
 from lirl_ros.bags.playback import open_for_replay
 from lirl_ros.bags.typestore import LEARNER_STATUS, find_msg_dir
+from lirl_ros.cli import main as lirl
 
 REPO = Path(__file__).resolve().parents[1]
 T0 = 1_700_000_000_000_000_000  # a plausible epoch time in ns
@@ -301,6 +302,33 @@ def test_clean_close_gives_finished_bag(tmp_path: Path) -> None:
     assert snapshot(path) == before and info.message_count == 9  # reading never rewrites
     assert info.topics["/demonstrations"].count == 5
     assert "Topic: /demonstrations" in str(info)
+
+
+
+def test_bag_info_names_topics_recorded_with_another_definition_than_todays(capsys) -> None:
+    """The old sample (recorded before RewardGrid gained `info`, LearnerStatus its estimates,
+    Demonstration its request_id): `lirl bag info` lists those topics and what changed, since a
+    live subscriber drops such messages silently; today's sample lists none."""
+    old = REPO / "test" / "fixtures" / "old_sample_session"
+    assert lirl(["bag", "info", str(old)]) == 0
+    out = capsys.readouterr().out
+    assert "Changed types:     4 topic(s) recorded with another definition than today's" in out
+    lines = out.splitlines()
+    for line in (f"  /objectworld/true_reward ({REWARD_GRID}): today's has info",
+                 f"  /lirl/reward ({REWARD_GRID}): today's has info",
+                 f"  /demonstrations ({DEMONSTRATION}): today's has request_id"):
+        assert line in lines, out
+    assert any(x.startswith(f"  /lirl/status ({LEARNER_STATUS}): today's has refit_start, ")
+               for x in lines), out
+    assert "/objectworld/world (" not in out  # ObjectWorld is unchanged
+    assert lirl(["bag", "info", "--json", str(old)]) == 0
+    topics = json.loads(capsys.readouterr().out)["topics"]
+    assert topics["/objectworld/true_reward"]["changed_definition"] == "today's has info"
+    assert topics["/objectworld/world"]["changed_definition"] == ""
+
+    assert lirl(["bag", "info", str(REPO / "bags" / "sample_session")]) == 0
+    out = capsys.readouterr().out
+    assert "Changed types" not in out and "Topic: /objectworld/true_reward" in out
 
 
 def test_latched_qos_kept_and_read_back(tmp_path: Path) -> None:

@@ -67,6 +67,9 @@ class TopicSummary:
     qos: list[TopicQos]
     problem: str = ""  # why its messages are skipped when decoding; empty if decodable
     lost: int = 0  # messages in damaged chunks (by the MCAP index), not readable
+    #: How the recorded definition differs from today's type (BagReader.changed_definitions);
+    #: empty when it is today's (or today's store lacks the type).
+    changed: str = ""
 
     @property
     def decodable(self) -> bool:
@@ -307,6 +310,7 @@ class BagReader:
     def topics(self) -> dict[str, TopicSummary]:
         """Every topic in the bag with type, count, QoS and decodability, by name."""
         reader = self._reader
+        changed = self.changed_definitions()
         out: dict[str, TopicSummary] = {}
         for name, info in sorted(reader.topics.items()):
             conns = info.connections
@@ -321,6 +325,7 @@ class BagReader:
                 qos=qos,
                 problem="; ".join(problems),
                 lost=self.lost.get(name, 0),
+                changed=changed.get(name, ""),
             )
         return out
 
@@ -480,7 +485,8 @@ def read_bag(
 
 
 def bag_info(path: Path | str) -> BagInfo:
-    """Topics with types, counts and QoS, time range and size, like `ros2 bag info`."""
+    """Topics with types, counts and QoS, time range and size, like `ros2 bag info`; also
+    which topics were recorded with another definition than today's."""
     with open_bag(path) as reader:
         return reader.info()
 
@@ -522,6 +528,11 @@ def format_bag_info(info: BagInfo) -> str:
         lines.append(f"DAMAGED:           {len(info.damage)} problem(s); `lirl bag repair "
                      f"{info.path}` keeps every intact chunk")
         lines += [f"  {d}" for d in info.damage]
+    if changed := [t for t in info.topics.values() if t.changed]:
+        # said here: a live subscriber (today's types) may drop these without a word
+        lines.append(f"Changed types:     {len(changed)} topic(s) recorded with another "
+                     "definition than today's (a live subscriber may not decode them)")
+        lines += [f"  {t.name} ({t.msgtype}): {t.changed}" for t in changed]
     lines.append("Topic information:")
     for t in info.topics.values():
         note = f" | SKIPPED: {t.problem}" if t.problem else ""

@@ -118,6 +118,7 @@ def _info_json(info: Any) -> dict[str, Any]:
                 "qos": [q.__dict__ for q in t.qos],
                 "problem": t.problem,
                 "lost": t.lost,
+                "changed_definition": t.changed,  # "" when recorded with today's definition
             }
             for name, t in info.topics.items()
         },
