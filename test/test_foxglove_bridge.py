@@ -58,6 +58,7 @@ from lirl_ros.nodes.objectworld_sim import ObjectWorldSim  # noqa: E402
 from lirl_ros.nodes.topics import (  # noqa: E402
     DEMONSTRATIONS_TOPIC,
     MAP_TOPIC,
+    MAP_TRUE_REWARD_TOPIC,
     PATH_TOPIC,
     REWARD_TOPIC,
     WORLD_TOPIC,
@@ -278,12 +279,14 @@ def test_the_sdk_serves_foxglove_sdk_v1_and_refuses_foxglove_websocket_v1(rclpy_
 
 def test_only_topics_with_data_are_advertised_and_services_are_offered(rclpy_context):
     """An objectworld session's client sees the objectworld's channels, not the map world's
-    (they come with the first map); the server offers the services capability; the node is
-    not named like the official foxglove_bridge."""
+    (they come with the first map, and the map simulator's true reward, a default topic too,
+    with its own); the server offers the services capability; the node is not named like the
+    official foxglove_bridge."""
     sim = ObjectWorldSim(context=rclpy_context, parameter_overrides=[
         Parameter("size", value=8), Parameter("seed", value=3)])
     publisher = rclpy.create_node("map_publisher", context=rclpy_context)
     maps = publisher.create_publisher(OccupancyGrid, MAP_TOPIC, qos.LATCHED)
+    truths = publisher.create_publisher(RewardGrid, MAP_TRUE_REWARD_TOPIC, qos.LATCHED)
     bridge = _bridge(rclpy_context)
     objectworld = {"/objectworld/world", "/objectworld/markers", "/objectworld/true_reward"}
     try:
@@ -309,6 +312,11 @@ def test_only_topics_with_data_are_advertised_and_services_are_offered(rclpy_con
             assert client.wait(lambda: client.received("/map", OccupancyGrid))
             assert list(client.received("/map", OccupancyGrid)[0].data) == [0, 100, 0, -1]
             assert set(client.channels) == objectworld | {"/map"}
+
+            truths.publish(RewardGrid(source="true", width=2, height=2, data=[0.0, -1, 0, 0.5]))
+            assert client.wait(lambda: "/map_sim/true_reward" in client.channels)
+            truth = client.channels["/map_sim/true_reward"]
+            assert truth["schemaName"] == "lirl_interfaces/msg/RewardGrid"
     finally:
         bridge.destroy_node()
 

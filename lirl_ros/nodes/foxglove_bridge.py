@@ -82,6 +82,7 @@ from lirl_ros.nodes.runner import run_node
 from lirl_ros.nodes.topics import (
     MAP_LAYER_PREFIX,
     MAP_TOPIC,
+    MAP_TRUE_REWARD_TOPIC,
     MARKERS_TOPIC,
     PATH_TOPIC,
     REWARD_MAP_TOPIC,
@@ -107,6 +108,7 @@ DEFAULT_TOPICS = [
     STATUS_TOPIC,
     PATH_TOPIC,
     MAP_TOPIC,
+    MAP_TRUE_REWARD_TOPIC,  # the map simulator's truth, as TRUE_REWARD_TOPIC is objectworld's
     MAP_LAYER_PREFIX,
     "drives/",  # nodes.driver.DRIVES_TOPIC and its per-driver names (drives/good)
 ]
