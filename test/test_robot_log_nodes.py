@@ -22,6 +22,7 @@ from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 
+from lirl_ros.core.algorithms.transfer import reward_on_map  # noqa: E402
 from lirl_ros.nodes import qos  # noqa: E402
 from lirl_ros.nodes.driver import Driver  # noqa: E402
 from lirl_ros.nodes.learner import Learner  # noqa: E402
@@ -88,14 +89,17 @@ def test_a_namespaced_robot_log_is_learned_through_tf_and_the_reward_map_is_the_
         assert spin_until(executor, lambda: node.wait_for_refit(ticket, 0.01) and
                           heard["reward_map"] and heard["reward"], 120.0)
         assert node.last_report is not None and node.last_report.ok, node.last_report
-        check_reward_map(heard["reward_map"][-1], heard["reward"][-1], sim, state.world)
+        check_reward_map(heard["reward_map"][-1], heard["reward"][-1], sim, state.world,
+                         node.core.state().last_fit)
     finally:
         executor.shutdown()
 
 
-def check_reward_map(grid: OccupancyGrid, reward: RewardGrid, sim: MapSim, world) -> None:
-    """The reward map has the input map's geometry; each map cell shows its learning cell's
-    value, the map's blocked cells -1, and reward stays on the learning grid."""
+def check_reward_map(grid: OccupancyGrid, reward: RewardGrid, sim: MapSim, world,
+                     fit) -> None:
+    """The reward map has the input map's geometry; each map cell shows the model's reward at
+    that cell's own features, the map's blocked cells -1, and reward stays on the learning
+    grid."""
     fine = sim.world.geometry
     assert (grid.info.width, grid.info.height) == (fine.width, fine.height) == (SIDE, SIDE)
     assert grid.info.resolution == pytest.approx(fine.resolution)
@@ -103,20 +107,19 @@ def check_reward_map(grid: OccupancyGrid, reward: RewardGrid, sim: MapSim, world
     assert (reward.width, reward.height) == (SIDE // 2, SIDE // 2) == (
         world.geometry.width, world.geometry.height)
     learned = np.asarray(reward.data, dtype=np.float64)
-    scaled = np.clip(np.rint(99.0 * (learned + 10.0) / 15.0), 0, 99)  # reward_map_range
+    np.testing.assert_allclose(fit.reward, learned)  # the published reward is this fit's
     values = np.asarray(grid.data, dtype=np.int64).reshape(SIDE, SIDE)
     map_blocked = sim.world.blocked.reshape(SIDE, SIDE)
     assert np.all(values[map_blocked] == -1)
-    free_values = set(scaled[~world.blocked].astype(np.int64).tolist())
-    inside = 0
-    for y, x in zip(*np.nonzero(~map_blocked)):
-        cell = (y // 2) * (SIDE // 2) + x // 2
-        if world.blocked[cell]:  # a free map cell in a blocked learning cell: a free one's
-            assert values[y, x] in free_values
-        else:
-            assert values[y, x] == scaled[cell]
-            inside += 1
-    assert inside > SIDE * SIDE // 2
+    expected = reward_on_map(world, learned, fit)
+    assert expected.how == "predicted"
+    on_map = expected.reward.reshape(SIDE, SIDE)
+    scaled = np.clip(np.rint(99.0 * (on_map + 10.0) / 15.0), 0, 99)  # reward_map_range
+    np.testing.assert_array_equal(values[~map_blocked], scaled[~map_blocked])
+    # the map's resolution shows: within some learning cell (2 x 2 map cells) values differ
+    blocks = values.reshape(SIDE // 2, 2, SIDE // 2, 2).transpose(0, 2, 1, 3).reshape(-1, 4)
+    free = ~map_blocked.reshape(SIDE // 2, 2, SIDE // 2, 2).transpose(0, 2, 1, 3).reshape(-1, 4)
+    assert any(len(set(b[f].tolist())) > 1 for b, f in zip(blocks, free) if f.all())
 
 
 def test_pose_topics_of_a_wrong_type_or_of_two_are_refused_counted_and_the_node_stays_up(

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from lirl_ros.commands import CommandError, check_output_dir, write_error
-from lirl_ros.core.algorithms.transfer import FAR_VARIANCE, apply_model
+from lirl_ros.core.algorithms.transfer import FAR_VARIANCE, apply_model, reward_on_map
 from lirl_ros.core.io import files as lio
 from lirl_ros.core.online.storage import load_model
 from lirl_ros.core.worlds.mapio import export_costmap
@@ -48,7 +48,10 @@ def cmd_apply(args: argparse.Namespace) -> int:
         if applied.variance is not None:
             written.append(out / "variance.npy")
             np.save(written[-1], applied.variance)
-        written.append(export_costmap(applied.reward, world, out, args.name))
+        on_map = reward_on_map(world, applied.reward, saved.fit,
+                               feature_names=saved.feature_names)
+        written.append(export_costmap(applied.reward, world, out, args.name,
+                                      on_map.reward if on_map.how == "predicted" else None))
         written.append(written[-1].with_suffix(".pgm"))
         written.append(write_json({
             "model": str(args.model), "world": str(args.world), "world_id": world.world_id,
@@ -57,6 +60,7 @@ def cmd_apply(args: argparse.Namespace) -> int:
             "far_share": applied.far_share if applied.variance is not None else None,
             "far_variance": FAR_VARIANCE, "outside_range": applied.outside_range,
             "reward_range": [float(applied.reward.min()), float(applied.reward.max())],
+            "cost_map_cells": on_map.how,
         }, out / "summary.json"))
     except OSError as error:
         raise write_error(out, error) from error

@@ -58,6 +58,7 @@ from rclpy.task import Future
 from std_srvs.srv import Trigger
 from tf2_msgs.msg import TFMessage
 
+from lirl_ros.core.algorithms.transfer import reward_on_map
 from lirl_ros.core.io.poses import ODOMETRY, POSE, POSE_WITH_COVARIANCE
 from lirl_ros.core.online.config import LearnerConfig
 from lirl_ros.core.online.learner import OnlineLearner, Refit, RefitReport
@@ -456,13 +457,12 @@ class Learner(Node):
             frame_id,
         )
         low, high = self.settings.reward_map_range
-        # in the input map's geometry: a pooled world's learning cells back on the map's cells
-        cells, on_map, blocked = map_cells_of(world), reward, world.blocked
-        if cells.pooling.factor > 1:
-            on_map = cells.pooling.to_map(cells.pooling.fill_blocked(reward, world.blocked))
-            blocked = cells.map_blocked
-        occupancy = convert.occupancy_grid(on_map, cells.pooling.map, stamp, frame_id,
-                                           low=low, high=high, blocked=blocked)
+        # in the input map's geometry: a pooled world's reward on the map's own cells
+        on_map = reward_on_map(world, reward, refit.fit,
+                               predict=self.config.map.predict_map_cells)
+        occupancy = convert.occupancy_grid(on_map.reward, map_cells_of(world).pooling.map,
+                                           stamp, frame_id, low=low, high=high,
+                                           blocked=on_map.blocked)
         self._publish(self._reward_pub, grid)
         self._publish(self._map_pub, occupancy)
 

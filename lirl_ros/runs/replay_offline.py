@@ -42,6 +42,7 @@ from lirl_ros.bags import (
     BagError,
 )
 from lirl_ros.bags.playback import open_for_replay
+from lirl_ros.core.algorithms.transfer import reward_on_map
 from lirl_ros.core.engine.evd import evd
 from lirl_ros.core.engine.goals import demonstrator_options
 from lirl_ros.core.io.poses import POSE, POSE_TYPES
@@ -155,6 +156,7 @@ class OfflineResult:
     held_out: tuple[Any, ...] = ()  # held-out drive pieces (core.worlds.validation)
     holdout: Any = None  # their HoldoutReport on the final reward, with holdout > 0
     fit: Any = None  # the last fit (FitResult): model.npz, for lirl apply and --init
+    predict_map_cells: bool = True  # the learner's map setting: the cost map per map cell
 
     @property
     def rejected_total(self) -> int:
@@ -276,6 +278,7 @@ class ReplayLoop:
         result.proficiency_estimates = state.proficiency_estimates()
         result.held_out = state.held_out
         result.fit = state.last_fit
+        result.predict_map_cells = self.learner.config.map.predict_map_cells
         if state.held_out and result.reward is not None and world is not None:
             result.holdout = judge_held_out(
                 world, result.reward, list(state.held_out), truth=truth,
@@ -464,6 +467,10 @@ def write_outputs(result: OfflineResult, out: Path, label: str, bag_name: str,
     if result.fit is not None and save_fit(result.fit, out / "model.npz", result.world):
         written.append(out / "model.npz")  # with the world's feature names: lirl apply
     good = [r for r in result.rows if r.ok]
+    on_map = None
+    if result.reward is not None and getattr(result.world, "blocked", None) is not None:
+        on_map = reward_on_map(result.world, result.reward, result.fit,
+                               predict=result.predict_map_cells)
     written.append(write_json({
         "bag": str(result.bag), "world_id": result.world_id,
         "demonstrations_seen": result.demonstrations_seen, "accepted": result.accepted,
@@ -475,10 +482,12 @@ def write_outputs(result: OfflineResult, out: Path, label: str, bag_name: str,
         "final_evd": good[-1].evd if good else None,
         **({"holdout": result.holdout.as_dict()} if result.holdout is not None else {}),
         "zero_reward_evd": result.zero_reward_evd,
+        **({"cost_map_cells": on_map.how} if on_map is not None else {}),
         "rows": [asdict(r) for r in result.rows],
     }, out / "summary.json"))
-    if result.reward is not None and getattr(result.world, "blocked", None) is not None:
-        written.append(export_costmap(result.reward, result.world, out, "costmap"))
+    if on_map is not None:
+        written.append(export_costmap(result.reward, result.world, out, "costmap",
+                                      on_map.reward if on_map.how == "predicted" else None))
         written.append(written[-1].with_suffix(".pgm"))
     if plots and good:
         written.append(write_plot(

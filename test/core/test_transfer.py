@@ -249,3 +249,41 @@ def test_a_model_learned_at_25_cm_applies_at_12_5_cm(tmp_path):
     error = np.mean(np.abs(applied.reward[free] - learned)) / np.ptp(learned)
     assert np.corrcoef(applied.reward[free], learned)[0, 1] > 0.99
     assert error < 0.015, error
+
+
+def test_a_pooled_worlds_cost_map_comes_back_per_map_cell_from_the_model(tmp_path) -> None:
+    from lirl_ros.core.algorithms.transfer import reward_on_map
+    from lirl_ros.core.worlds import mapio
+    from lirl_ros.core.worlds.mapworld import map_cell_features, pooled_map_world
+    from lirl_ros.core.worlds.zones import zoned_map
+
+    fine = zoned_map(60, 40, 1, "terrain", resolution=0.05)
+    pooled = pooled_map_world(fine.geometry, fine.occupancy, fine.layers, 0.2)
+    # The map cells' features are the map's own MapWorld's, by the same rule.
+    features = map_cell_features(pooled)
+    assert features is not None and features.feature_names == fine.feature_names
+    np.testing.assert_array_equal(features.feature_matrix, fine.feature_matrix)
+    rng = np.random.default_rng(0)
+    walks = sample_demonstrations(pooled.mdp, rng.normal(size=pooled.n_states), 12, 10, 1.0, rng)
+    counts = DemonstrationCounts.from_demonstrations(walks, pooled.n_states, 5,
+                                                     pooled.mdp.discount)
+    model = fit("maxent", pooled.mdp, pooled.feature_matrix, counts, seed=0)
+    on_map = reward_on_map(pooled, model.reward, model)
+    assert on_map.how == "predicted"
+    np.testing.assert_allclose(on_map.reward, model.predict(fine.feature_matrix))
+    assert np.array_equal(on_map.blocked, fine.blocked)
+    drawn = reward_on_map(pooled, model.reward, model, predict=False)
+    assert drawn.how == "drawn" and np.ptp(drawn.reward.reshape(40, 60)[:4, :4]) == 0.0
+    assert reward_on_map(pooled, model.reward).how == "drawn"  # no model: its cells' values
+    # The exported cost map is scaled over the map cells' rewards, the map's walls lethal.
+    yaml = mapio.export_costmap(model.reward, pooled, tmp_path, "cost", on_map.reward)
+    written = mapio.read_map(yaml)
+    expected = np.where(fine.blocked, mapio.COST_LETHAL,
+                        mapio.cost_from_reward(on_map.reward, fine.blocked))
+    np.testing.assert_array_equal(written.occupancy, expected)
+    # A WORLD.npz keeps the map layers: the same map-cell features after loading.
+    lio.save_world(tmp_path / "world.npz", lio.world_arrays(pooled))
+    loaded = lio.load_world(tmp_path / "world.npz")
+    again = map_cell_features(loaded)
+    assert again is not None and again.feature_names == fine.feature_names
+    np.testing.assert_array_equal(again.feature_matrix, fine.feature_matrix)

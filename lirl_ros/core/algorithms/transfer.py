@@ -25,8 +25,10 @@ from lirl_ros.core.worlds.features import (
     match_features,
     parse_feature_name,
 )
+from lirl_ros.core.worlds.mapworld import map_cell_features
+from lirl_ros.core.worlds.pooling import map_cells_of
 
-__all__ = ["FAR_VARIANCE", "AppliedReward", "apply_model"]
+__all__ = ["FAR_VARIANCE", "AppliedReward", "MapReward", "apply_model", "reward_on_map"]
 
 #: A cell is "far from every inducing point" when its predictive variance is above this share
 #: of the prior variance beta (half of what the GP would not know at all).
@@ -103,3 +105,41 @@ def _check_scales(names: Sequence[str], ranges: np.ndarray, features: np.ndarray
         if least < -_FRACTION_SLACK or most > 1 + _FRACTION_SLACK:
             raise ValueError(f"feature {name!r} is a fraction in [0, 1] for the model, "
                              f"{world_name} has it in [{least:g}, {most:g}]: a different scale")
+
+
+@dataclass(frozen=True)
+class MapReward:
+    """A learned reward on the input map's own cells, the map's blocked cells, and how it got
+    there: "learned" (the learning cells are the map's), "predicted" (the model at each map
+    cell's own features) or "drawn" (each learning cell's value on its map cells)."""
+
+    reward: np.ndarray
+    blocked: np.ndarray
+    how: str
+
+
+def reward_on_map(world: Any, reward: np.ndarray, fit: FitResult | None = None, *,
+                  predict: bool = True, feature_names: Sequence[str] | None = None
+                  ) -> MapReward:
+    """What goes back to the robot in the map's geometry. A world pooled onto coarser
+    learning cells has its model predict each map cell from that cell's features (walls and
+    layers at the map's resolution: docs/maps.md, "The cost map at the map's resolution") when
+    `predict` and the fit has a model that applies; else each learning cell's value is drawn
+    on its map cells, blocked learning cells taking their nearest free one's. feature_names:
+    the model's (default: the world's, which a fit on it was trained on)."""
+    cells = map_cells_of(world)
+    reward = np.asarray(reward, dtype=np.float64)
+    if cells.pooling.factor == 1:
+        return MapReward(reward, cells.map_blocked, "learned")
+    features = map_cell_features(world) if predict and fit is not None else None
+    if features is not None and fit.model is not None:
+        try:
+            names = world.feature_names if feature_names is None else feature_names
+            applied = apply_model(fit, names, None, features)
+        except ValueError:  # a model that does not apply to these columns: drawn instead
+            applied = None
+        if applied is not None:
+            return MapReward(applied.reward, cells.map_blocked, "predicted")
+    blocked = world.blocked if world.blocked is not None else np.zeros(world.n_states, bool)
+    drawn = cells.pooling.to_map(cells.pooling.fill_blocked(reward, blocked))
+    return MapReward(drawn, cells.map_blocked, "drawn")

@@ -159,6 +159,9 @@ _WORLD_SHAPES: dict[str, Callable[[int, int], tuple[int, ...]]] = {
     "map_height": lambda s, f: (),
     "map_resolution": lambda s, f: (),
     "map_blocked": lambda s, f: (s * MAX_FACTOR**2,),
+    # and its feature layers on the map's cells (at most one per feature column)
+    "map_layer_names": lambda s, f: (f,),
+    "map_layers": lambda s, f: (f, s * MAX_FACTOR**2),
 }
 _EXACT_SHAPES = ("true_reward", "blocked")
 
@@ -386,7 +389,24 @@ def _map_cells(path: Path, arrays: dict[str, np.ndarray], geometry: GridGeometry
     raw = arrays["map_blocked"]
     if raw.shape != (fine.n_cells,) or raw.dtype.kind not in "biu" or not np.isin(raw, (0, 1)).all():
         raise FileFormatError(f"{path}: map_blocked must be ({fine.n_cells},) booleans")
-    return MapCells(pooling, raw.astype(bool))
+    return MapCells(pooling, raw.astype(bool), _map_layers(path, arrays, fine.n_cells))
+
+
+def _map_layers(path: Path, arrays: dict[str, np.ndarray], n_cells: int
+                ) -> dict[str, np.ndarray] | None:
+    """The feature layers on the map's cells (map_layer_names, map_layers: both or none)."""
+    if "map_layer_names" not in arrays and "map_layers" not in arrays:
+        return None
+    if "map_layer_names" not in arrays or "map_layers" not in arrays:
+        raise FileFormatError(f"{path}: map_layer_names and map_layers must come together")
+    names, values = arrays["map_layer_names"], arrays["map_layers"]
+    if names.dtype.kind != "U" or names.ndim != 1 or len(set(names.tolist())) != len(names):
+        raise FileFormatError(f"{path}: map_layer_names must be distinct strings")
+    if values.shape != (len(names), n_cells) or values.dtype.kind != "f" or np.isinf(
+            values).any():
+        raise FileFormatError(f"{path}: map_layers must be ({len(names)}, {n_cells}) numbers "
+                              "(NaN for unknown), one row per map_layer_names entry")
+    return {str(name): values[i] for i, name in enumerate(names)}
 
 
 def _scalar(path: Path, arrays: dict[str, np.ndarray], name: str) -> float:
@@ -453,6 +473,9 @@ def world_arrays(world: World, feature_kind: str | None = None) -> dict[str, np.
         arrays["map_height"] = np.array(cells.pooling.map.height)
         arrays["map_resolution"] = np.array(cells.pooling.map.resolution)
         arrays["map_blocked"] = cells.map_blocked
+        if cells.map_layers:  # the layers on the map's cells: its cost map per map cell
+            arrays["map_layer_names"] = np.array(list(cells.map_layers), dtype=str)
+            arrays["map_layers"] = np.stack(list(cells.map_layers.values()))
     if isinstance(world, ObjectWorld):
         arrays["grid_size"] = np.array(world.size)
         arrays["objects"] = world.objects

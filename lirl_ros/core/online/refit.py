@@ -124,7 +124,8 @@ class RefitJob(NamedTuple):
         """The Refit of this job: the new reward with a good report, else the one it kept."""
         reward, variance = (self.reward, self.variance) if result is None else (
             result.reward, result.variance)
-        return Refit(report, reward, variance, self.world, self.world_id, self.frame_id)
+        return Refit(report, reward, variance, self.world, self.world_id, self.frame_id,
+                     self.last if result is None else result)
 
     def kept(self, message: str, started: float) -> Refit:
         """A refit that changed nothing: the problem keeps the reward it had."""

@@ -69,6 +69,7 @@ class Refit:
     world: World | None = None
     world_id: str = ""
     frame_id: str = ""
+    fit: FitResult | None = None  # the fit that gave `reward` (its model: the map-cell reward)
 
 
 @dataclass(frozen=True)

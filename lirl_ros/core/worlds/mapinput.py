@@ -75,6 +75,9 @@ class MapSpec(Settings):
         0.0, "learning cell side in metres, a whole multiple of the map's resolution (0 = the "
         "map's own cells); the cost map still comes back in the map's geometry", low=0.0,
         high=1e3)
+    predict_map_cells: bool = setting(
+        True, "with learning cells coarser than the map, the cost map gives each map cell the "
+        "model's reward at that cell's own features (false: its learning cell's value)")
 
     def __post_init__(self) -> None:
         super().__post_init__()

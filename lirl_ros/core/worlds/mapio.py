@@ -461,20 +461,27 @@ def cost_from_reward(reward: np.ndarray, blocked: np.ndarray | None) -> np.ndarr
 
 
 def export_costmap(
-    reward: np.ndarray, world: World, out_dir: str | Path, name: str = "lirl_cost"
+    reward: np.ndarray, world: World, out_dir: str | Path, name: str = "lirl_cost",
+    map_reward: np.ndarray | None = None,
 ) -> Path:
-    """A learned reward as a Nav2 cost map (scale mode) in the map's own geometry (a world
-    pooled onto coarser learning cells goes back cell by cell): low reward = high cost, the
-    map's blocked cells lethal; the scale is written in the YAML's comment. Returns the
-    YAML's path."""
+    """A learned reward as a Nav2 cost map (scale mode) in the map's own geometry: low reward =
+    high cost, the map's blocked cells lethal; the scale is written in the YAML's comment.
+    A world pooled onto coarser learning cells goes back cell by cell, or from `map_reward`,
+    the reward per map cell (core.algorithms.transfer.reward_on_map). Returns the YAML's
+    path."""
     reward = np.asarray(reward, dtype=np.float64)
     if reward.shape != (world.n_states,):
         raise ValueError(f"reward must have shape ({world.n_states},), got {reward.shape}")
     cells = map_cells_of(world)
     blocked = np.zeros(reward.shape, bool) if world.blocked is None else world.blocked
+    if map_reward is not None:
+        reward, blocked = np.asarray(map_reward, dtype=np.float64), cells.map_blocked
+        if reward.shape != (cells.pooling.map.n_cells,):
+            raise ValueError(f"map_reward must have shape ({cells.pooling.map.n_cells},), got "
+                             f"{reward.shape}")
     free = reward[~blocked]
-    cost = cost_from_reward(reward, blocked)  # scaled over the learning cells
-    if cells.pooling.factor > 1:
+    cost = cost_from_reward(reward, blocked)  # scaled over the free cells given
+    if cells.pooling.factor > 1 and map_reward is None:
         cost = cells.pooling.to_map(cells.pooling.fill_blocked(cost, blocked))
     cost = np.where(cells.map_blocked, COST_LETHAL, cost)
     high, low = float(free.max()), float(free.min())

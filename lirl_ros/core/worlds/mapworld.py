@@ -36,11 +36,13 @@ from lirl_ros.core.worlds.world import GridGeometry
 __all__ = [
     "CUT_REASONS",
     "DEFAULT_DISTANCE_BINS",
+    "MapCellFeatures",
     "MapWorld",
     "PathConversion",
     "blocked_cells",
     "layer_from_occupancy",
     "local_cells",
+    "map_cell_features",
     "pooled_map_world",
     "positions_to_cells",
     "states_to_poses",
@@ -269,13 +271,37 @@ def pooled_map_world(geometry: GridGeometry, occupancy: np.ndarray,
         return MapWorld(geometry, occupancy, layers, **options)
     threshold = int(options.get("occupied_threshold", 65))
     fine = _occupancy(occupancy, geometry)
-    for name, values in (layers or {}).items():
-        _layer(_layer_name(name), values, geometry)  # the map's own shape, checked first
     map_blocked = blocked_cells(fine, threshold, bool(options.get("unknown_is_free", False)))
-    pooled_layers = {name: pooling.layer(np.asarray(values, dtype=np.float64))
-                     for name, values in (layers or {}).items()}
+    map_layers = {_layer_name(name): _layer(_layer_name(name), values, geometry)
+                  for name, values in (layers or {}).items()}
+    pooled_layers = {name: pooling.layer(values) for name, values in map_layers.items()}
     return MapWorld(pooling.cells, pooling.occupancy(fine, threshold), pooled_layers,
-                    map_cells=MapCells(pooling, map_blocked), **options)
+                    map_cells=MapCells(pooling, map_blocked, map_layers), **options)
+
+
+@dataclass(frozen=True)
+class MapCellFeatures:
+    """A pooled world's features on the map's own cells, by the same rule as its learning
+    cells' (a World's feature view: what a model learned on the learning cells is applied to,
+    core.algorithms.transfer)."""
+
+    feature_matrix: np.ndarray
+    feature_names: tuple[str, ...]
+    blocked: np.ndarray
+
+
+def map_cell_features(world: Any) -> MapCellFeatures | None:
+    """The features of a world pooled from a map (a MapWorld, or one loaded from its
+    WORLD.npz) on that map's cells; None for a world on the map's own cells (its features are
+    those) or one whose map layers were not kept."""
+    cells = getattr(world, "map_cells", None)
+    if cells is None or cells.pooling.factor == 1 or cells.map_layers is None:
+        return None
+    names = set(world.feature_names)
+    bins = sum(name in names for _, name in clearance_bins(len(names)))
+    clearance = obstacle_clearance(cells.pooling.map, cells.map_blocked)
+    features, names = _features(dict(cells.map_layers), clearance, bins)
+    return MapCellFeatures(features, names, cells.map_blocked)
 
 
 def _occupancy(values: np.ndarray, geometry: GridGeometry) -> np.ndarray:

@@ -21,7 +21,9 @@ cost map's lethal cells are the map's own and a door stays as wide as the map dr
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -151,14 +153,27 @@ class MapCells:
 
     pooling: Pooling
     map_blocked: np.ndarray  # bool (map cells,)
+    #: The feature layers on the map's own cells (what a model's reward per map cell needs);
+    #: None where they were not kept (a WORLD.npz keeps only the blocked cells).
+    map_layers: Mapping[str, np.ndarray] | None = None
 
     def __post_init__(self) -> None:
+        n = self.pooling.map.n_cells
         blocked = np.asarray(self.map_blocked, dtype=bool).ravel()
-        if blocked.shape != (self.pooling.map.n_cells,):
-            raise ValueError(f"map_blocked must have {self.pooling.map.n_cells} cells, got "
-                             f"{blocked.shape}")
+        if blocked.shape != (n,):
+            raise ValueError(f"map_blocked must have {n} cells, got {blocked.shape}")
         blocked.flags.writeable = False
         object.__setattr__(self, "map_blocked", blocked)
+        if self.map_layers is not None:
+            layers = {}
+            for name, values in self.map_layers.items():
+                array = np.array(values, dtype=np.float64).ravel()
+                if array.shape != (n,):
+                    raise ValueError(f"map layer {name!r} must have {n} cells, got "
+                                     f"{array.shape}")
+                array.flags.writeable = False
+                layers[name] = array
+            object.__setattr__(self, "map_layers", MappingProxyType(layers))
 
 
 def map_cells_of(world: Any) -> MapCells:
