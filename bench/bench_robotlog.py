@@ -22,7 +22,6 @@ the learned cost map and on the hidden cost; printed per seed and as means with 
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import tempfile
 import time
@@ -32,7 +31,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # no DDS here; project rule
 
 import numpy as np  # noqa: E402
-from scipy import stats  # noqa: E402
+from bench_routes import interval  # noqa: E402
 
 from lirl_ros.bags.robotlog import LogTopics, write_robot_log_bag  # noqa: E402
 from lirl_ros.core.engine.routes import RouteGraph, planner_cost  # noqa: E402
@@ -40,6 +39,7 @@ from lirl_ros.core.online.config import learner_config  # noqa: E402
 from lirl_ros.core.robotlog.simulate import RobotLogger, drive_routes  # noqa: E402
 from lirl_ros.core.worlds.mapinput import layer_to_grid  # noqa: E402
 from lirl_ros.core.worlds.mapio import cost_from_reward, read_map  # noqa: E402
+from lirl_ros.core.worlds.validation import random_pairs  # noqa: E402
 from lirl_ros.core.worlds.zones import KEEPOUT_LAYER, SPEED_LAYER, zoned_map  # noqa: E402
 from lirl_ros.runs.replay_offline import OfflineOptions, replay_offline, write_outputs  # noqa: E402
 
@@ -85,35 +85,13 @@ def judge(world, costmap: np.ndarray, pairs: list[tuple[int, int]],
     return share, ratio
 
 
-def new_pairs(world, count: int, seed: int, hidden: RouteGraph) -> list[tuple[int, int]]:
-    """Start/goal pairs at least 2 m apart that the hidden cost connects."""
-    rng = np.random.default_rng([seed, 3])
-    free = np.flatnonzero(~world.blocked)
-    pairs: list[tuple[int, int]] = []
-    while len(pairs) < count:
-        a, b = (int(v) for v in rng.choice(free, 2))
-        ends = world.geometry.cell_centres([a, b])
-        if np.linalg.norm(ends[1] - ends[0]) >= 2.0 and hidden.routes([(a, b)])[0] is not None:
-            pairs.append((a, b))
-    return pairs
-
-
-def interval(values: list[float]) -> str:
-    """Mean and the 95% t-interval's half width."""
-    values = np.asarray(values, dtype=float)
-    if len(values) < 2:
-        return f"{values.mean():.3f}"
-    half = stats.t.ppf(0.975, len(values) - 1) * values.std(ddof=1) / math.sqrt(len(values))
-    return f"{values.mean():.3f} +- {half:.3f}"
-
-
 def run_seed(args: argparse.Namespace, seed: int, tmp: Path) -> dict[str, float]:
     world = zoned_map(args.width, args.height, seed, resolution=0.05)
     g = world.geometry
     hidden_cost = planner_cost(cost_from_reward(world.true_reward, world.blocked), world.blocked)
     hidden = RouteGraph(g.width, g.height, hidden_cost)
     bag = write_bag(world, tmp / f"log{seed}", args.good, args.bad, seed)
-    pairs = new_pairs(world, args.pairs, seed, hidden)
+    pairs = random_pairs(world, args.pairs, np.random.default_rng([seed, 3]), hidden)
     row: dict[str, float] = {}
     for algorithm in args.algorithms:
         odom, seconds = learned_costmap(bag, "/odom", args.cell_size, algorithm,

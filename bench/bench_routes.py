@@ -32,6 +32,7 @@ from lirl_ros.core.engine.demos import DemonstrationCounts  # noqa: E402
 from lirl_ros.core.engine.routes import RouteGraph, planner_cost  # noqa: E402
 from lirl_ros.core.robotlog.simulate import drive_routes  # noqa: E402
 from lirl_ros.core.worlds.mapio import cost_from_reward  # noqa: E402
+from lirl_ros.core.worlds.validation import random_pairs as new_pairs  # noqa: E402
 from lirl_ros.core.worlds.zones import KEEPOUT_LAYER, zoned_map  # noqa: E402
 
 MODELS = ("goal", "wandering")
@@ -44,17 +45,6 @@ def demonstrations(world, routes: list[np.ndarray], proficiency: float) -> list:
         conversion = world.path_to_demonstrations(world.geometry.cell_centres(cells))
         demos += conversion.with_proficiency(proficiency)
     return demos
-
-
-def new_pairs(world, count: int, rng: np.random.Generator, hidden: RouteGraph):
-    free = np.flatnonzero(~world.blocked)
-    pairs: list[tuple[int, int]] = []
-    while len(pairs) < count:
-        a, b = (int(v) for v in rng.choice(free, 2))
-        ends = world.geometry.cell_centres([a, b])
-        if np.linalg.norm(ends[1] - ends[0]) >= 2.0 and hidden.routes([(a, b)])[0] is not None:
-            pairs.append((a, b))
-    return pairs
 
 
 def judge(world, reward: np.ndarray, pairs, hidden: RouteGraph) -> tuple[float, float]:
