@@ -287,3 +287,22 @@ def test_a_pooled_worlds_cost_map_comes_back_per_map_cell_from_the_model(tmp_pat
     again = map_cell_features(loaded)
     assert again is not None and again.feature_names == fine.feature_names
     np.testing.assert_array_equal(again.feature_matrix, fine.feature_matrix)
+
+
+def test_a_models_trained_range_is_over_the_free_cells_it_could_have_seen(tmp_path) -> None:
+    from lirl_ros.core.algorithms.transfer import feature_ranges
+    from lirl_ros.core.worlds.features import CLEARANCE
+    from lirl_ros.core.worlds.zones import zoned_map
+
+    world = zoned_map(40, 20, 0, "terrain", resolution=0.25)
+    column = world.feature_names.index(CLEARANCE)
+    assert world.feature_matrix[:, column].min() == 0.0  # blocked cells: no clearance
+    ranges = feature_ranges(world)
+    assert ranges[column, 0] >= 0.125  # a free cell's centre is half a cell from any wall
+    model = FitResult(reward=np.zeros(world.n_states), algorithm="maxent",
+                      model=fit("maxent", world.mdp, world.feature_matrix, DemonstrationCounts
+                                .from_demonstrations(sample_demonstrations(
+                                    world.mdp, world.true_reward, 4, 8, 1.0, 0),
+                                    world.n_states, 5, world.mdp.discount), seed=0).model)
+    assert save_fit(model, tmp_path / "model.npz", world)
+    np.testing.assert_array_equal(load_model(tmp_path / "model.npz").feature_ranges, ranges)

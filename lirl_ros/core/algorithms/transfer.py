@@ -28,7 +28,8 @@ from lirl_ros.core.worlds.features import (
 from lirl_ros.core.worlds.mapworld import map_cell_features
 from lirl_ros.core.worlds.pooling import map_cells_of
 
-__all__ = ["FAR_VARIANCE", "AppliedReward", "MapReward", "apply_model", "reward_on_map"]
+__all__ = ["FAR_VARIANCE", "AppliedReward", "MapReward", "apply_model", "feature_ranges",
+           "reward_on_map"]
 
 #: A cell is "far from every inducing point" when its predictive variance is above this share
 #: of the prior variance beta (half of what the GP would not know at all).
@@ -63,12 +64,22 @@ class AppliedReward:
         return "; ".join(parts) or "every feature within the trained range"
 
 
+def feature_ranges(world: Any) -> np.ndarray:
+    """(F, 2) each feature's least and greatest value over the world's free cells: what a
+    model trained there has seen (blocked cells are never visited)."""
+    features = np.asarray(world.feature_matrix, dtype=np.float64)
+    if world.blocked is not None:
+        features = features[~np.asarray(world.blocked, bool)]
+    return np.column_stack([features.min(axis=0), features.max(axis=0)])
+
+
 def apply_model(fit: FitResult, feature_names: Sequence[str] | None,
                 feature_ranges: np.ndarray | None, world: Any, *, model: str = "the model",
-                world_name: str = "the world") -> AppliedReward:
+                world_name: str = "the world", clip: bool = False) -> AppliedReward:
     """The reward `fit`'s model gives `world` (any World), its features matched by name;
     ValueError naming what does not fit (no names recorded, a missing feature, another unit
-    or scale). `model` and `world_name` name the two in the messages."""
+    or scale). `model` and `world_name` name the two in the messages. `clip`: each feature
+    held within the range the model was trained on before it predicts."""
     if fit.model is None:
         raise ValueError(f"{model} holds a per-state {fit.algorithm} reward, no model to apply")
     if feature_names is None:
@@ -84,6 +95,8 @@ def apply_model(fit: FitResult, feature_names: Sequence[str] | None,
         low, high = feature_ranges[:, 0], feature_ranges[:, 1]
         beyond = (features[free] < low) | (features[free] > high)
         outside = {name: float(share) for name, share in zip(feature_names, beyond.mean(axis=0))}
+    if clip and feature_ranges is not None:
+        features = np.clip(features, feature_ranges[:, 0], feature_ranges[:, 1])
     reward = np.asarray(fit.predict(features), dtype=np.float64)
     if not np.all(np.isfinite(reward)):
         raise ValueError(f"{model} gives non-finite rewards on {world_name}")
@@ -119,8 +132,8 @@ class MapReward:
 
 
 def reward_on_map(world: Any, reward: np.ndarray, fit: FitResult | None = None, *,
-                  predict: bool = True, feature_names: Sequence[str] | None = None
-                  ) -> MapReward:
+                  predict: bool = True, feature_names: Sequence[str] | None = None,
+                  clip: bool = False) -> MapReward:
     """What goes back to the robot in the map's geometry. A world pooled onto coarser
     learning cells has its model predict each map cell from that cell's features (walls and
     layers at the map's resolution: docs/maps.md, "The cost map at the map's resolution") when
@@ -135,7 +148,8 @@ def reward_on_map(world: Any, reward: np.ndarray, fit: FitResult | None = None, 
     if features is not None and fit.model is not None:
         try:
             names = world.feature_names if feature_names is None else feature_names
-            applied = apply_model(fit, names, None, features)
+            ranges = feature_ranges(world) if feature_names is None else None
+            applied = apply_model(fit, names, ranges, features, clip=clip)
         except ValueError:  # a model that does not apply to these columns: drawn instead
             applied = None
         if applied is not None:

@@ -23,6 +23,7 @@ import numpy as np
 
 from lirl_ros.core.algorithms.lirl import LIRLModel
 from lirl_ros.core.algorithms.results import FitResult, LinearRewardModel
+from lirl_ros.core.algorithms.transfer import feature_ranges
 from lirl_ros.core.io import files as lio
 from lirl_ros.core.worlds.features import duplicate_names
 
@@ -70,9 +71,8 @@ def save_fit(result: FitResult, path: Path, world: Any = None) -> bool:
     else:
         return False
     if world is not None:
-        features = np.asarray(world.feature_matrix, dtype=np.float64)
         arrays["feature_names"] = np.array(world.feature_names, dtype=str)
-        arrays["feature_ranges"] = np.column_stack([features.min(axis=0), features.max(axis=0)])
+        arrays["feature_ranges"] = feature_ranges(world)
     np.savez(path, **arrays)
     return True
 
