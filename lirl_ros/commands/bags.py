@@ -58,7 +58,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
 
     add_replay_arguments(replay)
+    replay.add_argument("more_bags", nargs="*", type=Path, metavar="BAG",
+                        help="more bags, --offline only: one joint fit over every bag's worlds")
     add_offline_arguments(replay)
+    replay.add_argument("--joint", action="store_true",
+                        help="--offline: one fit over all the worlds (maps) of the bags, a cost "
+                        "map each (implied by several bags; docs/maps.md, 'Learning from "
+                        "several maps')")
     replay.set_defaults(handler=cmd_replay)
 
     evaluate = subparsers.add_parser(
@@ -140,6 +146,8 @@ def cmd_repair(args: argparse.Namespace) -> int:
 def cmd_replay(args: argparse.Namespace) -> int:
     if args.offline:
         return _replay_offline(args)
+    if args.more_bags or args.joint:
+        raise CommandError("several bags, or --joint, replay --offline only")
     from lirl_ros.nodes.replay import run_replay
 
     return run_replay(args, prog="lirl")
@@ -206,6 +214,8 @@ def _replay_offline(args: argparse.Namespace, evaluating: bool = False) -> int:
     )
 
     options = _offline_options(args)
+    if not evaluating and (args.more_bags or args.joint):
+        return _replay_joint(args, options)
     try:
         bag_name = name_of(args.bag)
     except BagError as error:
@@ -247,5 +257,38 @@ def _replay_offline(args: argparse.Namespace, evaluating: bool = False) -> int:
         print(f"lirl: error: nothing to evaluate: {len(result.held_out)} drive pieces held out "
               "and judged none (a bag with drives on a map: --path-topic or --pose-topic)",
               file=sys.stderr)
+        return 1
+    return 0
+
+
+def _replay_joint(args: argparse.Namespace, options: Any) -> int:
+    """Several bags (or a bag's several maps): one fit over all their worlds."""
+    from lirl_ros.bags import BagError
+    from lirl_ros.bags.layout import bag_name as name_of
+    from lirl_ros.runs.replay_joint import replay_joint, write_joint_outputs
+    from lirl_ros.runs.replay_offline import OfflineReplayError
+
+    if options.learner.validation.select != "objective":
+        raise CommandError("--select chooses among one world's refits; a joint fit is one fit "
+                           "(leave --select at objective)")
+    bags = [args.bag, *args.more_bags]
+    try:
+        out = args.out or Path("out") / f"joint-{name_of(args.bag)}"
+    except BagError as error:
+        raise CommandError(str(error)) from error
+    check_output_dir(out)
+    try:
+        result = replay_joint(bags, options, progress=args.progress is not False)
+    except (BagError, OfflineReplayError) as error:
+        raise CommandError(str(error)) from error
+    try:
+        written = write_joint_outputs(result, out)
+    except OSError as error:
+        raise write_error(out, error) from error
+    print(result.summary())
+    for path in written:
+        print(f"wrote {path}")
+    if not result.ok:
+        print(f"lirl: error: the joint fit failed: {result.message}", file=sys.stderr)
         return 1
     return 0

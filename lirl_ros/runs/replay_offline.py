@@ -59,6 +59,7 @@ from lirl_ros.runs.outputs import format_number, write_json
 __all__ = [
     "OFFLINE_DEFAULTS",
     "EvdRow",
+    "KeptWorld",
     "OfflineOptions",
     "OfflineReplayError",
     "OfflineResult",
@@ -98,6 +99,19 @@ class OfflineOptions:
     path_topics: dict[str, float] = field(default_factory=dict)  # Path topic -> proficiency
     pose_topics: dict[str, float] = field(default_factory=dict)  # pose topic -> proficiency
     goal_topic: str = ""  # PoseStamped goals that end drives, where the bag has the topic
+    #: Keep each world's demonstrations (KeptWorld) for a joint fit over at most this many
+    #: worlds, a world more an OfflineReplayError (0: keep none; runs.replay_joint)
+    keep_worlds: int = 0
+
+
+@dataclass(frozen=True)
+class KeptWorld:
+    """One world of a replay and what was learned from in it, for a joint fit."""
+
+    world: Any  # a World
+    counts: Any  # its accepted demonstrations (DemonstrationCounts)
+    true_reward: np.ndarray | None
+    held_out: tuple[Any, ...]
 
 
 @dataclass(frozen=True)
@@ -157,6 +171,7 @@ class OfflineResult:
     holdout: Any = None  # their HoldoutReport on the final reward, with holdout > 0
     fit: Any = None  # the last fit (FitResult): model.npz, for lirl apply and --init
     predict_map_cells: bool = True  # the learner's map setting: the cost map per map cell
+    kept: list[KeptWorld] = field(default_factory=list)  # with keep_worlds: each world's
 
     @property
     def rejected_total(self) -> int:
@@ -224,6 +239,9 @@ class ReplayLoop:
                                        msgtype=msgtype)
         if arrival.new and arrival.world is not None:
             self.result.worlds.append(arrival.world.world_id)
+            if 0 < self.options.keep_worlds < len(self.result.worlds):
+                raise OfflineReplayError(f"{self.result.bag}: more than "
+                                         f"{self.options.keep_worlds} worlds for a joint fit")
         self._refit_if_wanted(timestamp_ns)
 
     def finish_drives(self, timestamp_ns: int) -> None:
@@ -279,6 +297,9 @@ class ReplayLoop:
         result.held_out = state.held_out
         result.fit = state.last_fit
         result.predict_map_cells = self.learner.config.map.predict_map_cells
+        if self.options.keep_worlds:
+            result.kept.append(KeptWorld(world, self.learner.demonstrations(), truth,
+                                         state.held_out))
         if state.held_out and result.reward is not None and world is not None:
             result.holdout = judge_held_out(
                 world, result.reward, list(state.held_out), truth=truth,

@@ -299,6 +299,66 @@ class DemonstrationCounts:
             other._by_demonstrator = self._by_demonstrator._label_groups()
         return other
 
+    def lifted(self, offset: int, n_states: int) -> DemonstrationCounts:
+        """These counts in a larger MDP of `n_states` whose states offset .. offset + S are
+        these (one world of a union, core.worlds.union): the same groups, states moved, so a
+        fit on the union scores them exactly as a fit on their own world would."""
+        if offset < 0 or offset + self.n_states > n_states:
+            raise ValueError(f"states {offset}..{offset + self.n_states} do not fit in "
+                             f"{n_states}")
+        other = DemonstrationCounts(n_states, self.n_actions, self.discount)
+        moved = slice(offset, offset + self.n_states)
+        for name in ("_state_action", "_discounted", "_starts"):
+            arrays = []
+            for array in getattr(self, name):
+                wide = np.zeros((n_states, *array.shape[1:]))
+                wide[moved] = array
+                arrays.append(wide)
+            setattr(other, name, arrays)
+        other._levels, other._n_demos = list(self._levels), list(self._n_demos)
+        other._keys, other._label_sums = list(self._keys), list(self._label_sums)
+        other._goal_demos = list(self._goal_demos)
+        other._routes = [{(s + offset, last + offset, a, g if g == END_GOAL else g + offset): n
+                          for (s, last, a, g), n in routes.items()} for routes in self._routes]
+        if self._by_demonstrator is not None:
+            other._by_demonstrator = self._by_demonstrator.lifted(offset, n_states)
+        return other
+
+    def merge(self, other: DemonstrationCounts) -> None:
+        """Fold another's demonstrations in (the same sizes): each of its groups into the
+        group of the same label, or of the same demonstrator, as adding them one by one
+        would; the per-demonstrator groups too where either has them."""
+        if (other.n_states, other.n_actions, other.discount) != (
+                self.n_states, self.n_actions, self.discount):
+            raise ValueError("only counts of the same MDP sizes and discount merge")
+        if self._by_demonstrator is not None or other._by_demonstrator is not None:
+            mine = self.by_demonstrator()
+            mine._merge_groups(other.by_demonstrator())
+            self._merge_groups(other)
+            self._by_demonstrator = mine
+        else:
+            self._merge_groups(other)
+
+    def _merge_groups(self, other: DemonstrationCounts) -> None:
+        for j, key in enumerate(other._keys):
+            if key is None:
+                i = self._level_index(other._levels[j])
+            elif key in self._keys:
+                i = self._keys.index(key)
+            else:
+                i = self._new_group(math.nan, key)
+            self._state_action[i] += other._state_action[j]
+            self._discounted[i] += other._discounted[j]
+            self._starts[i] += other._starts[j]
+            self._n_demos[i] += other._n_demos[j]
+            self._goal_demos[i] += other._goal_demos[j]
+            for route, n in other._routes[j].items():
+                self._routes[i][route] = self._routes[i].get(route, 0) + n
+            if key is not None:
+                total, n = (a + b for a, b in zip(self._label_sums[i], other._label_sums[j]))
+                self._label_sums[i] = (total, n)
+                self._levels[i] = total / n if n else math.nan
+
     def subset(self, keep: Callable[[float], bool]) -> DemonstrationCounts:
         """Only the proficiency groups for which keep(proficiency) is true (by label only)."""
         other = DemonstrationCounts(self.n_states, self.n_actions, self.discount)

@@ -9,6 +9,8 @@ __all__ = [
     "MAX_MAP_SIDE",
     "MAX_OBJECTWORLD_COLORS",
     "MAX_OBJECTWORLD_SIDE",
+    "MAX_UNION_STATES",
+    "MAX_UNION_WORLDS",
     "MAX_WORLD_FILE_OBJECTWORLD_SIDE",
     "MIN_MAP_SIDE",
 ]
@@ -27,3 +29,8 @@ MIN_MAP_SIDE, MAX_MAP_SIDE = 8, 2048
 MAX_GRID_CELLS = 1_000_000
 #: Largest map the learner builds a world from by default, in cells.
 MAX_LEARNER_MAP_CELLS = 250_000
+#: Most worlds one joint fit learns from (core.worlds.union; `lirl replay BAG [BAG ...]
+#: --offline`): each is kept, with its demonstrations, until the fit.
+MAX_UNION_WORLDS = 32
+#: Most states of one joint fit's worlds together: what a receiver decodes as one grid.
+MAX_UNION_STATES = MAX_GRID_CELLS
