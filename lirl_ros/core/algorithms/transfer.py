@@ -75,11 +75,10 @@ def feature_ranges(world: Any) -> np.ndarray:
 
 def apply_model(fit: FitResult, feature_names: Sequence[str] | None,
                 feature_ranges: np.ndarray | None, world: Any, *, model: str = "the model",
-                world_name: str = "the world", clip: bool = False) -> AppliedReward:
+                world_name: str = "the world") -> AppliedReward:
     """The reward `fit`'s model gives `world` (any World), its features matched by name;
     ValueError naming what does not fit (no names recorded, a missing feature, another unit
-    or scale). `model` and `world_name` name the two in the messages. `clip`: each feature
-    held within the range the model was trained on before it predicts."""
+    or scale). `model` and `world_name` name the two in the messages."""
     if fit.model is None:
         raise ValueError(f"{model} holds a per-state {fit.algorithm} reward, no model to apply")
     if feature_names is None:
@@ -95,8 +94,6 @@ def apply_model(fit: FitResult, feature_names: Sequence[str] | None,
         low, high = feature_ranges[:, 0], feature_ranges[:, 1]
         beyond = (features[free] < low) | (features[free] > high)
         outside = {name: float(share) for name, share in zip(feature_names, beyond.mean(axis=0))}
-    if clip and feature_ranges is not None:
-        features = np.clip(features, feature_ranges[:, 0], feature_ranges[:, 1])
     reward = np.asarray(fit.predict(features), dtype=np.float64)
     if not np.all(np.isfinite(reward)):
         raise ValueError(f"{model} gives non-finite rewards on {world_name}")
@@ -132,8 +129,8 @@ class MapReward:
 
 
 def reward_on_map(world: Any, reward: np.ndarray, fit: FitResult | None = None, *,
-                  predict: bool = True, feature_names: Sequence[str] | None = None,
-                  clip: bool = False) -> MapReward:
+                  predict: bool = True, feature_names: Sequence[str] | None = None
+                  ) -> MapReward:
     """What goes back to the robot in the map's geometry. A world pooled onto coarser
     learning cells has its model predict each map cell from that cell's features (walls and
     layers at the map's resolution: docs/maps.md, "The cost map at the map's resolution") when
@@ -148,8 +145,7 @@ def reward_on_map(world: Any, reward: np.ndarray, fit: FitResult | None = None, 
     if features is not None and fit.model is not None:
         try:
             names = world.feature_names if feature_names is None else feature_names
-            ranges = feature_ranges(world) if feature_names is None else None
-            applied = apply_model(fit, names, ranges, features, clip=clip)
+            applied = apply_model(fit, names, None, features)
         except ValueError:  # a model that does not apply to these columns: drawn instead
             applied = None
         if applied is not None:
