@@ -139,6 +139,16 @@ def test_a_drive_across_a_fine_map_scores_as_a_chain_of_errands_with_finite_sums
     assert_gradient(lambda r: whole(0, r)[0], gradient, reward, coordinates=[0, 1500, 2999])
 
 
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_a_non_finite_reward_is_refused_as_out_of_range_not_a_solver_crash(bad) -> None:
+    mdp, blocked = grid(6, 4)
+    likelihood = likelihood_of(mdp, random_walks(MoveGraph(mdp), blocked, 6, 0, goals="end"))
+    reward = np.zeros(mdp.n_states)
+    reward[3] = bad  # a line search's step too far: the objective refuses the point
+    with pytest.raises(FloatingPointError):
+        likelihood(0, reward)
+
+
 @pytest.mark.parametrize("algorithm", ["lirl", "maxent"])
 def test_a_fit_whose_objective_cannot_be_evaluated_at_its_start_says_so(monkeypatch,
                                                                         algorithm) -> None:

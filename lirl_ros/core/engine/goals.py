@@ -164,8 +164,13 @@ class GoalLikelihood:
     def __call__(self, group: int, reward: np.ndarray) -> tuple[float, np.ndarray]:
         """(log P of the group's demonstrations, d/d reward)."""
         routes = self.groups[group]
+        if not np.all(np.isfinite(reward)):
+            raise FloatingPointError("a non-finite reward has no path sums")
         log_w = self.log_weights(reward)
-        lu = self.graph.factor(np.exp(log_w))
+        try:
+            lu = self.graph.factor(np.exp(log_w))
+        except RuntimeError as error:  # SuperLU: exactly singular (steps weighing 1 in float)
+            raise FloatingPointError(f"the path sums diverge: {error}") from error
         value = float(routes.departures @ log_w)
         expected = np.zeros(self.graph.n_states)
         distinct, column = np.unique(routes.goals, return_inverse=True)
