@@ -83,7 +83,7 @@ def main() -> None:
     parser.add_argument("--algorithms", nargs="+", default=["lirl", "maxent"])
     args = parser.parse_args()
     for algorithm in args.algorithms:
-        differences = []
+        differences, pairs = [], []
         for seed in range(args.seeds):
             started = time.perf_counter()
             worlds = [zoned_map(args.width, args.height, 2 * seed + k, args.kind,
@@ -92,13 +92,19 @@ def main() -> None:
             rows = joint_and_single(worlds, counts, algorithm, seed)
             for k, (alone, joint) in enumerate(rows):
                 differences.append(joint - alone)
+                pairs.append((alone, joint))
                 print(f"{algorithm:<7} seed {seed} map {k}: alone {alone:.3f}  joint "
                       f"{joint:.3f}", flush=True)
             print(f"  ({time.perf_counter() - started:.0f} s)", flush=True)
-        print(f"{algorithm}: joint - alone regret ratio, mean {np.nanmean(differences):+.3f}, "
-              f"worst {np.nanmax(differences):+.3f}, joint better on "
-              f"{np.sum(np.array(differences) < 0)} and worse on "
-              f"{np.sum(np.array(differences) > 0)} of {len(differences)} maps\n", flush=True)
+        d = np.array(differences)
+        compared = np.array(pairs)[np.isfinite(d)]
+        d = d[np.isfinite(d)]
+        print(f"{algorithm}: regret ratio alone {compared[:, 0].mean():.3f}, joint "
+              f"{compared[:, 1].mean():.3f} (mean over the maps compared)")
+        print(f"{algorithm}: joint - alone regret ratio, mean {d.mean():+.3f}, worst "
+              f"{d.max():+.3f}; joint better on {np.sum(d < 0)}, equal on {np.sum(d == 0)}, "
+              f"worse on {np.sum(d > 0)} of {len(d)} maps compared ({len(differences) - len(d)} "
+              "with a failed fit)\n", flush=True)
 
 
 if __name__ == "__main__":
