@@ -13,7 +13,8 @@ the learned cost map and on the hidden cost; printed per seed and as means with 
 - keepout share: the share of planned cells inside keepout zones (the good robot's own routes
   beside it), and the regret ratio: the planned routes' price under the hidden cost over the
   hidden optimum's (1.00 = as good as the good robot; a shortest path ignoring every layer for
-  scale);
+  scale), for the cost map predicted per map cell and drawn from the learning cells
+  (predict_map_cells);
 - the same log replayed from the good robot's amcl-like poses instead of its odometry: the mean
   absolute difference of the two cost maps (of 99) and its regret ratio;
 - the replay's wall time on this machine (the target: a 604 x 307 log within two minutes).
@@ -60,8 +61,9 @@ def write_bag(world, path: Path, good: int, bad: int, seed: int) -> Path:
 
 
 def learned_costmap(bag: Path, good_topic: str, cell_size: float, algorithm: str,
-                    out: Path) -> tuple[np.ndarray, float]:
-    """The cost map (map geometry, 0..100) a replay from `good_topic` writes, and its seconds."""
+                    out: Path) -> tuple[np.ndarray, np.ndarray, float]:
+    """The cost maps (map geometry, 0..100) a replay from `good_topic` writes, predicted per
+    map cell and drawn from the learning cells (predict_map_cells), and its seconds."""
     config = learner_config(algorithm=algorithm, world_source="map", feature_topics=MASKS,
                             cell_size=cell_size, refit_every_n=0, refit_period=0.0)
     options = OfflineOptions(learner=config, map_topic="/map", goal_topic="/goal_pose",
@@ -70,7 +72,10 @@ def learned_costmap(bag: Path, good_topic: str, cell_size: float, algorithm: str
     result = replay_offline(bag, options)
     seconds = time.perf_counter() - started
     write_outputs(result, out, algorithm, bag.name, plots=False)
-    return read_map(out / "costmap.yaml").occupancy.astype(float), seconds
+    predicted = read_map(out / "costmap.yaml").occupancy.astype(float)
+    result.predict_map_cells = False
+    write_outputs(result, out / "drawn", algorithm, bag.name, plots=False)
+    return predicted, read_map(out / "drawn" / "costmap.yaml").occupancy.astype(float), seconds
 
 
 def judge(world, costmap: np.ndarray, pairs: list[tuple[int, int]],
@@ -94,13 +99,14 @@ def run_seed(args: argparse.Namespace, seed: int, tmp: Path) -> dict[str, float]
     pairs = random_pairs(world, args.pairs, np.random.default_rng([seed, 3]), hidden)
     row: dict[str, float] = {}
     for algorithm in args.algorithms:
-        odom, seconds = learned_costmap(bag, "/odom", args.cell_size, algorithm,
-                                        tmp / f"{algorithm}{seed}odom")
+        odom, drawn, seconds = learned_costmap(bag, "/odom", args.cell_size, algorithm,
+                                               tmp / f"{algorithm}{seed}odom")
         row[f"{algorithm} keepout"], row[f"{algorithm} regret"] = judge(world, odom, pairs, hidden)
+        row[f"{algorithm} drawn regret"] = judge(world, drawn, pairs, hidden)[1]
         row[f"{algorithm} seconds"] = seconds
         if algorithm == args.algorithms[0]:
-            amcl, _ = learned_costmap(bag, "/good_amcl", args.cell_size, algorithm,
-                                      tmp / f"{algorithm}{seed}amcl")
+            amcl, _, _ = learned_costmap(bag, "/good_amcl", args.cell_size, algorithm,
+                                         tmp / f"{algorithm}{seed}amcl")
             free = ~world.blocked
             row["amcl-odom cost difference"] = float(np.mean(np.abs(amcl - odom)[free]))
             row["amcl regret"] = judge(world, amcl, pairs, hidden)[1]

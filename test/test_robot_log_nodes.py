@@ -116,10 +116,10 @@ def check_reward_map(grid: OccupancyGrid, reward: RewardGrid, sim: MapSim, world
     on_map = expected.reward.reshape(SIDE, SIDE)
     scaled = np.clip(np.rint(99.0 * (on_map + 10.0) / 15.0), 0, 99)  # reward_map_range
     np.testing.assert_array_equal(values[~map_blocked], scaled[~map_blocked])
-    # the map's resolution shows: within some learning cell (2 x 2 map cells) values differ
-    blocks = values.reshape(SIDE // 2, 2, SIDE // 2, 2).transpose(0, 2, 1, 3).reshape(-1, 4)
+    # the map's resolution shows: within some learning cell (2 x 2 map cells) rewards differ
+    blocks = on_map.reshape(SIDE // 2, 2, SIDE // 2, 2).transpose(0, 2, 1, 3).reshape(-1, 4)
     free = ~map_blocked.reshape(SIDE // 2, 2, SIDE // 2, 2).transpose(0, 2, 1, 3).reshape(-1, 4)
-    assert any(len(set(b[f].tolist())) > 1 for b, f in zip(blocks, free) if f.all())
+    assert any(np.ptp(b[f]) > 0 for b, f in zip(blocks, free) if f.all())
 
 
 def test_pose_topics_of_a_wrong_type_or_of_two_are_refused_counted_and_the_node_stays_up(

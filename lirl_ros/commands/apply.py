@@ -49,7 +49,8 @@ def cmd_apply(args: argparse.Namespace) -> int:
             written.append(out / "variance.npy")
             np.save(written[-1], applied.variance)
         on_map = reward_on_map(world, applied.reward, saved.fit,
-                               feature_names=saved.feature_names)
+                               feature_names=saved.feature_names,
+                               trained_ranges=saved.feature_ranges)
         written.append(export_costmap(applied.reward, world, out, args.name,
                                       on_map.reward if on_map.how == "predicted" else None))
         written.append(written[-1].with_suffix(".pgm"))

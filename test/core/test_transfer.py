@@ -252,7 +252,7 @@ def test_a_model_learned_at_25_cm_applies_at_12_5_cm(tmp_path):
 
 
 def test_a_pooled_worlds_cost_map_comes_back_per_map_cell_from_the_model(tmp_path) -> None:
-    from lirl_ros.core.algorithms.transfer import reward_on_map
+    from lirl_ros.core.algorithms.transfer import feature_ranges, reward_on_map
     from lirl_ros.core.worlds import mapio
     from lirl_ros.core.worlds.mapworld import map_cell_features, pooled_map_world
     from lirl_ros.core.worlds.zones import zoned_map
@@ -270,7 +270,14 @@ def test_a_pooled_worlds_cost_map_comes_back_per_map_cell_from_the_model(tmp_pat
     model = fit("maxent", pooled.mdp, pooled.feature_matrix, counts, seed=0)
     on_map = reward_on_map(pooled, model.reward, model)
     assert on_map.how == "predicted"
-    np.testing.assert_allclose(on_map.reward, model.predict(fine.feature_matrix))
+    # Each free map cell's features are held within what the learning cells showed (the 5 cm
+    # cells beside a wall have a clearance no 20 cm cell has): the model says no more.
+    ranges = feature_ranges(pooled)
+    free = ~fine.blocked
+    assert (fine.feature_matrix[free] > ranges[:, 1]).any()  # there is something to hold
+    held = fine.feature_matrix.copy()
+    held[free] = np.clip(held[free], ranges[:, 0], ranges[:, 1])
+    np.testing.assert_allclose(on_map.reward, model.predict(held))
     assert np.array_equal(on_map.blocked, fine.blocked)
     drawn = reward_on_map(pooled, model.reward, model, predict=False)
     assert drawn.how == "drawn" and np.ptp(drawn.reward.reshape(40, 60)[:4, :4]) == 0.0

@@ -76,9 +76,11 @@ def feature_ranges(world: Any) -> np.ndarray:
 def apply_model(fit: FitResult, feature_names: Sequence[str] | None,
                 feature_ranges: np.ndarray | None, world: Any, *, model: str = "the model",
                 world_name: str = "the world") -> AppliedReward:
-    """The reward `fit`'s model gives `world` (any World), its features matched by name;
-    ValueError naming what does not fit (no names recorded, a missing feature, another unit
-    or scale). `model` and `world_name` name the two in the messages."""
+    """The reward `fit`'s model gives `world` (any World), its features matched by name and
+    held within `feature_ranges` (the model says nothing beyond what it saw: a GP would drift
+    to its prior mean there, often above every learned reward, and routes would seek such
+    cells); ValueError naming what does not fit (no names recorded, a missing feature,
+    another unit or scale). `model` and `world_name` name the two in the messages."""
     if fit.model is None:
         raise ValueError(f"{model} holds a per-state {fit.algorithm} reward, no model to apply")
     if feature_names is None:
@@ -89,17 +91,20 @@ def apply_model(fit: FitResult, feature_names: Sequence[str] | None,
     features[:, columns == KNOWN_EVERYWHERE] = 0.0  # no unknown cells in that layer
     free = np.ones(len(features), bool) if world.blocked is None else ~np.asarray(world.blocked)
     outside: dict[str, float] = {}
+    seen = features  # the variance says how far the world's own features lie from the data
     if feature_ranges is not None:
         _check_scales(feature_names, feature_ranges, features[free], world_name)
         low, high = feature_ranges[:, 0], feature_ranges[:, 1]
         beyond = (features[free] < low) | (features[free] > high)
         outside = {name: float(share) for name, share in zip(feature_names, beyond.mean(axis=0))}
+        features = features.copy()
+        features[free] = np.clip(features[free], low, high)  # blocked cells: never driven
     reward = np.asarray(fit.predict(features), dtype=np.float64)
     if not np.all(np.isfinite(reward)):
         raise ValueError(f"{model} gives non-finite rewards on {world_name}")
     variance, far = None, float("nan")
     if isinstance(fit.model, LIRLModel):
-        variance = fit.model.variance(features)
+        variance = fit.model.variance(seen)
         far = float(np.mean(variance[free] > FAR_VARIANCE * fit.model.beta))
     return AppliedReward(reward, variance, far, outside, columns)
 
@@ -129,14 +134,15 @@ class MapReward:
 
 
 def reward_on_map(world: Any, reward: np.ndarray, fit: FitResult | None = None, *,
-                  predict: bool = True, feature_names: Sequence[str] | None = None
-                  ) -> MapReward:
+                  predict: bool = True, feature_names: Sequence[str] | None = None,
+                  trained_ranges: np.ndarray | None = None) -> MapReward:
     """What goes back to the robot in the map's geometry. A world pooled onto coarser
     learning cells has its model predict each map cell from that cell's features (walls and
     layers at the map's resolution: docs/maps.md, "The cost map at the map's resolution") when
     `predict` and the fit has a model that applies; else each learning cell's value is drawn
-    on its map cells, blocked learning cells taking their nearest free one's. feature_names:
-    the model's (default: the world's, which a fit on it was trained on)."""
+    on its map cells, blocked learning cells taking their nearest free one's. feature_names
+    and trained_ranges: the model's (default: the world's names and its free cells' ranges,
+    what a fit on it was trained on)."""
     cells = map_cells_of(world)
     reward = np.asarray(reward, dtype=np.float64)
     if cells.pooling.factor == 1:
@@ -145,7 +151,8 @@ def reward_on_map(world: Any, reward: np.ndarray, fit: FitResult | None = None, 
     if features is not None and fit.model is not None:
         try:
             names = world.feature_names if feature_names is None else feature_names
-            applied = apply_model(fit, names, None, features)
+            ranges = feature_ranges(world) if feature_names is None else trained_ranges
+            applied = apply_model(fit, names, ranges, features)
         except ValueError:  # a model that does not apply to these columns: drawn instead
             applied = None
         if applied is not None:
