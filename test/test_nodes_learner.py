@@ -276,3 +276,21 @@ def test_failed_fits_keep_the_last_good_reward_and_demos_count_during_a_fit(
     assert workers
     rclpy.try_shutdown(context=rclpy_context)  # destroys the learner: joins its worker
     assert not any(t.is_alive() for t in workers)
+
+
+def test_world_policy_all_status_counts_every_kept_world(rclpy_context):
+    """world_policy all: the status counts each kept world, and all their demonstrations."""
+    worlds = [ObjectWorld.generate(8, 2, seed) for seed in (0, 1)]
+    learner = _learner(rclpy_context, algorithm="maxent", options="", world_policy="all",
+                       refit_every_n=0, refit_period=0.0)
+    try:
+        for n, world in enumerate(worlds, start=2):
+            assert learner.core.set_world(world)
+            for demo in sample_demonstrations(world.mdp, world.true_reward, n, 8, 1.0, rng=n):
+                assert learner.core.add(demo.states, demo.actions, 1.0, world.world_id) is None
+        status = learner.status()
+        assert status.world_id == worlds[1].world_id and status.demonstrations_total == 5
+        assert status.message.endswith(f"| 2 worlds: {worlds[0].world_id} 2, "
+                                       f"{worlds[1].world_id} 3"), status.message
+    finally:
+        learner.destroy_node()

@@ -459,7 +459,9 @@ class Learner(Node):
         low, high = self.settings.reward_map_range
         # in the input map's geometry: a pooled world's reward on the map's own cells
         on_map = reward_on_map(world, reward, refit.fit,
-                               predict=self.config.map.predict_map_cells)
+                               predict=self.config.map.predict_map_cells,
+                               feature_names=refit.feature_names,
+                               trained_ranges=refit.feature_ranges)
         occupancy = convert.occupancy_grid(on_map.reward, map_cells_of(world).pooling.map,
                                            stamp, frame_id, low=low, high=high,
                                            blocked=on_map.blocked)
@@ -522,6 +524,9 @@ class Learner(Node):
                 message = "fitting"
         else:
             message = last.message
+        if state.worlds:  # world_policy all: every kept world, with its demonstrations
+            message += f" | {len(state.worlds)} worlds: " + ", ".join(
+                f"{world_id[:32]} {n}" for world_id, n in state.worlds.items())
         evd = good.evd if good is not None else math.nan
         has_evd = good is not None and math.isfinite(evd) and state.true_reward_given
         msg = LearnerStatus(

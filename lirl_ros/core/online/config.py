@@ -16,16 +16,23 @@ from typing import Any
 
 from lirl_ros.core.config import INT32_MAX, Settings, group, setting
 from lirl_ros.core.robotlog.drives import DriveRules
-from lirl_ros.core.worlds.limits import MAX_LEARNER_MAP_CELLS, MAX_OBJECTWORLD_SIDE
+from lirl_ros.core.worlds.limits import (
+    MAX_LEARNER_MAP_CELLS,
+    MAX_OBJECTWORLD_SIDE,
+    MAX_UNION_WORLDS,
+)
 from lirl_ros.core.worlds.mapinput import MapSpec
 
-__all__ = ["SELECTION_RULES", "WORLD_SOURCES", "InputLimits", "LearnerConfig", "RefitPolicy", "Validation",
+__all__ = ["ALL_WORLDS", "SELECTION_RULES", "WORLD_SOURCES", "InputLimits", "LearnerConfig", "RefitPolicy", "Validation",
            "learner_config", "options_text"]
 
 #: Where the world comes from: ObjectWorld messages, or a map with its layers (and drives).
 WORLD_SOURCES = ("objectworld", "map")
 #: What picks the fit a refit publishes: the optimiser's end, or held-out demonstrations.
 SELECTION_RULES = ("objective", "held_out")
+#: The world_policy that keeps every world and learns across them (core.online.kept); a world
+#: literally named "all" cannot be picked by name.
+ALL_WORLDS = "all"
 #: The largest seed a ROS integer parameter holds.
 INT64_MAX = 2**63 - 1
 
@@ -105,8 +112,9 @@ class LearnerConfig(Settings):
                                 "messages, or a map with its feature layers and drives",
                                 choices=WORLD_SOURCES, flag="--world")
     world_policy: str = setting("latest", "which world to learn in: 'latest' (a new world id is "
-                                "a new problem), 'first' (keep the first world) or a world id",
-                                nonempty=True)
+                                "a new problem), 'first' (keep the first world), 'all' (keep "
+                                f"every world, up to {MAX_UNION_WORLDS}, and learn across them) "
+                                "or a world id (not one named 'all')", nonempty=True)
     limits: InputLimits = group(InputLimits)
     refit: RefitPolicy = group(RefitPolicy)
     map: MapSpec = group(MapSpec)

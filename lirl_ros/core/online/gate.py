@@ -26,7 +26,7 @@ from lirl_ros.core.engine.demos import (
     validate_demonstration,
 )
 from lirl_ros.core.io import messages
-from lirl_ros.core.online.config import InputLimits
+from lirl_ros.core.online.config import ALL_WORLDS, InputLimits
 from lirl_ros.core.online.robot_log import ROBOT_LOG_KINDS
 from lirl_ros.core.online.sequences import SeenSequences
 from lirl_ros.core.online.state import Arrival, Rejection
@@ -189,19 +189,22 @@ class InputGate:
 
     # ------------------------------------------------------------------ worlds
     def admits(self, world_id: str, have_world: bool) -> bool:
-        """Whether world_policy lets this world in ("latest": any, "first": only while there
-        is none, or the one named); a skipped one is counted."""
+        """Whether world_policy lets this world in ("latest" and "all": any, "first": only
+        while there is none, or the one named); a skipped one is counted."""
         policy = self.world_policy
-        if policy == "latest" or (policy == "first" and not have_world) or world_id == policy:
+        if (policy in ("latest", ALL_WORLDS) or (policy == "first" and not have_world)
+                or world_id == policy):
             return True
         self.ignored_worlds[world_id[:64]] += 1
         return False
 
-    def enter(self, world_id: str) -> list[tuple[str, Any]]:
-        """A new world: a fresh problem, and the inputs held for it, in their order."""
+    def enter(self, world_id: str, *, joined: bool = False) -> list[tuple[str, Any]]:
+        """A new world: a fresh problem (`joined`: the same problem, world_policy all), and the
+        inputs held for it, in their order."""
         self.world_id = world_id
-        self.path_cuts = Counter()
-        self.forget()
+        if not joined:
+            self.path_cuts = Counter()
+            self.forget()
         held, self._held, self._held_values = self._held, [], 0
         return held
 
@@ -305,12 +308,13 @@ class InputGate:
     def judge(
         self, states: Any, actions: Any, proficiency: Any, world_id: str | None,
         key: tuple[str, int] | None, demonstrator: str | None, counts: DemonstrationCounts,
-        goal: int | None = None,
+        goal: int | None = None, levels: np.ndarray | None = None,
     ) -> Demonstration | Rejection:
         """The Demonstration to fold into `counts`, or why not. key (demonstrator id,
         sequence) names it: one seen in this problem is a duplicate. demonstrator names who
         gave it where no key does (a drive's pieces): estimate_proficiency groups by it. goal:
-        where it was going (a drive's piece: END_GOAL, where it ends; None: no goal)."""
+        where it was going (a drive's piece: END_GOAL, where it ends; None: no goal). levels:
+        the problem's proficiency groups where they are not `counts`' (several worlds)."""
         if demonstrator is None and key is not None:
             demonstrator = key[0]
         if world_id is not None and world_id != self.world_id:
@@ -329,7 +333,8 @@ class InputGate:
         if not unlabelled:
             proficiency = self.quantise(proficiency)
         who = demonstrator if demonstrator is not None else f"label {proficiency:g}"
-        refused = self._group_refusal(proficiency, who, counts.proficiencies)
+        refused = self._group_refusal(proficiency, who,
+                                      counts.proficiencies if levels is None else levels)
         if refused is not None:
             return refused
         states, actions = np.asarray(states), np.asarray(actions)

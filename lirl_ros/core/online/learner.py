@@ -25,13 +25,15 @@ from lirl_ros.core.algorithms.results import FitResult
 from lirl_ros.core.engine.cancel import FitCancelled, cancellable
 from lirl_ros.core.engine.demos import END_GOAL, DemonstrationCounts
 from lirl_ros.core.io import messages
-from lirl_ros.core.online.config import LearnerConfig, RefitPolicy
+from lirl_ros.core.online.config import ALL_WORLDS, LearnerConfig, RefitPolicy
 from lirl_ros.core.online.gate import INPUT_KINDS, InputGate, Read
 from lirl_ros.core.online.holdout import Holdout
+from lirl_ros.core.online.kept import KeptWorlds
 from lirl_ros.core.online.refit import RefitJob, RefitSchedule
 from lirl_ros.core.online.robot_log import ROBOT_LOG_KINDS, RobotLogIntake
 from lirl_ros.core.online.state import Arrival, LearnerState, Refit, RefitReport, Rejection
 from lirl_ros.core.online.truth import TrueReward
+from lirl_ros.core.worlds.union import WorldUnion
 from lirl_ros.core.worlds.world import World, check_world
 
 __all__ = ["INPUT_KINDS", "OnlineLearner", "Refit", "RefitReport"]
@@ -64,6 +66,9 @@ class OnlineLearner:
         self._reward: np.ndarray | None = None
         self._variance: np.ndarray | None = None
         self._history: list[RefitReport] = []
+        #: With world_policy all, every world seen (up to the union's limits) and its part.
+        self._kept = KeptWorlds() if self.config.world_policy == ALL_WORLDS else None
+        self._fitted_on: WorldUnion | None = None  # the union the last fit learned on
         self._problem = 0  # counts new worlds and resets: a fit of an older one is dropped
         self._stop_fits = threading.Event()  # set when the problem changes: its fits stop
 
@@ -98,7 +103,7 @@ class OnlineLearner:
     def _asked(self, arrival: Arrival) -> Arrival:
         """The arrival with the refit policy's answer, asked once for it."""
         with self._lock:
-            due = self._counts is not None and self._schedule.ask(self._counts.total)
+            due = self._counts is not None and self._schedule.ask(self._total())
         return dataclasses.replace(arrival, due=True) if due else arrival
 
     def _learn(self, read: Read) -> Arrival:
@@ -158,21 +163,36 @@ class OnlineLearner:
         return new
 
     def _enter(self, world: World, frame_id: str) -> bool:
-        """A new world: an earlier truth for it applies, held inputs are fed in their order."""
+        """A new world: an earlier truth for it applies, held inputs are fed in their order.
+        With world_policy all it joins the kept worlds (or one kept comes back) and the problem
+        goes on; one that cannot join the union is refused, counted as an unusable world."""
         check_world(world)
         with self._lock:
             if world.world_id == self._world_id and self._world is not None:
                 return False
             if not self._gate.admits(world.world_id, self._world is not None):
                 return False
+            refused = None if self._kept is None else self._kept.refusal(world)
+            if refused is not None:
+                self._gate.unusable("world", f"{world.world_id[:64]!r}: {refused}")
+                return False
             switching = self._world is not None
         if switching and self.on_world_change is not None:
             self.on_world_change(self)
         with self._lock:
+            joined = self._kept is not None and switching
+            if joined:
+                part = self._kept.join(world, frame_id, Holdout(self.config.validation.holdout,
+                                                                self.config.seed))
+                world, frame_id = part.world, part.frame_id  # a kept world as it was kept
             self._world, self._world_id, self._frame_id = world, world.world_id, frame_id
             self._features = world.feature_matrix
-            held = self._gate.enter(world.world_id)
-            self._forget()
+            held = self._gate.enter(world.world_id, joined=joined)
+            if joined:
+                self._counts, self._holdout = part.counts, part.holdout
+                self._reward, self._variance = part.reward, part.variance
+            else:
+                self._forget()
             self._truth.enter(world)
             drives = self._robot.enter(frame_id, world.geometry)
         for kind, item in held:
@@ -197,8 +217,9 @@ class OnlineLearner:
         for it; a drive's pieces were drawn for as one); the caller holds the lock."""
         if self._counts is None:
             return self._gate.reject("no world: demonstration arrived before any world")
+        levels = None if self._kept is None else self._kept.levels()
         judged = self._gate.judge(states, actions, proficiency, world_id, key, demonstrator,
-                                  self._counts, goal)
+                                  self._counts, goal, levels)
         if isinstance(judged, Rejection):
             return judged
         if hold and self._holdout.takes(self._world, [(judged.states, judged.actions)],
@@ -221,11 +242,22 @@ class OnlineLearner:
         self._schedule.forget()
         self._gate.forget()
         self._holdout.forget()
+        if self._kept is not None:  # world_policy all: the current world is the only one kept
+            self._kept.clear()
+            part = self._kept.join(self._world, self._frame_id, self._holdout)
+            part.counts = self._counts
+
+    def _total(self) -> int:
+        """The problem's demonstrations (with world_policy all, every kept world's); lock held."""
+        if self._kept is not None:
+            return sum(self._kept.totals().values())
+        return 0 if self._counts is None else self._counts.total
 
     def reset(self) -> int:
-        """Forget every demonstration of the current world (it stays); returns how many."""
+        """Forget every demonstration of the current world (it stays; with world_policy all,
+        every kept world's, and only the current one stays); returns how many."""
         with self._lock:
-            forgotten = 0 if self._counts is None else self._counts.total
+            forgotten = self._total()
             if self._world is not None:
                 self._forget()
             return forgotten
@@ -243,7 +275,7 @@ class OnlineLearner:
             self._schedule.policy = policy
 
     def demonstrations(self) -> DemonstrationCounts | None:
-        """A copy of the current problem's counts (None before any world)."""
+        """A copy of the current world's counts (None before any world)."""
         with self._lock:
             return None if self._counts is None else self._counts.copy()
 
@@ -251,6 +283,9 @@ class OnlineLearner:
         """A consistent copy of the learner, taken under its lock."""
         with self._lock:
             counts, (truth, given) = self._counts, self._truth.current()
+            kept = self._kept is not None and self._kept.union is not None
+            if kept:
+                counts = self._kept.counts()
             return LearnerState(
                 world=self._world, world_id=self._world_id, frame_id=self._frame_id,
                 true_reward=truth, true_reward_given=given,
@@ -260,7 +295,9 @@ class OnlineLearner:
                 counts=np.zeros(0, np.int64) if counts is None else counts.n_demonstrations,
                 accepted_since_fit=self._schedule.new,
                 last_cold_demonstrations=self._schedule.last_cold, **self._gate.records(),
-                robot_log=self._robot.records(), held_out=tuple(self._holdout.kept))
+                robot_log=self._robot.records(), held_out=tuple(self._holdout.kept),
+                worlds=self._kept.totals() if kept else {},
+                fitted_on=self._fitted_on if self._last_fit is not None else None)
 
     # ------------------------------------------------------------------------ refit
     def refit_wanted(self, *, requested: bool = False, idle_seconds: float = 0.0) -> bool:
@@ -268,7 +305,7 @@ class OnlineLearner:
         refit_period with new demonstrations; never below min_demonstrations."""
         with self._lock:
             return self._counts is not None and self._schedule.wanted(
-                self._counts.total, requested=requested, fitted=bool(self._history),
+                self._total(), requested=requested, fitted=bool(self._history),
                 idle_seconds=idle_seconds)
 
     def refit(self) -> Refit:
@@ -279,12 +316,14 @@ class OnlineLearner:
             if self._world is None or self._counts is None or self._features is None:
                 return Refit(RefitReport(False, "no world yet", 0, 0.0))
             self._schedule.started()
-            warm = self._schedule.warm(self._last_fit is not None, self._counts.total)
+            union, features, counts, last = self._problem_now()
+            warm = self._schedule.warm(last is not None, counts.total)
             judging = self.config.validation.select == "held_out" and self._holdout.kept
-            job = RefitJob(self._world, self._world_id, self._frame_id, self._features,
-                           self._counts.copy(), self._last_fit if warm else None,
-                           self._problem, self._stop_fits, self._reward, self._variance,
-                           tuple(self._holdout.kept) if judging else (), self._last_fit)
+            job = RefitJob(self._world, self._world_id, self._frame_id, features, counts,
+                           last if warm else None, self._problem, self._stop_fits,
+                           self._reward, self._variance,
+                           tuple(self._holdout.kept) if judging else (), last, union,
+                           0 if union is None else self._kept.index(self._world_id))
         try:
             with cancellable(job.stop):
                 refit = self._fit(job, started)
@@ -296,6 +335,33 @@ class OnlineLearner:
                 self._history.append(refit.report)
         return refit
 
+    def _problem_now(self) -> tuple[WorldUnion | None, np.ndarray, DemonstrationCounts,
+                                    FitResult | None]:
+        """What a refit fits (the union of the kept worlds with world_policy all, else the
+        world), its features, a copy of its counts and the fit it may start from: none when
+        the kept worlds are not those of the last fit (a world joined: the model's states and
+        rows changed, so the refit is cold); lock held."""
+        if self._kept is None:
+            return None, self._features, self._counts.copy(), self._last_fit
+        union = self._kept.union
+        last = self._last_fit
+        if last is not None and self._fitted_on is not union:
+            last = None
+        return union, union.feature_matrix, self._kept.counts(), last
+
+    def _fitted_union(self, job: RefitJob, result: FitResult) -> RefitJob:
+        """A good fit on the kept worlds: each takes its part, and the refit is the current
+        world's where it was among them (another came back during the fit); lock held."""
+        self._fitted_on = job.union
+        self._kept.fitted(job.union, result.reward, result.variance)
+        part = self._kept.parts[self._world_id]
+        self._reward, self._variance = part.reward, part.variance
+        ids = [world.world_id for world in job.union.worlds]
+        if self._world_id == job.world_id or self._world_id not in ids:
+            return job
+        return job._replace(world=self._world, world_id=self._world_id,
+                            frame_id=self._frame_id, index=ids.index(self._world_id))
+
     def _fit(self, job: RefitJob, started: float) -> Refit:
         chosen = job.run(self.config, started)
         if isinstance(chosen, Refit):
@@ -306,9 +372,11 @@ class OnlineLearner:
                 return job.kept("world changed or demonstrations were reset during the fit; "
                                 "result dropped", started)
             self._last_fit, self._reward, self._variance = result, result.reward, result.variance
+            if job.union is not None:
+                job = self._fitted_union(job, result)
             self._schedule.fitted(job.counts.total, warm=chosen.warm)
-            truth = self._truth.current()[0]
-        evd, evd_soft = self._truth.evd(job.world, result.reward, truth)
+            truth = self._truth.current()[0] if job.world is self._world else None
+        evd, evd_soft = self._truth.evd(job.world, job.own(result.reward), truth)
         return job.done(RefitReport(True, "ok", job.counts.total, time.perf_counter() - started,
                                     result.iterations, result.objective, result.converged, evd,
                                     evd_soft, "warm" if chosen.warm else "cold", chosen.nll,

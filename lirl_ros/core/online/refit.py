@@ -18,10 +18,12 @@ import numpy as np
 
 from lirl_ros.core.algorithms.registry import fit
 from lirl_ros.core.algorithms.results import FitResult
+from lirl_ros.core.algorithms.transfer import feature_ranges
 from lirl_ros.core.engine.demos import DemonstrationCounts
 from lirl_ros.core.engine.goals import demonstrator_options
 from lirl_ros.core.online.config import LearnerConfig, RefitPolicy
 from lirl_ros.core.online.state import Refit, RefitReport
+from lirl_ros.core.worlds.union import WorldUnion
 from lirl_ros.core.worlds.validation import HeldOutDrive, held_out_nll
 from lirl_ros.core.worlds.world import World
 
@@ -119,13 +121,26 @@ class RefitJob(NamedTuple):
     #: fit (and the last fit, to start the warm one from); empty: the one fit the schedule says.
     held: tuple[HeldOutDrive, ...] = ()
     last: FitResult | None = None
+    #: With world_policy all: the union the fit learns on (`features` and `counts` are its),
+    #: `world` being its world number `index`; None: the fit is on `world` alone.
+    union: WorldUnion | None = None
+    index: int = 0
+
+    def own(self, values: np.ndarray | None) -> np.ndarray | None:
+        """Per-state values of the fit (a reward, a variance) on the job's world alone."""
+        if values is None or self.union is None:
+            return values
+        return np.asarray(values)[self.union.states(self.index)].copy()
 
     def done(self, report: RefitReport, result: FitResult | None = None) -> Refit:
-        """The Refit of this job: the new reward with a good report, else the one it kept."""
+        """The Refit of this job: the new reward with a good report, else the one it kept
+        (on a union, the job's world's part, with the model's feature names and ranges)."""
         reward, variance = (self.reward, self.variance) if result is None else (
-            result.reward, result.variance)
+            self.own(result.reward), self.own(result.variance))
+        names, ranges = ((None, None) if self.union is None else
+                         (self.union.feature_names, feature_ranges(self.union)))
         return Refit(report, reward, variance, self.world, self.world_id, self.frame_id,
-                     self.last if result is None else result)
+                     self.last if result is None else result, names, ranges)
 
     def kept(self, message: str, started: float) -> Refit:
         """A refit that changed nothing: the problem keeps the reward it had."""
@@ -148,7 +163,8 @@ class RefitJob(NamedTuple):
         fits = [Chosen(first, self.init is not None)]
         if not isinstance(second, Refit):
             fits.append(Chosen(second, self.init is None))
-        judged = [c._replace(nll=held_out_nll(self.world, c.result.reward, list(self.held),
+        judged = [c._replace(nll=held_out_nll(self.world, self.own(c.result.reward),
+                                              list(self.held),
                                               demonstrator), compared=len(fits))
                   for c in fits]
         # The first fit wins ties and NaN judgements: it is what the schedule asked for.
@@ -161,7 +177,8 @@ class RefitJob(NamedTuple):
         if init is not None:
             options["init"] = init
         try:
-            result = fit(config.algorithm, self.world.mdp, self.features, self.counts,
+            mdp = self.world.mdp if self.union is None else self.union.mdp
+            result = fit(config.algorithm, mdp, self.features, self.counts,
                          seed=config.seed, **options)
         except (ValueError, FloatingPointError, np.linalg.LinAlgError, ArithmeticError) as error:
             return self.kept(f"fit failed, kept the last reward: {error}", started)

@@ -5,7 +5,7 @@ taken under the learner's lock, so every field belongs to the same moment)."""
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -70,6 +70,10 @@ class Refit:
     world_id: str = ""
     frame_id: str = ""
     fit: FitResult | None = None  # the fit that gave `reward` (its model: the map-cell reward)
+    #: The model's feature names and trained ranges where they are not the world's (a fit on
+    #: several worlds, world_policy all); None: the world's own.
+    feature_names: tuple[str, ...] | None = None
+    feature_ranges: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -97,6 +101,10 @@ class LearnerState:
     path_cuts: Mapping[str, int]  # why parts of drives were cut, and how often
     robot_log: Mapping[str, int]  # a robot log's refusals, held poses and drive cuts by reason
     held_out: tuple[Any, ...] = ()  # held-out drive pieces (core.worlds.validation.HeldOutDrive)
+    #: With world_policy all, every kept world's demonstrations (world id -> count, in the
+    #: order they came; counts and proficiencies are then all of them together); else empty.
+    worlds: Mapping[str, int] = field(default_factory=dict)
+    fitted_on: Any = None  # with world_policy all, the WorldUnion last_fit learned on
 
     @property
     def n_demonstrations(self) -> int:

@@ -252,7 +252,8 @@ def save_learner(learner: OnlineLearner, path: str | Path,
         np.save(written[-1], np.asarray(variance, dtype=np.float64))
     written.append(directory / "world.npz")
     lio.save_world(written[-1], lio.world_arrays(world))
-    if last_fit is not None and save_fit(last_fit, directory / "model.npz", world):
+    model_world = world if state.fitted_on is None else state.fitted_on  # a union's model
+    if last_fit is not None and save_fit(last_fit, directory / "model.npz", model_world):
         written.append(directory / "model.npz")
     proficiencies, counts = state.proficiencies, state.counts
     summary = {
