@@ -27,7 +27,7 @@ import numpy as np  # noqa: E402
 
 from lirl_ros.core.algorithms.registry import fit  # noqa: E402
 from lirl_ros.core.engine.demos import DemonstrationCounts  # noqa: E402
-from lirl_ros.core.robotlog.simulate import drive_routes  # noqa: E402
+from lirl_ros.core.robotlog.simulate import driven_demonstrations  # noqa: E402
 from lirl_ros.core.worlds.mapworld import MapWorld  # noqa: E402
 from lirl_ros.core.worlds.union import WorldUnion  # noqa: E402
 from lirl_ros.core.worlds.validation import random_pairs, route_regret, routes_on  # noqa: E402
@@ -36,12 +36,7 @@ from lirl_ros.core.worlds.zones import zoned_map  # noqa: E402
 
 def map_counts(world: MapWorld, good: int, seed: int) -> DemonstrationCounts:
     """`good` expert drives and a third as many inverted ones, as driven paths."""
-    rng = np.random.default_rng([seed, 3])
-    demos = []
-    for proficiency, count in ((1.0, good), (-1.0, max(1, good // 3))):
-        for cells in drive_routes(world, proficiency, count, rng):
-            conversion = world.path_to_demonstrations(world.geometry.cell_centres(cells))
-            demos += conversion.with_proficiency(proficiency)
+    demos = driven_demonstrations(world, good, np.random.default_rng([seed, 3]))
     mdp = world.mdp
     return DemonstrationCounts.from_demonstrations(demos, mdp.n_states, mdp.n_actions,
                                                    mdp.discount)

@@ -34,6 +34,7 @@ from lirl_ros.core.engine.routes import RouteGraph, planner_cost  # noqa: E402
 from lirl_ros.core.robotlog.simulate import drive_routes  # noqa: E402
 from lirl_ros.core.worlds.mapio import cost_from_reward  # noqa: E402
 from lirl_ros.core.worlds.mapworld import pooled_map_world  # noqa: E402
+from lirl_ros.core.worlds.validation import routes_on  # noqa: E402
 from lirl_ros.core.worlds.zones import zoned_map  # noqa: E402
 
 WAYS = {"predicted": True, "drawn": False}
@@ -48,8 +49,7 @@ def regret(graph: RouteGraph, cost: np.ndarray, pairs, hidden: RouteGraph) -> fl
 def run_map(args: argparse.Namespace, seed: int) -> dict[str, float]:
     fine = zoned_map(args.width, args.height, seed, "terrain", resolution=0.05)
     g = fine.geometry
-    hidden = RouteGraph(g.width, g.height, planner_cost(
-        cost_from_reward(fine.true_reward, fine.blocked), fine.blocked))
+    hidden = routes_on(fine, fine.true_reward)
     rng = np.random.default_rng([seed, 7])
     pairs = new_pairs(fine, args.pairs, rng, hidden)
     good = drive_routes(fine, 1.0, args.drives, rng)

@@ -39,8 +39,8 @@ from lirl_ros.core.engine.routes import RouteGraph, planner_cost  # noqa: E402
 from lirl_ros.core.online.config import learner_config  # noqa: E402
 from lirl_ros.core.robotlog.simulate import RobotLogger, drive_routes  # noqa: E402
 from lirl_ros.core.worlds.mapinput import layer_to_grid  # noqa: E402
-from lirl_ros.core.worlds.mapio import cost_from_reward, read_map  # noqa: E402
-from lirl_ros.core.worlds.validation import random_pairs  # noqa: E402
+from lirl_ros.core.worlds.mapio import read_map  # noqa: E402
+from lirl_ros.core.worlds.validation import random_pairs, routes_on  # noqa: E402
 from lirl_ros.core.worlds.zones import KEEPOUT_LAYER, SPEED_LAYER, zoned_map  # noqa: E402
 from lirl_ros.runs.replay_offline import OfflineOptions, replay_offline, write_outputs  # noqa: E402
 
@@ -93,8 +93,7 @@ def judge(world, costmap: np.ndarray, pairs: list[tuple[int, int]],
 def run_seed(args: argparse.Namespace, seed: int, tmp: Path) -> dict[str, float]:
     world = zoned_map(args.width, args.height, seed, resolution=0.05)
     g = world.geometry
-    hidden_cost = planner_cost(cost_from_reward(world.true_reward, world.blocked), world.blocked)
-    hidden = RouteGraph(g.width, g.height, hidden_cost)
+    hidden = routes_on(world, world.true_reward)
     bag = write_bag(world, tmp / f"log{seed}", args.good, args.bad, seed)
     pairs = random_pairs(world, args.pairs, np.random.default_rng([seed, 3]), hidden)
     row: dict[str, float] = {}

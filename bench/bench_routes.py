@@ -29,31 +29,19 @@ from scipy import stats  # noqa: E402
 
 from lirl_ros.core.algorithms.registry import fit  # noqa: E402
 from lirl_ros.core.engine.demos import DemonstrationCounts  # noqa: E402
-from lirl_ros.core.engine.routes import RouteGraph, planner_cost  # noqa: E402
+from lirl_ros.core.engine.routes import RouteGraph  # noqa: E402
 from lirl_ros.core.robotlog.simulate import drive_routes  # noqa: E402
-from lirl_ros.core.worlds.mapio import cost_from_reward  # noqa: E402
+from lirl_ros.core.robotlog.simulate import route_demonstrations as demonstrations  # noqa: E402
 from lirl_ros.core.worlds.validation import random_pairs as new_pairs  # noqa: E402
+from lirl_ros.core.worlds.validation import route_regret, routes_on  # noqa: E402
 from lirl_ros.core.worlds.zones import KEEPOUT_LAYER, zoned_map  # noqa: E402
 
 MODELS = ("goal", "wandering")
 
 
-def demonstrations(world, routes: list[np.ndarray], proficiency: float) -> list:
-    """Routes of cells as driven paths: their cell centres through the path conversion."""
-    demos = []
-    for cells in routes:
-        conversion = world.path_to_demonstrations(world.geometry.cell_centres(cells))
-        demos += conversion.with_proficiency(proficiency)
-    return demos
-
-
 def judge(world, reward: np.ndarray, pairs, hidden: RouteGraph) -> tuple[float, float]:
     """(regret ratio, keepout share) of routes planned on the reward's exported cost map."""
-    g = world.geometry
-    cost = planner_cost(cost_from_reward(reward, world.blocked), world.blocked)
-    planned = RouteGraph(g.width, g.height, cost).routes(pairs)
-    optimal = hidden.routes(pairs)
-    ratio = float(np.mean([hidden.price(p) / hidden.price(o) for p, o in zip(planned, optimal)]))
+    ratio, planned = route_regret(world, reward, hidden, pairs)
     if KEEPOUT_LAYER not in world.layers:
         return ratio, float("nan")
     keepout = world.layers[KEEPOUT_LAYER] > 0
@@ -63,9 +51,7 @@ def judge(world, reward: np.ndarray, pairs, hidden: RouteGraph) -> tuple[float, 
 def run_map(args: argparse.Namespace, kind: str, seed: int) -> dict[str, float]:
     world = zoned_map(args.width, args.height, seed, kind, resolution=0.25)
     g = world.geometry
-    hidden = RouteGraph(g.width, g.height,
-                        planner_cost(cost_from_reward(world.true_reward, world.blocked),
-                                     world.blocked))
+    hidden = routes_on(world, world.true_reward)
     rng = np.random.default_rng([seed, 7])
     pairs = new_pairs(world, args.pairs, rng, hidden)
     most = max(args.drives)

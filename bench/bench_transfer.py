@@ -38,10 +38,10 @@ from bench_routes import demonstrations, interval, judge, new_pairs  # noqa: E40
 from lirl_ros.core.algorithms.registry import fit  # noqa: E402
 from lirl_ros.core.algorithms.transfer import AppliedReward, apply_model  # noqa: E402
 from lirl_ros.core.engine.demos import DemonstrationCounts  # noqa: E402
-from lirl_ros.core.engine.routes import RouteGraph, planner_cost  # noqa: E402
+from lirl_ros.core.engine.routes import RouteGraph  # noqa: E402
 from lirl_ros.core.online.storage import SavedModel, load_model, save_fit  # noqa: E402
 from lirl_ros.core.robotlog.simulate import drive_routes  # noqa: E402
-from lirl_ros.core.worlds.mapio import cost_from_reward  # noqa: E402
+from lirl_ros.core.worlds.validation import routes_on  # noqa: E402
 from lirl_ros.core.worlds.zones import zoned_map  # noqa: E402
 
 RESOLUTION = 0.25
@@ -62,10 +62,7 @@ class Case:
 
 def make_case(args: argparse.Namespace, kind: str, seed: int) -> Case:
     world = zoned_map(args.width, args.height, seed, kind, resolution=RESOLUTION)
-    g = world.geometry
-    hidden = RouteGraph(g.width, g.height,
-                        planner_cost(cost_from_reward(world.true_reward, world.blocked),
-                                     world.blocked))
+    hidden = routes_on(world, world.true_reward)
     rng = np.random.default_rng([seed, 7])
     pairs = new_pairs(world, args.routes, rng, hidden)
     good = drive_routes(world, 1.0, args.drives, rng)

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from map_drives import path_drives
 
 pytest.importorskip("rclpy", reason="needs the ROS 2 wheels (scripts/bootstrap.sh)")
 
@@ -19,13 +20,11 @@ from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
 from lirl_ros.bags import NAV_PATH, OCCUPANCY_GRID, REWARD_GRID  # noqa: E402
 from lirl_ros.bags.typestore import definition_and_hash, get_lirl_typestore  # noqa: E402
 from lirl_ros.cli import main as lirl  # noqa: E402
-from lirl_ros.core import sample_demonstrations  # noqa: E402
 from lirl_ros.core.io import files as lio  # noqa: E402
 from lirl_ros.core.worlds.limits import MAX_UNION_WORLDS  # noqa: E402
 from lirl_ros.core.worlds.mapgen import generate_map  # noqa: E402
 from lirl_ros.core.worlds.mapinput import layer_to_grid, quantised  # noqa: E402
 from lirl_ros.core.worlds.mapworld import MapWorld  # noqa: E402
-from lirl_ros.core.worlds.world import start_distribution  # noqa: E402
 from lirl_ros.nodes import convert  # noqa: E402
 from lirl_ros.runs.replay_offline import (  # noqa: E402
     OfflineOptions,
@@ -50,15 +49,6 @@ def worlds():
             for s in (11, 12)]
 
 
-def _drives(world, count: int, proficiency: float, seed: int, t0: int) -> list:
-    rng = np.random.default_rng(seed)
-    demos = sample_demonstrations(world.mdp, world.true_reward, count, 30, proficiency, rng,
-                                  start=start_distribution(world))
-    return [convert.poses_to_path(world.states_to_poses(d.states, rng),
-                                  t0 + i * 10**9 + np.arange(len(d.states) * 2) * 10**8)
-            for i, d in enumerate(demos)]
-
-
 def write_bag(path: Path, maps: list) -> Path:
     """One bag, the maps one after another: each map with its layers and truth, then its
     drives (good and bad interleaved)."""
@@ -76,8 +66,8 @@ def write_bag(path: Path, maps: list) -> Path:
                   for t, n in zip(LAYER_TOPICS, ("roughness", "preferred_lane"))]
         first.append(("/truth", convert.reward_to_msg(world.true_reward, world.geometry,
                                                       world.world_id, "true")))
-        messages = first + [("/drives/good", m) for m in _drives(world, 24, 1.0, 2 * k + 1, stamp)]
-        messages += [("/drives/bad", m) for m in _drives(world, 8, -1.0, 2 * k + 2, stamp)]
+        messages = first + [("/drives/good", m) for m in path_drives(world, 24, 1.0, 2 * k + 1, stamp)]
+        messages += [("/drives/bad", m) for m in path_drives(world, 8, -1.0, 2 * k + 2, stamp)]
         for topic, msg in messages:
             writer.write(conns[topic], stamp, serialize_message(msg))
             stamp += 10**6

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from map_drives import path_drives
 
 pytest.importorskip("rclpy", reason="needs the ROS 2 wheels (scripts/bootstrap.sh)")
 
@@ -22,7 +23,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
 from lirl_ros.bags import NAV_PATH, OCCUPANCY_GRID, REWARD_GRID  # noqa: E402
 from lirl_ros.bags.typestore import definition_and_hash, get_lirl_typestore  # noqa: E402
 from lirl_ros.cli import main as lirl  # noqa: E402
-from lirl_ros.core import evd, sample_demonstrations  # noqa: E402
+from lirl_ros.core import evd  # noqa: E402
 from lirl_ros.core.io import files as lio  # noqa: E402
 from lirl_ros.core.worlds.mapgen import generate_map  # noqa: E402
 from lirl_ros.core.worlds.mapinput import layer_to_grid, quantised  # noqa: E402
@@ -42,12 +43,7 @@ def world():
 
 
 def drives(world, count: int, proficiency: float, seed: int) -> list:
-    rng = np.random.default_rng(seed)
-    demos = sample_demonstrations(world.mdp, world.true_reward, count, 30, proficiency, rng,
-                                  start=start_distribution(world))
-    return [convert.poses_to_path(world.states_to_poses(d.states, rng),
-                                  T0 + i * 10**9 + np.arange(len(d.states) * 2) * 10**8)
-            for i, d in enumerate(demos)]
+    return path_drives(world, count, proficiency, seed, T0)
 
 
 def write_foreign_bag(path: Path, world) -> Path:

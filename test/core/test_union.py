@@ -14,7 +14,7 @@ from lirl_ros.core.engine.demos import END_GOAL, Demonstration
 from lirl_ros.core.engine.goals import DemonstratorOptions, goal_likelihood_for
 from lirl_ros.core.engine.likelihood import soft_log_likelihood
 from lirl_ros.core.engine.mdp import MDP
-from lirl_ros.core.robotlog.simulate import drive_routes
+from lirl_ros.core.robotlog.simulate import driven_demonstrations
 from lirl_ros.core.worlds.limits import MAX_UNION_WORLDS
 from lirl_ros.core.worlds.mapgen import generate_map
 from lirl_ros.core.worlds.mapworld import MapWorld
@@ -26,13 +26,7 @@ from lirl_ros.core.worlds.zones import zoned_map
 
 def _drives(world: MapWorld, good: int, seed: int) -> list[Demonstration]:
     """Goal-to-goal drives as driven paths: `good` expert ones, a third as many inverted."""
-    rng = np.random.default_rng([seed, 3])
-    demos = []
-    for proficiency, count in ((1.0, good), (-1.0, max(1, good // 3))):
-        for cells in drive_routes(world, proficiency, count, rng):
-            conversion = world.path_to_demonstrations(world.geometry.cell_centres(cells))
-            demos += conversion.with_proficiency(proficiency)
-    return demos
+    return driven_demonstrations(world, good, np.random.default_rng([seed, 3]))
 
 
 def _counts(world, demos) -> DemonstrationCounts:

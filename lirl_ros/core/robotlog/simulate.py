@@ -16,12 +16,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lirl_ros.core.engine.demos import proficiency_reward_scale
+from lirl_ros.core.engine.demos import Demonstration, proficiency_reward_scale
 from lirl_ros.core.engine.routes import RouteGraph, planner_cost
 from lirl_ros.core.worlds.mapio import cost_from_reward
 from lirl_ros.core.worlds.mapworld import MapWorld
 
-__all__ = ["LoggedPose", "LoggedTransform", "RobotLog", "RobotLogger", "drive_routes"]
+__all__ = ["LoggedPose", "LoggedTransform", "RobotLog", "RobotLogger", "drive_routes",
+           "driven_demonstrations", "route_demonstrations"]
 
 
 @dataclass(frozen=True)
@@ -92,6 +93,26 @@ def drive_routes(world: MapWorld, proficiency: float, count: int, rng: np.random
         routes.append(route)
         here = goal
     return routes
+
+
+def route_demonstrations(world: MapWorld, routes: list[np.ndarray],
+                         proficiency: float) -> list[Demonstration]:
+    """Routes of cells as demonstrations the way a driven Path becomes them (their cell
+    centres through the path conversion, each piece heading for where it ends)."""
+    demos: list[Demonstration] = []
+    for cells in routes:
+        conversion = world.path_to_demonstrations(world.geometry.cell_centres(cells))
+        demos += conversion.with_proficiency(proficiency)
+    return demos
+
+
+def driven_demonstrations(world: MapWorld, good: int, rng: np.random.Generator
+                          ) -> list[Demonstration]:
+    """`good` expert drives goal to goal on the hidden reward and a third as many (at least
+    one) on its inverse, as driven paths: the benches' and tests' two drivers."""
+    return [demo for proficiency, count in ((1.0, good), (-1.0, max(1, good // 3)))
+            for demo in route_demonstrations(world, drive_routes(world, proficiency, count, rng),
+                                             proficiency)]
 
 
 @dataclass(frozen=True)
