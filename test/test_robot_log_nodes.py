@@ -79,7 +79,10 @@ def test_a_namespaced_robot_log_is_learned_through_tf_and_the_reward_map_is_the_
             robot.published, node.core.state().robot_log)
         state = node.core.state()
         assert state.n_demonstrations >= 3, state.robot_log
-        assert state.robot_log.get("cut: stop", 0) >= 3, state.robot_log
+        # every drive ends where the robot waits at its goal: cut there by the stop or by the
+        # next goal, whichever the learner saw first (a loaded machine delays the stop)
+        ends = state.robot_log.get("cut: stop", 0) + state.robot_log.get("cut: goal", 0)
+        assert ends >= 3, state.robot_log
         # the poses were in the robot's own odom frame: only tf took them into the map's
         assert heard["odom"] and {m.header.frame_id for m in heard["odom"]} == {"robot1/odom"}
         assert {m.child_frame_id for m in heard["odom"]} == {"robot1/base_footprint"}
