@@ -66,8 +66,7 @@ def main() -> int:
                 print(f"world {seed} n {n:3d}  held-out NLL warm {nw:.4f} cold {nc:.4f}  "
                       f"EVD warm {ew:.4f} cold {ec:.4f}  objective warm {ow:.1f} cold {oc:.1f}",
                       flush=True)
-            last = min(fits.values(), key=lambda f: held_out_nll(world, f.reward,
-                                                                 list(hold.kept)))
+            last = fits[min(scores, key=lambda name: scores[name][0])]  # the likelier one
     print(f"size {args.size}: the lower held-out NLL went with the lower EVD in {agree} of "
           f"{total} pairs (EVD differing by > 0.01)")
     return 0
