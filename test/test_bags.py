@@ -852,3 +852,17 @@ def test_rclpy_qos_profiles_convert_both_ways(tmp_path: Path) -> None:
     replay = qos.QoSProfile(**latched.policy_values())
     assert replay.durability == qos.DurabilityPolicy.TRANSIENT_LOCAL
     assert replay.reliability == qos.ReliabilityPolicy.RELIABLE and replay.depth == 1
+
+
+def test_a_huge_changed_definition_is_named_in_a_few_fields(tmp_path: Path) -> None:
+    """A recorded definition with thousands of fields today's type lacks (garbage, or another
+    tool's type of the same name): bag info names a few and counts the rest, never all."""
+    extra = [f"float64 recorded_only_field_{i:05d}" for i in range(5000)]
+    path = tmp_path / "huge"
+    with BagWriter(path) as bag:
+        bag.add_topic("/demonstrations", DEMONSTRATION, msgdef="\n".join(extra) + "\n",
+                      type_hash="RIHS01_" + "3" * 64)
+        bag.write("/demonstrations", T0, b"\x00\x01\x00\x00" + bytes(8))
+    changed = bag_info(path).topics["/demonstrations"].changed
+    assert changed.startswith("today's has ") and "recorded_only_field_00000" in changed
+    assert changed.endswith("and 4992 more, today's not") and len(changed) < 2000, changed

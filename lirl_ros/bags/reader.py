@@ -437,14 +437,27 @@ class BagReader:
 UNNAMED_CHANGE = "a field's type (or a nested type) changed"
 
 
+#: The most field names _field_changes lists on each side (a recorded definition may be huge).
+MAX_NAMED_FIELDS = 8
+
+
 def _field_changes(recorded: Typestore, today: Typestore, msgtype: str) -> str:
-    """How a recorded definition differs from today's, by top-level field names."""
+    """How a recorded definition differs from today's, by top-level field names (at most
+    MAX_NAMED_FIELDS each way, the rest counted)."""
     names = [[name for name, _ in store.fielddefs[msgtype][1]] for store in (recorded, today)]
-    gained = [n for n in names[1] if n not in names[0]]
-    lost = [n for n in names[0] if n not in names[1]]
-    parts = [f"today's has {', '.join(gained)}"] if gained else []
-    parts += [f"the recording has {', '.join(lost)}, today's not"] if lost else []
+    kept = [set(n) for n in names]
+    gained = [n for n in names[1] if n not in kept[0]]
+    lost = [n for n in names[0] if n not in kept[1]]
+    parts = [f"today's has {_some(gained)}"] if gained else []
+    parts += [f"the recording has {_some(lost)}, today's not"] if lost else []
     return "; ".join(parts) or UNNAMED_CHANGE
+
+
+def _some(names: list[str]) -> str:
+    """The first MAX_NAMED_FIELDS names (each cut to 64 characters), the rest counted."""
+    shown = ", ".join(n if len(n) <= 64 else n[:61] + "..." for n in names[:MAX_NAMED_FIELDS])
+    more = len(names) - MAX_NAMED_FIELDS
+    return f"{shown} and {more} more" if more > 0 else shown
 
 
 def _no_messages(*args: object, **kwargs: object) -> Iterator[tuple]:
