@@ -39,17 +39,21 @@ MARKER_ARRAY = "visualization_msgs/msg/MarkerArray"
 _SOURCE_MSG_DIR = Path(__file__).resolve().parents[2] / "msg_defs" / "msg"
 
 
+def installed_dirs(package: str, kind: str) -> list[Path]:
+    """Where an installed interface package keeps its ``kind`` ("msg", "srv") files: under the
+    venv prefix, then each AMENT_PREFIX_PATH prefix, most authoritative first."""
+    prefixes = [Path(sys.prefix)]
+    prefixes += [Path(p) for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    return [prefix / "share" / package / kind for prefix in prefixes]
+
+
 def msg_dirs() -> list[Path]:
     """Candidate directories holding lirl_interfaces .msg files, most authoritative first.
 
     An installed interface package (venv prefix, then AMENT_PREFIX_PATH) wins over the source
     tree because its generated Python types are what rclpy actually puts on the wire.
     """
-    prefixes = [Path(sys.prefix)]
-    prefixes += [Path(p) for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
-    dirs = [prefix / "share" / PACKAGE / "msg" for prefix in prefixes]
-    dirs.append(_SOURCE_MSG_DIR)
-    return dirs
+    return [*installed_dirs(PACKAGE, "msg"), _SOURCE_MSG_DIR]
 
 
 def find_msg_dir() -> Path:

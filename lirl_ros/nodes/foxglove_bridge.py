@@ -51,13 +51,10 @@ from __future__ import annotations
 
 import functools
 import ipaddress
-import os
 import re
-import sys
 import threading
 import time
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import foxglove
@@ -75,7 +72,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.serialization import deserialize_message, serialize_message
 from std_srvs.srv import Trigger
 
-from lirl_ros.bags.typestore import definition_and_hash
+from lirl_ros.bags.typestore import definition_and_hash, installed_dirs
 from lirl_ros.nodes.params import declare
 from lirl_ros.nodes.recorder import KNOWN_TOPICS, message_class
 from lirl_ros.nodes.runner import run_node
@@ -144,9 +141,7 @@ def service_definitions(srv_type: str) -> tuple[str, str]:
     the app encodes a request from one and decodes the answer with the other. LookupError if
     no .srv file is found."""
     package, _, name = srv_type.split("/")
-    prefixes = [Path(sys.prefix)] + [Path(p) for p in
-                                     os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
-    candidates = [prefix / "share" / package / "srv" / f"{name}.srv" for prefix in prefixes]
+    candidates = [directory / f"{name}.srv" for directory in installed_dirs(package, "srv")]
     for path in candidates:
         if path.is_file():
             parts = re.split(r"^---[ \t]*$", path.read_text(encoding="utf-8"), maxsplit=1,
