@@ -273,3 +273,39 @@ def test_world_map_too_large_for_the_learner_asks_for_a_larger_cell_size(tmp_pat
             "--cell-size (a multiple of the map's 0.05 m, e.g. 0.1)") in err, err
     code, err = cli(capsys, "world", "map", "--map", path, "--cell-size", "0.1", "--out", out)
     assert code == 0 and out.exists(), err
+
+
+# ------------------------------------------------------------------- a world's map layers
+def test_world_map_layers_that_are_not_the_worlds_layers_are_refused(tmp_path):
+    """map_layer_names rebuild the map cells' features (core.worlds.mapworld); a name that is
+    the world's clearance feature, another layer's unknown indicator, duplicated or no
+    feature of the world is refused on load, not later when a cost map is drawn."""
+    from lirl_ros.core.worlds.mapworld import map_cell_features, pooled_map_world
+    from lirl_ros.core.worlds.zones import zoned_map
+
+    fine = zoned_map(24, 16, 1, "terrain", resolution=0.05)
+    pooled = pooled_map_world(fine.geometry, fine.occupancy, fine.layers, 0.2)
+    arrays = lio.world_arrays(pooled)
+    names, layers = list(arrays["map_layer_names"]), arrays["map_layers"]
+    assert len(names) == 2
+    path = tmp_path / "world.npz"
+    cases = {
+        "obstacle clearance (m)": "is not one of the world's layer features",
+        "obstacle clearance < 0.1 m": "is not one of the world's layer features",
+        f"{names[1]} unknown": "is not one of the world's layer features",
+        "x" * 1000: "is not one of the world's layer features",
+        names[1]: "must be distinct strings",
+    }
+    for name, message in cases.items():
+        lio.save_world(path, {**arrays, "map_layer_names": np.array([name, names[1]])})
+        with pytest.raises(lio.FileFormatError, match=message) as error:
+            lio.load_world(path)
+        assert len(str(error.value)) < 300
+    for hostile in ({"map_layers": np.full_like(layers, np.inf)},
+                    {"map_layers": layers[:1]},
+                    {"map_layer_names": np.array(names[:1])}):
+        lio.save_world(path, {**arrays, **hostile})
+        with pytest.raises(lio.FileFormatError, match="map_layers must be"):
+            lio.load_world(path)
+    lio.save_world(path, arrays)  # the world's own: its map cells' features come back
+    assert map_cell_features(lio.load_world(path)).feature_names == fine.feature_names

@@ -32,6 +32,7 @@ from lirl_ros.core.engine.demos import (
     unpack_demonstrations,
 )
 from lirl_ros.core.engine.mdp import MDP
+from lirl_ros.core.worlds.features import CLEARANCE, clearance_bins, unknown_indicator
 from lirl_ros.core.worlds.objectworld import ObjectWorld
 from lirl_ros.core.worlds.pooling import MAX_FACTOR, MapCells, Pooling
 from lirl_ros.core.worlds.world import GridGeometry, World, check_world
@@ -360,11 +361,11 @@ def load_world(path: str | Path, need_true_reward: bool = False) -> TabularProbl
         world_id = str(raw)
     mdp = MDP(successors, probabilities, float(discount.ravel()[0]))
     return TabularProblem(mdp, features, true_reward, geometry, names, blocked, world_id,
-                          _map_cells(path, arrays, geometry))
+                          _map_cells(path, arrays, geometry, names))
 
 
-def _map_cells(path: Path, arrays: dict[str, np.ndarray], geometry: GridGeometry
-               ) -> MapCells | None:
+def _map_cells(path: Path, arrays: dict[str, np.ndarray], geometry: GridGeometry,
+               feature_names: tuple[str, ...] = ()) -> MapCells | None:
     """The finer map a pooled world came from (map_width, map_height, map_resolution,
     map_blocked: all or none), checked to pool onto this world's grid."""
     names = ("map_width", "map_height", "map_resolution", "map_blocked")
@@ -389,12 +390,15 @@ def _map_cells(path: Path, arrays: dict[str, np.ndarray], geometry: GridGeometry
     raw = arrays["map_blocked"]
     if raw.shape != (fine.n_cells,) or raw.dtype.kind not in "biu" or not np.isin(raw, (0, 1)).all():
         raise FileFormatError(f"{path}: map_blocked must be ({fine.n_cells},) booleans")
-    return MapCells(pooling, raw.astype(bool), _map_layers(path, arrays, fine.n_cells))
+    return MapCells(pooling, raw.astype(bool),
+                    _map_layers(path, arrays, fine.n_cells, feature_names))
 
 
-def _map_layers(path: Path, arrays: dict[str, np.ndarray], n_cells: int
-                ) -> dict[str, np.ndarray] | None:
-    """The feature layers on the map's cells (map_layer_names, map_layers: both or none)."""
+def _map_layers(path: Path, arrays: dict[str, np.ndarray], n_cells: int,
+                feature_names: tuple[str, ...]) -> dict[str, np.ndarray] | None:
+    """The feature layers on the map's cells (map_layer_names, map_layers: both or none),
+    each one of the world's layer features (not its clearance features nor another layer's
+    unknown indicator: those are rebuilt from the map's cells, core.worlds.mapworld)."""
     if "map_layer_names" not in arrays and "map_layers" not in arrays:
         return None
     if "map_layer_names" not in arrays or "map_layers" not in arrays:
@@ -402,6 +406,13 @@ def _map_layers(path: Path, arrays: dict[str, np.ndarray], n_cells: int
     names, values = arrays["map_layer_names"], arrays["map_layers"]
     if names.dtype.kind != "U" or names.ndim != 1 or len(set(names.tolist())) != len(names):
         raise FileFormatError(f"{path}: map_layer_names must be distinct strings")
+    listed = names.tolist()
+    derived = {CLEARANCE, *(name for _, name in clearance_bins(len(feature_names))),
+               *(unknown_indicator(name) for name in listed)}
+    stray = [name for name in listed if name not in feature_names or name in derived]
+    if stray:
+        raise FileFormatError(f"{path}: map_layer_names entry {stray[0][:80]!r} is not one of "
+                              "the world's layer features")
     if values.shape != (len(names), n_cells) or values.dtype.kind != "f" or np.isinf(
             values).any():
         raise FileFormatError(f"{path}: map_layers must be ({len(names)}, {n_cells}) numbers "
