@@ -320,9 +320,8 @@ class OnlineLearner:
             warm = self._schedule.warm(last is not None, counts.total)
             judging = self.config.validation.select == "held_out" and self._holdout.kept
             job = RefitJob(self._world, self._world_id, self._frame_id, features, counts,
-                           last if warm else None, self._problem, self._stop_fits,
-                           self._reward, self._variance,
-                           tuple(self._holdout.kept) if judging else (), last, union,
+                           last, warm, self._problem, self._stop_fits, self._reward,
+                           self._variance, tuple(self._holdout.kept) if judging else (), union,
                            0 if union is None else self._kept.index(self._world_id))
         try:
             with cancellable(job.stop):

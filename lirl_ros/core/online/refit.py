@@ -112,15 +112,15 @@ class RefitJob(NamedTuple):
     frame_id: str
     features: np.ndarray
     counts: DemonstrationCounts
-    init: FitResult | None  # the fit to continue from (a warm refit), or None
+    last: FitResult | None  # the last fit of these worlds (None: none, or another union's)
+    warm: bool  # the schedule's start: from `last` (warm) or cold
     problem: int  # the problem's number: a fit of an older one is dropped
     stop: threading.Event  # set when the problem changes: its fit stops
     reward: np.ndarray | None  # what the problem holds now (kept if this refit fails)
     variance: np.ndarray | None
     #: With select=held_out, the held-out demonstrations that choose between a warm and a cold
-    #: fit (and the last fit, to start the warm one from); empty: the one fit the schedule says.
+    #: fit (the warm one from `last`); empty: the one fit the schedule says.
     held: tuple[HeldOutDrive, ...] = ()
-    last: FitResult | None = None
     #: With world_policy all: the union the fit learns on (`features` and `counts` are its),
     #: `world` being its world number `index`; None: the fit is on `world` alone.
     union: WorldUnion | None = None
@@ -150,19 +150,21 @@ class RefitJob(NamedTuple):
     def run(self, config: LearnerConfig, started: float) -> Chosen | Refit:
         """The fit this job publishes, or the Refit that kept the last reward (no
         demonstrations, a failed fit, a non-finite reward). Without held-out demonstrations
-        it is the one fit the schedule asked for (from `init` where warm); with them a warm
+        it is the one fit the schedule asked for (from `last` where warm); with them a warm
         and a cold fit are both run and the likelier on the held-out ones is chosen."""
         if self.counts.total == 0:
             return self.done(RefitReport(False, "no demonstrations yet", 0, 0.0))
-        first = self._one(config, self.init, started)
-        other = self.init is None and self.last is not None
-        if not self.held or isinstance(first, Refit) or (self.init is None and not other):
-            return first if isinstance(first, Refit) else Chosen(first, self.init is not None)
-        second = self._one(config, None if self.init is not None else self.last, started)
+        warm = self.warm  # the schedule warms only where there is a last fit
+        first = self._one(config, self.last if warm else None, started)
+        if isinstance(first, Refit):
+            return first
+        if not self.held or self.last is None:
+            return Chosen(first, warm)
+        second = self._one(config, None if warm else self.last, started)
         demonstrator = demonstrator_options(config.fit_options)
-        fits = [Chosen(first, self.init is not None)]
+        fits = [Chosen(first, warm)]
         if not isinstance(second, Refit):
-            fits.append(Chosen(second, self.init is None))
+            fits.append(Chosen(second, not warm))
         judged = [c._replace(nll=held_out_nll(self.world, self.own(c.result.reward),
                                               list(self.held),
                                               demonstrator), compared=len(fits))
