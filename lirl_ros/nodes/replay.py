@@ -297,8 +297,6 @@ class BagPlayer:
                     continue
                 raw = today.today_bytes(message)
                 if raw is None:  # a subscriber would drop it: counted and warned about instead
-                    report.outdated[publisher.topic_name] = today.undecodable[message.topic]
-                    report.outdated_why[publisher.topic_name] = today.reasons[message.topic]
                     if bar is not None:
                         bar.update(1)
                     continue
@@ -314,6 +312,8 @@ class BagPlayer:
             if bar is not None:
                 bar.close()
         report.seconds = time.monotonic() - started
+        report.outdated = {publishers[t].topic_name: n for t, n in today.undecodable.items()}
+        report.outdated_why = {publishers[t].topic_name: why for t, why in today.reasons.items()}
         for topic, n in opened.reader.skipped.items():
             report.skipped_topics.setdefault(topic, f"{n} messages unreadable")
         if not report.interrupted:
