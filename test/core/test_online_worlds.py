@@ -180,3 +180,24 @@ def test_groups_and_duplicates_are_judged_over_every_kept_world() -> None:
             assert again.reason.startswith("duplicate")
             assert learner.state().rejected == {"too many proficiency groups": 1,
                                                 "duplicate": 1}
+
+
+def test_a_joining_world_builds_its_union_once(monkeypatch) -> None:
+    """The union `refusal` checked a world with is the one `join` keeps, first world too."""
+    from lirl_ros.core.online import kept
+
+    built = []
+    inner = kept.WorldUnion
+
+    def counted(worlds):
+        built.append(len(worlds))
+        return inner(worlds)
+
+    monkeypatch.setattr(kept, "WorldUnion", counted)
+    learner = OnlineLearner(learner_config(algorithm="maxent", world_policy="all"))
+    worlds = [ObjectWorld.generate(8, 2, seed) for seed in range(3)]
+    for world in worlds:
+        assert learner.set_world(world)
+    assert built == [1, 2, 3]
+    assert learner.set_world(worlds[0]) and built == [1, 2, 3]  # a kept world: no new union
+    assert learner.reset() == 0 and built == [1, 2, 3, 1]  # only the current world stays

@@ -44,25 +44,31 @@ class KeptWorlds:
         #: The union's counts and the worlds' totals they were merged at (demonstrations are
         #: only ever added within a problem, so equal totals are equal counts).
         self._merged: tuple[tuple[int, ...], DemonstrationCounts] | None = None
+        self._checked: WorldUnion | None = None  # the union `refusal` built, for `join`
 
     def refusal(self, world: World) -> str | None:
         """Why `world` cannot join the kept ones (WorldUnion's reason), or None."""
         if world.world_id in self.parts:
             return None
         try:
-            WorldUnion([*(p.world for p in self.parts.values()), world])
+            self._checked = WorldUnion([*(p.world for p in self.parts.values()), world])
         except ValueError as error:
             return str(error)
         return None
 
     def join(self, world: World, frame_id: str, holdout: Holdout) -> WorldPart:
-        """A world into the union (checked with `refusal` first), with no demonstrations yet;
-        a kept one is returned as it is."""
+        """A world into the union (checked with `refusal` first: its union is taken where the
+        kept worlds are still those it was built of), with no demonstrations yet; a kept one
+        is returned as it is."""
         if world.world_id not in self.parts:
             mdp = world.mdp
             counts = DemonstrationCounts(mdp.n_states, mdp.n_actions, mdp.discount)
             self.parts[world.world_id] = WorldPart(world, frame_id, counts, holdout)
-            self.union = WorldUnion([p.world for p in self.parts.values()])
+            worlds = [p.world for p in self.parts.values()]
+            checked, self._checked = self._checked, None
+            same = checked is not None and len(checked.worlds) == len(worlds) and all(
+                a is b for a, b in zip(checked.worlds, worlds))
+            self.union = checked if same else WorldUnion(worlds)
         return self.parts[world.world_id]
 
     def clear(self) -> None:
