@@ -48,6 +48,7 @@ from lirl_ros.bags.typestore import definition_and_hash  # noqa: E402
 from lirl_ros.core import GridGeometry, ObjectWorld, sample_demonstrations  # noqa: E402
 from lirl_ros.nodes import convert, qos  # noqa: E402
 from lirl_ros.nodes.foxglove_bridge import (  # noqa: E402
+    MAX_CALLS_IN_FLIGHT,
     FoxgloveBridge,
     loopback_host,
     main,
@@ -410,6 +411,41 @@ def test_service_calls_fail_with_what_went_wrong(rclpy_context):
             assert kind == "failure" and "/fake/reset is not available" in message, message
     finally:
         bridge.destroy_node()
+
+
+def test_calls_beyond_the_in_flight_limit_fail_at_once(rclpy_context):
+    """Many calls at once to a learner that does not answer: MAX_CALLS_IN_FLIGHT wait (each
+    holds an SDK thread until service_timeout), the next is refused at once, saying why."""
+    fake = rclpy.create_node("fake", context=rclpy_context)
+    never = Future()
+
+    async def hold(request: Any, response: Any) -> Any:
+        await never
+        return response
+
+    fake.create_service(Trigger, "~/refit", hold, callback_group=ReentrantCallbackGroup())
+    fake.create_service(SaveReward, "~/save", lambda request, response: response)
+    fake.create_service(Trigger, "~/reset", lambda request, response: response)
+    bridge = _bridge(rclpy_context, Parameter("learner", value="fake"),
+                     Parameter("service_timeout", value=4.0))
+    try:
+        with contextlib.ExitStack() as clients, Spinner(rclpy_context, fake, bridge, threads=2):
+            client = _connect(clients, bridge.url)
+            assert client.wait(lambda: "/fake/refit" in client.services)
+            service = client.services["/fake/refit"]["id"]
+            calls = range(100, 100 + MAX_CALLS_IN_FLIGHT + 1)
+            for call_id in calls:
+                client.ws.send(struct.pack("<BIII", SERVICE_CALL_REQUEST, service, call_id, 3)
+                               + b"cdr" + serialize_message(Trigger.Request()))
+            assert client.wait(lambda: client.answers, 3.0)  # before any call times out
+            ((call_id, (kind, message)),) = client.answers.items()
+            assert kind == "failure" and "calls are waiting for the learner" in message, message
+            assert client.wait(lambda: len(client.answers) == len(calls), 30.0)
+            assert sum("no answer from /fake/refit" in m for _, m in client.answers.values()) \
+                == MAX_CALLS_IN_FLIGHT
+    finally:
+        bridge.destroy_node()
+        fake.destroy_node()
 
 
 def test_session_serves_its_topics_to_a_late_client(ros_domain_id):

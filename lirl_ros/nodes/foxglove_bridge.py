@@ -23,7 +23,7 @@ once they appear in the ROS graph with their expected types (std_srvs/srv/Trigge
 lirl_interfaces/srv/SaveReward). A call's CDR request is forwarded through an rclpy client and
 the learner's CDR response comes back; a learner that is gone, does not answer within
 service_timeout, or a request that does not decode is answered with a service call failure
-that says so.
+that says so, and so is a call beyond MAX_CALLS_IN_FLIGHT calls already waiting.
 
 Parameters (read-only):
   port (int, 8765; 0 = any free port, see FoxgloveBridge.port): the WebSocket port.
@@ -89,8 +89,8 @@ from lirl_ros.nodes.topics import (
     WORLD_TOPIC,
 )
 
-__all__ = ["DEFAULT_PORT", "DEFAULT_TOPICS", "LEARNER_SERVICES", "NODE_NAME", "FoxgloveBridge",
-           "loopback_host", "main", "service_definitions"]
+__all__ = ["DEFAULT_PORT", "DEFAULT_TOPICS", "LEARNER_SERVICES", "MAX_CALLS_IN_FLIGHT", "NODE_NAME",
+           "FoxgloveBridge", "loopback_host", "main", "service_definitions"]
 
 DEFAULT_PORT = 8765
 #: Not "foxglove_bridge": that is the official ROS bridge's node name.
@@ -117,6 +117,9 @@ LEARNER_SERVICES: dict[str, tuple[str, Any]] = {
 }
 #: How long a call waits for the learner's service to show before it is answered "not there".
 SERVICE_WAIT = 1.0
+#: Calls that may wait for the learner at once (each holds an SDK thread up to service_timeout);
+#: one more is answered with a failure at once.
+MAX_CALLS_IN_FLIGHT = 8
 #: Requests and answers travel as CDR, as the topics do (the SDK refuses a call in another).
 _SERVICE_ENCODING = "cdr"
 
@@ -386,14 +389,17 @@ class FoxgloveBridge(Node):
         with its message)."""
         client, cls = self._service_clients[name]
         ros_request = self._decode_request(name, cls, request.payload)
-        if not client.wait_for_service(timeout_sec=SERVICE_WAIT):
-            raise RuntimeError(f"{name} is not available: is the learner running?")
         done = threading.Event()
         with self._lock:
             if self._closed:
                 raise RuntimeError("the bridge is shutting down")
+            if len(self._waiting) >= MAX_CALLS_IN_FLIGHT:
+                raise RuntimeError(f"{MAX_CALLS_IN_FLIGHT} calls are waiting for the learner "
+                                   "already; call again when one is answered")
             self._waiting.add(done)
         try:
+            if not client.wait_for_service(timeout_sec=SERVICE_WAIT):
+                raise RuntimeError(f"{name} is not available: is the learner running?")
             future = client.call_async(ros_request)
             future.add_done_callback(lambda _: done.set())
             deadline = time.monotonic() + self.service_timeout
