@@ -507,3 +507,24 @@ def test_select_held_out_publishes_the_warm_or_cold_fit_whose_held_out_nll_is_lo
     feed(plain, demos)
     report = plain.refit().report
     assert report.compared == 1 and report.start == "cold" and np.isnan(report.held_out_nll)
+
+
+def test_held_out_demonstrations_stop_at_max_held_out_and_unlabelled_ones_are_learned(
+    monkeypatch,
+) -> None:
+    from lirl_ros.core.online import holdout
+
+    monkeypatch.setattr(holdout, "MAX_HELD_OUT", 5)
+    world = ObjectWorld.generate(16, 2, 0)
+    demos = stream(world)
+    learner = OnlineLearner(learner_config(algorithm="lirl", holdout=0.9, seed=3, options={
+        "estimate_proficiency": True, "scheme": "single"}))
+    learner.set_world(world)
+    feed(learner, demos)
+    state = learner.state()
+    assert len(state.held_out) == 5  # the cap, however many more were drawn
+    assert state.n_demonstrations + len(state.held_out) == len(demos)  # the rest learned
+    for demo in demos[:10]:  # unlabelled (NaN): always learned, a likelihood needs a label
+        assert learner.add(demo.states, demo.actions, float("nan"), world.world_id) is None
+    assert len(learner.state().held_out) == 5
+    assert learner.state().n_demonstrations == state.n_demonstrations + 10

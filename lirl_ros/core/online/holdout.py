@@ -15,7 +15,7 @@ from lirl_ros.core.worlds.validation import HeldOutDrive
 
 __all__ = ["MAX_HELD_OUT", "Holdout"]
 
-#: Held-out pieces kept per problem at most; a drive drawn beyond it is learned (and counted).
+#: Held-out pieces kept per problem at most; a drive drawn beyond it is learned.
 MAX_HELD_OUT = 10_000
 
 
@@ -29,7 +29,6 @@ class Holdout:
     def forget(self) -> None:
         """A new problem: nothing held out, drives counted from zero."""
         self.drives = 0
-        self.over = 0  # drives drawn when MAX_HELD_OUT pieces were kept already: learned
         self.kept: list[HeldOutDrive] = []
 
     def takes(self, world: Any, pieces: list[tuple[np.ndarray, np.ndarray]],
@@ -43,7 +42,6 @@ class Holdout:
         if np.random.default_rng([self.seed, index, 0x401D]).random() >= self.share:
             return False
         if len(self.kept) + len(pieces) > MAX_HELD_OUT:
-            self.over += 1
             return False
         successor = move_graph(world.mdp).successor
         self.kept += [HeldOutDrive.of(s, a, int(successor[s[-1], a[-1]]), proficiency, goal)
