@@ -329,3 +329,20 @@ def test_a_fill_in_over_max_steps_is_refused_before_any_cell_is_built(monkeypatc
     assert peak < 20_000_000, peak  # the supercover alone would take gigabytes
     assert refused.demonstrations == [] and refused.cuts == {}
     assert refused.too_long == 12_599 * 798
+
+
+def test_map_cell_features_are_built_once_per_world_and_read_only() -> None:
+    """A learner draws each refit's cost map per map cell on the same world: the map cells'
+    features (a distance transform over the whole map) are built once, not per publish."""
+    from lirl_ros.core.worlds.mapworld import map_cell_features, pooled_map_world
+    from lirl_ros.core.worlds.zones import zoned_map
+
+    fine = zoned_map(24, 16, 1, "terrain", resolution=0.05)
+    pooled = pooled_map_world(fine.geometry, fine.occupancy, fine.layers, 0.2)
+    first = map_cell_features(pooled)
+    assert first is not None and map_cell_features(pooled) is first
+    assert not first.feature_matrix.flags.writeable
+    other = pooled_map_world(fine.geometry, fine.occupancy, fine.layers, 0.2)
+    again = map_cell_features(other)
+    assert again is not first
+    np.testing.assert_array_equal(again.feature_matrix, first.feature_matrix)

@@ -12,8 +12,10 @@ demonstrations with ``path_to_demonstrations``.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import math
+import weakref
 from collections.abc import Mapping
 from dataclasses import KW_ONLY, dataclass, field
 from typing import Any
@@ -290,18 +292,31 @@ class MapCellFeatures:
     blocked: np.ndarray
 
 
+#: The last world's map-cell features (weakly held world, features): a learner publishes
+#: each refit's cost map on the same world, and one map's features are kept, not every map's.
+_LAST_MAP_CELL_FEATURES: list[tuple[Any, MapCellFeatures]] = []
+
+
 def map_cell_features(world: Any) -> MapCellFeatures | None:
     """The features of a world pooled from a map (a MapWorld, or one loaded from its
     WORLD.npz) on that map's cells; None for a world on the map's own cells (its features are
-    those) or one whose map layers were not kept."""
+    those) or one whose map layers were not kept. The worlds are immutable, so the last
+    world's (read-only) features are reused while it lives."""
     cells = getattr(world, "map_cells", None)
     if cells is None or cells.pooling.factor == 1 or cells.map_layers is None:
         return None
+    for ref, cached in _LAST_MAP_CELL_FEATURES:
+        if ref() is world:
+            return cached
     names = set(world.feature_names)
     bins = sum(name in names for _, name in clearance_bins(len(names)))
     clearance = obstacle_clearance(cells.pooling.map, cells.map_blocked)
     features, names = _features(dict(cells.map_layers), clearance, bins)
-    return MapCellFeatures(features, names, cells.map_blocked)
+    features.flags.writeable = False
+    found = MapCellFeatures(features, names, cells.map_blocked)
+    with contextlib.suppress(TypeError):  # a world that takes no weak reference: not kept
+        _LAST_MAP_CELL_FEATURES[:] = [(weakref.ref(world), found)]
+    return found
 
 
 def _occupancy(values: np.ndarray, geometry: GridGeometry) -> np.ndarray:
