@@ -252,16 +252,20 @@ class InputGate:
         return world.path_to_demonstrations(xy, min_steps=min_steps, max_steps=most)
 
     def pieces(self, conversion: Any, min_steps: int, same_world: bool,
-               accept: Callable[[np.ndarray, np.ndarray], Rejection | None]) -> Arrival:
-        """The demonstrations a drive was cut into (its cuts counted), each through `accept`
-        (judged and folded in). The drive is one message: refused pieces count once, under
-        the last one's reason, so a bad label does not count once per piece."""
+               accept: Callable[[np.ndarray, np.ndarray], Rejection | None],
+               held_out: Callable[[list], bool]) -> Arrival:
+        """The demonstrations a drive was cut into (its cuts counted), all to `held_out` (True:
+        kept out of learning, nothing more done) or each through `accept` (judged and folded
+        in). The drive is one message: refused pieces count once, under the last one's reason,
+        so a bad label does not count once per piece."""
         if not same_world:
             return Arrival(self.reject("world mismatch: a new world came while the drive was "
                                        "cut"))
-        refused = self._weight_refusal(conversion)
-        if refused is not None:
-            return Arrival(refused)
+        problem = self.weight_problem(conversion)
+        if problem is not None:
+            return Arrival(self.reject(problem))
+        if held_out(conversion.demonstrations):
+            return Arrival()
         self.path_cuts.update(conversion.cuts)
         if not conversion.demonstrations:
             reasons = ", ".join(f"{n} {r}" for r, n in sorted(conversion.cuts.items()))
@@ -275,11 +279,6 @@ class InputGate:
         if not refused:
             return Arrival()
         return Arrival(self.reject(refused[-1].reason))
-
-    def _weight_refusal(self, conversion: Any) -> Rejection | None:
-        """A path is one message whatever it is cut into (weight_problem), refused whole."""
-        problem = self.weight_problem(conversion)
-        return None if problem is None else self.reject(problem)
 
     def weight_problem(self, conversion: Any) -> str | None:
         """Why a cut path weighs too much, or None: its pieces' steps together within

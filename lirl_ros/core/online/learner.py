@@ -131,12 +131,11 @@ class OnlineLearner:
         min_steps = self.config.map.min_path_steps
         conversion = self._gate.cut(world, path.xy, min_steps)
         with self._lock:  # the drive counts once, however many of its pieces are refused
-            if (self._world is world and self._gate.weight_problem(conversion) is None
-                    and self._holdout.takes(world, conversion.demonstrations, proficiency)):
-                return Arrival()
-            return self._gate.pieces(conversion, min_steps, self._world is world, lambda s, a:
-                                     self._accept(s, a, proficiency, None, None, demonstrator_id,
-                                                  END_GOAL, hold=False))
+            return self._gate.pieces(
+                conversion, min_steps, self._world is world,
+                lambda s, a: self._accept(s, a, proficiency, None, None, demonstrator_id,
+                                          END_GOAL, hold=False),
+                lambda pieces: self._holdout.takes(world, pieces, proficiency))
 
     def _drives(self, drives: list[tuple[messages.ReceivedPath, float, str]]) -> Arrival:
         """Finished drives of a robot's log, learned as paths; the last refusal, if any."""
