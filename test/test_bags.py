@@ -866,3 +866,20 @@ def test_a_huge_changed_definition_is_named_in_a_few_fields(tmp_path: Path) -> N
     changed = bag_info(path).topics["/demonstrations"].changed
     assert changed.startswith("today's has ") and "recorded_only_field_00000" in changed
     assert changed.endswith("and 4992 more, today's not") and len(changed) < 2000, changed
+
+
+def test_changed_definitions_are_computed_once_per_open(monkeypatch) -> None:
+    """topics() and each replay's TodayTypes ask for them: the definitions are compared once."""
+    import lirl_ros.bags.reader as reader_module
+
+    calls = []
+    compare = reader_module._field_changes
+    monkeypatch.setattr(reader_module, "_field_changes",
+                        lambda *args: calls.append(args) or compare(*args))
+    with BagReader(REPO / "test" / "fixtures" / "old_sample_session") as reader:
+        changed = reader.changed_definitions()
+        reader.topics()
+        with open_for_replay(reader.bag) as opened:
+            opened.today_types("")
+        assert reader.changed_definitions() == changed and len(changed) == 4
+    assert len(calls) == 4 + 4  # this reader's topics, and the replay's own reader's

@@ -176,6 +176,7 @@ class BagReader:
         self._counts: dict[str, int] | None = None  # topic -> messages in readable chunks
         self._span: tuple[int, int] = (0, 0)  # first and last log time in readable chunks
         self._any: _TolerantAnyReader | None = None
+        self._changed: dict[str, str] | None = None  # changed_definitions, once per open
         self.bag = self.path
         self.state: BagState | None = None  # set by open()
 
@@ -208,6 +209,7 @@ class BagReader:
         except (AnyReaderError, ReaderError, FileNotFoundError, KeyError, ValueError) as err:
             raise BagError(bag, f"cannot open bag: {err}") from err
         self._any = reader
+        self._changed = None
         self._set_damaged_chunks_aside(reader)
         for msgtype, problem in reader.hash_mismatches.items():
             log.info("%s: type hash mismatch for %s (%s); decoding anyway", bag, msgtype, problem)
@@ -335,8 +337,11 @@ class BagReader:
 
         Compared by RIHS01 hash, both computed here from definitions (stored digests may come
         from other tools' hashing); types today's store lacks and undecodable topics are left
-        out: there is nothing of today's to compare them with, or nothing to read.
+        out: there is nothing of today's to compare them with, or nothing to read. Computed
+        once per open (topics() and each replay's TodayTypes ask).
         """
+        if self._changed is not None:
+            return dict(self._changed)
         reader = self._reader
         today = self.default_typestore
         out: dict[str, str] = {}
@@ -350,7 +355,8 @@ class BagReader:
                 same = False
             if not same:
                 out[conn.topic] = _field_changes(reader.typestore, today, msgtype)
-        return out
+        self._changed = out
+        return dict(out)
 
     def offered_qos(self, topic: str) -> TopicQos | None:
         """QoS to republish ``topic`` with (latched topics come back latched); see replay_qos."""
