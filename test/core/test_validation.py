@@ -75,3 +75,38 @@ def test_the_holdout_draw_is_per_drive_from_the_seed(world) -> None:
     assert len(holdout.kept) == sum(draws[1])
     none = Holdout(0.0, seed=5)
     assert not any(none.takes(world, pieces, 1.0) for _ in range(50)) and none.drives == 50
+
+
+def test_the_regret_prices_the_routes_judged_and_plans_them_once(world, monkeypatch) -> None:
+    """With a truth, the held-out routes are priced as planned: one graph on the learned cost
+    map and one on the truth, not the learned one built and routed again."""
+    from lirl_ros.core.worlds import validation
+
+    held = held_out(world, 1.0, 6, 4)
+    reward = np.zeros(world.n_states)
+    expected = judge_held_out(world, reward, held, truth=world.true_reward)
+    built = []
+    monkeypatch.setattr(validation, "routes_on",
+                        lambda w, r: built.append(r) or routes_on(w, r))
+    report = validation.judge_held_out(world, reward, held, truth=world.true_reward)
+    assert len(built) == 2 and report.as_dict() == expected.as_dict()
+    ends = [(int(c[0]), int(c[-1])) for c in report.judged]
+    hidden = routes_on(world, world.true_reward)
+    assert report.regret == pytest.approx(route_regret(world, reward, hidden, ends)[0])
+
+
+def test_route_agreement_is_the_chebyshev_neighbourhood_of_the_route() -> None:
+    from scipy import ndimage
+
+    from lirl_ros.core.worlds.validation import AGREEMENT_CELLS, _near_share
+
+    rng = np.random.default_rng(5)
+    width, height = 9, 7
+    for _ in range(50):
+        route = rng.choice(width * height, rng.integers(1, 6), replace=False)
+        cells = rng.integers(0, width * height, 20)
+        on = np.zeros((height, width), bool)
+        on.flat[route] = True
+        near = ndimage.binary_dilation(on, np.ones((3, 3), bool),
+                                       iterations=AGREEMENT_CELLS).ravel()
+        assert _near_share(cells, route, width, height) == pytest.approx(np.mean(near[cells]))

@@ -19,7 +19,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy import ndimage
 
 from lirl_ros.core.engine.demos import Demonstration, DemonstrationCounts, proficiency_reward_scale
 from lirl_ros.core.engine.goals import DemonstratorOptions, goal_likelihood_for
@@ -115,7 +114,12 @@ def route_regret(world: Any, reward: np.ndarray, hidden: RouteGraph,
                  pairs: list[tuple[int, int]]) -> tuple[float, list[np.ndarray]]:
     """The regret ratio of routes planned on a reward's cost map (their mean price under the
     hidden cost over the hidden optimum's; 1 is optimal), and the routes."""
-    planned = routes_on(world, reward).routes(pairs)
+    return _regret(hidden, routes_on(world, reward).routes(pairs), pairs)
+
+
+def _regret(hidden: RouteGraph, planned: list[np.ndarray | None],
+            pairs: list[tuple[int, int]]) -> tuple[float, list[np.ndarray]]:
+    """route_regret of routes already planned between `pairs`."""
     optimal = hidden.routes(pairs)
     kept = [(p, o) for p, o in zip(planned, optimal) if p is not None and o is not None]
     ratio = float(np.mean([hidden.price(p) / max(hidden.price(o), 1e-12) for p, o in kept]))
@@ -140,9 +144,9 @@ def judge_held_out(world: Any, reward: np.ndarray, held: list[HeldOutDrive], *,
     agreement = [_near_share(h.cells, p, g.width, g.height) for h, p in kept]
     ratio = [_length(p, g.width) / max(_taut_length(h.cells, world), 1e-12) for h, p in kept]
     regret = None
-    if truth is not None and kept:
+    if truth is not None and kept:  # the routes just planned, priced under the truth
         ends = [(int(h.cells[0]), int(h.cells[-1])) for h, _ in kept]
-        regret = route_regret(world, reward, routes_on(world, truth), ends)[0]
+        regret = _regret(routes_on(world, truth), [p for _, p in kept], ends)[0]
     return HoldoutReport(len(kept), len(held), _mean(agreement), _mean(ratio), nll, regret,
                          [p for _, p in kept], [h.cells for h, _ in kept])
 
@@ -172,12 +176,14 @@ def _mean(values: list[float]) -> float:
 
 
 def _near_share(cells: np.ndarray, route: np.ndarray, width: int, height: int) -> float:
-    """The share of `cells` within AGREEMENT_CELLS (Chebyshev) of a cell of `route`."""
-    on = np.zeros(width * height, dtype=bool)
-    on[route] = True
-    near = ndimage.binary_dilation(on.reshape(height, width), np.ones((3, 3), bool),
-                                   iterations=AGREEMENT_CELLS).ravel()
-    return float(np.mean(near[cells]))
+    """The share of `cells` within AGREEMENT_CELLS (Chebyshev) of a cell of `route` (the
+    route's neighbourhood alone, not a mask of the whole map per drive)."""
+    steps = np.arange(-AGREEMENT_CELLS, AGREEMENT_CELLS + 1)
+    x = (route % width)[:, None, None] + steps[None, None, :]
+    y = (route // width)[:, None, None] + steps[None, :, None]
+    x, y = np.broadcast_arrays(x, y)
+    inside = (x >= 0) & (x < width) & (y >= 0) & (y < height)
+    return float(np.mean(np.isin(cells, (y * width + x)[inside])))
 
 
 def _length(cells: np.ndarray, width: int) -> float:
