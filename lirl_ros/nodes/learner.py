@@ -400,16 +400,15 @@ class Learner(Node):
                 with self._done:
                     self._completed = max(self._completed, ticket)
                     self._done.notify_all()
-                    self._answer_refit_calls(lambda t: t <= self._completed, True)
+                    self._answer_refit_calls(self._completed, True)
 
-    def _answer_refit_calls(self, served: Any, result: bool) -> None:
-        """Complete the waiting ~/refit calls whose ticket `served` accepts (under _done)."""
-        waiting, self._refit_waiting = self._refit_waiting, []
+    def _answer_refit_calls(self, up_to: float, result: bool) -> None:
+        """Complete the waiting ~/refit calls of tickets up to `up_to` (under _done)."""
+        waiting = self._refit_waiting
+        self._refit_waiting = [(t, answer) for t, answer in waiting if t > up_to]
         for ticket, answer in waiting:
-            if served(ticket):
+            if ticket <= up_to:
                 answer.set_result(result)
-            else:
-                self._refit_waiting.append((ticket, answer))
 
     def _refit_once(self) -> None:
         world_id = self.core.state().world_id
@@ -568,7 +567,7 @@ class Learner(Node):
         self.core.cancel()  # a running fit stops at its next backup
         with self._done:
             self._done.notify_all()
-            self._answer_refit_calls(lambda _: True, False)
+            self._answer_refit_calls(math.inf, False)
         if self._worker.is_alive() and self._worker is not threading.current_thread():
             self._worker.join(self.settings.shutdown_timeout)
         return not self._worker.is_alive()
