@@ -168,3 +168,18 @@ def test_a_burst_of_refit_calls_is_answered_every_one(rclpy_context, capsys):
         assert all(a.success for a in answers), {a.message for a in answers}
         assert learner.refits < 50  # coalesced: far fewer refits than calls
     capsys.readouterr()
+
+
+def test_refit_calls_still_waiting_at_shutdown_are_answered(rclpy_context):
+    """A ~/refit call whose refit never came is answered (False: shutting down), not left."""
+    from rclpy.task import Future
+
+    learner = Learner(context=rclpy_context)
+    waiting, later = Future(), Future()
+    with learner._done:  # a ticket no refit served yet, as a call waiting for its refit
+        learner._refit_waiting += [(learner._requested + 1, waiting),
+                                   (learner._requested + 2, later)]
+    assert learner.stop_worker()
+    assert waiting.done() and waiting.result() is False and later.result() is False
+    assert learner._refit_waiting == []
+    learner.destroy_node()
