@@ -143,3 +143,22 @@ def test_too_many_worlds_and_dds_are_refused(tmp_path, worlds, capsys):
     assert lirl(["replay", str(both), *REPLAY, "--joint", "--select", "held_out",
                  "--holdout", "0.2"]) == 2
     assert "a joint fit is one fit" in capsys.readouterr().err
+
+
+def test_the_same_bag_twice_and_a_symlink_loop_are_one_line(tmp_path, worlds, capsys):
+    """The same bag named twice (as itself, its .mcap or a link to it) would count its drives
+    twice: refused before any replay, as a path that loops is."""
+    bag = write_bag(tmp_path / "bag", worlds[:1])
+    (tmp_path / "link").symlink_to(bag)
+    mcap = next(bag.glob("*.mcap"))
+    for again in (bag, tmp_path / "link", mcap):
+        assert lirl(["replay", str(bag), str(again), *REPLAY, "--out",
+                     str(tmp_path / "out")]) == 2
+        err = capsys.readouterr().err
+        assert f"{again}: the same bag as {bag}" in err and err.count("\n") == 1, err
+    (tmp_path / "loop").symlink_to(tmp_path / "loop")
+    assert lirl(["replay", str(bag), str(tmp_path / "loop"), *REPLAY, "--out",
+                 str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert str(tmp_path / "loop") in err and err.count("\n") == 1, err
+    assert not (tmp_path / "out").exists()

@@ -20,6 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from lirl_ros.bags import BagError
+from lirl_ros.bags.layout import resolve_bag_dir
 from lirl_ros.core.algorithms.registry import fit
 from lirl_ros.core.algorithms.results import FitResult
 from lirl_ros.core.algorithms.transfer import reward_on_map
@@ -104,6 +106,7 @@ def replay_joint(bags: Sequence[Path | str], options: OfflineOptions | None = No
     if len(bags) > MAX_UNION_WORLDS:
         raise OfflineReplayError(f"{len(bags)} bags, more than the {MAX_UNION_WORLDS} worlds "
                                  "one joint fit takes")
+    _distinct(bags)
     collect = dataclasses.replace(
         options, final_refit=False, keep_worlds=MAX_UNION_WORLDS,
         learner=options.learner.replace(refit_every_n=0, refit_period=0.0))
@@ -138,6 +141,21 @@ def replay_joint(bags: Sequence[Path | str], options: OfflineOptions | None = No
     if result.ok:
         _judge(result, [k for k, _ in kept.values()], options)
     return result
+
+
+def _distinct(bags: Sequence[Path | str]) -> None:
+    """Each bag once: the same bag twice (by another path, its .mcap, a link) would count its
+    drives twice. BagError for a path that does not resolve (missing, a symlink loop)."""
+    seen: dict[Path, Path | str] = {}
+    for bag in bags:
+        try:
+            where = resolve_bag_dir(bag).resolve(strict=True)
+        except (OSError, RuntimeError) as error:
+            raise BagError(bag, f"cannot resolve ({error})") from error
+        if where in seen:
+            raise OfflineReplayError(f"{bag}: the same bag as {seen[where]}; each bag once "
+                                     "(its drives would count twice)")
+        seen[where] = bag
 
 
 def _keep(kept: dict[str, tuple[KeptWorld, list[str]]], world: KeptWorld, bag: str) -> None:
