@@ -162,3 +162,36 @@ def test_the_same_bag_twice_and_a_symlink_loop_are_one_line(tmp_path, worlds, ca
     err = capsys.readouterr().err
     assert str(tmp_path / "loop") in err and err.count("\n") == 1, err
     assert not (tmp_path / "out").exists()
+
+
+def test_a_joint_cost_map_per_map_cell_holds_features_within_the_trained_range(tmp_path):
+    """As a single fit's: each map cell's features are held within what the union's learning
+    cells showed (model.npz's feature_ranges), not left to the model beyond them."""
+    from lirl_ros.core import DemonstrationCounts, fit, sample_demonstrations
+    from lirl_ros.core.algorithms.transfer import feature_ranges, reward_on_map
+    from lirl_ros.core.worlds import mapio
+    from lirl_ros.core.worlds.mapworld import map_cell_features, pooled_map_world
+    from lirl_ros.core.worlds.union import WorldUnion
+    from lirl_ros.core.worlds.zones import zoned_map
+    from lirl_ros.runs.replay_joint import JointResult, JointWorld, write_joint_outputs
+
+    fine = zoned_map(60, 40, 1, "terrain", resolution=0.05)
+    pooled = pooled_map_world(fine.geometry, fine.occupancy, fine.layers, 0.2)
+    union = WorldUnion([pooled])
+    rng = np.random.default_rng(0)
+    walks = sample_demonstrations(union.mdp, rng.normal(size=union.n_states), 12, 10, 1.0, rng)
+    counts = DemonstrationCounts.from_demonstrations(walks, union.n_states, 5,
+                                                     union.mdp.discount)
+    model = fit("maxent", union.mdp, union.feature_matrix, counts, seed=0)
+    ranges = feature_ranges(union)
+    assert (map_cell_features(pooled).feature_matrix[~fine.blocked] > ranges[:, 1]).any()
+    result = JointResult(worlds=[JointWorld(pooled, pooled.world_id, ["bag"], counts.total,
+                                            {}, reward=model.reward)], fit=model, union=union)
+    write_joint_outputs(result, tmp_path / "out")
+    written = mapio.read_map(tmp_path / "out" / "world-1" / "costmap.yaml").occupancy
+    held = reward_on_map(pooled, model.reward, model, feature_names=union.feature_names,
+                         trained_ranges=ranges)
+    assert held.how == "predicted"
+    expected = mapio.read_map(mapio.export_costmap(model.reward, pooled, tmp_path, "held",
+                                                   held.reward)).occupancy
+    np.testing.assert_array_equal(written, expected)

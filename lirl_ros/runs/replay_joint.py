@@ -24,7 +24,7 @@ from lirl_ros.bags import BagError
 from lirl_ros.bags.layout import resolve_bag_dir
 from lirl_ros.core.algorithms.registry import fit
 from lirl_ros.core.algorithms.results import FitResult
-from lirl_ros.core.algorithms.transfer import reward_on_map
+from lirl_ros.core.algorithms.transfer import feature_ranges, reward_on_map
 from lirl_ros.core.engine.evd import evd
 from lirl_ros.core.engine.goals import demonstrator_options
 from lirl_ros.core.online.storage import save_fit
@@ -219,6 +219,8 @@ def write_joint_outputs(result: JointResult, out: Path) -> list[Path]:
     if result.fit is not None and save_fit(result.fit, out / "model.npz", result.union):
         written.append(out / "model.npz")
     worlds = []
+    # what the one model was trained on (model.npz's): each map cell is held within it
+    trained = None if result.union is None else feature_ranges(result.union)
     for i, world in enumerate(result.worlds):
         directory = out / f"world-{i + 1}"
         entry: dict[str, Any] = {
@@ -227,7 +229,7 @@ def write_joint_outputs(result: JointResult, out: Path) -> list[Path]:
             "by_proficiency": {f"{p:g}": n for p, n in world.by_proficiency.items()},
             "evd": world.evd, "zero_reward_evd": world.zero_reward_evd}
         if world.reward is not None:
-            written += _write_world(result, world, directory, entry)
+            written += _write_world(result, world, directory, entry, trained)
         if world.holdout is not None:
             entry["holdout"] = world.holdout.as_dict()
         worlds.append(entry)
@@ -247,7 +249,7 @@ def write_joint_outputs(result: JointResult, out: Path) -> list[Path]:
 
 
 def _write_world(result: JointResult, world: JointWorld, directory: Path,
-                 entry: dict[str, Any]) -> list[Path]:
+                 entry: dict[str, Any], trained: np.ndarray | None) -> list[Path]:
     directory.mkdir(parents=True, exist_ok=True)
     written = [directory / "reward.npy"]
     np.save(written[-1], world.reward)
@@ -257,7 +259,8 @@ def _write_world(result: JointResult, world: JointWorld, directory: Path,
     if getattr(world.world, "blocked", None) is not None:
         on_map = reward_on_map(world.world, world.reward, result.fit,
                                predict=result.predict_map_cells,
-                               feature_names=result.union.feature_names)
+                               feature_names=result.union.feature_names,
+                               trained_ranges=trained)
         entry["cost_map_cells"] = on_map.how
         written.append(export_costmap(world.reward, world.world, directory, "costmap",
                                       on_map.reward if on_map.how == "predicted" else None))
