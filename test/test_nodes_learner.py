@@ -294,3 +294,22 @@ def test_world_policy_all_status_counts_every_kept_world(rclpy_context):
                                        f"{worlds[1].world_id} 3"), status.message
     finally:
         learner.destroy_node()
+
+
+def test_a_flood_of_refused_input_builds_the_learner_state_once_per_log_line(rclpy_context,
+                                                                             monkeypatch):
+    """A refusal's log line (throttled) counts the refusals from core.state(): it is built for
+    the lines logged, not for every refused message."""
+    world = ObjectWorld.generate(8, 2, 0)
+    learner = _learner(rclpy_context, algorithm="maxent", options="")
+    try:
+        assert learner.core.set_world(world)
+        inner, built = learner.core.state, []
+        monkeypatch.setattr(learner.core, "state", lambda: built.append(1) or inner())
+        bad = convert.demonstration_to_msg([0, 1], [2, 0], 5.0, world.world_id, "probe", 0)
+        for _ in range(200):
+            learner._receive("demonstration", bad, "demonstration")
+        assert inner().rejected == {"bad proficiency": 200}
+        assert len(built) == 1, len(built)  # the one line logged within LOG_THROTTLE
+    finally:
+        learner.destroy_node()

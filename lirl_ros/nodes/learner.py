@@ -132,6 +132,7 @@ class Learner(Node):
         self._fitting = False
         self._refit_waiting: list[tuple[int, Future]] = []  # ~/refit calls: (ticket, answer)
         self._last_fit_end = time.monotonic()
+        self._rejection_logged = -math.inf  # when a refusal was last logged (LOG_THROTTLE)
         self._publish_lock = threading.Lock()
         self._destroyed = False
 
@@ -287,12 +288,13 @@ class Learner(Node):
                                     throttle_duration_sec=LOG_THROTTLE)
         if arrival.new and arrival.world is not None:
             self._new_world(arrival.world)
-        if arrival.rejection is not None:
+        now = time.monotonic()
+        if arrival.rejection is not None and now - self._rejection_logged >= LOG_THROTTLE:
+            # throttled here: the count needs core.state(), too dear to build per refusal
+            self._rejection_logged = now
             self.get_logger().warning(
                 f"rejected {what}: {arrival.rejection.reason[:300]} "
-                f"({self.core.state().rejected_total} rejected so far)",
-                throttle_duration_sec=LOG_THROTTLE,
-            )
+                f"({self.core.state().rejected_total} rejected so far)")
         if arrival.due:
             self._wake.set()
 
