@@ -201,3 +201,27 @@ def test_a_joining_world_builds_its_union_once(monkeypatch) -> None:
     assert built == [1, 2, 3]
     assert learner.set_world(worlds[0]) and built == [1, 2, 3]  # a kept world: no new union
     assert learner.reset() == 0 and built == [1, 2, 3, 1]  # only the current world stays
+
+
+def test_the_state_gives_the_union_groups_of_the_merged_counts_without_merging(
+    monkeypatch,
+) -> None:
+    worlds = [ObjectWorld.generate(8, 2, seed) for seed in range(3)]
+    learner = OnlineLearner(learner_config(algorithm="lirl", world_policy="all", options={
+        "estimate_proficiency": True, "scheme": "single"}))
+    labels = ([0.5, float("nan"), 1.0], [1.0, -1.0, 1.0, 0.5], [float("nan"), -1.0])
+    for world, given in zip(worlds, labels):
+        assert learner.set_world(world)
+        for label in given:
+            assert learner.add([0, 1], [2, 0], label, world.world_id) is None
+    def never(parts):
+        raise AssertionError("state() merged the kept worlds' counts")
+
+    union = learner._kept.union
+    monkeypatch.setattr(union, "counts", never)
+    state = learner.state()
+    monkeypatch.undo()
+    merged = union.counts([p.counts for p in learner._kept.parts.values()])
+    np.testing.assert_array_equal(state.proficiencies, merged.proficiencies)  # NaN too
+    np.testing.assert_array_equal(state.counts, merged.n_demonstrations)
+    assert list(state.counts) == [2, 2, 3, 2] and state.n_demonstrations == 9

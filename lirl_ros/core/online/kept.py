@@ -89,8 +89,21 @@ class KeptWorlds:
 
     def levels(self) -> np.ndarray:
         """The proficiency groups of every kept world together (the union's groups)."""
-        every = [p.counts.proficiencies for p in self.parts.values()]
-        return np.unique(np.concatenate(every)) if every else np.zeros(0)
+        return self.groups()[0]
+
+    def groups(self) -> tuple[np.ndarray, np.ndarray]:
+        """The union's proficiency groups and their demonstrations, in the order its merged
+        counts have them (first seen, world by world), without merging any counts: labels
+        are on the gate's grid, so equal labels are one group (NaN one too)."""
+        parts = [p.counts for p in self.parts.values()]
+        if not parts:
+            return np.zeros(0), np.zeros(0, np.int64)
+        levels = np.concatenate([c.proficiencies for c in parts])
+        numbers = np.concatenate([c.n_demonstrations for c in parts])
+        unique, first, inverse = np.unique(levels, return_index=True, return_inverse=True)
+        order = np.argsort(first)
+        sums = np.bincount(inverse, weights=numbers, minlength=len(unique)).astype(np.int64)
+        return unique[order], sums[order]
 
     def totals(self) -> dict[str, int]:
         """Demonstrations per kept world, in the order the worlds came."""

@@ -284,14 +284,17 @@ class OnlineLearner:
             counts, (truth, given) = self._counts, self._truth.current()
             kept = self._kept is not None and self._kept.union is not None
             if kept:
-                counts = self._kept.counts()
+                levels, numbers = self._kept.groups()  # the union's, no counts merged
+            elif counts is None:
+                levels, numbers = np.zeros(0), np.zeros(0, np.int64)
+            else:
+                levels, numbers = counts.proficiencies, counts.n_demonstrations
             return LearnerState(
                 world=self._world, world_id=self._world_id, frame_id=self._frame_id,
                 true_reward=truth, true_reward_given=given,
                 reward=self._reward, variance=self._variance, last_fit=self._last_fit,
                 history=tuple(self._history),
-                proficiencies=np.zeros(0) if counts is None else counts.proficiencies,
-                counts=np.zeros(0, np.int64) if counts is None else counts.n_demonstrations,
+                proficiencies=levels, counts=numbers,
                 accepted_since_fit=self._schedule.new,
                 last_cold_demonstrations=self._schedule.last_cold, **self._gate.records(),
                 robot_log=self._robot.records(), held_out=tuple(self._holdout.kept),
