@@ -108,6 +108,13 @@ def test_every_learner_setting_is_a_replay_flag_and_a_session_option(name, item,
                       if n != name and n not in also}  # the flag set only its setting
 
 
+def test_world_policy_all_reaches_replay_and_session(tmp_path):
+    """A value the generic test does not pick (it sets world_policy first)."""
+    for config in (replay_config(["--world-policy", "all"]),
+                   session_config(["--world-policy", "all"], tmp_path)):
+        assert config.world_policy == "all"
+
+
 def test_replay_and_session_refuse_a_bad_learner_setting_by_its_flag(tmp_path, capsys):
     for argv in (["replay", "bag", "--offline", "--min-demonstrations", "0"],
                  ["session", "--no-record", "--out", str(tmp_path), "--min-demonstrations",
