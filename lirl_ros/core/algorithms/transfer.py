@@ -20,11 +20,7 @@ import numpy as np
 
 from lirl_ros.core.algorithms.lirl import LIRLModel
 from lirl_ros.core.algorithms.results import FitResult
-from lirl_ros.core.worlds.features import (
-    KNOWN_EVERYWHERE,
-    match_features,
-    parse_feature_name,
-)
+from lirl_ros.core.worlds.features import match_features, matched_columns, parse_feature_name
 from lirl_ros.core.worlds.mapworld import map_cell_features
 from lirl_ros.core.worlds.pooling import map_cells_of
 
@@ -87,8 +83,7 @@ def apply_model(fit: FitResult, feature_names: Sequence[str] | None,
         raise ValueError(f"{model} records no feature names (saved before they were kept); "
                          "refit and save it again")
     columns = match_features(feature_names, world.feature_names, model=model, world=world_name)
-    features = np.asarray(world.feature_matrix, dtype=np.float64)[:, columns]
-    features[:, columns == KNOWN_EVERYWHERE] = 0.0  # no unknown cells in that layer
+    features = matched_columns(world.feature_matrix, columns)
     free = np.ones(len(features), bool) if world.blocked is None else ~np.asarray(world.blocked)
     outside: dict[str, float] = {}
     seen = features  # the variance says how far the world's own features lie from the data

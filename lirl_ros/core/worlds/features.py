@@ -29,7 +29,9 @@ __all__ = [
     "FeatureName",
     "clearance_bins",
     "duplicate_names",
+    "indicator_layer",
     "match_features",
+    "matched_columns",
     "parse_feature_name",
     "unknown_indicator",
 ]
@@ -75,6 +77,11 @@ def unknown_indicator(layer: str) -> str:
     return layer + UNKNOWN_SUFFIX
 
 
+def indicator_layer(name: str) -> str | None:
+    """The layer an unknown-cells indicator column is of (None for another name)."""
+    return name[: -len(UNKNOWN_SUFFIX)] if name.endswith(UNKNOWN_SUFFIX) else None
+
+
 def clearance_bins(bins: int) -> list[tuple[float, str]]:
     """(threshold in metres, name) of clearance bins k = 1..bins, rounded so that every map
     spells and cuts them alike."""
@@ -114,7 +121,7 @@ def match_features(needed: Sequence[str], offered: Sequence[str], *, model: str 
         if name in where:
             columns.append(where[name])
             continue
-        layer = name[: -len(UNKNOWN_SUFFIX)] if name.endswith(UNKNOWN_SUFFIX) else None
+        layer = indicator_layer(name)
         if layer and layer in where:
             columns.append(KNOWN_EVERYWHERE)
             continue
@@ -127,6 +134,13 @@ def match_features(needed: Sequence[str], offered: Sequence[str], *, model: str 
         raise ValueError(f"{world} lacks feature {name!r} that {model} needs (it has "
                          f"{_listed(offered)})")
     return np.asarray(columns, dtype=np.int64)
+
+
+def matched_columns(feature_matrix: np.ndarray, columns: np.ndarray) -> np.ndarray:
+    """A world's feature matrix in match_features' columns (a copy; KNOWN_EVERYWHERE: 0)."""
+    features = np.asarray(feature_matrix, dtype=np.float64)[:, columns]
+    features[:, columns == KNOWN_EVERYWHERE] = 0.0
+    return features
 
 
 def _listed(names: Sequence[str], most: int = 8) -> str:

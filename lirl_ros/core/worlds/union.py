@@ -21,7 +21,7 @@ import numpy as np
 
 from lirl_ros.core.engine.demos import END_GOAL, Demonstration, DemonstrationCounts
 from lirl_ros.core.engine.mdp import MDP
-from lirl_ros.core.worlds.features import KNOWN_EVERYWHERE, UNKNOWN_SUFFIX, match_features
+from lirl_ros.core.worlds.features import indicator_layer, match_features, matched_columns
 from lirl_ros.core.worlds.limits import MAX_UNION_STATES, MAX_UNION_WORLDS
 from lirl_ros.core.worlds.world import World
 
@@ -39,7 +39,7 @@ def union_feature_names(worlds: Sequence[World]) -> tuple[str, ...]:
     names = list(worlds[0].feature_names)
     for world in worlds[1:]:
         for name in world.feature_names:
-            layer = name[: -len(UNKNOWN_SUFFIX)] if name.endswith(UNKNOWN_SUFFIX) else ""
+            layer = indicator_layer(name)
             if layer and layer in names and name not in names:
                 names.append(name)
     return tuple(names)
@@ -79,7 +79,7 @@ class WorldUnion:
         self.feature_names = union_feature_names(worlds)
         self.columns = tuple(self._columns(i, w) for i, w in enumerate(worlds))
         self.feature_matrix = np.concatenate(
-            [_features(w, c) for w, c in zip(worlds, self.columns)])
+            [matched_columns(w.feature_matrix, c) for w, c in zip(worlds, self.columns)])
         self.blocked = np.concatenate(
             [np.zeros(w.n_states, bool) if w.blocked is None else np.asarray(w.blocked, bool)
              for w in worlds])
@@ -147,9 +147,3 @@ class WorldUnion:
             union.merge(part.lifted(int(self.offsets[i]), mdp.n_states))
         return union
 
-
-def _features(world: World, columns: np.ndarray) -> np.ndarray:
-    """A world's feature matrix in the union's columns (an indicator it lacks: 0)."""
-    features = np.asarray(world.feature_matrix, dtype=np.float64)[:, columns]
-    features[:, columns == KNOWN_EVERYWHERE] = 0.0
-    return features
