@@ -110,3 +110,20 @@ def test_route_agreement_is_the_chebyshev_neighbourhood_of_the_route() -> None:
         near = ndimage.binary_dilation(on, np.ones((3, 3), bool),
                                        iterations=AGREEMENT_CELLS).ravel()
         assert _near_share(cells, route, width, height) == pytest.approx(np.mean(near[cells]))
+
+
+def test_the_taut_length_on_the_drives_box_is_the_whole_maps(world) -> None:
+    from lirl_ros.core.engine.routes import RouteGraph
+    from lirl_ros.core.worlds.validation import OFF_DRIVE_COST, _length, _taut_length
+
+    g = world.geometry
+    for drive in held_out(world, 1.0, 8, 6):
+        cells = drive.cells
+        cost = np.where(world.blocked, np.inf, OFF_DRIVE_COST)
+        cost[cells] = 1.0
+        (route,) = RouteGraph(g.width, g.height, cost).routes([(int(cells[0]),
+                                                                int(cells[-1]))])
+        assert _taut_length(cells, world) == pytest.approx(_length(route, g.width))
+        # a drive along the map's edge: the box is clipped to the map
+        edge = np.arange(g.width)
+        assert _taut_length(edge, world) <= _length(edge, g.width)

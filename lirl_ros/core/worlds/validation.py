@@ -194,9 +194,16 @@ def _length(cells: np.ndarray, width: int) -> float:
 
 def _taut_length(cells: np.ndarray, world: Any) -> float:
     """The shortest 8-connected way from the first to the last cell through these cells (other
-    free cells only price a step off the drive out and let a diagonal pass their corner)."""
+    free cells only price a step off the drive out and let a diagonal pass their corner), on
+    the drive's bounding box and a cell around it, not a graph of the whole map per drive."""
     g = world.geometry
-    cost = np.where(world.blocked, np.inf, OFF_DRIVE_COST)
-    cost[cells] = 1.0
-    (route,) = RouteGraph(g.width, g.height, cost).routes([(int(cells[0]), int(cells[-1]))])
-    return _length(route if route is not None else cells, g.width)
+    x, y = cells % g.width, cells // g.width
+    x0, y0 = max(int(x.min()) - 1, 0), max(int(y.min()) - 1, 0)
+    x1, y1 = min(int(x.max()) + 2, g.width), min(int(y.max()) + 2, g.height)
+    width = x1 - x0
+    blocked = np.asarray(world.blocked, bool).reshape(g.height, g.width)[y0:y1, x0:x1]
+    cost = np.where(blocked, np.inf, OFF_DRIVE_COST).ravel()
+    local = (y - y0) * width + (x - x0)
+    cost[local] = 1.0
+    (route,) = RouteGraph(width, y1 - y0, cost).routes([(int(local[0]), int(local[-1]))])
+    return _length(route if route is not None else local, width)
