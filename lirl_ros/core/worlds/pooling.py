@@ -154,7 +154,7 @@ class MapCells:
     pooling: Pooling
     map_blocked: np.ndarray  # bool (map cells,)
     #: The feature layers on the map's own cells (what a model's reward per map cell needs);
-    #: None where they were not kept (a WORLD.npz keeps only the blocked cells).
+    #: None where they were not kept (a WORLD.npz written before map_layers was kept).
     map_layers: Mapping[str, np.ndarray] | None = None
 
     def __post_init__(self) -> None:
