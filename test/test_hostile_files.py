@@ -307,5 +307,18 @@ def test_world_map_layers_that_are_not_the_worlds_layers_are_refused(tmp_path):
         lio.save_world(path, {**arrays, **hostile})
         with pytest.raises(lio.FileFormatError, match="map_layers must be"):
             lio.load_world(path)
+    members = {name: npy(value) for name, value in arrays.items()}
+    bombs = {"map_layers": (npy_header((2, 2**20)) + bytes(8 * 2**21), "map_layers has shape"),
+             "map_layer_names": (npy_header((2,), "<U2000") + bytes(16_000),
+                                 "map_layer_names holds strings")}
+    tracemalloc.start()
+    try:
+        for name, (bomb, message) in bombs.items():
+            write_npz(path, {**members, name: bomb}, deflate=True)
+            with pytest.raises(lio.FileFormatError, match=message):
+                lio.load_world(path)
+        assert tracemalloc.get_traced_memory()[1] < 8 * 2**20  # never decompressed
+    finally:
+        tracemalloc.stop()
     lio.save_world(path, arrays)  # the world's own: its map cells' features come back
     assert map_cell_features(lio.load_world(path)).feature_names == fine.feature_names
