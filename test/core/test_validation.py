@@ -127,3 +127,23 @@ def test_the_taut_length_on_the_drives_box_is_the_whole_maps(world) -> None:
         # a drive along the map's edge: the box is clipped to the map
         edge = np.arange(g.width)
         assert _taut_length(edge, world) <= _length(edge, g.width)
+
+
+def test_random_pairs_are_connected_without_a_route_per_candidate(world, monkeypatch) -> None:
+    hidden = routes_on(world, world.true_reward)
+    cut = world.blocked.copy().reshape(world.geometry.height, world.geometry.width)
+    cut[:, world.geometry.width // 2] = True  # a wall across the map: two halves
+    wall = np.where(cut.ravel(), np.inf, 1.0)
+    from lirl_ros.core.engine.routes import RouteGraph
+
+    halves = RouteGraph(world.geometry.width, world.geometry.height, wall)
+    expected = random_pairs(world, 12, np.random.default_rng(7), halves)
+    assert all(r is not None for r in halves.routes(expected)) and len(expected) == 12
+
+    def planned(pairs):
+        raise AssertionError("a Dijkstra per candidate pair")
+
+    monkeypatch.setattr(halves, "routes", planned)
+    monkeypatch.setattr(hidden, "routes", planned)
+    assert random_pairs(world, 12, np.random.default_rng(7), halves) == expected
+    assert len(random_pairs(world, 5, np.random.default_rng(8), hidden)) == 5

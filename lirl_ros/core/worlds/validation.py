@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from scipy.sparse.csgraph import connected_components
 
 from lirl_ros.core.engine.demos import Demonstration, DemonstrationCounts, proficiency_reward_scale
 from lirl_ros.core.engine.goals import DemonstratorOptions, goal_likelihood_for
@@ -98,14 +99,15 @@ def random_pairs(world: Any, count: int, rng: np.random.Generator, hidden: Route
     """`count` start/goal pairs of free cells at least min_distance metres apart that the
     hidden cost's graph connects (a bench's or a session's new errands)."""
     free = np.flatnonzero(~world.blocked)
+    # connected: in one component of the (symmetric) graph, not a Dijkstra per candidate
+    _, component = connected_components(hidden.graph, directed=False)
     pairs: list[tuple[int, int]] = []
     for _ in range(1000 * count):
         if len(pairs) == count:
             break
         a, b = (int(v) for v in rng.choice(free, 2))
         ends = world.geometry.cell_centres([a, b])
-        if np.linalg.norm(ends[1] - ends[0]) >= min_distance and hidden.routes(
-                [(a, b)])[0] is not None:
+        if np.linalg.norm(ends[1] - ends[0]) >= min_distance and component[a] == component[b]:
             pairs.append((a, b))
     return pairs
 
