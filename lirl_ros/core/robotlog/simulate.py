@@ -17,9 +17,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lirl_ros.core.engine.demos import Demonstration, proficiency_reward_scale
-from lirl_ros.core.engine.routes import RouteGraph, planner_cost
-from lirl_ros.core.worlds.mapio import cost_from_reward
 from lirl_ros.core.worlds.mapworld import MapWorld
+from lirl_ros.core.worlds.validation import routes_on
 
 __all__ = ["LoggedPose", "LoggedTransform", "RobotLog", "RobotLogger", "drive_routes",
            "driven_demonstrations", "route_demonstrations"]
@@ -72,9 +71,7 @@ def drive_routes(world: MapWorld, proficiency: float, count: int, rng: np.random
         raise ValueError("the world has no hidden reward to drive on")
     if hidden.shape != (world.n_states,):
         raise ValueError(f"the hidden reward has {hidden.size} values for {world.n_states} cells")
-    scaled = proficiency_reward_scale(proficiency) * hidden
-    cost = planner_cost(cost_from_reward(scaled, world.blocked), world.blocked)
-    graph = RouteGraph(world.geometry.width, world.geometry.height, cost)
+    graph = routes_on(world, proficiency_reward_scale(proficiency) * hidden)
     free = np.flatnonzero(~world.blocked)
     if start is not None and not (0 <= start < world.n_states and not world.blocked[start]):
         raise ValueError(f"start cell {start} is not a free cell of the world")
