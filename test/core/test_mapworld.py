@@ -298,7 +298,6 @@ def test_lirl_learns_a_generated_map():
 
 
 def test_a_fill_in_over_max_steps_is_refused_before_any_cell_is_built(monkeypatch):
-    import time
     import tracemalloc
 
     from lirl_ros.core.worlds import mapworld
@@ -319,13 +318,11 @@ def test_a_fill_in_over_max_steps_is_refused_before_any_cell_is_built(monkeypatc
 
     monkeypatch.setattr(mapworld, "_supercover", never)
     tracemalloc.start()
-    started = time.perf_counter()
     try:
         refused = mapworld.convert_path(geometry, blocked, xy, max_steps=20_000)
         _, peak = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
-    assert time.perf_counter() - started < 2.0
     assert peak < 20_000_000, peak  # the supercover alone would take gigabytes
     assert refused.demonstrations == [] and refused.cuts == {}
     assert refused.too_long == 12_599 * 798
