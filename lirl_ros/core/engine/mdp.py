@@ -98,6 +98,9 @@ class MDP:
     successors: np.ndarray
     probabilities: np.ndarray
     discount: float
+    #: How far each action moves, in cells (None: every move one cell): a goal-conditioned
+    #: step's cost scales with it (core.engine.goals), so a diagonal move costs sqrt 2.
+    step_lengths: np.ndarray | None = None
     _transition: sp.csr_matrix = field(init=False, repr=False)
     _transition_t: sp.csr_matrix = field(init=False, repr=False)
     _system: _SparseLayout | _BandLayout = field(init=False, repr=False)
@@ -118,9 +121,17 @@ class MDP:
             raise ValueError("probabilities must sum to 1 over successors for every (s, a)")
         if not 0.0 <= self.discount < 1.0:
             raise ValueError(f"discount must lie in [0, 1), got {self.discount}")
+        n_actions, k = succ.shape[1], succ.shape[2]
+        if self.step_lengths is not None:
+            lengths = np.array(self.step_lengths, dtype=np.float64)
+            if lengths.shape != (n_actions,) or not np.all(np.isfinite(lengths)) or (
+                    lengths.min(initial=0.0) < 0):
+                raise ValueError(f"step_lengths must be {n_actions} finite lengths >= 0, got "
+                                 f"{lengths.shape}")
+            lengths.flags.writeable = False
+            object.__setattr__(self, "step_lengths", lengths)
         object.__setattr__(self, "successors", succ)
         object.__setattr__(self, "probabilities", prob)
-        n_actions, k = succ.shape[1], succ.shape[2]
         rows = np.repeat(np.arange(n_states * n_actions), k)
         transition = sp.csr_matrix(
             (prob.ravel(), (rows, succ.ravel())), shape=(n_states * n_actions, n_states)

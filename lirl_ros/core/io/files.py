@@ -4,7 +4,8 @@ WORLD.npz: transition_successors int (S, A, K), transition_probabilities float (
 rows summing to 1, discount float, features float (S, F), true_reward float (S,) (evd only);
 optional: width, height (the grid, width * height = S; without them a S x 1 strip, or an
 objectworld's grid_size square), resolution, origin (3,) x, y, yaw, feature_names str (F,),
-blocked bool (S,), world_id str. A loaded world meets core.world.World.
+blocked bool (S,), world_id str, step_lengths float (A,) (how far each action moves: a map's
+diagonal moves). A loaded world meets core.world.World.
 DEMOS.npz: states int (T,), actions int (T,), lengths int (N,), proficiency float (N,) (NaN:
 unlabelled, loaded only with allow_unlabelled); optional demonstrator int (N,), who gave each;
 demonstration i is the i-th slice of states/actions by lengths.
@@ -155,6 +156,8 @@ _WORLD_SHAPES: dict[str, Callable[[int, int], tuple[int, ...]]] = {
     "origin": lambda s, f: (3,),
     "world_id": lambda s, f: (),
     "objects": lambda s, f: (s, 4),
+    # one length per action; a bound here, checked against the actions on loading
+    "step_lengths": lambda s, f: (64,),
     # a world pooled from a finer map: that map's grid and blocked cells (checked on loading)
     "map_width": lambda s, f: (),
     "map_height": lambda s, f: (),
@@ -359,7 +362,13 @@ def load_world(path: str | Path, need_true_reward: bool = False) -> TabularProbl
         if raw.dtype.kind != "U" or raw.ndim != 0:
             raise FileFormatError(f"{path}: world_id must be one string")
         world_id = str(raw)
-    mdp = MDP(successors, probabilities, float(discount.ravel()[0]))
+    lengths = None
+    if "step_lengths" in arrays:
+        lengths = _finite(path, "step_lengths", arrays["step_lengths"])
+        if lengths.shape != (successors.shape[1],) or lengths.min(initial=0.0) < 0:
+            raise FileFormatError(f"{path}: step_lengths must be {successors.shape[1]} lengths "
+                                  f">= 0 (one per action), has shape {lengths.shape}")
+    mdp = MDP(successors, probabilities, float(discount.ravel()[0]), lengths)
     return TabularProblem(mdp, features, true_reward, geometry, names, blocked, world_id,
                           _map_cells(path, arrays, geometry, names))
 
@@ -472,6 +481,8 @@ def world_arrays(world: World, feature_kind: str | None = None) -> dict[str, np.
         "resolution": np.array(geometry.resolution),
         "origin": np.array(geometry.origin, dtype=np.float64),
     }
+    if world.mdp.step_lengths is not None:
+        arrays["step_lengths"] = world.mdp.step_lengths
     if world.true_reward is not None:
         arrays["true_reward"] = world.true_reward
     if world.blocked is not None:

@@ -32,6 +32,11 @@ def _label(index: int, world: World) -> str:
     return f"world {index + 1} ({world.world_id})"
 
 
+def _lengths(mdp: MDP) -> np.ndarray:
+    """How far each action moves (unit moves where the MDP does not say)."""
+    return np.ones(mdp.n_actions) if mdp.step_lengths is None else mdp.step_lengths
+
+
 def union_feature_names(worlds: Sequence[World]) -> tuple[str, ...]:
     """The union's features: the first world's, then any layer's unknown indicator a later
     world has for a layer the first has (a world without it knows that layer everywhere: 0),
@@ -70,6 +75,10 @@ class WorldUnion:
                 raise ValueError(f"{_label(i, world)} has {world.mdp.n_actions} actions, "
                                  f"{_label(0, worlds[0])} {first.n_actions}: one MDP needs one "
                                  "action set")
+            if not np.array_equal(_lengths(world.mdp), _lengths(first)):
+                raise ValueError(f"{_label(i, world)} moves {_lengths(world.mdp)} cells per "
+                                 f"action, {_label(0, worlds[0])} {_lengths(first)}: one MDP "
+                                 "needs one action set")
             if world.mdp.discount != first.discount:
                 raise ValueError(f"{_label(i, world)} has discount {world.mdp.discount:g}, "
                                  f"{_label(0, worlds[0])} {first.discount:g}: a joint fit "
@@ -106,7 +115,8 @@ class WorldUnion:
             successors[rows, :, :own] = mdp.successors + offset
             successors[rows, :, own:] = mdp.successors[:, :, :1] + offset
             probabilities[rows, :, :own] = mdp.probabilities
-        return MDP(successors, probabilities, self.worlds[0].mdp.discount)
+        return MDP(successors, probabilities, self.worlds[0].mdp.discount,
+                   self.worlds[0].mdp.step_lengths)
 
     @property
     def n_states(self) -> int:
