@@ -30,6 +30,7 @@ from lirl_ros.core.engine.goals import (
 )
 from lirl_ros.core.engine.likelihood import pseudo_start, soft_log_likelihood
 from lirl_ros.core.engine.mdp import MDP, WarmSoftSolver
+from lirl_ros.core.engine.split import SplitTerms, goal_model, split_for
 
 __all__ = ["MaxEntOptions", "fit", "objective"]
 
@@ -47,14 +48,23 @@ def objective(
     solver: WarmSoftSolver | None = None,
     start: np.ndarray | None = None,
     goals: GoalLikelihood | None = None,
+    split: SplitTerms | None = None,
 ) -> tuple[float, np.ndarray]:
     """Negative log-likelihood (plus l2 |w|^2 / 2) of the counts and its gradient in (w, b).
 
     start: pseudo_start(mdp, state_action), computed once by the caller (it needs only counts).
     goals: the goal-conditioned likelihood of the same demonstrations, used instead.
+    split: the same likelihood block by block (core.engine.split; `solver` holds its soft
+    values and tolerance), used instead of both.
     """
     reward = design @ params
-    if goals is not None:
+    if split is not None:
+        try:
+            value, gradients = split(reward[:, None], None, [solver or WarmSoftSolver(mdp)])
+        except FloatingPointError:  # as the goal model's: refused, not taken
+            return REFUSED_VALUE, np.zeros_like(params)
+        reward_gradient = gradients[:, 0]
+    elif goals is not None:
         try:
             value, reward_gradient = goals(0, reward)
         except FloatingPointError:  # a step too far for the path sums: refused, not taken
@@ -92,7 +102,13 @@ def fit(problem: IRLProblem, options: MaxEntOptions) -> FitResult:
     design = _design(problem.features)
     mdp = problem.mdp
     start = pseudo_start(mdp, state_action)
-    goals = goal_likelihood_for(mdp, positive, options.demonstrator, merge=True)
+    split, goals = split_for(mdp), None
+    if split is None:
+        goals = goal_likelihood_for(mdp, positive, options.demonstrator, merge=True)
+    else:  # block by block, the positive groups merged as goal_likelihood_for merges them
+        goal = goal_model(positive, options.demonstrator)
+        split = split.terms(state_action[None], [np.concatenate(positive.routes)] if goal
+                            else None, options.demonstrator.goal_discount)
     x0 = np.zeros(design.shape[1])
     warm = warm_linear_weights(problem.init, problem.n_features)
     if warm is not None:
@@ -101,7 +117,7 @@ def fit(problem: IRLProblem, options: MaxEntOptions) -> FitResult:
         objective,
         x0,
         args=(mdp, design, state_action, options.l2, WarmSoftSolver(mdp, options.tol), start,
-              goals),
+              goals, split),
         jac=True,
         method="L-BFGS-B",
         options={"maxiter": options.max_iterations},
@@ -114,5 +130,6 @@ def fit(problem: IRLProblem, options: MaxEntOptions) -> FitResult:
         iterations=int(result.nit),
         objective=float(-result.fun),
         converged=bool(result.success),
-        info={"demonstrations_used": positive.total, **demonstrator_info(goals)},
+        info={"demonstrations_used": positive.total,
+              **demonstrator_info(split if split is not None and split.goal else goals)},
     )

@@ -36,6 +36,7 @@ from lirl_ros.core.engine.demos import DemonstrationCounts
 from lirl_ros.core.engine.goals import DemonstratorOptions, goal_likelihood_for
 from lirl_ros.core.engine.likelihood import pseudo_start, soft_log_likelihood
 from lirl_ros.core.engine.mdp import MDP, SoftSolution, WarmSoftSolver
+from lirl_ros.core.engine.split import SplitTerms, goal_model, split_for
 
 __all__ = [
     "Bound",
@@ -220,7 +221,17 @@ class LIRLObjective:
         #: The demonstrator model's options; goals: the goal-conditioned likelihood where they
         #: choose it (core.engine.goals), None for the paper's.
         self.demonstrator = demonstrator if demonstrator is not None else DemonstratorOptions()
-        self.goals = goal_likelihood_for(mdp, counts, self.demonstrator, keep)
+        #: blocks: the likelihood block by block where a split of this MDP is active (a union's
+        #: worlds, core.engine.split); the solvers above then only hold each group's soft values.
+        self.blocks: SplitTerms | None = None
+        split = split_for(mdp)
+        if split is None:
+            self.goals = goal_likelihood_for(mdp, counts, self.demonstrator, keep)
+        else:
+            goal = goal_model(counts, self.demonstrator)
+            routes = [r for r, k in zip(counts.routes, keep) if k] if goal else None
+            self.blocks = split.terms(self.state_action, routes, self.demonstrator.goal_discount)
+            self.goals = self.blocks if goal else None  # its `unreachable`, for the fit's info
         self.evaluations = 0
 
     @property
@@ -433,8 +444,12 @@ class LIRLObjective:
 
         Groups with equal keys in `shared` have equal reward columns: the first one's soft
         solve serves the others (each adopts its solver's state and solves its own occupancy).
-        Goal-conditioned, each group's path likelihood instead.
+        Goal-conditioned, each group's path likelihood instead; split (core.engine.split),
+        the blocks' terms summed.
         """
+        if self.blocks is not None:
+            likelihood, reward_gradients = self.blocks(rewards, shared, self.solvers)
+            return likelihood, self._group_sum @ reward_gradients
         likelihood = 0.0
         reward_gradients = np.empty_like(rewards)
         if self.goals is not None:

@@ -1,0 +1,128 @@
+"""The likelihood of a union block by block (core.engine.split), in this process: LIRL's
+objective and MaxEnt's, value and gradient, equal the whole union's to rounding for both
+demonstrator models, a fit through the registry finds the split and agrees with the whole's,
+and the caller's solvers keep each group's soft values."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lirl_ros.core import DemonstrationCounts, fit
+from lirl_ros.core.algorithms import maxent
+from lirl_ros.core.algorithms.lirl import LIRLObjective
+from lirl_ros.core.engine.goals import DemonstratorOptions
+from lirl_ros.core.engine.likelihood import pseudo_start
+from lirl_ros.core.engine.mdp import WarmSoftSolver
+from lirl_ros.core.engine.split import LocalBlocks, SplitLikelihood, split_for, splitting
+from lirl_ros.core.robotlog.simulate import driven_demonstrations
+from lirl_ros.core.worlds.mapgen import generate_map
+from lirl_ros.core.worlds.union import WorldUnion
+
+TIGHT = 1e-12  # soft solves to rounding: the whole and its blocks stop at the same fixed point
+
+
+@pytest.fixture(scope="module")
+def problem():
+    """Three terrain maps of other sizes and motion noise, their drives, and their union."""
+    worlds = [generate_map(12, 10, 1, "terrain", determinism=0.9),
+              generate_map(14, 9, 2, "terrain", determinism=0.6),
+              generate_map(10, 10, 3, "terrain", determinism=0.8)]
+    parts = []
+    for k, world in enumerate(worlds):
+        demos = driven_demonstrations(world, 4, np.random.default_rng([k, 3]))
+        mdp = world.mdp
+        parts.append(DemonstrationCounts.from_demonstrations(demos, mdp.n_states, mdp.n_actions,
+                                                             mdp.discount))
+    union = WorldUnion(worlds)
+    return union, union.counts(parts)
+
+
+def _split(union: WorldUnion) -> SplitLikelihood:
+    return SplitLikelihood(union.mdp, [w.mdp for w in union.worlds], union.offsets, LocalBlocks())
+
+
+def _lirl_objective(union: WorldUnion, counts, model: str) -> LIRLObjective:
+    inducing = np.arange(0, union.n_states, 7)
+    return LIRLObjective(union.mdp, union.feature_matrix, counts, inducing, solver_tol=TIGHT,
+                         demonstrator=DemonstratorOptions(demonstrator_model=model))
+
+
+@pytest.mark.parametrize("model", ["auto", "wandering"])
+def test_lirl_objective_block_by_block_is_the_whole(problem, model):
+    union, counts = problem
+    whole = _lirl_objective(union, counts, model)
+    split = _split(union)
+    with splitting(split):
+        parted = _lirl_objective(union, counts, model)
+    assert parted.blocks is not None and whole.blocks is None
+    assert (parted.goals is not None) == (model == "auto") == (whole.goals is not None)
+    rng = np.random.default_rng(5)
+    for _ in range(3):  # the second and third evaluations start warm
+        params = whole.initial_params(rng.uniform(-1.0, 1.0, whole.n_inducing))
+        value, gradient, parts = whole.evaluate(params)
+        v, g, p = parted.evaluate(params)
+        assert p["likelihood"] == pytest.approx(parts["likelihood"], rel=1e-10)
+        assert v == pytest.approx(value, rel=1e-10)
+        np.testing.assert_allclose(g, gradient, rtol=1e-10, atol=1e-10 * np.abs(gradient).max())
+    if model == "wandering":  # the caller's solvers hold the union's soft values where the
+        # group has demonstrations (a block solves none of the groups it does not hold)
+        for group, (mine, theirs) in enumerate(zip(parted.solvers, whole.solvers)):
+            held = [union.states(k) for k in range(len(union.worlds))
+                    if counts.state_action[group, union.states(k)].any()]
+            assert held
+            for rows in held:
+                np.testing.assert_allclose(mine.v[rows], theirs.v[rows], atol=1e-9)
+    else:
+        assert parted.goals.unreachable == whole.goals.unreachable
+
+
+@pytest.mark.parametrize("model", ["auto", "wandering"])
+def test_maxent_objective_block_by_block_is_the_whole(problem, model):
+    union, counts = problem
+    positive = counts.subset(lambda level: level > 0)
+    state_action = positive.state_action.sum(axis=0)
+    mdp, design = union.mdp, np.column_stack([union.feature_matrix, np.ones(union.n_states)])
+    options = DemonstratorOptions(demonstrator_model=model)
+    from lirl_ros.core.engine.goals import goal_likelihood_for
+
+    goals = goal_likelihood_for(mdp, positive, options, merge=True)
+    split = _split(union).terms(state_action[None],
+                                None if goals is None else [np.concatenate(positive.routes)])
+    start = pseudo_start(mdp, state_action)
+    params = np.random.default_rng(2).normal(scale=0.3, size=design.shape[1])
+    value, gradient = maxent.objective(params, mdp, design, state_action,
+                                       solver=WarmSoftSolver(mdp, TIGHT), start=start, goals=goals)
+    v, g = maxent.objective(params, mdp, design, state_action, solver=WarmSoftSolver(mdp, TIGHT),
+                            split=split)
+    assert v == pytest.approx(value, rel=1e-10)
+    np.testing.assert_allclose(g, gradient, rtol=1e-10, atol=1e-10 * np.abs(gradient).max())
+
+
+@pytest.mark.parametrize("algorithm", ["lirl", "maxent"])
+def test_a_registry_fit_under_a_split_agrees_with_the_whole(problem, algorithm):
+    union, counts = problem
+    options = {"scheme": "single", "max_iterations": 30} if algorithm == "lirl" else {
+        "max_iterations": 30}
+    whole = fit(algorithm, union.mdp, union.feature_matrix, counts, seed=1, **options)
+    split = _split(union)
+    with splitting(split):
+        assert split_for(union.mdp) is split
+        parted = fit(algorithm, union.mdp, union.feature_matrix, counts, seed=1, **options)
+    assert split_for(union.mdp) is None
+    assert split.runner.blocks  # the fit did go block by block
+    # Solves stop at the fit's tolerance (1e-6), block by block as the whole: the fits'
+    # paths may part at that level, no further.
+    assert parted.objective == pytest.approx(whole.objective, rel=1e-5)
+    scale = np.abs(whole.reward).max()
+    np.testing.assert_allclose(parted.reward, whole.reward, atol=1e-3 * scale)
+    assert parted.info.get("goals_unreachable") == whole.info.get("goals_unreachable")
+
+
+def test_a_split_must_cover_the_mdp(problem):
+    union, _ = problem
+    blocks = [w.mdp for w in union.worlds]
+    with pytest.raises(ValueError, match="offsets"):
+        SplitLikelihood(union.mdp, blocks, union.offsets[:-1], LocalBlocks())
+    with pytest.raises(ValueError, match="block 0 has"):
+        SplitLikelihood(union.mdp, blocks[::-1], union.offsets, LocalBlocks())
