@@ -65,6 +65,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="--offline: one fit over all the worlds (maps) of the bags, a cost "
                         "map each (implied by several bags; docs/maps.md, 'Learning from "
                         "several maps')")
+    replay.add_argument("--cluster", default=None, metavar="ADDRESS",
+                        help="a joint fit's per-world likelihood terms on the workers of an "
+                        "existing Dask distributed cluster (its scheduler's address, e.g. "
+                        "tcp://10.0.0.5:8786), the reward model here (docs/maps.md)")
     replay.set_defaults(handler=cmd_replay)
 
     evaluate = subparsers.add_parser(
@@ -146,8 +150,8 @@ def cmd_repair(args: argparse.Namespace) -> int:
 def cmd_replay(args: argparse.Namespace) -> int:
     if args.offline:
         return _replay_offline(args)
-    if args.more_bags or args.joint:
-        raise CommandError("several bags, or --joint, replay --offline only")
+    if args.more_bags or args.joint or args.cluster:
+        raise CommandError("several bags, --joint or --cluster: replay --offline only")
     from lirl_ros.nodes.replay import run_replay
 
     return run_replay(args, prog="lirl")
@@ -216,6 +220,9 @@ def _replay_offline(args: argparse.Namespace, evaluating: bool = False) -> int:
     options = _offline_options(args)
     if not evaluating and (args.more_bags or args.joint):
         return _replay_joint(args, options)
+    if getattr(args, "cluster", None):
+        raise CommandError("--cluster runs a joint fit's worlds on a cluster: give several "
+                           "bags or --joint")
     try:
         bag_name = name_of(args.bag)
     except BagError as error:
@@ -265,9 +272,12 @@ def _replay_joint(args: argparse.Namespace, options: Any) -> int:
     """Several bags (or a bag's several maps): one fit over all their worlds."""
     from lirl_ros.bags import BagError
     from lirl_ros.bags.layout import bag_name as name_of
+    from lirl_ros.commands.bench import check_cluster
     from lirl_ros.runs.replay_joint import replay_joint, write_joint_outputs
     from lirl_ros.runs.replay_offline import OfflineReplayError
+    from lirl_ros.runs.table2 import ClusterError
 
+    check_cluster(args.cluster)
     if options.learner.validation.select != "objective":
         raise CommandError("--select chooses among one world's refits; a joint fit is one fit "
                            "(leave --select at objective)")
@@ -278,8 +288,9 @@ def _replay_joint(args: argparse.Namespace, options: Any) -> int:
         raise CommandError(str(error)) from error
     check_output_dir(out)
     try:
-        result = replay_joint(bags, options, progress=args.progress is not False)
-    except (BagError, OfflineReplayError) as error:
+        result = replay_joint(bags, options, progress=args.progress is not False,
+                              cluster=args.cluster)
+    except (BagError, OfflineReplayError, ClusterError) as error:
         raise CommandError(str(error)) from error
     try:
         written = write_joint_outputs(result, out)

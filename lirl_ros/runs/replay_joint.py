@@ -7,6 +7,8 @@ together). Then one fit on the union of the worlds (core.worlds.union: one MDP w
 transitions never leave a world, so the likelihood sums over worlds, and one reward model of
 the features: LIRL's one GP over the pooled feature rows), and each world gets its part of the
 reward, its cost map in its own map's geometry and, where it has one, its EVD under its truth.
+With `cluster` (a Dask scheduler's address) each world's likelihood terms are evaluated on that
+cluster's workers and the reward model stays here (runs.cluster); the fit is the same.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Sequence
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -72,6 +75,7 @@ class JointResult:
     seconds: float = 0.0
     message: str = "ok"  # why the fit failed, where it did
     predict_map_cells: bool = True
+    cluster: str | None = None  # the Dask scheduler the worlds' terms ran on, if any
 
     @property
     def ok(self) -> bool:
@@ -83,9 +87,10 @@ class JointResult:
         if not self.ok:
             lines.append(f"  joint fit over {len(self.worlds)} worlds failed: {self.message}")
             return "\n".join(lines)
+        where = "" if self.cluster is None else f" on the Dask cluster at {self.cluster}"
         lines.append(f"  joint fit over {len(self.worlds)} worlds ({states} states, "
                      f"{sum(w.demonstrations for w in self.worlds)} demonstrations) in "
-                     f"{self.seconds:.2f} s")
+                     f"{self.seconds:.2f} s{where}")
         for i, w in enumerate(self.worlds):
             evd_text = (f", EVD {format_number(w.evd)} (zero reward "
                         f"{format_number(w.zero_reward_evd)})" if np.isfinite(w.evd) else "")
@@ -97,20 +102,36 @@ class JointResult:
 
 
 def replay_joint(bags: Sequence[Path | str], options: OfflineOptions | None = None, *,
-                 progress: bool = False) -> JointResult:
+                 progress: bool = False, cluster: str | None = None) -> JointResult:
     """Replay every bag, then one fit over all their worlds (see the module docstring).
     Raises BagError for a bag that cannot be read, OfflineReplayError when a bag has nothing
     to learn from, there are more than MAX_UNION_WORLDS worlds, or they do not go together
-    (another action set or discount, a feature of the first world missing in another)."""
+    (another action set or discount, a feature of the first world missing in another), and
+    runs.cluster.ClusterError (before any bag is read) when `cluster` cannot be reached."""
     options = options or OfflineOptions()
     if len(bags) > MAX_UNION_WORLDS:
         raise OfflineReplayError(f"{len(bags)} bags, more than the {MAX_UNION_WORLDS} worlds "
                                  "one joint fit takes")
     _distinct(bags)
+    client = None
+    if cluster is not None:
+        from lirl_ros.runs.cluster import connect  # Dask only where a cluster is asked for
+
+        client = connect(cluster)
+    try:
+        return _replay_joint(bags, options, progress, client, cluster)
+    finally:
+        if client is not None:
+            client.close()
+
+
+def _replay_joint(bags: Sequence[Path | str], options: OfflineOptions, progress: bool,
+                  client: Any, cluster: str | None) -> JointResult:
     collect = dataclasses.replace(
         options, final_refit=False, keep_worlds=MAX_UNION_WORLDS,
         learner=options.learner.replace(refit_every_n=0, refit_period=0.0))
-    result = JointResult(predict_map_cells=options.learner.map.predict_map_cells)
+    result = JointResult(predict_map_cells=options.learner.map.predict_map_cells,
+                         cluster=cluster)
     kept: dict[str, tuple[KeptWorld, list[str]]] = {}
     for bag in bags:
         replay = replay_offline(bag, collect, progress=progress)
@@ -137,7 +158,7 @@ def replay_joint(bags: Sequence[Path | str], options: OfflineOptions | None = No
     if len(counts.proficiencies) > most:
         raise OfflineReplayError(f"the worlds have {len(counts.proficiencies)} proficiency "
                                  f"groups together, more than max_proficiency_groups ({most})")
-    _fit(result, options, counts)
+    _fit(result, options, counts, client)
     if result.ok:
         _judge(result, [k for k, _ in kept.values()], options)
     return result
@@ -173,13 +194,21 @@ def _keep(kept: dict[str, tuple[KeptWorld, list[str]]], world: KeptWorld, bag: s
                  names + ([bag] if bag not in names else []))
 
 
-def _fit(result: JointResult, options: OfflineOptions, counts: Any) -> None:
-    """The one fit on the union; a fit that fails says why (as a failed refit does)."""
+def _fit(result: JointResult, options: OfflineOptions, counts: Any, client: Any = None) -> None:
+    """The one fit on the union (each world's likelihood terms on the cluster of `client`,
+    a distributed.Client, where given); a fit that fails says why (as a failed refit does)."""
     config, union = options.learner, result.union
     started = time.perf_counter()
     try:
-        fitted = fit(config.algorithm, union.mdp, union.feature_matrix, counts,
-                     seed=config.seed, **dict(config.fit_options))
+        if client is None:
+            where: Any = nullcontext()
+        else:
+            from lirl_ros.runs.cluster import on_cluster
+
+            where = on_cluster(union, client)
+        with where:
+            fitted = fit(config.algorithm, union.mdp, union.feature_matrix, counts,
+                         seed=config.seed, **dict(config.fit_options))
     except Exception as error:  # noqa: BLE001 - reported as a failed refit is, not a crash
         result.message = f"fit raised {type(error).__name__}: {error}"
         return
@@ -237,7 +266,7 @@ def write_joint_outputs(result: JointResult, out: Path) -> list[Path]:
     written.append(write_json({
         "bags": [str(r.bag) for r in result.replays], "ok": result.ok,
         "message": result.message, "algorithm": None if fitted is None else fitted.algorithm,
-        "seconds": result.seconds,
+        "seconds": result.seconds, "cluster": result.cluster,
         "iterations": None if fitted is None else fitted.iterations,
         "objective": None if fitted is None else fitted.objective,
         "converged": None if fitted is None else fitted.converged,
