@@ -1,9 +1,9 @@
 """A joint fit's per-world likelihood terms on a Dask cluster (runs.cluster, `lirl replay
---offline --cluster`), on a LocalCluster the tests start (two worker processes; scheduler and
-workers and their HTTP endpoints on 127.0.0.1): LIRL's and MaxEnt's objective and gradient equal the local
-union's to rounding, blocks stay on the worker they were built on, a worker killed between
-evaluations and a restarted cluster cost no evaluation its value, and the CLI runs a joint
-replay of two maps on the cluster with the same fit as here."""
+--offline --cluster`), on a LocalCluster the tests start (two worker processes; scheduler,
+workers and their HTTP endpoints on 127.0.0.1): LIRL's and MaxEnt's objective and gradient
+equal the local union's to rounding, blocks stay on the worker they were built on, a worker
+killed between evaluations and a restarted cluster cost no evaluation its value, and the CLI
+runs a joint replay of two maps on the cluster with the same fit as here, to rounding."""
 
 from __future__ import annotations
 
@@ -171,9 +171,10 @@ def test_the_joint_replay_runs_on_the_cluster(tmp_path: Path, scheduler, capsys)
         runs[name]["out"] = captured.out
     assert f"on the Dask cluster at {address}" in runs["there"]["out"]
     assert runs["there"]["cluster"] == address and runs["here"]["cluster"] is None
-    assert runs["there"]["objective"] == pytest.approx(runs["here"]["objective"], rel=1e-5)
+    # here the fit goes world by world too: the same arithmetic, the same fit to rounding
+    assert runs["there"]["objective"] == pytest.approx(runs["here"]["objective"], rel=1e-12)
     for mine, theirs in zip(runs["there"]["rewards"], runs["here"]["rewards"]):
-        np.testing.assert_allclose(mine, theirs, atol=1e-3 * np.abs(theirs).max())
+        np.testing.assert_allclose(mine, theirs, rtol=1e-10, atol=1e-10 * np.abs(theirs).max())
     for entry in runs["there"]["worlds"]:
         assert entry["evd"] < 0.5 * entry["zero_reward_evd"], entry
 

@@ -28,8 +28,10 @@ from lirl_ros.core.engine.split import (
     BlockInfo,
     BlockRequest,
     BlockResult,
+    BlockRunner,
     BlockSpec,
     BlockTerms,
+    LocalBlocks,
     SplitLikelihood,
     splitting,
 )
@@ -37,7 +39,7 @@ from lirl_ros.core.worlds.union import WorldUnion
 from lirl_ros.runs import table2
 from lirl_ros.runs.table2 import ClusterError
 
-__all__ = ["ATTEMPTS", "ClusterError", "DaskBlocks", "connect", "on_cluster"]
+__all__ = ["ATTEMPTS", "ClusterError", "DaskBlocks", "by_world", "connect", "on_cluster"]
 
 #: How often one evaluation is tried after losing blocks (workers) before the fit gives up.
 ATTEMPTS = 4
@@ -67,12 +69,14 @@ def _build(spec: BlockSpec) -> BlockTerms:
     return BlockTerms(spec)
 
 
-def _info(block: BlockTerms) -> BlockInfo:
-    return block.info
+def _on_worker(blocks: list[BlockTerms], requests: list[BlockRequest | None]
+               ) -> tuple[str, list[BlockInfo | BlockResult]]:
+    """One worker's share of a call: each of its blocks' info (request None) or result, and
+    the address it ran on (not the intended one: some block had moved)."""
+    from distributed import get_worker
 
-
-def _evaluate(block: BlockTerms, request: BlockRequest) -> BlockResult:
-    return block.evaluate(request)
+    return get_worker().address, [b.info if r is None else b.evaluate(r)
+                                  for b, r in zip(blocks, requests, strict=True)]
 
 
 @dataclass
@@ -116,36 +120,60 @@ class DaskBlocks:
         placed.futures = [self._submit_block(key, k, spec, worker) for k, (spec, worker)
                           in enumerate(zip(placed.specs, placed.workers))]
         self.placed[key] = placed
-        return self._gather(key, _info, [()] * len(specs))
+        return self._call(key, [None] * len(specs))
 
     def evaluate(self, key: str, requests: Sequence[BlockRequest]) -> list[BlockResult]:
-        return self._gather(key, _evaluate, [(r,) for r in requests])
+        return self._call(key, list(requests))
 
-    def _gather(self, key: str, function: Any, arguments: Sequence[tuple]) -> list[Any]:
-        """function(block, *args) for every block, on the worker that holds it; blocks lost
-        with their worker are built again from their specs and the call tried again."""
+    def _call(self, key: str, requests: list[Any]) -> list[Any]:
+        """Each block's info (request None) or result, one task per worker for the blocks it
+        holds (a task costs more than a small block's solve); blocks lost with their worker
+        are built again from their specs and the call tried again."""
         from distributed import KilledWorker
 
         placed = self.placed[key]
         failure: Exception | None = None
         for _ in range(ATTEMPTS):
-            futures = [self.client.submit(function, block, *args, pure=False)
-                       for block, args in zip(placed.futures, arguments, strict=True)]
+            batches: dict[str, list[int]] = {}
+            for k, worker in enumerate(placed.workers):
+                batches.setdefault(worker, []).append(k)
+            futures = [self.client.submit(_on_worker, [placed.futures[k] for k in ks],
+                                          [requests[k] for k in ks], workers=[worker],
+                                          allow_other_workers=True, pure=False)
+                       for worker, ks in batches.items()]
             try:
-                return self.client.gather(futures)
+                answers = self.client.gather(futures)
             except (KilledWorker, CancelledError) as error:
                 failure = error
                 self.client.cancel(futures)
                 self._rebuild(key, placed)
+                continue
+            results: list[Any] = [None] * len(requests)
+            for ks, (ran_on, answer) in zip(batches.values(), answers):
+                for k, result in zip(ks, answer):
+                    results[k] = result
+                    # Elsewhere than asked (its worker lost): the blocks are there now.
+                    placed.workers[k] = ran_on
+            return results
         raise ClusterError(f"the cluster lost the likelihood's blocks {ATTEMPTS} times in one "
-                           f"evaluation (last: {type(failure).__name__}: {failure})")
+                           f"call (last: {type(failure).__name__}: {failure})")
+
+    def _locate(self, placed: _Placed) -> None:
+        """Each block's worker as the scheduler has it now (the next calls go there)."""
+        held = self.client.who_has(placed.futures)
+        for k, future in enumerate(placed.futures):
+            workers = held.get(future.key) or ()
+            if workers and placed.workers[k] not in workers:
+                placed.workers[k] = sorted(workers)[0]
 
     def _rebuild(self, key: str, placed: _Placed) -> None:
         """Each block whose future is no longer alive (cancelled, lost, failed with its
-        worker) submitted again from its spec, on the workers there are now."""
+        worker) submitted again from its spec, on the workers there are now; the others
+        looked up where they are."""
         dead = [k for k, f in enumerate(placed.futures) if f.status in ("cancelled", "lost",
                                                                            "error")]
         if not dead:
+            self._locate(placed)
             return
         workers = self._place([placed.specs[k] for k in dead])
         for k, worker in zip(dead, workers):
@@ -160,13 +188,18 @@ class DaskBlocks:
 
 
 @contextmanager
-def on_cluster(union: WorldUnion, client: Any) -> Iterator[SplitLikelihood]:
-    """Within the block, fits on union.mdp evaluate each world's likelihood terms on the
-    cluster of `client` (connect); the blocks are released on the way out."""
+def by_world(union: WorldUnion, runner: BlockRunner | None = None) -> Iterator[SplitLikelihood]:
+    """Within the block, fits on union.mdp evaluate their likelihood world by world through
+    `runner` (None: LocalBlocks, in this process); its blocks are released on the way out."""
     split = SplitLikelihood(union.mdp, [w.mdp for w in union.worlds], union.offsets,
-                            DaskBlocks(client))
+                            LocalBlocks() if runner is None else runner)
     try:
         with splitting(split):
             yield split
     finally:
         split.close()
+
+
+def on_cluster(union: WorldUnion, client: Any) -> Any:
+    """by_world with each world's terms on the cluster of `client` (connect)."""
+    return by_world(union, DaskBlocks(client))

@@ -7,8 +7,9 @@ together). Then one fit on the union of the worlds (core.worlds.union: one MDP w
 transitions never leave a world, so the likelihood sums over worlds, and one reward model of
 the features: LIRL's one GP over the pooled feature rows), and each world gets its part of the
 reward, its cost map in its own map's geometry and, where it has one, its EVD under its truth.
-With `cluster` (a Dask scheduler's address) each world's likelihood terms are evaluated on that
-cluster's workers and the reward model stays here (runs.cluster); the fit is the same.
+The fit's likelihood goes world by world (core.engine.split: each world's solves on its own
+MDP, summed), in this process or, with `cluster` (a Dask scheduler's address), on that
+cluster's workers while the reward model stays here (runs.cluster): the same fit either way.
 """
 
 from __future__ import annotations
@@ -16,7 +17,6 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Sequence
-from contextlib import nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -36,6 +36,7 @@ from lirl_ros.core.worlds.mapio import export_costmap
 from lirl_ros.core.worlds.union import WorldUnion
 from lirl_ros.core.worlds.validation import judge_held_out
 from lirl_ros.core.worlds.world import start_distribution
+from lirl_ros.runs.cluster import by_world, on_cluster
 from lirl_ros.runs.outputs import format_number, write_json
 from lirl_ros.runs.replay_offline import (
     KeptWorld,
@@ -115,9 +116,9 @@ def replay_joint(bags: Sequence[Path | str], options: OfflineOptions | None = No
     _distinct(bags)
     client = None
     if cluster is not None:
-        from lirl_ros.runs.cluster import connect  # Dask only where a cluster is asked for
+        from lirl_ros.runs.cluster import connect
 
-        client = connect(cluster)
+        client = connect(cluster)  # before the bags: an address that fails, fails at once
     try:
         return _replay_joint(bags, options, progress, client, cluster)
     finally:
@@ -195,18 +196,14 @@ def _keep(kept: dict[str, tuple[KeptWorld, list[str]]], world: KeptWorld, bag: s
 
 
 def _fit(result: JointResult, options: OfflineOptions, counts: Any, client: Any = None) -> None:
-    """The one fit on the union (each world's likelihood terms on the cluster of `client`,
-    a distributed.Client, where given); a fit that fails says why (as a failed refit does)."""
+    """The one fit on the union, its likelihood world by world (runs.cluster.by_world: here,
+    or on the cluster of `client`, a distributed.Client, where given; the same arithmetic, so
+    the same fit to rounding, and faster than solving the whole union: docs/results/joint); a
+    fit that fails says why (as a failed refit does)."""
     config, union = options.learner, result.union
     started = time.perf_counter()
     try:
-        if client is None:
-            where: Any = nullcontext()
-        else:
-            from lirl_ros.runs.cluster import on_cluster
-
-            where = on_cluster(union, client)
-        with where:
+        with by_world(union) if client is None else on_cluster(union, client):
             fitted = fit(config.algorithm, union.mdp, union.feature_matrix, counts,
                          seed=config.seed, **dict(config.fit_options))
     except Exception as error:  # noqa: BLE001 - reported as a failed refit is, not a crash
