@@ -49,7 +49,7 @@ def judge(world, reward: np.ndarray, pairs, hidden: RouteGraph) -> tuple[float, 
 
 
 def run_map(args: argparse.Namespace, kind: str, seed: int) -> dict[str, float]:
-    world = zoned_map(args.width, args.height, seed, kind, resolution=0.25)
+    world = zoned_map(args.width, args.height, seed, kind, resolution=0.25, moves=args.moves)
     g = world.geometry
     hidden = routes_on(world, world.true_reward)
     rng = np.random.default_rng([seed, 7])
@@ -61,10 +61,10 @@ def run_map(args: argparse.Namespace, kind: str, seed: int) -> dict[str, float]:
     for drives in args.drives:
         demos = (demonstrations(world, good_routes[:drives], 1.0)
                  + demonstrations(world, bad_routes[: max(1, drives // 3)], -1.0))
-        counts = DemonstrationCounts.from_demonstrations(demos, world.n_states, 5,
-                                                         world.mdp.discount)
+        counts = DemonstrationCounts.from_demonstrations(demos, world.n_states,
+                                                         world.mdp.n_actions, world.mdp.discount)
         for algorithm in args.algorithms:
-            for model in MODELS:
+            for model in args.models:
                 started = time.perf_counter()
                 result = fit(algorithm, world.mdp, world.feature_matrix, counts, seed=seed,
                              demonstrator_model=model)
@@ -99,6 +99,10 @@ def main() -> None:
                         help="good drives (a third as many bad ones)")
     parser.add_argument("--pairs", type=int, default=30, help="new start/goal pairs planned")
     parser.add_argument("--algorithms", nargs="+", default=["lirl", "gpirl", "maxent"])
+    parser.add_argument("--models", nargs="+", default=list(MODELS), choices=MODELS,
+                        help="demonstrator models fitted")
+    parser.add_argument("--moves", type=int, default=4, choices=(4, 8),
+                        help="the learner's map MDP: 4- or 8-connected (diagonal moves)")
     args = parser.parse_args()
     rows = []
     for kind in args.kinds:
@@ -107,6 +111,7 @@ def main() -> None:
             rows.append(run_map(args, kind, seed))
             print(f"{kind} map {seed} done in {time.perf_counter() - started:.0f} s", flush=True)
     print(f"\n== route bench: {args.width}x{args.height} cells of 0.25 m, {args.kinds}, "
+          f"{args.moves}-connected learner, "
           f"{len(rows)} maps, {args.pairs} new pairs each (mean +- 95% interval) ==")
     for key in rows[0]:
         print(f"{key:<34}{interval([r[key] for r in rows])}")

@@ -169,6 +169,8 @@ def _motion_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--determinism", type=float, default=0.7)
     parser.add_argument("--discount", type=float, default=0.9)
     parser.add_argument("--distance-bins", type=int, default=DEFAULT_DISTANCE_BINS)
+    parser.add_argument("--moves", type=int, default=4, choices=(4, 8),
+                        help="grid moves: 4 along the axes, 8 with diagonals (sqrt 2 long)")
 
 
 def _describe(world: Any) -> str:
@@ -193,7 +195,7 @@ def cmd_world_map(args: argparse.Namespace) -> int:
         world = mapio.load_map_world(
             args.map, layers, args.cell_size, determinism=args.determinism, discount=args.discount,
             occupied_threshold=args.occupied_threshold, unknown_is_free=args.unknown_is_free,
-            distance_bins=args.distance_bins, cell_size_flag="--cell-size",
+            distance_bins=args.distance_bins, moves=args.moves, cell_size_flag="--cell-size",
         )
     except ValueError as error:  # FileFormatError included
         raise CommandError(str(error)) from error
@@ -208,7 +210,7 @@ def cmd_world_mapgen(args: argparse.Namespace) -> int:
         world = generate_map(
             args.width, args.height, args.seed, args.kind, args.resolution,
             determinism=args.determinism, discount=args.discount,
-            distance_bins=args.distance_bins,
+            distance_bins=args.distance_bins, moves=args.moves,
         )
     except ValueError as error:
         raise CommandError(str(error)) from error

@@ -16,7 +16,7 @@ Parameters:
       base frames' prefix): the robot of robot_log mode, read-only.
   layers (string[], map_layers/roughness, map_layers/preferred_lane): the map's layer topics,
       in the simulator's order (they define the world, as the learner's feature_topics do).
-  determinism (0.7), discount (0.9), occupied_threshold (65): the motion model, read-only;
+  determinism (0.7), discount (0.9), occupied_threshold (65), moves (4): the motion model, read-only;
       they must match the simulator's for the true reward's world_id to match.
   follow_requests (bool, false): take a learner's DemonstrationRequests (demonstration_requests,
       latched): the next drives start at the requested cells in turn; in path_demonstration
@@ -92,7 +92,7 @@ MODES = ("path", "path_demonstration", "robot_log")
 #: robot_log mode: the odometry rate (`rate`) over the tf rate and over the localiser's.
 TF_EVERY, LOCALISER_EVERY = 2, 10
 #: The map settings a driver declares (as the learner does, from MapSpec): its motion model.
-MOTION_SETTINGS = ("determinism", "discount", "occupied_threshold")
+MOTION_SETTINGS = ("determinism", "discount", "occupied_threshold", "moves")
 #: Drives sampled per batch (the policy is solved once per map and proficiency).
 BLOCK = 32
 LOG_THROTTLE = 5.0

@@ -3,7 +3,7 @@
 Parameters (all validated; a rejected set says why, and a change publishes a new map):
   width (int, 64), height (int, 64): cells; kind ("rooms" | "terrain"); seed (int, 0);
   resolution (double, 0.1 m per cell); determinism (double, 0.7); discount (double, 0.9);
-  frame_id (string, "map").
+  moves (int, 4: along the axes; 8: diagonals too); frame_id (string, "map").
 Publishes, all KeepLast(1) RELIABLE TRANSIENT_LOCAL: map (nav_msgs/OccupancyGrid),
 map_layers/<name> (nav_msgs/OccupancyGrid, layer value x 100, unknown -1) for each of the
 generator's layers (roughness, preferred_lane), and map_sim/true_reward (RewardGrid, source
@@ -34,7 +34,8 @@ from lirl_ros.nodes.topics import MAP_LAYER_PREFIX, MAP_TOPIC, MAP_TRUE_REWARD_T
 __all__ = ["LAYER_TOPICS", "MapSim", "main"]
 
 #: Parameters that define the world; frame_id only relabels it.
-WORLD_PARAMETERS = ("width", "height", "kind", "seed", "resolution", "determinism", "discount")
+WORLD_PARAMETERS = ("width", "height", "kind", "seed", "resolution", "determinism", "discount",
+                    "moves")
 #: The generator's layers as topics, in the generator's order (a learner's feature_topics).
 LAYER_TOPICS = (MAP_LAYER_PREFIX + "roughness", MAP_LAYER_PREFIX + "preferred_lane")
 
@@ -56,6 +57,8 @@ class MapSim(WorldSimulator):
         declare(self, "determinism", 0.7, "probability that the intended move happens",
                 low=0.0, high=1.0)
         declare(self, "discount", 0.9, "discount factor gamma, in [0, 1)", low=0.0, high=1.0)
+        declare(self, "moves", 4, "grid moves: 4 (along the axes) or 8 (diagonals too); a "
+                "learner's and a driver's moves setting must agree", low=4, high=8)
         declare(self, "frame_id", "map", "frame of the map and its layers")
 
         self._map_pub = self.create_publisher(OccupancyGrid, MAP_TOPIC, qos.LATCHED)
@@ -79,6 +82,7 @@ class MapSim(WorldSimulator):
             int(values["width"]), int(values["height"]), int(values["seed"]),
             str(values["kind"]), float(values["resolution"]),
             determinism=float(values["determinism"]), discount=float(values["discount"]),
+            moves=int(values["moves"]),
         ))
 
     def _layer_publisher(self, name: str) -> Publisher:

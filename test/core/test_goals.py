@@ -267,3 +267,37 @@ def test_demos_npz_keeps_goals(tmp_path) -> None:
     save_demonstrations(path, demos)
     loaded = load_demonstrations(path)
     assert [d.goal for d in loaded] == [END_GOAL, 7, None]
+
+
+@pytest.mark.parametrize("discount", [1.0, 0.9])
+def test_diagonal_moves_weigh_their_length_against_a_dense_inverse(discount: float) -> None:
+    """On an 8-connected map a move of length l out of s weighs w(s)^l (sqrt 2 for a
+    diagonal): the path likelihood against a dense inverse, its gradient against finite
+    differences."""
+    blocked = np.zeros(20, bool)
+    blocked[[7, 12]] = True
+    mdp = map_mdp(5, 4, blocked, 0.7, 0.9, moves=8)
+    graph = MoveGraph(mdp)
+    assert not graph.unit_moves
+    demos = random_walks(graph, blocked, 8, 0)
+    assert any(a >= 5 for demo in demos for a in demo.actions)  # diagonal moves are scored
+    likelihood = likelihood_of(mdp, demos, discount)
+    reward = np.random.default_rng(1).normal(size=mdp.n_states)
+    value, gradient = likelihood(0, reward)
+    log_w = likelihood.log_weights(reward)  # a unit move's
+    weights = np.zeros((20, 20))
+    for s in range(20):
+        for a, t in enumerate(graph.successor[s]):
+            if t != s:
+                weights[s, t] = np.exp(mdp.step_lengths[a] * log_w[s])
+    paths = np.linalg.inv(np.eye(20) - weights)
+    expected = 0.0
+    for demo in demos:
+        end = graph.successor[demo.states[-1], demo.actions[-1]]
+        goal = end if demo.goal == END_GOAL else demo.goal
+        expected += float(np.sum(mdp.step_lengths[demo.actions] * log_w[demo.states]))
+        expected -= np.log(paths[demo.states[0], goal])
+        if end != goal:
+            expected += np.log(paths[end, goal])
+    assert value == pytest.approx(expected, rel=1e-10)
+    assert_gradient(lambda r: likelihood(0, r)[0], gradient, reward)

@@ -207,6 +207,19 @@ def test_world_file_keeps_the_map(tmp_path: Path):
     assert plain.world_id.startswith("tabular-") and plain.feature_names[0] == "feature 0"
 
 
+def test_world_file_keeps_an_8_connected_map_s_move_lengths(tmp_path: Path):
+    world = generate_map(20, 16, 4, "rooms", resolution=0.2, moves=8)
+    lio.save_world(tmp_path / "w.npz", lio.world_arrays(world))
+    loaded = lio.load_world(tmp_path / "w.npz")
+    assert loaded.mdp.n_actions == 9 and loaded.world_id == world.world_id
+    assert np.array_equal(loaded.mdp.step_lengths, world.mdp.step_lengths)
+    arrays = lio.world_arrays(world)
+    arrays["step_lengths"] = np.ones(5)
+    np.savez(tmp_path / "bad.npz", **arrays)
+    with pytest.raises(FileFormatError, match="step_lengths must be 9 lengths"):
+        lio.load_world(tmp_path / "bad.npz")
+
+
 @pytest.mark.parametrize(
     ("change", "message"),
     [

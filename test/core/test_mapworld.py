@@ -343,3 +343,47 @@ def test_map_cell_features_are_built_once_per_world_and_read_only() -> None:
     again = map_cell_features(other)
     assert again is not first
     np.testing.assert_array_equal(again.feature_matrix, first.feature_matrix)
+
+
+def test_an_8_connected_map_moves_diagonally_but_never_cuts_a_wall_corner():
+    world = small_world(determinism=0.6, moves=8)
+    mdp = world.mdp
+    assert mdp.n_actions == 9 and mdp.step_lengths.tolist() == pytest.approx(
+        [0, 1, 1, 1, 1, *[math.sqrt(2)] * 4])
+    assert np.allclose(mdp.probabilities.sum(axis=2), 1.0)
+    intended = mdp.successors[np.arange(20)[:, None], np.arange(9), np.arange(9)]
+    # State 6 (x=1, y=1) beside the wall at 7: (+1, +1) -> 12 passes 7's corner, refused;
+    # (+1, -1) -> 2 too; (-1, -1) -> 0 and (-1, +1) -> 10 are open.
+    assert intended[6].tolist() == [6, 11, 6, 1, 5, 6, 6, 0, 10]
+    assert mdp.probabilities[6, 5, 5] == pytest.approx(0.6)
+    assert mdp.probabilities[6, 5, 0] == pytest.approx(0.05)
+    # State 0 (corner of the map): only (+1, +1) -> 6 of the diagonals.
+    assert intended[0].tolist() == [0, 5, 1, 0, 0, 6, 0, 0, 0]
+    free = ~world.blocked
+    transition = mdp.transition.toarray().reshape(20, 9, 20)
+    assert transition[free][:, :, world.blocked].max() == 0.0
+    assert world.world_id != small_world(determinism=0.6).world_id  # another MDP
+    with pytest.raises(ValueError, match="moves must be 4 or 8"):
+        small_world(moves=6)
+
+
+def test_an_8_connected_map_takes_a_drive_s_corners_as_diagonal_moves():
+    geometry = GridGeometry(6, 6)
+    world = MapWorld(geometry, np.zeros(36), moves=8)
+    # Exactly through corners (0.5, 0.5) -> (3.5, 3.5): cells 0 1 7 8 14 15 21 by the
+    # supercover, three diagonal moves.
+    corners = np.array([[0.5, 0.5], [3.5, 3.5]])
+    (states, actions), = world.path_to_demonstrations(corners).demonstrations
+    assert states.tolist() == [0, 7, 14] and actions.tolist() == [5, 5, 5]
+    # A staircase of unit moves (cells 0 1 7 8 14 15) becomes every other corner diagonal.
+    (states, actions), = world.path_to_demonstrations(np.array([[0.5, 0.5], [3.5, 2.5]])) \
+        .demonstrations
+    assert states.tolist() == [0, 7, 14] and actions.tolist() == [5, 5, 2]
+    # A wall at 13 = (1, 2): 7 -> 14 would pass its corner, so 7 -> 8 stays a unit move.
+    occupancy = np.zeros(36)
+    occupancy[13] = 100
+    walled = MapWorld(geometry, occupancy, moves=8)
+    (states, actions), = walled.path_to_demonstrations(corners).demonstrations
+    assert states.tolist() == [0, 7, 8, 15] and actions.tolist() == [5, 2, 5, 1]
+    for s, a in zip(states, actions):
+        assert walled.mdp.successors[s, a, a] != s  # every move is one the MDP makes

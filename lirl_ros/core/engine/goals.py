@@ -8,7 +8,9 @@ goal g is a path s_0 .. s_T of unit moves (the MDP's intended successors; no mov
     P(path | s_0, g) = prod_t w(s_t) / G(s_0, g),   w(s) = gamma_g sigmoid(r(s)) / d,
 
 G = (I - M)^-1 with M = diag(w) Adj summing every path from s_0 to g (d: the most moves any
-state has, so each row of M sums below 1 and every path sum converges, whatever r). This is
+state has, so each row of M sums below 1 and every path sum converges, whatever r). Where the
+MDP's moves have lengths (a map's diagonal moves, MDP.step_lengths), a move of length l out of
+s weighs w(s)^l: it costs l times the cell's step cost, as a planner prices it. This is
 MaxEnt's path distribution (Ziebart et al. 2008) with the cell's step cost softplus(-r) and a
 stop allowed only at the goal. A proficiency-l demonstrator's reward is sin(pi l / 2) r, as in
 the paper: l = -1 heads for its goal through what the expert avoids, l = 0 minds only the
@@ -51,6 +53,8 @@ __all__ = [
 #: Right-hand sides are e_g times this (2^800), so path sums down to about 1e-540 stay
 #: representable: a long drive's G(s_0, g) underflows double precision unscaled.
 RHS_SCALE = 2.0**800
+#: The smallest scaled path sum taken as in range (below it 1 / sum overflows).
+_TINY = np.finfo(np.float64).tiny
 #: Goals solved together: bounds the two dense S x block arrays a solve holds.
 GOAL_BLOCK = 64
 
@@ -86,6 +90,19 @@ class MoveGraph:
         adjacency = sp.csr_matrix((np.ones(int(moves.sum())), (source[moves], target[moves])),
                                   shape=(n, n))
         adjacency.sum_duplicates()
+        #: Each (state, action)'s move length in cells (0 where it stays); None: unit moves.
+        self.move_length: np.ndarray | None = None
+        self._length_matrix: sp.csr_matrix | None = None
+        lengths = mdp.step_lengths
+        if lengths is not None and np.any(np.tile(lengths, n)[moves] != 1.0):
+            self.move_length = np.where(self.successor != np.arange(n)[:, None],
+                                        lengths[None, :], 0.0)
+            summed = sp.csr_matrix((self.move_length.ravel()[moves],
+                                    (source[moves], target[moves])), shape=(n, n))
+            summed.sum_duplicates()  # the same pattern and order as adjacency's
+            # Two actions to one cell are one move: their mean length (equal on a grid).
+            self._length_matrix = sp.csr_matrix(
+                (summed.data / adjacency.data, summed.indices, summed.indptr), shape=(n, n))
         adjacency.data[:] = 1.0  # two actions to one cell are one move of the path
         self.n_states = n
         self.degree = max(1, int(np.diff(adjacency.indptr).max(initial=0)))
@@ -99,18 +116,43 @@ class MoveGraph:
         self._diagonal = permuted.indices == columns
         # Entry (i, j) of the permuted matrix is -w of original row order[i].
         self._row_state = self.order[permuted.indices]
+        self._entry_length: np.ndarray | None = None
+        if self._length_matrix is not None:  # each entry's move length (0 on the diagonal)
+            off = ~self._diagonal
+            self._entry_length = np.zeros(len(columns))
+            self._entry_length[off] = np.asarray(self._length_matrix[
+                self._row_state[off], self.order[columns[off]]]).ravel()
 
     def stays(self, state_action: np.ndarray) -> int:
         """How many of these (state, action) counts are moves that stay in their state."""
         staying = self.successor == np.arange(self.n_states)[:, None]
         return int(round(float(np.asarray(state_action)[..., staying].sum())))
 
-    def factor(self, step_weight: np.ndarray) -> PermutedLU:
-        """LU of I - diag(step_weight) Adj."""
-        data = np.where(self._diagonal, 1.0, -step_weight[self._row_state])
+    @property
+    def unit_moves(self) -> bool:
+        """Whether every move is one cell long (then a step's weight is its state's alone)."""
+        return self.move_length is None
+
+    def factor(self, cost: np.ndarray, log_scale: float) -> PermutedLU:
+        """LU of I - M, M[s, s'] = exp(length(s, s') (log_scale - cost[s])): a step's log
+        weight is its length times its departure cell's (as if it were that many unit moves)."""
+        if self._entry_length is None:
+            weight = np.exp(log_scale - cost)[self._row_state]
+        else:
+            weight = np.exp(self._entry_length * (log_scale - cost[self._row_state]))
+        data = np.where(self._diagonal, 1.0, -weight)
         matrix = sp.csc_matrix((data, self._indices, self._indptr),
                                shape=(self.n_states, self.n_states))
         return PermutedLU(matrix, self.order)
+
+    def length_weighted(self, cost: np.ndarray, log_scale: float) -> sp.csr_matrix:
+        """M with each entry times its move's length (graphs whose moves are not all unit):
+        (M_len G)[s, g] sums, over the first steps of paths from s to g, length times weight."""
+        assert self._length_matrix is not None
+        lengths = self._length_matrix
+        rows = np.repeat(np.arange(self.n_states), np.diff(lengths.indptr))
+        data = lengths.data * np.exp(lengths.data * (log_scale - cost[rows]))
+        return sp.csr_matrix((data, lengths.indices, lengths.indptr), shape=lengths.shape)
 
 
 @dataclass(frozen=True)
@@ -123,6 +165,7 @@ class _Routes:
     goals: np.ndarray
     weights: np.ndarray
     departures: np.ndarray  # (S,) how often each state was left
+    travelled: np.ndarray  # (S,) the cells moved from each state (departures on unit moves)
 
     @property
     def prefix(self) -> np.ndarray:
@@ -153,39 +196,60 @@ class GoalLikelihood:
         lost = (component[goals] != component[ends]) | (component[rows[:, 0]] != component[ends])
         self.unreachable += int(rows[lost, 4].sum())
         goals = np.where(lost, ends, goals)
-        return _Routes(rows[:, 0], ends, goals, rows[:, 4].astype(np.float64),
-                       np.asarray(state_action, dtype=np.float64).sum(axis=1))
+        state_action = np.asarray(state_action, dtype=np.float64)
+        departures = state_action.sum(axis=1)
+        length = self.graph.move_length
+        travelled = departures if length is None else (state_action * length).sum(axis=1)
+        return _Routes(rows[:, 0], ends, goals, rows[:, 4].astype(np.float64), departures,
+                       travelled)
 
     def log_weights(self, reward: np.ndarray) -> np.ndarray:
-        """log w(s): the step's log weight (its negated cost) for a reward."""
-        return (-np.logaddexp(0.0, -np.asarray(reward, dtype=np.float64))
-                + np.log(self.discount / self.graph.degree))
+        """log w(s): a unit move's log weight (its negated cost) for a reward."""
+        return -self.step_cost(reward) + self.log_scale
+
+    @staticmethod
+    def step_cost(reward: np.ndarray) -> np.ndarray:
+        """softplus(-r): the cost of a unit move out of each cell."""
+        return np.logaddexp(0.0, -np.asarray(reward, dtype=np.float64))
+
+    @property
+    def log_scale(self) -> float:
+        """log(goal_discount / d): every step's weight factor, so that path sums converge."""
+        return float(np.log(self.discount / self.graph.degree))
 
     def __call__(self, group: int, reward: np.ndarray) -> tuple[float, np.ndarray]:
         """(log P of the group's demonstrations, d/d reward)."""
         routes = self.groups[group]
         if not np.all(np.isfinite(reward)):
             raise FloatingPointError("a non-finite reward has no path sums")
-        log_w = self.log_weights(reward)
+        cost, log_scale = self.step_cost(reward), self.log_scale
         try:
-            lu = self.graph.factor(np.exp(log_w))
+            lu = self.graph.factor(cost, log_scale)
         except RuntimeError as error:  # SuperLU: exactly singular (steps weighing 1 in float)
             raise FloatingPointError(f"the path sums diverge: {error}") from error
-        value = float(routes.departures @ log_w)
-        expected = np.zeros(self.graph.n_states)
+        if self.graph.unit_moves:
+            value = float(routes.departures @ (-cost + log_scale))
+            lengths = None
+        else:
+            value = float(routes.travelled @ (log_scale - cost))
+            lengths = self.graph.length_weighted(cost, log_scale)
+        expected = np.zeros(self.graph.n_states)  # expected cells moved from each state
         distinct, column = np.unique(routes.goals, return_inverse=True)
         for first in range(0, len(distinct), GOAL_BLOCK):
             check_cancelled()
             block = distinct[first:first + GOAL_BLOCK]
             pick = (column >= first) & (column < first + len(block))
-            value += self._block(lu, routes, block, pick, column[pick] - first, expected)
-        gradient = (routes.departures - expected) * expit(-np.asarray(reward, dtype=np.float64))
+            value += self._block(lu, routes, block, pick, column[pick] - first, expected,
+                                 lengths)
+        gradient = (routes.travelled - expected) * expit(-np.asarray(reward, dtype=np.float64))
         return value, gradient
 
     def _block(self, lu: PermutedLU, routes: _Routes, goals: np.ndarray, pick: np.ndarray,
-               column: np.ndarray, expected: np.ndarray) -> float:
+               column: np.ndarray, expected: np.ndarray,
+               lengths: sp.csr_matrix | None = None) -> float:
         """A block of goals: its routes' -log G(s_0, g) (+ log G(s_T, g) for prefixes), their
-        expected departures added to `expected`."""
+        expected departures (times the moves' lengths: `lengths`, M_len) added to
+        `expected`."""
         n, k = self.graph.n_states, len(goals)
         unit = np.zeros((n, k))
         unit[goals, np.arange(k)] = RHS_SCALE
@@ -194,7 +258,7 @@ class GoalLikelihood:
         prefix = routes.prefix[pick]
         from_start = paths[starts, column]
         from_end = paths[ends[prefix], column[prefix]]
-        if np.any(~(from_start > 0)) or np.any(~(from_end > 0)) or not np.all(
+        if np.any(~(from_start > _TINY)) or np.any(~(from_end > _TINY)) or not np.all(
                 np.isfinite(paths[goals, np.arange(k)])):
             raise FloatingPointError("a goal's path sum under- or overflowed")
         value = -float(weights @ np.log(from_start)) + float(
@@ -204,8 +268,11 @@ class GoalLikelihood:
         np.add.at(back, (starts, column), weights / from_start)
         np.add.at(back, (ends[prefix], column[prefix]), -weights[prefix] / from_end)
         reverse = lu.solve(back, trans="T")  # G^T b / RHS_SCALE
-        expected += np.einsum("ij,ij->i", reverse, paths)
-        np.add.at(expected, goals, -RHS_SCALE * reverse[goals, np.arange(k)])
+        if lengths is None:  # M G = G - I: the departures from each state
+            expected += np.einsum("ij,ij->i", reverse, paths)
+            np.add.at(expected, goals, -RHS_SCALE * reverse[goals, np.arange(k)])
+        else:
+            expected += np.einsum("ij,ij->i", reverse, lengths @ paths)
         return value
 
 

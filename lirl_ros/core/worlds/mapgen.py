@@ -42,6 +42,7 @@ def generate_map(
     determinism: float = 0.7,
     discount: float = 0.9,
     distance_bins: int = DEFAULT_DISTANCE_BINS,
+    moves: int = 4,
 ) -> MapWorld:
     """A map of `kind` with its layers and hidden true reward; deterministic given the seed."""
     if kind not in MAP_KINDS:
@@ -67,7 +68,8 @@ def generate_map(
     cells = obstacle_distance(width, height, blocked.ravel())  # what MapWorld computes
     truth = map_true_reward(roughness.ravel(), lane.ravel(), cells, blocked.ravel())
     return MapWorld(geometry, occupancy.ravel(), layers, determinism=determinism,
-                    discount=discount, distance_bins=distance_bins, true_reward=truth)
+                    discount=discount, distance_bins=distance_bins, moves=moves,
+                    true_reward=truth)
 
 
 def map_true_reward(

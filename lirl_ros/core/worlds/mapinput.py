@@ -45,7 +45,7 @@ def quantised(world: MapWorld) -> MapWorld:
                     determinism=world.determinism, discount=world.discount,
                     occupied_threshold=world.occupied_threshold,
                     unknown_is_free=world.unknown_is_free, distance_bins=world.distance_bins,
-                    true_reward=world.true_reward)
+                    moves=world.moves, true_reward=world.true_reward)
 
 
 def layer_name(topic: str, topics: tuple[str, ...] = ()) -> str:
@@ -69,6 +69,8 @@ class MapSpec(Settings):
     occupied_threshold: int = setting(65, "occupancy from which a cell is blocked", low=0,
                                       high=101)
     unknown_is_free: bool = setting(False, "unknown (-1) cells are free")
+    moves: int = setting(4, "the grid's moves: 4 (along the axes) or 8 (diagonals too, "
+                         "sqrt 2 long, as a grid planner routes)", low=4, high=8)
     min_path_steps: int = setting(2, "shorter pieces of a cut path are dropped", low=1,
                                   high=INT32_MAX)
     cell_size: float = setting(
@@ -81,6 +83,8 @@ class MapSpec(Settings):
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        if self.moves not in (4, 8):
+            raise ValueError(f"moves must be 4 or 8, got {self.moves}")
         if len(set(self.feature_topics)) != len(self.feature_topics):
             raise ValueError(f"feature_topics has a topic twice: {list(self.feature_topics)}")
 
@@ -94,7 +98,7 @@ class MapSpec(Settings):
              for name in self.feature_topics}, self.cell_size or None,
             determinism=self.determinism, discount=self.discount,
             occupied_threshold=self.occupied_threshold, unknown_is_free=self.unknown_is_free,
-            true_reward=true_reward,
+            moves=self.moves, true_reward=true_reward,
         )
 
     def decode_limit(self, max_cells: int) -> int:

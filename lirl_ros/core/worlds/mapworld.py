@@ -63,8 +63,11 @@ CUT_REASONS = (
     "jump too long",
     "too short",
 )
-#: The action of each unit move (dx, dy), objectworld's numbering.
-_MOVE_ACTION = {(int(dx), int(dy)): a for a, (dx, dy) in enumerate(ACTION_OFFSETS)}
+#: The diagonal moves of an 8-connected map, actions 5..8 after objectworld's five.
+DIAGONAL_OFFSETS = np.array([[1, 1], [1, -1], [-1, -1], [-1, 1]], dtype=np.int64)
+#: Each (dx, dy) move's action (diagonals used only where the map has them).
+_MOVE_ACTION = {(int(dx), int(dy)): a for a, (dx, dy) in
+                enumerate(np.vstack([ACTION_OFFSETS, DIAGONAL_OFFSETS]))}
 
 
 def layer_from_occupancy(values: np.ndarray) -> np.ndarray:
@@ -153,6 +156,9 @@ class MapWorld:
     occupied_threshold: int = 65
     unknown_is_free: bool = False
     distance_bins: int = DEFAULT_DISTANCE_BINS
+    #: 4: unit moves along the axes (objectworld's); 8: diagonal moves too, sqrt 2 long, as a
+    #: grid planner routes (docs/maps.md, 'Diagonal moves').
+    moves: int = 4
     true_reward: np.ndarray | None = None
     world_id: str = ""
     #: Where the cells came from when they pool a finer map (pooled_map_world); None: the map's.
@@ -183,6 +189,8 @@ class MapWorld:
             raise ValueError(
                 f"occupied_threshold must be an integer in 1..101, got {self.occupied_threshold}"
             )
+        if self.moves not in (4, 8):
+            raise ValueError(f"moves must be 4 or 8, got {self.moves!r}")
         if int(self.distance_bins) != self.distance_bins or self.distance_bins < 0:
             raise ValueError(f"distance_bins must be a whole number >= 0, got {self.distance_bins}")
         blocked = blocked_cells(occupancy, self.occupied_threshold, self.unknown_is_free)
@@ -207,7 +215,7 @@ class MapWorld:
         if self.map_cells is not None and self.map_cells.pooling.cells != geometry:
             raise ValueError("map_cells' learning grid is not this world's geometry")
         set_(self, "mdp", map_mdp(geometry.width, geometry.height, blocked,
-                                  self.determinism, self.discount))
+                                  self.determinism, self.discount, self.moves))
         distance = obstacle_distance(geometry.width, geometry.height, blocked)
         set_(self, "obstacle_distance", distance)
         features, names = _features(layers, obstacle_clearance(geometry, blocked),
@@ -241,7 +249,7 @@ class MapWorld:
         moves, fill-in included, counted from its positions, is not converted (``too_long``).
         """
         return convert_path(self.geometry, self.blocked, xy, min_steps=min_steps,
-                            max_jump=max_jump, max_steps=max_steps)
+                            max_jump=max_jump, max_steps=max_steps, moves=self.moves)
 
     def states_to_poses(
         self, states: np.ndarray, rng: np.random.Generator | int | None = None,
@@ -361,25 +369,45 @@ def _layer(name: str, values: np.ndarray, geometry: GridGeometry) -> np.ndarray:
 
 
 def map_mdp(
-    width: int, height: int, blocked: np.ndarray, determinism: float, discount: float
+    width: int, height: int, blocked: np.ndarray, determinism: float, discount: float,
+    moves: int = 4,
 ) -> MDP:
     """The grid MDP of the module docstring, vectorised over cells (no S x S array)."""
-    n_states, n_actions = width * height, len(ACTION_OFFSETS)
+    offsets = action_offsets(moves)
+    n_states, n_actions = width * height, len(offsets)
     states = np.arange(n_states)
     x, y = states % width, states // width
-    outcome = np.empty((n_states, n_actions), dtype=np.int64)
-    for a, (dx, dy) in enumerate(ACTION_OFFSETS):  # five actions, not cells
+
+    def target_of(dx: int, dy: int) -> np.ndarray:
         nx, ny = x + dx, y + dy
         inside = (nx >= 0) & (nx < width) & (ny >= 0) & (ny < height)
         target = np.where(inside, ny * width + nx, states)
-        outcome[:, a] = np.where(blocked[target], states, target)
+        return np.where(blocked[target], states, target)
+
+    outcome = np.empty((n_states, n_actions), dtype=np.int64)
+    for a, (dx, dy) in enumerate(offsets):  # five or nine actions, not cells
+        outcome[:, a] = target_of(dx, dy)
+        if dx and dy:  # no corner cut: both cells beside a diagonal move are free
+            beside = (target_of(dx, 0) != states) & (target_of(0, dy) != states)
+            outcome[:, a] = np.where(beside, outcome[:, a], states)
     outcome[blocked] = states[blocked, None]  # absorbing
     # Successor k of (s, a) is the outcome of action k; the intended one carries determinism.
     successors = np.broadcast_to(outcome[:, None, :], (n_states, n_actions, n_actions))
     probability = np.full((n_actions, n_actions), (1.0 - determinism) / (n_actions - 1))
     np.fill_diagonal(probability, determinism)
     probabilities = np.broadcast_to(probability, (n_states, n_actions, n_actions))
-    return MDP(successors, probabilities, discount)
+    lengths = None if moves == 4 else np.hypot(offsets[:, 0], offsets[:, 1])
+    return MDP(successors, probabilities, discount, lengths)
+
+
+def action_offsets(moves: int) -> np.ndarray:
+    """The (dx, dy) of each action: objectworld's five (stay and the four unit moves), then
+    with moves=8 the diagonals (+1, +1), (+1, -1), (-1, -1), (-1, +1)."""
+    if moves == 4:
+        return ACTION_OFFSETS
+    if moves == 8:
+        return np.vstack([ACTION_OFFSETS, DIAGONAL_OFFSETS])
+    raise ValueError(f"moves must be 4 or 8, got {moves!r}")
 
 
 def obstacle_distance(width: int, height: int, blocked: np.ndarray) -> np.ndarray:
@@ -454,14 +482,18 @@ def map_world_id(world: MapWorld) -> str:
         m = world.map_cells.pooling.map
         digest.update(f"|pooled|{m.width}|{m.height}|{float(m.resolution)!r}|".encode())
         digest.update(np.packbits(world.map_cells.map_blocked).tobytes())
+    if world.moves != 4:  # another MDP (4-connected ids are what they were)
+        digest.update(f"|moves|{world.moves}|".encode())
     return f"map{g.width}x{g.height}-{digest.hexdigest()[:12]}"
 
 
 def convert_path(
     geometry: GridGeometry, blocked: np.ndarray, xy: np.ndarray, *,
     min_steps: int = 2, max_jump: int | None = None, max_steps: int | None = None,
+    moves: int = 4,
 ) -> PathConversion:
     """MapWorld.path_to_demonstrations for any geometry and blocked mask (vectorised)."""
+    action_offsets(moves)  # 4 or 8
     if min_steps < 1:
         raise ValueError(f"min_steps must be at least 1, got {min_steps}")
     xy = np.asarray(xy, dtype=np.float64)
@@ -489,17 +521,17 @@ def convert_path(
     link[1:] = usable[1:] & usable[:-1]
     step = np.zeros((n, 2), dtype=np.int64)
     step[1:] = index[1:] - index[:-1]
-    moves = np.abs(step).sum(axis=1)
-    fill = link & (moves > 1)
+    step_moves = np.abs(step).sum(axis=1)
+    fill = link & (step_moves > 1)
     breaks = ~link & usable  # a usable pose that starts a new segment
     if max_jump is not None:
-        too_long = fill & (moves > max_jump)
+        too_long = fill & (step_moves > max_jump)
         if too_long.any():
             cuts[CUT_REASONS[4]] = int(too_long.sum())
         breaks |= too_long
         fill &= ~too_long
     # The fill-in's size is known from the positions: bound it before any cell is built.
-    steps = int(moves[link & ~breaks].sum())
+    steps = int(step_moves[link & ~breaks].sum())
     if max_steps is not None and steps > max_steps:
         return PathConversion([], {}, cells, too_long=steps)
     fill_cells, fill_pose, fill_order = _supercover(
@@ -515,7 +547,7 @@ def convert_path(
     breaks |= crossing
     # Emitted cells in path order: each pose that starts a segment or makes a unit move
     # emits its own cell; a filled jump emits its in-between cells, then the pose's.
-    own = breaks | (link & (moves >= 1) & ~crossing)
+    own = breaks | (link & (step_moves >= 1) & ~crossing)
     pose = np.concatenate([np.flatnonzero(own), fill_pose])
     order = np.concatenate([np.full(int(own.sum()), np.iinfo(np.int64).max), fill_order])
     emitted = np.concatenate([cells[own], fill_cells])
@@ -527,17 +559,51 @@ def convert_path(
     too_short = 0
     width = geometry.width
     for part in np.split(emitted, boundaries):
+        if moves == 8:
+            part = diagonal_shortcuts(part, width, blocked)
         if len(part) - 1 < min_steps:
             too_short += 1
             continue
         dx = np.diff(part % width)
         dy = np.diff(part // width)
-        actions = np.select([dy == 1, dx == 1, dy == -1, dx == -1], [1, 2, 3, 4], 0)
+        actions = _ACTION_OF_STEP[dx + 1, dy + 1]
         demonstrations.append((part[:-1].astype(np.int64), actions.astype(np.int64)))
     if too_short:
         cuts[CUT_REASONS[5]] = too_short
     cuts = {r: cuts[r] for r in CUT_REASONS if r in cuts}
     return PathConversion(demonstrations, cuts, cells)
+
+
+def diagonal_shortcuts(cells: np.ndarray, width: int, blocked: np.ndarray) -> np.ndarray:
+    """A 4-connected cell path with each corner (a unit move, then one at right angles) taken
+    as the one diagonal move an 8-connected map has, where the other cell beside it is free
+    too (no corner of a wall cut); along a staircase every other corner, from the first."""
+    cells = np.asarray(cells, dtype=np.int64)
+    if len(cells) < 3:
+        return cells
+    x, y = cells % width, cells // width
+    before, after = cells[:-2], cells[2:]
+    corner = (np.abs(x[2:] - x[:-2]) == 1) & (np.abs(y[2:] - y[:-2]) == 1)
+    # The other cell beside the diagonal: the first cell moved by the second move.
+    other = before + (after - cells[1:-1])
+    corner &= ~blocked[np.where(corner, other, 0)]
+    if not corner.any():
+        return cells
+    # In a run of consecutive corners, taking one uses the next one's first move: every other.
+    run_start = corner & ~np.concatenate([[False], corner[:-1]])
+    run_id = np.cumsum(run_start)
+    first_of_run = np.flatnonzero(run_start)
+    rank = np.arange(len(corner)) - first_of_run[np.maximum(run_id - 1, 0)]
+    take = corner & (rank % 2 == 0)
+    keep = np.ones(len(cells), bool)
+    keep[1:-1] = ~take
+    return cells[keep]
+
+
+#: The action of a step (dx, dy), indexed [dx + 1, dy + 1] (-1 where no action moves so).
+_ACTION_OF_STEP = np.full((3, 3), -1, dtype=np.int64)
+for (_dx, _dy), _action in _MOVE_ACTION.items():
+    _ACTION_OF_STEP[_dx + 1, _dy + 1] = _action
 
 
 def _supercover(

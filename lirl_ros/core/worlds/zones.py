@@ -38,7 +38,8 @@ def _rectangles(rng: np.random.Generator, width: int, height: int, count: int,
 
 
 def zoned_map(width: int, height: int, seed: int, kind: MapKind = "terrain",
-              resolution: float = 0.05, keepouts: int = 3, slow_zones: int = 2) -> MapWorld:
+              resolution: float = 0.05, keepouts: int = 3, slow_zones: int = 2,
+              moves: int = 4) -> MapWorld:
     """A map with keepout and speed masks as layers and the hidden reward as its truth;
     deterministic given the seed. Zones are sized to the map (a tenth to a fifth of its side)."""
     base = generate_map(width, height, seed, kind, resolution)
@@ -53,4 +54,4 @@ def zoned_map(width: int, height: int, seed: int, kind: MapKind = "terrain",
     layers = {KEEPOUT_LAYER: np.where(keepout, 1.0, 0.0).ravel(),
               SPEED_LAYER: np.where(slow, SLOW_LIMIT / 100.0, 0.0).ravel()}
     return MapWorld(base.geometry, base.occupancy, layers, determinism=base.determinism,
-                    discount=base.discount, true_reward=reward.ravel())
+                    discount=base.discount, moves=moves, true_reward=reward.ravel())
