@@ -14,8 +14,9 @@ apart: an existing cluster does not pay it), evaluations, and how far the two fi
 (objective, reward). They agree to the solver tolerance, not to rounding: every soft-Bellman
 solve stops at the fit's tolerance, the whole union's at its largest residual over all maps,
 each map's at its own. So a third fit (`--split-here`, default on) goes map by map in this
-process (core.engine.split.LocalBlocks): the cluster's arithmetic without the cluster, which
-the cluster's fit must equal to rounding, and which tells what the split alone gains.
+process (runs.cluster.by_world, LocalBlocks: how `lirl replay --offline` fits several maps
+without --cluster): the cluster's arithmetic without the cluster, which the cluster's fit must
+equal to rounding, and which tells what the split alone gains. `--no-whole` skips the first.
 """
 
 from __future__ import annotations
@@ -31,11 +32,10 @@ import numpy as np  # noqa: E402
 
 from lirl_ros.core.algorithms.registry import fit, parse_options  # noqa: E402
 from lirl_ros.core.engine.demos import DemonstrationCounts  # noqa: E402
-from lirl_ros.core.engine.split import LocalBlocks, SplitLikelihood, splitting  # noqa: E402
 from lirl_ros.core.robotlog.simulate import driven_demonstrations  # noqa: E402
 from lirl_ros.core.worlds.union import WorldUnion  # noqa: E402
 from lirl_ros.core.worlds.zones import zoned_map  # noqa: E402
-from lirl_ros.runs.cluster import connect, on_cluster  # noqa: E402
+from lirl_ros.runs.cluster import by_world, connect, on_cluster  # noqa: E402
 
 RESOLUTION = 0.25
 
@@ -54,6 +54,11 @@ def problem(n_maps: int, width: int, height: int, drives: int) -> tuple[WorldUni
     return union, union.counts(parts)
 
 
+def _load() -> str:
+    """The 1, 5 and 15 minute load averages."""
+    return " ".join(f"{v:.2f}" for v in os.getloadavg())
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--maps", type=int, default=16)
@@ -66,30 +71,34 @@ def main() -> None:
     parser.add_argument("--cluster", default=None, metavar="ADDRESS",
                         help="an existing scheduler instead of a LocalCluster")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--whole", action=argparse.BooleanOptionalAction, default=True,
+                        help="fit the whole union in this process (as before runs.cluster)")
     parser.add_argument("--split-here", action=argparse.BooleanOptionalAction, default=True,
-                        help="also fit map by map in this process (core.engine.LocalBlocks)")
+                        help="also fit map by map in this process (LocalBlocks)")
     args = parser.parse_args()
     options = parse_options(args.option, args.algorithm)
 
+    print(f"{os.cpu_count()} CPUs, load average {_load()} at the start", flush=True)
     started = time.perf_counter()
     union, counts = problem(args.maps, args.width, args.height, args.drives)
     print(f"{args.maps} maps of {args.width} x {args.height} cells, {union.n_states} states, "
           f"{counts.total} drives ({time.perf_counter() - started:.1f} s to build), "
           f"{args.algorithm} {options or ''}", flush=True)
 
-    started = time.perf_counter()
-    here = fit(args.algorithm, union.mdp, union.feature_matrix, counts, seed=args.seed,
-               **options)
-    one = time.perf_counter() - started
-    print(f"one process: {one:.1f} s, {here.iterations} iterations, "
-          f"{here.info.get('evaluations', '-')} evaluations, objective {here.objective:.6f}",
-          flush=True)
+    here, one = None, float("nan")
+    if args.whole:
+        started = time.perf_counter()
+        here = fit(args.algorithm, union.mdp, union.feature_matrix, counts, seed=args.seed,
+                   **options)
+        one = time.perf_counter() - started
+        print(f"one process, the whole union: {one:.1f} s, {here.iterations} iterations, "
+              f"{here.info.get('evaluations', '-')} evaluations, objective "
+              f"{here.objective:.6f}", flush=True)
 
-    split_here = None
+    split_here, blocks_here = None, float("nan")
     if args.split_here:  # the same decomposition without the cluster: what splitting alone does
         started = time.perf_counter()
-        with splitting(SplitLikelihood(union.mdp, [w.mdp for w in union.worlds], union.offsets,
-                                       LocalBlocks())):
+        with by_world(union):  # LocalBlocks
             split_here = fit(args.algorithm, union.mdp, union.feature_matrix, counts,
                              seed=args.seed, **options)
         blocks_here = time.perf_counter() - started
@@ -130,22 +139,29 @@ def main() -> None:
           f"(blocks per worker {per_worker}, {len(placed)} sets of terms, "
           f"{sum(p.rebuilt for p in placed)} rebuilt)", flush=True)
 
-    print(f"ratio (cluster / one process wall time): {spread / one:.2f}; speed-up "
-          f"{one / spread:.2f}")
-    scale = float(np.ptp(here.reward))
-    difference = float(np.abs(there.reward - here.reward).max())
-    correlation = float(np.corrcoef(there.reward, here.reward)[0, 1])
-    relative = abs(there.objective - here.objective) / abs(here.objective)
-    agree = relative < 1e-4 and difference < 1e-2 * scale
-    print(f"agreement: objective relative difference {relative:.2e}, reward max |difference| "
-          f"{difference:.3g} of a range {scale:.3g} ({difference / scale:.2e}), correlation "
-          f"{correlation:.8f}: {'the fits agree' if agree else 'THE FITS DIFFER'}")
+    print(f"load average {_load()} at the end (what else ran on the machine shares its CPUs)")
+    print(f"wall time ratio, cluster / one process: {spread / one:.2f} against the whole union, "
+          f"{spread / blocks_here:.2f} against map by map")
+    agree = True
+    if here is not None:
+        scale = float(np.ptp(here.reward))
+        difference = float(np.abs(there.reward - here.reward).max())
+        correlation = float(np.corrcoef(there.reward, here.reward)[0, 1])
+        relative = abs(there.objective - here.objective) / abs(here.objective)
+        agree = relative < 1e-4 and difference < 1e-2 * scale
+        print(f"cluster against the whole union: objective relative difference {relative:.2e}, "
+              f"reward max |difference| {difference:.3g} of a range {scale:.3g} "
+              f"({difference / scale:.2e}), correlation {correlation:.8f}: "
+              f"{'they agree' if agree else 'THEY DIFFER'} (to the solver tolerance)")
     if split_here is not None:
+        scale = float(np.ptp(split_here.reward))
         same = float(np.abs(there.reward - split_here.reward).max())
-        print(f"cluster against one process map by map: objective {there.objective:.10f} and "
-              f"{split_here.objective:.10f}, reward max |difference| {same:.3g} (the same "
-              "arithmetic: equal to rounding)")
-        agree = agree and same < 1e-9 * scale
+        equal = same <= 1e-9 * scale and abs(there.objective - split_here.objective) <= 1e-9 * abs(
+            split_here.objective)
+        print(f"cluster against map by map: objective {there.objective:.10f} and "
+              f"{split_here.objective:.10f}, reward max |difference| {same:.3g}: "
+              f"{'equal to rounding' if equal else 'NOT EQUAL'} (the same arithmetic)")
+        agree = agree and equal
     if not agree:
         raise SystemExit(1)
 

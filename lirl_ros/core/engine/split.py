@@ -128,7 +128,7 @@ class BlockTerms:
     def __sizeof__(self) -> int:
         # What moving it would cost: its spec and the state it rebuilds (a scheduler weighing
         # where to evaluate a block keeps it where it is).
-        return 4 * self.spec.nbytes
+        return 2 * self.spec.nbytes
 
     @property
     def info(self) -> BlockInfo:
