@@ -87,22 +87,24 @@ def main() -> None:
 
     here, one = None, float("nan")
     if args.whole:
-        started = time.perf_counter()
+        started, cpu = time.perf_counter(), time.process_time()
         here = fit(args.algorithm, union.mdp, union.feature_matrix, counts, seed=args.seed,
                    **options)
         one = time.perf_counter() - started
-        print(f"one process, the whole union: {one:.1f} s, {here.iterations} iterations, "
+        print(f"one process, the whole union: {one:.1f} s ({time.process_time() - cpu:.1f} CPU "
+              f"s), {here.iterations} iterations, "
               f"{here.info.get('evaluations', '-')} evaluations, objective "
               f"{here.objective:.6f}", flush=True)
 
     split_here, blocks_here = None, float("nan")
     if args.split_here:  # the same decomposition without the cluster: what splitting alone does
-        started = time.perf_counter()
+        started, cpu = time.perf_counter(), time.process_time()
         with by_world(union):  # LocalBlocks
             split_here = fit(args.algorithm, union.mdp, union.feature_matrix, counts,
                              seed=args.seed, **options)
         blocks_here = time.perf_counter() - started
-        print(f"one process, map by map (LocalBlocks): {blocks_here:.1f} s, "
+        print(f"one process, map by map (LocalBlocks): {blocks_here:.1f} s "
+              f"({time.process_time() - cpu:.1f} CPU s), "
               f"{split_here.iterations} iterations, "
               f"{split_here.info.get('evaluations', '-')} evaluations, objective "
               f"{split_here.objective:.6f}", flush=True)
@@ -122,22 +124,26 @@ def main() -> None:
     print(f"cluster at {address}: {workers} workers ({time.perf_counter() - started:.1f} s to "
           "start and connect)", flush=True)
     try:
-        started = time.perf_counter()
+        started, cpu = time.perf_counter(), time.process_time()
         with on_cluster(union, client) as split:
             there = fit(args.algorithm, union.mdp, union.feature_matrix, counts,
                         seed=args.seed, **options)
             placed = list(split.runner.placed.values())
-        spread = time.perf_counter() - started
+        spread, cpu = time.perf_counter() - started, time.process_time() - cpu
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
     blocks = [w for p in placed for w in p.workers]
     per_worker = sorted(blocks.count(w) for w in set(blocks))
-    print(f"cluster: {spread:.1f} s, {there.iterations} iterations, "
+    print(f"cluster: {spread:.1f} s ({cpu:.1f} CPU s here), {there.iterations} iterations, "
           f"{there.info.get('evaluations', '-')} evaluations, objective {there.objective:.6f} "
           f"(blocks per worker {per_worker}, {len(placed)} sets of terms, "
           f"{sum(p.rebuilt for p in placed)} rebuilt)", flush=True)
+    calls = sum(p.calls for p in placed)
+    print(f"  of which {calls} calls to the workers took {sum(p.seconds for p in placed):.1f} s "
+          f"here, their blocks {sum(p.worker_seconds for p in placed):.1f} CPU s on the "
+          "workers (both summed)", flush=True)
 
     print(f"load average {_load()} at the end (what else ran on the machine shares its CPUs)")
     print(f"wall time ratio, cluster / one process: {spread / one:.2f} against the whole union, "

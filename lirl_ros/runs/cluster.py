@@ -17,6 +17,7 @@ lirl_ros. Dask is imported only here, only when a cluster is asked for.
 
 from __future__ import annotations
 
+import time
 import uuid
 from collections.abc import Iterator, Sequence
 from concurrent.futures import CancelledError
@@ -70,13 +71,16 @@ def _build(spec: BlockSpec) -> BlockTerms:
 
 
 def _on_worker(blocks: list[BlockTerms], requests: list[BlockRequest | None]
-               ) -> tuple[str, list[BlockInfo | BlockResult]]:
-    """One worker's share of a call: each of its blocks' info (request None) or result, and
-    the address it ran on (not the intended one: some block had moved)."""
+               ) -> tuple[str, float, list[BlockInfo | BlockResult]]:
+    """One worker's share of a call: the address it ran on (not the intended one: some block
+    had moved), the CPU seconds its blocks took there (its thread's: what a loaded machine's
+    other work does not inflate), and each block's info (request None) or result."""
     from distributed import get_worker
 
-    return get_worker().address, [b.info if r is None else b.evaluate(r)
-                                  for b, r in zip(blocks, requests, strict=True)]
+    started = time.thread_time()
+    answers = [b.info if r is None else b.evaluate(r) for b, r in zip(blocks, requests,
+                                                                     strict=True)]
+    return get_worker().address, time.thread_time() - started, answers
 
 
 @dataclass
@@ -88,6 +92,9 @@ class _Placed:
     workers: list[str]
     futures: list[Any] = field(default_factory=list)
     rebuilt: int = 0  # blocks built again here after a loss
+    calls: int = 0  # calls answered
+    seconds: float = 0.0  # the calls' wall time here
+    worker_seconds: float = 0.0  # the blocks' CPU time on the workers, all summed
 
 
 class DaskBlocks:
@@ -133,6 +140,7 @@ class DaskBlocks:
 
         placed = self.placed[key]
         failure: Exception | None = None
+        started = time.perf_counter()
         for _ in range(ATTEMPTS):
             batches: dict[str, list[int]] = {}
             for k, worker in enumerate(placed.workers):
@@ -149,11 +157,14 @@ class DaskBlocks:
                 self._rebuild(key, placed)
                 continue
             results: list[Any] = [None] * len(requests)
-            for ks, (ran_on, answer) in zip(batches.values(), answers):
+            for ks, (ran_on, seconds, answer) in zip(batches.values(), answers):
+                placed.worker_seconds += seconds
                 for k, result in zip(ks, answer):
                     results[k] = result
                     # Elsewhere than asked (its worker lost): the blocks are there now.
                     placed.workers[k] = ran_on
+            placed.calls += 1
+            placed.seconds += time.perf_counter() - started
             return results
         raise ClusterError(f"the cluster lost the likelihood's blocks {ATTEMPTS} times in one "
                            f"call (last: {type(failure).__name__}: {failure})")
