@@ -177,6 +177,13 @@ def test_the_joint_replay_runs_on_the_cluster(tmp_path: Path, scheduler, capsys)
         np.testing.assert_allclose(mine, theirs, rtol=1e-10, atol=1e-10 * np.abs(theirs).max())
     for entry in runs["there"]["worlds"]:
         assert entry["evd"] < 0.5 * entry["zero_reward_evd"], entry
+    # an algorithm that solves the whole union says so instead of claiming the cluster
+    out = tmp_path / "al"
+    assert lirl(["replay", *map(str, bags), *REPLAY[:-3], "--no-plot", "--algorithm", "al",
+                 "--no-progress", "--out", str(out), "--cluster", address]) == 0
+    said = capsys.readouterr().out
+    assert "al solves the whole union" in said and "on the Dask cluster" not in said
+    assert json.loads((out / "summary.json").read_text())["cluster"] is None
 
 
 def test_the_cli_names_an_unreachable_cluster_and_refuses_one_bag(tmp_path, capsys, monkeypatch):

@@ -77,6 +77,7 @@ class JointResult:
     message: str = "ok"  # why the fit failed, where it did
     predict_map_cells: bool = True
     cluster: str | None = None  # the Dask scheduler the worlds' terms ran on, if any
+    note: str = ""  # said beside the summary (a --cluster the algorithm could not use)
 
     @property
     def ok(self) -> bool:
@@ -92,6 +93,8 @@ class JointResult:
         lines.append(f"  joint fit over {len(self.worlds)} worlds ({states} states, "
                      f"{sum(w.demonstrations for w in self.worlds)} demonstrations) in "
                      f"{self.seconds:.2f} s{where}")
+        if self.note:
+            lines.append(f"  {self.note}")
         for i, w in enumerate(self.worlds):
             evd_text = (f", EVD {format_number(w.evd)} (zero reward "
                         f"{format_number(w.zero_reward_evd)})" if np.isfinite(w.evd) else "")
@@ -203,9 +206,13 @@ def _fit(result: JointResult, options: OfflineOptions, counts: Any, client: Any 
     config, union = options.learner, result.union
     started = time.perf_counter()
     try:
-        with by_world(union) if client is None else on_cluster(union, client):
+        with by_world(union) if client is None else on_cluster(union, client) as split:
             fitted = fit(config.algorithm, union.mdp, union.feature_matrix, counts,
                          seed=config.seed, **dict(config.fit_options))
+        if client is not None and not split.built:  # the algorithm never asked for the worlds
+            result.cluster = None
+            result.note = (f"{config.algorithm} solves the whole union: only lirl, gpirl and "
+                           "maxent go world by world, so the fit ran here, not on the cluster")
     except Exception as error:  # noqa: BLE001 - reported as a failed refit is, not a crash
         result.message = f"fit raised {type(error).__name__}: {error}"
         return
@@ -263,7 +270,7 @@ def write_joint_outputs(result: JointResult, out: Path) -> list[Path]:
     written.append(write_json({
         "bags": [str(r.bag) for r in result.replays], "ok": result.ok,
         "message": result.message, "algorithm": None if fitted is None else fitted.algorithm,
-        "seconds": result.seconds, "cluster": result.cluster,
+        "seconds": result.seconds, "cluster": result.cluster, "note": result.note,
         "iterations": None if fitted is None else fitted.iterations,
         "objective": None if fitted is None else fitted.objective,
         "converged": None if fitted is None else fitted.converged,

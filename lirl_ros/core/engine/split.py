@@ -263,6 +263,8 @@ class SplitLikelihood:
         self.mdp, self.blocks, self.offsets, self.runner = mdp, list(blocks), offsets, runner
         self.slices = [slice(offsets[k], offsets[k + 1]) for k in range(len(blocks))]
         self._terms: dict[str, SplitTerms] = {}
+        #: Sets of terms built (kept after close): 0 when no fit asked for the split.
+        self.built = 0
 
     def terms(self, state_action: np.ndarray, routes: Sequence[np.ndarray] | None,
               goal_discount: float = 1.0) -> SplitTerms:
@@ -282,6 +284,7 @@ class SplitLikelihood:
                      for block, rows in zip(self.blocks, self.slices)]
             infos = self.runner.build(key, specs)
             self._terms[key] = SplitTerms(self, key, infos, routes is not None)
+            self.built += 1
         return self._terms[key]
 
     def close(self) -> None:
