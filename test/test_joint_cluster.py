@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -186,7 +187,7 @@ def test_the_joint_replay_runs_on_the_cluster(tmp_path: Path, scheduler, capsys)
     assert json.loads((out / "summary.json").read_text())["cluster"] is None
 
 
-def test_the_cli_names_an_unreachable_cluster_and_refuses_one_bag(tmp_path, capsys, monkeypatch):
+def test_the_cli_names_an_unreachable_cluster_and_refuses_what_is_no_joint_fit(tmp_path, capsys, monkeypatch):
     pytest.importorskip("rclpy", reason="needs the ROS 2 wheels (scripts/bootstrap.sh)")
     from test_joint_replay import REPLAY, write_bag
 
@@ -204,3 +205,9 @@ def test_the_cli_names_an_unreachable_cluster_and_refuses_one_bag(tmp_path, caps
                  "--cluster", "tcp://127.0.0.1:9"])
     assert code == 2
     assert "give several bags or --joint" in capsys.readouterr().err
+    assert lirl(["replay", str(bags[0]), "--cluster", "tcp://127.0.0.1:9"]) == 2  # over DDS
+    assert "replay --offline only" in capsys.readouterr().err
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed fails
+    assert lirl(["replay", *map(str, bags), *REPLAY, "--out", str(tmp_path / "o"),
+                 "--cluster", "tcp://127.0.0.1:9"]) == 2
+    assert "pip install dask distributed" in capsys.readouterr().err
