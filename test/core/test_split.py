@@ -11,13 +11,16 @@ import pytest
 from lirl_ros.core import DemonstrationCounts, fit
 from lirl_ros.core.algorithms import maxent
 from lirl_ros.core.algorithms.lirl import LIRLObjective
+from lirl_ros.core.engine.demos import END_GOAL, Demonstration
 from lirl_ros.core.engine.goals import DemonstratorOptions
 from lirl_ros.core.engine.likelihood import pseudo_start
 from lirl_ros.core.engine.mdp import WarmSoftSolver
 from lirl_ros.core.engine.split import LocalBlocks, SplitLikelihood, split_for, splitting
 from lirl_ros.core.robotlog.simulate import driven_demonstrations
 from lirl_ros.core.worlds.mapgen import generate_map
+from lirl_ros.core.worlds.mapworld import MapWorld
 from lirl_ros.core.worlds.union import WorldUnion
+from lirl_ros.core.worlds.world import GridGeometry
 
 TIGHT = 1e-12  # soft solves to rounding: the whole and its blocks stop at the same fixed point
 
@@ -126,3 +129,42 @@ def test_a_split_must_cover_the_mdp(problem):
         SplitLikelihood(union.mdp, blocks, union.offsets[:-1], LocalBlocks())
     with pytest.raises(ValueError, match="block 0 has"):
         SplitLikelihood(union.mdp, blocks[::-1], union.offsets, LocalBlocks())
+
+
+def _moving(mdp, state: int, target: int) -> int:
+    """The action whose likeliest successor of `state` is `target` (whatever the action set)."""
+    best = mdp.successors[state, np.arange(mdp.n_actions), np.argmax(mdp.probabilities[state],
+                                                                      axis=1)]
+    return int(np.flatnonzero(best == target)[0])
+
+
+def test_a_world_with_fewer_moves_is_scored_with_the_unions_degree():
+    """The goal model divides every step by the most moves any state has; a corridor alone
+    has fewer than a terrain map, in a union it has the union's."""
+    first = generate_map(12, 10, 1, "terrain", determinism=0.9)
+    occupancy = np.full((3, 10), 100)
+    occupancy[1] = 0  # one free row: two moves at most
+    corridor = MapWorld(GridGeometry(10, 3, first.geometry.resolution), occupancy,
+                        {"roughness": np.full(30, 0.2), "preferred_lane": np.zeros(30)},
+                        determinism=0.9)
+    union = WorldUnion([first, corridor])
+    mdp = corridor.mdp
+    east = [Demonstration(np.arange(11, 17), [_moving(mdp, s, s + 1) for s in range(11, 17)],
+                          1.0, goal=END_GOAL)]
+    parts = [DemonstrationCounts.from_demonstrations(
+        driven_demonstrations(first, 3, np.random.default_rng(1)), first.n_states,
+        first.mdp.n_actions, first.mdp.discount),
+        DemonstrationCounts.from_demonstrations(east, mdp.n_states, mdp.n_actions, mdp.discount)]
+    counts = union.counts(parts)
+    whole = _lirl_objective(union, counts, "goal")
+    runner = LocalBlocks()
+    with splitting(SplitLikelihood(union.mdp, [w.mdp for w in union.worlds], union.offsets,
+                                   runner)):
+        parted = _lirl_objective(union, counts, "goal")
+    (blocks,) = runner.blocks.values()
+    assert [b.info.degree for b in blocks] == [4, 2] and parted.blocks.degree == 4
+    params = whole.initial_params(np.random.default_rng(3).uniform(-1.0, 1.0, whole.n_inducing))
+    value, gradient, _ = whole.evaluate(params)
+    v, g, _ = parted.evaluate(params)
+    assert v == pytest.approx(value, rel=1e-10)
+    np.testing.assert_allclose(g, gradient, rtol=1e-10, atol=1e-10 * np.abs(gradient).max())
