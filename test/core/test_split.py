@@ -1,7 +1,8 @@
 """The likelihood of a union block by block (core.engine.split), in this process: LIRL's
 objective and MaxEnt's, value and gradient, equal the whole union's to rounding for both
-demonstrator models, a fit through the registry finds the split and agrees with the whole's,
-and the caller's solvers keep each group's soft values."""
+demonstrator models, on 4- and 8-connected maps and with a world of fewer moves than another;
+a fit through the registry finds the split and agrees with the whole's; the caller's solvers
+keep each group's soft values; terms whose split was closed refuse to evaluate."""
 
 from __future__ import annotations
 
@@ -21,6 +22,7 @@ from lirl_ros.core.worlds.mapgen import generate_map
 from lirl_ros.core.worlds.mapworld import MapWorld
 from lirl_ros.core.worlds.union import WorldUnion
 from lirl_ros.core.worlds.world import GridGeometry
+from lirl_ros.core.worlds.zones import zoned_map
 
 TIGHT = 1e-12  # soft solves to rounding: the whole and its blocks stop at the same fixed point
 
@@ -168,3 +170,26 @@ def test_a_world_with_fewer_moves_is_scored_with_the_unions_degree():
     v, g, _ = parted.evaluate(params)
     assert v == pytest.approx(value, rel=1e-10)
     np.testing.assert_allclose(g, gradient, rtol=1e-10, atol=1e-10 * np.abs(gradient).max())
+
+
+@pytest.mark.parametrize("model", ["auto", "wandering"])
+def test_eight_connected_maps_split_to_rounding(model):
+    """Diagonal moves (nine actions, moves sqrt 2 long in the goal model): the same sums."""
+    worlds = [zoned_map(14, 10, k, "terrain", resolution=0.25, moves=8) for k in range(3)]
+    parts = [DemonstrationCounts.from_demonstrations(
+        driven_demonstrations(w, 4, np.random.default_rng([k, 3])), w.n_states,
+        w.mdp.n_actions, w.mdp.discount) for k, w in enumerate(worlds)]
+    union = WorldUnion(worlds)
+    counts = union.counts(parts)
+    whole = _lirl_objective(union, counts, model)
+    params = whole.initial_params(np.random.default_rng(1).uniform(-1.0, 1.0, whole.n_inducing))
+    value, gradient, _ = whole.evaluate(params)
+    with splitting(_split(union)) as split:
+        parted = _lirl_objective(union, counts, model)
+        v, g, _ = parted.evaluate(params)
+    assert union.mdp.n_actions == 9
+    assert v == pytest.approx(value, rel=1e-10)
+    np.testing.assert_allclose(g, gradient, rtol=1e-10, atol=1e-10 * np.abs(gradient).max())
+    split.close()
+    with pytest.raises(RuntimeError, match="split was closed"):  # terms outlive no split
+        parted.evaluate(params)

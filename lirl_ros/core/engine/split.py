@@ -223,6 +223,9 @@ class SplitTerms:
         """(sum of the groups' log-likelihoods, d/d reward (S, groups)) at rewards (S, groups).
         Each solver gives its group's tolerance and warm values and takes the values the blocks
         ended at (the caller's copy of the blocks' state)."""
+        if self.split.closed(self.key):
+            raise RuntimeError("these likelihood terms' split was closed: evaluate them inside "
+                               "its splitting() block")
         rewards = np.asarray(rewards, dtype=np.float64)
         slices = self.split.slices
         tols = tuple(float(s.tol) for s in solvers)
@@ -286,6 +289,10 @@ class SplitLikelihood:
             self._terms[key] = SplitTerms(self, key, infos, routes is not None)
             self.built += 1
         return self._terms[key]
+
+    def closed(self, key: str) -> bool:
+        """Whether the terms named `key` were released (close)."""
+        return key not in self._terms
 
     def close(self) -> None:
         """Release every block the runner holds for these terms."""
