@@ -91,3 +91,31 @@ def test_bad_models_and_worlds_exit_2(fitted: Path, tmp_path: Path):
         assert result.returncode == 2, (model, result.stdout, result.stderr)
         assert message in result.stderr and "Traceback" not in result.stderr
         assert len(result.stderr.strip().splitlines()) == 1
+
+
+def test_apply_on_a_pooled_world_predicts_or_draws_its_map_cells(fitted: Path, tmp_path: Path):
+    """A world on 0.25 m learning cells pooled from a 5 cm map: by default each map cell's cost
+    comes from the model at its own features; --map-cells drawn paints its learning cell's."""
+    from lirl_ros.core.io import files as lio
+    from lirl_ros.core.worlds.mapgen import generate_map
+    from lirl_ros.core.worlds.mapworld import pooled_map_world
+
+    fine = generate_map(100, 80, 5, "terrain", resolution=0.05)
+    pooled = pooled_map_world(fine.geometry, fine.occupancy, fine.layers, 0.25)
+    lio.save_world(tmp_path / "pooled.npz", lio.world_arrays(pooled))
+    costs = {}
+    for how in ("predicted", "drawn"):
+        out = tmp_path / how
+        args = ["apply", fitted, "--world", tmp_path / "pooled.npz", "--out", out]
+        result = run(*args, *(["--map-cells", how] if how == "drawn" else []))
+        assert result.returncode == 0, result.stderr
+        assert json.loads((out / "summary.json").read_text())["cost_map_cells"] == how
+        cost = mapio.read_map(out / "costmap.yaml")
+        assert (cost.geometry.width, cost.geometry.height) == (100, 80)
+        costs[how] = cost.occupancy
+    assert np.array_equal(costs["predicted"] == 100, costs["drawn"] == 100)  # same walls
+    assert not np.array_equal(costs["predicted"], costs["drawn"])
+    # Drawn: every free map cell of one learning cell has that cell's cost (5 x 5 blocks).
+    blocks = costs["drawn"].reshape(16, 5, 20, 5)
+    free_blocks = (blocks < 100).all(axis=(1, 3))
+    assert np.all(blocks.min(axis=(1, 3))[free_blocks] == blocks.max(axis=(1, 3))[free_blocks])

@@ -25,6 +25,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     apply.add_argument("--world", type=Path, required=True, metavar="WORLD.npz")
     apply.add_argument("--out", type=Path, required=True, metavar="DIR")
     apply.add_argument("--name", default="costmap", help="the cost map's name (NAME.yaml + .pgm)")
+    apply.add_argument("--map-cells", choices=("predicted", "drawn"), default="predicted",
+                       help="on a world pooled from a finer map: each map cell's cost from the "
+                       "model at its own features (the learner's predict_map_cells), or its "
+                       "learning cell's drawn on it")
     apply.set_defaults(handler=cmd_apply)
 
 
@@ -49,6 +53,7 @@ def cmd_apply(args: argparse.Namespace) -> int:
             written.append(out / "variance.npy")
             np.save(written[-1], applied.variance)
         on_map = reward_on_map(world, applied.reward, saved.fit,
+                               predict=args.map_cells == "predicted",
                                feature_names=saved.feature_names,
                                trained_ranges=saved.feature_ranges)
         written.append(export_costmap(applied.reward, world, out, args.name,

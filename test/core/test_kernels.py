@@ -111,3 +111,31 @@ def test_leveraged_kernel_is_positive_semidefinite_for_random_leverages() -> Non
     np.testing.assert_allclose(
         leverage_correlation([1.0, 0.0], [-1.0, 1.0]), [[-1.0, 1.0], [0.0, 0.0]], atol=1e-12
     )
+
+
+def test_a_constant_part_adds_c_everywhere_and_its_gradients_check() -> None:
+    """SE-ARD + c (un-noised, the diagonal too): theta ends with log c, the dense and the
+    contracted gradients against finite differences, the nested contraction unchanged."""
+    plain, x, y = kernel_and_points(8)
+    kernel = SquaredExponentialARD(plain.beta, plain.lambdas, bias=0.7)
+    np.testing.assert_allclose(kernel(x, y), plain(x, y) + 0.7)
+    np.testing.assert_allclose(np.diag(kernel(x)), plain.beta + 0.7)
+    assert len(kernel.theta) == 6 and kernel.hyperparameters[-1].name == "log_bias"
+    assert SquaredExponentialARD.from_theta(kernel.theta, width=4).bias == 0.7
+    assert SquaredExponentialARD.from_theta(plain.theta, width=4).bias is None
+    for second in (None, y):
+        k, gradient = kernel(x, second, eval_gradient=True)
+        assert_gradient(lambda theta, y=second: SquaredExponentialARD.from_theta(
+            theta, width=4)(x, y), gradient, kernel.theta, rtol=1e-7, atol=1e-7)
+        weights = np.random.default_rng(9).normal(size=k.shape)
+        np.testing.assert_allclose(kernel.contract_gradient(weights, k, x, second),
+                                   np.einsum("ij,ijp->p", weights, gradient))
+    y_rows, columns = np.array([4, 0, 2]), np.array([0, 1, 0, 2])
+    ys, u = x[y_rows], x[y_rows][columns]
+    rng = np.random.default_rng(10)
+    cross_weights, block_weights = rng.normal(size=(7, 4)), rng.normal(size=(4, 4))
+    expected = kernel.contract_gradient(cross_weights, kernel(x, u), x, u)
+    expected += kernel.contract_gradient(block_weights, kernel(u), u)
+    nested = kernel.contract_gradient_nested(
+        cross_weights, block_weights, kernel(x, ys), x, ys, y_rows, fold_matrix(columns, 3))
+    np.testing.assert_allclose(nested, expected, rtol=1e-12, atol=1e-12)

@@ -41,6 +41,25 @@ def test_full_objective_gradient_matches_finite_differences() -> None:
     assert_gradient(lambda x: objective.evaluate(x)[0], gradient, params)  # u, beta, lambda
 
 
+@pytest.mark.parametrize("multiplicity", [False, True])
+def test_the_objective_with_a_learned_level_matches_finite_differences(multiplicity) -> None:
+    """reward_level=learned: a constant kernel part, its log c the last hyperparameter."""
+    world = ObjectWorld.generate(8, 2, 3)
+    features = world.features("binary")
+    counts = counts_for(world, 6, 4, 1, extra=[(3, 0.4)])
+    rng = np.random.default_rng(0)
+    inducing = select_inducing_states(counts, features, rng, 20)
+    extra = {"inducing_multiplicity": rng.integers(1, 4, len(inducing)).astype(float)} \
+        if multiplicity else {}
+    objective = LIRLObjective(world.mdp, features, counts, inducing, 1.0, solver_tol=1e-12,
+                              learned_level=True, **extra)
+    params = np.concatenate([rng.normal(size=len(inducing)), [np.log(2.0)],
+                             rng.normal(-1.0, 0.5, features.shape[1]), [np.log(3.0)]])
+    assert len(params) == objective.n_base
+    _, gradient, _ = objective.evaluate(params)
+    assert_gradient(lambda x: objective.evaluate(x)[0], gradient, params)
+
+
 def test_lirl_with_only_experts_equals_gpirl_exactly() -> None:
     world = ObjectWorld.generate(8, 2, 4)
     counts = counts_for(world, 12, 0, 2)

@@ -299,12 +299,14 @@ def test_objective_gradient_with_pivoted_inducing_rows_matches_finite_difference
     assert_gradient(lambda x: objective.evaluate(x)[0], gradient, params)
 
 
-def test_blocked_objective_is_the_dense_one(monkeypatch) -> None:
+@pytest.mark.parametrize("learned_level", [False, True])
+def test_blocked_objective_is_the_dense_one(monkeypatch, learned_level: bool) -> None:
     world = ObjectWorld.generate(10, 2, 6)
     features = _rounded(world)
     counts = _counts(world)
     inducing = np.sort(np.r_[select_inducing_states(counts, features, np.random.default_rng(0))])
-    objective = LIRLObjective(world.mdp, features, counts, inducing, 1.0, solver_tol=1e-12)
+    objective = LIRLObjective(world.mdp, features, counts, inducing, 1.0, solver_tol=1e-12,
+                              learned_level=learned_level)
     params = objective.initial_params(np.random.default_rng(1).normal(size=len(inducing)))
     dense = objective.evaluate(params)
     monkeypatch.setattr(linalg, "DENSE_ENTRIES", 3 * len(objective.inducing_distinct))
@@ -312,9 +314,9 @@ def test_blocked_objective_is_the_dense_one(monkeypatch) -> None:
     assert blocked[0] == pytest.approx(dense[0], rel=1e-12)
     np.testing.assert_allclose(blocked[1], dense[1], rtol=1e-9, atol=1e-9)
     monkeypatch.setattr(objective_module, "_KEPT_ENTRIES", 0)  # blocks formed again, not kept
-    formed_again = objective.evaluate(params)
-    assert formed_again[0] == blocked[0]
-    np.testing.assert_array_equal(formed_again[1], blocked[1])
+    formed_again = objective.evaluate(params)  # the soft solves start warm: to rounding
+    assert formed_again[0] == pytest.approx(blocked[0], rel=1e-14)
+    np.testing.assert_allclose(formed_again[1], blocked[1], rtol=1e-10, atol=1e-12)
 
 
 def test_small_map_fit_with_pivoted_rows_beats_the_zero_reward_and_refits_warm(monkeypatch) -> None:

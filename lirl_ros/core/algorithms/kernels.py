@@ -5,7 +5,10 @@ the toolkit's "noise on positions": every entry of a cross-covariance K(X, Y), a
 off-diagonal entry of K(X, X), is multiplied by exp(-1/2 * position_noise * sum_k lambda_k)
 (position_noise = 2 sigma^2 = 1e-2). Hyperparameters live in log space, theta = (log beta,
 log lambda_1..F), and each kernel declares them (``hyperparameters``: name, bounds, size), as
-scikit-learn's kernels do, so an optimiser's bounds come from the kernel it fits.
+scikit-learn's kernels do, so an optimiser's bounds come from the kernel it fits. With ``bias``
+(a constant kernel c added to every entry, un-noised, scikit-learn's ConstantKernel + RBF) theta
+ends with log c: the GP then learns a constant level of the reward, and a prediction far from
+every inducing row goes to that level instead of to 0 (docs/lirl.md, 'A learned level').
 
 The leveraged kernel of the LIRL paper multiplies any such kernel by cos(pi/2 |l - l'|) of the
 two inputs' leverages (proficiencies). It has no hyperparameters of its own.
@@ -38,6 +41,10 @@ INITIAL_LAMBDA = 1.0
 #: stop overflow.
 LOG_BETA_BOUNDS = (-12.0, 12.0)
 LOG_LAMBDA_BOUNDS = (-15.0, 8.0)
+#: The constant kernel's starting variance (beta's: the level may move as far as the reward)
+#: and the bounds on its log.
+INITIAL_BIAS = 5.0
+LOG_BIAS_BOUNDS = (-12.0, 12.0)
 
 
 @dataclass(frozen=True)
@@ -57,34 +64,46 @@ class SquaredExponentialARD:
     beta: float
     lambdas: np.ndarray
     position_noise: float = POSITION_NOISE
+    #: The constant kernel's variance c (None: no constant part, theta without log c).
+    bias: float | None = None
 
     def __post_init__(self) -> None:
         self.lambdas = np.asarray(self.lambdas, dtype=np.float64).ravel()
 
     @classmethod
     def from_theta(
-        cls, theta: np.ndarray, position_noise: float = POSITION_NOISE
+        cls, theta: np.ndarray, position_noise: float = POSITION_NOISE,
+        width: int | None = None,
     ) -> SquaredExponentialARD:
+        """The kernel of log hyperparameters theta; with `width` (the features), a theta one
+        longer than 1 + width ends with log c (the constant part)."""
         theta = np.asarray(theta, dtype=np.float64)
+        if width is not None and len(theta) == width + 2:
+            return cls(float(np.exp(theta[0])), np.exp(theta[1:-1]), position_noise,
+                       float(np.exp(theta[-1])))
         return cls(float(np.exp(theta[0])), np.exp(theta[1:]), position_noise)
 
     @classmethod
-    def initial(cls, width: int, position_noise: float = POSITION_NOISE) -> SquaredExponentialARD:
-        """The toolkit's starting kernel on `width` features."""
-        return cls(INITIAL_BETA, np.full(width, INITIAL_LAMBDA), position_noise)
+    def initial(cls, width: int, position_noise: float = POSITION_NOISE,
+                bias: bool = False) -> SquaredExponentialARD:
+        """The toolkit's starting kernel on `width` features (with a constant part: bias)."""
+        return cls(INITIAL_BETA, np.full(width, INITIAL_LAMBDA), position_noise,
+                   INITIAL_BIAS if bias else None)
 
     @property
     def theta(self) -> np.ndarray:
-        """Log hyperparameters (log beta, log lambda_1..F)."""
-        return np.concatenate([[np.log(self.beta)], np.log(self.lambdas)])
+        """Log hyperparameters (log beta, log lambda_1..F, and log c with a constant part)."""
+        tail = [] if self.bias is None else [np.log(self.bias)]
+        return np.concatenate([[np.log(self.beta)], np.log(self.lambdas), tail])
 
     @property
     def hyperparameters(self) -> tuple[Hyperparameter, ...]:
-        """What theta holds, in order: log beta, then one log lambda per feature."""
-        return (
+        """What theta holds, in order: log beta, one log lambda per feature, then log c."""
+        own = (
             Hyperparameter("log_beta", LOG_BETA_BOUNDS),
             Hyperparameter("log_lambda", LOG_LAMBDA_BOUNDS, len(self.lambdas)),
         )
+        return own if self.bias is None else (*own, Hyperparameter("log_bias", LOG_BIAS_BOUNDS))
 
     def bounds(self) -> list[tuple[float, float]]:
         """(low, high) of each entry of theta, from the declared hyperparameters."""
@@ -112,13 +131,19 @@ class SquaredExponentialARD:
         if symmetric:
             np.fill_diagonal(kernel, self.beta)
         if not eval_gradient:
+            if self.bias is not None:
+                kernel += self.bias
             return kernel
         diff2 = (x[:, None, :] - y[None, :, :]) ** 2
         noise = np.full(kernel.shape, self.position_noise)
         if symmetric:
             np.fill_diagonal(noise, 0.0)
         d_lambda = kernel[:, :, None] * (-0.5 * (diff2 + noise[:, :, None])) * self.lambdas
-        return kernel, np.concatenate([kernel[:, :, None], d_lambda], axis=2)
+        parts = [kernel[:, :, None].copy(), d_lambda]
+        if self.bias is not None:
+            parts.append(np.full(kernel.shape + (1,), self.bias))
+            kernel += self.bias
+        return kernel, np.concatenate(parts, axis=2)
 
     def contract_gradient(
         self,
@@ -133,7 +158,8 @@ class SquaredExponentialARD:
         """
         symmetric = y is None
         y = x if symmetric else y
-        wk = weights * kernel
+        # The constant part's gradient is c sum W; the rest sees the SE part of K alone.
+        wk = weights * (kernel if self.bias is None else kernel - self.bias)
         d_log_beta = wk.sum()
         distance_term = (
             wk.sum(axis=1) @ (x * x)
@@ -142,7 +168,8 @@ class SquaredExponentialARD:
         )
         noise_total = d_log_beta - (np.trace(wk) if symmetric else 0.0)
         d_lambda = -0.5 * (distance_term + self.position_noise * noise_total)
-        return np.concatenate([[d_log_beta], d_lambda * self.lambdas])
+        tail = [] if self.bias is None else [self.bias * float(np.sum(weights))]
+        return np.concatenate([[d_log_beta], d_lambda * self.lambdas, tail])
 
     def contract_gradient_nested(
         self,
@@ -169,7 +196,7 @@ class SquaredExponentialARD:
         diagonal = float(np.trace(block_weights))
         noised = self.beta * self.noise_factor() * diagonal
         gradient[0] += self.beta * diagonal - noised
-        gradient[1:] += 0.5 * self.position_noise * noised * self.lambdas
+        gradient[1:1 + len(self.lambdas)] += 0.5 * self.position_noise * noised * self.lambdas
         return gradient
 
     def contract_gradient_inducing(
@@ -182,7 +209,7 @@ class SquaredExponentialARD:
         diagonal = float(np.trace(block_weights))
         noised = self.beta * self.noise_factor() * diagonal
         gradient[0] += self.beta * diagonal - noised
-        gradient[1:] += 0.5 * self.position_noise * noised * self.lambdas
+        gradient[1:1 + len(self.lambdas)] += 0.5 * self.position_noise * noised * self.lambdas
         return gradient
 
 

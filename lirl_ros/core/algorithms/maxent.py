@@ -11,7 +11,6 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
-from scipy.optimize import minimize
 
 from lirl_ros.core.algorithms.results import (
     REFUSED_VALUE,
@@ -19,6 +18,7 @@ from lirl_ros.core.algorithms.results import (
     IRLProblem,
     LinearRewardModel,
     irl_algorithm,
+    minimize_past_refusals,
     warm_linear_weights,
 )
 from lirl_ros.core.config import Settings, group, setting
@@ -113,12 +113,11 @@ def fit(problem: IRLProblem, options: MaxEntOptions) -> FitResult:
     warm = warm_linear_weights(problem.init, problem.n_features)
     if warm is not None:
         x0 = np.append(warm, problem.init.model.bias)
-    result = minimize(
+    result = minimize_past_refusals(
         objective,
         x0,
         args=(mdp, design, state_action, options.l2, WarmSoftSolver(mdp, options.tol), start,
               goals, split),
-        jac=True,
         method="L-BFGS-B",
         options={"maxiter": options.max_iterations},
     )

@@ -34,12 +34,71 @@ __all__ = [
     "REFUSED_VALUE",
     "RewardModel",
     "irl_algorithm",
+    "minimize_past_refusals",
     "warm_linear_weights",
 ]
 
 #: What an objective returns where it cannot be evaluated (path sums or soft values out of
 #: float range): a large finite value, so L-BFGS's line search backs off from the point.
 REFUSED_VALUE = 1e30
+#: L-BFGS runs begun again from the best point after a run that met a refused value.
+REFUSAL_RESTARTS = 3
+
+
+class _BestSeen:
+    """A (value, gradient) function that remembers its lowest evaluation and counts the
+    refused ones (REFUSED_VALUE), which it gives L-BFGS as a wall just above the best value.
+
+    A line search that meets 1e30 interpolates a step of order 1e-30 and stalls (the run ends
+    on its relative-reduction test where it began); best + max(1, |best|) makes it back off
+    by a usual factor instead. Before any finite value a refusal stays REFUSED_VALUE.
+    """
+
+    def __init__(self, function: Callable[..., tuple[float, np.ndarray]]) -> None:
+        self.function = function
+        self.best: tuple[float, np.ndarray, np.ndarray] | None = None
+        self.refused = 0
+
+    def __call__(self, x: np.ndarray, *args: Any) -> tuple[float, np.ndarray]:
+        value, gradient = self.function(x, *args)
+        if not value < REFUSED_VALUE:
+            self.refused += 1
+            if self.best is not None:
+                return self.best[0] + max(1.0, abs(self.best[0])), np.zeros_like(gradient)
+        elif self.best is None or value < self.best[0]:
+            self.best = (float(value), np.array(x, dtype=np.float64), np.array(gradient))
+        return value, gradient
+
+
+def minimize_past_refusals(function: Callable[..., tuple[float, np.ndarray]], x0: np.ndarray,
+                           **options: Any) -> Any:
+    """scipy.optimize.minimize(function, x0, jac=True, **options); where a run met a refused
+    value, begun again from its best point (fresh L-BFGS memory, at most REFUSAL_RESTARTS
+    times) while that still lowers the value, ending at the best point evaluated.
+
+    After a refused step L-BFGS's line search can leave for points far beyond float range
+    and end there (a goal-conditioned fit ended at rewards of -1e42, docs/lirl.md,
+    'Refused steps'); a run that meets no refusal is returned as scipy gives it.
+    """
+    from scipy.optimize import minimize
+
+    seen = _BestSeen(function)
+    result = minimize(seen, x0, jac=True, **options)
+    nit, nfev = int(result.nit), int(result.nfev)
+    if not seen.refused or seen.best is None:
+        return result
+    for _ in range(REFUSAL_RESTARTS):
+        before = seen.best[0]
+        again = minimize(seen, seen.best[1], jac=True, **options)
+        nit, nfev = nit + int(again.nit), nfev + int(again.nfev)
+        result = again
+        if not seen.best[0] < before - 1e-9 * max(1.0, abs(before)):
+            break
+    result.x, result.fun, result.jac = seen.best[1], seen.best[0], seen.best[2]
+    result.message = (f"{result.message} (after {seen.refused} refused evaluations: the best "
+                      "point evaluated)")
+    result.nit, result.nfev = nit, nfev
+    return result
 
 
 class RewardModel(Protocol):

@@ -48,13 +48,15 @@ __all__ = [
     "demonstrator_options",
     "goal_likelihood_for",
     "move_graph",
+    "uses_goal_model",
 ]
 
 #: Right-hand sides are e_g times this (2^800), so path sums down to about 1e-540 stay
 #: representable: a long drive's G(s_0, g) underflows double precision unscaled.
 RHS_SCALE = 2.0**800
-#: The smallest scaled path sum taken as in range (below it 1 / sum overflows).
-_TINY = np.finfo(np.float64).tiny
+#: The smallest scaled path sum taken as in range: the gradient's transposed solve divides by
+#: it, and 1e-280 leaves G^T that 1 / sum 28 orders of magnitude before overflow.
+_TINY = 1e-280
 #: Goals solved together: bounds the two dense S x block arrays a solve holds.
 GOAL_BLOCK = 64
 
@@ -242,6 +244,8 @@ class GoalLikelihood:
             value += self._block(lu, routes, block, pick, column[pick] - first, expected,
                                  lengths)
         gradient = (routes.travelled - expected) * expit(-np.asarray(reward, dtype=np.float64))
+        if not (np.isfinite(value) and np.all(np.isfinite(gradient))):
+            raise FloatingPointError("the path sums' gradient left float range")
         return value, gradient
 
     def _block(self, lu: PermutedLU, routes: _Routes, goals: np.ndarray, pick: np.ndarray,
@@ -287,18 +291,26 @@ def move_graph(mdp: MDP) -> MoveGraph:
     return graph
 
 
+def uses_goal_model(counts: DemonstrationCounts, options: DemonstratorOptions) -> bool:
+    """Whether the options score these counts with the goal-conditioned model (auto: where
+    every demonstration carries a goal); ValueError where goal is asked of counts without."""
+    model = options.demonstrator_model
+    if model == "wandering" or (model == "auto" and not counts.goal_directed):
+        return False
+    if model == "goal" and not counts.goal_directed:
+        raise ValueError("demonstrator_model=goal needs a goal on every demonstration (drives "
+                         "on a map carry one)")
+    return True
+
+
 def goal_likelihood_for(mdp: MDP, counts: DemonstrationCounts, options: DemonstratorOptions,
                         groups: np.ndarray | None = None, merge: bool = False,
                         ) -> GoalLikelihood | None:
     """The goal-conditioned likelihood of counts' groups (those `groups` selects, a boolean
     mask; merge: all of them as one group, as a positive-only baseline learns) when the
     options choose it (auto: every demonstration carries a goal), else None (the paper's)."""
-    model = options.demonstrator_model
-    if model == "wandering" or (model == "auto" and not counts.goal_directed):
+    if not uses_goal_model(counts, options):
         return None
-    if model == "goal" and not counts.goal_directed:
-        raise ValueError("demonstrator_model=goal needs a goal on every demonstration (drives "
-                         "on a map carry one)")
     chosen = np.ones(len(counts.proficiencies), bool) if groups is None else np.asarray(groups)
     routes = [rows for rows, keep in zip(counts.routes, chosen) if keep]
     state_action = counts.state_action[chosen]

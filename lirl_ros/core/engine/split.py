@@ -30,7 +30,12 @@ from typing import Protocol
 import numpy as np
 
 from lirl_ros.core.engine.demos import END_GOAL, DemonstrationCounts
-from lirl_ros.core.engine.goals import DemonstratorOptions, GoalLikelihood, MoveGraph
+from lirl_ros.core.engine.goals import (
+    DemonstratorOptions,
+    GoalLikelihood,
+    MoveGraph,
+    uses_goal_model,
+)
 from lirl_ros.core.engine.likelihood import pseudo_start, soft_log_likelihood
 from lirl_ros.core.engine.mdp import MDP, SoftSolution, WarmSoftSolver
 
@@ -197,14 +202,9 @@ class LocalBlocks:
 
 def goal_model(counts: DemonstrationCounts, options: DemonstratorOptions) -> bool:
     """Whether the options score these counts with the goal-conditioned model: the choice
-    goals.goal_likelihood_for makes, without building the whole MDP's move graph."""
-    model = options.demonstrator_model
-    if model == "wandering" or (model == "auto" and not counts.goal_directed):
-        return False
-    if model == "goal" and not counts.goal_directed:
-        raise ValueError("demonstrator_model=goal needs a goal on every demonstration (drives "
-                         "on a map carry one)")
-    return True
+    goals.goal_likelihood_for makes (goals.uses_goal_model), without building the whole MDP's
+    move graph."""
+    return uses_goal_model(counts, options)
 
 
 class SplitTerms:

@@ -176,7 +176,10 @@ def _lirl_model(path: Path, arrays: dict[str, np.ndarray]) -> LIRLModel:
     if np.any(np.abs(leverage) > 1):
         raise lio.FileFormatError(f"{path}: inducing_leverage must lie in [-1, 1]")
     u = _numbers(path, arrays, "u", 1, (m,))
-    theta = _numbers(path, arrays, "theta", 1, (n_features + 1,))
+    theta = _numbers(path, arrays, "theta", 1)
+    if theta.shape not in ((n_features + 1,), (n_features + 2,)):  # + log c: a constant part
+        raise lio.FileFormatError(f"{path}: theta has shape {theta.shape}, expected "
+                                  f"({n_features + 1},) or ({n_features + 2},) with a level")
     if np.any(np.abs(theta) > _MAX_LOG_HYPERPARAMETER):
         raise lio.FileFormatError(f"{path}: theta (log hyperparameters) beyond "
                                   f"+-{_MAX_LOG_HYPERPARAMETER:g} overflows")

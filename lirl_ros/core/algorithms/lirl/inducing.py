@@ -74,6 +74,12 @@ class InducingOptions(Settings):
     inducing_tolerance: float = setting(
         PIVOT_TOLERANCE, "pivoting stops once every visited row's unexplained prior variance "
         "is at most this fraction of beta", low=0.0, high=1.0, open_low=True)
+    reward_level: str = setting(
+        "auto", "the GP's constant part: learned (a constant kernel, so that features far "
+        "from every inducing row get the learned level, not 0), zero (the paper's), auto: "
+        "learned for goal-conditioned drives, whose step cost the level sets, zero for the "
+        "paper's demonstrator, whose policy a constant does not change",
+        choices=("auto", "learned", "zero"))
 
 
 class FittedInducing(Protocol):
@@ -346,7 +352,7 @@ def _pivoting_kernel(theta: np.ndarray | None, width: int) -> SquaredExponential
     the kernel rows are pivoted and assigned in."""
     if theta is None:
         return SquaredExponentialARD.initial(width, 0.0)
-    return SquaredExponentialARD.from_theta(theta, 0.0)
+    return SquaredExponentialARD.from_theta(theta[:width + 1], 0.0)  # the constant part aside
 
 
 def checked_multiplicity(values: np.ndarray | None, m: int) -> np.ndarray | None:

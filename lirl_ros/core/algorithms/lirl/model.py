@@ -48,7 +48,8 @@ class LIRLModel:
     @property
     def kernel(self) -> LeveragedKernel:
         """The leveraged kernel at the fitted hyperparameters."""
-        return LeveragedKernel(SquaredExponentialARD.from_theta(self.theta, self.position_noise))
+        return LeveragedKernel(SquaredExponentialARD.from_theta(
+            self.theta, self.position_noise, self.inducing_features.shape[1]))
 
     @property
     def alpha(self) -> np.ndarray:
@@ -77,7 +78,8 @@ class LIRLModel:
 
         def rows(x: np.ndarray) -> np.ndarray:
             half = sla.solve_triangular(self._cholesky, self._cross(x, proficiency).T, lower=True)
-            return np.maximum(self.beta - (half**2).sum(axis=0), 0.0)
+            prior = self.beta + (self.kernel.base.bias or 0.0)  # k(x, x)
+            return np.maximum(prior - (half**2).sum(axis=0), 0.0)
 
         return self._by_rows(features, rows)
 

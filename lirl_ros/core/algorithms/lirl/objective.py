@@ -181,8 +181,11 @@ class LIRLObjective:
         inducing_multiplicity: np.ndarray | None = None,
         proficiency: ProficiencyStrategy | None = None,
         demonstrator: DemonstratorOptions | None = None,
+        learned_level: bool = False,
     ) -> None:
         self.mdp = mdp
+        #: Whether the kernel has a constant part (InducingOptions.reward_level).
+        self.learned_level = bool(learned_level)
         self.features = np.asarray(features, dtype=np.float64)
         self.inducing_states = np.asarray(inducing_states, dtype=np.int64)
         # States sharing a feature vector share every kernel row: work on the distinct rows.
@@ -212,7 +215,8 @@ class LIRLObjective:
         self.uu_correlation = leverage_correlation(self.inducing_leverage, self.inducing_leverage)
         self.position_noise = position_noise
         #: The kernel params start at; its hyperparameters give theta's bounds.
-        self.initial_kernel = SquaredExponentialARD.initial(self.features.shape[1], position_noise)
+        self.initial_kernel = SquaredExponentialARD.initial(self.features.shape[1], position_noise,
+                                                            bias=learned_level)
         self._n_theta = len(self.initial_kernel.bounds())
         # The exact model's duplicated inducing states, collapsed onto their rows: n_i states
         # per inducing row (None: one each, the plain objective).
@@ -272,7 +276,8 @@ class LIRLObjective:
         own = self.proficiency_params(params)
         correlation = self.proficiency.correlation(own, self.inducing_leverage)
         shared = self.proficiency.shared_solves(own)
-        kernel = SquaredExponentialARD.from_theta(theta, self.position_noise)
+        kernel = SquaredExponentialARD.from_theta(theta, self.position_noise,
+                                                  self.features.shape[1])
         if linalg.fits_dense(len(self.distinct_features), len(self.inducing_distinct)):
             terms = self._dense_terms(u, kernel, correlation, shared)
         else:
@@ -383,7 +388,8 @@ class LIRLObjective:
         log_det = 2.0 * np.log(np.diag(chol)).sum()
         gp = -0.5 * u @ alpha - 0.5 * log_det - 0.5 * m * np.log(2.0 * np.pi)
         lambdas = kernel.lambdas
-        grad_theta = np.zeros(1 + len(lambdas))
+        grad_theta = np.zeros(self._n_theta)
+        width = len(lambdas)
         if self.multiplicity is None:
             prior = -0.5 * float(np.sum(k_inv * k_inv))  # tr(K^-2) = ||K^-1||_F^2
         else:
@@ -403,8 +409,9 @@ class LIRLObjective:
             lost = float(np.diag(grad_uu) @ (1.0 - 1.0 / self.multiplicity))
             c = kernel.noise_factor()
             grad_theta[0] -= kernel.beta * (1.0 - c) * lost
-            grad_theta[1:] -= 0.5 * kernel.position_noise * lambdas * c * kernel.beta * lost
-        grad_theta[1:] -= lambdas / (lambdas + 1.0)
+            grad_theta[1:1 + width] -= (0.5 * kernel.position_noise * lambdas * c * kernel.beta
+                                        * lost)
+        grad_theta[1:1 + width] -= lambdas / (lambdas + 1.0)
         return float(gp), prior, grad_u, grad_uu, grad_theta
 
     def _duplicate_terms(self, kernel: SquaredExponentialARD) -> tuple[float, float, np.ndarray]:
@@ -417,7 +424,8 @@ class LIRLObjective:
         prior = -0.5 * duplicates / s**2
         # d log s / d log beta = 1; d log s / d log lambda_k = (position_noise / 2) lambda_k c/(1-c)
         d_log_s = np.concatenate(
-            [[1.0], 0.5 * kernel.position_noise * kernel.lambdas * c / (1.0 - c)]
+            [[1.0], 0.5 * kernel.position_noise * kernel.lambdas * c / (1.0 - c),
+             [0.0] * (self._n_theta - 1 - len(kernel.lambdas))]  # the constant part: none
         )
         return float(gp), float(prior), (-0.5 * duplicates + duplicates / s**2) * d_log_s
 
@@ -426,7 +434,7 @@ class LIRLObjective:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """What both evaluation paths need of K_uu: its Cholesky factor, K^-1, K^-3 and
         alpha = K^-1 u."""
-        np.fill_diagonal(base_uu, kernel.beta)
+        np.fill_diagonal(base_uu, kernel.beta + (kernel.bias or 0.0))
         if self.multiplicity is not None:
             base_uu[np.diag_indices_from(base_uu)] -= duplicate_diagonal(kernel, self.multiplicity)
         chol, _ = linalg.robust_cholesky(self.uu_correlation * base_uu)

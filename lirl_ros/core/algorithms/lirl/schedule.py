@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import Any, ClassVar, Protocol
 
 import numpy as np
-from scipy.optimize import OptimizeResult, minimize
+from scipy.optimize import OptimizeResult
 
 from lirl_ros.core.algorithms.lirl.inducing import (
     InducingOptions,
@@ -39,10 +39,11 @@ from lirl_ros.core.algorithms.results import (
     FitResult,
     IRLProblem,
     irl_algorithm,
+    minimize_past_refusals,
 )
 from lirl_ros.core.config import Settings, group, setting
 from lirl_ros.core.engine.demos import DemonstrationCounts
-from lirl_ros.core.engine.goals import DemonstratorOptions, demonstrator_info
+from lirl_ros.core.engine.goals import DemonstratorOptions, demonstrator_info, uses_goal_model
 
 __all__ = [
     "GPIRLOptions",
@@ -62,6 +63,9 @@ LOOSE_FTOL = 1e-5
 LOOSE_GTOL = 1e-4
 #: L-BFGS gtol of the final run.
 FINAL_GTOL = 1e-6
+#: Re-pivoted outputs must give the restarts' reward to this relative error, else the old
+#: rows are kept (an ill-conditioned kernel on the new rows gave rewards of 1e36).
+REPIVOT_RTOL = 1e-6
 
 
 @dataclass(frozen=True)
@@ -133,7 +137,8 @@ def lbfgs(
 ) -> OptimizeResult:
     """One bounded L-BFGS run of a (value, gradient) function."""
     options = {"maxiter": max_iterations, "ftol": ftol, "gtol": gtol, "maxcor": LBFGS_MEMORY}
-    return minimize(function, x0, jac=True, method="L-BFGS-B", bounds=bounds, options=options)
+    return minimize_past_refusals(function, x0, method="L-BFGS-B", bounds=bounds,
+                                  options=options)
 
 
 def fit_lirl(
@@ -155,13 +160,19 @@ def fit_lirl(
         raise ValueError(f"{problem.algorithm} needs at least one demonstration")
     groups = proficiency.groups(counts)
     rng = np.random.default_rng(problem.seed)
+    demonstrator = demonstrator if demonstrator is not None else DemonstratorOptions()
+    learned_level = inducing.reward_level == "learned" or (
+        inducing.reward_level == "auto" and uses_goal_model(counts, demonstrator))
     previous = _previous_model(problem)
+    if previous is not None and len(previous.theta) != features.shape[1] + 1 + learned_level:
+        previous = None  # a model of the other kernel form: no warm start from it
     chosen = choose_inducing(counts, features, inducing, rng, previous)
     strategy: FitProficiency = proficiency.strategy(groups, problem.init)
     objective = LIRLObjective(problem.mdp, features, groups, chosen.states,
                               proficiency.inducing_leverage, schedule.solver_tol,
                               inducing_multiplicity=chosen.multiplicity,
-                              proficiency=strategy, demonstrator=demonstrator)
+                              proficiency=strategy, demonstrator=demonstrator,
+                              learned_level=learned_level)
     if previous is not None and strategy.keeps_soft_values:
         _warm_solvers(objective, previous)
     starts = _starts(objective, chosen, previous, proficiency.inducing_leverage, schedule, rng)
@@ -274,6 +285,16 @@ def _restarts(
     return start, min(again.fun, best.fun), iterations
 
 
+def _same_reward(old: LIRLModel, new: LIRLModel, features: np.ndarray,
+                 leverage: float) -> bool:
+    """Whether two models give the same reward on every state to REPIVOT_RTOL (moving outputs
+    onto more rows is exact in exact arithmetic, not with an ill-conditioned kernel)."""
+    before, after = old.predict(features, leverage), new.predict(features, leverage)
+    if not np.all(np.isfinite(after)):
+        return False
+    return bool(np.max(np.abs(after - before)) <= REPIVOT_RTOL * (1.0 + np.max(np.abs(before))))
+
+
 def repivot(
     objective: LIRLObjective,
     params: np.ndarray,
@@ -296,10 +317,15 @@ def repivot(
     if objective.multiplicity is not None:
         multiplicity = visited_multiplicity(inducing, counts, features, theta)
     u_moved = same_reward_outputs(restarts, inducing, features, multiplicity)
+    if u_moved is None or not _same_reward(restarts, LIRLModel(
+            inducing, features[inducing], np.full(len(inducing), leverage), u_moved, theta,
+            inducing_multiplicity=multiplicity), features, leverage):
+        return objective, params  # the new rows' kernel cannot hold this reward: keep the old
     moved = LIRLObjective(objective.mdp, features, counts, inducing, leverage,
                           objective.solvers[0].tol, inducing_multiplicity=multiplicity,
                           proficiency=objective.proficiency,
-                          demonstrator=objective.demonstrator)
+                          demonstrator=objective.demonstrator,
+                          learned_level=objective.learned_level)
     moved.solvers = objective.solvers  # their last values and factors
     moved.evaluations = objective.evaluations
     return moved, np.concatenate([u_moved, theta, objective.proficiency_params(params)])
