@@ -32,6 +32,7 @@ from lirl_ros.core.engine.demos import DemonstrationCounts  # noqa: E402
 from lirl_ros.core.engine.routes import RouteGraph  # noqa: E402
 from lirl_ros.core.robotlog.simulate import drive_routes  # noqa: E402
 from lirl_ros.core.robotlog.simulate import route_demonstrations as demonstrations  # noqa: E402
+from lirl_ros.core.worlds.mapworld import DEFAULT_MOVES  # noqa: E402
 from lirl_ros.core.worlds.validation import random_pairs as new_pairs  # noqa: E402
 from lirl_ros.core.worlds.validation import route_regret, routes_on  # noqa: E402
 from lirl_ros.core.worlds.zones import KEEPOUT_LAYER, zoned_map  # noqa: E402
@@ -101,7 +102,7 @@ def main() -> None:
     parser.add_argument("--algorithms", nargs="+", default=["lirl", "gpirl", "maxent"])
     parser.add_argument("--models", nargs="+", default=list(MODELS), choices=MODELS,
                         help="demonstrator models fitted")
-    parser.add_argument("--moves", type=int, default=4, choices=(4, 8),
+    parser.add_argument("--moves", type=int, default=DEFAULT_MOVES, choices=(4, 8),
                         help="the learner's map MDP: 4- or 8-connected (diagonal moves)")
     args = parser.parse_args()
     rows = []

@@ -45,11 +45,15 @@ DOCS = Path(__file__).resolve().parents[1] / "docs" / "architecture.md"
 SETTINGS = list(flat_settings(LearnerConfig))
 #: Non-default values a generic rule cannot pick (a text must still make a valid config).
 OTHER_TEXT = {"algorithm": "maxent", "options": "scheme=single", "world_policy": "first"}
+#: Whole-number settings whose valid values are a set, not a range.
+OTHER_NUMBER = {"moves": 8}
 
 
 def other_value(name: str, item: Any) -> Any:
     """A valid value of a setting other than its default."""
     spec, default = declared(item).spec, item.default
+    if name in OTHER_NUMBER:
+        return OTHER_NUMBER[name]
     if spec.kind == "bool":
         return not default
     if spec.kind == "choice":

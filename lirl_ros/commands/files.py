@@ -31,7 +31,7 @@ from lirl_ros.core.io import files as lio
 from lirl_ros.core.worlds import mapio
 from lirl_ros.core.worlds.limits import MAX_OBJECTWORLD_COLORS, MAX_WORLD_FILE_OBJECTWORLD_SIDE
 from lirl_ros.core.worlds.mapgen import MAP_KINDS, generate_map
-from lirl_ros.core.worlds.mapworld import DEFAULT_DISTANCE_BINS
+from lirl_ros.core.worlds.mapworld import DEFAULT_DISTANCE_BINS, DEFAULT_MOVES
 from lirl_ros.core.worlds.world import start_distribution
 
 
@@ -169,7 +169,7 @@ def _motion_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--determinism", type=float, default=0.7)
     parser.add_argument("--discount", type=float, default=0.9)
     parser.add_argument("--distance-bins", type=int, default=DEFAULT_DISTANCE_BINS)
-    parser.add_argument("--moves", type=int, default=4, choices=(4, 8),
+    parser.add_argument("--moves", type=int, default=DEFAULT_MOVES, choices=(4, 8),
                         help="grid moves: 4 along the axes, 8 with diagonals (sqrt 2 long)")
 
 

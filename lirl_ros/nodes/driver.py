@@ -16,8 +16,8 @@ Parameters:
       base frames' prefix): the robot of robot_log mode, read-only.
   layers (string[], map_layers/roughness, map_layers/preferred_lane): the map's layer topics,
       in the simulator's order (they define the world, as the learner's feature_topics do).
-  determinism (0.7), discount (0.9), occupied_threshold (65), moves (4): the motion model, read-only;
-      they must match the simulator's for the true reward's world_id to match.
+  determinism (0.7), discount (0.9), occupied_threshold (65), moves (4): the motion model,
+      read-only; they must match the simulator's for the true reward's world_id to match.
   follow_requests (bool, false): take a learner's DemonstrationRequests (demonstration_requests,
       latched): the next drives start at the requested cells in turn; in path_demonstration
       mode each names the request_id it answers (a nav_msgs/Path has no field for it).

@@ -24,7 +24,7 @@ from rclpy.publisher import Publisher
 from lirl_ros.core.worlds.limits import MAX_MAP_SIDE, MIN_MAP_SIDE
 from lirl_ros.core.worlds.mapgen import MAP_KINDS, generate_map
 from lirl_ros.core.worlds.mapinput import layer_to_grid, quantised
-from lirl_ros.core.worlds.mapworld import MapWorld
+from lirl_ros.core.worlds.mapworld import DEFAULT_MOVES, MapWorld
 from lirl_ros.nodes import convert, qos
 from lirl_ros.nodes.params import INT32_MAX, declare
 from lirl_ros.nodes.runner import run_node
@@ -57,7 +57,7 @@ class MapSim(WorldSimulator):
         declare(self, "determinism", 0.7, "probability that the intended move happens",
                 low=0.0, high=1.0)
         declare(self, "discount", 0.9, "discount factor gamma, in [0, 1)", low=0.0, high=1.0)
-        declare(self, "moves", 4, "grid moves: 4 (along the axes) or 8 (diagonals too); a "
+        declare(self, "moves", DEFAULT_MOVES, "grid moves: 4 (along the axes) or 8 (diagonals too); a "
                 "learner's and a driver's moves setting must agree", low=4, high=8)
         declare(self, "frame_id", "map", "frame of the map and its layers")
 

@@ -43,7 +43,8 @@ NO_GOAL_CODE = -2
 #: A goal-directed demonstration scores as a chain of errands of at most this many steps, each
 #: heading for where the next begins (the last for its goal): the path sums of a drive across a
 #: 5 cm map would leave float range in one piece (docs/lirl.md, "Goal-conditioned
-#: demonstrations"). A sub-path of a best route is a best route, so little is lost.
+#: demonstrations"). A sub-path of a best route is a best route, so little is lost (64 steps:
+#: docs/results/routes, 'A learned level and refused steps').
 ROUTE_SEGMENT_STEPS = 256
 
 

@@ -16,7 +16,12 @@ import numpy as np
 from scipy import ndimage
 
 from lirl_ros.core.worlds.limits import MAX_GRID_CELLS, MIN_MAP_SIDE
-from lirl_ros.core.worlds.mapworld import DEFAULT_DISTANCE_BINS, MapWorld, obstacle_distance
+from lirl_ros.core.worlds.mapworld import (
+    DEFAULT_DISTANCE_BINS,
+    DEFAULT_MOVES,
+    MapWorld,
+    obstacle_distance,
+)
 from lirl_ros.core.worlds.world import GridGeometry
 
 __all__ = ["MAP_KINDS", "generate_map", "map_true_reward"]
@@ -42,7 +47,7 @@ def generate_map(
     determinism: float = 0.7,
     discount: float = 0.9,
     distance_bins: int = DEFAULT_DISTANCE_BINS,
-    moves: int = 4,
+    moves: int = DEFAULT_MOVES,
 ) -> MapWorld:
     """A map of `kind` with its layers and hidden true reward; deterministic given the seed."""
     if kind not in MAP_KINDS:

@@ -19,7 +19,12 @@ import numpy as np
 from lirl_ros.core.config import INT32_MAX, Settings, setting
 from lirl_ros.core.io import messages
 from lirl_ros.core.worlds.limits import MAX_GRID_CELLS
-from lirl_ros.core.worlds.mapworld import MapWorld, layer_from_occupancy, pooled_map_world
+from lirl_ros.core.worlds.mapworld import (
+    DEFAULT_MOVES,
+    MapWorld,
+    layer_from_occupancy,
+    pooled_map_world,
+)
 from lirl_ros.core.worlds.pooling import learning_pooling
 from lirl_ros.core.worlds.world import GridGeometry
 
@@ -69,7 +74,7 @@ class MapSpec(Settings):
     occupied_threshold: int = setting(65, "occupancy from which a cell is blocked", low=0,
                                       high=101)
     unknown_is_free: bool = setting(False, "unknown (-1) cells are free")
-    moves: int = setting(4, "the grid's moves: 4 (along the axes) or 8 (diagonals too, "
+    moves: int = setting(DEFAULT_MOVES, "the grid's moves: 4 (along the axes) or 8 (diagonals too, "
                          "sqrt 2 long, as a grid planner routes)", low=4, high=8)
     min_path_steps: int = setting(2, "shorter pieces of a cut path are dropped", low=1,
                                   high=INT32_MAX)

@@ -38,6 +38,7 @@ from lirl_ros.core.worlds.world import GridGeometry
 __all__ = [
     "CUT_REASONS",
     "DEFAULT_DISTANCE_BINS",
+    "DEFAULT_MOVES",
     "MapCellFeatures",
     "MapWorld",
     "PathConversion",
@@ -51,6 +52,8 @@ __all__ = [
 ]
 
 DEFAULT_DISTANCE_BINS = 10
+#: A map world's grid moves when none are given: 4 or 8 (docs/maps.md, 'Diagonal moves').
+DEFAULT_MOVES = 4
 #: A pose within this many cells of a cell border counts as on it (floating point after the
 #: origin's rotation must not move a pose that lies exactly on a border).
 BORDER_TOLERANCE = 1e-9
@@ -158,7 +161,7 @@ class MapWorld:
     distance_bins: int = DEFAULT_DISTANCE_BINS
     #: 4: unit moves along the axes (objectworld's); 8: diagonal moves too, sqrt 2 long, as a
     #: grid planner routes (docs/maps.md, 'Diagonal moves').
-    moves: int = 4
+    moves: int = DEFAULT_MOVES
     true_reward: np.ndarray | None = None
     world_id: str = ""
     #: Where the cells came from when they pool a finer map (pooled_map_world); None: the map's.
@@ -370,7 +373,7 @@ def _layer(name: str, values: np.ndarray, geometry: GridGeometry) -> np.ndarray:
 
 def map_mdp(
     width: int, height: int, blocked: np.ndarray, determinism: float, discount: float,
-    moves: int = 4,
+    moves: int = DEFAULT_MOVES,
 ) -> MDP:
     """The grid MDP of the module docstring, vectorised over cells (no S x S array)."""
     offsets = action_offsets(moves)
@@ -490,7 +493,7 @@ def map_world_id(world: MapWorld) -> str:
 def convert_path(
     geometry: GridGeometry, blocked: np.ndarray, xy: np.ndarray, *,
     min_steps: int = 2, max_jump: int | None = None, max_steps: int | None = None,
-    moves: int = 4,
+    moves: int = DEFAULT_MOVES,
 ) -> PathConversion:
     """MapWorld.path_to_demonstrations for any geometry and blocked mask (vectorised)."""
     action_offsets(moves)  # 4 or 8

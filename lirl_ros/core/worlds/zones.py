@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from lirl_ros.core.worlds.mapgen import MapKind, generate_map
-from lirl_ros.core.worlds.mapworld import MapWorld
+from lirl_ros.core.worlds.mapworld import DEFAULT_MOVES, MapWorld
 
 __all__ = ["KEEPOUT_LAYER", "SPEED_LAYER", "zoned_map"]
 
@@ -39,7 +39,7 @@ def _rectangles(rng: np.random.Generator, width: int, height: int, count: int,
 
 def zoned_map(width: int, height: int, seed: int, kind: MapKind = "terrain",
               resolution: float = 0.05, keepouts: int = 3, slow_zones: int = 2,
-              moves: int = 4) -> MapWorld:
+              moves: int = DEFAULT_MOVES) -> MapWorld:
     """A map with keepout and speed masks as layers and the hidden reward as its truth;
     deterministic given the seed. Zones are sized to the map (a tenth to a fifth of its side)."""
     base = generate_map(width, height, seed, kind, resolution)
