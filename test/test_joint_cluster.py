@@ -18,13 +18,13 @@ import pytest
 
 distributed = pytest.importorskip("distributed", reason="needs dask (scripts/bootstrap.sh)")
 
-from lirl_ros.core import DemonstrationCounts  # noqa: E402
+from joint_worlds import joint_problem  # noqa: E402
+
 from lirl_ros.core.algorithms import maxent  # noqa: E402
 from lirl_ros.core.algorithms.lirl import LIRLObjective  # noqa: E402
 from lirl_ros.core.engine.goals import DemonstratorOptions, goal_likelihood_for  # noqa: E402
 from lirl_ros.core.engine.likelihood import pseudo_start  # noqa: E402
 from lirl_ros.core.engine.mdp import WarmSoftSolver  # noqa: E402
-from lirl_ros.core.robotlog.simulate import driven_demonstrations  # noqa: E402
 from lirl_ros.core.worlds.mapgen import generate_map  # noqa: E402
 from lirl_ros.core.worlds.union import WorldUnion  # noqa: E402
 from lirl_ros.runs import cluster as dask_terms  # noqa: E402
@@ -51,18 +51,7 @@ def client(scheduler):
 @pytest.fixture(scope="module")
 def problem():
     """Four small terrain maps of other sizes and motion noise, their drives, their union."""
-    worlds = [generate_map(12, 10, 1, "terrain", determinism=0.9),
-              generate_map(14, 9, 2, "terrain", determinism=0.6),
-              generate_map(10, 10, 3, "terrain", determinism=0.8),
-              generate_map(11, 12, 4, "terrain", determinism=0.7)]
-    parts = []
-    for k, world in enumerate(worlds):
-        demos = driven_demonstrations(world, 5, np.random.default_rng([k, 3]))
-        mdp = world.mdp
-        parts.append(DemonstrationCounts.from_demonstrations(demos, mdp.n_states, mdp.n_actions,
-                                                             mdp.discount))
-    union = WorldUnion(worlds)
-    return union, union.counts(parts)
+    return joint_problem(4, 5)
 
 
 def _objective(union: WorldUnion, counts, model: str) -> LIRLObjective:

@@ -54,13 +54,13 @@ def test_contracted_gradient_equals_dense_contraction() -> None:
     )
 
 
-def test_nested_contraction_equals_the_two_contractions() -> None:
+def assert_nested_contraction_is_the_two(kernel: SquaredExponentialARD, x: np.ndarray,
+                                         seed: int) -> None:
     """K(x, u) and K(u, u) with u among the rows of x (repeats included) contract via K(x, y)."""
-    kernel, x, _ = kernel_and_points(6)
     y_rows = np.array([4, 0, 2])  # y = the distinct inputs of u, rows of x
     columns = np.array([0, 1, 0, 2])  # u = y[columns]: a repeated input, noised off the diagonal
     y, u = x[y_rows], x[y_rows][columns]
-    rng = np.random.default_rng(7)
+    rng = np.random.default_rng(seed)
     cross_weights, block_weights = rng.normal(size=(7, 4)), rng.normal(size=(4, 4))
     expected = kernel.contract_gradient(cross_weights, kernel(x, u), x, u)
     expected += kernel.contract_gradient(block_weights, kernel(u), u)
@@ -68,6 +68,11 @@ def test_nested_contraction_equals_the_two_contractions() -> None:
         cross_weights, block_weights, kernel(x, y), x, y, y_rows, fold_matrix(columns, 3)
     )
     np.testing.assert_allclose(nested, expected, rtol=1e-12, atol=1e-12)
+
+
+def test_nested_contraction_equals_the_two_contractions() -> None:
+    kernel, x, _ = kernel_and_points(6)
+    assert_nested_contraction_is_the_two(kernel, x, 7)
 
 
 def test_leveraged_kernel_gradient_matches_finite_differences() -> None:
@@ -130,12 +135,4 @@ def test_a_constant_part_adds_c_everywhere_and_its_gradients_check() -> None:
         weights = np.random.default_rng(9).normal(size=k.shape)
         np.testing.assert_allclose(kernel.contract_gradient(weights, k, x, second),
                                    np.einsum("ij,ijp->p", weights, gradient))
-    y_rows, columns = np.array([4, 0, 2]), np.array([0, 1, 0, 2])
-    ys, u = x[y_rows], x[y_rows][columns]
-    rng = np.random.default_rng(10)
-    cross_weights, block_weights = rng.normal(size=(7, 4)), rng.normal(size=(4, 4))
-    expected = kernel.contract_gradient(cross_weights, kernel(x, u), x, u)
-    expected += kernel.contract_gradient(block_weights, kernel(u), u)
-    nested = kernel.contract_gradient_nested(
-        cross_weights, block_weights, kernel(x, ys), x, ys, y_rows, fold_matrix(columns, 3))
-    np.testing.assert_allclose(nested, expected, rtol=1e-12, atol=1e-12)
+    assert_nested_contraction_is_the_two(kernel, x, 10)

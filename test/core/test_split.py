@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from joint_worlds import joint_problem
 
 from lirl_ros.core import DemonstrationCounts, fit
 from lirl_ros.core.algorithms import maxent
@@ -30,17 +31,7 @@ TIGHT = 1e-12  # soft solves to rounding: the whole and its blocks stop at the s
 @pytest.fixture(scope="module")
 def problem():
     """Three terrain maps of other sizes and motion noise, their drives, and their union."""
-    worlds = [generate_map(12, 10, 1, "terrain", determinism=0.9),
-              generate_map(14, 9, 2, "terrain", determinism=0.6),
-              generate_map(10, 10, 3, "terrain", determinism=0.8)]
-    parts = []
-    for k, world in enumerate(worlds):
-        demos = driven_demonstrations(world, 4, np.random.default_rng([k, 3]))
-        mdp = world.mdp
-        parts.append(DemonstrationCounts.from_demonstrations(demos, mdp.n_states, mdp.n_actions,
-                                                             mdp.discount))
-    union = WorldUnion(worlds)
-    return union, union.counts(parts)
+    return joint_problem(3, 4)
 
 
 def _split(union: WorldUnion) -> SplitLikelihood:
