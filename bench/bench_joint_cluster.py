@@ -14,7 +14,7 @@ apart: an existing cluster does not pay it), evaluations, and how far the two fi
 (objective, reward). They agree to the solver tolerance, not to rounding: every soft-Bellman
 solve stops at the fit's tolerance, the whole union's at its largest residual over all maps,
 each map's at its own. So a third fit (`--split-here`, default on) goes map by map in this
-process (runs.cluster.by_world, LocalBlocks: how `lirl replay --offline` fits several maps
+process (core.worlds.union.by_world, LocalBlocks: how `lirl replay --offline` fits several maps
 without --cluster): the cluster's arithmetic without the cluster, which the cluster's fit must
 equal to rounding, and which tells what the split alone gains. `--no-whole` skips the first.
 """
@@ -35,7 +35,8 @@ from lirl_ros.core.engine.demos import DemonstrationCounts  # noqa: E402
 from lirl_ros.core.robotlog.simulate import driven_demonstrations  # noqa: E402
 from lirl_ros.core.worlds.union import WorldUnion  # noqa: E402
 from lirl_ros.core.worlds.zones import zoned_map  # noqa: E402
-from lirl_ros.runs.cluster import by_world, connect, on_cluster  # noqa: E402
+from lirl_ros.core.worlds.union import by_world  # noqa: E402
+from lirl_ros.runs.cluster import connect, on_cluster  # noqa: E402
 
 RESOLUTION = 0.25
 

@@ -19,9 +19,8 @@ from __future__ import annotations
 
 import time
 import uuid
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from concurrent.futures import CancelledError
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -29,18 +28,14 @@ from lirl_ros.core.engine.split import (
     BlockInfo,
     BlockRequest,
     BlockResult,
-    BlockRunner,
     BlockSpec,
     BlockTerms,
-    LocalBlocks,
-    SplitLikelihood,
-    splitting,
 )
-from lirl_ros.core.worlds.union import WorldUnion
+from lirl_ros.core.worlds.union import WorldUnion, by_world
 from lirl_ros.runs import table2
 from lirl_ros.runs.table2 import ClusterError
 
-__all__ = ["ATTEMPTS", "ClusterError", "DaskBlocks", "by_world", "connect", "on_cluster"]
+__all__ = ["ATTEMPTS", "ClusterError", "DaskBlocks", "connect", "on_cluster"]
 
 #: How often one evaluation is tried after losing blocks (workers) before the fit gives up.
 ATTEMPTS = 4
@@ -198,19 +193,7 @@ class DaskBlocks:
             self.client.cancel(placed.futures)
 
 
-@contextmanager
-def by_world(union: WorldUnion, runner: BlockRunner | None = None) -> Iterator[SplitLikelihood]:
-    """Within the block, fits on union.mdp evaluate their likelihood world by world through
-    `runner` (None: LocalBlocks, in this process); its blocks are released on the way out."""
-    split = SplitLikelihood(union.mdp, [w.mdp for w in union.worlds], union.offsets,
-                            LocalBlocks() if runner is None else runner)
-    try:
-        with splitting(split):
-            yield split
-    finally:
-        split.close()
-
-
 def on_cluster(union: WorldUnion, client: Any) -> Any:
-    """by_world with each world's terms on the cluster of `client` (connect)."""
+    """core.worlds.union.by_world with each world's terms on the cluster of `client`
+    (connect)."""
     return by_world(union, DaskBlocks(client))

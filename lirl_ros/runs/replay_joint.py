@@ -33,10 +33,10 @@ from lirl_ros.core.engine.goals import demonstrator_options
 from lirl_ros.core.online.storage import save_fit
 from lirl_ros.core.worlds.limits import MAX_UNION_WORLDS
 from lirl_ros.core.worlds.mapio import export_costmap
-from lirl_ros.core.worlds.union import WorldUnion
+from lirl_ros.core.worlds.union import WorldUnion, by_world
 from lirl_ros.core.worlds.validation import judge_held_out
 from lirl_ros.core.worlds.world import start_distribution
-from lirl_ros.runs.cluster import by_world, on_cluster
+from lirl_ros.runs.cluster import on_cluster
 from lirl_ros.runs.outputs import format_number, write_json
 from lirl_ros.runs.replay_offline import (
     KeptWorld,
@@ -199,7 +199,7 @@ def _keep(kept: dict[str, tuple[KeptWorld, list[str]]], world: KeptWorld, bag: s
 
 
 def _fit(result: JointResult, options: OfflineOptions, counts: Any, client: Any = None) -> None:
-    """The one fit on the union, its likelihood world by world (runs.cluster.by_world: here,
+    """The one fit on the union, its likelihood world by world (core.worlds.union.by_world: here,
     or on the cluster of `client`, a distributed.Client, where given; the same arithmetic, so
     the same fit to rounding, and faster than solving the whole union: docs/results/joint); a
     fit that fails says why (as a failed refit does)."""

@@ -23,7 +23,7 @@ from lirl_ros.core.engine.demos import DemonstrationCounts
 from lirl_ros.core.engine.goals import demonstrator_options
 from lirl_ros.core.online.config import LearnerConfig, RefitPolicy
 from lirl_ros.core.online.state import Refit, RefitReport
-from lirl_ros.core.worlds.union import WorldUnion
+from lirl_ros.core.worlds.union import WorldUnion, by_world
 from lirl_ros.core.worlds.validation import HeldOutDrive, held_out_nll
 from lirl_ros.core.worlds.world import World
 
@@ -179,9 +179,13 @@ class RefitJob(NamedTuple):
         if init is not None:
             options["init"] = init
         try:
-            mdp = self.world.mdp if self.union is None else self.union.mdp
-            result = fit(config.algorithm, mdp, self.features, self.counts,
-                         seed=config.seed, **options)
+            if self.union is None:
+                result = fit(config.algorithm, self.world.mdp, self.features, self.counts,
+                             seed=config.seed, **options)
+            else:  # world by world, as offline replay fits several maps
+                with by_world(self.union):
+                    result = fit(config.algorithm, self.union.mdp, self.features, self.counts,
+                                 seed=config.seed, **options)
         except (ValueError, FloatingPointError, np.linalg.LinAlgError, ArithmeticError) as error:
             return self.kept(f"fit failed, kept the last reward: {error}", started)
         if not np.all(np.isfinite(result.reward)):

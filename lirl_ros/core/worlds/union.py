@@ -15,17 +15,19 @@ each world): the registry's ``fit`` learns one reward model from all the worlds,
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 
 import numpy as np
 
 from lirl_ros.core.engine.demos import END_GOAL, Demonstration, DemonstrationCounts
 from lirl_ros.core.engine.mdp import MDP
+from lirl_ros.core.engine.split import BlockRunner, LocalBlocks, SplitLikelihood, splitting
 from lirl_ros.core.worlds.features import indicator_layer, match_features, matched_columns
 from lirl_ros.core.worlds.limits import MAX_UNION_STATES, MAX_UNION_WORLDS
 from lirl_ros.core.worlds.world import World
 
-__all__ = ["WorldUnion", "union_feature_names"]
+__all__ = ["WorldUnion", "by_world", "union_feature_names"]
 
 
 def _label(index: int, world: World) -> str:
@@ -157,3 +159,18 @@ class WorldUnion:
             union.merge(part.lifted(int(self.offsets[i]), mdp.n_states))
         return union
 
+
+@contextmanager
+def by_world(union: WorldUnion, runner: BlockRunner | None = None) -> Iterator[SplitLikelihood]:
+    """Within the block, fits on union.mdp evaluate their likelihood world by world through
+    `runner` (None: LocalBlocks, in this process; runs.cluster's DaskBlocks on a cluster),
+    the one way the live learner and offline replay fit several worlds (docs/results/joint:
+    3-4x faster than the whole union, equal to rounding); its blocks are released on the way
+    out."""
+    split = SplitLikelihood(union.mdp, [w.mdp for w in union.worlds], union.offsets,
+                            LocalBlocks() if runner is None else runner)
+    try:
+        with splitting(split):
+            yield split
+    finally:
+        split.close()
