@@ -33,9 +33,11 @@ import numpy as np  # noqa: E402
 from lirl_ros.core.algorithms.registry import fit, parse_options  # noqa: E402
 from lirl_ros.core.engine.demos import DemonstrationCounts  # noqa: E402
 from lirl_ros.core.robotlog.simulate import driven_demonstrations  # noqa: E402
-from lirl_ros.core.worlds.union import WorldUnion  # noqa: E402
+from lirl_ros.core.worlds.union import (
+    WorldUnion,  # noqa: E402
+    by_world,  # noqa: E402
+)
 from lirl_ros.core.worlds.zones import zoned_map  # noqa: E402
-from lirl_ros.core.worlds.union import by_world  # noqa: E402
 from lirl_ros.runs.cluster import connect, on_cluster  # noqa: E402
 
 RESOLUTION = 0.25
