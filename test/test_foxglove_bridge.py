@@ -230,10 +230,16 @@ def test_bridge_serves_topics_and_latches_for_late_joiners(rclpy_context):
             path = convert.path_msg(np.array([0, 1, 9]), GridGeometry(8, 8))
             paths.publish(path)
             first.subscribe("/demonstrations/path")
-            paths.publish(path)
             rewards.publish(_reward(world, 2))
-            assert first.wait(lambda: first.received("/demonstrations/path", Path)
-                              and len(first.received("/lirl/reward", RewardGrid)) >= 2)
+
+            def path_forwarded() -> bool:
+                # a stream, as a live topic is: the server takes the subscription in its own
+                # time, and a message published before that is not the client's
+                paths.publish(path)
+                return bool(first.received("/demonstrations/path", Path))
+
+            assert first.wait(path_forwarded)
+            assert first.wait(lambda: len(first.received("/lirl/reward", RewardGrid)) >= 2)
             poses = first.received("/demonstrations/path", Path)[-1].poses
             assert [(p.pose.position.x, p.pose.position.y) for p in poses] == [
                 (0.5, 0.5), (1.5, 0.5), (1.5, 1.5)]
@@ -244,8 +250,8 @@ def test_bridge_serves_topics_and_latches_for_late_joiners(rclpy_context):
             assert first.wait(lambda: drives.publish(path) or "/drives/good" in first.channels)
             assert first.channels["/drives/good"]["schemaName"] == "nav_msgs/msg/Path"
             first.subscribe("/drives/good")
-            drives.publish(path)
-            assert first.wait(lambda: first.received("/drives/good", Path))
+            assert first.wait(lambda: drives.publish(path) or first.received("/drives/good",
+                                                                              Path))
 
             # a late joiner gets the latched world and the last reward, not the first one
             late = _connect(clients, bridge.url)
