@@ -27,10 +27,11 @@ from lirl_ros.core.engine.goals import (
     GoalLikelihood,
     demonstrator_info,
     goal_likelihood_for,
+    uses_goal_model,
 )
 from lirl_ros.core.engine.likelihood import pseudo_start, soft_log_likelihood
 from lirl_ros.core.engine.mdp import MDP, WarmSoftSolver
-from lirl_ros.core.engine.split import SplitTerms, goal_model, split_for
+from lirl_ros.core.engine.split import SplitTerms, split_for
 
 __all__ = ["MaxEntOptions", "fit", "objective"]
 
@@ -106,7 +107,7 @@ def fit(problem: IRLProblem, options: MaxEntOptions) -> FitResult:
     if split is None:
         goals = goal_likelihood_for(mdp, positive, options.demonstrator, merge=True)
     else:  # block by block, the positive groups merged as goal_likelihood_for merges them
-        goal = goal_model(positive, options.demonstrator)
+        goal = uses_goal_model(positive, options.demonstrator)
         split = split.terms(state_action[None], [np.concatenate(positive.routes)] if goal
                             else None, options.demonstrator.goal_discount)
     x0 = np.zeros(design.shape[1])

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 import numpy as np
+from scipy.optimize import minimize
 
 from lirl_ros.core.algorithms.options import settings_meanings, settings_specs
 from lirl_ros.core.config import Settings, flat_settings
@@ -80,8 +81,6 @@ def minimize_past_refusals(function: Callable[..., tuple[float, np.ndarray]], x0
     and end there (a goal-conditioned fit ended at rewards of -1e42, docs/lirl.md,
     'Refused steps'); a run that meets no refusal is returned as scipy gives it.
     """
-    from scipy.optimize import minimize
-
     seen = _BestSeen(function)
     result = minimize(seen, x0, jac=True, **options)
     nit, nfev = int(result.nit), int(result.nfev)

@@ -105,6 +105,7 @@ class MoveGraph:
             # Two actions to one cell are one move: their mean length (equal on a grid).
             self._length_matrix = sp.csr_matrix(
                 (summed.data / adjacency.data, summed.indices, summed.indptr), shape=(n, n))
+            self._length_rows = np.repeat(np.arange(n), np.diff(summed.indptr))
         adjacency.data[:] = 1.0  # two actions to one cell are one move of the path
         self.n_states = n
         self.degree = max(1, int(np.diff(adjacency.indptr).max(initial=0)))
@@ -150,10 +151,10 @@ class MoveGraph:
     def length_weighted(self, cost: np.ndarray, log_scale: float) -> sp.csr_matrix:
         """M with each entry times its move's length (graphs whose moves are not all unit):
         (M_len G)[s, g] sums, over the first steps of paths from s to g, length times weight."""
-        assert self._length_matrix is not None
         lengths = self._length_matrix
-        rows = np.repeat(np.arange(self.n_states), np.diff(lengths.indptr))
-        data = lengths.data * np.exp(lengths.data * (log_scale - cost[rows]))
+        if lengths is None:
+            raise ValueError("every move of this graph is one cell long: M G = G - I")
+        data = lengths.data * np.exp(lengths.data * (log_scale - cost[self._length_rows]))
         return sp.csr_matrix((data, lengths.indices, lengths.indptr), shape=lengths.shape)
 
 

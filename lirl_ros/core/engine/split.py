@@ -29,12 +29,10 @@ from typing import Protocol
 
 import numpy as np
 
-from lirl_ros.core.engine.demos import END_GOAL, DemonstrationCounts
+from lirl_ros.core.engine.demos import END_GOAL
 from lirl_ros.core.engine.goals import (
-    DemonstratorOptions,
     GoalLikelihood,
     MoveGraph,
-    uses_goal_model,
 )
 from lirl_ros.core.engine.likelihood import pseudo_start, soft_log_likelihood
 from lirl_ros.core.engine.mdp import MDP, SoftSolution, WarmSoftSolver
@@ -49,7 +47,6 @@ __all__ = [
     "LocalBlocks",
     "SplitLikelihood",
     "SplitTerms",
-    "goal_model",
     "split_for",
     "splitting",
 ]
@@ -198,13 +195,6 @@ class LocalBlocks:
 
     def release(self, key: str) -> None:
         self.blocks.pop(key, None)
-
-
-def goal_model(counts: DemonstrationCounts, options: DemonstratorOptions) -> bool:
-    """Whether the options score these counts with the goal-conditioned model: the choice
-    goals.goal_likelihood_for makes (goals.uses_goal_model), without building the whole MDP's
-    move graph."""
-    return uses_goal_model(counts, options)
 
 
 class SplitTerms:

@@ -68,9 +68,10 @@ CUT_REASONS = (
 )
 #: The diagonal moves of an 8-connected map, actions 5..8 after objectworld's five.
 DIAGONAL_OFFSETS = np.array([[1, 1], [1, -1], [-1, -1], [-1, 1]], dtype=np.int64)
-#: Each (dx, dy) move's action (diagonals used only where the map has them).
-_MOVE_ACTION = {(int(dx), int(dy)): a for a, (dx, dy) in
-                enumerate(np.vstack([ACTION_OFFSETS, DIAGONAL_OFFSETS]))}
+#: The action of a step (dx, dy), indexed [dx + 1, dy + 1] (diagonals used only where the map
+#: has them; a stay is action 0).
+_ACTION_OF_STEP = np.zeros((3, 3), dtype=np.int64)
+_ACTION_OF_STEP[tuple((np.vstack([ACTION_OFFSETS, DIAGONAL_OFFSETS]) + 1).T)] = np.arange(9)
 
 
 def layer_from_occupancy(values: np.ndarray) -> np.ndarray:
@@ -601,12 +602,6 @@ def diagonal_shortcuts(cells: np.ndarray, width: int, blocked: np.ndarray) -> np
     keep = np.ones(len(cells), bool)
     keep[1:-1] = ~take
     return cells[keep]
-
-
-#: The action of a step (dx, dy), indexed [dx + 1, dy + 1] (-1 where no action moves so).
-_ACTION_OF_STEP = np.full((3, 3), -1, dtype=np.int64)
-for (_dx, _dy), _action in _MOVE_ACTION.items():
-    _ACTION_OF_STEP[_dx + 1, _dy + 1] = _action
 
 
 def _supercover(

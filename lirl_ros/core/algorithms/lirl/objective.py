@@ -33,10 +33,10 @@ from lirl_ros.core.algorithms.lirl.inducing import (
 )
 from lirl_ros.core.algorithms.results import REFUSED_VALUE
 from lirl_ros.core.engine.demos import DemonstrationCounts
-from lirl_ros.core.engine.goals import DemonstratorOptions, goal_likelihood_for
+from lirl_ros.core.engine.goals import DemonstratorOptions, goal_likelihood_for, uses_goal_model
 from lirl_ros.core.engine.likelihood import pseudo_start, soft_log_likelihood
 from lirl_ros.core.engine.mdp import MDP, SoftSolution, WarmSoftSolver
-from lirl_ros.core.engine.split import SplitTerms, goal_model, split_for
+from lirl_ros.core.engine.split import SplitTerms, split_for
 
 __all__ = [
     "Bound",
@@ -232,7 +232,7 @@ class LIRLObjective:
         if split is None:
             self.goals = goal_likelihood_for(mdp, counts, self.demonstrator, keep)
         else:
-            goal = goal_model(counts, self.demonstrator)
+            goal = uses_goal_model(counts, self.demonstrator)
             routes = [r for r, k in zip(counts.routes, keep) if k] if goal else None
             self.blocks = split.terms(self.state_action, routes, self.demonstrator.goal_discount)
             self.goals = self.blocks if goal else None  # its `unreachable`, for the fit's info

@@ -63,9 +63,6 @@ LOOSE_FTOL = 1e-5
 LOOSE_GTOL = 1e-4
 #: L-BFGS gtol of the final run.
 FINAL_GTOL = 1e-6
-#: Re-pivoted outputs must give the restarts' reward to this relative error, else the old
-#: rows are kept (an ill-conditioned kernel on the new rows gave rewards of 1e36).
-REPIVOT_RTOL = 1e-6
 
 
 @dataclass(frozen=True)
@@ -285,16 +282,6 @@ def _restarts(
     return start, min(again.fun, best.fun), iterations
 
 
-def _same_reward(old: LIRLModel, new: LIRLModel, features: np.ndarray,
-                 leverage: float) -> bool:
-    """Whether two models give the same reward on every state to REPIVOT_RTOL (moving outputs
-    onto more rows is exact in exact arithmetic, not with an ill-conditioned kernel)."""
-    before, after = old.predict(features, leverage), new.predict(features, leverage)
-    if not np.all(np.isfinite(after)):
-        return False
-    return bool(np.max(np.abs(after - before)) <= REPIVOT_RTOL * (1.0 + np.max(np.abs(before))))
-
-
 def repivot(
     objective: LIRLObjective,
     params: np.ndarray,
@@ -317,10 +304,6 @@ def repivot(
     if objective.multiplicity is not None:
         multiplicity = visited_multiplicity(inducing, counts, features, theta)
     u_moved = same_reward_outputs(restarts, inducing, features, multiplicity)
-    if u_moved is None or not _same_reward(restarts, LIRLModel(
-            inducing, features[inducing], np.full(len(inducing), leverage), u_moved, theta,
-            inducing_multiplicity=multiplicity), features, leverage):
-        return objective, params  # the new rows' kernel cannot hold this reward: keep the old
     moved = LIRLObjective(objective.mdp, features, counts, inducing, leverage,
                           objective.solvers[0].tol, inducing_multiplicity=multiplicity,
                           proficiency=objective.proficiency,
