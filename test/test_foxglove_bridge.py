@@ -381,10 +381,10 @@ def test_the_learners_services_through_the_websocket(rclpy_context, tmp_path):
         learner.destroy_node()
 
 
-def test_service_calls_fail_with_what_went_wrong(rclpy_context):
-    """A learner that does not answer in time, a request that is no CDR, another encoding, and
-    a learner that is gone: each call is answered with a failure saying so."""
-    fake = rclpy.create_node("fake", context=rclpy_context)
+def _silent_learner(context: Any) -> Any:
+    """A node "fake" with a learner's three services whose ~/refit never answers (the others
+    answer at once)."""
+    fake = rclpy.create_node("fake", context=context)
     never = Future()
 
     async def hold(request: Any, response: Any) -> Any:
@@ -395,6 +395,13 @@ def test_service_calls_fail_with_what_went_wrong(rclpy_context):
     fake.create_service(Trigger, "~/refit", hold, callback_group=ReentrantCallbackGroup())
     fake.create_service(SaveReward, "~/save", lambda request, response: response)
     fake.create_service(Trigger, "~/reset", lambda request, response: response)
+    return fake
+
+
+def test_service_calls_fail_with_what_went_wrong(rclpy_context):
+    """A learner that does not answer in time, a request that is no CDR, another encoding, and
+    a learner that is gone: each call is answered with a failure saying so."""
+    fake = _silent_learner(rclpy_context)
     bridge = _bridge(rclpy_context, Parameter("learner", value="fake"),
                      Parameter("service_timeout", value=1.0))
     try:
@@ -422,16 +429,7 @@ def test_service_calls_fail_with_what_went_wrong(rclpy_context):
 def test_calls_beyond_the_in_flight_limit_fail_at_once(rclpy_context):
     """Many calls at once to a learner that does not answer: MAX_CALLS_IN_FLIGHT wait (each
     holds an SDK thread until service_timeout), the next is refused at once, saying why."""
-    fake = rclpy.create_node("fake", context=rclpy_context)
-    never = Future()
-
-    async def hold(request: Any, response: Any) -> Any:
-        await never
-        return response
-
-    fake.create_service(Trigger, "~/refit", hold, callback_group=ReentrantCallbackGroup())
-    fake.create_service(SaveReward, "~/save", lambda request, response: response)
-    fake.create_service(Trigger, "~/reset", lambda request, response: response)
+    fake = _silent_learner(rclpy_context)
     bridge = _bridge(rclpy_context, Parameter("learner", value="fake"),
                      Parameter("service_timeout", value=4.0))
     try:

@@ -213,11 +213,15 @@ def test_world_file_keeps_an_8_connected_map_s_move_lengths(tmp_path: Path):
     loaded = lio.load_world(tmp_path / "w.npz")
     assert loaded.mdp.n_actions == 9 and loaded.world_id == world.world_id
     assert np.array_equal(loaded.mdp.step_lengths, world.mdp.step_lengths)
-    arrays = lio.world_arrays(world)
-    arrays["step_lengths"] = np.ones(5)
-    np.savez(tmp_path / "bad.npz", **arrays)
-    with pytest.raises(FileFormatError, match="step_lengths must be 9 lengths"):
-        lio.load_world(tmp_path / "bad.npz")
+    for bad, message in ((np.ones(5), "step_lengths must be 9 lengths"),
+                         (np.full(9, -1.0), "step_lengths must be 9 lengths >= 0"),
+                         (np.full(9, np.nan), "step_lengths contains NaN"),
+                         (np.ones(10**6), "step_lengths has shape")):
+        arrays = lio.world_arrays(world)
+        arrays["step_lengths"] = bad
+        np.savez(tmp_path / "bad.npz", **arrays)
+        with pytest.raises(FileFormatError, match=message):
+            lio.load_world(tmp_path / "bad.npz")
 
 
 @pytest.mark.parametrize(
