@@ -301,3 +301,39 @@ def test_diagonal_moves_weigh_their_length_against_a_dense_inverse(discount: flo
             expected += np.log(paths[end, goal])
     assert value == pytest.approx(expected, rel=1e-10)
     assert_gradient(lambda r: likelihood(0, r)[0], gradient, reward)
+
+
+@pytest.mark.parametrize("moves", [4, 8])
+def test_goals_solved_in_parallel_blocks_sum_to_one_block(moves: int) -> None:
+    """Blocks of two goals on the solve threads give one block's value and gradient."""
+    blocked = np.zeros(30, bool)
+    blocked[[7, 12, 22]] = True
+    mdp = map_mdp(6, 5, blocked, 0.7, 0.9, moves=moves)
+    graph = MoveGraph(mdp)
+    demos = random_walks(graph, blocked, 14, 3)
+    counts = DemonstrationCounts.from_demonstrations(demos, mdp.n_states, mdp.n_actions, 0.9)
+    whole = GoalLikelihood(graph, counts.state_action, counts.routes)
+    split = GoalLikelihood(graph, counts.state_action, counts.routes, block=2)
+    assert len(np.unique(split.groups[0].goals)) > 4  # several blocks in flight
+    reward = np.random.default_rng(4).normal(size=mdp.n_states)
+    value, gradient = whole(0, reward)
+    split_value, split_gradient = split(0, reward)
+    assert split_value == pytest.approx(value, rel=1e-12)
+    np.testing.assert_allclose(split_gradient, gradient, rtol=1e-10, atol=1e-12)
+
+
+def test_the_symmetric_transposed_solve_equals_a_second_lu() -> None:
+    """Where every move can be taken back, A^-T b = D^-1 A^-1 D b: the same likelihood and
+    gradient as solving with an LU of the transpose."""
+    mdp, blocked = grid(6, 5, [7, 12, 22])
+    graph = MoveGraph(mdp)
+    assert graph.symmetric
+    demos = random_walks(graph, blocked, 10, 5)
+    likelihood = likelihood_of(mdp, demos)
+    reward = np.random.default_rng(6).normal(size=mdp.n_states)
+    value, gradient = likelihood(0, reward)
+    graph.symmetric = False  # the general path: a second LU, of I - M's transpose
+    general_value, general_gradient = likelihood(0, reward)
+    assert general_value == pytest.approx(value, rel=1e-12)
+    np.testing.assert_allclose(general_gradient, gradient, rtol=1e-10, atol=1e-12)
+    assert not MoveGraph(map_mdp(6, 5, blocked, 0.7, 0.9, moves=8)).symmetric

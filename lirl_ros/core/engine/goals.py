@@ -18,27 +18,31 @@ distance. A demonstration cut before its goal (the goal message's cell, not its 
 prefix of such a path: P = prod_t w(s_t) G(s_T, g) / G(s_0, g).
 
 One sparse LU of I - M per reward serves every goal: the goals are right-hand sides, solved in
-blocks, and the gradient's expected departures come from one transposed solve per block
-(docs/lirl.md, 'Goal-conditioned demonstrations').
+blocks on every core, and the gradient's expected departures come from one transposed solve per
+block: a forward solve where the moves are symmetric (M^T = D^-1 M D, D = diag(w)), else one
+with a second LU of the transpose (docs/lirl.md, 'Goal-conditioned demonstrations').
 """
 
 from __future__ import annotations
 
 import dataclasses
+import os
 from collections.abc import Mapping
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any, ClassVar
 from weakref import WeakKeyDictionary
 
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 from scipy.sparse.csgraph import connected_components
 from scipy.special import expit
 
 from lirl_ros.core.config import Settings, setting
 from lirl_ros.core.engine.cancel import check_cancelled
 from lirl_ros.core.engine.demos import END_GOAL, DemonstrationCounts
-from lirl_ros.core.engine.mdp import MDP, PermutedLU, nested_dissection_order
+from lirl_ros.core.engine.mdp import MDP, nested_dissection_order
 
 __all__ = [
     "DemonstratorOptions",
@@ -57,8 +61,58 @@ RHS_SCALE = 2.0**800
 #: The smallest scaled path sum taken as in range: the gradient's transposed solve divides by
 #: it, and 1e-280 leaves G^T that 1 / sum 28 orders of magnitude before overflow.
 _TINY = 1e-280
-#: Goals solved together: bounds the two dense S x block arrays a solve holds.
+#: The most goals solved together (SuperLU's solves gain little past it).
 GOAL_BLOCK = 64
+#: Bytes one dense S x block array may take: a block in flight holds about five of them.
+BLOCK_BYTES = 128 * 2**20
+#: The smallest step weight the symmetric transposed solve divides by; below it (a reward
+#: near float's floor) the transpose gets its own LU.
+_SMALLEST_WEIGHT = 1e-200
+
+
+def goal_block(n_states: int) -> int:
+    """Goals per solve on n_states states: GOAL_BLOCK, fewer where its arrays would pass
+    BLOCK_BYTES (a 1.7 M-cell map solves 9 at a time)."""
+    return max(1, min(GOAL_BLOCK, BLOCK_BYTES // (8 * max(1, n_states))))
+
+
+def balanced_block(n_goals: int, most: int) -> int:
+    """Goals per solve so that `n_goals` split into a whole number of rounds of the solve
+    threads, none larger than `most` (150 goals on two threads: four blocks of 38, not 64, 64
+    and 22 in three rounds... of which the last leaves a core idle)."""
+    threads = solve_threads()
+    blocks = threads * max(1, -(-n_goals // (threads * most)))
+    return max(1, -(-n_goals // blocks))
+
+
+def solve_threads() -> int:
+    """Blocks of goals solved at once: one per core this process may run on (at most 4, past
+    which the solves' memory traffic, not cores, bounds them)."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    return max(1, min(4, cores))
+
+
+_POOL: ThreadPoolExecutor | None = None
+
+
+def _pool() -> ThreadPoolExecutor:
+    """The process's solve threads, started on first use (a forked child starts its own)."""
+    global _POOL
+    if _POOL is None:
+        _POOL = ThreadPoolExecutor(solve_threads(), thread_name_prefix="lirl-goals")
+    return _POOL
+
+
+def _forget_pool() -> None:
+    global _POOL
+    _POOL = None  # the parent's threads do not exist in a forked child
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_pool)
 
 
 @dataclass(frozen=True)
@@ -105,13 +159,17 @@ class MoveGraph:
             # Two actions to one cell are one move: their mean length (equal on a grid).
             self._length_matrix = sp.csr_matrix(
                 (summed.data / adjacency.data, summed.indices, summed.indptr), shape=(n, n))
-            self._length_rows = np.repeat(np.arange(n), np.diff(summed.indptr))
         adjacency.data[:] = 1.0  # two actions to one cell are one move of the path
         self.n_states = n
         self.degree = max(1, int(np.diff(adjacency.indptr).max(initial=0)))
         _, self.component = connected_components(adjacency, directed=True, connection="strong")
+        #: Whether every move can be taken back (then (I - M)^T = D^-1 (I - M) D, D = diag(w)).
+        self.symmetric = self._length_matrix is None and (adjacency != adjacency.T).nnz == 0
         pattern = (adjacency + sp.identity(n, format="csr")).tocsr()
         self.order = nested_dissection_order((pattern + pattern.T).tocsr())
+        #: Each state's place in the permuted system (the inverse of `order`).
+        self.position = np.empty(n, dtype=np.int64)
+        self.position[self.order] = np.arange(n)
         permuted = pattern[self.order][:, self.order].tocsc()
         permuted.sort_indices()
         self._indptr, self._indices = permuted.indptr, permuted.indices
@@ -125,6 +183,10 @@ class MoveGraph:
             self._entry_length = np.zeros(len(columns))
             self._entry_length[off] = np.asarray(self._length_matrix[
                 self._row_state[off], self.order[columns[off]]]).ravel()
+            # M_len in the permuted system's order, as the solves produce their columns.
+            self._length_matrix = self._length_matrix[self.order][:, self.order].tocsr()
+            self._length_rows = self.order[np.repeat(np.arange(n),
+                                                     np.diff(self._length_matrix.indptr))]
 
     def stays(self, state_action: np.ndarray) -> int:
         """How many of these (state, action) counts are moves that stay in their state."""
@@ -136,26 +198,57 @@ class MoveGraph:
         """Whether every move is one cell long (then a step's weight is its state's alone)."""
         return self.move_length is None
 
-    def factor(self, cost: np.ndarray, log_scale: float) -> PermutedLU:
-        """LU of I - M, M[s, s'] = exp(length(s, s') (log_scale - cost[s])): a step's log
+    def factor(self, cost: np.ndarray, log_scale: float) -> PathSolver:
+        """Solves with I - M, M[s, s'] = exp(length(s, s') (log_scale - cost[s])): a step's log
         weight is its length times its departure cell's (as if it were that many unit moves)."""
         if self._entry_length is None:
             weight = np.exp(log_scale - cost)[self._row_state]
         else:
             weight = np.exp(self._entry_length * (log_scale - cost[self._row_state]))
         data = np.where(self._diagonal, 1.0, -weight)
-        matrix = sp.csc_matrix((data, self._indices, self._indptr),
-                               shape=(self.n_states, self.n_states))
-        return PermutedLU(matrix, self.order)
+        shape = (self.n_states, self.n_states)
+        matrix = sp.csc_matrix((data, self._indices, self._indptr), shape=shape)
+        step_weight = np.exp(log_scale - cost)[self.order]
+        if self.symmetric and step_weight.min(initial=1.0) > _SMALLEST_WEIGHT:
+            return PathSolver(spla.splu(matrix, permc_spec="NATURAL"), None, step_weight)
+        # The transpose's CSC arrays are the matrix's read as CSR.
+        transposed = sp.csr_matrix((data, self._indices, self._indptr), shape=shape).tocsc()
+        return PathSolver(spla.splu(matrix, permc_spec="NATURAL"),
+                          spla.splu(transposed, permc_spec="NATURAL"), None)
 
     def length_weighted(self, cost: np.ndarray, log_scale: float) -> sp.csr_matrix:
-        """M with each entry times its move's length (graphs whose moves are not all unit):
-        (M_len G)[s, g] sums, over the first steps of paths from s to g, length times weight."""
+        """M with each entry times its move's length, in the permuted system's order (graphs
+        whose moves are not all unit): (M_len G)[s, g] sums, over the first steps of paths
+        from s to g, length times weight."""
         lengths = self._length_matrix
         if lengths is None:
             raise ValueError("every move of this graph is one cell long: M G = G - I")
         data = lengths.data * np.exp(lengths.data * (log_scale - cost[self._length_rows]))
         return sp.csr_matrix((data, lengths.indices, lengths.indptr), shape=lengths.shape)
+
+
+class PathSolver:
+    """Solves with A = I - M and with A^T, in the move graph's permuted order (the order the
+    LU was factorised in, so no solve permutes its right-hand sides).
+
+    Where the moves are symmetric, A^T = D^-1 A D (D = diag(w)), so A^-T b = D^-1 A^-1 D b:
+    SuperLU's forward solve, about twice as fast as its transposed one, and no second LU.
+    """
+
+    def __init__(self, lu: spla.SuperLU, transposed: spla.SuperLU | None,
+                 step_weight: np.ndarray | None) -> None:
+        self._lu, self._transposed, self._weight = lu, transposed, step_weight
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        """A^-1 rhs (rhs S x B, permuted order)."""
+        return self._lu.solve(rhs)
+
+    def solve_transposed(self, rhs: np.ndarray) -> np.ndarray:
+        """A^-T rhs (rhs S x B, permuted order)."""
+        if self._transposed is not None:
+            return self._transposed.solve(rhs)
+        weight = self._weight[:, None]
+        return self._lu.solve(weight * rhs) / weight
 
 
 @dataclass(frozen=True)
@@ -181,10 +274,12 @@ class GoalLikelihood:
     drives head for where they end instead)."""
 
     def __init__(self, graph: MoveGraph, state_action: np.ndarray, routes: list[np.ndarray],
-                 discount: float = 1.0) -> None:
+                 discount: float = 1.0, block: int | None = None) -> None:
         if not 0.0 < discount <= 1.0:
             raise ValueError(f"goal_discount must lie in (0, 1], got {discount}")
         self.graph, self.discount = graph, float(discount)
+        #: Goals per solve (None: goal_block's choice for the graph's size).
+        self.block = block
         self.unreachable = 0
         self.groups = [self._group(counts, rows) for counts, rows in zip(state_action, routes)]
 
@@ -227,7 +322,7 @@ class GoalLikelihood:
             raise FloatingPointError("a non-finite reward has no path sums")
         cost, log_scale = self.step_cost(reward), self.log_scale
         try:
-            lu = self.graph.factor(cost, log_scale)
+            solver = self.graph.factor(cost, log_scale)
         except RuntimeError as error:  # SuperLU: exactly singular (steps weighing 1 in float)
             raise FloatingPointError(f"the path sums diverge: {error}") from error
         if self.graph.unit_moves:
@@ -236,49 +331,64 @@ class GoalLikelihood:
         else:
             value = float(routes.travelled @ (log_scale - cost))
             lengths = self.graph.length_weighted(cost, log_scale)
-        expected = np.zeros(self.graph.n_states)  # expected cells moved from each state
         distinct, column = np.unique(routes.goals, return_inverse=True)
-        for first in range(0, len(distinct), GOAL_BLOCK):
-            check_cancelled()
-            block = distinct[first:first + GOAL_BLOCK]
+        size = self.block or balanced_block(len(distinct), goal_block(self.graph.n_states))
+        blocks = [(first, distinct[first:first + size]) for first in range(0, len(distinct), size)]
+
+        def solve_block(first: int, block: np.ndarray) -> tuple[float, np.ndarray]:
             pick = (column >= first) & (column < first + len(block))
-            value += self._block(lu, routes, block, pick, column[pick] - first, expected,
-                                 lengths)
+            return self._block(solver, routes, block, pick, column[pick] - first, lengths)
+
+        if len(blocks) <= 1:
+            parts = [solve_block(*b) for b in blocks]
+        else:  # SuperLU's solves release the GIL; parts are summed in block order
+            check_cancelled()
+            parts = list(_pool().map(lambda b: solve_block(*b), blocks))
+            check_cancelled()
+        moved = np.zeros(self.graph.n_states)  # expected cells moved from each state
+        for part, block_moved in parts:
+            value += part
+            moved += block_moved
+        expected = moved[self.graph.position]
         gradient = (routes.travelled - expected) * expit(-np.asarray(reward, dtype=np.float64))
         if not (np.isfinite(value) and np.all(np.isfinite(gradient))):
             raise FloatingPointError("the path sums' gradient left float range")
         return value, gradient
 
-    def _block(self, lu: PermutedLU, routes: _Routes, goals: np.ndarray, pick: np.ndarray,
-               column: np.ndarray, expected: np.ndarray,
-               lengths: sp.csr_matrix | None = None) -> float:
-        """A block of goals: its routes' -log G(s_0, g) (+ log G(s_T, g) for prefixes), their
-        expected departures (times the moves' lengths: `lengths`, M_len) added to
-        `expected`."""
+    def _block(self, solver: PathSolver, routes: _Routes, goals: np.ndarray, pick: np.ndarray,
+               column: np.ndarray, lengths: sp.csr_matrix | None = None,
+               ) -> tuple[float, np.ndarray]:
+        """A block of goals: its routes' -log G(s_0, g) (+ log G(s_T, g) for prefixes), and
+        their expected departures (times the moves' lengths: `lengths`, M_len) in the permuted
+        order."""
         n, k = self.graph.n_states, len(goals)
-        unit = np.zeros((n, k))
-        unit[goals, np.arange(k)] = RHS_SCALE
-        paths = lu.solve(unit)  # RHS_SCALE G[:, g]
-        starts, ends, weights = routes.starts[pick], routes.ends[pick], routes.weights[pick]
+        where = self.graph.position  # every index into a solve's rows is a state's position
+        goal_rows, start_rows = where[goals], where[routes.starts[pick]]
         prefix = routes.prefix[pick]
-        from_start = paths[starts, column]
-        from_end = paths[ends[prefix], column[prefix]]
+        end_rows, weights = where[routes.ends[pick][prefix]], routes.weights[pick]
+        unit = np.zeros((n, k), order="F")
+        unit[goal_rows, np.arange(k)] = RHS_SCALE
+        paths = solver.solve(unit)  # RHS_SCALE G[:, g]
+        del unit
+        from_start = paths[start_rows, column]
+        from_end = paths[end_rows, column[prefix]]
         if np.any(~(from_start > _TINY)) or np.any(~(from_end > _TINY)) or not np.all(
-                np.isfinite(paths[goals, np.arange(k)])):
+                np.isfinite(paths[goal_rows, np.arange(k)])):
             raise FloatingPointError("a goal's path sum under- or overflowed")
         value = -float(weights @ np.log(from_start)) + float(
             weights[prefix] @ np.log(from_end))
         value += (weights.sum() - weights[prefix].sum()) * np.log(RHS_SCALE)
-        back = np.zeros((n, k))
-        np.add.at(back, (starts, column), weights / from_start)
-        np.add.at(back, (ends[prefix], column[prefix]), -weights[prefix] / from_end)
-        reverse = lu.solve(back, trans="T")  # G^T b / RHS_SCALE
+        back = np.zeros((n, k), order="F")
+        np.add.at(back, (start_rows, column), weights / from_start)
+        np.add.at(back, (end_rows, column[prefix]), -weights[prefix] / from_end)
+        reverse = solver.solve_transposed(back)  # G^T b / RHS_SCALE
+        del back
         if lengths is None:  # M G = G - I: the departures from each state
-            expected += np.einsum("ij,ij->i", reverse, paths)
-            np.add.at(expected, goals, -RHS_SCALE * reverse[goals, np.arange(k)])
+            moved = np.einsum("ij,ij->i", reverse, paths)
+            np.add.at(moved, goal_rows, -RHS_SCALE * reverse[goal_rows, np.arange(k)])
         else:
-            expected += np.einsum("ij,ij->i", reverse, lengths @ paths)
-        return value
+            moved = np.einsum("ij,ij->i", reverse, lengths @ paths)
+        return value, moved
 
 
 _GRAPHS: WeakKeyDictionary[MDP, MoveGraph] = WeakKeyDictionary()
