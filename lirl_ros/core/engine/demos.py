@@ -325,6 +325,47 @@ class DemonstrationCounts:
             other._by_demonstrator = self._by_demonstrator.lifted(offset, n_states)
         return other
 
+    def coarsened(self, cell_of: np.ndarray, move_of: np.ndarray, end_of: np.ndarray,
+                  n_states: int, n_actions: int, stay: int) -> DemonstrationCounts:
+        """These counts on a coarser grid of `n_states` cells (core.worlds.coarse): a
+        (state, action) pair counts as the coarse move move_of[s, a] out of cell_of[s] (dropped
+        where -1); a route runs from its start's cell to end_of[last state, last action],
+        recorded as a `stay` there so that it ends in that cell, heading for its goal's cell
+        (dropped where one of them is -1). Starts and discounted visits are summed by cell."""
+        other = DemonstrationCounts(n_states, n_actions, self.discount)
+        kept = cell_of >= 0
+        for array in self._state_action:
+            moves = np.zeros((n_states, n_actions))
+            made = move_of >= 0
+            np.add.at(moves, (np.broadcast_to(cell_of[:, None], move_of.shape)[made],
+                              move_of[made]), array[made])
+            other._state_action.append(moves)
+        for name in ("_discounted", "_starts"):
+            pooled = []
+            for array in getattr(self, name):
+                values = np.zeros(n_states)
+                np.add.at(values, cell_of[kept], array[kept])
+                pooled.append(values)
+            setattr(other, name, pooled)
+        other._levels, other._n_demos = list(self._levels), list(self._n_demos)
+        other._keys, other._label_sums = list(self._keys), list(self._label_sums)
+        other._goal_demos = list(self._goal_demos)
+        other._routes = []
+        for routes in self._routes:
+            coarse: dict[tuple[int, int, int, int], int] = {}
+            for (start, last, action, goal), n in routes.items():
+                ends = (int(cell_of[start]), int(end_of[last, action]),
+                        END_GOAL if goal == END_GOAL else int(cell_of[goal]))
+                if min(ends[0], ends[1]) < 0 or (goal != END_GOAL and ends[2] < 0):
+                    continue
+                key = (ends[0], ends[1], stay, ends[2])
+                coarse[key] = coarse.get(key, 0) + n
+            other._routes.append(coarse)
+        if self._by_demonstrator is not None:
+            other._by_demonstrator = self._by_demonstrator.coarsened(
+                cell_of, move_of, end_of, n_states, n_actions, stay)
+        return other
+
     def merge(self, other: DemonstrationCounts) -> None:
         """Fold another's demonstrations in (the same sizes): each of its groups into the
         group of the same label, or of the same demonstrator, as adding them one by one

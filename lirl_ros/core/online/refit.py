@@ -16,18 +16,22 @@ from typing import NamedTuple
 
 import numpy as np
 
-from lirl_ros.core.algorithms.registry import fit
-from lirl_ros.core.algorithms.results import FitResult
+from lirl_ros.core.algorithms.lirl.model import LIRLModel
+from lirl_ros.core.algorithms.registry import fit, takes_option
+from lirl_ros.core.algorithms.results import FitResult, LinearRewardModel
+from lirl_ros.core.algorithms.step_scale import start_scale, with_scaled_steps
 from lirl_ros.core.algorithms.transfer import feature_ranges
 from lirl_ros.core.engine.demos import DemonstrationCounts
-from lirl_ros.core.engine.goals import demonstrator_options
+from lirl_ros.core.engine.goals import demonstrator_options, uses_goal_model
 from lirl_ros.core.online.config import LearnerConfig, RefitPolicy
 from lirl_ros.core.online.state import Refit, RefitReport
+from lirl_ros.core.worlds.coarse import coarse_counts, coarse_world
 from lirl_ros.core.worlds.union import WorldUnion, by_world
 from lirl_ros.core.worlds.validation import HeldOutDrive, held_out_nll
 from lirl_ros.core.worlds.world import World
 
-__all__ = ["Chosen", "RefitJob", "RefitSchedule", "count_due", "warm_start_allowed"]
+__all__ = ["Chosen", "RefitJob", "RefitSchedule", "count_due", "fit_on_world",
+           "warm_start_allowed"]
 
 
 def count_due(policy: RefitPolicy, new: int, total: int) -> bool:
@@ -102,6 +106,66 @@ class RefitSchedule:
         """A refit on `total` demonstrations succeeded (a cold one restarts the growth count)."""
         if not warm:
             self.last_cold = total
+
+
+#: What a fit's info says of its coarse start: the coarse cell (m), its fit's seconds and the
+#: step cost scale the fine fit started at.
+COARSE_INFO = ("coarse_start", "coarse_seconds", "coarse_step_scale")
+
+
+def fit_on_world(config: LearnerConfig, world: World, features: np.ndarray,
+                 counts: DemonstrationCounts, init: FitResult | None = None) -> FitResult:
+    """The learner's fit of one world's counts: warm from `init` where given; a cold fit of
+    goal-directed drives on a map finer than refit.coarse_start starts from a fit on the coarse
+    cells, its step costs scaled to the map's (core.worlds.coarse, core.algorithms.step_scale;
+    its cell and seconds in the result's info), or cold where that start is refused."""
+    options = dict(config.fit_options)
+    coarse = None if init is not None else _coarse_start(config, world, features, counts)
+    if init is not None or coarse is not None:
+        options["init"] = init if init is not None else coarse
+    try:
+        result = fit(config.algorithm, world.mdp, features, counts, seed=config.seed, **options)
+    except FloatingPointError:
+        if coarse is None:
+            raise
+        coarse = None  # the scaled start left float range here: start cold, as without one
+        options.pop("init")
+        result = fit(config.algorithm, world.mdp, features, counts, seed=config.seed, **options)
+    if coarse is not None:
+        result.info.update({key: coarse.info[key] for key in COARSE_INFO})
+    return result
+
+
+def _coarse_start(config: LearnerConfig, world: World, features: np.ndarray,
+                  counts: DemonstrationCounts) -> FitResult | None:
+    """The start a cold fit takes from a coarse fit, or None: no coarse start here (not a
+    goal-conditioned fit on a fine map), or the coarse problem could not be fitted (then the
+    fit starts cold, as without one)."""
+    coarse = coarse_world(world, config.refit.coarse_start)
+    demonstrator = demonstrator_options(config.fit_options)
+    if coarse is None or not takes_option(config.algorithm, "demonstrator_model") or not (
+            uses_goal_model(counts, demonstrator)):
+        return None
+    started = time.perf_counter()
+    try:
+        result = fit(config.algorithm, coarse.mdp, coarse.feature_matrix,
+                     coarse_counts(world, coarse, counts), seed=config.seed,
+                     **config.fit_options)
+    except (ValueError, FloatingPointError, np.linalg.LinAlgError, ArithmeticError):
+        return None
+    if not np.all(np.isfinite(result.reward)):
+        return None
+    model = getattr(result, "model", None)
+    if not isinstance(model, (LIRLModel, LinearRewardModel)):
+        return None
+    predicted = model.predict(features)
+    factor = coarse.geometry.resolution / world.geometry.resolution
+    alpha = start_scale(predicted, world.mdp, counts, demonstrator, factor)
+    start = with_scaled_steps(result, alpha, features)
+    if start is not None:
+        start.info.update(coarse_start=coarse.geometry.resolution,
+                          coarse_seconds=time.perf_counter() - started, coarse_step_scale=alpha)
+    return start
 
 
 class RefitJob(NamedTuple):
@@ -180,8 +244,7 @@ class RefitJob(NamedTuple):
             options["init"] = init
         try:
             if self.union is None:
-                result = fit(config.algorithm, self.world.mdp, self.features, self.counts,
-                             seed=config.seed, **options)
+                result = fit_on_world(config, self.world, self.features, self.counts, init)
             else:  # world by world, as offline replay fits several maps
                 with by_world(self.union):
                     result = fit(config.algorithm, self.union.mdp, self.features, self.counts,

@@ -1,0 +1,162 @@
+"""Learning on a map's own 5 cm cells: seconds, peak memory and routes, cold against a coarse start.
+
+Run: .venv/bin/python bench/bench_native.py [--section quality|target|large|all] [--maps 4]
+
+Sections (each fit in a forked child, so its peak resident memory, ru_maxrss, is its own: the
+world, the counts and the fit; the parent's pages it touches count too):
+1. quality: --maps generated terrain maps (core.worlds.zones, --width x --height cells of 5 cm,
+   default 300 x 150), 150 good drives routing goal to goal on the hidden cost and 50 bad ones
+   on its inverse; per algorithm (LIRL, MaxEnt) a cold fit on the map's cells and the learner's
+   fit (core.online.refit.fit_on_world: a coarse start on 0.25 m cells, then one warm run on
+   the map's), and LIRL on 0.25 m learning cells alone with its cost map predicted per map cell;
+   the regret ratio of routes planned between new pairs on the cost map under the hidden cost
+   (1.00: as good as the good drivers), seconds and peak memory, mean and 95% interval over maps;
+2. target: issue 23's 604 x 307 map (185,428 cells) with 200 drives: LIRL and MaxEnt through
+   fit_on_world, seconds and peak memory against 60 s and 2 GB, LIRL's seconds over MaxEnt's;
+3. large: the 1006 x 1674 map at 3 cm (1.68 M cells), 200 drives, against 10 min and 8 GB.
+docs/maps.md, "Coarse starts"; results in docs/results/native.
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing
+import os
+import resource
+import sys
+import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # no DDS here; project rule
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+import numpy as np  # noqa: E402
+from bench_routes import interval  # noqa: E402
+from tqdm import tqdm  # noqa: E402
+
+from lirl_ros.core.algorithms.registry import fit  # noqa: E402
+from lirl_ros.core.algorithms.transfer import reward_on_map  # noqa: E402
+from lirl_ros.core.engine.demos import DemonstrationCounts  # noqa: E402
+from lirl_ros.core.online.config import LearnerConfig, RefitPolicy  # noqa: E402
+from lirl_ros.core.online.refit import fit_on_world  # noqa: E402
+from lirl_ros.core.robotlog.simulate import drive_routes, route_demonstrations  # noqa: E402
+from lirl_ros.core.worlds.mapworld import pooled_map_world  # noqa: E402
+from lirl_ros.core.worlds.validation import random_pairs, route_regret, routes_on  # noqa: E402
+from lirl_ros.core.worlds.zones import zoned_map  # noqa: E402
+
+TARGETS = {"target": (60.0, 2.0), "large": (600.0, 8.0)}  # seconds, GB
+COARSE_CELL = 0.25
+
+
+def counts_of(world, good, bad) -> DemonstrationCounts:
+    demos = route_demonstrations(world, good, 1.0) + route_demonstrations(world, bad, -1.0)
+    return DemonstrationCounts.from_demonstrations(demos, world.n_states, world.mdp.n_actions,
+                                                   world.mdp.discount)
+
+
+def _in_child(task, *args):
+    """task(*args) in a forked child: (its value, seconds, peak resident GB)."""
+    context = multiprocessing.get_context("fork")
+    with context.Pool(1, maxtasksperchild=1) as pool:
+        return pool.apply(_timed, (task, *args))
+
+
+def _timed(task, *args):
+    started = time.perf_counter()
+    value = task(*args)
+    seconds = time.perf_counter() - started
+    return value, seconds, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
+
+
+def _cold(world, counts, algorithm: str, seed: int) -> np.ndarray:
+    return fit(algorithm, world.mdp, world.feature_matrix, counts, seed=seed).reward
+
+
+def _learner(world, counts, algorithm: str, seed: int, coarse: float) -> np.ndarray:
+    config = LearnerConfig(algorithm=algorithm, seed=seed, refit=RefitPolicy(coarse_start=coarse))
+    return fit_on_world(config, world, world.feature_matrix, counts).reward
+
+
+def _coarse_only(fine, good, bad, algorithm: str, seed: int) -> np.ndarray:
+    g = fine.geometry
+    world = pooled_map_world(g, fine.occupancy, fine.layers, COARSE_CELL, moves=fine.moves)
+    result = fit(algorithm, world.mdp, world.feature_matrix, counts_of(world, good, bad),
+                 seed=seed)
+    return reward_on_map(world, result.reward, result, predict=True).reward
+
+
+def drives(world, n_good: int, n_bad: int, seed: int):
+    rng = np.random.default_rng([seed, 7])
+    hidden = routes_on(world, world.true_reward)
+    pairs = random_pairs(world, 30, rng, hidden)
+    return hidden, pairs, drive_routes(world, 1.0, n_good, rng), drive_routes(world, -1.0,
+                                                                              n_bad, rng)
+
+
+def quality(args: argparse.Namespace) -> None:
+    rows = []
+    for seed in tqdm(range(args.maps), desc="maps", unit="map"):
+        world = zoned_map(args.width, args.height, seed, "terrain", resolution=0.05)
+        hidden, pairs, good, bad = drives(world, 150, 50, seed)
+        counts = counts_of(world, good, bad)
+        runs = {}
+        for algorithm in args.algorithms:
+            runs[f"{algorithm} cold"] = (_cold, world, counts, algorithm, seed)
+            runs[f"{algorithm} coarse start"] = (_learner, world, counts, algorithm, seed,
+                                                 COARSE_CELL)
+        runs[f"lirl on {COARSE_CELL} m cells"] = (_coarse_only, world, good, bad, "lirl", seed)
+        row = {}
+        for name, (task, *task_args) in runs.items():
+            reward, seconds, gb = _in_child(task, *task_args)
+            row[f"{name} regret"] = route_regret(world, reward, hidden, pairs)[0]
+            row[f"{name} seconds"], row[f"{name} GB"] = seconds, gb
+        row["shortest path regret"] = route_regret(world, np.zeros(world.n_states), hidden,
+                                                   pairs)[0]
+        rows.append(row)
+        tqdm.write(f"map {seed}: " + ", ".join(f"{k} {v:.3f}" for k, v in row.items()
+                                              if "regret" in k))
+    print(f"\n== quality: {args.maps} terrain maps of {args.width} x {args.height} cells of "
+          "5 cm, 150 good + 50 bad drives, 30 new pairs (mean +- 95% interval) ==")
+    for key in rows[0]:
+        print(f"{key:<36} {interval([r[key] for r in rows])}")
+
+
+def target(name: str, width: int, height: int, resolution: float,
+           args: argparse.Namespace) -> None:
+    seconds_target, gb_target = TARGETS[name]
+    started = time.perf_counter()
+    world = zoned_map(width, height, 0, "terrain", resolution=resolution)
+    hidden, pairs, good, bad = drives(world, 150, 50, 0)
+    counts = counts_of(world, good, bad)
+    print(f"\n== {name}: {width} x {height} cells of {resolution} m ({world.n_states} cells), "
+          f"150 good + 50 bad drives; set up in {time.perf_counter() - started:.0f} s ==")
+    seconds = {}
+    for algorithm in args.algorithms:
+        reward, seconds[algorithm], gb = _in_child(_learner, world, counts, algorithm, 0,
+                                                   COARSE_CELL)
+        regret = route_regret(world, reward, hidden, pairs)[0]
+        print(f"{algorithm:<7} {seconds[algorithm]:7.1f} s (target {seconds_target:.0f}) "
+              f"peak {gb:5.2f} GB (target {gb_target:.0f}) regret {regret:.3f}", flush=True)
+    if "lirl" in seconds and "maxent" in seconds:
+        print(f"lirl / maxent seconds: {seconds['lirl'] / seconds['maxent']:.2f}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--section", choices=("quality", "target", "large", "all"),
+                        default="all")
+    parser.add_argument("--maps", type=int, default=4)
+    parser.add_argument("--width", type=int, default=300)
+    parser.add_argument("--height", type=int, default=150)
+    parser.add_argument("--algorithms", nargs="+", default=["lirl", "maxent"])
+    args = parser.parse_args()
+    if args.section in ("quality", "all"):
+        quality(args)
+    if args.section in ("target", "all"):
+        target("target", 604, 307, 0.05, args)
+    if args.section in ("large", "all"):
+        target("large", 1006, 1674, 0.03, args)
+
+
+if __name__ == "__main__":
+    main()
