@@ -1,6 +1,7 @@
 """Learning on a map's own 5 cm cells: seconds, peak memory and routes, cold against a coarse start.
 
 Run: .venv/bin/python bench/bench_native.py [--section quality|target|large|all] [--maps 4]
+     [--fixed-scales 1 ...] [--only RUN ...]
 
 Sections (each fit in a forked child, so its peak resident memory, ru_maxrss, is its own: the
 world, the counts and the fit; the parent's pages it touches count too):
@@ -11,6 +12,8 @@ world, the counts and the fit; the parent's pages it touches count too):
    the map's), and LIRL on 0.25 m learning cells alone with its cost map predicted per map cell;
    the regret ratio of routes planned between new pairs on the cost map under the hidden cost
    (1.00: as good as the good drivers), seconds and peak memory, mean and 95% interval over maps;
+   --fixed-scales adds LIRL's coarse start at fixed step scales (an ablation of the chosen one),
+   --only keeps the named runs;
 2. target: issue 23's 604 x 307 map (185,428 cells) with 200 drives: LIRL and MaxEnt through
    fit_on_world, seconds and peak memory against 60 s and 2 GB, LIRL's seconds over MaxEnt's;
 3. large: the 1006 x 1674 map at 3 cm (1.68 M cells), 200 drives, against 10 min and 8 GB.
@@ -35,11 +38,13 @@ from bench_routes import interval  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from lirl_ros.core.algorithms.registry import fit  # noqa: E402
+from lirl_ros.core.algorithms.step_scale import with_scaled_steps  # noqa: E402
 from lirl_ros.core.algorithms.transfer import reward_on_map  # noqa: E402
 from lirl_ros.core.engine.demos import DemonstrationCounts  # noqa: E402
 from lirl_ros.core.online.config import LearnerConfig, RefitPolicy  # noqa: E402
 from lirl_ros.core.online.refit import fit_on_world  # noqa: E402
 from lirl_ros.core.robotlog.simulate import drive_routes, route_demonstrations  # noqa: E402
+from lirl_ros.core.worlds.coarse import coarse_counts, coarse_world  # noqa: E402
 from lirl_ros.core.worlds.mapworld import pooled_map_world  # noqa: E402
 from lirl_ros.core.worlds.validation import random_pairs, route_regret, routes_on  # noqa: E402
 from lirl_ros.core.worlds.zones import zoned_map  # noqa: E402
@@ -50,6 +55,15 @@ COARSE_CELL = 0.25
 
 def counts_of(world, good, bad) -> DemonstrationCounts:
     demos = route_demonstrations(world, good, 1.0) + route_demonstrations(world, bad, -1.0)
+    return DemonstrationCounts.from_demonstrations(demos, world.n_states, world.mdp.n_actions,
+                                                   world.mdp.discount)
+
+
+def pooled_counts(fine, world, good, bad) -> DemonstrationCounts:
+    """The drives (cells of `fine`) as a robot log's paths become demonstrations on `world`."""
+    demos = [d for routes, level in ((good, 1.0), (bad, -1.0)) for cells in routes
+             for d in world.path_to_demonstrations(fine.geometry.cell_centres(cells))
+             .with_proficiency(level)]
     return DemonstrationCounts.from_demonstrations(demos, world.n_states, world.mdp.n_actions,
                                                    world.mdp.discount)
 
@@ -68,21 +82,37 @@ def _timed(task, *args):
     return value, seconds, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
 
 
-def _cold(world, counts, algorithm: str, seed: int) -> np.ndarray:
-    return fit(algorithm, world.mdp, world.feature_matrix, counts, seed=seed).reward
+def _cold(world, counts, algorithm: str, seed: int):
+    result = fit(algorithm, world.mdp, world.feature_matrix, counts, seed=seed)
+    return result.reward, {}
 
 
-def _learner(world, counts, algorithm: str, seed: int, coarse: float) -> np.ndarray:
+def _learner(world, counts, algorithm: str, seed: int, coarse: float):
     config = LearnerConfig(algorithm=algorithm, seed=seed, refit=RefitPolicy(coarse_start=coarse))
-    return fit_on_world(config, world, world.feature_matrix, counts).reward
+    result = fit_on_world(config, world, world.feature_matrix, counts)
+    return result.reward, {k: v for k, v in result.info.items() if k.startswith("coarse")}
 
 
-def _coarse_only(fine, good, bad, algorithm: str, seed: int) -> np.ndarray:
+def _fixed_scale(world, counts, algorithm: str, seed: int, alpha: float):
+    """The coarse start with its step scale fixed at alpha instead of chosen (an ablation of
+    fit_on_world's choice: the same pieces, the choice left out)."""
+    coarse = coarse_world(world, COARSE_CELL)
+    first = fit(algorithm, coarse.mdp, coarse.feature_matrix,
+                coarse_counts(world, coarse, counts), seed=seed)
+    start = with_scaled_steps(first, alpha, world.feature_matrix)
+    try:
+        result = fit(algorithm, world.mdp, world.feature_matrix, counts, seed=seed, init=start)
+    except FloatingPointError:  # refused where it starts: what fit_on_world falls back from
+        return None, {}
+    return result.reward, {}
+
+
+def _coarse_only(fine, good, bad, algorithm: str, seed: int):
     g = fine.geometry
     world = pooled_map_world(g, fine.occupancy, fine.layers, COARSE_CELL, moves=fine.moves)
-    result = fit(algorithm, world.mdp, world.feature_matrix, counts_of(world, good, bad),
-                 seed=seed)
-    return reward_on_map(world, result.reward, result, predict=True).reward
+    result = fit(algorithm, world.mdp, world.feature_matrix,
+                 pooled_counts(fine, world, good, bad), seed=seed)
+    return reward_on_map(world, result.reward, result, predict=True).reward, {}
 
 
 def drives(world, n_good: int, n_bad: int, seed: int):
@@ -105,20 +135,28 @@ def quality(args: argparse.Namespace) -> None:
             runs[f"{algorithm} coarse start"] = (_learner, world, counts, algorithm, seed,
                                                  COARSE_CELL)
         runs[f"lirl on {COARSE_CELL} m cells"] = (_coarse_only, world, good, bad, "lirl", seed)
+        for alpha in args.fixed_scales:
+            runs[f"lirl coarse start, scale {alpha:g}"] = (_fixed_scale, world, counts, "lirl",
+                                                          seed, alpha)
+        runs = {k: v for k, v in runs.items() if not args.only or k in args.only}
         row = {}
         for name, (task, *task_args) in runs.items():
-            reward, seconds, gb = _in_child(task, *task_args)
-            row[f"{name} regret"] = route_regret(world, reward, hidden, pairs)[0]
+            (reward, info), seconds, gb = _in_child(task, *task_args)
+            if "coarse_step_scale" in info:
+                row[f"{name} step scale"] = info["coarse_step_scale"]
+            row[f"{name} regret"] = (float("nan") if reward is None else
+                                     route_regret(world, reward, hidden, pairs)[0])
             row[f"{name} seconds"], row[f"{name} GB"] = seconds, gb
         row["shortest path regret"] = route_regret(world, np.zeros(world.n_states), hidden,
                                                    pairs)[0]
         rows.append(row)
-        tqdm.write(f"map {seed}: " + ", ".join(f"{k} {v:.3f}" for k, v in row.items()
-                                              if "regret" in k))
+        tqdm.write(f"map {seed}: " + ", ".join(f"{k} {v:.3f}" for k, v in row.items()))
     print(f"\n== quality: {args.maps} terrain maps of {args.width} x {args.height} cells of "
           "5 cm, 150 good + 50 bad drives, 30 new pairs (mean +- 95% interval) ==")
-    for key in rows[0]:
-        print(f"{key:<36} {interval([r[key] for r in rows])}")
+    for key in dict.fromkeys(k for r in rows for k in r):  # a fallen-back start has no scale
+        values = [r[key] for r in rows if key in r]
+        print(f"{key:<36} {interval(values)}" + ("" if len(values) == len(rows) else
+                                                 f" ({len(values)} maps)"))
 
 
 def target(name: str, width: int, height: int, resolution: float,
@@ -132,11 +170,12 @@ def target(name: str, width: int, height: int, resolution: float,
           f"150 good + 50 bad drives; set up in {time.perf_counter() - started:.0f} s ==")
     seconds = {}
     for algorithm in args.algorithms:
-        reward, seconds[algorithm], gb = _in_child(_learner, world, counts, algorithm, 0,
-                                                   COARSE_CELL)
+        (reward, info), seconds[algorithm], gb = _in_child(_learner, world, counts, algorithm,
+                                                           0, COARSE_CELL)
         regret = route_regret(world, reward, hidden, pairs)[0]
         print(f"{algorithm:<7} {seconds[algorithm]:7.1f} s (target {seconds_target:.0f}) "
-              f"peak {gb:5.2f} GB (target {gb_target:.0f}) regret {regret:.3f}", flush=True)
+              f"peak {gb:5.2f} GB (target {gb_target:.0f}) regret {regret:.3f} {info}",
+              flush=True)
     if "lirl" in seconds and "maxent" in seconds:
         print(f"lirl / maxent seconds: {seconds['lirl'] / seconds['maxent']:.2f}")
 
@@ -149,6 +188,9 @@ def main() -> None:
     parser.add_argument("--width", type=int, default=300)
     parser.add_argument("--height", type=int, default=150)
     parser.add_argument("--algorithms", nargs="+", default=["lirl", "maxent"])
+    parser.add_argument("--fixed-scales", nargs="*", type=float, default=[],
+                        help="also LIRL's coarse start at these fixed step scales")
+    parser.add_argument("--only", nargs="*", default=[], help="quality: only these runs")
     args = parser.parse_args()
     if args.section in ("quality", "all"):
         quality(args)

@@ -337,3 +337,54 @@ def test_the_symmetric_transposed_solve_equals_a_second_lu() -> None:
     assert general_value == pytest.approx(value, rel=1e-12)
     np.testing.assert_allclose(general_gradient, gradient, rtol=1e-10, atol=1e-12)
     assert not MoveGraph(map_mdp(6, 5, blocked, 0.7, 0.9, moves=8)).symmetric
+
+
+@pytest.mark.parametrize("goals", ["mixed", "end"])
+def test_routes_scored_from_their_ends_columns_equal_goals_in_blocks(goals: str) -> None:
+    """With symmetric moves a row of G is a column (G[s0, s] = G[s, s0] w(s0) / w(s)): routes
+    scored from the columns of their ends give the per-goal solves' value and gradient, for
+    whole routes and prefixes, and match the dense inverse."""
+    mdp, blocked = grid(7, 5, [8, 16, 23])
+    graph = MoveGraph(mdp)
+    demos = random_walks(graph, blocked, 12, 7, goals=goals)
+    reward = np.random.default_rng(8).normal(size=mdp.n_states)
+    by_goals, by_ends = likelihood_of(mdp, demos), likelihood_of(mdp, demos)
+    by_goals.by_ends, by_ends.by_ends = False, True
+    value, gradient = by_ends(0, reward)
+    expected_value, expected_gradient = by_goals(0, reward)
+    assert value == pytest.approx(expected_value, rel=1e-11)
+    assert value == pytest.approx(dense_reference(graph, demos, reward, 1.0), rel=1e-10)
+    np.testing.assert_allclose(gradient, expected_gradient, rtol=1e-9, atol=1e-12)
+    assert_gradient(lambda r: by_ends(0, r)[0], gradient, reward)
+
+
+def test_a_long_drive_scored_from_its_ends_columns_stays_in_range() -> None:
+    """G(s0, s) G(s, g) / G(s0, g) in logs: a 400-cell drive whose path sum is below 1e-300
+    gets the per-goal solves' gradient, its factors out of range one by one."""
+    mdp, _ = grid(420, 1, determinism=1.0)
+    demo = Demonstration(np.arange(400), np.full(400, 2), 1.0, goal=END_GOAL)
+    reward = np.full(mdp.n_states, -1.0)
+    by_goals, by_ends = likelihood_of(mdp, [demo]), likelihood_of(mdp, [demo])
+    by_goals.by_ends, by_ends.by_ends = False, True
+    value, gradient = by_ends(0, reward)
+    assert np.isfinite(value) and value == pytest.approx(by_goals(0, reward)[0], rel=1e-11)
+    np.testing.assert_allclose(gradient, by_goals(0, reward)[1], rtol=1e-8, atol=1e-10)
+
+
+def test_chained_drives_are_scored_from_their_ends_by_default() -> None:
+    """Drives goal to goal, each starting where the last ended: one solve per goal."""
+    mdp, _ = grid(6, 6)
+    path = [0, 1, 2, 8, 14, 15, 21, 27, 28, 29, 35]
+    graph = MoveGraph(mdp)
+    action = {(int(s), int(t)): a for s in range(36) for a, t in enumerate(graph.successor[s])}
+    demos = [Demonstration(path[k:k + 2], [action[(path[i], path[i + 1])] for i in (k, k + 1)],
+                           1.0, goal=END_GOAL) for k in (0, 2, 4, 6, 8)]
+    likelihood = likelihood_of(mdp, demos)
+    routes = likelihood.groups[0]
+    ends = np.unique(np.concatenate([routes.starts, routes.goals]))
+    assert len(ends) == len(np.unique(routes.goals)) + 1  # chained: the goals and one start
+    calls = []
+    original = likelihood._by_ends
+    likelihood._by_ends = lambda *a: calls.append(1) or original(*a)
+    likelihood(0, np.zeros(36))
+    assert calls
