@@ -75,9 +75,10 @@ class RefitPolicy(Settings):
                                       low=1, high=INT32_MAX, live=True)
     warm_start: bool = setting(True, "start each refit from the last")
     coarse_start: float = setting(
-        0.25, "a cold refit of goal-directed drives on a map first learns them on learning "
-        "cells of about this size (metres) and starts from that model (0 = off; no effect "
-        "where the world's cells are over half this size)", low=0.0, high=1e3, live=True)
+        0.0, "a cold refit of goal-directed drives on a map first learns them on learning "
+        "cells of about this size (metres) and starts from that model: faster, routes no "
+        "better (docs/maps.md, 'Coarse starts'; 0 = off; no effect where the world's cells "
+        "are over half this size)", low=0.0, high=1e3, live=True)
 
 
 @dataclass(frozen=True)
