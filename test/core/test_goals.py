@@ -371,8 +371,8 @@ def test_a_long_drive_scored_from_its_ends_columns_stays_in_range() -> None:
     np.testing.assert_allclose(gradient, by_goals(0, reward)[1], rtol=1e-8, atol=1e-10)
 
 
-def test_chained_drives_are_scored_from_their_ends_by_default() -> None:
-    """Drives goal to goal, each starting where the last ended: one solve per goal."""
+def test_chained_drives_are_scored_from_their_ends_where_asked() -> None:
+    """Drives goal to goal, each starting where the last ended: one solve per goal (opt-in)."""
     mdp, _ = grid(6, 6)
     path = [0, 1, 2, 8, 14, 15, 21, 27, 28, 29, 35]
     graph = MoveGraph(mdp)
@@ -380,6 +380,7 @@ def test_chained_drives_are_scored_from_their_ends_by_default() -> None:
     demos = [Demonstration(path[k:k + 2], [action[(path[i], path[i + 1])] for i in (k, k + 1)],
                            1.0, goal=END_GOAL) for k in (0, 2, 4, 6, 8)]
     likelihood = likelihood_of(mdp, demos)
+    likelihood.by_ends = None  # where it needs fewer solves
     routes = likelihood.groups[0]
     ends = np.unique(np.concatenate([routes.starts, routes.goals]))
     assert len(ends) == len(np.unique(routes.goals)) + 1  # chained: the goals and one start

@@ -293,9 +293,11 @@ class GoalLikelihood:
         self.graph, self.discount = graph, float(discount)
         #: Goals per solve (None: goal_block's choice for the graph's size).
         self.block = block
-        #: Whether routes are scored from their ends' columns (_by_ends): None where it needs
-        #: fewer solves and its columns fit COLUMN_BYTES; True or False to force it (tests).
-        self.by_ends: bool | None = None
+        #: Score routes from their ends' columns (_by_ends): None where that needs fewer
+        #: solves and the columns fit COLUMN_BYTES, True always, False never. False by
+        #: default: its products in logs carry about 1e-13 relative error, which two fits that
+        #: agree to 1e-9 otherwise turned into 2e-8 (docs/lirl.md).
+        self.by_ends: bool | None = False
         self.unreachable = 0
         self.groups = [self._group(counts, rows) for counts, rows in zip(state_action, routes)]
 
