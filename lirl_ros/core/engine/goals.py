@@ -65,8 +65,6 @@ _TINY = 1e-280
 GOAL_BLOCK = 64
 #: Bytes one dense S x block array may take: a block in flight holds about five of them.
 BLOCK_BYTES = 128 * 2**20
-#: Bytes the columns of every route's ends may take (_by_ends); past it, goals in blocks.
-COLUMN_BYTES = 512 * 2**20
 #: The smallest step weight the symmetric transposed solve divides by; below it (a reward
 #: near float's floor) the transpose gets its own LU.
 _SMALLEST_WEIGHT = 1e-200
@@ -80,8 +78,8 @@ def goal_block(n_states: int) -> int:
 
 def balanced_block(n_goals: int, most: int) -> int:
     """Goals per solve so that `n_goals` split into a whole number of rounds of the solve
-    threads, none larger than `most` (150 goals on two threads: four blocks of 38, not 64, 64
-    and 22 in three rounds... of which the last leaves a core idle)."""
+    threads, none larger than `most` (150 goals on two threads: four blocks of 38, two
+    rounds, not 64, 64 and 22 in three)."""
     threads = solve_threads()
     blocks = threads * max(1, -(-n_goals // (threads * most)))
     return max(1, -(-n_goals // blocks))
@@ -241,17 +239,6 @@ class PathSolver:
                  step_weight: np.ndarray | None) -> None:
         self._lu, self._transposed, self._weight = lu, transposed, step_weight
 
-    @property
-    def symmetric(self) -> bool:
-        """Whether A^T = D^-1 A D (then `step_weight` is D's diagonal, permuted)."""
-        return self._transposed is None
-
-    @property
-    def step_weight(self) -> np.ndarray:
-        if self._weight is None:
-            raise ValueError("the moves are not symmetric: no scaling makes A^T of A")
-        return self._weight
-
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         """A^-1 rhs (rhs S x B, permuted order)."""
         return self._lu.solve(rhs)
@@ -293,11 +280,6 @@ class GoalLikelihood:
         self.graph, self.discount = graph, float(discount)
         #: Goals per solve (None: goal_block's choice for the graph's size).
         self.block = block
-        #: Score routes from their ends' columns (_by_ends): None where that needs fewer
-        #: solves and the columns fit COLUMN_BYTES, True always, False never. False by
-        #: default: its products in logs carry about 1e-13 relative error, which two fits that
-        #: agree to 1e-9 otherwise turned into 2e-8 (docs/lirl.md).
-        self.by_ends: bool | None = False
         self.unreachable = 0
         self.groups = [self._group(counts, rows) for counts, rows in zip(state_action, routes)]
 
@@ -350,14 +332,7 @@ class GoalLikelihood:
             value = float(routes.travelled @ (log_scale - cost))
             lengths = self.graph.length_weighted(cost, log_scale)
         distinct, column = np.unique(routes.goals, return_inverse=True)
-        ends = np.unique(np.concatenate([routes.starts, routes.goals,
-                                         routes.ends[routes.prefix]]))
-        if self.by_ends is not False and solver.symmetric and (
-                self.by_ends or (len(ends) < 2 * len(distinct)
-                                 and 8 * len(ends) * self.graph.n_states <= COLUMN_BYTES)):
-            parts = self._by_ends(solver, routes, ends)
-        else:
-            parts = self._by_goals(solver, routes, distinct, column, lengths)
+        parts = self._goal_blocks(solver, routes, distinct, column, lengths)
         moved = np.zeros(self.graph.n_states)  # expected cells moved from each state
         for part, block_moved in parts:
             value += part
@@ -368,7 +343,7 @@ class GoalLikelihood:
             raise FloatingPointError("the path sums' gradient left float range")
         return value, gradient
 
-    def _by_goals(self, solver: PathSolver, routes: _Routes, distinct: np.ndarray,
+    def _goal_blocks(self, solver: PathSolver, routes: _Routes, distinct: np.ndarray,
                   column: np.ndarray, lengths: sp.csr_matrix | None,
                   ) -> list[tuple[float, np.ndarray]]:
         """Each block of goals' terms (two solves per goal: G e_g, G^T of its starts)."""
@@ -385,59 +360,6 @@ class GoalLikelihood:
         parts = list(_pool().map(lambda b: solve_block(*b), blocks))
         check_cancelled()
         return parts
-
-    def _by_ends(self, solver: PathSolver, routes: _Routes, ends: np.ndarray,
-                 ) -> list[tuple[float, np.ndarray]]:
-        """Every route's terms from the columns G[:, v] of the cells its routes start, end or
-        head for, one solve each: with symmetric moves a row is a column,
-        G[s_0, s] = G[s, s_0] w(s_0) / w(s), so drives chained goal to goal (each starting
-        where the last ended) need one solve per goal instead of two. The products are taken
-        in logs: G(s_0, s) G(s, g) / G(s_0, g) is in range where its factors are not."""
-        n, where = self.graph.n_states, self.graph.position
-        size = self.block or balanced_block(len(ends), goal_block(n))
-        sums = np.empty((n, len(ends)), order="F")  # RHS_SCALE G[:, v], permuted rows
-
-        def solve(first: int) -> None:
-            block = ends[first:first + size]
-            unit = np.zeros((n, len(block)), order="F")
-            unit[where[block], np.arange(len(block))] = RHS_SCALE
-            sums[:, first:first + len(block)] = solver.solve(unit)
-
-        check_cancelled()
-        list(_pool().map(solve, range(0, len(ends), size)))
-        check_cancelled()
-        goal_column = np.searchsorted(ends, routes.goals)
-        # A route's terms with its start s_0 (sign +1), and a prefix's with its end (sign -1).
-        sources = np.concatenate([routes.starts, routes.ends[routes.prefix]])
-        targets = np.concatenate([goal_column, goal_column[routes.prefix]])
-        weights = np.concatenate([routes.weights, -routes.weights[routes.prefix]])
-        through = sums[where[sources], targets]  # RHS_SCALE G(source, g)
-        if np.any(~(through > _TINY)) or not np.all(np.isfinite(sums[where[ends], np.arange(
-                len(ends))])):
-            raise FloatingPointError("a goal's path sum under- or overflowed")
-        value = -float(weights @ np.log(through)) + float(routes.weights.sum()
-                                                           - routes.weights[routes.prefix].sum()
-                                                           ) * np.log(RHS_SCALE)
-        source_column = np.searchsorted(ends, sources)
-        log_weight = np.log(solver.step_weight)  # permuted, as the rows of `sums`
-        with np.errstate(divide="ignore"):
-            np.log(np.maximum(sums, 0.0), out=sums)
-        offset = (np.log(np.abs(weights)) + log_weight[where[sources]] - np.log(through)
-                  - np.log(RHS_SCALE))
-        chunks = np.array_split(np.arange(len(sources)), max(1, solve_threads()))
-
-        def expected(chunk: np.ndarray) -> np.ndarray:
-            moved = np.zeros(n)
-            for k in chunk:  # w G(s0, s) G(s, g) / G(s0, g), G(s0, s) from column s0
-                moved += np.sign(weights[k]) * np.exp(
-                    sums[:, source_column[k]] + sums[:, targets[k]] - log_weight + offset[k])
-            return moved
-
-        moved = np.sum(list(_pool().map(expected, chunks)), axis=0)
-        # No departure from the goal where a path stops: w (G(s0, g) G(g, g) - G(s0, g)) / ..
-        np.add.at(moved, where[routes.goals], -routes.weights)
-        np.add.at(moved, where[routes.goals[routes.prefix]], routes.weights[routes.prefix])
-        return [(value, moved)]
 
     def _block(self, solver: PathSolver, routes: _Routes, goals: np.ndarray, pick: np.ndarray,
                column: np.ndarray, lengths: sp.csr_matrix | None = None,

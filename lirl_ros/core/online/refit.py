@@ -155,10 +155,9 @@ def _coarse_start(config: LearnerConfig, world: World, features: np.ndarray,
         return None
     if not np.all(np.isfinite(result.reward)):
         return None
-    model = getattr(result, "model", None)
-    if not isinstance(model, (LIRLModel, LinearRewardModel)):
-        return None
-    predicted = model.predict(features)
+    if not isinstance(result.model, (LIRLModel, LinearRewardModel)):
+        return None  # per-state rewards: nothing to predict the map's cells with
+    predicted = result.model.predict(features)
     factor = coarse.geometry.resolution / world.geometry.resolution
     alpha = start_scale(predicted, world.mdp, counts, demonstrator, factor)
     start = with_scaled_steps(result, alpha, features)

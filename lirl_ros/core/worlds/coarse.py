@@ -48,11 +48,8 @@ def coarse_world(world: object, cell_size: float) -> MapWorld | None:
 def coarse_counts(world: MapWorld, coarse: MapWorld, counts: DemonstrationCounts,
                   ) -> DemonstrationCounts:
     """The world's counts seen on the coarse world's cells (the module's rule)."""
-    fine, cells = world.geometry, coarse.geometry
-    factor = int(round(cells.resolution / fine.resolution))
-    states = np.arange(fine.n_cells)
-    x, y = states % fine.width, states // fine.width
-    cell_of = (y // factor) * cells.width + x // factor
+    cells = coarse.geometry
+    cell_of = coarse.map_cells.pooling.cell_of_map()  # coarse_world pools the world's cells
     cell_of = np.where(coarse.blocked[cell_of], -1, cell_of)
     successor = move_graph(world.mdp).successor  # (S, A): where each move goes
     coarse_successor = move_graph(coarse.mdp).successor
@@ -65,11 +62,9 @@ def coarse_counts(world: MapWorld, coarse: MapWorld, counts: DemonstrationCounts
     lookup = np.full((3, 3), -1, dtype=np.int64)
     for (ox, oy), a in action_by_offset.items():
         lookup[oy + 1, ox + 1] = a
-    near = (np.abs(dx) <= 1) & (np.abs(dy) <= 1)
+    near = (np.abs(dx) <= 1) & (np.abs(dy) <= 1) & (here >= 0) & (there >= 0) & (here != there)
     move_of = np.where(near, lookup[np.clip(dy, -1, 1) + 1, np.clip(dx, -1, 1) + 1], -1)
-    crosses = (here >= 0) & (there >= 0) & (here != there) & (move_of != stay)
-    move_of = np.where(crosses, move_of, -1)
-    # A move the coarse grid does not make (a diagonal past a blocked side) is dropped too.
+    # Kept where the coarse grid makes that move (not a diagonal past a blocked side).
     made = move_of >= 0
     rows = np.broadcast_to(here, move_of.shape)
     lands = np.zeros(move_of.shape, dtype=bool)

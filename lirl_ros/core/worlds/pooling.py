@@ -120,11 +120,14 @@ class Pooling:
                              f"{values.shape[0]}")
         if self.factor == 1:
             return values.copy()
+        return values[self.cell_of_map()]
+
+    def cell_of_map(self) -> np.ndarray:
+        """Each map cell's learning cell (int (map cells,))."""
         k = self.factor
         rows = np.arange(self.map.height) // k
         cols = np.arange(self.map.width) // k
-        index = (rows[:, None] * self.cells.width + cols[None, :]).ravel()
-        return values[index]
+        return (rows[:, None] * self.cells.width + cols[None, :]).ravel()
 
 
 def learning_pooling(geometry: GridGeometry, cell_size: float | None, max_cells: int,
