@@ -50,9 +50,9 @@ class _BestSeen:
     """A (value, gradient) function that remembers its lowest evaluation and counts the
     refused ones (REFUSED_VALUE), which it gives L-BFGS as a wall just above the best value.
 
-    A line search that meets 1e30 interpolates a step of order 1e-30 and stalls (the run ends
-    on its relative-reduction test where it began); best + max(1, |best|) makes it back off
-    by a usual factor instead. Before any finite value a refusal stays REFUSED_VALUE.
+    Against 1e30 a line search interpolates a vanishing step and stalls; best + max(1, |best|)
+    makes it back off by a usual factor. Before any finite value a refusal stays
+    REFUSED_VALUE.
     """
 
     def __init__(self, function: Callable[..., tuple[float, np.ndarray]]) -> None:
@@ -78,8 +78,8 @@ def minimize_past_refusals(function: Callable[..., tuple[float, np.ndarray]], x0
     times) while that still lowers the value, ending at the best point evaluated.
 
     After a refused step L-BFGS's line search can leave for points far beyond float range
-    and end there (a goal-conditioned fit ended at rewards of -1e42, docs/lirl.md,
-    'Refused steps'); a run that meets no refusal is returned as scipy gives it.
+    and end there (docs/lirl.md, 'Refused steps'); a run that meets no refusal is returned as
+    scipy gives it.
     """
     seen = _BestSeen(function)
     result = minimize(seen, x0, jac=True, **options)
