@@ -1,7 +1,7 @@
 """Learning on a map's own 5 cm cells: seconds, peak memory and routes, cold against a coarse start.
 
 Run: .venv/bin/python bench/bench_native.py [--section quality|target|large|all] [--maps 4]
-     [--fixed-scales 1 ...] [--only RUN ...]
+     [--fixed-scales 1 ...] [--only RUN ...] [--coarse-refine N ...] [--target-refine N ...]
 
 Sections (each fit in a forked child, so its peak resident memory, ru_maxrss, is its own: the
 world, the counts and the fit; the parent's pages it touches count too):
@@ -13,9 +13,11 @@ world, the counts and the fit; the parent's pages it touches count too):
    the regret ratio of routes planned between new pairs on the cost map under the hidden cost
    (1.00: as good as the good drivers), seconds and peak memory, mean and 95% interval over maps;
    --fixed-scales adds LIRL's coarse start at fixed step scales (an ablation of the chosen one),
-   --only keeps the named runs;
+   --coarse-refine adds the coarse start with its run on the map's cells capped at N
+   iterations (refit.coarse_refine), --only keeps the named runs;
 2. target: issue 23's 604 x 307 map (185,428 cells) with 200 drives: LIRL and MaxEnt through
-   fit_on_world, seconds and peak memory against 60 s and 2 GB, LIRL's seconds over MaxEnt's;
+   fit_on_world (at each --target-refine cap; 0: none), seconds and peak memory against 60 s
+   and 2 GB, LIRL's seconds over MaxEnt's;
 3. large: the 1006 x 1674 map at 3 cm (1.68 M cells), 200 drives, against 10 min and 8 GB.
 docs/maps.md, "Coarse starts"; results in docs/results/native.
 """
@@ -87,8 +89,9 @@ def _cold(world, counts, algorithm: str, seed: int):
     return result.reward, {}
 
 
-def _learner(world, counts, algorithm: str, seed: int, coarse: float):
-    config = LearnerConfig(algorithm=algorithm, seed=seed, refit=RefitPolicy(coarse_start=coarse))
+def _learner(world, counts, algorithm: str, seed: int, coarse: float, refine: int = 0):
+    config = LearnerConfig(algorithm=algorithm, seed=seed,
+                           refit=RefitPolicy(coarse_start=coarse, coarse_refine=refine))
     result = fit_on_world(config, world, world.feature_matrix, counts)
     return result.reward, {k: v for k, v in result.info.items() if k.startswith("coarse")}
 
@@ -134,6 +137,9 @@ def quality(args: argparse.Namespace) -> None:
             runs[f"{algorithm} cold"] = (_cold, world, counts, algorithm, seed)
             runs[f"{algorithm} coarse start"] = (_learner, world, counts, algorithm, seed,
                                                  COARSE_CELL)
+            for refine in args.coarse_refine:
+                runs[f"{algorithm} coarse start, refine {refine}"] = (
+                    _learner, world, counts, algorithm, seed, COARSE_CELL, refine)
         runs[f"lirl on {COARSE_CELL} m cells"] = (_coarse_only, world, good, bad, "lirl", seed)
         for alpha in args.fixed_scales:
             runs[f"lirl coarse start, scale {alpha:g}"] = (_fixed_scale, world, counts, "lirl",
@@ -168,16 +174,18 @@ def target(name: str, width: int, height: int, resolution: float,
     counts = counts_of(world, good, bad)
     print(f"\n== {name}: {width} x {height} cells of {resolution} m ({world.n_states} cells), "
           f"150 good + 50 bad drives; set up in {time.perf_counter() - started:.0f} s ==")
-    seconds = {}
-    for algorithm in args.algorithms:
-        (reward, info), seconds[algorithm], gb = _in_child(_learner, world, counts, algorithm,
-                                                           0, COARSE_CELL)
-        regret = route_regret(world, reward, hidden, pairs)[0]
-        print(f"{algorithm:<7} {seconds[algorithm]:7.1f} s (target {seconds_target:.0f}) "
-              f"peak {gb:5.2f} GB (target {gb_target:.0f}) regret {regret:.3f} {info}",
-              flush=True)
-    if "lirl" in seconds and "maxent" in seconds:
-        print(f"lirl / maxent seconds: {seconds['lirl'] / seconds['maxent']:.2f}")
+    for refine in args.target_refine:
+        seconds = {}
+        for algorithm in args.algorithms:
+            (reward, info), seconds[algorithm], gb = _in_child(
+                _learner, world, counts, algorithm, 0, COARSE_CELL, refine)
+            regret = route_regret(world, reward, hidden, pairs)[0]
+            print(f"{algorithm:<7} refine {refine:<4} {seconds[algorithm]:7.1f} s (target "
+                  f"{seconds_target:.0f}) peak {gb:5.2f} GB (target {gb_target:.0f}) regret "
+                  f"{regret:.3f} {info}", flush=True)
+        if "lirl" in seconds and "maxent" in seconds:
+            print(f"refine {refine}: lirl / maxent seconds: "
+                  f"{seconds['lirl'] / seconds['maxent']:.2f}")
 
 
 def main() -> None:
@@ -191,6 +199,11 @@ def main() -> None:
     parser.add_argument("--fixed-scales", nargs="*", type=float, default=[],
                         help="also LIRL's coarse start at these fixed step scales")
     parser.add_argument("--only", nargs="*", default=[], help="quality: only these runs")
+    parser.add_argument("--coarse-refine", nargs="*", type=int, default=[],
+                        help="quality: also the coarse start with its run on the map's cells "
+                        "capped at these L-BFGS iterations (refit.coarse_refine)")
+    parser.add_argument("--target-refine", nargs="+", type=int, default=[0],
+                        help="target and large: the coarse_refine values run (0: no cap)")
     args = parser.parse_args()
     if args.section in ("quality", "all"):
         quality(args)

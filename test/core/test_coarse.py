@@ -3,6 +3,8 @@ on the coarse grid, and the learner's cold fit on a fine map starts from a coars
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -104,6 +106,23 @@ def test_a_cold_learner_fit_on_a_fine_map_starts_from_a_coarse_fit() -> None:
     assert "coarse_start" not in fit_on_world(off, fine, fine.feature_matrix, counts).info
     warm = fit_on_world(coarse, fine, fine.feature_matrix, counts, init=result)
     assert "coarse_start" not in warm.info  # a warm refit starts from its last fit
+
+
+def test_coarse_refine_bounds_the_run_on_the_maps_cells() -> None:
+    algorithm = "lirl"
+    fine, good, bad = fine_drives(4)
+    counts = counts_on(fine, good, bad)
+    policy = RefitPolicy(coarse_start=0.25)
+    free = fit_on_world(LearnerConfig(algorithm=algorithm, refit=policy), fine,
+                        fine.feature_matrix, counts)
+    assert free.iterations > 2 and "coarse_refine" not in free.info
+    capped = fit_on_world(
+        LearnerConfig(algorithm=algorithm, refit=dataclasses.replace(policy, coarse_refine=2)),
+        fine, fine.feature_matrix, counts)
+    assert capped.info["coarse_refine"] == 2 and capped.info["coarse_start"] == 0.25
+    assert 1 <= capped.iterations <= 2 and np.all(np.isfinite(capped.reward))
+    # the same start: the capped run is the free one's first iterations, so it is no likelier
+    assert capped.objective <= free.objective + 1e-9 * abs(free.objective)
 
 
 def test_the_papers_wandering_demonstrator_gets_no_coarse_start() -> None:

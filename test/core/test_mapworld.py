@@ -12,6 +12,7 @@ import pytest
 
 from lirl_ros.core import DemonstrationCounts, World, fit, sample_demonstrations
 from lirl_ros.core.engine.evd import evd
+from lirl_ros.core.robotlog.simulate import drive_routes, route_demonstrations
 from lirl_ros.core.worlds.mapgen import generate_map
 from lirl_ros.core.worlds.mapworld import (
     MapWorld,
@@ -284,6 +285,24 @@ def test_a_200_by_200_map_builds_with_a_sparse_layout():
     np.testing.assert_array_equal(np.sort(layout.order), np.arange(40_000))
     uniform = np.full((40_000, again.mdp.n_actions), 1.0 / again.mdp.n_actions)
     assert np.all(np.isfinite(again.mdp.occupancy(uniform, np.full(40_000, 1 / 40_000))))
+
+
+def test_goal_directed_fits_never_build_the_wandering_models_solver_layout():
+    """The occupancy solver's layout is most of a large MDP's build (docs/maps.md, 'Build
+    time'): built on first use, so a goal-conditioned fit, which never solves it, never pays."""
+    world = generate_map(40, 30, 2, "terrain")
+    rng = np.random.default_rng(0)
+    demos = route_demonstrations(world, drive_routes(world, 1.0, 4, rng), 1.0)
+    counts = DemonstrationCounts.from_demonstrations(demos, world.n_states, world.mdp.n_actions,
+                                                     world.mdp.discount)
+    for algorithm, options in (("lirl", {"scheme": "single"}), ("maxent", {})):
+        result = fit(algorithm, world.mdp, world.feature_matrix, counts, **options)
+        assert np.all(np.isfinite(result.reward))
+    assert world.mdp._layout is None
+    uniform = np.full((world.n_states, world.mdp.n_actions), 1.0 / world.mdp.n_actions)
+    occupancy = world.mdp.occupancy(uniform, np.full(world.n_states, 1.0 / world.n_states))
+    assert np.all(np.isfinite(occupancy)) and world.mdp._layout is not None
+    assert world.mdp._system is world.mdp._layout  # built once
 
 
 def test_lirl_learns_a_generated_map():

@@ -103,7 +103,9 @@ class MDP:
     step_lengths: np.ndarray | None = None
     _transition: sp.csr_matrix = field(init=False, repr=False)
     _transition_t: sp.csr_matrix = field(init=False, repr=False)
-    _system: _SparseLayout | _BandLayout = field(init=False, repr=False)
+    #: The occupancy solver's layout, built on first use (_system): goal-conditioned fits on
+    #: large maps never solve the wandering model's system, and its build is most of an MDP's.
+    _layout: _SparseLayout | _BandLayout | None = field(init=False, repr=False, default=None)
 
     def __post_init__(self) -> None:
         succ = np.ascontiguousarray(self.successors, dtype=np.int64)
@@ -139,7 +141,15 @@ class MDP:
         transition.sum_duplicates()
         object.__setattr__(self, "_transition", transition)
         object.__setattr__(self, "_transition_t", transition.T.tocsr())
-        object.__setattr__(self, "_system", _system_layout(succ, prob))
+
+    @property
+    def _system(self) -> _SparseLayout | _BandLayout:
+        """The layout of I - gamma P_pi^T for occupancy solves (built once, on first use)."""
+        layout = self._layout
+        if layout is None:
+            layout = _system_layout(self.successors, self.probabilities)
+            object.__setattr__(self, "_layout", layout)
+        return layout
 
     @property
     def n_states(self) -> int:

@@ -79,6 +79,10 @@ class RefitPolicy(Settings):
         "cells of about this size (metres) and starts from that model: faster, routes no "
         "better (docs/maps.md, 'Coarse starts'; 0 = off; no effect where the world's cells "
         "are over half this size)", low=0.0, high=1e3, live=True)
+    coarse_refine: int = setting(
+        0, "after a coarse start, at most this many L-BFGS iterations on the map's own cells "
+        "(0: the algorithm's own limit); bounds a native-resolution fit's time (docs/maps.md, "
+        "'Coarse starts')", low=0, high=100_000, live=True)
 
 
 @dataclass(frozen=True)

@@ -118,21 +118,31 @@ def fit_on_world(config: LearnerConfig, world: World, features: np.ndarray,
     """The learner's fit of one world's counts: warm from `init` where given; a cold fit of
     goal-directed drives on a map finer than refit.coarse_start starts from a fit on the coarse
     cells, its step costs scaled to the map's (core.worlds.coarse, core.algorithms.step_scale;
-    its cell and seconds in the result's info), or cold where that start is refused."""
+    its cell and seconds in the result's info) and refined by at most refit.coarse_refine
+    iterations on the map's cells, or cold where that start is refused."""
     options = dict(config.fit_options)
     coarse = None if init is not None else _coarse_start(config, world, features, counts)
     if init is not None or coarse is not None:
         options["init"] = init if init is not None else coarse
+    cold_options = dict(options)
+    refine = config.refit.coarse_refine
+    capped = coarse is not None and refine > 0 and takes_option(config.algorithm,
+                                                                "max_iterations")
+    if capped:
+        options["max_iterations"] = refine
     try:
         result = fit(config.algorithm, world.mdp, features, counts, seed=config.seed, **options)
     except FloatingPointError:
         if coarse is None:
             raise
         coarse = None  # the scaled start left float range here: start cold, as without one
-        options.pop("init")
-        result = fit(config.algorithm, world.mdp, features, counts, seed=config.seed, **options)
+        cold_options.pop("init")
+        result = fit(config.algorithm, world.mdp, features, counts, seed=config.seed,
+                     **cold_options)
     if coarse is not None:
         result.info.update({key: coarse.info[key] for key in COARSE_INFO})
+        if capped:
+            result.info["coarse_refine"] = refine
     return result
 
 
