@@ -322,6 +322,26 @@ def test_goals_solved_in_parallel_blocks_sum_to_one_block(moves: int) -> None:
     np.testing.assert_allclose(split_gradient, gradient, rtol=1e-10, atol=1e-12)
 
 
+def test_a_refusal_in_a_parallel_block_is_raised_and_leaves_the_next_evaluation_alone() -> None:
+    """A block whose path sums leave float range refuses the whole evaluation (raised once
+    every block is done, in the calling thread), and the evaluation after it is unaffected."""
+    blocked = np.zeros(30, bool)
+    blocked[[7, 12, 22]] = True
+    mdp = map_mdp(6, 5, blocked, 0.7, 0.9)
+    graph = MoveGraph(mdp)
+    demos = random_walks(graph, blocked, 14, 3)
+    counts = DemonstrationCounts.from_demonstrations(demos, mdp.n_states, mdp.n_actions, 0.9)
+    split = GoalLikelihood(graph, counts.state_action, counts.routes, block=2)
+    assert len(np.unique(split.groups[0].goals)) > 4  # several blocks in flight
+    reward = np.random.default_rng(4).normal(size=mdp.n_states)
+    before = split(0, reward)
+    with pytest.raises(FloatingPointError, match="under- or overflowed"):
+        split(0, np.full(mdp.n_states, -1000.0))  # every step e^-1000: far below 1e-540
+    after = split(0, reward)
+    assert after[0] == before[0]
+    np.testing.assert_array_equal(after[1], before[1])
+
+
 def test_the_symmetric_transposed_solve_equals_a_second_lu() -> None:
     """Where every move can be taken back, A^-T b = D^-1 A^-1 D b: the same likelihood and
     gradient as solving with an LU of the transpose."""

@@ -354,11 +354,23 @@ class GoalLikelihood:
             pick = (column >= first) & (column < first + len(block))
             return self._block(solver, routes, block, pick, column[pick] - first, lengths)
 
+        def refusable(first: int, block: np.ndarray) -> tuple[float, np.ndarray] | str:
+            # A refusal comes back as its message and is raised here, after every block: raised
+            # inside the pool's threads, each refused evaluation left resident memory behind
+            # (docs/lirl.md, "Refused steps").
+            try:
+                return solve_block(first, block)
+            except FloatingPointError as error:
+                return str(error)
+
         if len(blocks) <= 1:
             return [solve_block(*b) for b in blocks]
         check_cancelled()  # SuperLU's solves release the GIL; parts are summed in block order
-        parts = list(_pool().map(lambda b: solve_block(*b), blocks))
+        parts = list(_pool().map(lambda b: refusable(*b), blocks))
         check_cancelled()
+        refusals = [part for part in parts if isinstance(part, str)]
+        if refusals:
+            raise FloatingPointError(refusals[0])
         return parts
 
     def _block(self, solver: PathSolver, routes: _Routes, goals: np.ndarray, pick: np.ndarray,
