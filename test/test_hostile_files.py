@@ -17,6 +17,7 @@ import pytest
 
 from lirl_ros.cli import main as lirl
 from lirl_ros.core.io import files as lio
+from lirl_ros.core.worlds.limits import MAX_GRID_CELLS
 from lirl_ros.core.worlds.objectworld import ObjectWorld
 
 ENV = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
@@ -245,7 +246,7 @@ def test_world_map_refuses_hostile_map_files_in_one_line(tmp_path, capsys):
             "/dev/zero: not a regular file",
         map_yaml(tmp_path, extra=laughs).rename(tmp_path / "laughs.yaml"):
             "anchors and aliases",
-        map_yaml(tmp_path): "more than 1000000 pixels",
+        map_yaml(tmp_path): f"more than {MAX_GRID_CELLS} pixels",
     }
     previous = signal.signal(signal.SIGALRM, expired)
     signal.alarm(20)
@@ -273,6 +274,13 @@ def test_world_map_too_large_for_the_learner_asks_for_a_larger_cell_size(tmp_pat
             "--cell-size (a multiple of the map's 0.05 m, e.g. 0.1)") in err, err
     code, err = cli(capsys, "world", "map", "--map", path, "--cell-size", "0.1", "--out", out)
     assert code == 0 and out.exists(), err
+    native = tmp_path / "native.npz"  # or the map's own cells, with the limit raised
+    code, err = cli(capsys, "world", "map", "--map", path, "--max-map-cells", "400",
+                    "--out", native)
+    assert code == 0 and lio.load_world(native).geometry.n_cells == 400, err
+    code, err = cli(capsys, "world", "map", "--map", path, "--max-map-cells",
+                    str(MAX_GRID_CELLS + 1), "--out", tmp_path / "never.npz")
+    assert code == 2 and f"--max-map-cells must lie in 1..{MAX_GRID_CELLS}" in err, err
 
 
 # ------------------------------------------------------------------- a world's map layers

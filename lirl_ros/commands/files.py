@@ -29,7 +29,12 @@ from lirl_ros.core import (
 from lirl_ros.core.algorithms.registry import fit_inputs
 from lirl_ros.core.io import files as lio
 from lirl_ros.core.worlds import mapio
-from lirl_ros.core.worlds.limits import MAX_OBJECTWORLD_COLORS, MAX_WORLD_FILE_OBJECTWORLD_SIDE
+from lirl_ros.core.worlds.limits import (
+    MAX_GRID_CELLS,
+    MAX_LEARNER_MAP_CELLS,
+    MAX_OBJECTWORLD_COLORS,
+    MAX_WORLD_FILE_OBJECTWORLD_SIDE,
+)
 from lirl_ros.core.worlds.mapgen import MAP_KINDS, generate_map
 from lirl_ros.core.worlds.mapworld import DEFAULT_DISTANCE_BINS, DEFAULT_MOVES
 from lirl_ros.core.worlds.world import start_distribution
@@ -63,6 +68,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--cell-size", type=float, default=None, metavar="METRES",
         help="learn on cells of this size, a whole multiple of the map's resolution (default "
         "the map's own); `lirl export` writes the cost map back in the map's geometry",
+    )
+    map_world.add_argument(
+        "--max-map-cells", type=int, default=None, metavar="N",
+        help=f"largest grid of learning cells built (default {MAX_LEARNER_MAP_CELLS}, the "
+        f"learner's; at most {MAX_GRID_CELLS}): a map's own 3 cm cells need more",
     )
     map_world.add_argument("--out", type=Path, required=True)
     map_world.set_defaults(handler=cmd_world_map)
@@ -190,10 +200,14 @@ def cmd_world_map(args: argparse.Namespace) -> int:
         if name in layers:
             raise CommandError(f"--layer {name!r} given twice")
         layers[name] = Path(image)
+    if args.max_map_cells is not None and not 1 <= args.max_map_cells <= MAX_GRID_CELLS:
+        raise CommandError(f"--max-map-cells must lie in 1..{MAX_GRID_CELLS}, got "
+                           f"{args.max_map_cells}")
     check_output_file(args.out)
     try:
         world = mapio.load_map_world(
-            args.map, layers, args.cell_size, determinism=args.determinism, discount=args.discount,
+            args.map, layers, args.cell_size, max_cells=args.max_map_cells,
+            determinism=args.determinism, discount=args.discount,
             occupied_threshold=args.occupied_threshold, unknown_is_free=args.unknown_is_free,
             distance_bins=args.distance_bins, moves=args.moves, cell_size_flag="--cell-size",
         )

@@ -3,6 +3,7 @@ layer images, the cost-map export round trip, WORLD.npz with geometry, and bad f
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import struct
@@ -347,7 +348,7 @@ def test_a_pgm_header_claiming_a_huge_image_is_refused_before_decoding(tmp_path:
     refused(write_yaml(tmp_path), f"more than {MAX_GRID_CELLS} pixels")
 
 
-@pytest.mark.parametrize("side", [20_000, 2_000])
+@pytest.mark.parametrize("side", [20_000, math.isqrt(MAX_GRID_CELLS) + 1])
 def test_a_png_header_claiming_a_huge_image_is_refused_before_decoding(tmp_path: Path,
                                                                        side: int):
     (tmp_path / "map.png").write_bytes(png_header(side, side))

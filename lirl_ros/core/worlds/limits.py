@@ -25,8 +25,10 @@ MAX_WORLD_FILE_OBJECTWORLD_SIDE = 256
 #: Smallest side generate_map builds, and the largest a map simulator (map_sim, lirl session
 #: --map) takes; a generated map also stays within MAX_GRID_CELLS.
 MIN_MAP_SIDE, MAX_MAP_SIDE = 8, 2048
-#: Largest grid a receiver decodes (and a generated map has) unless told otherwise, in cells.
-MAX_GRID_CELLS = 1_000_000
+#: Largest grid a receiver decodes (and a generated map has) unless told otherwise, in cells:
+#: a map of MAX_MAP_SIDE a side (a warehouse at 3 cm is 1006 x 1674); building one is the
+#: learner's max_map_cells' call.
+MAX_GRID_CELLS = MAX_MAP_SIDE**2
 #: Largest map the learner builds a world from by default, in cells.
 MAX_LEARNER_MAP_CELLS = 250_000
 #: Most worlds one joint fit learns from (core.worlds.union; `lirl replay BAG [BAG ...]

@@ -68,7 +68,7 @@ SAVE_OCCUPIED, SAVE_FREE = 65, 25
 MAX_MAP_YAML_BYTES = 64 * 1024
 #: Largest image file read, in bytes: an ASCII PGM of MAX_GRID_CELLS 16-bit pixels (6 characters
 #: each) fits; a larger file cannot hold a map that is decoded.
-MAX_MAP_IMAGE_BYTES = 16 * 1024 * 1024
+MAX_MAP_IMAGE_BYTES = 6 * MAX_GRID_CELLS + 64 * 1024
 
 
 @dataclass(frozen=True)
