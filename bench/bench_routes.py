@@ -81,21 +81,26 @@ def run_map(args: argparse.Namespace, kind: str, seed: int) -> dict[str, float]:
     return row
 
 
-def interval(values: list[float]) -> str:
+def interval(values: list[float], digits: int = 3) -> str:
     """Mean and the 95% t-interval's half width."""
     values = np.asarray(values, dtype=float)
     if len(values) < 2:
-        return f"{values.mean():.3f}"
+        return f"{values.mean():.{digits}f}"
     half = stats.t.ppf(0.975, len(values) - 1) * values.std(ddof=1) / math.sqrt(len(values))
-    return f"{values.mean():.3f} +- {half:.3f}"
+    return f"{values.mean():.{digits}f} +- {half:.{digits}f}"
+
+
+def map_arguments(parser: argparse.ArgumentParser, maps: int) -> None:
+    """The route benches' maps: how many per kind, which kinds, their size in cells."""
+    parser.add_argument("--maps", type=int, default=maps, help="maps per kind")
+    parser.add_argument("--kinds", nargs="+", default=["terrain", "rooms"])
+    parser.add_argument("--width", type=int, default=120)
+    parser.add_argument("--height", type=int, default=60)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--maps", type=int, default=8, help="maps per kind")
-    parser.add_argument("--kinds", nargs="+", default=["terrain", "rooms"])
-    parser.add_argument("--width", type=int, default=120)
-    parser.add_argument("--height", type=int, default=60)
+    map_arguments(parser, maps=8)
     parser.add_argument("--drives", type=int, nargs="+", default=[10, 40, 160],
                         help="good drives (a third as many bad ones)")
     parser.add_argument("--pairs", type=int, default=30, help="new start/goal pairs planned")

@@ -22,6 +22,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # no DDS here; project rule
 
 import numpy as np  # noqa: E402
+from bench_routes import map_arguments  # noqa: E402
 
 from lirl_ros.core.algorithms.registry import fit  # noqa: E402
 from lirl_ros.core.engine.demos import DemonstrationCounts  # noqa: E402
@@ -84,10 +85,7 @@ def run_map(args: argparse.Namespace, kind: str, seed: int) -> dict[str, tuple[f
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--maps", type=int, default=3, help="maps per kind")
-    parser.add_argument("--kinds", nargs="+", default=["terrain", "rooms"])
-    parser.add_argument("--width", type=int, default=120)
-    parser.add_argument("--height", type=int, default=60)
+    map_arguments(parser, maps=3)
     parser.add_argument("--drives", type=int, default=40, help="good drives (a third as many bad)")
     parser.add_argument("--holdout", type=float, default=0.2)
     parser.add_argument("--pairs", type=int, default=30)

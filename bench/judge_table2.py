@@ -20,7 +20,6 @@ t-intervals over worlds, and paired differences (judge - objective, judge refit 
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import sys
 import time
@@ -28,9 +27,10 @@ from concurrent.futures import ProcessPoolExecutor
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # no DDS here; project rule
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import numpy as np  # noqa: E402
-from scipy import stats  # noqa: E402
+from bench_routes import interval  # noqa: E402
 
 from lirl_ros.core import DemonstrationCounts, fit  # noqa: E402
 from lirl_ros.core.engine.evd import expected_value_difference  # noqa: E402
@@ -80,15 +80,6 @@ def run_cell(args: tuple[int, int, float, int, int]) -> dict[str, float]:
             "seconds": time.perf_counter() - started}
 
 
-def interval(values: list[float]) -> str:
-    """Mean and the 95% t-interval's half width."""
-    values = np.asarray(values, dtype=float)
-    if len(values) < 2:
-        return f"{values.mean():.4f}"
-    half = stats.t.ppf(0.975, len(values) - 1) * values.std(ddof=1) / math.sqrt(len(values))
-    return f"{values.mean():.4f} +- {half:.4f}"
-
-
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--worlds", type=int, default=32)
@@ -117,11 +108,11 @@ def main() -> int:
         cell = [r for r in rows if r["size"] == size]
         print(f"N = {size}")
         for key in keys:
-            print(f"  {key:<22}{interval([r[key] for r in cell])}")
+            print(f"  {key:<22}{interval([r[key] for r in cell], 4)}")
         print(f"  {'judge - objective':<22}"
-              f"{interval([r['judge'] - r['objective'] for r in cell])}")
+              f"{interval([r['judge'] - r['objective'] for r in cell], 4)}")
         print(f"  {'judge refit - table2':<22}"
-              f"{interval([r['judge refit'] - r['table2'] for r in cell])}")
+              f"{interval([r['judge refit'] - r['table2'] for r in cell], 4)}")
     return 0
 
 

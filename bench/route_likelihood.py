@@ -25,7 +25,7 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # no DDS here; projec
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import numpy as np  # noqa: E402
-from bench_routes import interval  # noqa: E402
+from bench_routes import interval, map_arguments  # noqa: E402
 from scipy import ndimage  # noqa: E402
 
 from lirl_ros.core.algorithms.registry import fit  # noqa: E402
@@ -105,10 +105,7 @@ def run_map(args: argparse.Namespace, kind: str, seed: int) -> dict[str, float]:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--maps", type=int, default=3, help="maps per kind")
-    parser.add_argument("--kinds", nargs="+", default=["terrain", "rooms"])
-    parser.add_argument("--width", type=int, default=120)
-    parser.add_argument("--height", type=int, default=60)
+    map_arguments(parser, maps=3)
     parser.add_argument("--drives", type=int, default=40, help="good drives (a third as many bad)")
     parser.add_argument("--pairs", type=int, default=30)
     parser.add_argument("--moves", type=int, default=4, choices=(4, 8))
