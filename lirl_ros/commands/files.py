@@ -53,29 +53,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     objectworld.add_argument("--out", type=Path, required=True)
     objectworld.set_defaults(handler=cmd_world)
 
-    map_world = world_kinds.add_parser(
-        "map", help="a map_server map (YAML + image) and feature layer images"
-    )
-    map_world.add_argument("--map", type=Path, required=True, metavar="MAP.yaml")
-    map_world.add_argument(
-        "--layer", action="append", default=[], metavar="NAME=IMAGE",
-        help="a feature layer image of the map's size (value = pixel / 255; repeatable)",
-    )
-    _motion_arguments(map_world)
-    map_world.add_argument("--occupied-threshold", type=int, default=65)
-    map_world.add_argument("--unknown-is-free", action="store_true")
-    map_world.add_argument(
-        "--cell-size", type=float, default=None, metavar="METRES",
-        help="learn on cells of this size, a whole multiple of the map's resolution (default "
-        "the map's own); `lirl export` writes the cost map back in the map's geometry",
-    )
-    map_world.add_argument(
-        "--max-map-cells", type=int, default=None, metavar="N",
-        help=f"largest grid of learning cells built (default {MAX_LEARNER_MAP_CELLS}, the "
-        f"learner's; at most {MAX_GRID_CELLS}): a map's own 3 cm cells need more",
-    )
-    map_world.add_argument("--out", type=Path, required=True)
-    map_world.set_defaults(handler=cmd_world_map)
+    _map_world_parser(world_kinds)
 
     mapgen = world_kinds.add_parser("mapgen", help="a generated map with a hidden true reward")
     mapgen.add_argument("--kind", choices=list(MAP_KINDS), default="rooms")
@@ -174,6 +152,33 @@ def cmd_world(args: argparse.Namespace) -> int:
     )
     return 0
 
+
+
+def _map_world_parser(world_kinds: argparse._SubParsersAction) -> None:
+    """`lirl world map`: a map_server map and its layers as a WORLD.npz."""
+    map_world = world_kinds.add_parser(
+        "map", help="a map_server map (YAML + image) and feature layer images"
+    )
+    map_world.add_argument("--map", type=Path, required=True, metavar="MAP.yaml")
+    map_world.add_argument(
+        "--layer", action="append", default=[], metavar="NAME=IMAGE",
+        help="a feature layer image of the map's size (value = pixel / 255; repeatable)",
+    )
+    _motion_arguments(map_world)
+    map_world.add_argument("--occupied-threshold", type=int, default=65)
+    map_world.add_argument("--unknown-is-free", action="store_true")
+    map_world.add_argument(
+        "--cell-size", type=float, default=None, metavar="METRES",
+        help="learn on cells of this size, a whole multiple of the map's resolution (default "
+        "the map's own); `lirl export` writes the cost map back in the map's geometry",
+    )
+    map_world.add_argument(
+        "--max-map-cells", type=int, default=None, metavar="N",
+        help=f"largest grid of learning cells built (default {MAX_LEARNER_MAP_CELLS}, the "
+        f"learner's; at most {MAX_GRID_CELLS}): a map's own 3 cm cells need more",
+    )
+    map_world.add_argument("--out", type=Path, required=True)
+    map_world.set_defaults(handler=cmd_world_map)
 
 def _motion_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--determinism", type=float, default=0.7)
