@@ -234,3 +234,19 @@ def test_an_rcl_error_while_running_is_not_swallowed(ros_domain_id):
             spin_until_shutdown(executor)
     finally:
         rclpy.try_shutdown(context=context)
+
+
+@pytest.mark.filterwarnings("error::pytest.PytestUnraisableExceptionWarning")  # no half-made executor
+def test_a_stop_signal_while_the_node_starts_exits_cleanly(ros_domain_id) -> None:
+    """Ctrl-C between the node's construction and its executor (a slow start) shuts the
+    context down first: the runner stops there with 0, not a traceback from the executor."""
+    from rclpy.node import Node
+
+    from lirl_ros.nodes.runner import run_node
+
+    def starting() -> Node:
+        node = Node("starting_node")
+        rclpy.get_default_context().try_shutdown()  # as rclpy's SIGINT handler does
+        return node
+
+    assert run_node(starting, []) == 0

@@ -127,7 +127,18 @@ def run_node(
             except (ParameterException, ValueError) as error:
                 print(f"error: {error}", file=sys.stderr)
                 return 2
-            executor = MultiThreadedExecutor() if multithreaded else SingleThreadedExecutor()
+            # A stop signal while the node started has shut the context: stop here, before an
+            # executor (which cannot be built on it) is half made.
+            if not rclpy.ok():
+                node.destroy_node()
+                return 0
+            try:
+                executor = MultiThreadedExecutor() if multithreaded else SingleThreadedExecutor()
+            except _rclpy.RCLError:
+                if rclpy.ok():
+                    raise
+                node.destroy_node()  # the signal came in between
+                return 0
             executor.add_node(node)
             try:
                 spin_until_shutdown(executor)
