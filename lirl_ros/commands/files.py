@@ -153,7 +153,6 @@ def cmd_world(args: argparse.Namespace) -> int:
     return 0
 
 
-
 def _map_world_parser(world_kinds: argparse._SubParsersAction) -> None:
     """`lirl world map`: a map_server map and its layers as a WORLD.npz."""
     map_world = world_kinds.add_parser(
@@ -179,6 +178,7 @@ def _map_world_parser(world_kinds: argparse._SubParsersAction) -> None:
     )
     map_world.add_argument("--out", type=Path, required=True)
     map_world.set_defaults(handler=cmd_world_map)
+
 
 def _motion_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--determinism", type=float, default=0.7)
