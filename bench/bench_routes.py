@@ -20,6 +20,7 @@ import argparse
 import math
 import os
 import time
+from collections.abc import Iterator
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # no DDS here; project rule
@@ -91,11 +92,20 @@ def interval(values: list[float], digits: int = 3) -> str:
 
 
 def map_arguments(parser: argparse.ArgumentParser, maps: int) -> None:
-    """The route benches' maps: how many per kind, which kinds, their size in cells."""
+    """The route benches' maps: how many per kind, which kinds, their size in cells, and the
+    new start/goal pairs planned on each."""
     parser.add_argument("--maps", type=int, default=maps, help="maps per kind")
     parser.add_argument("--kinds", nargs="+", default=["terrain", "rooms"])
     parser.add_argument("--width", type=int, default=120)
     parser.add_argument("--height", type=int, default=60)
+    parser.add_argument("--pairs", type=int, default=30, help="new start/goal pairs planned")
+
+
+def each_map(args: argparse.Namespace) -> Iterator[tuple[str, int]]:
+    """(kind, seed) of every map map_arguments asked for, kind by kind."""
+    for kind in args.kinds:
+        for seed in range(args.maps):
+            yield kind, seed
 
 
 def main() -> None:
@@ -103,7 +113,6 @@ def main() -> None:
     map_arguments(parser, maps=8)
     parser.add_argument("--drives", type=int, nargs="+", default=[10, 40, 160],
                         help="good drives (a third as many bad ones)")
-    parser.add_argument("--pairs", type=int, default=30, help="new start/goal pairs planned")
     parser.add_argument("--algorithms", nargs="+", default=["lirl", "gpirl", "maxent"])
     parser.add_argument("--models", nargs="+", default=list(MODELS), choices=MODELS,
                         help="demonstrator models fitted")
@@ -111,11 +120,10 @@ def main() -> None:
                         help="the learner's map MDP: 4- or 8-connected (diagonal moves)")
     args = parser.parse_args()
     rows = []
-    for kind in args.kinds:
-        for seed in range(args.maps):
-            started = time.perf_counter()
-            rows.append(run_map(args, kind, seed))
-            print(f"{kind} map {seed} done in {time.perf_counter() - started:.0f} s", flush=True)
+    for kind, seed in each_map(args):
+        started = time.perf_counter()
+        rows.append(run_map(args, kind, seed))
+        print(f"{kind} map {seed} done in {time.perf_counter() - started:.0f} s", flush=True)
     print(f"\n== route bench: {args.width}x{args.height} cells of 0.25 m, {args.kinds}, "
           f"{args.moves}-connected learner, "
           f"{len(rows)} maps, {args.pairs} new pairs each (mean +- 95% interval) ==")

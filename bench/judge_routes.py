@@ -22,7 +22,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # no DDS here; project rule
 
 import numpy as np  # noqa: E402
-from bench_routes import map_arguments  # noqa: E402
+from bench_routes import each_map, map_arguments  # noqa: E402
 
 from lirl_ros.core.algorithms.registry import fit  # noqa: E402
 from lirl_ros.core.engine.demos import DemonstrationCounts  # noqa: E402
@@ -88,17 +88,15 @@ def main() -> None:
     map_arguments(parser, maps=3)
     parser.add_argument("--drives", type=int, default=40, help="good drives (a third as many bad)")
     parser.add_argument("--holdout", type=float, default=0.2)
-    parser.add_argument("--pairs", type=int, default=30)
     args = parser.parse_args()
     rows = []
-    for kind in args.kinds:
-        for seed in range(args.maps):
-            row = run_map(args, kind, seed)
-            rows.append(row)
-            pick = min(row, key=lambda n: row[n][0])
-            print(f"{kind} map {seed}: " + ", ".join(
-                f"{n} nll {v[0]:.4f} regret {v[1]:.3f}" for n, v in row.items())
-                + f" | judge picks {pick}", flush=True)
+    for kind, seed in each_map(args):
+        row = run_map(args, kind, seed)
+        rows.append(row)
+        pick = min(row, key=lambda n: row[n][0])
+        print(f"{kind} map {seed}: " + ", ".join(
+            f"{n} nll {v[0]:.4f} regret {v[1]:.3f}" for n, v in row.items())
+            + f" | judge picks {pick}", flush=True)
     names = list(CANDIDATES)
     regret = np.array([[r[n][1] for n in names] for r in rows])
     nll = np.array([[r[n][0] for n in names] for r in rows])

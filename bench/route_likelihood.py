@@ -25,7 +25,7 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # no DDS here; projec
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import numpy as np  # noqa: E402
-from bench_routes import interval, map_arguments  # noqa: E402
+from bench_routes import each_map, interval, map_arguments  # noqa: E402
 from scipy import ndimage  # noqa: E402
 
 from lirl_ros.core.algorithms.registry import fit  # noqa: E402
@@ -107,17 +107,15 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     map_arguments(parser, maps=3)
     parser.add_argument("--drives", type=int, default=40, help="good drives (a third as many bad)")
-    parser.add_argument("--pairs", type=int, default=30)
     parser.add_argument("--moves", type=int, default=4, choices=(4, 8))
     parser.add_argument("--algorithms", nargs="+", default=["lirl", "maxent"])
     args = parser.parse_args()
     rows = []
-    for kind in args.kinds:
-        for seed in range(args.maps):
-            row = run_map(args, kind, seed)
-            rows.append(row)
-            print(f"{kind} map {seed}: " + ", ".join(f"{k} {v:.3f}" for k, v in row.items()),
-                  flush=True)
+    for kind, seed in each_map(args):
+        row = run_map(args, kind, seed)
+        rows.append(row)
+        print(f"{kind} map {seed}: " + ", ".join(f"{k} {v:.3f}" for k, v in row.items()),
+              flush=True)
     print(f"\n== the likelihood's preference: {len(rows)} maps, {args.drives} good drives, "
           f"{args.moves} moves (mean +- 95% interval) ==")
     for key in rows[0]:

@@ -107,6 +107,19 @@ def preset(
     return main
 
 
+def _executor(multithreaded: bool) -> Executor | None:
+    """A new executor on the default context, or None where a stop signal has already shut
+    that context down (none can be built on it; checked first, so none is half made)."""
+    if not rclpy.ok():
+        return None
+    try:
+        return MultiThreadedExecutor() if multithreaded else SingleThreadedExecutor()
+    except _rclpy.RCLError:
+        if rclpy.ok():
+            raise
+        return None  # the signal came between the check and the build
+
+
 def run_node(
     factory: Callable[[], Node], args: Sequence[str] | None = None, multithreaded: bool = False
 ) -> int:
@@ -127,17 +140,9 @@ def run_node(
             except (ParameterException, ValueError) as error:
                 print(f"error: {error}", file=sys.stderr)
                 return 2
-            # A stop signal while the node started has shut the context: stop here, before an
-            # executor (which cannot be built on it) is half made.
-            if not rclpy.ok():
+            executor = _executor(multithreaded)
+            if executor is None:  # a stop signal while the node started: nothing to spin
                 node.destroy_node()
-                return 0
-            try:
-                executor = MultiThreadedExecutor() if multithreaded else SingleThreadedExecutor()
-            except _rclpy.RCLError:
-                if rclpy.ok():
-                    raise
-                node.destroy_node()  # the signal came in between
                 return 0
             executor.add_node(node)
             try:
