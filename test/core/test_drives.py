@@ -81,6 +81,30 @@ def test_a_new_goal_ends_the_drive_and_the_next_one_carries_it():
     assert [d.goal for d in done] == [None, (5.0, 5.0), None]  # a stop consumes the goal
 
 
+def test_a_stamped_goal_cuts_where_it_was_given_not_where_its_message_came():
+    late = DriveCutter(DriveRules(), CELL)
+    done, t = drive(late, 0.0, (0.0, 0.0), (4.0, 0.0))  # 8 s at 0.5 m/s
+    done += late.goal(5.0, 5.0, stamp=7.0)  # given at x = 3.5, heard at x = 4
+    more, t = drive(late, t + 0.05, (4.0, 0.0), (4.0, 2.0))
+    done += more + late.finish()
+    assert [(d.end_reason, d.goal) for d in done] == [("goal", None),
+                                                       ("end of log", (5.0, 5.0))]
+    assert done[0].end == pytest.approx(7.0) and done[0].positions[-1][0] == pytest.approx(3.5)
+    assert done[1].start == pytest.approx(7.0)  # the cut pose starts the next drive
+    assert np.all(np.diff(np.concatenate([done[0].stamps, done[1].stamps[1:]])) > 0)
+    # a drive that set off after the goal was given heads for it, uncut
+    early = DriveCutter(DriveRules(), CELL)
+    done, t = stand(early, 0.0, (0.0, 0.0), 2.0)
+    more, t = drive(early, t + 0.05, (0.0, 0.0), (1.0, 0.0))
+    done += more + early.goal(5.0, 5.0, stamp=1.5) + early.finish()
+    assert [(d.end_reason, d.goal) for d in done] == [("end of log", (5.0, 5.0))]
+    # a stamp from another clock (further off than gap_seconds) cuts where the goal came
+    other = DriveCutter(DriveRules(), CELL)
+    done, t = drive(other, 100.0, (0.0, 0.0), (2.0, 0.0))
+    done += other.goal(5.0, 5.0, stamp=3.0)
+    assert [d.end_reason for d in done] == ["goal"] and done[0].end == pytest.approx(t)
+
+
 def test_a_stream_that_never_stops_is_cut_at_max_steps():
     cutter = DriveCutter(DriveRules(), CELL, max_steps=20)
     done, _ = drive(cutter, 0.0, (0.0, 0.0), (50.0, 0.0))

@@ -108,6 +108,24 @@ def test_goals_end_drives_in_the_map_frame():
     assert [(d.end_reason, d.goal) for d in drives] == [("goal", None), ("end of log", (4.0, 1.0))]
 
 
+def test_a_goal_heard_while_poses_wait_for_their_transform_cuts_behind_them():
+    buffer = TransformBuffer()
+    stream = PoseStream("map", buffer, DriveCutter(DriveRules(), 0.25))
+    add_tf(buffer, tf(0.0, "map", "odom", 0.0, 0.0))
+    drives = []
+    for i in range(41):  # 2 s at 20 Hz, 1 m/s; map -> odom comes only at the end
+        drives += stream.pose(pose_from_msg(odometry(i / 20, i / 20, 0.0), ODOMETRY))
+    goal = NS(header=NS(stamp=stamp(1.0), frame_id="map"),
+              pose=NS(position=NS(x=4.0, y=1.0, z=0.0), orientation=NS(x=0, y=0, z=0, w=1.0)))
+    drives += stream.goal(pose_from_msg(goal, POSE))
+    assert drives == [] and stream.held == 41  # the goal waits behind the poses before it
+    add_tf(buffer, tf(2.0, "map", "odom", 0.0, 0.0))
+    drives += stream.release() + stream.finish()
+    assert [(d.end_reason, d.goal) for d in drives] == [("goal", None), ("end of log", (4.0, 1.0))]
+    assert drives[0].end == pytest.approx(1.0) and drives[0].positions[-1][0] == pytest.approx(1.0)
+    assert drives[1].positions[-1][0] == pytest.approx(2.0)
+
+
 def test_hostile_pose_and_tf_messages_are_refused_with_reasons():
     with pytest.raises(ValueError, match="not a pose stream type"):
         pose_from_msg(odometry(0, 0, 0), "nav_msgs/msg/Path")

@@ -5,10 +5,11 @@ A robot logs where it is, not what it demonstrated: odometry at 20-50 Hz, a loca
 stop (the robot stayed within one learning cell for ``stop_seconds``), at a gap in the stamps
 (``gap_seconds``: the log or the localiser went quiet), at a jump longer than ``max_jump``
 between two poses (a relocalisation), where the localiser is lost (position standard deviation
-above ``max_pose_std``), at a new goal, when it grows past ``max_steps`` learning cells, and at
-the end of the log (``max_steps`` is the learner's max_demonstration_length). Every cut is counted by its reason, every refused pose too. Poses here are
-already in the map frame (core.robotlog.transforms takes them there); the same cutter serves the
-live learner and offline replay.
+above ``max_pose_std``), at a new goal (at its stamp), when it grows past ``max_steps`` learning
+cells (the learner's max_demonstration_length), and at the end of the log. Every cut is counted
+by its reason, every refused pose too. Poses here are already in the map frame
+(core.robotlog.transforms takes them there); the same cutter serves the live learner and
+offline replay.
 """
 
 from __future__ import annotations
@@ -108,16 +109,21 @@ class DriveCutter:
                 self._end("gap", done)
             elif math.hypot(x - last[1], y - last[2]) > self.rules.max_jump:
                 self._end("jump", done)
+        self._take(stamp, x, y, last, done)
+        return done
+
+    def _take(self, stamp: float, x: float, y: float, last: tuple[float, float, float] | None,
+              done: list[Drive]) -> None:
+        """A pose that passed the checks (`last` the one before it) joins the drive."""
         if self._stopped_at is not None:
             if self._within_cell(x, y, self._stopped_at):
-                return done  # still standing where the last drive stopped
+                return  # still standing where the last drive stopped
             self._stopped_at = None
             if (last is not None and not self._points
                     and stamp - last[0] <= self.rules.gap_seconds
                     and math.hypot(x - last[1], y - last[2]) <= self.rules.max_jump):
                 self._append(*last, done)  # set off: the drive starts at the last pose standing
         self._append(stamp, x, y, done)
-        return done
 
     def _within_cell(self, x: float, y: float, at: tuple[float, float]) -> bool:
         return math.hypot(x - at[0], y - at[1]) < self.cell_size
@@ -146,14 +152,34 @@ class DriveCutter:
         self._stopped_at = arrived
         self._goal = None  # the goal was reached (or given up): the next drive awaits its own
 
-    def goal(self, x: float, y: float) -> list[Drive]:
-        """A new goal: the drive under way ends; the next ones head for (x, y)."""
+    def goal(self, x: float, y: float, stamp: float | None = None) -> list[Drive]:
+        """A new goal: the drive under way ends; the next ones head for (x, y).
+
+        With its `stamp` the cut falls where the goal was given, not where its message arrived:
+        poses of the drive under way stamped after it start the next drive (a goal message late
+        behind the poses), and a drive that only set off after it is the goal's own, uncut."""
         done: list[Drive] = []
-        if math.isfinite(x) and math.isfinite(y):
-            self._end("goal", done, keep_last=True)
-            self._goal = (float(x), float(y))
-        else:
+        if not (math.isfinite(x) and math.isfinite(y)):
             self.refused["non-finite goal"] += 1
+            return done
+        after = len(self._stamps)
+        if stamp is not None and self._last is not None:
+            first = self._stamps[0] if self._stamps else self._last[0]
+            # a stamp further than gap_seconds off the drive is another clock's: cut where it came
+            if first - self.rules.gap_seconds <= stamp <= self._last[0] + self.rules.gap_seconds:
+                while after > 0 and self._stamps[after - 1] > stamp:
+                    after -= 1
+        if after == 0 and self._stamps:
+            self._goal = (float(x), float(y))  # the drive set off after the goal was given
+            return done
+        later = list(zip(self._stamps[after:], self._points[after:]))
+        del self._stamps[after:], self._points[after:]
+        self._end("goal", done, keep_last=True)
+        self._goal = (float(x), float(y))
+        previous = (self._stamps[-1], *self._points[-1]) if self._stamps else None
+        for pose_stamp, (px, py) in later:
+            self._take(pose_stamp, px, py, previous, done)
+            previous = (pose_stamp, px, py)
         return done
 
     def finish(self) -> list[Drive]:

@@ -6,7 +6,8 @@ so that the poses behind it wait too; held poses are let go as transforms arrive
 (counted "no transform") when more than ``max_held`` wait or when the stream's newest stamp is
 ``max_hold_seconds`` past them. Ages are measured in the log's own time, so offline replay is
 deterministic. A pose the buffer can never transform (an unknown past, no chain) is dropped at
-once under the same count.
+once under the same count. A goal joins the held poses at its stamp, so that it cuts the drive
+where it was given, behind the poses before it, however late their transforms come.
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ class PoseStream:
         self.max_held = int(max_held)
         self.max_hold_seconds = float(max_hold_seconds)
         self.dropped: Counter[str] = Counter()
-        self._held: deque[ReceivedPose] = deque()
+        self._held: deque[tuple[ReceivedPose, bool]] = deque()  # (pose, is it a goal)
         self._newest = -math.inf
 
     @property
@@ -47,27 +48,30 @@ class PoseStream:
     def pose(self, pose: ReceivedPose) -> list[Drive]:
         """One received pose; the drives it (or the poses it let go) finished."""
         self._newest = max(self._newest, pose.stamp)
-        self._held.append(pose)
+        self._held.append((pose, False))
         while len(self._held) > self.max_held:
-            self._held.popleft()
-            self.dropped["no transform"] += 1
+            _, is_goal = self._held.popleft()
+            self.dropped["goal without a transform" if is_goal else "no transform"] += 1
         return self.release()
 
     def release(self) -> list[Drive]:
         """Let held poses go whose transforms are there now (call after new transforms)."""
         done: list[Drive] = []
         while self._held:
-            pose = self._held[0]
+            pose, is_goal = self._held[0]
             try:
                 x, y = self._in_target(pose)
             except TransformUnavailable as missing:
                 if missing.pending and self._newest - pose.stamp <= self.max_hold_seconds:
                     break  # may still come: it and everything behind it wait
                 self._held.popleft()
-                self.dropped["no transform"] += 1
+                self.dropped["goal without a transform" if is_goal else "no transform"] += 1
                 continue
             self._held.popleft()
-            done += self.cutter.push(pose.stamp, x, y, pose.position_std)
+            if is_goal:
+                done += self.cutter.goal(x, y, pose.stamp)
+            else:
+                done += self.cutter.push(pose.stamp, x, y, pose.position_std)
         return done
 
     def _in_target(self, pose: ReceivedPose) -> tuple[float, float]:
@@ -79,13 +83,13 @@ class PoseStream:
 
     def goal(self, pose: ReceivedPose) -> list[Drive]:
         """A goal (geometry_msgs/PoseStamped) for this stream's robot: the drive under way
-        ends; a goal that cannot be taken into the map frame is dropped and counted."""
-        try:
-            x, y = self._in_target(pose)
-        except TransformUnavailable:
-            self.dropped["goal without a transform"] += 1
-            return []
-        return self.cutter.goal(x, y)
+        ends at the goal's stamp; a goal that cannot be taken into the map frame is dropped
+        and counted."""
+        at = len(self._held)
+        while at > 0 and self._held[at - 1][0].stamp > pose.stamp:
+            at -= 1  # behind the held poses before it, ahead of those after it
+        self._held.insert(at, (pose, True))
+        return self.release()
 
     def finish(self) -> list[Drive]:
         """End of the log or shutdown: held poses that can go do; the drive under way ends."""
