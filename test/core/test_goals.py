@@ -16,6 +16,7 @@ from lirl_ros.core.engine.goals import (
     DemonstratorOptions,
     GoalLikelihood,
     MoveGraph,
+    PathSolver,
     goal_likelihood_for,
 )
 from lirl_ros.core.io.files import load_demonstrations, save_demonstrations
@@ -320,6 +321,59 @@ def test_goals_solved_in_parallel_blocks_sum_to_one_block(moves: int) -> None:
     split_value, split_gradient = split(0, reward)
     assert split_value == pytest.approx(value, rel=1e-12)
     np.testing.assert_allclose(split_gradient, gradient, rtol=1e-10, atol=1e-12)
+
+
+def chained_walks(graph: MoveGraph, blocked: np.ndarray, count: int, seed: int,
+                  proficiency: float = 1.0) -> list[Demonstration]:
+    """Walks each starting where the last ended (a robot driving goal to goal); every fifth one
+    is cut before the drawn goal it heads for (a prefix)."""
+    rng = np.random.default_rng(seed)
+    free = np.flatnonzero(~blocked)
+    state, demos = int(rng.choice(free)), []
+    for k in range(count):
+        states, actions = [], []
+        for _ in range(int(rng.integers(4, 11))):
+            action = int(rng.choice([a for a in range(graph.successor.shape[1])
+                                     if graph.successor[state, a] != state]))
+            states.append(state)
+            actions.append(action)
+            state = int(graph.successor[state, action])
+        goal = int(rng.choice(free)) if k % 5 == 4 else END_GOAL
+        demos.append(Demonstration(states, actions, proficiency, goal=goal))
+    return demos
+
+
+@pytest.mark.parametrize("block", [None, 3])
+def test_drives_goal_to_goal_take_their_starts_rows_from_the_goals_solves(
+        block: int | None, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Where the moves are symmetric and a block's drives start at its own goals, the rows of G
+    the gradient needs come from the goals' columns: the same value and gradient as the
+    transposed solves, and fewer solves."""
+    blocked = np.zeros(168, bool)
+    blocked[[20, 33, 46, 100, 101, 102]] = True
+    mdp = map_mdp(14, 12, blocked, 0.7, 0.9)
+    graph = MoveGraph(mdp)
+    assert graph.symmetric
+    demos = chained_walks(graph, blocked, 18, 5)
+    counts = DemonstrationCounts.from_demonstrations(demos, mdp.n_states, mdp.n_actions, 0.9)
+    likelihood = GoalLikelihood(graph, counts.state_action, counts.routes, block=block)
+    reward = np.random.default_rng(6).normal(size=mdp.n_states)
+    solves: list[int] = []
+    for name in ("solve", "solve_transposed"):
+        original = getattr(PathSolver, name)
+        monkeypatch.setattr(PathSolver, name, lambda self, rhs, original=original: (
+            solves.append(rhs.shape[1]) or original(self, rhs)))
+    value, gradient = likelihood(0, reward)
+    reused = sum(solves)
+    solves.clear()
+    monkeypatch.setattr(PathSolver, "step_weight", property(lambda self: None))
+    plain_value, plain_gradient = likelihood(0, reward)
+    goals = len(np.unique(likelihood.groups[0].goals))
+    assert sum(solves) == 2 * goals and reused < 1.8 * goals  # most transposed ones go
+    assert value == pytest.approx(plain_value, rel=1e-12)
+    np.testing.assert_allclose(gradient, plain_gradient, rtol=1e-9, atol=1e-12)
+    monkeypatch.undo()
+    assert_gradient(lambda r: likelihood(0, r)[0], gradient, reward)
 
 
 def test_a_refusal_in_a_parallel_block_is_raised_and_leaves_the_next_evaluation_alone() -> None:

@@ -250,6 +250,12 @@ class PathSolver:
         weight = self._weight[:, None]
         return self._lu.solve(weight * rhs) / weight
 
+    @property
+    def step_weight(self) -> np.ndarray | None:
+        """w in the permuted order where A^T = D^-1 A D (then a row of A^-1 is a column's
+        multiple: A^-T e_r = w_r D^-1 A^-1 e_r), else None."""
+        return self._weight
+
 
 @dataclass(frozen=True)
 class _Routes:
@@ -262,10 +268,32 @@ class _Routes:
     weights: np.ndarray
     departures: np.ndarray  # (S,) how often each state was left
     travelled: np.ndarray  # (S,) the cells moved from each state (departures on unit moves)
+    distinct: np.ndarray  # the distinct goals, in chain order (chain_order)
+    column: np.ndarray  # each route's goal's index in `distinct`
 
     @property
     def prefix(self) -> np.ndarray:
         return self.ends != self.goals
+
+
+def chain_order(starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    """The distinct goals, each followed where it can be by the goal of a drive that starts
+    there: a robot drives goal to goal, so consecutive goals in a block are mostly one drive's
+    start and end, and one solve of that cell serves both (GoalLikelihood._block)."""
+    following: dict[int, list[int]] = {}
+    for start, goal in sorted(set(zip(starts.tolist(), goals.tolist()))):
+        if start != goal:
+            following.setdefault(start, []).append(goal)
+    distinct = np.unique(goals).tolist()
+    reached = {g for start in distinct for g in following.get(start, ())}
+    heads = [g for g in distinct if g not in reached] + distinct  # then what cycles hold
+    placed: dict[int, None] = {}
+    for head in heads:
+        here: int | None = head
+        while here is not None and here not in placed:
+            placed[here] = None
+            here = next((g for g in following.get(here, ()) if g not in placed), None)
+    return np.fromiter(placed, dtype=np.int64, count=len(placed))
 
 
 class GoalLikelihood:
@@ -298,8 +326,11 @@ class GoalLikelihood:
         departures = state_action.sum(axis=1)
         length = self.graph.move_length
         travelled = departures if length is None else (state_action * length).sum(axis=1)
+        distinct = chain_order(rows[:, 0], goals)
+        column = np.searchsorted(np.sort(distinct), goals)
+        column = np.argsort(distinct, kind="stable")[column]
         return _Routes(rows[:, 0], ends, goals, rows[:, 4].astype(np.float64), departures,
-                       travelled)
+                       travelled, distinct, column)
 
     def log_weights(self, reward: np.ndarray) -> np.ndarray:
         """log w(s): a unit move's log weight (its negated cost) for a reward."""
@@ -331,8 +362,7 @@ class GoalLikelihood:
         else:
             value = float(routes.travelled @ (log_scale - cost))
             lengths = self.graph.length_weighted(cost, log_scale)
-        distinct, column = np.unique(routes.goals, return_inverse=True)
-        parts = self._goal_blocks(solver, routes, distinct, column, lengths)
+        parts = self._goal_blocks(solver, routes, routes.distinct, routes.column, lengths)
         moved = np.zeros(self.graph.n_states)  # expected cells moved from each state
         for part, block_moved in parts:
             value += part
@@ -346,7 +376,7 @@ class GoalLikelihood:
     def _goal_blocks(self, solver: PathSolver, routes: _Routes, distinct: np.ndarray,
                   column: np.ndarray, lengths: sp.csr_matrix | None,
                   ) -> list[tuple[float, np.ndarray]]:
-        """Each block of goals' terms (two solves per goal: G e_g, G^T of its starts)."""
+        """Each block of goals' terms (at most two solves per goal: G e_g, G^T of its starts)."""
         size = self.block or balanced_block(len(distinct), goal_block(self.graph.n_states))
         blocks = [(first, distinct[first:first + size]) for first in range(0, len(distinct), size)]
 
@@ -378,16 +408,26 @@ class GoalLikelihood:
                ) -> tuple[float, np.ndarray]:
         """A block of goals: its routes' -log G(s_0, g) (+ log G(s_T, g) for prefixes), and
         their expected departures (times the moves' lengths: `lengths`, M_len) in the permuted
-        order."""
+        order.
+
+        The expected departures need G^T of the routes' starts (and prefixes' ends). Where the
+        moves are symmetric and those cells are mostly the block's own goals (drives goal to
+        goal), their columns of G are solved with the goals' and give the rows, so the block
+        costs one solve per cell instead of two per goal; else one transposed solve per goal."""
         n, k = self.graph.n_states, len(goals)
         where = self.graph.position  # every index into a solve's rows is a state's position
         goal_rows, start_rows = where[goals], where[routes.starts[pick]]
         prefix = routes.prefix[pick]
         end_rows, weights = where[routes.ends[pick][prefix]], routes.weights[pick]
-        unit = np.zeros((n, k), order="F")
-        unit[goal_rows, np.arange(k)] = RHS_SCALE
-        paths = solver.solve(unit)  # RHS_SCALE G[:, g]
+        # the cells whose rows of G the gradient needs, beyond the goals' own
+        extra = np.setdiff1d(np.concatenate([start_rows, end_rows]), goal_rows)
+        reuse = solver.step_weight is not None and len(extra) < k
+        solved = np.concatenate([goal_rows, extra]) if reuse else goal_rows
+        unit = np.zeros((n, len(solved)), order="F")
+        unit[solved, np.arange(len(solved))] = RHS_SCALE
+        columns = solver.solve(unit)  # RHS_SCALE G[:, c] for each solved cell c
         del unit
+        paths = columns[:, :k]
         from_start = paths[start_rows, column]
         from_end = paths[end_rows, column[prefix]]
         if np.any(~(from_start > _TINY)) or np.any(~(from_end > _TINY)) or not np.all(
@@ -396,17 +436,40 @@ class GoalLikelihood:
         value = -float(weights @ np.log(from_start)) + float(
             weights[prefix] @ np.log(from_end))
         value += (weights.sum() - weights[prefix].sum()) * np.log(RHS_SCALE)
-        back = np.zeros((n, k), order="F")
-        np.add.at(back, (start_rows, column), weights / from_start)
-        np.add.at(back, (end_rows, column[prefix]), -weights[prefix] / from_end)
-        reverse = solver.solve_transposed(back)  # G^T b / RHS_SCALE
-        del back
+        rows = np.concatenate([start_rows, end_rows])
+        goal_of = np.concatenate([column, column[prefix]])
+        back = np.concatenate([weights / from_start, -weights[prefix] / from_end])
+        reverse = self._rows_from_columns(solver, columns, solved, rows, goal_of, back, k) if (
+            reuse) else None
+        if reverse is None:
+            dense = np.zeros((n, k), order="F")
+            np.add.at(dense, (rows, goal_of), back)
+            reverse = solver.solve_transposed(dense)  # G^T b / RHS_SCALE
+            del dense
         if lengths is None:  # M G = G - I: the departures from each state
             moved = np.einsum("ij,ij->i", reverse, paths)
             np.add.at(moved, goal_rows, -RHS_SCALE * reverse[goal_rows, np.arange(k)])
         else:
             moved = np.einsum("ij,ij->i", reverse, lengths @ paths)
         return value, moved
+
+    @staticmethod
+    def _rows_from_columns(solver: PathSolver, columns: np.ndarray, solved: np.ndarray,
+                           rows: np.ndarray, goal_of: np.ndarray, back: np.ndarray, k: int,
+                           ) -> np.ndarray | None:
+        """G^T b / RHS_SCALE for b = sum back_i e_{rows_i} e_{goal_of_i}^T from the solved
+        columns (A^-T e_r = w_r D^-1 A^-1 e_r); None where a coefficient leaves float range
+        (then the caller solves the transpose)."""
+        weight = solver.step_weight
+        slot = np.empty(int(solved.max()) + 1, dtype=np.int64)
+        slot[solved] = np.arange(len(solved))
+        coefficient = back * weight[rows]  # D b (b already carries 1 / RHS_SCALE)
+        if not np.all(np.isfinite(coefficient)) or np.any((coefficient == 0.0) & (back != 0.0)):
+            return None
+        combine = sp.csr_matrix((coefficient, (slot[rows], goal_of)), shape=(len(solved), k))
+        # the columns carry RHS_SCALE: divided out after the sum, where it cannot underflow
+        reverse = np.asarray(combine.T @ columns.T).T / (RHS_SCALE * weight[:, None])
+        return reverse if np.all(np.isfinite(reverse)) else None
 
 
 _GRAPHS: WeakKeyDictionary[MDP, MoveGraph] = WeakKeyDictionary()
