@@ -17,6 +17,7 @@ from lirl_ros.core.engine.goals import (
     GoalLikelihood,
     MoveGraph,
     PathSolver,
+    chain_order,
     goal_likelihood_for,
 )
 from lirl_ros.core.io.files import load_demonstrations, save_demonstrations
@@ -341,6 +342,13 @@ def chained_walks(graph: MoveGraph, blocked: np.ndarray, count: int, seed: int,
         goal = int(rng.choice(free)) if k % 5 == 4 else END_GOAL
         demos.append(Demonstration(states, actions, proficiency, goal=goal))
     return demos
+
+
+def test_goals_are_ordered_along_the_chains_of_drives() -> None:
+    # drives 5 -> 9 -> 2 -> 7 (goal to goal), one more 1 -> 9, and a loop 4 -> 3 -> 4
+    starts = np.array([9, 5, 2, 1, 4, 3])
+    goals = np.array([2, 9, 7, 9, 3, 4])
+    assert chain_order(starts, goals).tolist() == [9, 2, 7, 3, 4]
 
 
 @pytest.mark.parametrize("block", [None, 3])

@@ -18,9 +18,12 @@ distance. A demonstration cut before its goal (the goal message's cell, not its 
 prefix of such a path: P = prod_t w(s_t) G(s_T, g) / G(s_0, g).
 
 One sparse LU of I - M per reward serves every goal: the goals are right-hand sides, solved in
-blocks on every core, and the gradient's expected departures come from one transposed solve per
-block: a forward solve where the moves are symmetric (M^T = D^-1 M D, D = diag(w)), else one
-with a second LU of the transpose (docs/lirl.md, 'Goal-conditioned demonstrations').
+blocks on every core. The gradient's expected departures need the rows of G at the drives'
+starts: where the moves are symmetric (M^T = D^-1 M D, D = diag(w)) a row is a column's
+multiple, and drives goal to goal start at goals, so a block (goals in chain order) solves its
+goals' and its starts' columns once; else one transposed solve per goal, a forward one where
+the moves are symmetric, with a second LU of the transpose where not (docs/lirl.md,
+'Goal-conditioned demonstrations').
 """
 
 from __future__ import annotations
@@ -48,6 +51,7 @@ __all__ = [
     "DemonstratorOptions",
     "GoalLikelihood",
     "MoveGraph",
+    "chain_order",
     "demonstrator_info",
     "demonstrator_options",
     "goal_likelihood_for",
