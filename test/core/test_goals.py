@@ -384,6 +384,21 @@ def test_drives_goal_to_goal_take_their_starts_rows_from_the_goals_solves(
     assert_gradient(lambda r: likelihood(0, r)[0], gradient, reward)
 
 
+@pytest.mark.parametrize("moves", [4, 8])
+def test_the_value_alone_is_the_value_with_its_gradient(moves: int) -> None:
+    blocked = np.zeros(42, bool)
+    blocked[[8, 15, 26]] = True
+    mdp = map_mdp(7, 6, blocked, 0.7, 0.9, moves=moves)
+    graph = MoveGraph(mdp)
+    demos = random_walks(graph, blocked, 12, 8)
+    counts = DemonstrationCounts.from_demonstrations(demos, mdp.n_states, mdp.n_actions, 0.9)
+    likelihood = GoalLikelihood(graph, counts.state_action, counts.routes, block=2)
+    reward = np.random.default_rng(9).normal(size=mdp.n_states)
+    assert likelihood.value(0, reward) == pytest.approx(likelihood(0, reward)[0], rel=1e-13)
+    with pytest.raises(FloatingPointError, match="under- or overflowed"):
+        likelihood.value(0, np.full(mdp.n_states, -1000.0))
+
+
 def test_a_refusal_in_a_parallel_block_is_raised_and_leaves_the_next_evaluation_alone() -> None:
     """A block whose path sums leave float range refuses the whole evaluation (raised once
     every block is done, in the calling thread), and the evaluation after it is unaffected."""

@@ -39,7 +39,7 @@ def start_scale(reward: np.ndarray, mdp: MDP, counts: DemonstrationCounts,
     best, chosen = -np.inf, 1.0
     for alpha in (1.0, factor ** -0.5, 1.0 / factor):
         try:
-            value = likelihood(0, scaled_reward(reward, alpha))[0]
+            value = likelihood.value(0, scaled_reward(reward, alpha))
         except FloatingPointError:  # path sums out of range at this scale
             continue
         if value > best:

@@ -202,9 +202,11 @@ class MoveGraph:
         """Whether every move is one cell long (then a step's weight is its state's alone)."""
         return self.move_length is None
 
-    def factor(self, cost: np.ndarray, log_scale: float) -> PathSolver:
+    def factor(self, cost: np.ndarray, log_scale: float, transposed: bool = True) -> PathSolver:
         """Solves with I - M, M[s, s'] = exp(length(s, s') (log_scale - cost[s])): a step's log
-        weight is its length times its departure cell's (as if it were that many unit moves)."""
+        weight is its length times its departure cell's (as if it were that many unit moves);
+        with `transposed` False, solves with I - M alone (no second LU where the moves are not
+        symmetric)."""
         if self._entry_length is None:
             weight = np.exp(log_scale - cost)[self._row_state]
         else:
@@ -215,6 +217,8 @@ class MoveGraph:
         step_weight = np.exp(log_scale - cost)[self.order]
         if self.symmetric and step_weight.min(initial=1.0) > _SMALLEST_WEIGHT:
             return PathSolver(spla.splu(matrix, permc_spec="NATURAL"), None, step_weight)
+        if not transposed:
+            return PathSolver(spla.splu(matrix, permc_spec="NATURAL"), None, None)
         # The transpose's CSC arrays are the matrix's read as CSR.
         transposed = sp.csr_matrix((data, self._indices, self._indptr), shape=shape).tocsc()
         return PathSolver(spla.splu(matrix, permc_spec="NATURAL"),
@@ -251,6 +255,8 @@ class PathSolver:
         """A^-T rhs (rhs S x B, permuted order)."""
         if self._transposed is not None:
             return self._transposed.solve(rhs)
+        if self._weight is None:
+            raise ValueError("this solver was factored without its transpose")
         weight = self._weight[:, None]
         return self._lu.solve(weight * rhs) / weight
 
@@ -352,12 +358,22 @@ class GoalLikelihood:
 
     def __call__(self, group: int, reward: np.ndarray) -> tuple[float, np.ndarray]:
         """(log P of the group's demonstrations, d/d reward)."""
+        value, gradient = self._evaluate(group, reward, True)
+        return value, gradient
+
+    def value(self, group: int, reward: np.ndarray) -> float:
+        """log P of the group's demonstrations alone: the goals' solves without the gradient's
+        (a judge's or a scale's score)."""
+        return self._evaluate(group, reward, False)[0]
+
+    def _evaluate(self, group: int, reward: np.ndarray, with_gradient: bool,
+                  ) -> tuple[float, np.ndarray | None]:
         routes = self.groups[group]
         if not np.all(np.isfinite(reward)):
             raise FloatingPointError("a non-finite reward has no path sums")
         cost, log_scale = self.step_cost(reward), self.log_scale
         try:
-            solver = self.graph.factor(cost, log_scale)
+            solver = self.graph.factor(cost, log_scale, transposed=with_gradient)
         except RuntimeError as error:  # SuperLU: exactly singular (steps weighing 1 in float)
             raise FloatingPointError(f"the path sums diverge: {error}") from error
         if self.graph.unit_moves:
@@ -366,7 +382,13 @@ class GoalLikelihood:
         else:
             value = float(routes.travelled @ (log_scale - cost))
             lengths = self.graph.length_weighted(cost, log_scale)
-        parts = self._goal_blocks(solver, routes, routes.distinct, routes.column, lengths)
+        parts = self._goal_blocks(solver, routes, routes.distinct, routes.column, lengths,
+                                  with_gradient)
+        if not with_gradient:
+            value += sum(part for part, _ in parts)
+            if not np.isfinite(value):
+                raise FloatingPointError("the path sums left float range")
+            return value, None
         moved = np.zeros(self.graph.n_states)  # expected cells moved from each state
         for part, block_moved in parts:
             value += part
@@ -378,15 +400,16 @@ class GoalLikelihood:
         return value, gradient
 
     def _goal_blocks(self, solver: PathSolver, routes: _Routes, distinct: np.ndarray,
-                  column: np.ndarray, lengths: sp.csr_matrix | None,
-                  ) -> list[tuple[float, np.ndarray]]:
+                     column: np.ndarray, lengths: sp.csr_matrix | None,
+                     with_gradient: bool = True) -> list[tuple[float, np.ndarray | None]]:
         """Each block of goals' terms (at most two solves per goal: G e_g, G^T of its starts)."""
         size = self.block or balanced_block(len(distinct), goal_block(self.graph.n_states))
         blocks = [(first, distinct[first:first + size]) for first in range(0, len(distinct), size)]
 
         def solve_block(first: int, block: np.ndarray) -> tuple[float, np.ndarray]:
             pick = (column >= first) & (column < first + len(block))
-            return self._block(solver, routes, block, pick, column[pick] - first, lengths)
+            return self._block(solver, routes, block, pick, column[pick] - first, lengths,
+                               with_gradient)
 
         def refusable(first: int, block: np.ndarray) -> tuple[float, np.ndarray] | str:
             # A refusal comes back as its message and is raised here, after every block: raised
@@ -409,7 +432,7 @@ class GoalLikelihood:
 
     def _block(self, solver: PathSolver, routes: _Routes, goals: np.ndarray, pick: np.ndarray,
                column: np.ndarray, lengths: sp.csr_matrix | None = None,
-               ) -> tuple[float, np.ndarray]:
+               with_gradient: bool = True) -> tuple[float, np.ndarray | None]:
         """A block of goals: its routes' -log G(s_0, g) (+ log G(s_T, g) for prefixes), and
         their expected departures (times the moves' lengths: `lengths`, M_len) in the permuted
         order.
@@ -425,7 +448,7 @@ class GoalLikelihood:
         end_rows, weights = where[routes.ends[pick][prefix]], routes.weights[pick]
         # the cells whose rows of G the gradient needs, beyond the goals' own
         extra = np.setdiff1d(np.concatenate([start_rows, end_rows]), goal_rows)
-        reuse = solver.step_weight is not None and len(extra) < k
+        reuse = with_gradient and solver.step_weight is not None and len(extra) < k
         solved = np.concatenate([goal_rows, extra]) if reuse else goal_rows
         unit = np.zeros((n, len(solved)), order="F")
         unit[solved, np.arange(len(solved))] = RHS_SCALE
@@ -440,6 +463,8 @@ class GoalLikelihood:
         value = -float(weights @ np.log(from_start)) + float(
             weights[prefix] @ np.log(from_end))
         value += (weights.sum() - weights[prefix].sum()) * np.log(RHS_SCALE)
+        if not with_gradient:
+            return value, None
         rows = np.concatenate([start_rows, end_rows])
         goal_of = np.concatenate([column, column[prefix]])
         back = np.concatenate([weights / from_start, -weights[prefix] / from_end])
@@ -472,7 +497,8 @@ class GoalLikelihood:
             return None
         combine = sp.csr_matrix((coefficient, (slot[rows], goal_of)), shape=(len(solved), k))
         # the columns carry RHS_SCALE: divided out after the sum, where it cannot underflow
-        reverse = np.asarray(combine.T @ columns.T).T / (RHS_SCALE * weight[:, None])
+        reverse = np.asarray(combine.T @ columns.T).T
+        reverse /= RHS_SCALE * weight[:, None]  # in place: a block holds few S x k arrays
         return reverse if np.all(np.isfinite(reverse)) else None
 
 

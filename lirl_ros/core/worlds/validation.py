@@ -166,7 +166,7 @@ def held_out_nll(world: Any, reward: np.ndarray, held: list[HeldOutDrive],
     for i, level in enumerate(counts.proficiencies):
         group_reward = proficiency_reward_scale(level) * np.asarray(reward, dtype=np.float64)
         if goals is not None:
-            total += goals(i, group_reward)[0]
+            total += goals.value(i, group_reward)
         else:
             total += soft_log_likelihood(mdp, group_reward, counts.state_action[i]).value
     steps = float(counts.state_action.sum())
