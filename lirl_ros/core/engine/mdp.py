@@ -524,10 +524,11 @@ def nested_dissection_order(pattern: sp.csr_matrix, leaf: int = DISSECTION_LEAF)
     keys: list[np.ndarray] = []  # per depth: component, then side (0 near, 1 beyond, 2 separator)
     while active.any():
         inside = active[rows] & active[graph.indices]
-        within = sp.csr_matrix(
-            (np.ones(int(inside.sum())), (rows[inside], graph.indices[inside])),
-            shape=graph.shape,
-        )
+        # the links among active states, filtered in CSR order (no re-sort)
+        indptr = np.zeros(n_states + 1, dtype=np.int64)
+        np.cumsum(np.bincount(rows[inside], minlength=n_states), out=indptr[1:])
+        within = sp.csr_matrix((np.ones(int(inside.sum())), graph.indices[inside], indptr),
+                               shape=graph.shape)
         _, part = connected_components(within, directed=False)
         part = np.where(active, part, -1)
         size = np.bincount(part[active], minlength=part.max() + 1)
@@ -566,13 +567,14 @@ def _levels_from(
 ) -> np.ndarray:
     """Breadth-first level of each active state from its part's source (parts unlinked)."""
     n_states = within.shape[0]
-    rows = np.repeat(np.arange(n_states), np.diff(within.indptr))
-    joined = sp.csr_matrix(  # state n_states: the joint source, linked to every part's source
-        (np.ones(within.nnz + len(sources)),
-         (np.r_[rows, np.full(len(sources), n_states)], np.r_[within.indices, sources])),
+    # state n_states: the joint source, its row linking it to every part's source; `within`
+    # is symmetric, so a directed search from it reaches what an undirected one would
+    joined = sp.csr_matrix(
+        (np.ones(within.nnz + len(sources)), np.r_[within.indices, sources],
+         np.r_[within.indptr, within.nnz + len(sources)]),
         shape=(n_states + 1, n_states + 1),
     )
-    distance = shortest_path(joined, unweighted=True, indices=n_states, directed=False)
+    distance = shortest_path(joined, unweighted=True, indices=n_states, directed=True)
     level = np.where(active, distance[:n_states] - 1.0, 0.0)
     return np.nan_to_num(level, posinf=0.0).astype(np.int64)
 
