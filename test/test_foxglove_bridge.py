@@ -28,6 +28,7 @@ pytest.importorskip("foxglove", reason="needs foxglove-sdk (scripts/bootstrap.sh
 websockets_client = pytest.importorskip("websockets.sync.client",
                                         reason="needs websockets (scripts/bootstrap.sh)")
 InvalidStatus = pytest.importorskip("websockets.exceptions").InvalidStatus
+ConnectionClosed = pytest.importorskip("websockets.exceptions").ConnectionClosed
 
 import numpy as np  # noqa: E402
 from lirl_interfaces.msg import Demonstration as DemonstrationMsg  # noqa: E402
@@ -264,7 +265,9 @@ def test_bridge_serves_topics_and_latches_for_late_joiners(rclpy_context):
             assert late.received("/demonstrations/path", Path) == []  # not latched: not re-sent
     finally:
         bridge.destroy_node()
-    with pytest.raises(OSError), contextlib.ExitStack() as stack:  # stopped with the node
+    # stopped with the node: refused, or (a loaded machine, the listener still closing) reset
+    # during the handshake; never served
+    with pytest.raises((OSError, ConnectionClosed)), contextlib.ExitStack() as stack:
         _connect(stack, bridge.url)
 
 

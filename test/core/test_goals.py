@@ -305,15 +305,22 @@ def test_diagonal_moves_weigh_their_length_against_a_dense_inverse(discount: flo
     assert_gradient(lambda r: likelihood(0, r)[0], gradient, reward)
 
 
+def walks_problem(width: int, height: int, blocked_cells: list[int], count: int, seed: int,
+                  moves: int = 4) -> tuple:
+    """A small map's MDP, its move graph and the counts of `count` random walks on it."""
+    blocked = np.zeros(width * height, bool)
+    blocked[blocked_cells] = True
+    mdp = map_mdp(width, height, blocked, 0.7, 0.9, moves=moves)
+    graph = MoveGraph(mdp)
+    demos = random_walks(graph, blocked, count, seed)
+    return mdp, graph, DemonstrationCounts.from_demonstrations(demos, mdp.n_states,
+                                                               mdp.n_actions, 0.9)
+
+
 @pytest.mark.parametrize("moves", [4, 8])
 def test_goals_solved_in_parallel_blocks_sum_to_one_block(moves: int) -> None:
     """Blocks of two goals on the solve threads give one block's value and gradient."""
-    blocked = np.zeros(30, bool)
-    blocked[[7, 12, 22]] = True
-    mdp = map_mdp(6, 5, blocked, 0.7, 0.9, moves=moves)
-    graph = MoveGraph(mdp)
-    demos = random_walks(graph, blocked, 14, 3)
-    counts = DemonstrationCounts.from_demonstrations(demos, mdp.n_states, mdp.n_actions, 0.9)
+    mdp, graph, counts = walks_problem(6, 5, [7, 12, 22], 14, 3, moves)
     whole = GoalLikelihood(graph, counts.state_action, counts.routes)
     split = GoalLikelihood(graph, counts.state_action, counts.routes, block=2)
     assert len(np.unique(split.groups[0].goals)) > 4  # several blocks in flight
@@ -386,12 +393,7 @@ def test_drives_goal_to_goal_take_their_starts_rows_from_the_goals_solves(
 
 @pytest.mark.parametrize("moves", [4, 8])
 def test_the_value_alone_is_the_value_with_its_gradient(moves: int) -> None:
-    blocked = np.zeros(42, bool)
-    blocked[[8, 15, 26]] = True
-    mdp = map_mdp(7, 6, blocked, 0.7, 0.9, moves=moves)
-    graph = MoveGraph(mdp)
-    demos = random_walks(graph, blocked, 12, 8)
-    counts = DemonstrationCounts.from_demonstrations(demos, mdp.n_states, mdp.n_actions, 0.9)
+    mdp, graph, counts = walks_problem(7, 6, [8, 15, 26], 12, 8, moves)
     likelihood = GoalLikelihood(graph, counts.state_action, counts.routes, block=2)
     reward = np.random.default_rng(9).normal(size=mdp.n_states)
     assert likelihood.value(0, reward) == pytest.approx(likelihood(0, reward)[0], rel=1e-13)
