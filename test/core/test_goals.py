@@ -50,17 +50,21 @@ def random_walks(graph: MoveGraph, blocked: np.ndarray, count: int, seed: int,
     return demos
 
 
+def dense_adjacency(graph: MoveGraph) -> np.ndarray:
+    adjacency = np.zeros((graph.n_states, graph.n_states))
+    for s in range(graph.n_states):
+        for t in graph.successor[s]:
+            if t != s:
+                adjacency[s, t] = 1.0
+    return adjacency
+
+
 def dense_reference(graph: MoveGraph, demos: list[Demonstration], reward: np.ndarray,
                     discount: float) -> float:
     """sum log P(path | start, goal) with G = (I - M)^-1 inverted densely."""
     n = graph.n_states
     log_w = -np.logaddexp(0.0, -reward) + np.log(discount / graph.degree)
-    adjacency = np.zeros((n, n))
-    for s in range(n):
-        for t in graph.successor[s]:
-            if t != s:
-                adjacency[s, t] = 1.0
-    paths = np.linalg.inv(np.eye(n) - np.exp(log_w)[:, None] * adjacency)
+    paths = np.linalg.inv(np.eye(n) - np.exp(log_w)[:, None] * dense_adjacency(graph))
     total = 0.0
     for demo in demos:
         end = graph.successor[demo.states[-1], demo.actions[-1]]
@@ -399,6 +403,34 @@ def test_the_value_alone_is_the_value_with_its_gradient(moves: int) -> None:
     assert likelihood.value(0, reward) == pytest.approx(likelihood(0, reward)[0], rel=1e-13)
     with pytest.raises(FloatingPointError, match="under- or overflowed"):
         likelihood.value(0, np.full(mdp.n_states, -1000.0))
+
+
+def test_a_sampled_value_scales_the_sampled_routes_path_sums_up_to_all_routes() -> None:
+    """value(sample=k) is the steps' term of every route plus the path sums' term of the
+    routes to k evenly spaced goals, divided by their share of the routes; all goals: exact."""
+    blocked = np.zeros(168, bool)
+    blocked[[20, 33, 46, 100, 101, 102]] = True
+    mdp = map_mdp(14, 12, blocked, 0.7, 0.9)
+    graph = MoveGraph(mdp)
+    demos = chained_walks(graph, blocked, 30, 7)
+    counts = DemonstrationCounts.from_demonstrations(demos, mdp.n_states, mdp.n_actions, 0.9)
+    likelihood = GoalLikelihood(graph, counts.state_action, counts.routes)
+    reward = np.random.default_rng(3).normal(size=mdp.n_states)
+    routes = likelihood.groups[0]
+    full = likelihood.value(0, reward)
+    assert likelihood.value(0, reward, sample=len(routes.distinct)) == full
+    steps = float(routes.departures @ likelihood.log_weights(reward))
+    paths = np.linalg.inv(np.eye(mdp.n_states) - np.exp(likelihood.log_weights(reward))[:, None]
+                          * dense_adjacency(graph))
+    kept = set(routes.distinct[np.unique(np.linspace(0, len(routes.distinct) - 1, 6).round()
+                                         .astype(int))].tolist())
+    chosen = np.isin(routes.goals, list(kept))
+    terms = -np.log(paths[routes.starts, routes.goals]) + np.where(
+        routes.prefix, np.log(paths[routes.ends, routes.goals]), 0.0)
+    share = routes.weights[chosen].sum() / routes.weights.sum()
+    expected = steps + float(routes.weights[chosen] @ terms[chosen]) / share
+    assert likelihood.value(0, reward, sample=6) == pytest.approx(expected, rel=1e-9)
+    assert expected != pytest.approx(full, rel=1e-6)  # an estimate, not the value
 
 
 def test_a_refusal_in_a_parallel_block_is_raised_and_leaves_the_next_evaluation_alone() -> None:

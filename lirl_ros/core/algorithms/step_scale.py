@@ -6,7 +6,7 @@ depends on the model: MaxEnt, without a prior on its scale, priced a 5 cm step a
 25 cm step, and its unscaled start left float range before the first step; LIRL, whose GP
 prior holds its scale, at 1/1.2 (docs/maps.md, "Coarse starts"). So the start takes the scale
 among 1, k^-1/2 and k^-1 under which the expert drives on the fine cells are likeliest
-(`start_scale`). The reward whose step cost softplus(-r) (core.engine.goals) is alpha times r's
+(`start_scale`; the likelihood estimated from at most SCALE_GOALS goals' routes). The reward whose step cost softplus(-r) (core.engine.goals) is alpha times r's
 is -softplus^-1(alpha softplus(-r)).
 """
 
@@ -22,7 +22,12 @@ from lirl_ros.core.engine.demos import DemonstrationCounts
 from lirl_ros.core.engine.goals import DemonstratorOptions, goal_likelihood_for
 from lirl_ros.core.engine.mdp import MDP
 
-__all__ = ["scaled_reward", "start_scale", "with_scaled_steps"]
+__all__ = ["SCALE_GOALS", "scaled_reward", "start_scale", "with_scaled_steps"]
+
+#: Distinct goals whose routes score each candidate scale: an estimate of the likelihood (its
+#: steps' term exact, its path sums' from these goals' routes), so that choosing costs three
+#: LUs and a few solves, not three full evaluations (docs/maps.md, "Coarse starts").
+SCALE_GOALS = 64
 
 
 def start_scale(reward: np.ndarray, mdp: MDP, counts: DemonstrationCounts,
@@ -39,7 +44,7 @@ def start_scale(reward: np.ndarray, mdp: MDP, counts: DemonstrationCounts,
     best, chosen = -np.inf, 1.0
     for alpha in (1.0, factor ** -0.5, 1.0 / factor):
         try:
-            value = likelihood.value(0, scaled_reward(reward, alpha))
+            value = likelihood.value(0, scaled_reward(reward, alpha), sample=SCALE_GOALS)
         except FloatingPointError:  # path sums out of range at this scale
             continue
         if value > best:

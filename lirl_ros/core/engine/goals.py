@@ -361,13 +361,16 @@ class GoalLikelihood:
         value, gradient = self._evaluate(group, reward, True)
         return value, gradient
 
-    def value(self, group: int, reward: np.ndarray) -> float:
+    def value(self, group: int, reward: np.ndarray, sample: int | None = None) -> float:
         """log P of the group's demonstrations alone: the goals' solves without the gradient's
-        (a judge's or a scale's score)."""
-        return self._evaluate(group, reward, False)[0]
+        (a judge's or a scale's score). With `sample`, an estimate from at most that many
+        distinct goals, evenly spaced along the chains: the steps' term exact, the path sums'
+        term of the sampled goals' routes scaled up by their share of the routes (a choice
+        among a few rewards, where a full solve per goal would dominate the time)."""
+        return self._evaluate(group, reward, False, sample)[0]
 
     def _evaluate(self, group: int, reward: np.ndarray, with_gradient: bool,
-                  ) -> tuple[float, np.ndarray | None]:
+                  sample: int | None = None) -> tuple[float, np.ndarray | None]:
         routes = self.groups[group]
         if not np.all(np.isfinite(reward)):
             raise FloatingPointError("a non-finite reward has no path sums")
@@ -382,10 +385,16 @@ class GoalLikelihood:
         else:
             value = float(routes.travelled @ (log_scale - cost))
             lengths = self.graph.length_weighted(cost, log_scale)
-        parts = self._goal_blocks(solver, routes, routes.distinct, routes.column, lengths,
-                                  with_gradient)
+        distinct, column, share = routes.distinct, routes.column, 1.0
+        if sample is not None and not with_gradient and 0 < sample < len(distinct):
+            kept = np.unique(np.linspace(0, len(distinct) - 1, sample).round().astype(np.int64))
+            renumber = np.full(len(distinct), -1, dtype=np.int64)
+            renumber[kept] = np.arange(len(kept))
+            distinct, column = distinct[kept], renumber[column]  # -1: a route left out
+            share = float(routes.weights[column >= 0].sum() / routes.weights.sum())
+        parts = self._goal_blocks(solver, routes, distinct, column, lengths, with_gradient)
         if not with_gradient:
-            value += sum(part for part, _ in parts)
+            value += sum(part for part, _ in parts) / share
             if not np.isfinite(value):
                 raise FloatingPointError("the path sums left float range")
             return value, None
