@@ -126,6 +126,29 @@ def test_a_goal_heard_while_poses_wait_for_their_transform_cuts_behind_them():
     assert drives[1].positions[-1][0] == pytest.approx(2.0)
 
 
+def test_unstamped_or_flooding_goals_while_poses_wait_are_bounded_and_cut_where_heard():
+    buffer = TransformBuffer()
+    stream = PoseStream("map", buffer, DriveCutter(DriveRules(), 0.25), max_held=60)
+    add_tf(buffer, tf(100.0, "map", "odom", 0.0, 0.0))
+    drives = []
+    for i in range(41):  # from t = 100 s; map -> odom comes only at the end
+        drives += stream.pose(pose_from_msg(odometry(100 + i / 20, i / 20, 0.0), ODOMETRY))
+    unstamped = NS(header=NS(stamp=stamp(0.0), frame_id="map"),
+                   pose=NS(position=NS(x=4.0, y=1.0, z=0.0), orientation=NS(x=0, y=0, z=0, w=1)))
+    drives += stream.goal(pose_from_msg(unstamped, POSE))
+    assert stream.held == 41  # behind the 40 held poses: given when it was heard
+    add_tf(buffer, tf(102.0, "map", "odom", 0.0, 0.0))
+    drives += stream.release()
+    assert [d.end_reason for d in drives] == ["goal"]
+    assert drives[0].positions[-1][0] == pytest.approx(2.0)  # the whole drive, uncut before
+    stream.pose(pose_from_msg(odometry(105.0, 2.0, 0.0), ODOMETRY))  # waits for its tf
+    most = 0
+    for _ in range(200):  # a flood of goals behind it: the queue stays bounded
+        stream.goal(pose_from_msg(unstamped, POSE))
+        most = max(most, stream.held)
+    assert most == 60 and stream.dropped["no transform"] == 1  # the oldest, the pose, went
+
+
 def test_hostile_pose_and_tf_messages_are_refused_with_reasons():
     with pytest.raises(ValueError, match="not a pose stream type"):
         pose_from_msg(odometry(0, 0, 0), "nav_msgs/msg/Path")

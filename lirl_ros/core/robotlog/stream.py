@@ -7,7 +7,9 @@ so that the poses behind it wait too; held poses are let go as transforms arrive
 ``max_hold_seconds`` past them. Ages are measured in the log's own time, so offline replay is
 deterministic. A pose the buffer can never transform (an unknown past, no chain) is dropped at
 once under the same count. A goal joins the held poses at its stamp, so that it cuts the drive
-where it was given, behind the poses before it, however late their transforms come.
+where it was given, behind the poses before it, however late their transforms come; a goal
+stamped off the held poses' span by more than gap_seconds (unset, another clock) joins behind
+them all, and goals count toward ``max_held`` as poses do.
 """
 
 from __future__ import annotations
@@ -48,11 +50,15 @@ class PoseStream:
     def pose(self, pose: ReceivedPose) -> list[Drive]:
         """One received pose; the drives it (or the poses it let go) finished."""
         self._newest = max(self._newest, pose.stamp)
-        self._held.append((pose, False))
-        while len(self._held) > self.max_held:
-            _, is_goal = self._held.popleft()
-            self.dropped["goal without a transform" if is_goal else "no transform"] += 1
+        self._hold(len(self._held), pose, False)
         return self.release()
+
+    def _hold(self, at: int, pose: ReceivedPose, is_goal: bool) -> None:
+        """Hold a pose or goal at place `at`; past max_held the oldest go, counted."""
+        self._held.insert(at, (pose, is_goal))
+        while len(self._held) > self.max_held:
+            _, dropped_goal = self._held.popleft()
+            self.dropped["goal without a transform" if dropped_goal else "no transform"] += 1
 
     def release(self) -> list[Drive]:
         """Let held poses go whose transforms are there now (call after new transforms)."""
@@ -86,9 +92,12 @@ class PoseStream:
         ends at the goal's stamp; a goal that cannot be taken into the map frame is dropped
         and counted."""
         at = len(self._held)
-        while at > 0 and self._held[at - 1][0].stamp > pose.stamp:
-            at -= 1  # behind the held poses before it, ahead of those after it
-        self._held.insert(at, (pose, True))
+        gap = self.cutter.rules.gap_seconds
+        # a stamp off the held poses' span (unset, or another clock's) was given when heard
+        if self._held and self._held[0][0].stamp - gap <= pose.stamp <= self._newest + gap:
+            while at > 0 and self._held[at - 1][0].stamp > pose.stamp:
+                at -= 1  # behind the held poses before it, ahead of those after it
+        self._hold(at, pose, True)
         return self.release()
 
     def finish(self) -> list[Drive]:
