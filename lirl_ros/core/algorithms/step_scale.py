@@ -6,8 +6,9 @@ depends on the model: MaxEnt, without a prior on its scale, priced a 5 cm step a
 25 cm step, and its unscaled start left float range before the first step; LIRL, whose GP
 prior holds its scale, at 1/1.2 (docs/maps.md, "Coarse starts"). So the start takes the scale
 among 1, k^-1/2 and k^-1 under which the expert drives on the fine cells are likeliest
-(`start_scale`; the likelihood estimated from at most SCALE_GOALS goals' routes). The reward whose step cost softplus(-r) (core.engine.goals) is alpha times r's
-is -softplus^-1(alpha softplus(-r)).
+(`start_scale`; the likelihood estimated from at most SCALE_GOALS goals' routes). The reward
+whose step cost softplus(-r) (core.engine.goals) is alpha times r's is
+-softplus^-1(alpha softplus(-r)).
 """
 
 from __future__ import annotations

@@ -337,8 +337,8 @@ class GoalLikelihood:
         length = self.graph.move_length
         travelled = departures if length is None else (state_action * length).sum(axis=1)
         distinct = chain_order(rows[:, 0], goals)
-        column = np.searchsorted(np.sort(distinct), goals)
-        column = np.argsort(distinct, kind="stable")[column]
+        by_cell = np.argsort(distinct)
+        column = by_cell[np.searchsorted(distinct[by_cell], goals)]  # goal -> place in distinct
         return _Routes(rows[:, 0], ends, goals, rows[:, 4].astype(np.float64), departures,
                        travelled, distinct, column)
 
@@ -358,8 +358,7 @@ class GoalLikelihood:
 
     def __call__(self, group: int, reward: np.ndarray) -> tuple[float, np.ndarray]:
         """(log P of the group's demonstrations, d/d reward)."""
-        value, gradient = self._evaluate(group, reward, True)
-        return value, gradient
+        return self._evaluate(group, reward, True)  # type: ignore[return-value]
 
     def value(self, group: int, reward: np.ndarray, sample: int | None = None) -> float:
         """log P of the group's demonstrations alone: the goals' solves without the gradient's
