@@ -26,6 +26,7 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # no DDS here; projec
 import numpy as np  # noqa: E402
 
 from lirl_ros.core.algorithms.registry import fit  # noqa: E402
+from lirl_ros.core.algorithms.results import FitResult  # noqa: E402
 from lirl_ros.core.engine.demos import DemonstrationCounts  # noqa: E402
 from lirl_ros.core.robotlog.simulate import driven_demonstrations  # noqa: E402
 from lirl_ros.core.worlds.mapworld import MapWorld  # noqa: E402
@@ -47,21 +48,23 @@ def joint_and_single(worlds: list[MapWorld], counts: list[DemonstrationCounts],
     """Per world, (regret of its own fit, regret of the joint fit) on `pairs` new errands."""
     union = WorldUnion(worlds)
     joint = _fitted(algorithm, union.mdp, union.feature_matrix, union.counts(counts), seed)
-    rewards = [None] * len(worlds) if joint is None else union.split(joint)
+    rewards = [None] * len(worlds) if joint is None else union.split(joint.reward)
     rows = []
     for world, part, reward in zip(worlds, counts, rewards):
         hidden = routes_on(world, world.true_reward)
         errands = random_pairs(world, pairs, np.random.default_rng([seed, 9]), hidden)
         alone = _fitted(algorithm, world.mdp, world.feature_matrix, part, seed)
-        rows.append(tuple(math.nan if r is None else route_regret(world, r, hidden, errands)[0]
-                          for r in (alone, reward)))
+        fits = ((None, None) if alone is None else (alone.reward, alone.free_reward),
+                (reward, None if joint is None else joint.free_reward))
+        rows.append(tuple(math.nan if r is None else
+                          route_regret(world, r, hidden, errands, free)[0] for r, free in fits))
     return rows
 
 
-def _fitted(algorithm: str, mdp, features, counts, seed: int) -> np.ndarray | None:
-    """The fit's reward, or None where it raised (printed: the engine's failure, not ours)."""
+def _fitted(algorithm: str, mdp, features, counts, seed: int) -> FitResult | None:
+    """The fit, or None where it raised (printed: the engine's failure, not ours)."""
     try:
-        return fit(algorithm, mdp, features, counts, seed=seed).reward
+        return fit(algorithm, mdp, features, counts, seed=seed)
     except (RuntimeError, ValueError, ArithmeticError) as error:
         print(f"  {algorithm} fit on {mdp.n_states} states raised {type(error).__name__}: "
               f"{error}", flush=True)

@@ -93,7 +93,8 @@ def _learner(world, counts, algorithm: str, seed: int, coarse: float, refine: in
     config = LearnerConfig(algorithm=algorithm, seed=seed,
                            refit=RefitPolicy(coarse_start=coarse, coarse_refine=refine))
     result = fit_on_world(config, world, world.feature_matrix, counts)
-    return result.reward, {k: v for k, v in result.info.items() if k.startswith("coarse")}
+    return result.reward, {"free_reward": result.free_reward,
+                           **{k: v for k, v in result.info.items() if k.startswith("coarse")}}
 
 
 def _fixed_scale(world, counts, algorithm: str, seed: int, alpha: float):
@@ -107,7 +108,7 @@ def _fixed_scale(world, counts, algorithm: str, seed: int, alpha: float):
         result = fit(algorithm, world.mdp, world.feature_matrix, counts, seed=seed, init=start)
     except FloatingPointError:  # refused where it starts: what fit_on_world falls back from
         return None, {}
-    return result.reward, {}
+    return result.reward, {"free_reward": result.free_reward}
 
 
 def _coarse_only(fine, good, bad, algorithm: str, seed: int):
@@ -115,7 +116,8 @@ def _coarse_only(fine, good, bad, algorithm: str, seed: int):
     world = pooled_map_world(g, fine.occupancy, fine.layers, COARSE_CELL, moves=fine.moves)
     result = fit(algorithm, world.mdp, world.feature_matrix,
                  pooled_counts(fine, world, good, bad), seed=seed)
-    return reward_on_map(world, result.reward, result, predict=True).reward, {}
+    return (reward_on_map(world, result.reward, result, predict=True).reward,
+            {"free_reward": result.free_reward})
 
 
 def drives(world, n_good: int, n_bad: int, seed: int):
@@ -151,7 +153,8 @@ def quality(args: argparse.Namespace) -> None:
             if "coarse_step_scale" in info:
                 row[f"{name} step scale"] = info["coarse_step_scale"]
             row[f"{name} regret"] = (float("nan") if reward is None else
-                                     route_regret(world, reward, hidden, pairs)[0])
+                                     route_regret(world, reward, hidden, pairs,
+                                                  info.get("free_reward"))[0])
             row[f"{name} seconds"], row[f"{name} GB"] = seconds, gb
         row["shortest path regret"] = route_regret(world, np.zeros(world.n_states), hidden,
                                                    pairs)[0]
@@ -179,7 +182,7 @@ def target(name: str, width: int, height: int, resolution: float,
         for algorithm in args.algorithms:
             (reward, info), seconds[algorithm], gb = _in_child(
                 _learner, world, counts, algorithm, 0, COARSE_CELL, refine)
-            regret = route_regret(world, reward, hidden, pairs)[0]
+            regret = route_regret(world, reward, hidden, pairs, info.get("free_reward"))[0]
             print(f"{algorithm:<7} refine {refine:<4} {seconds[algorithm]:7.1f} s (target "
                   f"{seconds_target:.0f}) peak {gb:5.2f} GB (target {gb_target:.0f}) regret "
                   f"{regret:.3f} {info}", flush=True)

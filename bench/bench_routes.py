@@ -8,10 +8,11 @@ its inverse (a third as many drives), both as a planner would (core.engine.route
 routes become demonstrations as a driven path does (MapWorld.path_to_demonstrations: each one
 heads for where it ends). Each algorithm fits them under the goal-conditioned demonstrator model
 and under the paper's wandering one (demonstrator_model), and a planner routes new start/goal
-pairs on the learned cost map (lirl export's 0..99 scale). Printed, mean and 95% interval over
-maps: the regret ratio (the planned routes' price under the hidden cost over the hidden
-optimum's; 1.00 is as good as the good driver), the share of planned cells in keepout zones,
-and the fit's seconds. Tune on these maps, never on a map you were given.
+pairs on the learned cost map (lirl export's 0..99 scale, free space from the fit's
+free_reward). Printed, mean and 95% interval over maps: the regret ratio (the planned routes'
+price under the hidden cost over the hidden optimum's; 1.00 is as good as the good driver), the
+same on the scale where only the best reward is free ("best free"), the share of planned cells
+in keepout zones, and the fit's seconds. Tune on these maps, never on a map you were given.
 """
 
 from __future__ import annotations
@@ -41,9 +42,11 @@ from lirl_ros.core.worlds.zones import KEEPOUT_LAYER, zoned_map  # noqa: E402
 MODELS = ("goal", "wandering")
 
 
-def judge(world, reward: np.ndarray, pairs, hidden: RouteGraph) -> tuple[float, float]:
-    """(regret ratio, keepout share) of routes planned on the reward's exported cost map."""
-    ratio, planned = route_regret(world, reward, hidden, pairs)
+def judge(world, reward: np.ndarray, pairs, hidden: RouteGraph,
+          free_reward: float | None = None) -> tuple[float, float]:
+    """(regret ratio, keepout share) of routes planned on the reward's exported cost map (free
+    space from a fit's free_reward)."""
+    ratio, planned = route_regret(world, reward, hidden, pairs, free_reward)
     if KEEPOUT_LAYER not in world.layers:
         return ratio, float("nan")
     keepout = world.layers[KEEPOUT_LAYER] > 0
@@ -72,8 +75,10 @@ def run_map(args: argparse.Namespace, kind: str, seed: int) -> dict[str, float]:
                              demonstrator_model=model)
                 seconds = time.perf_counter() - started
                 key = f"{drives:>4} {algorithm:<6} {model:<9}"
-                row[f"{key} regret"], row[f"{key} keepout"] = judge(world, result.reward,
-                                                                    pairs, hidden)
+                row[f"{key} regret"], row[f"{key} keepout"] = judge(
+                    world, result.reward, pairs, hidden, result.free_reward)
+                # the same fit on the scale before free space (its best reward alone free)
+                row[f"{key} regret, best free"] = judge(world, result.reward, pairs, hidden)[0]
                 row[f"{key} seconds"] = seconds
     optimal = np.concatenate(hidden.routes(pairs))
     row["good driver keepout"] = float(np.mean((world.layers[KEEPOUT_LAYER] > 0)[optimal]))
@@ -123,12 +128,14 @@ def main() -> None:
     for kind, seed in each_map(args):
         started = time.perf_counter()
         rows.append(run_map(args, kind, seed))
-        print(f"{kind} map {seed} done in {time.perf_counter() - started:.0f} s", flush=True)
+        print(f"{kind} map {seed} done in {time.perf_counter() - started:.0f} s: " + ", ".join(
+            f"{k.split()[1]} {k.split()[0]} {v:.3f}" for k, v in rows[-1].items()
+            if k.endswith(" regret") and k.split()[2] == "goal"), flush=True)
     print(f"\n== route bench: {args.width}x{args.height} cells of 0.25 m, {args.kinds}, "
           f"{args.moves}-connected learner, "
           f"{len(rows)} maps, {args.pairs} new pairs each (mean +- 95% interval) ==")
     for key in rows[0]:
-        print(f"{key:<34}{interval([r[key] for r in rows])}")
+        print(f"{key:<40}{interval([r[key] for r in rows])}")
 
 
 if __name__ == "__main__":

@@ -112,12 +112,12 @@ def run_pair(args: argparse.Namespace, kind: str, a_seed: int, folder: Path
     for algorithm in args.algorithms:
         model_a, sec_a = fit_saved(algorithm, a.world, a, folder)
         model_b, sec_b = fit_saved(algorithm, b.world, b, folder)
-        home_a = judge(a.world, model_a.fit.reward, a.pairs, a.hidden)
-        home_b = judge(b.world, model_b.fit.reward, b.pairs, b.hidden)
+        home_a = judge(a.world, model_a.fit.reward, a.pairs, a.hidden, model_a.fit.free_reward)
+        home_b = judge(b.world, model_b.fit.reward, b.pairs, b.hidden, model_b.fit.free_reward)
         a_to_b = applied(model_a, a.name, b.world, b.name)
         b_to_a = applied(model_b, b.name, a.world, a.name)
-        on_b = judge(b.world, a_to_b.reward, b.pairs, b.hidden)
-        on_a = judge(a.world, b_to_a.reward, a.pairs, a.hidden)
+        on_b = judge(b.world, a_to_b.reward, b.pairs, b.hidden, model_a.fit.free_reward)
+        on_a = judge(a.world, b_to_a.reward, a.pairs, a.hidden, model_b.fit.free_reward)
         key = f"{algorithm:<6}"
         row[f"{key} home regret"] = (home_a[0] + home_b[0]) / 2
         row[f"{key} transfer regret"] = (on_a[0] + on_b[0]) / 2
@@ -132,8 +132,10 @@ def run_pair(args: argparse.Namespace, kind: str, a_seed: int, folder: Path
         if fine is not None:
             model_fine, _ = fit_saved(algorithm, fine, b, folder)
             a_to_fine = applied(model_a, a.name, fine, f"{b.name} at {args.fine:g} m")
-            on_fine = judge(fine, a_to_fine.reward, b.pairs, b.hidden)
-            home_fine = judge(fine, model_fine.fit.reward, b.pairs, b.hidden)
+            on_fine = judge(fine, a_to_fine.reward, b.pairs, b.hidden,
+                              model_a.fit.free_reward)
+            home_fine = judge(fine, model_fine.fit.reward, b.pairs, b.hidden,
+                              model_fine.fit.free_reward)
             row[f"{key} A->B regret"] = on_b[0]
             row[f"{key} fine transfer regret"] = on_fine[0]
             row[f"{key} fine home regret"] = home_fine[0]

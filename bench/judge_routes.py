@@ -76,10 +76,10 @@ def run_map(args: argparse.Namespace, kind: str, seed: int) -> dict[str, tuple[f
     pieces = held_out(world, held)
     row = {}
     for name, (algorithm, options) in CANDIDATES.items():
-        reward = fit(algorithm, mdp, world.feature_matrix, counts, seed=seed,
-                     demonstrator_model="goal", **options).reward
-        row[name] = (held_out_nll(world, reward, pieces, GOAL),
-                     route_regret(world, reward, hidden, pairs)[0])
+        result = fit(algorithm, mdp, world.feature_matrix, counts, seed=seed,
+                     demonstrator_model="goal", **options)
+        row[name] = (held_out_nll(world, result.reward, pieces, GOAL),
+                     route_regret(world, result.reward, hidden, pairs, result.free_reward)[0])
     return row
 
 

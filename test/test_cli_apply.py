@@ -48,6 +48,17 @@ def test_apply_on_the_training_world_and_on_another(fitted: Path, tmp_path: Path
     summary = json.loads((out / "summary.json").read_text())
     assert summary["algorithm"] == "lirl" and 0.0 <= summary["far_share"] <= 1.0
     assert list(summary["features"]) == list(np.load(fitted / "world.npz")["feature_names"])
+    # the cost map's free space is the fit's: rewards at or above the model's free_reward
+    with np.load(fitted / "model.npz") as data:
+        free_reward = float(data["free_reward"])
+    reward, blocked = np.load(out / "reward.npy"), np.load(fitted / "world.npz")["blocked"]
+    costs = mapio.read_map(out / "costmap.yaml").occupancy
+    assert np.array_equal(costs, mapio.cost_from_reward(reward, blocked, free_reward))
+    assert not np.array_equal(costs, mapio.cost_from_reward(reward, blocked))  # not the best's
+    exported = tmp_path / "exported"
+    assert run("export", fitted / "reward.npy", "--world", fitted / "world.npz", "--out",
+               exported, "--free-reward", repr(free_reward)).returncode == 0
+    assert np.array_equal(mapio.read_map(exported / "lirl_cost.yaml").occupancy, costs)
     # Another map (rooms, 0.1 m, 30 x 24 cells): its own geometry, every feature found (its
     # roughness is known everywhere: no "roughness unknown" column, which is 0 there).
     other = tmp_path / "rooms.npz"

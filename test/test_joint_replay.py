@@ -193,5 +193,5 @@ def test_a_joint_cost_map_per_map_cell_holds_features_within_the_trained_range(t
                          trained_ranges=ranges)
     assert held.how == "predicted"
     expected = mapio.read_map(mapio.export_costmap(model.reward, pooled, tmp_path, "held",
-                                                   held.reward)).occupancy
+                                                   held.reward, model.free_reward)).occupancy
     np.testing.assert_array_equal(written, expected)

@@ -61,6 +61,10 @@ def test_a_robot_log_learns_on_coarse_cells_and_exports_in_the_maps_geometry(bag
     keepout = world.layers[KEEPOUT_LAYER] > 0
     # where the good robot kept out and the bad one went, the cost is higher
     assert costmap.occupancy[keepout & ~blocked].mean() > costmap.occupancy[~keepout & ~blocked].mean()
+    # free space from the fit's free_reward, which summary.json and model.npz both carry
+    with np.load(tmp_path / "out" / "model.npz") as data:
+        assert float(data["free_reward"]) == summary["free_reward"]
+    assert f"r_free = {summary['free_reward']!r}" in (tmp_path / "out" / "costmap.yaml").read_text()
     again = tmp_path / "again"
     assert replay(bag, again) == 0
     assert np.load(again / "reward.npy").tobytes() == reward.tobytes()  # deterministic

@@ -57,7 +57,8 @@ def cmd_apply(args: argparse.Namespace) -> int:
                                feature_names=saved.feature_names,
                                trained_ranges=saved.feature_ranges)
         written.append(export_costmap(applied.reward, world, out, args.name,
-                                      on_map.reward if on_map.how == "predicted" else None))
+                                      on_map.reward if on_map.how == "predicted" else None,
+                                      saved.fit.free_reward))
         written.append(written[-1].with_suffix(".pgm"))
         written.append(write_json({
             "model": str(args.model), "world": str(args.world), "world_id": world.world_id,

@@ -72,6 +72,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     export.add_argument("--world", type=Path, required=True)
     export.add_argument("--out", type=Path, required=True, metavar="DIR")
     export.add_argument("--name", default="lirl_cost")
+    export.add_argument("--free-reward", type=float, default=None, metavar="R",
+                        help="rewards at or above R are free space (cost 0): the free_reward "
+                        "of the fit's summary; default the best reward")
     export.set_defaults(handler=cmd_export)
 
     demos = subparsers.add_parser("demos", help="sample a DEMOS.npz from a WORLD.npz")
@@ -246,7 +249,8 @@ def cmd_export(args: argparse.Namespace) -> int:
     except lio.FileFormatError as error:
         raise CommandError(str(error)) from error
     try:
-        written = mapio.export_costmap(reward, problem, args.out, args.name)
+        written = mapio.export_costmap(reward, problem, args.out, args.name,
+                                       free_reward=args.free_reward)
     except (ValueError, OSError) as error:
         raise CommandError(f"{args.out}: {error}") from error
     print(f"wrote {written} and {written.with_suffix('.pgm')}")
@@ -364,6 +368,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
         "iterations": result.iterations,
         "objective": result.objective,
         "converged": result.converged,
+        "free_reward": result.free_reward,
         "out": str(args.out),
     }
     if problem.true_reward is not None:

@@ -26,7 +26,7 @@ import numpy as np
 from lirl_ros.bags import BagError
 from lirl_ros.bags.layout import resolve_bag_dir
 from lirl_ros.core.algorithms.registry import fit
-from lirl_ros.core.algorithms.results import FitResult
+from lirl_ros.core.algorithms.results import FitResult, free_reward
 from lirl_ros.core.algorithms.transfer import feature_ranges, reward_on_map
 from lirl_ros.core.engine.evd import evd
 from lirl_ros.core.engine.goals import demonstrator_options
@@ -239,7 +239,8 @@ def _judge(result: JointResult, kept: list[KeptWorld], options: OfflineOptions) 
                                               np.zeros(world.world.n_states), start=start))
         if k.held_out:
             world.holdout = judge_held_out(world.world, world.reward, list(k.held_out),
-                                           truth=k.true_reward, demonstrator=demonstrator)
+                                           truth=k.true_reward, demonstrator=demonstrator,
+                                           free_reward=free_reward(result.fit))
 
 
 def write_joint_outputs(result: JointResult, out: Path) -> list[Path]:
@@ -296,6 +297,7 @@ def _write_world(result: JointResult, world: JointWorld, directory: Path,
                                trained_ranges=trained)
         entry["cost_map_cells"] = on_map.how
         written.append(export_costmap(world.reward, world.world, directory, "costmap",
-                                      on_map.reward if on_map.how == "predicted" else None))
+                                      on_map.reward if on_map.how == "predicted" else None,
+                                      free_reward(result.fit)))
         written.append(written[-1].with_suffix(".pgm"))
     return written

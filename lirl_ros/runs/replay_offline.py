@@ -42,6 +42,7 @@ from lirl_ros.bags import (
     BagError,
 )
 from lirl_ros.bags.playback import open_for_replay
+from lirl_ros.core.algorithms.results import free_reward
 from lirl_ros.core.algorithms.transfer import reward_on_map
 from lirl_ros.core.engine.evd import evd
 from lirl_ros.core.engine.goals import demonstrator_options
@@ -303,7 +304,8 @@ class ReplayLoop:
         if state.held_out and result.reward is not None and world is not None:
             result.holdout = judge_held_out(
                 world, result.reward, list(state.held_out), truth=truth,
-                demonstrator=demonstrator_options(self.learner.config.fit_options))
+                demonstrator=demonstrator_options(self.learner.config.fit_options),
+                free_reward=free_reward(result.fit))
         if world is not None and truth is not None:
             result.zero_reward_evd = float(evd(world.mdp, truth, np.zeros(world.n_states),
                                                start=start_distribution(world)))
@@ -501,6 +503,7 @@ def write_outputs(result: OfflineResult, out: Path, label: str, bag_name: str,
         "proficiency_estimates": result.proficiency_estimates,
         "unreadable": result.unreadable, "outdated": result.outdated, "refits": len(good),
         "final_evd": good[-1].evd if good else None,
+        "free_reward": free_reward(result.fit),
         **({"holdout": result.holdout.as_dict()} if result.holdout is not None else {}),
         "zero_reward_evd": result.zero_reward_evd,
         **({"cost_map_cells": on_map.how} if on_map is not None else {}),
@@ -508,7 +511,8 @@ def write_outputs(result: OfflineResult, out: Path, label: str, bag_name: str,
     }, out / "summary.json"))
     if on_map is not None:
         written.append(export_costmap(result.reward, result.world, out, "costmap",
-                                      on_map.reward if on_map.how == "predicted" else None))
+                                      on_map.reward if on_map.how == "predicted" else None,
+                                      free_reward(result.fit)))
         written.append(written[-1].with_suffix(".pgm"))
     if plots and good:
         written.append(write_plot(
@@ -521,7 +525,8 @@ def write_outputs(result: OfflineResult, out: Path, label: str, bag_name: str,
 
         report = result.holdout
         figure = figures.plot_holdout(
-            cost_from_reward(result.reward, result.world.blocked), result.world, report.judged,
+            cost_from_reward(result.reward, result.world.blocked, free_reward(result.fit)),
+            result.world, report.judged,
             report.planned, f"{bag_name}: held-out drives and planned routes "
             f"({report.agreement:.0%} within a cell)")
         written.append(figures.save(figure, out / "holdout.png"))

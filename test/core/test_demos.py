@@ -92,3 +92,14 @@ def test_sampling_with_a_kept_policy_equals_solving_it_each_time() -> None:
         np.testing.assert_array_equal(a.actions, b.actions)
     flipped = demonstrator_policy(world.mdp, -world.true_reward, 1.0)  # -r at +1 is r at -1
     np.testing.assert_allclose(flipped, policy, atol=1e-12)
+
+
+def test_good_departures_count_only_demonstrators_rated_above_zero():
+    """What experts drive through: groups at or below 0, and unlabelled ones, are left out."""
+    demos = [Demonstration(np.array([0, 1, 1]), np.array([0, 0, 1]), 1.0),
+             Demonstration(np.array([2, 3]), np.array([0, 0]), -1.0),
+             Demonstration(np.array([3]), np.array([0]), 0.0),
+             Demonstration(np.array([1, 2]), np.array([1, 1]), 0.5),
+             Demonstration.unlabelled(np.array([0]), np.array([0]))]
+    counts = DemonstrationCounts.from_demonstrations(demos, 4, 2, 0.9)
+    assert counts.good_departures.tolist() == [1, 3, 1, 0]

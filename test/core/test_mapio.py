@@ -109,7 +109,7 @@ def test_export_costmap_round_trip(tmp_path: Path):
     reward = world.true_reward + np.random.default_rng(0).normal(0, 0.1, world.n_states)
     path = mapio.export_costmap(reward, world, tmp_path / "out", "cost")
     assert path == tmp_path / "out" / "cost.yaml"
-    assert "r_max" in path.read_text() and (tmp_path / "out" / "cost.pgm").exists()
+    assert "r_free" in path.read_text() and (tmp_path / "out" / "cost.pgm").exists()
     read = mapio.read_map(path)
     assert read.geometry == world.geometry and read.mode == "scale"
     assert "lethal" in read.comment
@@ -120,6 +120,32 @@ def test_export_costmap_round_trip(tmp_path: Path):
     order = np.argsort(reward[free])
     assert np.all(np.diff(cost[free][order]) <= 0)  # more reward, never more cost
     assert cost[free][order[0]] == 99 and cost[free][order[-1]] == 0
+
+
+def test_cost_map_free_space_from_a_free_reward(tmp_path: Path):
+    """Rewards at or above the free reward cost 0; below it the scale runs to 99 at the least
+    reward, as in the YAML's comment; None is the best reward (the old scale)."""
+    world = generate_map(30, 20, 2, "terrain")
+    reward = np.random.default_rng(1).normal(0, 1, world.n_states)
+    free = ~world.blocked
+    level = float(np.quantile(reward[free], 0.3))
+    cost = mapio.cost_from_reward(reward, world.blocked, level)
+    assert np.all(cost[free & (reward >= level)] == 0)
+    low = reward[free].min()
+    below = free & (reward < level)
+    expected = np.rint(99 * (level - reward[below]) / (level - low))
+    assert np.array_equal(cost[below], expected) and cost[free].max() == 99
+    assert np.all(cost[world.blocked] == 100)
+    assert np.array_equal(mapio.cost_from_reward(reward, world.blocked, None),
+                          mapio.cost_from_reward(reward, world.blocked, reward[free].max()))
+    assert np.array_equal(mapio.cost_from_reward(reward, world.blocked, 1e9),
+                          mapio.cost_from_reward(reward, world.blocked))
+    assert np.all(mapio.cost_from_reward(reward, world.blocked, low - 1.0)[free] == 0)
+    with pytest.raises(ValueError, match="finite"):
+        mapio.cost_from_reward(reward, world.blocked, float("nan"))
+    path = mapio.export_costmap(reward, world, tmp_path, "cost", free_reward=level)
+    assert np.array_equal(mapio.read_map(path).occupancy, cost)
+    assert f"r_free = {level!r}" in path.read_text()
 
 
 def test_load_map_world_with_layers(tmp_path: Path):

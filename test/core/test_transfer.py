@@ -12,7 +12,7 @@ import pytest
 
 from lirl_ros.core import DemonstrationCounts, fit, sample_demonstrations
 from lirl_ros.core.algorithms.lirl import LIRLModel
-from lirl_ros.core.algorithms.results import FitResult
+from lirl_ros.core.algorithms.results import FREE_QUANTILE, FitResult, free_reward_of
 from lirl_ros.core.algorithms.transfer import FAR_VARIANCE, apply_model
 from lirl_ros.core.engine.mdp import MDP
 from lirl_ros.core.io import files as lio
@@ -56,6 +56,24 @@ def test_the_training_world_gets_the_fits_reward_and_variance(rooms, saved):
     np.testing.assert_allclose(applied.variance, result.variance, rtol=1e-12, atol=1e-12)
     assert applied.outside_range and max(applied.outside_range.values()) == 0.0
     assert 0.0 <= applied.far_share <= 1.0
+    assert result.free_reward is not None and model.fit.free_reward == result.free_reward
+
+
+def test_a_fit_calls_the_good_drivers_tenth_percentile_free_space(rooms, saved):
+    """fit() sets free_reward from its counts: the FREE_QUANTILE of the reward over the good
+    demonstrators' departures, whatever the bad ones did (they are not counted)."""
+    result, _ = saved
+    rng = np.random.default_rng(1)
+    start = start_distribution(rooms)
+    demos = sample_demonstrations(rooms.mdp, rooms.true_reward, 24, 16, 1.0, rng, start=start)
+    counts = DemonstrationCounts.from_demonstrations(demos, rooms.n_states, 5, rooms.mdp.discount)
+    departures = np.bincount(np.concatenate([d.states for d in demos]), minlength=rooms.n_states)
+    assert np.array_equal(counts.good_departures, departures)
+    steps = np.repeat(result.reward, departures)
+    assert result.free_reward == np.quantile(steps, FREE_QUANTILE, method="inverted_cdf")
+    assert free_reward_of(result.reward, np.zeros(rooms.n_states)) is None  # no good drive
+    with pytest.raises(ValueError, match="shape"):
+        free_reward_of(result.reward, departures[:-1])
 
 
 def test_columns_in_another_order_give_the_same_reward(rooms, saved):
@@ -175,6 +193,8 @@ def _hostile(path, tmp_path, name: str, **changes):
     ({"feature_names": np.array(["a", "b"])}, "feature_names must be 13 strings"),
     ({"feature_ranges": np.full((13, 2), np.inf)}, "feature_ranges contains NaN"),
     ({"position_noise": np.array(-1.0)}, "position_noise must be >= 0"),
+    ({"free_reward": np.array(np.nan)}, "free_reward contains NaN"),
+    ({"free_reward": np.zeros(2)}, r"free_reward has shape \(2,\), expected"),
 ])
 def test_a_damaged_or_hostile_model_file_is_one_line_naming_it(saved, tmp_path, change,
                                                                message):

@@ -87,7 +87,7 @@ def test_the_regret_prices_the_routes_judged_and_plans_them_once(world, monkeypa
     expected = judge_held_out(world, reward, held, truth=world.true_reward)
     built = []
     monkeypatch.setattr(validation, "routes_on",
-                        lambda w, r: built.append(r) or routes_on(w, r))
+                        lambda w, r, free=None: built.append(r) or routes_on(w, r, free))
     report = validation.judge_held_out(world, reward, held, truth=world.true_reward)
     assert len(built) == 2 and report.as_dict() == expected.as_dict()
     ends = [(int(c[0]), int(c[-1])) for c in report.judged]

@@ -17,7 +17,13 @@ from typing import Any
 import numpy as np
 
 from lirl_ros.core.algorithms.options import option_meanings, option_specs
-from lirl_ros.core.algorithms.results import INPUT_NAMES, FitFunction, FitInputs, FitResult
+from lirl_ros.core.algorithms.results import (
+    INPUT_NAMES,
+    FitFunction,
+    FitInputs,
+    FitResult,
+    free_reward_of,
+)
 from lirl_ros.core.engine.demos import DemonstrationCounts
 from lirl_ros.core.engine.mdp import MDP
 
@@ -73,7 +79,9 @@ def fit(
     """
     inputs = {key: options.pop(key) for key in list(options) if key in INPUT_NAMES}
     checked = validate_algorithm(name, options)
-    return get_algorithm(name)(mdp, features, counts, **inputs, **checked)
+    result = get_algorithm(name)(mdp, features, counts, **inputs, **checked)
+    result.free_reward = free_reward_of(result.reward, counts.good_departures)
+    return result
 
 
 def validate_algorithm(name: str, options: dict[str, Any]) -> dict[str, Any]:

@@ -26,6 +26,7 @@ from lirl_ros.core.engine.demos import DemonstrationCounts
 from lirl_ros.core.engine.mdp import MDP
 
 __all__ = [
+    "FREE_QUANTILE",
     "FitFunction",
     "FitInputs",
     "FitResult",
@@ -34,6 +35,8 @@ __all__ = [
     "LinearRewardModel",
     "REFUSED_VALUE",
     "RewardModel",
+    "free_reward",
+    "free_reward_of",
     "irl_algorithm",
     "minimize_past_refusals",
     "warm_linear_weights",
@@ -117,6 +120,30 @@ class LinearRewardModel:
         return np.asarray(features, dtype=np.float64) @ self.weights + self.bias
 
 
+#: A learned cost map's free space: rewards at least the good drivers' steps' 10th percentile
+#: (free_reward_of; measured in docs/maps.md "Where free space starts").
+FREE_QUANTILE = 0.1
+
+
+def free_reward_of(reward: np.ndarray, visits: np.ndarray,
+                   quantile: float = FREE_QUANTILE) -> float | None:
+    """The reward a learned cost map calls free space: the `quantile` of the reward over the
+    good demonstrators' steps (`visits`, how often they left each state). What experts drive
+    through is acceptable ground, so cells as good cost nothing; the lowest share allows for
+    the costly cells they must cross. None where no good demonstrator moved."""
+    reward, visits = np.asarray(reward, np.float64), np.asarray(visits, np.float64)
+    if reward.shape != visits.shape:
+        raise ValueError(f"visits must have the reward's shape {reward.shape}, got {visits.shape}")
+    if not 0.0 <= quantile <= 1.0:
+        raise ValueError(f"quantile must be in [0, 1], got {quantile!r}")
+    kept = np.flatnonzero(visits > 0)
+    if not len(kept):
+        return None
+    order = kept[np.argsort(reward[kept], kind="stable")]
+    share = np.cumsum(visits[order]) / visits[order].sum()
+    return float(reward[order[min(np.searchsorted(share, quantile), len(order) - 1)]])
+
+
 @dataclass
 class FitResult:
     """A learned reward over the training MDP's states, and how the fit went."""
@@ -130,12 +157,20 @@ class FitResult:
     model: Any = None
     variance: np.ndarray | None = None
     info: dict[str, Any] = field(default_factory=dict)
+    #: The reward a cost map of it calls free space (core.worlds.mapio.free_reward_of, from
+    #: the good demonstrators' steps); None: the best reward, as for a reward without data.
+    free_reward: float | None = None
 
     def predict(self, features: np.ndarray) -> np.ndarray:
         """Reward for another feature matrix (transfer to a new world)."""
         if self.model is None:
             raise ValueError(f"{self.algorithm} learned a per-state reward; it cannot transfer")
         return self.model.predict(features)
+
+
+def free_reward(fit: FitResult | None) -> float | None:
+    """The free-space reward of a fit's cost maps; None (the best reward) without a fit."""
+    return None if fit is None else fit.free_reward
 
 
 FitFunction = Callable[..., FitResult]

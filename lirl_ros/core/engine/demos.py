@@ -432,6 +432,13 @@ class DemonstrationCounts:
         return np.array(self._state_action).reshape(-1, self.n_states, self.n_actions)
 
     @property
+    def good_departures(self) -> np.ndarray:
+        """(S,) how often demonstrators rated above 0 left each state (what experts drive
+        through; unlabelled groups are not counted)."""
+        good = np.nan_to_num(self.proficiencies, nan=0.0) > 0
+        return self.state_action[good].sum(axis=(0, 2))
+
+    @property
     def discounted_visits(self) -> np.ndarray:
         """(levels, S) sums over demonstrations of gamma^t [s_t = s]."""
         return np.array(self._discounted).reshape(-1, self.n_states)

@@ -36,7 +36,8 @@ __all__ = ["SavedModel", "load_fit", "load_model", "save_directory", "save_fit",
 _LIRL_FIELDS = ("inducing_states", "inducing_features", "inducing_leverage", "u", "theta")
 #: Every array a model.npz may hold; anything else in it is never decompressed.
 _MODEL_ARRAYS = ("kind", "algorithm", "reward", *_LIRL_FIELDS, "position_noise",
-                 "inducing_multiplicity", "weights", "bias", "feature_names", "feature_ranges")
+                 "inducing_multiplicity", "weights", "bias", "feature_names", "feature_ranges",
+                 "free_reward")
 #: |log hyperparameter| above this overflows exp() into infinity (beta, length scales).
 _MAX_LOG_HYPERPARAMETER = 700.0
 
@@ -70,6 +71,8 @@ def save_fit(result: FitResult, path: Path, world: Any = None) -> bool:
                       bias=np.array(model.bias))
     else:
         return False
+    if result.free_reward is not None:
+        arrays["free_reward"] = np.array(float(result.free_reward))
     if world is not None:
         arrays["feature_names"] = np.array(world.feature_names, dtype=str)
         arrays["feature_ranges"] = feature_ranges(world)
@@ -110,7 +113,9 @@ def load_model(path: str | Path) -> SavedModel:
             raise
         raise lio.FileFormatError(f"{path}: unusable model ({error})") from error
     names, ranges = _trained_on(path, arrays, n_features)
-    return SavedModel(FitResult(reward=reward, algorithm=algorithm, model=model), names, ranges)
+    free = float(_numbers(path, arrays, "free_reward", 0)) if "free_reward" in arrays else None
+    return SavedModel(FitResult(reward=reward, algorithm=algorithm, model=model,
+                                free_reward=free), names, ranges)
 
 
 def _read_model(path: Path) -> dict[str, np.ndarray]:

@@ -444,17 +444,23 @@ def write_map(
     return yaml_path
 
 
-def cost_from_reward(reward: np.ndarray, blocked: np.ndarray | None) -> np.ndarray:
-    """Costs 0..100 of a reward: free cells rint(99 (max - r) / (max - min)) over the free
-    cells' rewards (0 where they are all equal), blocked cells COST_LETHAL."""
+def cost_from_reward(reward: np.ndarray, blocked: np.ndarray | None,
+                     free_reward: float | None = None) -> np.ndarray:
+    """Costs 0..100 of a reward: free cells at or above `free_reward` cost 0 (free space), the
+    rest rint(99 (free_reward - r) / (free_reward - min)) over the free cells' rewards (0 where
+    none is below it); blocked cells COST_LETHAL. `free_reward` None is the free cells' best
+    reward (a reward whose top is free space by construction: a true one, a driver's)."""
     reward = np.asarray(reward, dtype=np.float64)
     if reward.ndim != 1 or not np.all(np.isfinite(reward)):
         raise ValueError("reward must be a finite (S,) array")
     blocked = np.zeros(reward.shape, dtype=bool) if blocked is None else np.asarray(blocked, bool)
     free = reward[~blocked]
-    high, low = float(free.max()), float(free.min())
+    low = float(free.min())
+    high = float(free.max()) if free_reward is None else min(float(free_reward), float(free.max()))
+    if not math.isfinite(high):
+        raise ValueError(f"free_reward must be finite, got {free_reward!r}")
     if high > low:
-        cost = np.rint(COST_FREE_MAX * (high - reward) / (high - low))
+        cost = np.rint(COST_FREE_MAX * (high - np.minimum(reward, high)) / (high - low))
     else:
         cost = np.zeros(reward.shape)
     return np.where(blocked, COST_LETHAL, cost).astype(np.int16)
@@ -462,10 +468,11 @@ def cost_from_reward(reward: np.ndarray, blocked: np.ndarray | None) -> np.ndarr
 
 def export_costmap(
     reward: np.ndarray, world: World, out_dir: str | Path, name: str = "lirl_cost",
-    map_reward: np.ndarray | None = None,
+    map_reward: np.ndarray | None = None, free_reward: float | None = None,
 ) -> Path:
     """A learned reward as a Nav2 cost map (scale mode) in the map's own geometry: low reward =
-    high cost, the map's blocked cells lethal; the scale is written in the YAML's comment.
+    high cost, rewards at or above `free_reward` (FitResult.free_reward; None: the best) free
+    space, the map's blocked cells lethal; the scale is written in the YAML's comment.
     A world pooled onto coarser learning cells goes back cell by cell, or from `map_reward`,
     the reward per map cell (core.algorithms.transfer.reward_on_map). Returns the YAML's
     path."""
@@ -480,16 +487,17 @@ def export_costmap(
             raise ValueError(f"map_reward must have shape ({cells.pooling.map.n_cells},), got "
                              f"{reward.shape}")
     free = reward[~blocked]
-    cost = cost_from_reward(reward, blocked)  # scaled over the free cells given
+    cost = cost_from_reward(reward, blocked, free_reward)  # scaled over the free cells given
     if cells.pooling.factor > 1 and map_reward is None:
         cost = cells.pooling.to_map(cells.pooling.fill_blocked(cost, blocked))
     cost = np.where(cells.map_blocked, COST_LETHAL, cost)
-    high, low = float(free.max()), float(free.min())
+    low = float(free.min())
+    high = float(free.max()) if free_reward is None else min(float(free_reward), float(free.max()))
     comment = (
-        f"lirl cost map of world {world.world_id}: cost = rint({COST_FREE_MAX} * (r_max - r) / "
-        f"(r_max - r_min))\nover the free cells' learned reward r (r_max = {high!r}, "
-        f"r_min = {low!r});\n{COST_LETHAL} = blocked (lethal). Scale mode, thresholds "
-        "1.0 / 0.0: the map's cell value is the cost."
+        f"lirl cost map of world {world.world_id}: cost = rint({COST_FREE_MAX} * (r_free - "
+        f"min(r, r_free)) / (r_free - r_min))\nover the free cells' learned reward r (r_free = "
+        f"{high!r}: free space at and above it, r_min = {low!r});\n{COST_LETHAL} = blocked "
+        "(lethal). Scale mode, thresholds 1.0 / 0.0: the map's cell value is the cost."
     )
     return write_map(out_dir, name, cost.astype(np.int16), cells.pooling.map, mode="scale",
                      comment=comment)

@@ -87,11 +87,12 @@ class HoldoutReport:
         return line
 
 
-def routes_on(world: Any, reward: np.ndarray) -> RouteGraph:
-    """The planner's graph on a reward's cost map (the 0..99 scale `lirl export` writes)."""
+def routes_on(world: Any, reward: np.ndarray, free_reward: float | None = None) -> RouteGraph:
+    """The planner's graph on a reward's cost map (the 0..99 scale `lirl export` writes, free
+    space from `free_reward`: a fit's FitResult.free_reward; None, the best reward)."""
     g = world.geometry
-    return RouteGraph(g.width, g.height,
-                      planner_cost(cost_from_reward(reward, world.blocked), world.blocked))
+    cost = cost_from_reward(reward, world.blocked, free_reward)
+    return RouteGraph(g.width, g.height, planner_cost(cost, world.blocked))
 
 
 def random_pairs(world: Any, count: int, rng: np.random.Generator, hidden: RouteGraph,
@@ -113,10 +114,11 @@ def random_pairs(world: Any, count: int, rng: np.random.Generator, hidden: Route
 
 
 def route_regret(world: Any, reward: np.ndarray, hidden: RouteGraph,
-                 pairs: list[tuple[int, int]]) -> tuple[float, list[np.ndarray]]:
+                 pairs: list[tuple[int, int]], free_reward: float | None = None,
+                 ) -> tuple[float, list[np.ndarray]]:
     """The regret ratio of routes planned on a reward's cost map (their mean price under the
     hidden cost over the hidden optimum's; 1 is optimal), and the routes."""
-    return _regret(hidden, routes_on(world, reward).routes(pairs), pairs)
+    return _regret(hidden, routes_on(world, reward, free_reward).routes(pairs), pairs)
 
 
 def _regret(hidden: RouteGraph, planned: list[np.ndarray | None],
@@ -130,9 +132,11 @@ def _regret(hidden: RouteGraph, planned: list[np.ndarray | None],
 
 def judge_held_out(world: Any, reward: np.ndarray, held: list[HeldOutDrive], *,
                    demonstrator: DemonstratorOptions | None = None,
-                   truth: np.ndarray | None = None) -> HoldoutReport:
-    """The held-out report of a learned reward (see the module docstring); a world without a
-    map (an objectworld) is judged by the likelihood alone."""
+                   truth: np.ndarray | None = None,
+                   free_reward: float | None = None) -> HoldoutReport:
+    """The held-out report of a learned reward (see the module docstring), its routes planned
+    on its cost map (free space from `free_reward`); a world without a map (an objectworld)
+    is judged by the likelihood alone."""
     if not held:
         raise ValueError("no held-out drives to judge")
     nll = held_out_nll(world, reward, held, demonstrator)
@@ -141,7 +145,7 @@ def judge_held_out(world: Any, reward: np.ndarray, held: list[HeldOutDrive], *,
     g = world.geometry
     good = [h for h in held if h.demonstration.proficiency > 0 and len(h.cells) > 1]
     pairs = [(int(h.cells[0]), int(h.cells[-1])) for h in good]
-    planned = routes_on(world, reward).routes(pairs)
+    planned = routes_on(world, reward, free_reward).routes(pairs)
     kept = [(h, p) for h, p in zip(good, planned) if p is not None]
     agreement = [_near_share(h.cells, p, g.width, g.height) for h, p in kept]
     ratio = [_length(p, g.width) / max(_taut_length(h.cells, world), 1e-12) for h, p in kept]
