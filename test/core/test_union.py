@@ -176,9 +176,10 @@ def test_objectworld_like_worlds_fit_jointly_through_the_registry():
 
 
 # bench/bench_joint.py's maps (two zoned terrain maps a seed, 40 x 30 cells of 0.25 m, 4 good
-# drives and one bad one each, 30 new errands a map). Over its seeds 0-9 the joint fit was
-# better on 12 maps, equal on 2 and worse on 6 (worst +1.97, mean -1.62: docs/maps.md), so
-# what is asserted is the mean over the first four seeds on each map, not every map.
+# drives and one bad one each, 30 new errands a map), routed on each fit's cost map (free space
+# from its free_reward). Over its seeds 0-9 the joint fit was better on 12 maps, equal on 6 and
+# worse on 2 (worst +1.40, mean -0.76: docs/results/joint), so what is asserted is over the
+# first four seeds' 8 maps, not every map: more better than worse, and a lower mean.
 JOINT_SEEDS = range(4)
 
 
@@ -188,14 +189,16 @@ def test_a_joint_fit_plans_better_routes_than_each_map_alone():
         worlds = [zoned_map(40, 30, 2 * seed + k, "terrain", resolution=0.25) for k in (0, 1)]
         parts = [_counts(w, _drives(w, 4, 2 * seed + k)) for k, w in enumerate(worlds)]
         union = WorldUnion(worlds)
-        joint = union.split(fit("lirl", union.mdp, union.feature_matrix, union.counts(parts),
-                                seed=seed).reward)
+        shared = fit("lirl", union.mdp, union.feature_matrix, union.counts(parts), seed=seed)
+        joint = union.split(shared.reward)
         for k, (world, part, reward) in enumerate(zip(worlds, parts, joint)):
             hidden = routes_on(world, world.true_reward)
             errands = random_pairs(world, 30, np.random.default_rng([seed, 9]), hidden)
-            own = fit("lirl", world.mdp, world.feature_matrix, part, seed=seed).reward
-            alone[row, k] = route_regret(world, own, hidden, errands)[0]
-            together[row, k] = route_regret(world, reward, hidden, errands)[0]
-    # measured: alone 5.31 and 3.52, joint 2.38 and 2.64 (regret ratios, 1 is optimal; with
-    # reward_level=zero: alone 5.53 and 5.42, joint 2.54 and 2.08)
-    assert np.all(together.mean(axis=0) < 0.85 * alone.mean(axis=0)), (alone, together)
+            own = fit("lirl", world.mdp, world.feature_matrix, part, seed=seed)
+            alone[row, k] = route_regret(world, own.reward, hidden, errands, own.free_reward)[0]
+            together[row, k] = route_regret(world, reward, hidden, errands, shared.free_reward)[0]
+    # measured: alone 2.94, joint 2.47 (mean regret ratio, 1 is optimal); joint better on 4
+    # maps, equal on 3, worse on 1 (seed 3's first map: 5.79 alone, 7.18 joint)
+    better = int(np.sum(together < alone - 1e-3))
+    worse = int(np.sum(together > alone + 1e-3))
+    assert better > worse and together.mean() < 0.9 * alone.mean(), (alone, together)
