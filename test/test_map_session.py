@@ -27,7 +27,7 @@ from lirl_ros.runs.session import (  # noqa: E402
 PNG = b"\x89PNG\r\n\x1a\n"
 MAP_TOPICS = ["/map", "/map_layers/roughness", "/map_layers/preferred_lane",
               "/map_sim/true_reward", "/drives/good", "/path_demonstrations", "/lirl/reward",
-              "/lirl/reward_map", "/lirl/status"]
+              "/lirl/reward_map", "/lirl/costmap", "/lirl/status"]
 
 
 def _config(argv: list[str]) -> SessionConfig:
@@ -147,7 +147,7 @@ def test_robot_log_session_command_end_to_end(ros_domain_id, tmp_path, capsys):
         topics = reader.topics()
         for topic in ("/tf", "/tf_static", "/good/odom", "/good/amcl_pose", "/good/goal_pose",
                       "/bad/odom", "/bad/amcl_pose", "/bad/goal_pose", "/map",
-                      "/lirl/reward_map"):
+                      "/lirl/reward_map", "/lirl/costmap"):
             assert topic in topics, sorted(topics)
         assert topics["/tf"].msgtype == "tf2_msgs/msg/TFMessage"
         assert topics["/good/odom"].msgtype == "nav_msgs/msg/Odometry"

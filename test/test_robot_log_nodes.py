@@ -23,6 +23,7 @@ from rclpy.parameter import Parameter  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 
 from lirl_ros.core.algorithms.transfer import reward_on_map  # noqa: E402
+from lirl_ros.core.worlds.mapio import learned_costmap  # noqa: E402
 from lirl_ros.nodes import qos  # noqa: E402
 from lirl_ros.nodes.driver import Driver  # noqa: E402
 from lirl_ros.nodes.learner import Learner  # noqa: E402
@@ -66,8 +67,10 @@ def test_a_namespaced_robot_log_is_learned_through_tf_and_the_reward_map_is_the_
     node = learner(rclpy_context, ns, pose_topics=["odom"], pose_proficiencies=[1.0],
                    cell_size=0.2)
     listener = rclpy.create_node("listener", namespace=ns, context=rclpy_context)
-    heard: dict[str, list] = {"reward_map": [], "reward": [], "odom": []}
+    heard: dict[str, list] = {"reward_map": [], "reward": [], "odom": [], "costmap": []}
     listener.create_subscription(OccupancyGrid, "lirl/reward_map", heard["reward_map"].append,
+                                 qos.LATCHED)
+    listener.create_subscription(OccupancyGrid, "lirl/costmap", heard["costmap"].append,
                                  qos.LATCHED)
     listener.create_subscription(RewardGrid, "lirl/reward", heard["reward"].append, qos.LATCHED)
     listener.create_subscription(Odometry, "odom", heard["odom"].append, qos.POSE_SUBSCRIBER)
@@ -90,10 +93,11 @@ def test_a_namespaced_robot_log_is_learned_through_tf_and_the_reward_map_is_the_
         assert "/robot1/tf" in graph and "/robot1/tf_static" in graph and "/tf" not in graph
         ticket = node.request_refit()
         assert spin_until(executor, lambda: node.wait_for_refit(ticket, 0.01) and
-                          heard["reward_map"] and heard["reward"], 120.0)
+                          heard["reward_map"] and heard["reward"] and heard["costmap"], 120.0)
         assert node.last_report is not None and node.last_report.ok, node.last_report
-        check_reward_map(heard["reward_map"][-1], heard["reward"][-1], sim, state.world,
-                         node.core.state().last_fit)
+        fit = node.core.state().last_fit
+        check_reward_map(heard["reward_map"][-1], heard["reward"][-1], sim, state.world, fit)
+        check_costmap(heard["costmap"][-1], sim, state.world, fit)
     finally:
         executor.shutdown()
 
@@ -123,6 +127,21 @@ def check_reward_map(grid: OccupancyGrid, reward: RewardGrid, sim: MapSim, world
     blocks = on_map.reshape(SIDE // 2, 2, SIDE // 2, 2).transpose(0, 2, 1, 3).reshape(-1, 4)
     free = ~map_blocked.reshape(SIDE // 2, 2, SIDE // 2, 2).transpose(0, 2, 1, 3).reshape(-1, 4)
     assert any(np.ptp(b[f]) > 0 for b, f in zip(blocks, free) if f.all())
+
+
+def check_costmap(grid: OccupancyGrid, sim: MapSim, world, fit) -> None:
+    """lirl/costmap is what `lirl export` writes for this fit: the map's geometry and frame,
+    0..99 on free cells with free space from the fit's free_reward, the map's walls 100."""
+    fine = sim.world.geometry
+    assert (grid.info.width, grid.info.height) == (fine.width, fine.height)
+    assert grid.info.resolution == pytest.approx(fine.resolution)
+    assert grid.header.frame_id == "map"
+    values = np.asarray(grid.data, dtype=np.int16)
+    on_map = reward_on_map(world, fit.reward, fit)
+    expected = learned_costmap(fit.reward, world, on_map.reward, fit.free_reward)
+    np.testing.assert_array_equal(values, expected.values)
+    assert np.all(values[sim.world.blocked] == 100) and values[~sim.world.blocked].max() <= 99
+    assert fit.free_reward is not None and np.any(values[~sim.world.blocked] == 0)
 
 
 def test_pose_topics_of_a_wrong_type_or_of_two_are_refused_counted_and_the_node_stays_up(

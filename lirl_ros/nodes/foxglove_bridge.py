@@ -77,6 +77,7 @@ from lirl_ros.nodes.params import declare
 from lirl_ros.nodes.recorder import KNOWN_TOPICS, message_class
 from lirl_ros.nodes.runner import run_node
 from lirl_ros.nodes.topics import (
+    COSTMAP_TOPIC,
     MAP_LAYER_PREFIX,
     MAP_TOPIC,
     MAP_TRUE_REWARD_TOPIC,
@@ -102,6 +103,7 @@ DEFAULT_TOPICS = [
     TRUE_REWARD_TOPIC,
     REWARD_TOPIC,
     REWARD_MAP_TOPIC,
+    COSTMAP_TOPIC,
     STATUS_TOPIC,
     PATH_TOPIC,
     MAP_TOPIC,

@@ -18,8 +18,9 @@ topic with the message type the ROS graph reports for it (polled until it shows;
 another type, or of two, is refused, logged once and counted) and goal_topic; the drive under
 way is handed over at shutdown. Publishes lirl/reward (RewardGrid on the learning grid) and
 lirl/reward_map (nav_msgs/OccupancyGrid in the frame and geometry of the input map: a pooled
-world's learning cells drawn back onto the map's cells, the map's blocked cells -1), both
-latched, lirl/status (LearnerStatus) and, with
+world's learning cells drawn back onto the map's cells, the map's blocked cells -1) and, on a
+map, lirl/costmap (the cost map `lirl export` writes, as an OccupancyGrid a Nav2 static layer
+reads: 0..99 free, 100 lethal), all latched, lirl/status (LearnerStatus) and, with
 active_requests, demonstration_requests (latched: where the next demonstrations should start,
 lirl_ros.core.online.requests). Services: ~/reset (std_srvs/Trigger: forget the
 demonstrations), ~/refit (std_srvs/Trigger: refit now, answered when done), ~/save
@@ -58,6 +59,7 @@ from rclpy.task import Future
 from std_srvs.srv import Trigger
 from tf2_msgs.msg import TFMessage
 
+from lirl_ros.core.algorithms.results import free_reward
 from lirl_ros.core.algorithms.transfer import reward_on_map
 from lirl_ros.core.io.poses import ODOMETRY, POSE, POSE_WITH_COVARIANCE
 from lirl_ros.core.online.config import LearnerConfig
@@ -65,12 +67,14 @@ from lirl_ros.core.online.learner import OnlineLearner, Refit, RefitReport
 from lirl_ros.core.online.requests import RequestPlan, RequestPlanner
 from lirl_ros.core.online.state import Arrival
 from lirl_ros.core.online.storage import save_learner
+from lirl_ros.core.worlds.mapio import learned_costmap
 from lirl_ros.core.worlds.pooling import map_cells_of
 from lirl_ros.nodes import convert, qos
 from lirl_ros.nodes.learner_settings import LearnerNodeSettings
 from lirl_ros.nodes.params import declare_settings, updated_settings
 from lirl_ros.nodes.runner import run_node
 from lirl_ros.nodes.topics import (
+    COSTMAP_TOPIC,
     DEMONSTRATIONS_TOPIC,
     PATH_DEMONSTRATIONS_TOPIC,
     REQUESTS_TOPIC,
@@ -138,6 +142,7 @@ class Learner(Node):
 
         self._reward_pub = self.create_publisher(RewardGrid, REWARD_TOPIC, qos.LATCHED)
         self._map_pub = self.create_publisher(OccupancyGrid, REWARD_MAP_TOPIC, qos.LATCHED)
+        self._costmap_pub = self.create_publisher(OccupancyGrid, COSTMAP_TOPIC, qos.LATCHED)
         self._status_pub = self.create_publisher(LearnerStatus, STATUS_TOPIC, qos.STATUS)
         self._request_pub = self.create_publisher(DemonstrationRequestMsg, REQUESTS_TOPIC,
                                                   qos.LATCHED)
@@ -468,6 +473,12 @@ class Learner(Node):
                                            blocked=on_map.blocked)
         self._publish(self._reward_pub, grid)
         self._publish(self._map_pub, occupancy)
+        if world.blocked is not None:  # a map: its cost map, as lirl export writes it
+            cost = learned_costmap(reward, world,
+                                   on_map.reward if on_map.how == "predicted" else None,
+                                   free_reward(refit.fit))
+            self._publish(self._costmap_pub,
+                          convert.grid_to_msg(cost.values, cost.geometry, stamp, frame_id))
 
     def _publish_request(self, refit: Refit) -> None:
         """Plan where the next demonstrations should start and publish it (latched)."""

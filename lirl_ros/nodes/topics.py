@@ -26,6 +26,7 @@ __all__ = [
     "PATH_TOPIC",
     "REQUESTS_TOPIC",
     "REWARD_MAP_TOPIC",
+    "COSTMAP_TOPIC",
     "REWARD_TOPIC",
     "STATUS_TOPIC",
     "TF_STATIC_TOPIC",
@@ -50,6 +51,9 @@ MAP_LAYER_PREFIX = "map_layers/"
 MAP_TRUE_REWARD_TOPIC = "map_sim/true_reward"
 REWARD_TOPIC = "lirl/reward"
 REWARD_MAP_TOPIC = "lirl/reward_map"
+#: On a map: the learned cost map Nav2's static layer reads (0..99 free, 100 lethal), as
+#: `lirl export` writes it.
+COSTMAP_TOPIC = "lirl/costmap"
 STATUS_TOPIC = "lirl/status"
 #: An active learner's DemonstrationRequest (latched): where the next demonstrations start.
 REQUESTS_TOPIC = "demonstration_requests"
@@ -96,6 +100,7 @@ PACKAGE_TOPICS: dict[str, TopicSpec] = {
     PATH_TOPIC: TopicSpec(types.NAV_PATH, "viewer"),
     REWARD_TOPIC: TopicSpec(types.REWARD_GRID, "latched"),
     REWARD_MAP_TOPIC: TopicSpec(types.OCCUPANCY_GRID, "latched"),
+    COSTMAP_TOPIC: TopicSpec(types.OCCUPANCY_GRID, "latched"),
     STATUS_TOPIC: TopicSpec(types.LEARNER_STATUS, "status"),
     MARKERS_TOPIC: TopicSpec(types.MARKER_ARRAY, "latched"),
     # map worlds (nodes/map_sim.py, nodes/driver.py): the generator's layers by name

@@ -71,6 +71,7 @@ from lirl_ros.nodes.recorder import DEFAULT_TOPICS as RECORDED_TOPICS
 from lirl_ros.nodes.recorder import Recorder
 from lirl_ros.nodes.runner import spin_until_shutdown
 from lirl_ros.nodes.topics import (
+    COSTMAP_TOPIC,
     DEMONSTRATIONS_TOPIC,
     GOAL_TOPIC,
     LOCALISER_TOPIC,
@@ -603,10 +604,10 @@ class Session:
             robots = [f"{ns}/{topic}" for ns, _, _ in ROBOTS
                       for topic in (ODOMETRY_TOPIC, LOCALISER_TOPIC, GOAL_TOPIC)]
             return [MAP_TOPIC, *LAYER_TOPICS, MAP_TRUE_REWARD_TOPIC, TF_TOPIC, TF_STATIC_TOPIC,
-                    *robots, REWARD_TOPIC, REWARD_MAP_TOPIC, STATUS_TOPIC]
+                    *robots, REWARD_TOPIC, REWARD_MAP_TOPIC, COSTMAP_TOPIC, STATUS_TOPIC]
         if self.config.is_map:
             return [MAP_TOPIC, *LAYER_TOPICS, MAP_TRUE_REWARD_TOPIC, GOOD_DRIVES_TOPIC,
-                    PATH_DEMONSTRATIONS_TOPIC, REWARD_TOPIC, REWARD_MAP_TOPIC,
+                    PATH_DEMONSTRATIONS_TOPIC, REWARD_TOPIC, REWARD_MAP_TOPIC, COSTMAP_TOPIC,
                     STATUS_TOPIC, *([REQUESTS_TOPIC] if self.config.active else [])]
         return [WORLD_TOPIC, TRUE_REWARD_TOPIC, DEMONSTRATIONS_TOPIC, PATH_TOPIC,
                 REWARD_TOPIC, REWARD_MAP_TOPIC, STATUS_TOPIC]

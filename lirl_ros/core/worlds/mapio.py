@@ -37,11 +37,13 @@ from lirl_ros.core.worlds.world import GridGeometry, World
 
 __all__ = [
     "COST_LETHAL",
+    "CostMap",
     "MAX_MAP_IMAGE_BYTES",
     "MAX_MAP_YAML_BYTES",
     "MapFile",
     "cost_from_reward",
     "export_costmap",
+    "learned_costmap",
     "load_map_world",
     "read_image",
     "read_layer",
@@ -466,16 +468,34 @@ def cost_from_reward(reward: np.ndarray, blocked: np.ndarray | None,
     return np.where(blocked, COST_LETHAL, cost).astype(np.int16)
 
 
-def export_costmap(
-    reward: np.ndarray, world: World, out_dir: str | Path, name: str = "lirl_cost",
-    map_reward: np.ndarray | None = None, free_reward: float | None = None,
-) -> Path:
-    """A learned reward as a Nav2 cost map (scale mode) in the map's own geometry: low reward =
-    high cost, rewards at or above `free_reward` (FitResult.free_reward; None: the best) free
-    space, the map's blocked cells lethal; the scale is written in the YAML's comment.
-    A world pooled onto coarser learning cells goes back cell by cell, or from `map_reward`,
-    the reward per map cell (core.algorithms.transfer.reward_on_map). Returns the YAML's
-    path."""
+@dataclass(frozen=True)
+class CostMap:
+    """A learned reward's Nav2 costs on the map's own cells (0..99 free, COST_LETHAL blocked),
+    with the rewards that set its scale: r_free (free space at and above it) and r_min."""
+
+    values: np.ndarray
+    geometry: GridGeometry
+    free_reward: float
+    least_reward: float
+
+    def comment(self, world_id: str) -> str:
+        """The formula, for a cost map file's comment (costs back to rewards)."""
+        return (
+            f"lirl cost map of world {world_id}: cost = rint({COST_FREE_MAX} * (r_free - "
+            f"min(r, r_free)) / (r_free - r_min))\nover the free cells' learned reward r "
+            f"(r_free = {self.free_reward!r}: free space at and above it, r_min = "
+            f"{self.least_reward!r});\n{COST_LETHAL} = blocked (lethal). Scale mode, thresholds "
+            "1.0 / 0.0: the map's cell value is the cost."
+        )
+
+
+def learned_costmap(reward: np.ndarray, world: World, map_reward: np.ndarray | None = None,
+                    free_reward: float | None = None) -> CostMap:
+    """A learned reward as costs in the map's own geometry: low reward = high cost, rewards at
+    or above `free_reward` (FitResult.free_reward; None: the best) free space, the map's
+    blocked cells lethal. A world pooled onto coarser learning cells goes back cell by cell,
+    or from `map_reward`, the reward per map cell (core.algorithms.transfer.reward_on_map).
+    What `lirl export` writes and the learner publishes on lirl/costmap."""
     reward = np.asarray(reward, dtype=np.float64)
     if reward.shape != (world.n_states,):
         raise ValueError(f"reward must have shape ({world.n_states},), got {reward.shape}")
@@ -486,18 +506,21 @@ def export_costmap(
         if reward.shape != (cells.pooling.map.n_cells,):
             raise ValueError(f"map_reward must have shape ({cells.pooling.map.n_cells},), got "
                              f"{reward.shape}")
-    free = reward[~blocked]
     cost = cost_from_reward(reward, blocked, free_reward)  # scaled over the free cells given
     if cells.pooling.factor > 1 and map_reward is None:
         cost = cells.pooling.to_map(cells.pooling.fill_blocked(cost, blocked))
-    cost = np.where(cells.map_blocked, COST_LETHAL, cost)
-    low = float(free.min())
+    cost = np.where(cells.map_blocked, COST_LETHAL, cost).astype(np.int16)
+    free = reward[~blocked]
     high = float(free.max()) if free_reward is None else min(float(free_reward), float(free.max()))
-    comment = (
-        f"lirl cost map of world {world.world_id}: cost = rint({COST_FREE_MAX} * (r_free - "
-        f"min(r, r_free)) / (r_free - r_min))\nover the free cells' learned reward r (r_free = "
-        f"{high!r}: free space at and above it, r_min = {low!r});\n{COST_LETHAL} = blocked "
-        "(lethal). Scale mode, thresholds 1.0 / 0.0: the map's cell value is the cost."
-    )
-    return write_map(out_dir, name, cost.astype(np.int16), cells.pooling.map, mode="scale",
-                     comment=comment)
+    return CostMap(cost, cells.pooling.map, high, float(free.min()))
+
+
+def export_costmap(
+    reward: np.ndarray, world: World, out_dir: str | Path, name: str = "lirl_cost",
+    map_reward: np.ndarray | None = None, free_reward: float | None = None,
+) -> Path:
+    """learned_costmap as a Nav2 cost map file (scale mode) in the map's own geometry, the
+    scale in the YAML's comment. Returns the YAML's path."""
+    cost = learned_costmap(reward, world, map_reward, free_reward)
+    return write_map(out_dir, name, cost.values, cost.geometry, mode="scale",
+                     comment=cost.comment(world.world_id))
