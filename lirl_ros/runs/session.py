@@ -48,6 +48,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from lirl_ros.core import GridGeometry, ObjectWorld, World, evd
 from lirl_ros.core.algorithms.registry import takes_option
+from lirl_ros.core.algorithms.results import free_reward
 from lirl_ros.core.io.messages import (
     demonstration_from_msg,
     path_demonstration_from_msg,
@@ -295,6 +296,7 @@ class SessionResult:
     seconds: float
     interrupted: bool = False
     extra: dict[str, Any] = field(default_factory=dict)
+    free_reward: float | None = None  # the last good fit's: free space on its cost map
 
     @property
     def final(self) -> RefitReport | None:
@@ -756,6 +758,7 @@ class Session:
             seconds=seconds,
             interrupted=interrupted,
             extra=extra,
+            free_reward=free_reward(state.last_fit),
         )
 
     def close(self) -> None:
@@ -826,7 +829,8 @@ ROUTE_PAIRS = 30
 
 
 def route_figures(result: SessionResult) -> dict[str, float]:
-    """A map session's learned cost map judged as a planner uses it, on the hidden truth:
+    """A map session's learned cost map (free space from the fit's free_reward) judged as a
+    planner uses it, on the hidden truth:
     the regret ratio of routes between ROUTE_PAIRS new pairs (1 is optimal), and a shortest
     path's (every cell alike) for scale; none without a reward or a truth."""
     world, truth = result.world, result.true_reward
@@ -838,7 +842,8 @@ def route_figures(result: SessionResult) -> dict[str, float]:
     if not pairs:
         return {}
     flat = np.zeros(world.n_states)
-    return {"route_regret": validation.route_regret(world, result.reward, hidden, pairs)[0],
+    return {"route_regret": validation.route_regret(world, result.reward, hidden, pairs,
+                                                    result.free_reward)[0],
             "shortest_path_regret": validation.route_regret(world, flat, hidden, pairs)[0]}
 
 
