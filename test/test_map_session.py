@@ -126,9 +126,10 @@ def test_robot_log_session_command_end_to_end(ros_domain_id, tmp_path, capsys):
     out = tmp_path / "robot-log-session"
     # goal-to-goal drives teach less than the soft-optimal walks of a path session: on a map
     # this small, eight of them learn the reward on some maps only (this one: terrain, seed 2,
-    # where the goal-conditioned model needs the 16 drives of 20 s to halve the EVD)
+    # where the goal-conditioned model needs 16 drives to halve the EVD: counted, not timed,
+    # so a loaded machine takes longer instead of learning from fewer)
     code = cli.main(["session", "--world", "map", "--robot-log", "--map-kind", "terrain",
-                     "--seed", "2", "--size", "16", "--duration", "20", "--refit-every", "4",
+                     "--seed", "2", "--size", "16", "--demos", "16", "--refit-every", "4",
                      "--domain-id", str(ros_domain_id), "--out", str(out)])
     captured = capsys.readouterr()
     assert code == 0, captured.err

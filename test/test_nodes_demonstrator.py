@@ -78,7 +78,6 @@ def test_proficiency_shapes_behaviour_and_parameters_apply_live(rclpy_context):
     world_msg = convert.world_to_msg(world)
     probe = rclpy.create_node("probe", context=rclpy_context)
     world_pub = probe.create_publisher(ObjectWorldMsg, WORLD_TOPIC, qos.LATCHED)
-    world_pub.publish(world_msg)
     demos = Collector(probe, DemonstrationMsg, DEMONSTRATIONS_TOPIC,
                       qos.DEMONSTRATIONS_SUBSCRIBER)
     expert = Demonstrator("expert", 1.0, context=rclpy_context, parameter_overrides=[
@@ -86,6 +85,11 @@ def test_proficiency_shapes_behaviour_and_parameters_apply_live(rclpy_context):
     inverted = Demonstrator("inverted", -1.0, context=rclpy_context, parameter_overrides=[
         Parameter("rate", value=300.0), Parameter("count", value=100), Parameter("seed", value=2)])
     with Spinner(rclpy_context, probe, expert, inverted, threads=2):
+        # the world only once both publishers have matched the probe: demonstrations are
+        # volatile, so what a demonstrator sends before that match is not the probe's to count
+        assert wait_for(lambda: all(d._demo_pub.get_subscription_count() >= 1
+                                    for d in (expert, inverted)), 10.0)
+        world_pub.publish(world_msg)
         received = demos.wait_count(200, 20.0)
         assert len(received) == 200
 
