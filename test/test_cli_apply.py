@@ -59,6 +59,10 @@ def test_apply_on_the_training_world_and_on_another(fitted: Path, tmp_path: Path
     assert run("export", fitted / "reward.npy", "--world", fitted / "world.npz", "--out",
                exported, "--free-reward", repr(free_reward)).returncode == 0
     assert np.array_equal(mapio.read_map(exported / "lirl_cost.yaml").occupancy, costs)
+    for bad in ("nan", "-inf"):
+        refused = run("export", fitted / "reward.npy", "--world", fitted / "world.npz", "--out",
+                      tmp_path / f"refused-{bad}", f"--free-reward={bad}")
+        assert refused.returncode == 2 and "free_reward must be finite" in refused.stderr
     # Another map (rooms, 0.1 m, 30 x 24 cells): its own geometry, every feature found (its
     # roughness is known everywhere: no "roughness unknown" column, which is 0 there).
     other = tmp_path / "rooms.npz"

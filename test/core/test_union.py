@@ -176,10 +176,9 @@ def test_objectworld_like_worlds_fit_jointly_through_the_registry():
 
 
 # bench/bench_joint.py's maps (two zoned terrain maps a seed, 40 x 30 cells of 0.25 m, 4 good
-# drives and one bad one each, 30 new errands a map), routed on each fit's cost map (free space
-# from its free_reward). Over its seeds 0-9 the joint fit was better on 12 maps, equal on 6 and
-# worse on 2 (worst +1.40, mean -0.76: docs/results/joint), so what is asserted is over the
-# first four seeds' 8 maps, not every map: more better than worse, and a lower mean.
+# drives and one bad one each, 30 new errands a map), routed on each fit's cost map. The joint
+# fit is not better on every map (docs/results/joint), so what is asserted is over the first
+# four seeds' 8 maps: more maps better than worse, and a lower mean.
 JOINT_SEEDS = range(4)
 
 
@@ -197,8 +196,6 @@ def test_a_joint_fit_plans_better_routes_than_each_map_alone():
             own = fit("lirl", world.mdp, world.feature_matrix, part, seed=seed)
             alone[row, k] = route_regret(world, own.reward, hidden, errands, own.free_reward)[0]
             together[row, k] = route_regret(world, reward, hidden, errands, shared.free_reward)[0]
-    # measured: alone 2.94, joint 2.47 (mean regret ratio, 1 is optimal); joint better on 4
-    # maps, equal on 3, worse on 1 (seed 3's first map: 5.79 alone, 7.18 joint)
     better = int(np.sum(together < alone - 1e-3))
     worse = int(np.sum(together > alone + 1e-3))
     assert better > worse and together.mean() < 0.9 * alone.mean(), (alone, together)

@@ -435,8 +435,11 @@ class DemonstrationCounts:
     def good_departures(self) -> np.ndarray:
         """(S,) how often demonstrators rated above 0 left each state (what experts drive
         through; unlabelled groups are not counted)."""
-        good = np.nan_to_num(self.proficiencies, nan=0.0) > 0
-        return self.state_action[good].sum(axis=(0, 2))
+        departures = np.zeros(self.n_states)
+        for level, counts in zip(self._levels, self._state_action):
+            if level > 0:  # NaN (unlabelled) is not
+                departures += counts.sum(axis=1)
+        return departures
 
     @property
     def discounted_visits(self) -> np.ndarray:

@@ -457,15 +457,21 @@ def cost_from_reward(reward: np.ndarray, blocked: np.ndarray | None,
         raise ValueError("reward must be a finite (S,) array")
     blocked = np.zeros(reward.shape, dtype=bool) if blocked is None else np.asarray(blocked, bool)
     free = reward[~blocked]
-    low = float(free.min())
-    high = float(free.max()) if free_reward is None else min(float(free_reward), float(free.max()))
-    if not math.isfinite(high):
-        raise ValueError(f"free_reward must be finite, got {free_reward!r}")
+    low, high = float(free.min()), _free_level(free, free_reward)
     if high > low:
         cost = np.rint(COST_FREE_MAX * (high - np.minimum(reward, high)) / (high - low))
     else:
         cost = np.zeros(reward.shape)
     return np.where(blocked, COST_LETHAL, cost).astype(np.int16)
+
+
+def _free_level(free: np.ndarray, free_reward: float | None) -> float:
+    """The reward where free space starts over these free cells' rewards: `free_reward`, at
+    most their best (None: their best)."""
+    high = float(free.max()) if free_reward is None else min(float(free_reward), float(free.max()))
+    if not math.isfinite(high):
+        raise ValueError(f"free_reward must be finite, got {free_reward!r}")
+    return high
 
 
 @dataclass(frozen=True)
@@ -511,8 +517,7 @@ def learned_costmap(reward: np.ndarray, world: World, map_reward: np.ndarray | N
         cost = cells.pooling.to_map(cells.pooling.fill_blocked(cost, blocked))
     cost = np.where(cells.map_blocked, COST_LETHAL, cost).astype(np.int16)
     free = reward[~blocked]
-    high = float(free.max()) if free_reward is None else min(float(free_reward), float(free.max()))
-    return CostMap(cost, cells.pooling.map, high, float(free.min()))
+    return CostMap(cost, cells.pooling.map, _free_level(free, free_reward), float(free.min()))
 
 
 def export_costmap(
