@@ -22,6 +22,7 @@ import math
 import os
 import time
 from collections.abc import Iterator
+from dataclasses import dataclass
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # no DDS here; project rule
@@ -34,7 +35,7 @@ from lirl_ros.core.engine.demos import DemonstrationCounts  # noqa: E402
 from lirl_ros.core.engine.routes import RouteGraph  # noqa: E402
 from lirl_ros.core.robotlog.simulate import drive_routes  # noqa: E402
 from lirl_ros.core.robotlog.simulate import route_demonstrations as demonstrations  # noqa: E402
-from lirl_ros.core.worlds.mapworld import DEFAULT_MOVES  # noqa: E402
+from lirl_ros.core.worlds.mapworld import DEFAULT_MOVES, MapWorld  # noqa: E402
 from lirl_ros.core.worlds.validation import random_pairs as new_pairs  # noqa: E402
 from lirl_ros.core.worlds.validation import route_regret, routes_on  # noqa: E402
 from lirl_ros.core.worlds.zones import KEEPOUT_LAYER, zoned_map  # noqa: E402
@@ -53,21 +54,45 @@ def judge(world, reward: np.ndarray, pairs, hidden: RouteGraph,
     return ratio, float(np.mean(keepout[np.concatenate(planned)]))
 
 
-def run_map(args: argparse.Namespace, kind: str, seed: int) -> dict[str, float]:
-    world = zoned_map(args.width, args.height, seed, kind, resolution=0.25, moves=args.moves)
-    g = world.geometry
+@dataclass(frozen=True)
+class MapCase:
+    """A route-bench map: the world, the hidden cost's graph, the new pairs, and the most
+    drives asked for (good ones, a third as many bad ones), all from the map's seed."""
+
+    world: MapWorld
+    hidden: RouteGraph
+    pairs: list[tuple[int, int]]
+    good: list[np.ndarray]
+    bad: list[np.ndarray]
+
+    def counts(self, drives: int) -> DemonstrationCounts:
+        """The first `drives` good drives and a third as many bad ones, as demonstrations."""
+        world = self.world
+        demos = (demonstrations(world, self.good[:drives], 1.0)
+                 + demonstrations(world, self.bad[: max(1, drives // 3)], -1.0))
+        return DemonstrationCounts.from_demonstrations(demos, world.n_states,
+                                                       world.mdp.n_actions, world.mdp.discount)
+
+
+def map_case(args: argparse.Namespace, kind: str, seed: int, moves: int = DEFAULT_MOVES,
+             ) -> MapCase:
+    """The route bench's map `kind` `seed` (map_arguments' size) for max(args.drives)."""
+    world = zoned_map(args.width, args.height, seed, kind, resolution=0.25, moves=moves)
     hidden = routes_on(world, world.true_reward)
     rng = np.random.default_rng([seed, 7])
     pairs = new_pairs(world, args.pairs, rng, hidden)
     most = max(args.drives)
-    good_routes = drive_routes(world, 1.0, most, rng)
-    bad_routes = drive_routes(world, -1.0, max(1, most // 3), rng)
+    good = drive_routes(world, 1.0, most, rng)
+    return MapCase(world, hidden, pairs, good, drive_routes(world, -1.0, max(1, most // 3), rng))
+
+
+def run_map(args: argparse.Namespace, kind: str, seed: int) -> dict[str, float]:
+    case = map_case(args, kind, seed, args.moves)
+    world, hidden, pairs = case.world, case.hidden, case.pairs
+    g = world.geometry
     row: dict[str, float] = {}
     for drives in args.drives:
-        demos = (demonstrations(world, good_routes[:drives], 1.0)
-                 + demonstrations(world, bad_routes[: max(1, drives // 3)], -1.0))
-        counts = DemonstrationCounts.from_demonstrations(demos, world.n_states,
-                                                         world.mdp.n_actions, world.mdp.discount)
+        counts = case.counts(drives)
         for algorithm in args.algorithms:
             for model in args.models:
                 started = time.perf_counter()
